@@ -7,20 +7,54 @@
 
 to the env, where ``a`` in [-1, 1]^d is the agent's action (d = 9 wheel and joint speeds in
 ``control_mode="speeds"``, or d = 6 twist components in ``"twist"``; the residual lives in the
-env's own normalised action space). The env then applies its speed limits and joint limits as
-for any action. With ``a == 0`` the sum is ``a_PI`` itself (the clip is the identity on the
-PI action, already in [-1, 1]), so the rollout is the PI rollout bit for bit
-(``tests/test_residual.py``).
+env's own normalised action space, so in ``"twist"`` it goes through the env's J_e solve with
+the same joint-limit handling and speed limits as the PI twist). With ``a == 0`` the sum is
+``a_PI`` itself (the clip is the identity on the PI action, already in [-1, 1]), so the
+rollout is the PI rollout bit for bit (``tests/test_residual.py``).
 
-The observation is the env's flat observation (``engine.OBS_FIELDS``, D = 86) followed by
-the PI action ``a_PI`` of that observation (d entries in [-1, 1]), a ``Box`` of float32 of
-shape (D + d,): the agent sees what the controller is about to do.
+What the residual can see that PI cannot use. The PI controller tracks the reference planned
+for the *believed* cube start, from odometry. On ``YoubotPickAndPlacePerturbed-v0`` both are
+off by millimetres (``youbot_env.perturb``) and the grasp misses. The wrist camera (the
+observation's ``cube_*`` and ``goal_*`` entries, relative to the true gripper) shows where the
+cube and the goal really are. ``task_error`` turns that into the gripper's error against the
+reference re-anchored on what the camera sees, a twist in {e} (rad, m):
+
+- before the grasp (gripper open, segments 1-2): the reference moved rigidly from the believed
+  cube onto the seen cube, ``E = T_ec inv(T_sc,believed) X_d``;
+- while the cube is held (gripper closed): the reference of the place, corrected for the seen
+  goal (odometry drift) and for where the cube sits in the fingers,
+  ``E = T_eg inv(T_sg) X_d inv(T_ec T_ce,grasp)``;
+- after the release (segments 7-8): nothing to re-anchor, ``X_err`` itself.
+
+``task_error = log(E)``. On the nominal env (exact odometry and cube) it equals ``X_err``
+until the grasp; while the cube is held it also corrects for where the cube sits in the
+fingers (PI grasps it ~4 mm off centre).
+Driving it to zero is the task: a fixed hand-written correction ``4 (task_error - X_err)``
+added to the PI twist succeeds on 197 of the perturbed seeds 1000-1199 where PI alone succeeds
+on 95 (``tests/test_residual.py`` checks the formula against the engine's ground truth, and
+the correction on 12 seeds PI fails). The
+agent is not given that gain: it learns what to add, and when, from the reward.
+
+The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
+D = 86), the PI action ``a_PI`` (d), then ``task_error / TASK_ERROR_SCALE`` and
+``(task_error - X_err) / TASK_ERROR_SCALE`` (6 + 6; 1.0 = 1 cm or 0.01 rad), a float32
+``Box`` of shape (D + d + 12,).
+
+The reward (``reward="task"``, the default) is the env's dense reward with its tracking term
+(against the believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``
+(``task_weight`` defaults to the env's tracking weight): tracking the re-anchored reference
+is what wins the grasp and the place.
+``reward="env"`` passes the env's reward through. Sparse envs' rewards are passed through.
+
+``ResidualVecEnv`` is the same wrapper for SB3's ``VecEnv`` over the native batched engine
+(``youbot_env.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
+steps N lanes in one call.
 
 Example:
     >>> env = make_residual_env("youbot_env:YoubotPickAndPlace-v0")
     >>> obs, _ = env.reset(seed=0)
     >>> obs.shape, env.action_space
-    ((95,), Box(-1.0, 1.0, (9,), float32))
+    ((107,), Box(-1.0, 1.0, (9,), float32))
     >>> env.close()
 """
 
@@ -33,12 +67,157 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from youbot_env.engine import OBS_DIM, OBS_INDEX
+from youbot_env.se3 import log6, trans_inv
+from youbot_env.task import Task, cube_pose
+
 from .feedforward_pi import FeedforwardPIPolicy
 
+Array = NDArray[np.float64]
 ResidualSpace = Literal["speeds", "twist"]
+ResidualReward = Literal["task", "env"]
 
 DEFAULT_RESIDUAL_SCALE: float = 0.2
 """Largest residual, as a fraction of the action range: |a_env - a_PI| <= 0.2 per entry."""
+TASK_ERROR_SCALE: float = 0.01
+"""Unit of the task-error features: 1.0 means 0.01 rad or 0.01 m."""
+N_FEATURES: int = 12
+"""Entries after the observation and the PI action: task_error and task_error - X_err, scaled."""
+RELEASED_SEGMENT: int = 6
+"""Index (0-based) of the first segment after the cube is placed ("open")."""
+
+_T_CE_GRASP = Task().T_ce_grasp
+_IX = OBS_INDEX
+
+
+def _frame(obs: Array, p: slice, axes: slice) -> Array:
+    """(n, 4, 4) the frame of an observation's position and x, y axes (z = x cross y)."""
+    T = np.zeros((obs.shape[0], 4, 4))
+    xy = obs[:, axes].reshape(-1, 2, 3)
+    T[:, :3, 0], T[:, :3, 1] = xy[:, 0], xy[:, 1]
+    T[:, :3, 2] = np.cross(xy[:, 0], xy[:, 1])
+    T[:, :3, 3] = obs[:, p]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def _pose(obs: Array, rot: slice, pos: slice) -> Array:
+    T = np.zeros((obs.shape[0], 4, 4))
+    T[:, :3, :3] = obs[:, rot].reshape(-1, 3, 3)
+    T[:, :3, 3] = obs[:, pos]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def x_err(obs: NDArray[Any]) -> Array:
+    """(n, 6) the observation's X_err = log(X^-1 X_d) (omega; v), rad and m, float64."""
+    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+    return np.concatenate([o[:, _IX["X_err_w"]], o[:, _IX["X_err_v"]]], axis=1)
+
+
+def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
+    """The gripper's error twist against the reference re-anchored on the camera's view.
+
+    See the module docstring for the three phases.
+
+    Args:
+        obs: (n, 86) flat observations (``engine.OBS_FIELDS``).
+        T_sc_believed: (n, 4, 4) the believed cube start the reference was planned for, {s}.
+        T_sg: (n, 4, 4) the cube goal, {s}.
+
+    Returns:
+        (n, 6) twist (omega; v) in the true gripper frame {e}, rad and m, float64.
+
+    Raises:
+        ValueError: observations that are not (n, 86).
+    """
+    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+    if o.ndim != 2 or o.shape[1] != OBS_DIM:
+        raise ValueError(f"obs must have shape (n, {OBS_DIM}), got {np.shape(obs)}")
+    T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
+    T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
+    X_d = _pose(o, _IX["X_d_R"], _IX["X_d_p"])
+    pick = T_ec @ trans_inv(T_sc_believed) @ X_d
+    place = T_eg @ trans_inv(T_sg) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP)
+    held = o[:, _IX["gripper"]][:, 0] > 0.5
+    e = log6(np.where(held[:, None, None], place, pick))
+    released = np.argmax(o[:, _IX["segment"]], axis=1) >= RELEASED_SEGMENT
+    return np.where(released[:, None], x_err(o), e)
+
+
+def observation_features(obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array) -> NDArray[np.float32]:
+    """(n, D + d + 12) float32 agent observations: obs, a_PI, task error and its gap to X_err, scaled."""
+    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+    a = np.atleast_2d(np.asarray(pi_action, dtype=np.float64))
+    gap = task_err - x_err(o)
+    return np.concatenate([o, a, task_err / TASK_ERROR_SCALE, gap / TASK_ERROR_SCALE], axis=1).astype(
+        np.float32
+    )
+
+
+def error_norm(twist: Array) -> Array:
+    """(n,) |omega| + |v| of (n, 6) twists, rad + m (the env's tracking-term norm)."""
+    return np.linalg.norm(twist[:, :3], axis=1) + np.linalg.norm(twist[:, 3:], axis=1)
+
+
+def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: float) -> Array:
+    """(n,) the env reward with its tracking term replaced by ``-weight * error_norm(task_err)``."""
+    return reward - tracking_term - weight * error_norm(task_err)
+
+
+def agent_space(base: spaces.Space[Any], d: int) -> tuple[spaces.Box, spaces.Box]:
+    """(observation space, action space) of the residual agent over a flat env observation space."""
+    if not isinstance(base, spaces.Box) or base.shape != (OBS_DIM,):
+        kind = type(base).__name__
+        raise ValueError(
+            f"the residual agent needs a flat Box observation of shape ({OBS_DIM},), got a {kind}"
+        )
+    inf = np.full(N_FEATURES, np.inf)
+    low = np.concatenate([base.low, -np.ones(d), -inf]).astype(np.float32)
+    high = np.concatenate([base.high, np.ones(d), inf]).astype(np.float32)
+    obs_space = spaces.Box(low, high, (OBS_DIM + d + N_FEATURES,), np.float32)
+    return obs_space, spaces.Box(-1.0, 1.0, (d,), np.float32)
+
+
+def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) -> float:
+    """Validate the wrapper's arguments; returns the scale as a float.
+
+    Raises:
+        ValueError: a non-positive scale, an unknown space or reward, or a space that is not the
+            env's control mode.
+    """
+    s = float(scale)
+    if not np.isfinite(s) or s <= 0:
+        raise ValueError(f"residual_scale must be a finite number > 0, got {scale!r}")
+    if space not in ("speeds", "twist"):
+        raise ValueError(f'space must be "speeds" or "twist", got {space!r}')
+    if control_mode != space:
+        raise ValueError(
+            f"space={space!r} needs an env with control_mode={space!r}, got control_mode={control_mode!r}"
+        )
+    if reward not in ("task", "env"):
+        raise ValueError(f'reward must be "task" or "env", got {reward!r}')
+    return s
+
+
+def task_weight_of(config: Any, task_weight: float | None) -> float:
+    """The task tracking weight: ``task_weight``, or the env's tracking weight when None.
+
+    Raises:
+        ValueError: a negative or non-finite weight.
+    """
+    if task_weight is None:
+        return float(config.reward_weights.tracking)
+    w = float(task_weight)
+    if not np.isfinite(w) or w < 0:
+        raise ValueError(f"task_weight must be a finite number >= 0, got {task_weight!r}")
+    return w
+
+
+def believed_frames(engine: Any) -> tuple[Array, Array]:
+    """((N, 4, 4) believed cube starts, (N, 4, 4) goals) of an engine's lanes, {s}."""
+    T_sc = np.stack([cube_pose(*c) for c in np.asarray(engine.cube_believed, dtype=np.float64)])
+    return T_sc, np.array(engine.T_sg, dtype=np.float64)
 
 
 class ResidualPI(
@@ -52,14 +231,18 @@ class ResidualPI(
             this, in units of the normalised action (``speed_limit`` or the twist scale).
         space: ``"speeds"`` (the default) or ``"twist"``; must equal the env's ``control_mode``
             (the residual is added in the env's action space).
+        reward: ``"task"`` (tracking term against the re-anchored reference) or ``"env"``.
+        task_weight: weight of the task tracking term, per rad + m and step, >= 0; None: the
+            env's ``reward_weights.tracking``.
 
     Attributes:
         pi: the ``FeedforwardPIPolicy`` of the env.
         pi_action: (d,) the PI action of the latest observation, float64.
+        task_error: (6,) ``task_error`` of the latest observation.
 
     Raises:
-        ValueError: a non-positive scale, an unknown space, a space that is not the env's
-            control mode, or a Dict observation.
+        ValueError: a non-positive scale, an unknown space or reward, a space that is not the
+            env's control mode, or a Dict observation.
     """
 
     def __init__(
@@ -67,43 +250,39 @@ class ResidualPI(
         env: gym.Env[Any, Any],
         residual_scale: float = DEFAULT_RESIDUAL_SCALE,
         space: ResidualSpace = "speeds",
+        reward: ResidualReward = "task",
+        task_weight: float | None = None,
     ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, residual_scale=residual_scale, space=space)
+        gym.utils.RecordConstructorArgs.__init__(
+            self, residual_scale=residual_scale, space=space, reward=reward, task_weight=task_weight
+        )
         gym.Wrapper.__init__(self, env)
-        scale = float(residual_scale)
-        if not np.isfinite(scale) or scale <= 0:
-            raise ValueError(f"residual_scale must be a finite number > 0, got {residual_scale!r}")
-        if space not in ("speeds", "twist"):
-            raise ValueError(f'space must be "speeds" or "twist", got {space!r}')
         mode = getattr(env.unwrapped, "control_mode", None)
-        if mode != space:
-            raise ValueError(
-                f"space={space!r} needs an env with control_mode={space!r}, got control_mode={mode!r}"
-            )
-        base = env.observation_space
-        if not isinstance(base, spaces.Box) or len(base.shape) != 1:
-            raise ValueError(f"ResidualPI needs a flat Box observation, got {base}")
-        self.residual_scale = scale
+        self.residual_scale = check_residual_args(residual_scale, space, mode, reward)
         self.space = space
+        self.reward_mode = reward
         self.pi = FeedforwardPIPolicy(env)
         d = int(np.prod(env.action_space.shape))
+        self.observation_space, self.action_space = agent_space(env.observation_space, d)
         self.pi_action = np.zeros(d)
-        low = np.concatenate([base.low, -np.ones(d)]).astype(np.float32)
-        high = np.concatenate([base.high, np.ones(d)]).astype(np.float32)
-        self.observation_space = spaces.Box(low, high, (base.shape[0] + d,), np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
+        self.task_error = np.zeros(6)
+        self._frames = (np.eye(4)[None], np.eye(4)[None])
+        self._tracking_weight = task_weight_of(env.unwrapped.config, task_weight)
 
     def _observe(self, obs: NDArray[Any]) -> NDArray[np.float32]:
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
         self.pi_action = np.asarray(self.pi.predict(obs)[0], dtype=np.float64)
-        return np.concatenate([obs, self.pi_action]).astype(np.float32)
+        err = task_error(obs[None], *self._frames)
+        self.task_error = err[0]
+        return observation_features(obs[None], self.pi_action[None], err)[0]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Reset the env; the observation carries the PI action of the first state."""
+        """Reset the env; the observation carries the PI action and task error of the first state."""
         obs, info = self.env.reset(seed=seed, options=options)
+        self._frames = believed_frames(self.env.unwrapped.engine)
         return self._observe(obs), info
 
     def env_action(self, action: Any) -> NDArray[np.float64]:
@@ -115,13 +294,26 @@ class ResidualPI(
         """Step the env with the PI action plus the scaled residual."""
         # With action == 0 this is exactly the PI action: a_PI is already in [-1, 1].
         obs, reward, terminated, truncated, info = self.env.step(self.env_action(action))
-        return self._observe(obs), reward, terminated, truncated, info
+        out = self._observe(obs)
+        info["task_error"] = self.task_error.copy()
+        if self.reward_mode == "task" and "reward_tracking" in info:
+            reward = float(
+                task_reward(
+                    np.array([float(reward)]),
+                    np.array([float(info["reward_tracking"])]),
+                    self.task_error[None],
+                    self._tracking_weight,
+                )[0]
+            )
+        return out, reward, terminated, truncated, info
 
 
 def make_residual_env(
     env_id: str,
     residual_scale: float = DEFAULT_RESIDUAL_SCALE,
     space: ResidualSpace | None = None,
+    reward: ResidualReward = "task",
+    task_weight: float | None = None,
     **kwargs: Any,
 ) -> ResidualPI:
     """``ResidualPI(gym.make(env_id, **kwargs))``.
@@ -130,6 +322,8 @@ def make_residual_env(
         env_id: a youbot_env id with a flat observation, e.g. ``"YoubotPickAndPlacePerturbed-v0"``.
         residual_scale: see ``ResidualPI``.
         space: the residual's space; None: the env's ``control_mode`` (``kwargs`` may set it).
+        reward: see ``ResidualPI``.
+        task_weight: see ``ResidualPI``.
         **kwargs: ``gym.make`` keyword arguments (env arguments, ``render_mode``...).
 
     Returns:
@@ -137,7 +331,21 @@ def make_residual_env(
     """
     env = gym.make(env_id, **kwargs)
     mode = space if space is not None else getattr(env.unwrapped, "control_mode", "speeds")
-    return ResidualPI(env, residual_scale=residual_scale, space=mode)
+    return ResidualPI(env, residual_scale=residual_scale, space=mode, reward=reward, task_weight=task_weight)
 
 
-__all__ = ["DEFAULT_RESIDUAL_SCALE", "ResidualPI", "ResidualSpace", "make_residual_env"]
+__all__ = [
+    "DEFAULT_RESIDUAL_SCALE",
+    "N_FEATURES",
+    "TASK_ERROR_SCALE",
+    "ResidualPI",
+    "ResidualReward",
+    "ResidualSpace",
+    "agent_space",
+    "believed_frames",
+    "make_residual_env",
+    "observation_features",
+    "task_error",
+    "task_reward",
+    "task_weight_of",
+]

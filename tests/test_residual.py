@@ -11,11 +11,13 @@ import numpy as np
 import pytest
 
 from agents import FeedforwardPIPolicy, ResidualPI, make_residual_env
+from agents.residual import N_FEATURES, TASK_ERROR_SCALE, x_err
 from youbot_env.cli import main
 
 pytest.importorskip("stable_baselines3")
 
-from train.cli import EVAL_KEYS, load_policy, wilson_interval
+from agents.residual_vec import ResidualVecEnv
+from train.cli import EVAL_KEYS, evaluate, load_policy, wilson_interval
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 TINY = {
@@ -42,7 +44,7 @@ def _train(tmp_path: Path, algo: str, out: Path, timesteps: int, *extra: str) ->
 def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str) -> None:
     plain = gym.make(env_id)
     policy = FeedforwardPIPolicy(plain)
-    residual = make_residual_env(env_id)
+    residual = make_residual_env(env_id, reward="env")
     o_pi, _ = plain.reset(seed=7)
     o_res, _ = residual.reset(seed=7)
     zero = np.zeros(residual.action_space.shape, dtype=np.float32)
@@ -50,7 +52,7 @@ def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str) -> None:
     while not done:
         a_pi = policy.predict(o_pi)[0]
         np.testing.assert_array_equal(o_res[: o_pi.shape[0]], o_pi)
-        np.testing.assert_array_equal(o_res[o_pi.shape[0] :], a_pi)
+        np.testing.assert_array_equal(o_res[o_pi.shape[0] : o_pi.shape[0] + a_pi.shape[0]], a_pi)
         o_pi, r_pi, te_pi, tr_pi, i_pi = plain.step(a_pi)
         o_res, r_res, te_res, tr_res, i_res = residual.step(zero)
         assert (r_pi, te_pi, tr_pi) == (r_res, te_res, tr_res)
@@ -65,14 +67,131 @@ def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str) -> None:
 def test_observation_and_action_spaces() -> None:
     env = make_residual_env("YoubotPickAndPlace-v0", residual_scale=0.1)
     obs, _ = env.reset(seed=0)
-    assert env.observation_space.shape == (86 + 9,)
+    assert env.observation_space.shape == (86 + 9 + N_FEATURES,)
     assert env.observation_space.dtype == np.float32
     assert obs in env.observation_space
     a = np.ones(9, dtype=np.float32)
     np.testing.assert_allclose(env.env_action(a), np.clip(env.pi_action + 0.1, -1, 1))
     twist = make_residual_env("YoubotPickAndPlace-v0", control_mode="twist")
-    assert twist.observation_space.shape == (86 + 6,)
+    assert twist.observation_space.shape == (86 + 6 + N_FEATURES,)
     assert twist.action_space.shape == (6,)
+
+
+def test_task_error_is_x_err_on_the_nominal_env_until_the_grasp() -> None:
+    # Exact odometry and cube: before the grasp the re-anchored reference is the reference.
+    env = make_residual_env("YoubotPickAndPlace-v0", obs_dtype="float64")
+    obs, _ = env.reset(seed=3)
+    d = env.pi_action.shape[0]
+    pre, post, done = 0.0, 0.0, False
+    while not done:
+        np.testing.assert_array_equal(
+            obs[86 + d : 92 + d], (env.task_error / TASK_ERROR_SCALE).astype(np.float32)
+        )
+        diff = float(np.abs(env.task_error - x_err(obs[None, :86])[0]).max())
+        if env.unwrapped.engine.cube.grasped[0]:
+            post = max(post, diff)
+        else:
+            pre = max(pre, diff)
+        obs, _, term, trunc, info = env.step(np.zeros(d))
+        done = term or trunc
+    assert info["is_success"]
+    assert pre < 1e-6
+    # Held: it also corrects for where the cube sits in the fingers (PI grasps ~4 mm off).
+    assert 1e-3 < post < 1e-2
+
+
+def _truth(engine: object, X_d: np.ndarray) -> np.ndarray:
+    """task_error from the engine's ground truth (true gripper, true cube), not the observation."""
+    from youbot_env.kinematics import ee_pose
+    from youbot_env.se3 import log6, trans_inv
+    from youbot_env.task import Task, cube_pose
+
+    T_se = ee_pose(engine.q_true[0])
+    if engine.cube.grasped[0]:
+        T_ec = trans_inv(T_se) @ engine.cube.T_sc[0]
+        return log6(trans_inv(T_se) @ X_d @ trans_inv(T_ec @ Task().T_ce_grasp))
+    T_sc = cube_pose(*engine.cube_initial[0])
+    return log6(trans_inv(T_se) @ T_sc @ trans_inv(cube_pose(*engine.cube_believed[0])) @ X_d)
+
+
+def test_task_error_against_the_ground_truth_on_the_perturbed_env() -> None:
+    from youbot_env.engine import OBS_INDEX
+
+    env = make_residual_env(PERTURBED, obs_dtype="float64")
+    obs, _ = env.reset(seed=1002)  # PI grasps (and places) this one
+    engine = env.unwrapped.engine
+    assert np.abs(np.asarray(engine.cube_initial[0]) - engine.cube_believed[0]).max() > 1e-4
+    checked = {False: 0, True: 0}
+    for _ in range(2000):
+        seg = int(np.argmax(obs[OBS_INDEX["segment"]]))
+        if seg < 6:
+            X_d = np.eye(4)
+            X_d[:3, :3] = obs[OBS_INDEX["X_d_R"]].reshape(3, 3)
+            X_d[:3, 3] = obs[OBS_INDEX["X_d_p"]]
+            np.testing.assert_allclose(env.task_error, _truth(engine, X_d), atol=1e-7)
+            checked[bool(engine.cube.grasped[0])] += 1
+        obs, _, term, trunc, _ = env.step(np.zeros(9))
+        if term or trunc:
+            break
+    assert checked[False] > 100 and checked[True] > 100, checked
+
+
+def test_camera_correction_oracle_beats_pi_on_the_perturbed_env() -> None:
+    # The fixed correction 4 (task_error - X_err) on the twist, on 12 seeds PI fails (of
+    # 1000-1029): task_error carries what the residual needs (module docstring).
+    seeds = [1000, 1001, 1003, 1007, 1009, 1010, 1012, 1013, 1014, 1015, 1017, 1022]
+    results = []
+    for gain in (0.0, 4.0):
+        venv = ResidualVecEnv(len(seeds), PERTURBED, control_mode="twist")
+        scale = venv.engine.config.twist_scale * venv.residual_scale
+        venv.seed(0)
+        venv.venv._seeds = list(seeds)
+        obs = venv.reset()
+        done, success = np.zeros(len(seeds), bool), np.zeros(len(seeds), bool)
+        while not done.all():
+            gap = obs[:, -6:].astype(np.float64) * TASK_ERROR_SCALE
+            obs, _, dones, infos = venv.step(np.clip(gain * gap / scale, -1, 1))
+            for i in np.flatnonzero(dones & ~done):
+                success[i] = infos[i]["is_success"]
+            done |= dones
+        venv.close()
+        results.append(int(success.sum()))
+    assert results[0] == 0 and results[1] >= 11, results
+
+
+def test_vector_residual_lanes_equal_single_residual_envs() -> None:
+    n, seed = 3, 40
+    venv = ResidualVecEnv(n, PERTURBED, control_mode="twist", max_episode_steps=60)
+    venv.seed(seed)
+    obs = venv.reset()
+    singles = [make_residual_env(PERTURBED, control_mode="twist", max_episode_steps=60) for _ in range(n)]
+    first = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs, np.stack(first))
+    rng = np.random.default_rng(0)
+    for step in range(61):  # noqa: B007 (asserted below)
+        a = rng.uniform(-1, 1, (n, 6)).astype(np.float32)
+        obs, rew, dones, infos = venv.step(a)
+        for i, env in enumerate(singles):
+            o, r, te, tr, info = env.step(a[i])
+            assert dones[i] == (te or tr)
+            if dones[i]:
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                o, _ = env.reset()
+            else:
+                np.testing.assert_array_equal(obs[i], o)
+            assert rew[i] == pytest.approx(r, rel=1e-5, abs=1e-5)
+            np.testing.assert_allclose(infos[i]["task_error"], info["task_error"], atol=1e-12)
+    assert step == 60
+
+
+def test_batched_eval_equals_one_by_one() -> None:
+    kw = {"max_episode_steps": 1500}
+    batched, _ = evaluate("pi", PERTURBED, 3, 5, kw)
+    one_by_one, _ = evaluate("pi", PERTURBED, 3, 5, kw, record_dir=None, video_dir=None, batched=False)
+    for key in ("successes", "mean_tracking_error", "max_tracking_error", "joint_limit_contacts"):
+        assert batched[key] == pytest.approx(one_by_one[key], rel=1e-9), key
+    assert batched["mean_grasp_error"] == pytest.approx(one_by_one["mean_grasp_error"], rel=1e-9)
+    assert batched["mean_grasp_error"] is not None
 
 
 def test_bad_wrapper_arguments() -> None:
@@ -129,7 +248,13 @@ def test_train_then_eval_smoke(tmp_path: Path, algo: str) -> None:
     assert args["run_name"].startswith(f"{PERTURBED}__residual_{algo}__0__")
     assert any(p.name.startswith("events.out.tfevents") for p in out.rglob("*"))
     meta = json.loads((out / "model.json").read_text())
-    assert (meta["algo"], meta["wrapper"], meta["space"]) == (algo, "ResidualPI", "speeds")
+    # the perturbed id's yml makes the residual a twist (env control_mode "twist")
+    assert (meta["algo"], meta["wrapper"], meta["space"], meta["reward"]) == (
+        algo,
+        "ResidualPI",
+        "twist",
+        "task",
+    )
     js = tmp_path / "eval.json"
     argv = ["eval", "--policy", str(out / "model.zip"), "--env", PERTURBED, "--episodes", "2"]
     assert main([*argv, "--seed", "3", "--json", str(js), "--max-episode-steps", "100"]) == 0

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
 """The SB3 algorithms ``youbot train`` offers; each has ``train/<algo>.yml``."""
@@ -48,6 +49,10 @@ EXTRA_KEYS: frozenset[str] = frozenset(
         "eval_freq",
         "eval_episodes",
         "checkpoint_freq",
+        "env_kwargs",
+        "residual_reward",
+        "task_weight",
+        "actor_warmup",
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments."""
@@ -160,8 +165,35 @@ def make_env(
     if residual is not None:
         from agents.residual import ResidualPI
 
-        env = ResidualPI(env, residual_scale=residual["residual_scale"], space=residual["space"])
+        env = ResidualPI(
+            env,
+            residual_scale=residual["residual_scale"],
+            space=residual["space"],
+            reward=residual.get("reward", "env"),
+            task_weight=residual.get("task_weight"),
+        )
     return env
+
+
+def make_vec_env(env_id: str, env_kwargs: dict[str, Any], residual: dict[str, Any] | None, n: int) -> Any:
+    """N envs of one batched engine: ``YoubotSB3VecEnv`` (+ ``ResidualVecEnv`` when ``residual``)."""
+    check_env_id(env_id)
+    name = env_id.rpartition(":")[2]
+    if residual is None:
+        from youbot_env.sb3 import YoubotSB3VecEnv
+
+        return YoubotSB3VecEnv(n, name, **env_kwargs)
+    from agents.residual_vec import ResidualVecEnv
+
+    return ResidualVecEnv(
+        n,
+        name,
+        residual_scale=residual["residual_scale"],
+        space=residual["space"],
+        reward=residual.get("reward", "env"),
+        task_weight=residual.get("task_weight"),
+        **env_kwargs,
+    )
 
 
 def read_sidecar(model_path: Path) -> dict[str, Any]:
@@ -212,13 +244,17 @@ class EpisodeStats:
 def run_episodes(env: Any, policy: Any, episodes: int, seed: int, deterministic: bool = True) -> EpisodeStats:
     """Roll out ``policy.predict`` (SB3 ``PolicyPredictor``) for ``episodes`` episodes, seeds seed + i.
 
-    The tracking error of a step is ``|info["Xerr"]|`` (the 6-vector's 2-norm).
+    The tracking error of a step is ``|info["Xerr"]|`` (the 6-vector's 2-norm); the grasp error
+    is ``grasp_error`` of the observation of the step where the gripper closed.
     """
+    from youbot_env.cube import CubeEvent
+
+    closing = (int(CubeEvent.CAPTURED), int(CubeEvent.CLOSED_ON_NOTHING))
     stats = EpisodeStats()
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
         errs = [float(np.linalg.norm(info["Xerr"]))]
-        done, n, ret = False, 0, 0.0
+        done, n, ret, grasp = False, 0, 0.0, None
         while not done:
             action, _ = policy.predict(obs, deterministic=deterministic)
             obs, reward, terminated, truncated, info = env.step(action)
@@ -226,14 +262,89 @@ def run_episodes(env: Any, policy: Any, episodes: int, seed: int, deterministic:
             n += 1
             ret += float(reward)
             errs.append(float(np.linalg.norm(info["Xerr"])))
+            if grasp is None and int(info.get("cube_event", 0)) in closing:
+                grasp = float(grasp_error(np.asarray(obs)[None])[0])
         stats.success.append(bool(info.get("is_success", False)))
         stats.length.append(n)
         stats.mean_xerr.append(float(np.mean(errs)))
         stats.max_xerr.append(float(np.max(errs)))
-        if "grasp_error" in info:
-            stats.grasp_error.append(float(info["grasp_error"]))
+        if grasp is not None:
+            stats.grasp_error.append(grasp)
         stats.joint_limit_contacts.append(int(info.get("joint_limit_contacts_total", 0)))
         stats.ret.append(ret)
+    return stats
+
+
+def grasp_error(obs: NDArray[Any]) -> NDArray[np.float64]:
+    """(n,) distance of the seen cube centre from the grasp point of {e}, m, of (n, >= 86) observations."""
+    from youbot_env.engine import OBS_INDEX
+    from youbot_env.task import Task
+
+    o = np.asarray(obs, dtype=np.float64)
+    target = np.linalg.inv(Task().T_ce_grasp)[:3, 3]
+    return np.linalg.norm(o[:, OBS_INDEX["cube_p"]] - target, axis=1)
+
+
+def run_episodes_vec(
+    venv: Any, policy: Any, episodes: int, seed: int, deterministic: bool = True
+) -> EpisodeStats:
+    """``run_episodes`` on the lanes of one batched SB3 ``VecEnv``: episode i is lane i, seed seed + i.
+
+    Every lane runs one episode (lanes that finish keep stepping until all have; their later
+    steps are ignored). Lane i is the single env reset with seed + i (the engine's lanes are
+    independent), so the episodes are those of ``run_episodes``; a learned policy's batched
+    forward pass may round differently from its one-by-one passes.
+
+    Args:
+        venv: ``YoubotSB3VecEnv`` or ``ResidualVecEnv`` with ``num_envs == episodes``.
+        policy: has SB3's ``predict(obs, deterministic=...)`` on (N, D) batches.
+        episodes: number of episodes (= lanes).
+        seed: seed of lane 0.
+        deterministic: passed to ``predict``.
+    """
+    from youbot_env.cube import CubeEvent
+
+    n = venv.num_envs
+    if n != episodes:
+        raise ValueError(f"run_episodes_vec needs num_envs == episodes, got {n} and {episodes}")
+    venv.seed(seed)
+    obs = venv.reset()
+    err0 = np.array([np.linalg.norm(i["Xerr"]) for i in venv.reset_infos])
+    err_sum, err_max, count = err0.copy(), err0.copy(), np.ones(n)
+    done = np.zeros(n, dtype=bool)
+    success = np.zeros(n, dtype=bool)
+    length = np.zeros(n, dtype=np.int64)
+    contacts = np.zeros(n, dtype=np.int64)
+    ret = np.zeros(n)
+    grasp = np.full(n, np.nan)
+    closing = (int(CubeEvent.CAPTURED), int(CubeEvent.CLOSED_ON_NOTHING))
+    while not done.all():
+        action, _ = policy.predict(obs, deterministic=deterministic)
+        obs, reward, dones, infos = venv.step(action)
+        live = ~done
+        length += live
+        ret += np.where(live, reward, 0.0)
+        err = np.array([np.linalg.norm(i["Xerr"]) for i in infos])
+        err_sum += np.where(live, err, 0.0)
+        err_max = np.where(live, np.maximum(err_max, err), err_max)
+        count += live
+        for i in np.flatnonzero(live):
+            info = infos[i]
+            if np.isnan(grasp[i]) and int(info["cube_event"]) in closing:
+                seen = info["terminal_observation"] if dones[i] else obs[i]
+                grasp[i] = grasp_error(np.asarray(seen)[None])[0]
+            if dones[i]:
+                success[i] = bool(info.get("is_success", False))
+                contacts[i] = int(info.get("joint_limit_contacts_total", 0))
+        done |= dones
+    stats = EpisodeStats()
+    stats.success = success.tolist()
+    stats.length = length.tolist()
+    stats.mean_xerr = (err_sum / count).tolist()
+    stats.max_xerr = err_max.tolist()
+    stats.grasp_error = [float(g) for g in grasp if np.isfinite(g)]
+    stats.joint_limit_contacts = contacts.tolist()
+    stats.ret = ret.tolist()
     return stats
 
 
@@ -267,15 +378,29 @@ def evaluate(
     env_kwargs: dict[str, Any] | None = None,
     record_dir: Path | None = None,
     video_dir: Path | None = None,
+    batched: bool = True,
 ) -> tuple[dict[str, Any], EpisodeStats]:
-    """Evaluate ``"pi"`` or a model zip on ``env_id``: (summary document, per-episode stats)."""
+    """Evaluate ``"pi"`` or a model zip on ``env_id``: (summary document, per-episode stats).
+
+    The episodes run as the lanes of one batched engine (``run_episodes_vec``) unless
+    ``batched`` is False, CSVs or videos are recorded, or the id has no native vector env;
+    then one by one (``run_episodes``). Both score the same episodes.
+    """
     from agents import FeedforwardPIPolicy
 
     check_env_id(env_id)
     model, meta = load_policy(spec)
     kwargs = dict(meta.get("env_kwargs", {})) if meta else {}
     kwargs.update(env_kwargs or {})
-    residual = None if meta is None else {"residual_scale": meta["residual_scale"], "space": meta["space"]}
+    residual = None if meta is None else residual_of(meta)
+    if batched and record_dir is None and video_dir is None and _native(env_id):
+        venv = make_vec_env(env_id, kwargs, residual, episodes)
+        try:
+            policy = FeedforwardPIPolicy(venv) if model is None else model
+            stats = run_episodes_vec(venv, policy, episodes, seed)
+        finally:
+            venv.close()
+        return summarize(stats, spec, env_id, seed), stats
     env = make_env(env_id, kwargs, residual, "rgb_array" if video_dir else None, record_dir)
     if video_dir is not None:
         env = _record_video(env, video_dir, episodes)
@@ -285,6 +410,23 @@ def evaluate(
     finally:
         env.close()
     return summarize(stats, spec, env_id, seed), stats
+
+
+def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
+    """The ``ResidualPI`` arguments a model's sidecar names (``reward`` "env" for older sidecars)."""
+    return {
+        "residual_scale": float(meta["residual_scale"]),
+        "space": str(meta["space"]),
+        "reward": str(meta.get("reward", "env")),
+        "task_weight": meta.get("task_weight"),
+    }
+
+
+def _native(env_id: str) -> bool:
+    """True when ``env_id`` has the native batched env (``vector_entry_point``)."""
+    import gymnasium as gym
+
+    return gym.spec(env_id.rpartition(":")[2]).vector_entry_point is not None
 
 
 def _record_video(env: Any, directory: Path, episodes: int) -> Any:
@@ -448,6 +590,17 @@ def _shrink_actor(model: Any, algo: str, scale: float, init_log_std: float | Non
             model.policy.action_net.bias.zero_()
 
 
+def _freeze_actor(model: Any, algo: str, frozen: bool) -> None:
+    """Stop (or restart) the actor's updates: the critic warms up on the near-PI actor first.
+
+    With ``requires_grad`` off the actor loss still back-propagates into the critic, but SB3
+    zeroes the critic's gradients before each critic step, so only the critic learns.
+    """
+    actor = model.policy.action_net if algo == "ppo" else model.actor
+    for p in actor.parameters():
+        p.requires_grad_(not frozen)
+
+
 def _atomic_save(model: Any, path: Path) -> None:
     tmp = path.with_name(f".{path.stem}.tmp.zip")
     model.save(str(tmp))
@@ -472,10 +625,16 @@ class _TrainCallbacks:
 
             def _on_training_start(self) -> None:
                 n = self.num_timesteps
+                self.warmup = int(hp.get("actor_warmup", 0))
+                if n < self.warmup:
+                    _freeze_actor(self.model, algo, True)
                 self.next_eval = (n // hp["eval_freq"] + 1) * hp["eval_freq"]
                 self.next_ckpt = (n // hp["checkpoint_freq"] + 1) * hp["checkpoint_freq"]
 
             def _on_step(self) -> bool:
+                if self.warmup and self.num_timesteps >= self.warmup:
+                    _freeze_actor(self.model, algo, False)
+                    self.warmup = 0
                 if self.num_timesteps >= self.next_eval:
                     self.next_eval += hp["eval_freq"]
                     self.evaluate()
@@ -485,7 +644,7 @@ class _TrainCallbacks:
                 return True
 
             def evaluate(self) -> None:
-                stats = run_episodes(eval_env, self.model, hp["eval_episodes"], seed_base)
+                stats = eval_env.run(self.model, hp["eval_episodes"], seed_base)
                 doc = summarize(stats, "training", "", seed_base)
                 self.logger.record("eval/success_rate", doc["success_rate"])
                 self.logger.record("eval/mean_tracking_error", doc["mean_tracking_error"])
@@ -500,6 +659,28 @@ class _TrainCallbacks:
                     f.write(json.dumps({"num_timesteps": self.num_timesteps, **doc}) + "\n")
 
         return EvalAndCheckpoint()
+
+
+class _EvalEnv:
+    """The periodic evaluation of ``youbot train``: batched lanes when the id has them."""
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], residual: dict[str, Any]) -> None:
+        self.args = (env_id, env_kwargs, residual)
+        self.native = _native(env_id)
+        self.env = None if self.native else make_env(env_id, env_kwargs, residual)
+
+    def run(self, model: Any, episodes: int, seed: int) -> EpisodeStats:
+        if self.env is not None:
+            return run_episodes(self.env, model, episodes, seed)
+        venv = make_vec_env(*self.args, episodes)
+        try:
+            return run_episodes_vec(venv, model, episodes, seed)
+        finally:
+            venv.close()
+
+    def close(self) -> None:
+        if self.env is not None:
+            self.env.close()
 
 
 def save_checkpoint(model: Any, out: Path, algo: str) -> None:
@@ -541,8 +722,8 @@ def _progress_bar(args: argparse.Namespace) -> bool:
 def cmd_train(args: argparse.Namespace) -> int:
     """``youbot train``: residual RL on ``ResidualPI(gym.make(--env))`` (see the module docstring)."""
     _require_rl(args.torch_threads)
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     check_env_id(args.env)
     hp = _apply_flags(load_hyperparams(args.algo, args.env, args.config), args)
@@ -551,8 +732,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.resume and not ckpt.is_file():
         raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
     out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = _eval_kwargs(args)
-    residual = {"residual_scale": float(hp.get("residual_scale", 0.2)), "space": "speeds"}
+    env_kwargs = {**dict(hp.get("env_kwargs") or {}), **_eval_kwargs(args)}
+    residual = {
+        "residual_scale": float(hp.get("residual_scale", 0.2)),
+        "space": "speeds",
+        "reward": str(hp.get("residual_reward", "task")),
+        "task_weight": hp.get("task_weight"),
+    }
     probe = make_env(args.env, env_kwargs, None)
     residual["space"] = str(probe.unwrapped.control_mode)
     probe.close()
@@ -565,13 +751,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     doc = {"run_name": run_name, "args": record, "hyperparams": hp}
     _write_json(out / ("args_resume.json" if args.resume else "args.json"), doc)
 
-    vec_env = make_vec_env(
-        lambda: make_env(args.env, env_kwargs, residual),
-        n_envs=hp["n_envs"],
-        seed=args.seed,
-        vec_env_cls=DummyVecEnv,
-    )
-    eval_env = make_env(args.env, env_kwargs, residual)
+    if _native(args.env):
+        vec_env = VecMonitor(make_vec_env(args.env, env_kwargs, residual, hp["n_envs"]))
+        vec_env.seed(args.seed)
+    else:
+        vec_env = sb3_make_vec_env(
+            lambda: make_env(args.env, env_kwargs, residual),
+            n_envs=hp["n_envs"],
+            seed=args.seed,
+            vec_env_cls=DummyVecEnv,
+        )
+    eval_env = _EvalEnv(args.env, env_kwargs, residual)
     if args.resume:
         model = _algo_class(args.algo).load(str(ckpt), env=vec_env, device="cpu", tensorboard_log=str(out))
         if args.algo in OFF_POLICY and (out / "checkpoint" / "replay_buffer.pkl").is_file():
@@ -632,7 +822,9 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
     t.add_argument("--config", type=Path, metavar="FILE.yml", help="hyperparameter overrides (a mapping)")
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoint")
-    t.add_argument("--n-envs", type=int, help="training envs (DummyVecEnv; default from the yml)")
+    t.add_argument(
+        "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"
+    )
     t.add_argument("--eval-freq", type=int, help="env steps between evaluations")
     t.add_argument("--eval-episodes", type=int, help="episodes per evaluation (held-out seeds)")
     t.add_argument("--checkpoint-freq", type=int, help="env steps between checkpoints")

@@ -29,3 +29,20 @@ default:
   checkpoint_freq: 25000
   policy_kwargs:
     net_arch: [256, 256]
+# The perturbed id: the agent's residual is a twist of {e} (env control_mode "twist"), the
+# space where the camera's task error (agents.residual.task_error) maps to a correction
+# linearly; 16 lanes of the batched engine feed one gradient step per vector step.
+YoubotPickAndPlacePerturbed-v0:
+  n_timesteps: 1600000
+  n_envs: 16
+  env_kwargs: {control_mode: twist}
+  residual_reward: task
+  buffer_size: 1000000
+  learning_starts: 10000
+  train_freq: 1
+  gradient_steps: 1
+  gamma: 0.98
+  ent_coef: auto_0.001
+  eval_freq: 200000
+  eval_episodes: 100
+  checkpoint_freq: 200000

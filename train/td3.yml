@@ -20,3 +20,17 @@ default:
   checkpoint_freq: 25000
   policy_kwargs:
     net_arch: [256, 256]
+# The perturbed id: a twist residual on 16 batched lanes (see sac.yml).
+YoubotPickAndPlacePerturbed-v0:
+  n_timesteps: 1600000
+  n_envs: 16
+  env_kwargs: {control_mode: twist}
+  residual_reward: task
+  buffer_size: 1000000
+  learning_starts: 10000
+  train_freq: 1
+  gradient_steps: 1
+  gamma: 0.98
+  eval_freq: 200000
+  eval_episodes: 100
+  checkpoint_freq: 200000

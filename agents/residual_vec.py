@@ -1,0 +1,132 @@
+"""``ResidualVecEnv``: ``ResidualPI`` for SB3's ``VecEnv`` over the native batched engine.
+
+The same functions as :mod:`agents.residual` (``task_error``, ``observation_features``,
+``task_reward``) on all N lanes at once, over :class:`youbot_env.sb3.YoubotSB3VecEnv`, so
+training steps N envs in one call with no per-env Python env. Lane i matches
+``ResidualPI(gym.make(env_id))`` reset with seed s + i (``tests/test_residual.py``).
+
+SB3 resets a finished env within the step; its ``terminal_observation`` is turned into an
+agent observation with the believed cube and goal of the episode that ended (kept from before
+the step), not of the new one.
+
+Requires the ``rl`` extra (stable-baselines3).
+
+Example:
+    >>> venv = ResidualVecEnv(num_envs=2)
+    >>> venv.seed(0)
+    [0, 1]
+    >>> venv.reset().shape
+    (2, 107)
+    >>> venv.close()
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from youbot_env.sb3 import YoubotSB3VecEnv
+
+from .feedforward_pi import FeedforwardPIPolicy
+from .residual import (
+    DEFAULT_RESIDUAL_SCALE,
+    ResidualReward,
+    ResidualSpace,
+    agent_space,
+    believed_frames,
+    check_residual_args,
+    observation_features,
+    task_error,
+    task_reward,
+    task_weight_of,
+)
+
+Array = NDArray[np.float64]
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """N residual envs of one batched engine (see the module docstring).
+
+    Args:
+        num_envs: N >= 1.
+        env_id: ``YoubotPickAndPlace-v0`` or ``YoubotPickAndPlacePerturbed-v0``.
+        residual_scale: see ``agents.ResidualPI``.
+        space: ``"speeds"`` or ``"twist"``; None: the env's ``control_mode``.
+        reward: ``"task"`` or ``"env"`` (see ``agents.ResidualPI``).
+        task_weight: see ``agents.ResidualPI``.
+        **kwargs: env arguments overriding the id's (``control_mode``, ``max_episode_steps``...).
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        env_id: str = "YoubotPickAndPlacePerturbed-v0",
+        residual_scale: float = DEFAULT_RESIDUAL_SCALE,
+        space: ResidualSpace | None = None,
+        reward: ResidualReward = "task",
+        task_weight: float | None = None,
+        **kwargs: Any,
+    ) -> None:
+        base = YoubotSB3VecEnv(num_envs, env_id, **kwargs)
+        mode = base.control_mode
+        self.residual_scale = check_residual_args(
+            residual_scale, mode if space is None else space, mode, reward
+        )
+        self.space = mode
+        self.reward_mode = reward
+        d = int(np.prod(base.action_space.shape))
+        obs_space, act_space = agent_space(base.observation_space, d)
+        super().__init__(base, observation_space=obs_space, action_space=act_space)
+        self.engine = base.venv.engine
+        self.pi = FeedforwardPIPolicy(base)
+        self.pi_action = np.zeros((num_envs, d))
+        self._tracking_weight = task_weight_of(self.engine.config, task_weight)
+        self._frames = believed_frames(self.engine)
+
+    def _features(
+        self, obs: NDArray[Any], frames: tuple[Array, Array]
+    ) -> tuple[NDArray[np.float32], Array, Array]:
+        a = np.asarray(self.pi.predict(obs)[0], dtype=np.float64)
+        err = task_error(obs, *frames)
+        return observation_features(obs, a, err), a, err
+
+    def reset(self) -> NDArray[np.float32]:
+        """Reset every env (seeds from ``seed``); agent observations (N, D + d + 12)."""
+        obs = self.venv.reset()
+        self.reset_infos = self.venv.reset_infos
+        self._frames = believed_frames(self.engine)
+        out, self.pi_action, _ = self._features(obs, self._frames)
+        return out
+
+    def step_async(self, actions: NDArray[Any]) -> None:
+        """Send ``clip(a_PI + residual_scale * actions, -1, 1)`` to the engine."""
+        a = np.asarray(actions, dtype=np.float64).reshape(self.pi_action.shape)
+        self.venv.step_async(np.clip(self.pi_action + self.residual_scale * a, -1.0, 1.0))
+
+    def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
+        """Step; finished envs' terminal observations get their own episode's features."""
+        old = self._frames
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self._frames = believed_frames(self.engine) if dones.any() else old
+        out, self.pi_action, err = self._features(obs, self._frames)
+        done_idx = np.flatnonzero(dones)
+        if done_idx.size:
+            term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
+            t_out, _, t_err = self._features(term, (old[0][done_idx], old[1][done_idx]))
+            err = err.copy()
+            err[done_idx] = t_err  # the reward of a finished step is about its own last state
+            for k, i in enumerate(done_idx):
+                infos[i]["terminal_observation"] = t_out[k]
+        if self.reward_mode == "task":
+            tracking = np.array([inf.get("reward_tracking", np.nan) for inf in infos], dtype=np.float64)
+            if not np.isnan(tracking).any():
+                rewards = task_reward(rewards.astype(np.float64), tracking, err, self._tracking_weight)
+        for i, inf in enumerate(infos):
+            inf["task_error"] = err[i]
+        return out, np.asarray(rewards, dtype=np.float32), dones, infos
+
+
+__all__ = ["ResidualVecEnv"]
