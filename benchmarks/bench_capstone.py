@@ -1,79 +1,124 @@
-"""Whole-run benchmark: ``youbot run best --no-plot`` against a straightforward modern_robotics run.
+"""Capstone benchmark: ``youbot run best`` against a typical modern_robotics solution (issue #2).
 
-Prints one table, measured in this process and machine:
-- the ``youbot run best --no-plot`` process, wall time end to end (fresh interpreter, warm numba
-  cache: the first run after an install also compiles the kernels);
-- our control loop alone (``simulate.run_capstone``), in process;
-- a straightforward modern_robotics solution of the same run: ``oracle.mr_control_step`` (FKinBody,
-  JacobianBody, MatrixLog6, Adjoint, numpy pinv, NextState) over the same reference, in process,
-  plus its own reference built with ``mr.ScrewTrajectory`` as public solutions do;
-- the ratios.
+Prints one table with the two ratios the issue targets, measured in this process and machine:
 
-Usage: ``python benchmarks/bench_capstone.py``
+- control loop, in process: our loop (``run_capstone``'s one ``_kernels.pi_rollout`` call, numba
+  JIT, warm) against the textbook loop ``oracle.mr_control_step`` (FKinBody, JacobianBody,
+  MatrixLog6, Adjoint, numpy pinv, NextState) over the same 2594-step reference. Target >= 100x.
+- whole process, as subprocesses: ``youbot run best --no-plot`` (``python -m youbot_env.cli``)
+  against ``benchmarks/mr_solution.py``, a standalone typical solution of the same task (imports,
+  ``mr.ScrewTrajectory`` reference, the mr loop, ``np.savetxt`` of the three CSVs). Target >= 10x.
+
+``youbot run`` starts numpy with one OpenBLAS thread (``youbot_env._cli_startup``; it does no large
+linear algebra); one more row shows it with numpy's default thread pool, as the mr solution runs.
+
+Every time is the best of ``--repeats`` runs (other jobs share the machine; the load average is
+printed). Each subprocess first runs once unmeasured, which fills the caches a normal install
+has after its first run: numba's, the ahead-of-time kernels of ``youbot_env._aot`` and Python
+bytecode (the children run with ``PYTHONPYCACHEPREFIX`` set to a temporary directory and
+without ``PYTHONDONTWRITEBYTECODE``, so neither recompiles its sources on every start).
+
+Usage: ``python benchmarks/bench_capstone.py [--repeats N]``
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from pathlib import Path
 
-import modern_robotics as mr
 import numpy as np
 
+from youbot_env import _aot
 from youbot_env.cases import CASES, INITIAL_CONFIG
 from youbot_env.oracle import mr_control_step
+from youbot_env.params import SPEED_LIMIT
 from youbot_env.simulate import Controller, run_capstone
 from youbot_env.task import Task
 from youbot_env.trajectory import reference_from_task
 
-
-def _cli_seconds(repeats: int = 3) -> float:
-    best = np.inf
-    with tempfile.TemporaryDirectory() as out:
-        cmd = [sys.executable, "-m", "youbot_env.cli", "run", "best", "--no-plot", "--out", out]
-        subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
-        for _ in range(repeats):
-            t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
-            best = min(best, time.perf_counter() - t)
-    return best
+MR_SOLUTION = Path(__file__).with_name("mr_solution.py")
+CONTROL_TARGET, PROCESS_TARGET = 100.0, 10.0
 
 
-def _mr_run_seconds(task: Task) -> float:
+def _best(f: Callable[[], float], repeats: int) -> float:
+    return min(f() for _ in range(repeats))
+
+
+def _process_seconds(cmd: list[str], env: dict[str, str], repeats: int) -> float:
+    def once() -> float:
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, env=env)
+        return time.perf_counter() - t
+
+    once()  # warm: numba / AOT / bytecode caches, as after an install's first run
+    return _best(once, repeats)
+
+
+def _mr_loop_seconds(task: Task) -> float:
     case = CASES["best"]
     traj = reference_from_task(task)
     Kp, Ki = np.eye(6) * case.kp, np.eye(6) * case.ki
-    t = time.perf_counter()
-    # A public solution builds its reference with mr trajectories, segment by segment.
-    for i in range(8):
-        n = max(2, int(np.sum(traj.segment == i)))
-        mr.ScrewTrajectory(traj.poses[0], traj.poses[-1], n * 0.01, n, 5)
     q, integral = INITIAL_CONFIG.copy(), np.zeros(6)
+    t = time.perf_counter()
+    poses = traj.poses
     for i in range(len(traj) - 1):
-        q, _, integral = mr_control_step(q, traj.poses[i], traj.poses[i + 1], Kp, Ki, integral, 0.01, 12.3)
+        q, _, integral = mr_control_step(q, poses[i], poses[i + 1], Kp, Ki, integral, 0.01, SPEED_LIMIT)
     return time.perf_counter() - t
 
 
 def main() -> None:
-    task = Task()
-    case = CASES["best"]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3, help="measured runs per row (best is kept)")
+    repeats = parser.parse_args().repeats
+    task, case = Task(), CASES["best"]
     controller = Controller.from_gains(case.kp, case.ki)
-    run_capstone(task, INITIAL_CONFIG, controller)  # compile / warm
-    ours = min(run_capstone(task, INITIAL_CONFIG, controller).wall_time for _ in range(5))
     steps = len(reference_from_task(task)) - 1
-    reference = _mr_run_seconds(task)
-    cli = _cli_seconds()
+
+    run_capstone(task, INITIAL_CONFIG, controller)  # compile / load the kernel
+    ours_loop = _best(lambda: run_capstone(task, INITIAL_CONFIG, controller).wall_time, 5 * repeats)
+    mr_loop = _best(lambda: _mr_loop_seconds(task), max(1, repeats - 1))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
+        cli = [sys.executable, "-m", "youbot_env.cli"]
+        ours_cmd = [*cli, "run", "best", "--no-plot", "--out", f"{tmp}/ours"]
+        ours_proc = _process_seconds(ours_cmd, env, repeats)
+        default_blas = {**env, "OPENBLAS_NUM_THREADS": str(os.cpu_count() or 1)}  # numpy's own default
+        ours_proc_blas = _process_seconds(ours_cmd, default_blas, repeats)
+        mr_cmd = [sys.executable, str(MR_SOLUTION), "--out", f"{tmp}/mr"]
+        mr_proc = _process_seconds(mr_cmd, env, repeats)
+    kernels = "ahead-of-time build" if _aot.artefact_path().is_file() else "numba JIT (no AOT build)"
+
+    loop_ratio, proc_ratio = mr_loop / ours_loop, mr_proc / ours_proc
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"capstone 'best' run, {steps} control steps; best of {repeats}; load average {load}")
+    print(f"{'what':56s} {'seconds':>8s} {'us/step':>8s} {'speed-up':>9s}")
     rows = [
-        ("youbot run best --no-plot (process)", cli, reference / cli),
-        ("run_capstone control loop (in process)", ours, reference / ours),
-        ("modern_robotics straightforward run", reference, 1.0),
+        ("control loop, in process:", None, None),
+        ("  ours: run_capstone (one pi_rollout kernel call)", ours_loop, loop_ratio),
+        ("  modern_robotics: oracle.mr_control_step loop", mr_loop, 1.0),
+        ("whole process, subprocess:", None, None),
+        (f"  ours: youbot run best --no-plot ({kernels})", ours_proc, proc_ratio),
+        ("  ours, with numpy's default OpenBLAS thread pool", ours_proc_blas, mr_proc / ours_proc_blas),
+        ("  modern_robotics: benchmarks/mr_solution.py", mr_proc, 1.0),
     ]
-    print(f"capstone 'best' run, {steps} control steps")
-    print(f"{'what':44s} {'seconds':>9s} {'us/step':>9s} {'speed-up':>9s}")
     for name, sec, ratio in rows:
-        print(f"{name:44s} {sec:9.3f} {sec / steps * 1e6:9.1f} {ratio:8.1f}x")
+        if sec is None:
+            print(name)
+        else:
+            print(f"{name:56s} {sec:8.3f} {sec / steps * 1e6:8.1f} {ratio:8.1f}x")
+    for what, ratio, target in (
+        ("control loop", loop_ratio, CONTROL_TARGET),
+        ("process", proc_ratio, PROCESS_TARGET),
+    ):
+        print(f"{what}: {ratio:.1f}x, target >= {target:.0f}x: {'met' if ratio >= target else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,9 @@
 
 Prints a table of
 - microseconds per single-lane step along the capstone run: ``control.pi_step`` +
-  ``kinematics.next_state_unchecked`` (the package), ``simulate.control_step`` + NextState, and
-  the modern_robotics reference ``oracle.mr_control_step`` (FKinBody / JacobianBody / MatrixLog6 /
+  ``kinematics.next_state_unchecked`` (the package), ``simulate.control_step`` + NextState, the
+  whole run in one ``_kernels.pi_rollout`` call (``simulate.run_capstone``, the CLI), and the
+  modern_robotics reference ``oracle.mr_control_step`` (FKinBody / JacobianBody / MatrixLog6 /
   numpy pinv / NextState, no joint limits), with the speed-up;
 - lane-steps per second at N = 1, 64, 1024, 4096, 16384 for ``next_state + ee_pose + log6`` of the
   pose error (random actions) and for ``pi_step + next_state`` (each lane tracking the capstone
@@ -127,6 +128,19 @@ def _along_the_run(
     return run, rows
 
 
+def _rollout_us_per_step() -> float:
+    """Microseconds per step of ``_kernels.pi_rollout`` over the whole capstone run (what the CLI runs)."""
+    n = len(POSES)
+    outs = np.empty((n, 12)), np.empty((n - 1, 6)), np.zeros((n - 1, 5), dtype=bool)
+    settings, geo = CONTROLLER.settings(DT), kinematics._geo(kinematics.GEOMETRY)
+    poses = np.ascontiguousarray(POSES)
+
+    def run() -> None:
+        _kernels.pi_rollout(cases.INITIAL_CONFIG, poses, CONTROLLER.Kp, CONTROLLER.Ki, settings, geo, *outs)
+
+    return _best_time(run, repeats=3) / (n - 1) * 1e6
+
+
 def single_lane_table() -> None:
     c = CONTROLLER
     lim = c.speed_limit
@@ -161,6 +175,7 @@ def single_lane_table() -> None:
     ):
         run, n = _along_the_run(step, rows=600 if step is not reference else 100)
         rows.append((name, _best_time(run, repeats=3) / n * 1e6))
+    rows.insert(-1, ("pi_rollout: the whole run, one call (run_capstone)", _rollout_us_per_step()))
     width = max(len(r[0]) for r in rows)
     mr_us = rows[-1][1]
     for name, us in rows:

@@ -1,3 +1,4 @@
+import io
 import os
 
 import numpy as np
@@ -237,11 +238,11 @@ def test_failed_write_leaves_original_and_no_temp_file(tmp_path, monkeypatch):
     path = write_xerr(tmp_path / "xerr.csv", np.ones((2, 6)))
     original = path.read_bytes()
 
-    def broken_savetxt(f, rows, **kwargs):
-        f.write("0.5,0.5,0.5\n")  # half a file, then a crash
+    def broken_formatted(rows, fmt):
+        yield "0.5,0.5,0.5\n"  # half a file, then a crash
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(csv_io.np, "savetxt", broken_savetxt)
+    monkeypatch.setattr(csv_io, "_formatted", broken_formatted)
     with pytest.raises(RuntimeError, match="disk on fire"):
         write_xerr(path, np.zeros((100, 6)))
     assert path.read_bytes() == original
@@ -263,3 +264,18 @@ def test_overwrite_replaces_whole_file(tmp_path):
     write_rows(path, np.zeros((1, 3)))
     assert path.read_text() == "0,0,0\n"
     assert os.listdir(tmp_path) == ["x.csv"]
+
+
+# ----- the text is np.savetxt's ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("fmt", [csv_io.DEFAULT_FMT, "%.6f", "%.3e", "%g"])
+@pytest.mark.parametrize("shape", [(1, 1), (3, 13), (csv_io._CHUNK_ROWS + 5, 6)])
+def test_text_equals_np_savetxt(tmp_path, rng, fmt, shape):
+    rows = rng.normal(size=shape) * 10.0 ** rng.integers(-20, 20, size=shape)
+    special = np.array([-0.0, 0.0, 1.0, 5e-324, -1e308, 0.1, 1.0 / 3.0, 123456789.0])[: rows.size]
+    rows.flat[: len(special)] = special  # signed zero, subnormal, huge, inexact decimals
+    path = write_rows(tmp_path / "rows.csv", rows, fmt=fmt)
+    expected = io.StringIO()
+    np.savetxt(expected, rows, fmt=fmt, delimiter=",")
+    assert path.read_text() == expected.getvalue()

@@ -590,3 +590,45 @@ def test_replay_gripper_closed_on_first_row_closes_at_row_0():
 def test_replay_validates_inputs(configs, gripper, match):
     with pytest.raises(ValueError, match=match):
         replay(configs, gripper, START, GOAL)
+
+
+def _track_row_by_row(configs, gripper, cube_initial):
+    """``step_cube`` on every row in turn: the definition ``track_cube`` must reproduce."""
+    T_se = ee_pose(configs)
+    state = CubeState.at_rest(*cube_initial)
+    poses, grasped, events, prev = [], [], [], 0.0
+    for row, (T, now) in enumerate(zip(T_se, gripper, strict=True)):
+        state = step_cube(state, T, prev, now)
+        poses.append(state.T_sc)
+        grasped.append(bool(state.grasped))
+        prev = now
+        if state.event != CubeEvent.NONE:
+            events.append((row, CubeEvent(int(state.event)), state.note))
+    return np.array(poses), np.array(grasped), tuple(events), state
+
+
+@pytest.mark.parametrize(
+    ("edit", "start"),
+    [
+        (lambda g: None, START),  # capture at 100, release at 370
+        (lambda g: g.__setitem__(slice(320, None), 0), START),  # dropped from above
+        (lambda g: g.__setitem__(slice(400, 440), 1), START),  # regrasp after the release
+        (lambda g: g.__setitem__(slice(460, None), 1), START),  # closes on nothing at the end
+        (lambda g: g.__setitem__(slice(100, None), 1), START),  # never released, held at the last row
+        (lambda g: g.__setitem__(slice(0, 3), 1), START),  # closed on row 0, edges on early rows
+        (lambda g: g.__setitem__(slice(None), np.tile([0.0, 0.7, 0.3, 1.0, 0.5], 98)), START),  # fractional
+        (lambda g: None, (1.1, 0.0, 0.0)),  # closes on nothing
+    ],
+)
+def test_track_cube_equals_step_cube_on_every_row_bit_for_bit(edit, start):
+    configs, gripper = full_rollout()
+    edit(gripper)
+    track = track_cube(configs, gripper, start)
+    poses, grasped, events, final = _track_row_by_row(configs, gripper, start)
+    np.testing.assert_array_equal(track.T_sc, poses)
+    np.testing.assert_array_equal(track.grasped, grasped)
+    assert track.events == events
+    for f in dataclasses.fields(CubeState):
+        a, b = getattr(track.final, f.name), getattr(final, f.name)
+        assert type(a) is type(b), f.name
+        assert a == b if isinstance(a, str) else np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f.name

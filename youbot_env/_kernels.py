@@ -15,21 +15,53 @@ Geometry reaches the kernels as one float64 vector built by ``pack_geometry`` fr
 All kernels are compiled with ``cache=True`` and ``fastmath=False`` (IEEE arithmetic, so the
 results match the closed forms they replace to rounding) and numpy's error model (a division by
 zero gives inf/nan, never an exception, as in numpy).
+
+Importing this module does not import numba (about 0.2 s with its first-call set-up, most of a
+``youbot run``). The kernels are defined as plain functions and become numba dispatchers all at
+once, ``materialize()``, the first time any of them (or ``_jit``, ``_ijit``, ``N_THREADS``) is
+looked up as a module attribute: ``K.log6_all(...)``, ``from ._kernels import pi_step_lane`` and
+numba resolving ``K.some_lane`` inside another module's kernel all do that. ``use_aot`` lets the
+``youbot`` CLI run the drivers it needs from an ahead-of-time compiled build of these same
+functions (``youbot_env._aot``) without importing numba at all; any other lookup still
+materializes the numba dispatchers, and from then on they are used.
 """
 
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+import threading
+from collections.abc import Callable, Mapping
 from functools import lru_cache
+from typing import TYPE_CHECKING, Any
 
-import numba
 import numpy as np
-from numba import njit
 
-_jit = njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
-_ijit = njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
+
+JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy", "nogil": True}
+"""``numba.njit`` options of every kernel."""
+INLINE_OPTIONS: dict[str, Any] = {**JIT_OPTIONS, "inline": "always"}
 """For lane functions: inlined into their callers (a call passing array views costs ~60 ns)."""
+
+_DEFERRED: dict[str, tuple[Callable[..., Any], dict[str, Any]]] = {}
+"""Every kernel of this module in definition order: name -> (Python function, njit options)."""
+
+
+def _deferred(options: dict[str, Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """A decorator recording a kernel for ``materialize``; the module drops the name at its end."""
+
+    def record(func: Callable[..., Any]) -> Callable[..., Any]:
+        _DEFERRED[func.__name__] = (func, options)
+        return func
+
+    return record
+
+
+# Inside this module's body ``_jit`` / ``_ijit`` only record kernels; once the module is loaded the
+# names resolve (``__getattr__``) to the real ``numba.njit(**JIT_OPTIONS)`` / ``(**INLINE_OPTIONS)``.
+_jit = _deferred(JIT_OPTIONS)
+_ijit = _deferred(INLINE_OPTIONS)
 
 _SMALL = 1e-6
 """Angles below this use Taylor series instead of the closed-form ratios (as before in se3)."""
@@ -1356,10 +1388,57 @@ def pi_step_all(state, Kp, Ki, settings, geo, buf, blocked):  # pragma: no cover
     return pi_step_span(state, Kp, Ki, settings, geo, buf, blocked, 0, state.shape[0])
 
 
+@_jit
+def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked):  # pragma: no cover - numba
+    """A whole FF+PI run in one call: N - 1 ``pi_step_lane`` steps, each followed by NextState.
+
+    The same numbers as calling ``pi_step`` then ``next_state`` once per step from Python (the
+    same lane functions, in the same order). Step i tracks poses[i] -> poses[i + 1] from
+    configs[i] with the running integral (zero at the start) and writes configs[i + 1]. For
+    METHOD_SEED, blocked[i] starts as blocked[i - 1] (the seed keeps zeroed columns zeroed).
+
+    Args:
+        config0: (12,) initial configuration.
+        poses: (N, 4, 4) reference T_se, one row per settings[S_DT] seconds.
+        Kp: (6, 6) proportional gain, 1/s.
+        Ki: (6, 6) integral gain, 1/s^2.
+        settings: (S_SIZE,) packed settings (``pack_settings``); NextState clips to its S_SPEED.
+        geo: (G_SIZE,) packed geometry.
+        configs: (N, 12) output, configs[0] = config0.
+        X_err: (N - 1, 6) output, the error twist of each step.
+        blocked: (N - 1, 5) bool output, the joints blocked at each step.
+
+    Returns:
+        The largest number of twist_to_speeds passes over the steps.
+    """
+    n = poses.shape[0]
+    scratch = np.empty(_PI_SCRATCH)
+    speeds, V, V_d = np.empty(9), np.empty(6), np.empty(6)
+    integral, int_next = np.zeros(6), np.empty(6)
+    dt, rcond = settings[S_DT], settings[S_RCOND]
+    method, max_passes = int(settings[S_METHOD]), int(settings[S_PASSES])
+    speed = settings[S_SPEED : S_SPEED + 9]
+    for c in range(12):
+        configs[0, c] = config0[c]
+    most = 1
+    for i in range(n - 1):
+        for j in range(5):
+            blocked[i, j] = blocked[i - 1, j] if method == METHOD_SEED and i > 0 else False
+        p = pi_step_lane(
+            configs[i], integral, poses[i], poses[i + 1], dt, Kp, Ki, settings, method, rcond, max_passes,
+            geo, speeds, X_err[i], int_next, V, V_d, blocked[i], scratch,
+        )  # fmt: skip
+        most = max(most, p)
+        for c in range(6):
+            integral[c] = int_next[c]
+        next_state_lane(configs[i], speeds, dt, speed, geo, configs[i + 1])
+    return most
+
+
 # --- Python-side plumbing shared by the public wrappers -------------------------------------------
 
-N_THREADS: int = int(numba.config.NUMBA_NUM_THREADS)
-"""Threads ``run_pi_step`` splits a large batch over (numba's thread count: NUMBA_NUM_THREADS)."""
+# N_THREADS (numba.config.NUMBA_NUM_THREADS): set by ``materialize``, the threads ``run_pi_step``
+# splits a large batch over.
 
 PARALLEL_MIN_LANES_PI: int = 256
 """Batches at least this large run ``pi_step`` on N_THREADS threads.
@@ -1377,16 +1456,21 @@ _pool_pid = -1
 
 def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
     """``pi_step_all``, on N_THREADS threads (contiguous chunks of lanes) for large batches."""
+    if not _materialized:  # a plain Python function: its global look-ups need the dispatchers
+        materialize()
+    threads: int = globals()["N_THREADS"]
     n = state.shape[0]
-    if n < PARALLEL_MIN_LANES_PI or N_THREADS < 2:
+    if n < PARALLEL_MIN_LANES_PI or threads < 2:
         return int(pi_step_all(state, Kp, Ki, settings, geo, buf, blocked))
     global _pool, _pool_pid
     if _pool is None or _pool_pid != os.getpid():  # a forked child gets a pool without threads
-        _pool = ThreadPoolExecutor(max_workers=N_THREADS - 1, thread_name_prefix="youbot-kernels")
+        from concurrent.futures import ThreadPoolExecutor
+
+        _pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="youbot-kernels")
         _pool_pid = os.getpid()
-    cuts = [n * c // N_THREADS for c in range(N_THREADS + 1)]
+    cuts = [n * c // threads for c in range(threads + 1)]
     args = (state, Kp, Ki, settings, geo, buf, blocked)
-    futures = [_pool.submit(pi_step_span, *args, cuts[c], cuts[c + 1]) for c in range(1, N_THREADS)]
+    futures = [_pool.submit(pi_step_span, *args, cuts[c], cuts[c + 1]) for c in range(1, threads)]
     most = int(pi_step_span(*args, cuts[0], cuts[1]))
     for f in futures:
         most = max(most, int(f.result()))
@@ -1518,3 +1602,89 @@ def shaped(out: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:
     if not batch:
         return out[0]
     return out.reshape(batch + out.shape[1:])
+
+
+# --- numba on first use; ahead-of-time drivers for the CLI ----------------------------------------
+
+_LAZY_NAMES: frozenset[str] = frozenset(("_jit", "_ijit", "N_THREADS"))
+"""Names besides the kernels that exist only once numba is imported."""
+
+_materialized = False
+_materialize_lock = threading.Lock()
+_aot: dict[str, Callable[..., Any]] = {}
+
+
+def materialize() -> None:
+    """Import numba and turn every kernel into its ``njit`` dispatcher (once; thread-safe).
+
+    All dispatchers are created before any is published, and published in one ``dict.update``,
+    so no kernel can compile while a kernel it calls is still a plain function. The numba cache
+    (``cache=True``) keys on the functions' source, so it is the one an eager import would use.
+    """
+    global _materialized
+    if _materialized:
+        return
+    with _materialize_lock:
+        if _materialized:
+            return
+        import numba
+
+        made: dict[str, Any] = {name: numba.njit(**opts)(func) for name, (func, opts) in _DEFERRED.items()}
+        made["_jit"] = numba.njit(**JIT_OPTIONS)
+        made["_ijit"] = numba.njit(**INLINE_OPTIONS)
+        made["N_THREADS"] = int(numba.config.NUMBA_NUM_THREADS)
+        globals().update(made)
+        _materialized = True
+
+
+def is_materialized() -> bool:
+    """True once numba is imported and the kernels are numba dispatchers."""
+    return _materialized
+
+
+def jit_kernel(name: str) -> Callable[..., Any]:
+    """The numba dispatcher of kernel ``name`` (materializes them first if needed)."""
+    materialize()
+    return globals()[name]
+
+
+def use_aot(functions: Mapping[str, Callable[..., Any]]) -> bool:
+    """Serve these drivers (ahead-of-time builds of the kernels of the same names) until numba loads.
+
+    Args:
+        functions: kernel name -> callable with the kernel's arguments and results, normally the
+            guarded functions of ``youbot_env._aot.load``.
+
+    Returns:
+        False if the numba dispatchers are already in use (then nothing changes), else True.
+    """
+    unknown = set(functions) - set(_DEFERRED)
+    if unknown:
+        raise ValueError(f"not kernels of this module: {sorted(unknown)}")
+    with _materialize_lock:
+        if _materialized:
+            return False
+        _aot.update(functions)
+        return True
+
+
+def __getattr__(name: str) -> Any:
+    """A kernel (or ``_jit``, ``_ijit``, ``N_THREADS``) on its first look-up: AOT build or numba."""
+    if name in _aot:
+        with _materialize_lock:
+            if not _materialized:
+                globals()[name] = _aot[name]  # later look-ups skip __getattr__; materialize() replaces it
+                return _aot[name]
+    if name in _DEFERRED or name in _LAZY_NAMES:
+        materialize()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_DEFERRED, *_LAZY_NAMES})
+
+
+for _name in _DEFERRED:  # the plain functions stay in _DEFERRED; the names resolve on first use
+    del globals()[_name]
+del _name, _jit, _ijit

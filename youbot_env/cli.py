@@ -2,10 +2,20 @@
 
 ``eval`` and ``train`` (residual RL) are added by ``agents``/``train`` when installed.
 Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line.
+
+``run`` and ``check`` start fast: this module and the ones they use import neither numba,
+Gymnasium nor matplotlib (``--no-plot``), their kernels come from the ahead-of-time build of
+``youbot_env._aot`` (built once, on the first run after an install or a kernel change; the numba
+JIT if that is impossible) and they run with one OpenBLAS thread (``_cli_startup``). A warm
+``youbot run best --no-plot`` takes about 0.2 s, of which the 2594-step control loop is 6 ms
+(``benchmarks/bench_capstone.py``).
 """
 
 from __future__ import annotations
 
+from . import _cli_startup  # first of all: it must run before numpy is imported
+
+# isort: split
 import argparse
 import json
 import shlex
@@ -58,8 +68,13 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``youbot`` with its subcommands."""
+def build_parser(*, plugins: bool = True) -> argparse.ArgumentParser:
+    """The argument parser of ``youbot`` with its subcommands.
+
+    Args:
+        plugins: add ``eval`` / ``train`` from ``train.cli`` when installed (``main`` leaves them
+            out when the command line starts with ``run`` or ``check``, which cannot reach them).
+    """
     fmt = _HelpFormatter
     p = argparse.ArgumentParser(
         prog="youbot",
@@ -132,7 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", type=Path, metavar="FILE", help="also write the verdict as JSON")
     c.set_defaults(func=cmd_check)
 
-    _add_plugins(sub, fmt)
+    if plugins:
+        _add_plugins(sub, fmt)
     return p
 
 
@@ -310,10 +326,19 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0 if report.success else 1
 
 
+_CORE_COMMANDS = _cli_startup.COMMANDS
+"""The commands of this module (the rest come from ``train.cli``); they run on ``_aot`` kernels."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``youbot`` console script; returns the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(plugins=not (argv and argv[0] in _CORE_COMMANDS))
     args = parser.parse_args(argv)
+    if args.command in _CORE_COMMANDS:
+        from . import _aot
+
+        _aot.enable()  # the kernels these commands use, without importing numba (see _aot)
     try:
         return int(args.func(args))
     except (ValueError, FileNotFoundError, IsADirectoryError) as exc:

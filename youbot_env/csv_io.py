@@ -28,6 +28,7 @@ import errno
 import math
 import os
 import secrets
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -68,6 +69,22 @@ def _gripper(x: Any, n: int, name: str = "gripper") -> Array:
     return g
 
 
+_CHUNK_ROWS = 4096
+"""Rows formatted per ``%`` call by ``_formatted`` (bounds the size of one temporary string)."""
+
+
+def _formatted(a: Array, fmt: str) -> Iterator[str]:
+    """The CSV text of (N, C) rows, chunk by chunk: ``np.savetxt(fmt=fmt, delimiter=",")``'s text.
+
+    One ``%`` call formats a whole chunk (one row template repeated), which is what savetxt does
+    row by row, without its per-row Python overhead; the numbers are the same Python floats.
+    """
+    row = ",".join([fmt] * a.shape[1]) + "\n"
+    for i in range(0, a.shape[0], _CHUNK_ROWS):
+        chunk = a[i : i + _CHUNK_ROWS]
+        yield (row * chunk.shape[0]) % tuple(chunk.ravel().tolist())
+
+
 def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
     """Write rows of numbers as a header-less CSV, atomically.
 
@@ -95,7 +112,8 @@ def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
     tmp = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
     try:
         with open(tmp, "x", encoding="utf-8", newline="") as f:  # "x": never clobber a stranger
-            np.savetxt(f, a, fmt=fmt, delimiter=",")
+            for text in _formatted(a, fmt):
+                f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, target)

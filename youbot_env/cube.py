@@ -624,7 +624,13 @@ def track_cube(
     place_tol: PlaceTolerance | None = None,
     geometry: YoubotGeometry = GEOMETRY,
 ) -> CubeTrack:
-    """Run ``step_cube`` over every row of a Scene 6 rollout.
+    """The cube through every row of a Scene 6 rollout: ``step_cube`` on each row, in effect.
+
+    Only a row where the gripper opens or closes can change the cube's state (a capture needs an
+    open -> closed edge, a release a closed -> open one), so ``step_cube`` runs on those rows and
+    on the last one. In between, the cube either rests (its pose repeats) or is carried
+    (``T_se @ T_ec``, batched over the stretch). The result is that of ``step_cube`` applied to
+    every row in turn, bit for bit (``tests/test_cube.py`` holds the two to each other).
 
     Args:
         configs: (N, 12) robot configurations (phi, x, y, J1..J5, W1..W4), one per 0.01 s row.
@@ -643,14 +649,22 @@ def track_cube(
     configs, gripper = _rollout_inputs(configs, gripper)
     start = checks.as_array(cube_initial, "cube_initial", (3,), batch=False)
     T_se = ee_pose(configs, geometry)  # every row at once
+    n = len(configs)
+    closed = gripper >= GRIPPER_CLOSED
+    edges = np.flatnonzero(closed != np.concatenate(([False], closed[:-1])))  # open before row 0
+    stepped = edges.tolist() if edges.size and edges[-1] == n - 1 else [*edges.tolist(), n - 1]
     state = CubeState.at_rest(*start)
-    poses = np.empty((len(configs), 4, 4))
-    grasped = np.empty(len(configs), dtype=bool)
+    poses = np.empty((n, 4, 4))
+    grasped = np.empty(n, dtype=bool)
     events: list[tuple[int, CubeEvent, str]] = []
-    prev = 0.0
-    for row, (T, now) in enumerate(zip(T_se, gripper, strict=True)):
-        state = step_cube(state, T, prev, now, grasp_tol, place_tol)
-        poses[row], grasped[row], prev = state.T_sc, state.grasped, now
+    row0 = 0  # first row not yet filled
+    for row in stepped:
+        held = bool(state.grasped)  # constant over rows row0..row - 1: no gripper edge there
+        poses[row0:row] = T_se[row0:row] @ state.T_ec if held else state.T_sc
+        grasped[row0:row] = held
+        prev = gripper[row - 1] if row else 0.0
+        state = step_cube(state, T_se[row], prev, gripper[row], grasp_tol, place_tol)
+        poses[row], grasped[row], row0 = state.T_sc, state.grasped, row + 1
         if state.event != CubeEvent.NONE:
             events.append((row, CubeEvent(int(state.event)), state.note))
     return CubeTrack(T_sc=poses, grasped=grasped, events=tuple(events), final=state)
@@ -755,7 +769,7 @@ def replay(
 ) -> RolloutVerdict:
     """Judge a Scene 6 rollout: was the cube grasped, placed on its goal and let go properly?
 
-    Runs ``track_cube`` (``step_cube`` on every row, ``ee_pose`` batched once for all rows).
+    Runs ``track_cube`` (``step_cube``'s rules on every row, ``ee_pose`` batched once for all rows).
     Success is judged on the cube's final pose. A second close on nothing after a release is
     only noted. A cube still in the gripper at the end is not placed. A cube let go from more
     than ``max_drop_height`` above rest is dropped, and a dropped cube is no success even when

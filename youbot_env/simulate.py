@@ -13,21 +13,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _kernels as K
 from . import checks
 from .control import (
     IMPROVED,
     JOINT_LIMIT_METHODS,
+    MAX_PASSES,
     PINV_RCOND,
     PLAIN,
     ControlOutput,
     JointLimitMethod,
     Solver,
+    _gain,
+    _settings,
     gain_matrix,
     pi_step,
 )
 from .cube import RolloutVerdict, replay
-from .kinematics import ee_pose, next_state_unchecked
-from .params import DT, JOINT_LIMITS, N_CONFIG, SPEED_LIMIT, JointLimits
+from .kinematics import _geo, ee_pose
+from .params import DT, GEOMETRY, JOINT_LIMITS, N_CONFIG, SPEED_LIMIT, JointLimits
 from .se3 import log6
 from .task import Task
 from .trajectory import Trajectory, reference_from_task
@@ -94,6 +98,19 @@ class Controller:
         kwargs.setdefault("solver", PLAIN)
         kwargs.setdefault("integral_limit", np.inf)
         return cls.from_gains(kp, ki, method=method, **kwargs)
+
+    def settings(self, dt: float) -> Array:
+        """(``_kernels.S_SIZE``,) the kernels' packed settings for control period ``dt`` (s)."""
+        return _settings(
+            self.limits,
+            self.speed_limit,
+            dt,
+            self.method,
+            self.rcond,
+            MAX_PASSES,
+            self.solver,
+            self.integral_limit,
+        )
 
 
 @dataclass(frozen=True)
@@ -189,6 +206,10 @@ def run_capstone(
 ) -> Rollout:
     """Track the 8-segment reference for ``task`` from ``config0`` and judge the result.
 
+    The whole control loop is one kernel call (``_kernels.pi_rollout``): per step the same
+    ``pi_step`` lane function ``control_step`` runs, then NextState, so the numbers equal a
+    Python loop of ``control_step`` and ``next_state`` bit for bit (``tests/test_kernels.py``).
+
     Args:
         task: cube poses and grasp frames.
         config0: (12,) initial robot configuration.
@@ -201,24 +222,16 @@ def run_capstone(
     """
     config0 = checks.as_array(config0, "config0", (N_CONFIG,), batch=False)
     traj = reference_from_task(task, k=k, **trajectory_kwargs)
-    dt = traj.dt
     n = len(traj)
     configs = np.empty((n, N_CONFIG))
     X_err = np.empty((n - 1, 6))
-    blocked = np.empty((n - 1, 5), dtype=bool)
-    q = config0
-    configs[0] = q
-    integral = np.zeros(6)
+    blocked = np.zeros((n - 1, 5), dtype=bool)
+    settings = controller.settings(traj.dt)
+    poses = np.ascontiguousarray(traj.poses)
+    q0 = np.array(config0, dtype=np.float64)
+    Kp, Ki, geo = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), _geo(GEOMETRY)
     start = time.perf_counter()
-    for i in range(n - 1):
-        step = control_step(
-            q, integral, traj.poses[i], traj.poses[i + 1], dt, controller, blocked[i - 1] if i else None
-        )
-        integral = step.control.integral
-        q = next_state_unchecked(q, step.controls, dt, controller.speed_limit)
-        configs[i + 1] = q
-        X_err[i] = step.control.X_err
-        blocked[i] = step.blocked
+    K.pi_rollout(q0, poses, Kp, Ki, settings, geo, configs, X_err, blocked)
     wall = time.perf_counter() - start
     configs, gripper = configs[::k], traj.gripper[::k]
     verdict = replay(configs, gripper, task.cube_initial, task.cube_goal)
