@@ -130,6 +130,11 @@ class FeedforwardPIPolicy:
 
     def _speeds_or_twist(self, o: Array) -> Array:
         """(n, d) unclipped physical command of observations (n, D), float64."""
+        V = self.twist(o)
+        return V if self.control_mode == "twist" else self.speeds_of_twist(o, V)
+
+    def twist(self, o: Array) -> Array:
+        """(n, 6) the feedforward + PI twist V of {e} (rad/s, m/s) of observations (n, D), float64."""
         c, ix = self.controller, OBS_INDEX
         X = _pose(o, ix["X_R"], ix["X_p"])
         X_d = _pose(o, ix["X_d_R"], ix["X_d_p"])
@@ -146,13 +151,19 @@ class FeedforwardPIPolicy:
             self.dt,
             c.integral_limit,
         )
-        if self.control_mode == "twist":
-            return out.V
+        return out.V
+
+    def speeds_of_twist(self, o: Array, V: Array) -> Array:
+        """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
+
+        The env's joint-limit method and solver at the observed arm joints, as for the PI twist.
+        """
+        c, ix = self.controller, OBS_INDEX
         config = np.zeros((o.shape[0], N_CONFIG))  # chassis and wheels enter neither J_e nor the limits
         config[:, ARM] = o[:, ix["arm"]]
         res = twist_to_speeds(
             config,
-            out.V,
+            V,
             jacobian(config),
             self.dt,
             limits=c.limits,

@@ -36,9 +36,10 @@ the correction on 12 seeds PI fails). The
 agent is not given that gain: it learns what to add, and when, from the reward.
 
 The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
-D = 86), the PI action ``a_PI`` (d), then ``task_error / TASK_ERROR_SCALE`` and
+D = 86), the PI command (``Mixer.observe``: the PI action ``a_PI``, d entries, or for a twist
+residual on a speeds env the normalised PI twist, 6), then ``task_error / TASK_ERROR_SCALE`` and
 ``(task_error - X_err) / TASK_ERROR_SCALE`` (6 + 6; 1.0 = 1 cm or 0.01 rad), a float32
-``Box`` of shape (D + d + 12,).
+``Box``.
 
 The reward (``reward="task"``, the default) is the env's dense reward with its tracking term
 (against the believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``
@@ -165,8 +166,8 @@ def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: fl
     return reward - tracking_term - weight * error_norm(task_err)
 
 
-def agent_space(base: spaces.Space[Any], d: int) -> tuple[spaces.Box, spaces.Box]:
-    """(observation space, action space) of the residual agent over a flat env observation space."""
+def agent_space(base: spaces.Space[Any], d: int, d_agent: int) -> tuple[spaces.Box, spaces.Box]:
+    """(observation space, action space) of the agent: env obs + d PI entries + features; d_agent actions."""
     if not isinstance(base, spaces.Box) or base.shape != (OBS_DIM,):
         kind = type(base).__name__
         raise ValueError(
@@ -176,24 +177,24 @@ def agent_space(base: spaces.Space[Any], d: int) -> tuple[spaces.Box, spaces.Box
     low = np.concatenate([base.low, -np.ones(d), -inf]).astype(np.float32)
     high = np.concatenate([base.high, np.ones(d), inf]).astype(np.float32)
     obs_space = spaces.Box(low, high, (OBS_DIM + d + N_FEATURES,), np.float32)
-    return obs_space, spaces.Box(-1.0, 1.0, (d,), np.float32)
+    return obs_space, spaces.Box(-1.0, 1.0, (d_agent,), np.float32)
 
 
 def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) -> float:
     """Validate the wrapper's arguments; returns the scale as a float.
 
     Raises:
-        ValueError: a non-positive scale, an unknown space or reward, or a space that is not the
-            env's control mode.
+        ValueError: a non-positive scale, an unknown space or reward, or a speeds residual on a
+            twist env.
     """
     s = float(scale)
     if not np.isfinite(s) or s <= 0:
         raise ValueError(f"residual_scale must be a finite number > 0, got {scale!r}")
     if space not in ("speeds", "twist"):
         raise ValueError(f'space must be "speeds" or "twist", got {space!r}')
-    if control_mode != space:
+    if space == "speeds" and control_mode != "speeds":
         raise ValueError(
-            f"space={space!r} needs an env with control_mode={space!r}, got control_mode={control_mode!r}"
+            f"space='speeds' needs an env with control_mode='speeds', got control_mode={control_mode!r}"
         )
     if reward not in ("task", "env"):
         raise ValueError(f'reward must be "task" or "env", got {reward!r}')
@@ -220,6 +221,67 @@ def believed_frames(engine: Any) -> tuple[Array, Array]:
     return T_sc, np.array(engine.T_sg, dtype=np.float64)
 
 
+class Mixer:
+    """The PI action, and the env action of a residual, for batches of observations.
+
+    ``space == control_mode``: ``clip(a_PI + scale * a, -1, 1)`` in the env's action space.
+    ``space="twist"`` on a ``"speeds"`` env: the residual twist ``scale * a * twist_scale``
+    is added to the PI twist before the PI's own J_e solve and joint-limit handling
+    (``FeedforwardPIPolicy.speeds_of_twist``), then normalised like the PI action. Either way
+    ``a == 0`` gives the PI action bit for bit (same operations, same float32 rounding).
+
+    Args:
+        pi: the env's PI policy.
+        scale: the residual scale, > 0.
+        space: the residual's space.
+        twist_scale: (6,) the env's twist of action 1 (``EngineConfig.twist_scale``).
+    """
+
+    def __init__(self, pi: FeedforwardPIPolicy, scale: float, space: str, twist_scale: Array) -> None:
+        self.pi, self.scale, self.space = pi, scale, space
+        self.through_solve = space == "twist" and pi.control_mode == "speeds"
+        self.twist_scale = np.asarray(twist_scale, dtype=np.float64)
+        self._obs = np.zeros((1, OBS_DIM))
+        self._V = np.zeros((1, 6))
+        self._dtype: type = np.float32
+
+    @property
+    def pi_dim(self) -> int:
+        """Entries of ``observe``'s PI command: 6 (the PI twist) through the solve, else d."""
+        return 6 if self.through_solve else int(self.pi.action_scale.shape[0])
+
+    def observe(self, obs: NDArray[Any]) -> Array:
+        """(n, pi_dim) the PI command of (n, D) observations, float64, normalised to [-1, 1].
+
+        The PI action; through the solve, the PI twist over ``twist_scale`` (clipped), the
+        quantity the residual is added to (the speeds follow in ``env_action``).
+        """
+        o = np.asarray(obs)
+        self._dtype = np.float64 if o.dtype == np.float64 else np.float32
+        if not self.through_solve:
+            return np.asarray(self.pi.predict(o)[0], dtype=np.float64)
+        self._obs = o.astype(np.float64)
+        self._V = self.pi.twist(self._obs)
+        return np.clip(self._V / self.twist_scale, -1.0, 1.0)
+
+    def _normalise(self, speeds: Array) -> Array:
+        a = np.clip(speeds / self.pi.action_scale, -1.0, 1.0)
+        return a.astype(self._dtype).astype(np.float64)
+
+    def env_action(self, pi_command: Array, action: NDArray[Any]) -> Array:
+        """(n, d) the env action of the agent's (n, d_agent) actions for the last observed batch.
+
+        Args:
+            pi_command: (n, pi_dim) what ``observe`` returned.
+            action: (n, d_agent) the agent's actions in [-1, 1].
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if not self.through_solve:
+            return np.clip(pi_command + self.scale * a, -1.0, 1.0)
+        V = self._V + self.scale * a * self.twist_scale
+        return self._normalise(self.pi.speeds_of_twist(self._obs, V))
+
+
 class ResidualPI(
     gym.Wrapper[NDArray[np.float32], NDArray[np.float32], Any, Any], gym.utils.RecordConstructorArgs
 ):
@@ -229,20 +291,21 @@ class ResidualPI(
         env: a youbot_env pick-and-place env with a flat observation (not the Goal id).
         residual_scale: weight of the agent's action, > 0; the residual per entry is at most
             this, in units of the normalised action (``speed_limit`` or the twist scale).
-        space: ``"speeds"`` (the default) or ``"twist"``; must equal the env's ``control_mode``
-            (the residual is added in the env's action space).
+        space: ``"speeds"`` (the default; needs a ``"speeds"`` env) or ``"twist"``: on a
+            ``"twist"`` env the residual is added to the env's action; on a ``"speeds"`` env it
+            is a twist added to the PI twist before the PI's J_e solve (``Mixer``).
         reward: ``"task"`` (tracking term against the re-anchored reference) or ``"env"``.
         task_weight: weight of the task tracking term, per rad + m and step, >= 0; None: the
             env's ``reward_weights.tracking``.
 
     Attributes:
         pi: the ``FeedforwardPIPolicy`` of the env.
-        pi_action: (d,) the PI action of the latest observation, float64.
+        pi_action: (pi_dim,) the PI command of the latest observation (``Mixer.observe``).
         task_error: (6,) ``task_error`` of the latest observation.
 
     Raises:
-        ValueError: a non-positive scale, an unknown space or reward, a space that is not the
-            env's control mode, or a Dict observation.
+        ValueError: a non-positive scale, an unknown space or reward, a speeds residual on a
+            twist env, or a Dict observation.
     """
 
     def __init__(
@@ -262,8 +325,11 @@ class ResidualPI(
         self.space = space
         self.reward_mode = reward
         self.pi = FeedforwardPIPolicy(env)
-        d = int(np.prod(env.action_space.shape))
-        self.observation_space, self.action_space = agent_space(env.observation_space, d)
+        config = env.unwrapped.config
+        self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale)
+        d_agent = 6 if space == "twist" else int(np.prod(env.action_space.shape))
+        d = self.mixer.pi_dim
+        self.observation_space, self.action_space = agent_space(env.observation_space, d, d_agent)
         self.pi_action = np.zeros(d)
         self.task_error = np.zeros(6)
         self._frames = (np.eye(4)[None], np.eye(4)[None])
@@ -272,7 +338,7 @@ class ResidualPI(
     def _observe(self, obs: NDArray[Any]) -> NDArray[np.float32]:
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
-        self.pi_action = np.asarray(self.pi.predict(obs)[0], dtype=np.float64)
+        self.pi_action = self.mixer.observe(obs[None])[0]
         err = task_error(obs[None], *self._frames)
         self.task_error = err[0]
         return observation_features(obs[None], self.pi_action[None], err)[0]
@@ -286,9 +352,9 @@ class ResidualPI(
         return self._observe(obs), info
 
     def env_action(self, action: Any) -> NDArray[np.float64]:
-        """(d,) the action passed to the env: ``clip(a_PI + residual_scale * action, -1, 1)``."""
-        a = np.asarray(action, dtype=np.float64).reshape(self.pi_action.shape)
-        return np.clip(self.pi_action + self.residual_scale * a, -1.0, 1.0)
+        """(d,) the action passed to the env (``Mixer.env_action``)."""
+        a = np.asarray(action, dtype=np.float64).reshape(self.action_space.shape)
+        return self.mixer.env_action(self.pi_action[None], a[None])[0]
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env with the PI action plus the scaled residual."""
@@ -338,6 +404,7 @@ __all__ = [
     "DEFAULT_RESIDUAL_SCALE",
     "N_FEATURES",
     "TASK_ERROR_SCALE",
+    "Mixer",
     "ResidualPI",
     "ResidualReward",
     "ResidualSpace",

@@ -33,6 +33,7 @@ from youbot_env.sb3 import YoubotSB3VecEnv
 from .feedforward_pi import FeedforwardPIPolicy
 from .residual import (
     DEFAULT_RESIDUAL_SCALE,
+    Mixer,
     ResidualReward,
     ResidualSpace,
     agent_space,
@@ -72,24 +73,27 @@ class ResidualVecEnv(VecEnvWrapper):
     ) -> None:
         base = YoubotSB3VecEnv(num_envs, env_id, **kwargs)
         mode = base.control_mode
-        self.residual_scale = check_residual_args(
-            residual_scale, mode if space is None else space, mode, reward
-        )
-        self.space = mode
+        space = mode if space is None else space
+        self.residual_scale = check_residual_args(residual_scale, space, mode, reward)
+        self.space = space
         self.reward_mode = reward
-        d = int(np.prod(base.action_space.shape))
-        obs_space, act_space = agent_space(base.observation_space, d)
-        super().__init__(base, observation_space=obs_space, action_space=act_space)
-        self.engine = base.venv.engine
+        engine = base.venv.engine
         self.pi = FeedforwardPIPolicy(base)
+        self.mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale)
+        self.term_mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale)
+        d_agent = 6 if space == "twist" else int(np.prod(base.action_space.shape))
+        d = self.mixer.pi_dim
+        obs_space, act_space = agent_space(base.observation_space, d, d_agent)
+        super().__init__(base, observation_space=obs_space, action_space=act_space)
+        self.engine = engine
         self.pi_action = np.zeros((num_envs, d))
         self._tracking_weight = task_weight_of(self.engine.config, task_weight)
         self._frames = believed_frames(self.engine)
 
     def _features(
-        self, obs: NDArray[Any], frames: tuple[Array, Array]
+        self, obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer
     ) -> tuple[NDArray[np.float32], Array, Array]:
-        a = np.asarray(self.pi.predict(obs)[0], dtype=np.float64)
+        a = mixer.observe(obs)
         err = task_error(obs, *frames)
         return observation_features(obs, a, err), a, err
 
@@ -98,24 +102,24 @@ class ResidualVecEnv(VecEnvWrapper):
         obs = self.venv.reset()
         self.reset_infos = self.venv.reset_infos
         self._frames = believed_frames(self.engine)
-        out, self.pi_action, _ = self._features(obs, self._frames)
+        out, self.pi_action, _ = self._features(obs, self._frames, self.mixer)
         return out
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        """Send ``clip(a_PI + residual_scale * actions, -1, 1)`` to the engine."""
-        a = np.asarray(actions, dtype=np.float64).reshape(self.pi_action.shape)
-        self.venv.step_async(np.clip(self.pi_action + self.residual_scale * a, -1.0, 1.0))
+        """Send the env actions of the residuals (``agents.residual.Mixer``) to the engine."""
+        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        self.venv.step_async(self.mixer.env_action(self.pi_action, a))
 
     def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
         """Step; finished envs' terminal observations get their own episode's features."""
         old = self._frames
         obs, rewards, dones, infos = self.venv.step_wait()
         self._frames = believed_frames(self.engine) if dones.any() else old
-        out, self.pi_action, err = self._features(obs, self._frames)
+        out, self.pi_action, err = self._features(obs, self._frames, self.mixer)
         done_idx = np.flatnonzero(dones)
         if done_idx.size:
             term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
-            t_out, _, t_err = self._features(term, (old[0][done_idx], old[1][done_idx]))
+            t_out, _, t_err = self._features(term, (old[0][done_idx], old[1][done_idx]), self.term_mixer)
             err = err.copy()
             err[done_idx] = t_err  # the reward of a finished step is about its own last state
             for k, i in enumerate(done_idx):

@@ -40,19 +40,23 @@ def _train(tmp_path: Path, algo: str, out: Path, timesteps: int, *extra: str) ->
 # --- the wrapper ----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("env_id", ["YoubotPickAndPlace-v0", PERTURBED])
-def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str) -> None:
+@pytest.mark.parametrize(
+    ("env_id", "space"), [("YoubotPickAndPlace-v0", None), (PERTURBED, None), (PERTURBED, "twist")]
+)
+def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str, space: str | None) -> None:
     plain = gym.make(env_id)
     policy = FeedforwardPIPolicy(plain)
-    residual = make_residual_env(env_id, reward="env")
+    residual = make_residual_env(env_id, space=space, reward="env")
     o_pi, _ = plain.reset(seed=7)
     o_res, _ = residual.reset(seed=7)
     zero = np.zeros(residual.action_space.shape, dtype=np.float32)
+    assert zero.shape == ((6,) if space == "twist" else (9,))
     steps, done = 0, False
     while not done:
         a_pi = policy.predict(o_pi)[0]
         np.testing.assert_array_equal(o_res[: o_pi.shape[0]], o_pi)
-        np.testing.assert_array_equal(o_res[o_pi.shape[0] : o_pi.shape[0] + a_pi.shape[0]], a_pi)
+        if space is None:  # the PI action itself; a twist residual sees the PI twist instead
+            np.testing.assert_array_equal(o_res[o_pi.shape[0] : o_pi.shape[0] + a_pi.shape[0]], a_pi)
         o_pi, r_pi, te_pi, tr_pi, i_pi = plain.step(a_pi)
         o_res, r_res, te_res, tr_res, i_res = residual.step(zero)
         assert (r_pi, te_pi, tr_pi) == (r_res, te_res, tr_res)
@@ -197,8 +201,12 @@ def test_batched_eval_equals_one_by_one() -> None:
 def test_bad_wrapper_arguments() -> None:
     with pytest.raises(ValueError, match="residual_scale must be"):
         make_residual_env("YoubotPickAndPlace-v0", residual_scale=0.0)
-    with pytest.raises(ValueError, match="control_mode='twist'"):
-        ResidualPI(gym.make("YoubotPickAndPlace-v0"), space="twist")
+    with pytest.raises(ValueError, match="space='speeds' needs an env with control_mode='speeds'"):
+        ResidualPI(gym.make("YoubotPickAndPlace-v0", control_mode="twist"), space="speeds")
+    with pytest.raises(ValueError, match="reward must be"):
+        make_residual_env("YoubotPickAndPlace-v0", reward="dense")
+    with pytest.raises(ValueError, match="task_weight must be"):
+        make_residual_env("YoubotPickAndPlace-v0", task_weight=-1.0)
     with pytest.raises(ValueError, match="flat Box"):
         make_residual_env("YoubotPickAndPlaceGoal-v0")
 

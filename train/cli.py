@@ -53,6 +53,7 @@ EXTRA_KEYS: frozenset[str] = frozenset(
         "residual_reward",
         "task_weight",
         "actor_warmup",
+        "residual_space",
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments."""
@@ -740,7 +741,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "task_weight": hp.get("task_weight"),
     }
     probe = make_env(args.env, env_kwargs, None)
-    residual["space"] = str(probe.unwrapped.control_mode)
+    residual["space"] = str(hp.get("residual_space") or probe.unwrapped.control_mode)
     probe.close()
     run_name = f"{args.env}__residual_{args.algo}__{args.seed}__{int(time.time())}"
     if args.resume:  # continue the TensorBoard run of the first invocation

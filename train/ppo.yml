@@ -21,19 +21,21 @@ default:
   policy_kwargs:
     log_std_init: -2.0
     net_arch: [64, 64]
-# The perturbed id: the residual is a twist of {e} (env control_mode "twist"), where the camera's
-# task error (agents.residual.task_error) maps to a correction linearly; the reward's tracking
-# term is that task error, weighted 10 (residual_reward task, task_weight). 256 lanes of the
-# batched engine x 64 steps = 16384 samples per update; ~9-10 k env steps/s on 2 loaded cores.
+# The perturbed id: the residual is a twist of {e} (residual_space twist), added to the PI twist
+# before the PI's own J_e solve and joint-limit handling; there the camera's task error
+# (agents.residual.task_error) maps to a correction linearly. The reward's tracking term is that
+# task error, weighted 10 (residual_reward task, task_weight); joint-limit contacts cost 1 each.
+# 256 lanes of the batched engine x 64 steps = 16384 samples per update.
 YoubotPickAndPlacePerturbed-v0:
   n_timesteps: 6000000
   n_envs: 256
   n_steps: 64
   batch_size: 1024
   n_epochs: 10
-  env_kwargs: {control_mode: twist}
+  residual_space: twist
   residual_reward: task
   task_weight: 10.0
+  env_kwargs: {reward_weights: {joint_limit: 1.0}}
   gamma: 0.98
   eval_freq: 500000
   eval_episodes: 100

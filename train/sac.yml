@@ -3,11 +3,11 @@
 # Keys beside the SB3 constructor's: n_timesteps, n_envs, residual_scale (ResidualPI),
 # actor_init_scale (the actor's last layer weights are multiplied by it, so the residual
 # starts near 0), init_log_std (bias of SAC's log-std layer: initial std exp(-2) = 0.14),
-# eval_freq, eval_episodes, checkpoint_freq (env steps).
-# Sized for <= 30 min on 2 CPU cores: 118-126 env steps/s measured with train_freq 4,
-# gradient_steps 2 and one torch thread (youbot train --torch-threads 1, the default; two
-# threads fell to 8 steps/s on a loaded machine), so 150k steps take ~21 min plus ~2 min of
-# evaluation (6 x 5 held-out episodes).
+# eval_freq, eval_episodes, checkpoint_freq (env steps), residual_space ("speeds" or "twist";
+# default the env's control mode), residual_reward ("task" or "env"), task_weight (ResidualPI),
+# env_kwargs (env arguments), actor_warmup (env steps with the actor frozen).
+# The default mapping (one env, train_freq 4, gradient_steps 2, one torch thread: 118-126 env
+# steps/s) is sized for <= 30 min on 2 CPU cores: 150k steps take ~21 min.
 default:
   n_timesteps: 150000
   n_envs: 1
@@ -29,16 +29,19 @@ default:
   checkpoint_freq: 25000
   policy_kwargs:
     net_arch: [256, 256]
-# The perturbed id: the agent's residual is a twist of {e} (env control_mode "twist"), the
-# space where the camera's task error (agents.residual.task_error) maps to a correction
-# linearly; 16 lanes of the batched engine feed one gradient step per vector step.
+# The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
+# ppo.yml), 16 lanes of the batched engine feeding one gradient step per vector step; the
+# actor is frozen for the first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
   n_timesteps: 1600000
   n_envs: 16
-  env_kwargs: {control_mode: twist}
+  residual_space: twist
   residual_reward: task
+  task_weight: 10.0
+  env_kwargs: {reward_weights: {joint_limit: 1.0}}
   buffer_size: 1000000
-  learning_starts: 10000
+  learning_starts: 1000
+  actor_warmup: 100000
   train_freq: 1
   gradient_steps: 1
   gamma: 0.98

@@ -20,14 +20,19 @@ default:
   checkpoint_freq: 25000
   policy_kwargs:
     net_arch: [256, 256]
-# The perturbed id: a twist residual on 16 batched lanes (see sac.yml).
+# The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
+# ppo.yml), 16 lanes of the batched engine feeding one gradient step per vector step; the
+# actor is frozen for the first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
   n_timesteps: 1600000
   n_envs: 16
-  env_kwargs: {control_mode: twist}
+  residual_space: twist
   residual_reward: task
+  task_weight: 10.0
+  env_kwargs: {reward_weights: {joint_limit: 1.0}}
   buffer_size: 1000000
-  learning_starts: 10000
+  learning_starts: 1000
+  actor_warmup: 100000
   train_freq: 1
   gradient_steps: 1
   gamma: 0.98
