@@ -163,12 +163,15 @@ def test_camera_correction_oracle_beats_pi_on_the_perturbed_env() -> None:
     assert results[0] == 0 and results[1] >= 11, results
 
 
-def test_vector_residual_lanes_equal_single_residual_envs() -> None:
+@pytest.mark.parametrize(
+    "kw", [{"control_mode": "twist"}, {"space": "twist"}], ids=["twist-env", "twist-on-speeds"]
+)
+def test_vector_residual_lanes_equal_single_residual_envs(kw: dict) -> None:
     n, seed = 3, 40
-    venv = ResidualVecEnv(n, PERTURBED, control_mode="twist", max_episode_steps=60)
+    venv = ResidualVecEnv(n, PERTURBED, max_episode_steps=60, **kw)
     venv.seed(seed)
     obs = venv.reset()
-    singles = [make_residual_env(PERTURBED, control_mode="twist", max_episode_steps=60) for _ in range(n)]
+    singles = [make_residual_env(PERTURBED, max_episode_steps=60, **kw) for _ in range(n)]
     first = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
     np.testing.assert_array_equal(obs, np.stack(first))
     rng = np.random.default_rng(0)

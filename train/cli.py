@@ -395,19 +395,15 @@ def evaluate(
     kwargs.update(env_kwargs or {})
     residual = None if meta is None else residual_of(meta)
     if batched and record_dir is None and video_dir is None and _native(env_id):
-        venv = make_vec_env(env_id, kwargs, residual, episodes)
-        try:
-            policy = FeedforwardPIPolicy(venv) if model is None else model
-            stats = run_episodes_vec(venv, policy, episodes, seed)
-        finally:
-            venv.close()
-        return summarize(stats, spec, env_id, seed), stats
-    env = make_env(env_id, kwargs, residual, "rgb_array" if video_dir else None, record_dir)
-    if video_dir is not None:
-        env = _record_video(env, video_dir, episodes)
+        env, run = make_vec_env(env_id, kwargs, residual, episodes), run_episodes_vec
+    else:
+        env = make_env(env_id, kwargs, residual, "rgb_array" if video_dir else None, record_dir)
+        if video_dir is not None:
+            env = _record_video(env, video_dir, episodes)
+        run = run_episodes
     try:
         policy = FeedforwardPIPolicy(env) if model is None else model
-        stats = run_episodes(env, policy, episodes, seed)
+        stats = run(env, policy, episodes, seed)
     finally:
         env.close()
     return summarize(stats, spec, env_id, seed), stats
