@@ -31,10 +31,13 @@ default:
     net_arch: [256, 256]
 # The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
 # ppo.yml), 16 lanes of the batched engine feeding one gradient step per vector step; the
-# actor is frozen for the first actor_warmup steps while the critic learns the PI's values.
+# The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
+# ppo.yml); 64 lanes of the batched engine feed one gradient step per vector step, with small
+# networks (a 256x256 SAC step costs 27 ms here, a 64x64 one a few); the actor is frozen for
+# the first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
-  n_timesteps: 1600000
-  n_envs: 16
+  n_timesteps: 8000000
+  n_envs: 64
   residual_space: twist
   residual_reward: task
   task_weight: 10.0
@@ -46,6 +49,8 @@ YoubotPickAndPlacePerturbed-v0:
   gradient_steps: 1
   gamma: 0.98
   ent_coef: auto_0.001
-  eval_freq: 200000
+  eval_freq: 1000000
   eval_episodes: 100
-  checkpoint_freq: 200000
+  checkpoint_freq: 1000000
+  policy_kwargs:
+    net_arch: [64, 64]
