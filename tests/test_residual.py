@@ -343,3 +343,12 @@ def test_eval_video(tmp_path: Path) -> None:
     argv = ["eval", "--policy", "pi", "--env", PERTURBED, "--episodes", "1", "--max-episode-steps", "20"]
     assert main([*argv, "--video", str(tmp_path / "video")]) == 0
     assert [p.suffix for p in (tmp_path / "video").glob("*.mp4")] == [".mp4"]
+
+
+def test_shipped_residual_model_beats_pi_on_perturbed_seeds() -> None:
+    # The README's model (agents/models/ppo_perturbed) on seeds 1000-1011, where PI fails 6.
+    model = Path(__file__).parents[1] / "agents" / "models" / "ppo_perturbed" / "model.zip"
+    doc, _ = evaluate(str(model), PERTURBED, 12, 1000)
+    pi, _ = evaluate("pi", PERTURBED, 12, 1000)
+    assert doc["successes"] >= 11 and pi["successes"] <= 7, (doc["successes"], pi["successes"])
+    assert doc["joint_limit_contacts"] <= pi["joint_limit_contacts"] + 3
