@@ -36,7 +36,7 @@ default:
 # networks (a 256x256 SAC step costs 27 ms here, a 64x64 one a few); the actor is frozen for
 # the first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
-  n_timesteps: 8000000
+  n_timesteps: 4000000
   n_envs: 64
   residual_space: twist
   residual_reward: task
