@@ -6,11 +6,14 @@ observation (``youbot_env.engine.OBS_INDEX``), and computes what ``simulate.cont
 computes: ``control.feedback_control`` (V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral),
 then ``control.twist_to_speeds`` on ``kinematics.jacobian`` with the env's joint-limit
 method. ``control_step`` itself takes a configuration with the raw heading phi, which the
-observation does not carry (only cos phi, sin phi), so the policy calls its parts with the
+observation does not carry (only cos phi, sin phi), so the policy runs its parts on the
 observed X; J_e and the joint-limit handling need only the arm joints.
 
 ``predict`` follows Stable-Baselines3's ``PolicyPredictor``, so ``evaluate_policy`` scores it
-like a learned agent, and takes one observation or a batch (N, D) in one vectorised call.
+like a learned agent, and takes one observation or a batch (N, D): the whole batch is one call
+of the fused kernel ``youbot_env._engine_kernels.pi_span`` (observation -> X, X_d, X_d,next ->
+the lane functions of ``feedback_control`` -> J_e -> ``twist_to_speeds`` -> normalised action),
+split over two threads for large batches.
 With ``obs_dtype="float64"`` the env's rollout under this policy is the rollout of
 ``simulate.run_capstone`` from the same start (bit for bit when the speed limit is a power of
 two, see ``tests/test_agents_pi.py``).
@@ -34,26 +37,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env.control import feedback_control, twist_to_speeds
-from youbot_env.engine import OBS_DIM, OBS_INDEX, Engine, EngineConfig
-from youbot_env.kinematics import jacobian
-from youbot_env.params import ARM, N_CONFIG
+from youbot_env import _engine_kernels as EK
+from youbot_env.engine import OBS_DIM, Engine, EngineConfig, controller_settings
+from youbot_env.kinematics import _geo
+from youbot_env.params import GEOMETRY, N_CONTROLS
 from youbot_env.simulate import Controller
 
 Array = NDArray[np.float64]
-
-_ULP_STEPS = 8
-"""Most one-ulp corrections tried when recovering the previous integral."""
-
-
-def _pose(o: Array, rot: slice, pos: slice) -> Array:
-    """(n, 4, 4) poses from row-major rotation and position blocks of observations (n, D)."""
-    n = o.shape[0]
-    T = np.zeros((n, 4, 4))
-    T[:, :3, :3] = o[:, rot].reshape(n, 3, 3)
-    T[:, :3, 3] = o[:, pos]
-    T[:, 3, 3] = 1.0
-    return T
 
 
 def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
@@ -61,31 +51,29 @@ def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
 
     The observation holds ``integral_t = integral_{t-1} + X_err_t dt``; ``feedback_control``
     takes ``integral_{t-1}`` and forms that sum itself. ``integral - X_err * dt`` may miss the
-    sum by an ulp, so p is nudged an ulp at a time until the sum reproduces ``integral``
-    exactly (such a p exists: ``integral_{t-1}`` itself). Any p that does gives the same twist.
+    sum by an ulp, so p is nudged an ulp at a time (at most 8 times) until the sum reproduces
+    ``integral`` exactly (such a p exists: ``integral_{t-1}`` itself). Any p that does gives the
+    same twist. The arithmetic is ``_engine_kernels.previous_integral_lane``, which the batched
+    policy kernel runs.
 
     Args:
-        integral: (..., 6) integral_t.
-        X_err: (..., 6) X_err_t.
+        integral: (...) integral_t (any shape, broadcast against ``X_err``).
+        X_err: (...) X_err_t.
         dt: time step, s.
 
     Returns:
-        (..., 6) p.
+        (...) p, float64.
 
     Example:
         >>> p = previous_integral(np.array([0.3]), np.array([0.1]), 0.01)
         >>> bool(p + 0.1 * 0.01 == 0.3)
         True
     """
-    e = X_err * dt
-    p = integral - e
-    for _ in range(_ULP_STEPS):
-        s = p + e
-        bad = s != integral
-        if not np.any(bad):
-            break
-        p = np.where(bad, np.nextafter(p, np.where(s < integral, np.inf, -np.inf)), p)
-    return p
+    i, e = np.broadcast_arrays(np.asarray(integral, dtype=np.float64), np.asarray(X_err, dtype=np.float64))
+    flat_i, flat_e = np.ascontiguousarray(i).reshape(-1), np.ascontiguousarray(e).reshape(-1)
+    out = np.empty_like(flat_i)
+    EK.previous_integral_all(flat_i, flat_e, float(dt), out)
+    return out.reshape(i.shape)
 
 
 def _settings(env: Any) -> Any:
@@ -127,52 +115,8 @@ class FeedforwardPIPolicy:
         self.dt = float(s.dt)
         self.control_mode = str(s.control_mode)
         self.action_scale = np.asarray(s.action_scale, dtype=np.float64)
-
-    def _speeds_or_twist(self, o: Array) -> Array:
-        """(n, d) unclipped physical command of observations (n, D), float64."""
-        V = self.twist(o)
-        return V if self.control_mode == "twist" else self.speeds_of_twist(o, V)
-
-    def twist(self, o: Array) -> Array:
-        """(n, 6) the feedforward + PI twist V of {e} (rad/s, m/s) of observations (n, D), float64."""
-        c, ix = self.controller, OBS_INDEX
-        X = _pose(o, ix["X_R"], ix["X_p"])
-        X_d = _pose(o, ix["X_d_R"], ix["X_d_p"])
-        X_d_next = _pose(o, ix["X_d_next_R"], ix["X_d_next_p"])
-        integral = np.concatenate([o[:, ix["integral_w"]], o[:, ix["integral_v"]]], axis=1)
-        X_err = np.concatenate([o[:, ix["X_err_w"]], o[:, ix["X_err_v"]]], axis=1)
-        out = feedback_control(
-            X,
-            X_d,
-            X_d_next,
-            c.Kp,
-            c.Ki,
-            previous_integral(integral, X_err, self.dt),
-            self.dt,
-            c.integral_limit,
-        )
-        return out.V
-
-    def speeds_of_twist(self, o: Array, V: Array) -> Array:
-        """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
-
-        The env's joint-limit method and solver at the observed arm joints, as for the PI twist.
-        """
-        c, ix = self.controller, OBS_INDEX
-        config = np.zeros((o.shape[0], N_CONFIG))  # chassis and wheels enter neither J_e nor the limits
-        config[:, ARM] = o[:, ix["arm"]]
-        res = twist_to_speeds(
-            config,
-            V,
-            jacobian(config),
-            self.dt,
-            limits=c.limits,
-            method=c.method,
-            speed_limit=c.speed_limit,
-            rcond=c.rcond,
-            solver=c.solver,
-        )
-        return res.speeds
+        self._pcfg = _pack(self.controller, self.dt, self.control_mode, self.action_scale)
+        self._no_twist = np.zeros((1, 6))
 
     def predict(
         self,
@@ -182,6 +126,10 @@ class FeedforwardPIPolicy:
         deterministic: bool = True,
     ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
         """The PI action of one observation (D,) or a batch (N, D).
+
+        One fused kernel call for the whole batch (``_engine_kernels.pi_span``, on two threads
+        for large batches): the arithmetic of ``control.feedback_control`` then
+        ``control.twist_to_speeds``, lane by lane.
 
         Args:
             observation: flat observation(s), or the goal env's dict (its ``"observation"``).
@@ -199,14 +147,50 @@ class FeedforwardPIPolicy:
         """
         if isinstance(observation, dict):
             observation = observation["observation"]
-        obs = np.asarray(observation)
+        obs = observation if type(observation) is np.ndarray else np.asarray(observation)
         if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2):
             raise ValueError(f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}")
-        o = np.atleast_2d(obs).astype(np.float64)
-        action = np.clip(self._speeds_or_twist(o) / self.action_scale, -1.0, 1.0)
-        dtype = np.float64 if obs.dtype == np.float64 else np.float32
-        action = action.astype(dtype, copy=False)
+        o = obs.reshape(-1, OBS_DIM)
+        action = self._run(EK.PI_ACTION, o, len(self.action_scale))
+        if obs.dtype != np.float64:
+            action = action.astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state
+
+    def twist(self, o: Array) -> Array:
+        """(n, 6) the feedforward + PI twist V of {e} (rad/s, m/s) of observations (n, D), float64."""
+        return self._run(EK.PI_TWIST, o, 6)
+
+    def speeds_of_twist(self, o: Array, V: Array) -> Array:
+        """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
+
+        The env's joint-limit method and solver at the observed arm joints, as for the PI twist.
+        """
+        return self._run(EK.PI_SPEEDS, o, N_CONTROLS, V)
+
+    def _run(self, mode: int, obs: Any, width: int, V: Any = None) -> Array:
+        """(n, width) output of the policy kernel in ``mode`` for observations (n, D)."""
+        o = obs if type(obs) is np.ndarray else np.asarray(obs)
+        if not (o.dtype == np.float64 and o.flags.c_contiguous):
+            o = np.ascontiguousarray(o, dtype=np.float64)
+        n = o.shape[0]
+        V_in = self._no_twist if V is None else np.ascontiguousarray(V, dtype=np.float64).reshape(n, 6)
+        out = np.empty((n, width))
+        EK.run(EK.pi_span, n, EK.PI_SCRATCH, o, self._pcfg, mode, V_in, out)
+        return out
+
+
+def _pack(controller: Controller, dt: float, control_mode: str, action_scale: Array) -> Array:
+    """The (``_engine_kernels.P_SIZE``,) settings vector of the batched policy kernel."""
+    p = np.zeros(EK.P_SIZE)
+    settings = controller_settings(controller, dt)
+    p[EK.P_SET : EK.P_SET + len(settings)] = settings
+    p[EK.P_KP : EK.P_KP + 36] = controller.Kp.ravel()
+    p[EK.P_KI : EK.P_KI + 36] = controller.Ki.ravel()
+    geo = _geo(GEOMETRY)
+    p[EK.P_GEO : EK.P_GEO + len(geo)] = geo
+    p[EK.P_SCALE : EK.P_SCALE + len(action_scale)] = action_scale
+    p[EK.P_TWIST] = float(control_mode == "twist")
+    return p
 
 
 def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, list[int]]:

@@ -64,8 +64,9 @@ def test_obs_blocks_hold_what_their_names_say():
     np.testing.assert_array_equal(o[ix["X_R"]], X[:3, :3].ravel())
     np.testing.assert_array_equal(o[ix["X_p"]], X[:3, 3])
     row = int(e.steps[0])
-    np.testing.assert_array_equal(o[ix["X_d_R"]], e.ref_poses[0, row, :3, :3].ravel())
-    np.testing.assert_array_equal(o[ix["X_d_next_p"]], e.ref_poses[0, row + 1, :3, 3])
+    ref = e.reference(0)  # trajectory.reference_from_task of the lane's believed task
+    np.testing.assert_array_equal(o[ix["X_d_R"]], ref.poses[row, :3, :3].ravel())
+    np.testing.assert_array_equal(o[ix["X_d_next_p"]], ref.poses[row + 1, :3, 3])
     np.testing.assert_array_equal(np.r_[o[ix["X_err_w"]], o[ix["X_err_v"]]], res.info["Xerr"][0])
     T_ec = trans_inv(ee_pose(q_true)) @ e.cube.T_sc[0]
     np.testing.assert_allclose(o[ix["cube_p"]], T_ec[:3, 3], atol=1e-12)
@@ -131,13 +132,104 @@ def test_reset_lanes_rejects_bad_arguments():
         e.step(np.zeros((1, 9)))
 
 
-def test_reference_capacity_grows_for_a_long_episode():
-    e = Engine(1, capacity=16)
+def test_reference_windows_hold_reference_from_task_bit_for_bit():
+    # Each lane holds only a window of its reference, refilled from the plan: every row must be
+    # the row of trajectory.reference_from_task, for any window size and any believed cube.
+    e, _ = _engine(64, list(range(64)), perturbation=perturb.PERTURBED)
+    for i in range(64):
+        ref = e.reference(i)
+        L = len(ref)
+        assert e.ref_len[i] == L
+        rows = e._reference_rows(np.array([i]), np.arange(L)[None])[0]
+        np.testing.assert_array_equal(rows, ref.poses)
+    ends = e._i[:, 8:16]  # cumulative segment ends: the segment and gripper of every row
+    ref = e.reference(5)
+    seg = (np.arange(len(ref))[:, None] > ends[5]).sum(axis=1)
+    np.testing.assert_array_equal(seg, ref.segment)
+
+
+def test_batched_plans_equal_the_trajectory_modules(rng):
+    # The engine plans all reset lanes at once; each plan must be trajectory's for that task.
+    from youbot_env.engine import _plan_references
+    from youbot_env.task import Task
+    from youbot_env.trajectory import reference_from_task, segment_durations, segment_waypoints
+
+    starts = rng.uniform([0.5, -0.5, -np.pi], [1.5, 0.5, np.pi], size=(300, 3))
+    goals = rng.uniform([-0.5, -1.5, -np.pi], [0.5, -0.5, np.pi], size=(300, 3))
+    W, _, steps = _plan_references(starts, goals)
+    for i in (0, 1, 150, 299):
+        t = Task(tuple(starts[i]), tuple(goals[i]))
+        frames = (t.T_se_initial, t.T_sc_initial, t.T_sc_final, t.T_ce_grasp, t.T_ce_standoff)
+        np.testing.assert_array_equal(W[i], segment_waypoints(*frames))
+        assert 1 + steps[i].sum() == len(reference_from_task(t))
+    durations = np.array([segment_durations(w) for w in W])
+    np.testing.assert_array_equal(np.round(steps * 0.01, 2), durations)
+
+
+def test_a_long_episode_with_a_small_window_tracks_the_whole_reference():
+    e = Engine(1, window=3)
     opts = {"cube_initial": (3.0, 2.0, 0.0), "cube_goal": (-3.0, -2.0, 0.0)}
-    _, info = e.reset_lanes([0], [np.random.default_rng(0)], [opts])
+    obs, info = e.reset_lanes([0], [np.random.default_rng(0)], [opts])
+    ref = e.reference(0)
     L = int(info["reference_length"][0])
-    assert e.ref_poses.shape[1] >= L > 3000
-    np.testing.assert_array_equal(e.ref_poses[0, L - 1], e.ref_poses[0, -1])
+    assert L == len(ref) > 3000
+    ix = OBS_INDEX
+    for t in range(1, L + 3):  # past the end: the rows hold at the last one
+        obs = e.step(np.zeros((1, 9))).obs
+        row = min(t, L - 1)
+        np.testing.assert_array_equal(obs[0, ix["X_d_p"]], ref.poses[row, :3, 3])
+        nxt = ref.poses[min(row + 1, L - 1)]
+        np.testing.assert_array_equal(obs[0, ix["X_d_next_R"]], nxt[:3, :3].ravel())
+        assert obs[0, ix["gripper"]] == ref.gripper[row] and obs[0, ix["segment"]][ref.segment[row]] == 1.0
+    np.testing.assert_array_equal(e.reference_now()[0], ref.poses[-1])
+
+
+def test_the_kernels_observation_offsets_are_obs_index():
+    from youbot_env import _engine_kernels as EK
+
+    for name, off in [
+        ("cos_phi", EK.O_COS), ("sin_phi", EK.O_SIN), ("chassis_xy", EK.O_XY), ("arm", EK.O_ARM),
+        ("gripper", EK.O_GRIP), ("gripper_next", EK.O_GRIP_NEXT), ("X_R", EK.O_X), ("X_d_R", EK.O_X_D),
+        ("X_d_next_R", EK.O_X_D_NEXT), ("X_err_w", EK.O_X_ERR), ("integral_w", EK.O_INTEGRAL),
+        ("cube_p", EK.O_CUBE), ("goal_p", EK.O_CUBE + 9), ("progress", EK.O_PROGRESS),
+        ("segment", EK.O_SEGMENT),
+    ]:  # fmt: skip
+        assert OBS_INDEX[name].start == off, name
+    assert OBS_DIM == EK.OBS_SIZE
+
+
+def test_the_kernels_cube_model_is_step_cube(rng):
+    # The step kernel's per-lane cube (follow, capture, release, drop) against cube.step_cube.
+    from youbot_env import _engine_kernels as EK
+    from youbot_env.cube import CubeState, step_cube
+    from youbot_env.engine import _pack_config
+    from youbot_env.se3 import exp6
+    from youbot_env.task import grasp_frames
+
+    cfg = _pack_config(EngineConfig())
+    grasp = grasp_frames()[0]
+    events = set()
+    for k in range(400):
+        held = k % 2 == 1
+        cube = CubeState.at_rest(*rng.uniform([-1, -1, -np.pi], [1, 1, np.pi]))
+        T_se = cube.T_sc @ grasp @ exp6(rng.normal(0.0, [0.1, 0.1, 0.1, 0.01, 0.01, 0.01]))
+        if held:  # carried from a slightly lifted grasp
+            T_ec = trans_inv(T_se) @ cube.T_sc
+            cube = CubeState(cube.T_sc, np.array(True), T_ec, np.array(0, dtype=np.int8), np.array(np.nan))
+            T_se = T_se @ exp6(rng.normal(0.0, [0.05, 0.05, 0.05, 0.02, 0.02, 0.02]))
+        g_prev, g_now = (1.0, 0.0) if held else (0.0, 1.0)
+        want = step_cube(cube, T_se, g_prev, g_now)
+        st = np.zeros(EK.I_SIZE, dtype=np.int64)
+        st[EK.I_GRASPED] = int(held)
+        T_sc, T_ec = cube.T_sc.copy(), cube.T_ec.copy()
+        ev, height = EK._cube_step(T_se, T_sc, T_ec, st, g_prev, g_now, cfg, np.empty((4, 4)))
+        assert ev == int(want.event) and bool(st[EK.I_GRASPED]) == bool(want.grasped)
+        np.testing.assert_allclose(T_sc, want.T_sc, atol=1e-12)
+        np.testing.assert_allclose(T_ec, want.T_ec, atol=1e-12)
+        if held:
+            assert height == pytest.approx(float(want.drop_height), abs=1e-12)
+        events.add(ev)
+    assert events == {1, 2, 3, 4}  # captured, closed on nothing, released and dropped all seen
 
 
 # --- episodes -----------------------------------------------------------------------------------
@@ -159,6 +251,19 @@ def test_sampled_episodes_respect_their_ranges():
         assert r.initial_error_distance[0] <= dist[0] <= r.initial_error_distance[1]
         assert np.degrees(angle[0]) >= 30.0 and dist[0] >= 0.2  # the capstone's minimum error
         assert np.all(ep.config0[3:8] >= JOINT_LIMITS.lower) and np.all(ep.config0[3:8] <= JOINT_LIMITS.upper)
+
+
+def test_the_fast_uniform_draws_are_generator_uniform():
+    # reset draws low + (high - low) * random() itself: Generator.uniform's own formula.
+    from youbot_env.engine import _uniform_pose
+
+    box = EpisodeRanges().cube_goal
+    lo, hi = np.array([-0.3, 0.1, -2.0]), np.array([0.7, 0.9, 1.5])
+    for s in range(200):
+        a, b = np.random.default_rng(s), np.random.default_rng(s)
+        assert _uniform_pose(a, box) == tuple(b.uniform(np.asarray(box[0]), np.asarray(box[1])).tolist())
+        np.testing.assert_array_equal(lo + (hi - lo) * a.random((64, 3)), b.uniform(lo, hi, size=(64, 3)))
+        assert a.random() == b.random()  # and the generators advanced alike
 
 
 def test_options_override_draws_without_shifting_the_others():
@@ -332,8 +437,7 @@ def test_closing_on_nothing_terminates_the_episode():
 def test_engine_measure_matches_feedback_control():
     e, _ = _engine(1, [SEED])
     c = e.config.controller
-    out = feedback_control(
-        ee_pose(e.q_bel), e.ref_poses[:, 0], e.ref_poses[:, 1], c.Kp, c.Ki, np.zeros((1, 6)), 0.01
-    )
+    ref = e.reference(0).poses
+    out = feedback_control(ee_pose(e.q_bel), ref[None, 0], ref[None, 1], c.Kp, c.Ki, np.zeros((1, 6)), 0.01)
     np.testing.assert_array_equal(e.X_err, out.X_err)
     np.testing.assert_array_equal(e.integral, out.integral)

@@ -9,6 +9,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
 
 from agents.feedforward_pi import FeedforwardPIPolicy
+from youbot_env import _engine_kernels as EK
 from youbot_env.engine import OBS_DIM
 from youbot_env.kinematics import ee_pose
 from youbot_env.vector_env import YoubotPickAndPlaceVectorEnv
@@ -265,21 +266,27 @@ def test_reset_options_and_mask():
     np.testing.assert_array_equal(obs[1], single.reset(seed=6)[0])
 
 
-def test_many_random_steps_stay_finite_and_in_se3():
-    n = 256
-    envs = _make_vec("YoubotPickAndPlacePerturbed-v0", n, max_episode_steps=150)
-    envs.action_space.seed(SEED)
+def test_a_million_random_lane_steps_stay_finite_and_in_se3():
+    # 4096 lanes x 245 steps = 1.0e6 lane-steps of random (clipped) actions with every
+    # perturbation, episodes of 150 steps so that every lane also resets and starts over.
+    n, steps = 4096, 245
+    envs = _make_vec("YoubotPickAndPlacePerturbed-v0", n, max_episode_steps=150, obs_dtype="float64")
     obs, _ = envs.reset(seed=SEED)
     rng = np.random.default_rng(SEED)
-    for _ in range(400):
-        obs, r, *_ = envs.step(rng.uniform(-1.5, 1.5, size=(n, 9)))
+    resets = 0
+    for _ in range(steps):
+        obs, r, _, _, info = envs.step(rng.uniform(-1.5, 1.5, size=(n, 9)))
         assert np.isfinite(obs).all() and np.isfinite(r).all()
+        resets += int(info.get("_cube_initial", np.zeros(n, dtype=bool)).sum())
+    assert n * steps >= 1_000_000 and resets >= n  # every lane went through a reset
     e = envs.engine
-    for T in (ee_pose(e.q_true), ee_pose(e.q_bel), e.cube.T_sc):
+    for T in (ee_pose(e.q_true), ee_pose(e.q_bel), e.cube.T_sc, e.reference_now()):
         R = T[:, :3, :3]
         np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
         np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
         np.testing.assert_array_equal(T[:, 3], np.broadcast_to([0.0, 0.0, 0.0, 1.0], (n, 4)))
+    state = np.delete(e._f, EK.F_DROP, axis=1)  # drop heights are NaN until a first release
+    assert np.isfinite(state).all()  # the whole packed state: speeds, integrals, cube frames, ...
 
 
 # --- the SB3 adapter --------------------------------------------------------------------------

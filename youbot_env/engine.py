@@ -1,12 +1,13 @@
 """The batched simulation engine behind the pick-and-place envs: N lanes stepped at once.
 
 All state lives in arrays with a leading lane dimension N (configurations, odometry, lagged
-speeds, the PI integral, the cube, step counters, each lane's padded reference and its episode
-parameters). :meth:`Engine.step` advances every lane with whole-array numpy and kernel calls, no
-Python loop over lanes; :meth:`Engine.reset_lanes` starts new episodes in some lanes, which is
-the only place with per-lane Python work (sampling the episode and planning its reference).
-The single Gymnasium env (:class:`youbot_env.env.YoubotPickAndPlaceEnv`) is this engine with
-N = 1; a vector env is the same engine with N > 1.
+speeds, the PI integral, the cube, step counters, each lane's reference plan and a window of its
+reference rows, its episode parameters). :meth:`Engine.step` advances every lane with one fused
+numba kernel (:mod:`youbot_env._engine_kernels`, split over threads for large N), no Python loop
+over lanes; :meth:`Engine.reset_lanes` starts new episodes in some lanes, the only place with
+per-lane Python work (the lanes' random draws; the planning itself is batched). The single
+Gymnasium env (:class:`youbot_env.env.YoubotPickAndPlaceEnv`) is this engine with N = 1; a vector
+env is the same engine with N > 1.
 
 One step of lane i, from row t of its reference to row t + 1 (0.01 s):
 
@@ -18,12 +19,19 @@ One step of lane i, from row t of its reference to row t + 1 (0.01 s):
    ``kinematics.next_state``; the true chassis integrates the slipped, noisy wheel motion
    (``perturb.ground_increments``, ``kinematics.odometry``). Arm joints stop at their bounds
    (``control.clamp_to_limits``), whatever was commanded, and the contacts are counted.
-4. The cube follows the TRUE end effector (``cube.step_cube``) with the reference's gripper flag
-   of row t + 1, so a Scene 6 CSV of the true states replays to the same verdict.
+4. The cube follows the TRUE end effector (the model of ``cube.step_cube``) with the reference's
+   gripper flag of row t + 1, so a Scene 6 CSV of the true states replays to the same verdict.
 5. The observation of row t + 1: X_err = log(X^-1 X_d) from the believed X, and the integral
-   ``integral_t+1 = integral_t + X_err dt``, both from ``control.feedback_control`` (so that the
-   PI policy ``V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral`` of the observation is exactly
-   the capstone's ``simulate.control_step``).
+   ``integral_t+1 = integral_t + X_err dt``, both from ``control.feedback_control``'s kernel (so
+   that the PI policy ``V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral`` of the observation is
+   exactly the capstone's ``simulate.control_step``).
+
+References. A lane does not store its whole reference (2600+ rows of 4 x 4 poses, ~0.3 MB; 20 GB
+for 65,536 lanes): it stores the reference's plan (the nine waypoints, the eight segment twists
+and step counts of ``trajectory.reference_trajectory``) and a window of ``window`` rows, which
+is refilled from the plan with the very numpy operations ``trajectory.reference_trajectory``
+uses, so every row equals ``reference_from_task(task).poses`` bit for bit
+(``tests/test_engine.py``). The gripper flag and segment of a row follow from the step counts.
 
 Randomness: each lane's ``np.random.Generator`` is used only in ``reset_lanes`` (episode poses,
 initial error, perturbation parameters and a noise key); per-step noise is a counter-based hash
@@ -34,20 +42,25 @@ behaves bit for bit like a single env reset with G, whatever N is.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 from numpy.typing import NDArray
 
+from . import _engine_kernels as EK
 from . import checks, perturb, rewards
 from .cases import CASES, INITIAL_CONFIG
-from .control import clamp_to_limits, feedback_control, twist_to_speeds
-from .cube import CubeEvent, CubeState, GraspTolerance, PlaceTolerance, place_errors, rest_yaw, step_cube
-from .kinematics import ee_pose, jacobian, next_state_unchecked, odometry
+from .control import MAX_PASSES, _settings
+from .cube import CubeState, GraspTolerance, PlaceTolerance, rest_yaw
+from .kinematics import _geo, ee_pose
 from .params import (
     ARM,
+    CUBE_SIDE,
     DT,
+    GEOMETRY,
     JOINT_LIMITS,
     N_CONFIG,
     N_CONTROLS,
@@ -56,8 +69,17 @@ from .params import (
 )
 from .se3 import log6, trans_inv
 from .simulate import Controller
-from .task import MIN_CUBE_SEPARATION, Task, cube_pose
-from .trajectory import SEGMENT_NAMES, Trajectory, reference_from_task
+from .task import MIN_CUBE_SEPARATION, Task, grasp_frames
+from .trajectory import (
+    HOLD_SEGMENTS,
+    SEGMENT_NAMES,
+    TIME_SCALING_PEAK_RATE,
+    Trajectory,
+    _polynomial,
+    _steps,
+    reference_from_task,
+    reference_trajectory,
+)
 
 Array = NDArray[np.float64]
 ControlMode = Literal["speeds", "twist"]
@@ -356,6 +378,20 @@ def _count(value: Any, name: str, minimum: int) -> int:
 OPTION_KEYS: tuple[str, ...] = ("cube_initial", "cube_goal", "initial_config")
 """Keys ``reset(options=...)`` accepts."""
 
+_TRAJECTORY: dict[str, Any] = dict(reference_trajectory.__kwdefaults__ or {})
+"""The keyword defaults of ``trajectory.reference_trajectory``: the reference every episode tracks."""
+if _TRAJECTORY.get("method") != "screw" or _TRAJECTORY.get("k") != 1:  # pragma: no cover
+    raise RuntimeError("the engine's reference rows implement the screw method with k = 1 only")
+_GRASP, _STANDOFF = grasp_frames()
+_TERM_KEYS = tuple(f"reward_{name}" for name in rewards.TERM_NAMES)
+_RESET_CHUNK = 2048
+"""Lanes planned per batch in ``reset_lanes`` (the initial-configuration candidates take 6 kB a lane)."""
+_BATCH_REFILL_BELOW = 1024
+"""Lane count below which window refills are batched (``Engine._slack``)."""
+_REFILL_ROWS = 65536
+"""Reference rows computed per batch when windows are refilled (about 30 MB of temporaries)."""
+_HOLD = np.isin(np.arange(len(SEGMENT_NAMES)), HOLD_SEGMENTS)
+
 
 def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     """Check ``reset`` options and convert them to float arrays.
@@ -414,25 +450,51 @@ class Episode:
         cube_goal: cube goal (x, y, theta).
         cube_believed: the start the reference was planned for (true start minus the draw's offset).
         config0: (12,) the robot's first configuration.
-        reference: the planned reference trajectory.
         draw: the perturbation parameters.
         max_steps: the episode's step limit.
+        waypoints: (9, 4, 4) the reference's waypoints (``trajectory.segment_waypoints``).
+        segment_steps: the eight segments' step counts; the reference has 1 + their sum rows.
     """
 
     cube_initial: tuple[float, float, float]
     cube_goal: tuple[float, float, float]
     cube_believed: tuple[float, float, float]
     config0: Array
-    reference: Trajectory
     draw: perturb.EpisodeDraw
     max_steps: int
+    waypoints: Array
+    segment_steps: tuple[int, ...]
+
+    @cached_property
+    def reference(self) -> Trajectory:
+        """The planned reference, ``reference_from_task`` of the believed start and the goal."""
+        return reference_from_task(Task(cube_initial=self.cube_believed, cube_goal=self.cube_goal))
+
+
+class _Plans(NamedTuple):
+    """Episodes of k lanes as arrays (what ``Engine`` loads; ``Episode`` is one row of it)."""
+
+    cube_initial: Array  # (k, 3) true starts
+    cube_goal: Array  # (k, 3)
+    cube_believed: Array  # (k, 3)
+    config0: Array  # (k, 12)
+    draws: list[perturb.EpisodeDraw]
+    waypoints: Array  # (k, 9, 4, 4)
+    twists: Array  # (k, 8, 6) body twist log(W_i^-1 W_i+1) of each segment
+    steps: NDArray[np.int64]  # (k, 8) segment step counts
+    max_steps: NDArray[np.int64]  # (k,)
 
 
 def _uniform_pose(
     rng: np.random.Generator, box: tuple[tuple[float, ...], tuple[float, ...]]
 ) -> tuple[float, float, float]:
-    x, y, th = rng.uniform(np.asarray(box[0]), np.asarray(box[1]))
-    return float(x), float(y), float(th)
+    """``rng.uniform(box[0], box[1])`` bit for bit (numpy draws ``low + (high - low) * random()``).
+
+    Without ``Generator.uniform``'s checks on array bounds, ~10 times faster.
+    """
+    (l0, l1, l2), (h0, h1, h2) = box
+    r0, r1, r2 = rng.random(3).tolist()
+    return l0 + (h0 - l0) * r0, l1 + (h1 - l1) * r1, l2 + (h2 - l2) * r2
 
 
 def initial_errors(configs: Array, T_ref: Array = T_SE_INITIAL_REFERENCE) -> tuple[Array, Array]:
@@ -450,6 +512,35 @@ def initial_errors(configs: Array, T_ref: Array = T_SE_INITIAL_REFERENCE) -> tup
     return angle, np.linalg.norm(T[:, :3, 3] - T_ref[:3, 3], axis=1)
 
 
+def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges) -> Array:
+    """``sample_initial_config`` for several generators at once: (k, 12), one per generator.
+
+    Each generator draws exactly what ``sample_initial_config`` draws from it (one batch of 64
+    candidates per try until one fits); only the error checks are batched over the generators.
+    """
+    lo, hi = INITIAL_CONFIG_CENTRE - INITIAL_CONFIG_SPREAD, INITIAL_CONFIG_CENTRE + INITIAL_CONFIG_SPREAD
+    span = hi - lo
+    a_lo, a_hi = ranges.initial_error_angle
+    d_lo, d_hi = ranges.initial_error_distance
+    out = np.zeros((len(rngs), N_CONFIG))
+    pending = np.arange(len(rngs))
+    for _ in range(_MAX_TRIES):
+        q = np.zeros((len(pending), _CANDIDATES, N_CONFIG))
+        for j, i in enumerate(pending):  # rng.uniform(lo, hi, (64, 8)) bit for bit, see _uniform_pose
+            q[j, :, :8] = lo + span * rngs[i].random((_CANDIDATES, 8))
+        angle, dist = initial_errors(q.reshape(-1, N_CONFIG))
+        ok = ((angle >= a_lo) & (angle <= a_hi) & (dist >= d_lo) & (dist <= d_hi)).reshape(len(pending), -1)
+        found = ok.any(axis=1)
+        out[pending[found]] = q[found, ok[found].argmax(axis=1)]
+        pending = pending[~found]
+        if not len(pending):
+            return out
+    raise ValueError(
+        f"no initial configuration within initial_error_angle={ranges.initial_error_angle} rad and "
+        f"initial_error_distance={ranges.initial_error_distance} m was found; widen the ranges"
+    )
+
+
 def sample_initial_config(rng: np.random.Generator, ranges: EpisodeRanges) -> Array:
     """Draw a (12,) initial configuration whose gripper error lies within ``ranges``.
 
@@ -459,20 +550,88 @@ def sample_initial_config(rng: np.random.Generator, ranges: EpisodeRanges) -> Ar
     Raises:
         ValueError: no candidate met the ranges in 200 batches (the ranges are too tight).
     """
-    lo, hi = INITIAL_CONFIG_CENTRE - INITIAL_CONFIG_SPREAD, INITIAL_CONFIG_CENTRE + INITIAL_CONFIG_SPREAD
-    a_lo, a_hi = ranges.initial_error_angle
-    d_lo, d_hi = ranges.initial_error_distance
-    for _ in range(_MAX_TRIES):
-        q = np.zeros((_CANDIDATES, N_CONFIG))
-        q[:, :8] = rng.uniform(lo, hi, size=(_CANDIDATES, 8))
-        angle, dist = initial_errors(q)
-        ok = np.flatnonzero((angle >= a_lo) & (angle <= a_hi) & (dist >= d_lo) & (dist <= d_hi))
-        if ok.size:
-            return q[ok[0]]
-    raise ValueError(
-        f"no initial configuration within initial_error_angle={ranges.initial_error_angle} rad and "
-        f"initial_error_distance={ranges.initial_error_distance} m was found; widen the ranges"
+    return _initial_configs([rng], ranges)[0]
+
+
+def _cube_frames(poses: Array) -> Array:
+    """(k, 4, 4) ``task.cube_pose`` of (k, 3) floor poses."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    T = np.zeros((len(poses), 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, 0, 3], T[:, 1, 3], T[:, 2, 3] = poses[:, 0], poses[:, 1], CUBE_SIDE / 2.0
+    return T
+
+
+def _check_tasks(starts: Array, goals: Array) -> None:
+    """Raise ``Task``'s ValueError for the first (start, goal) pair it would refuse, if any."""
+    reach = np.maximum(np.hypot(starts[:, 0], starts[:, 1]), np.hypot(goals[:, 0], goals[:, 1]))
+    gap = np.hypot(starts[:, 0] - goals[:, 0], starts[:, 1] - goals[:, 1])
+    for i in np.flatnonzero((reach > WORKSPACE_RADIUS) | (gap < MIN_CUBE_SEPARATION)):
+        Task(cube_initial=tuple(starts[i]), cube_goal=tuple(goals[i]))
+
+
+def _plan_references(believed: Array, goals: Array) -> tuple[Array, Array, NDArray[np.int64]]:
+    """Waypoints (k, 9, 4, 4), segment twists (k, 8, 6) and step counts (k, 8) of k tasks.
+
+    The same numpy operations as ``trajectory.segment_waypoints`` and the duration rule of
+    ``trajectory.segment_durations`` (with ``reference_trajectory``'s defaults), batched over
+    the tasks; each task's numbers equal those of ``reference_from_task`` bit for bit.
+    """
+    k = len(believed)
+    T_sc0, T_sc1 = _cube_frames(believed), _cube_frames(goals)
+    start_standoff, start_grasp = T_sc0 @ _STANDOFF, T_sc0 @ _GRASP
+    goal_standoff, goal_grasp = T_sc1 @ _STANDOFF, T_sc1 @ _GRASP
+    first = np.broadcast_to(T_SE_INITIAL_REFERENCE, (k, 4, 4))
+    start = [start_standoff, start_grasp, start_grasp, start_standoff]
+    goal = [goal_standoff, goal_grasp, goal_grasp, goal_standoff]
+    W = np.stack([first, *start, *goal], axis=1)  # segment_waypoints' order
+    V = log6(trans_inv(W[:, :-1]) @ W[:, 1:])  # (k, 8, 6)
+    angle = np.linalg.norm(V[..., :3], axis=-1)
+    length = np.linalg.norm(V[..., 3:], axis=-1)  # screw: |v_b| is the {e} origin's speed per unit s
+    rate = TIME_SCALING_PEAK_RATE[_TRAJECTORY["time_scaling"]]
+    T = np.maximum(
+        rate * np.maximum(length / _TRAJECTORY["max_linear_speed"], angle / _TRAJECTORY["max_angular_speed"]),
+        _TRAJECTORY["min_duration"],
     )
+    # trajectory._steps is ceil(round(T / DT, 6)): that is ceil(T / DT) unless T / DT lies just
+    # above a whole number, where the rounding may take it down; those few go through _steps.
+    v = T / DT
+    steps = np.ceil(v).astype(np.int64)
+    for i, j in zip(*np.nonzero(v - np.floor(v) < 1e-5), strict=True):
+        steps[i, j] = _steps(float(T[i, j]))
+    steps[:, _HOLD] = _steps(_TRAJECTORY["gripper_time"])
+    return W, V, steps
+
+
+def _sample_plans(
+    config: EngineConfig,
+    rngs: Sequence[np.random.Generator],
+    options: Sequence[Mapping[str, Any] | None],
+) -> _Plans:
+    """Draw k episodes (one per generator, all distinct) and plan their references, batched."""
+    opts = [validate_options(o) for o in options]
+    draws, starts, goals = [], [], []
+    for rng in rngs:  # the draw order of sample_episode: perturbation, start, goal, then config
+        draws.append(perturb.sample_episode(config.perturbation, rng))
+        starts.append(_uniform_pose(rng, config.ranges.cube_initial))
+        goals.append(_uniform_pose(rng, config.ranges.cube_goal))
+    q0 = _initial_configs(rngs, config.ranges)
+    for i, o in enumerate(opts):
+        starts[i] = o.get("cube_initial", starts[i])
+        goals[i] = o.get("cube_goal", goals[i])
+        if "initial_config" in o:
+            q0[i] = o["initial_config"]
+    start = np.array(starts, dtype=np.float64)
+    goal = np.array(goals, dtype=np.float64)
+    believed = start - np.array([d.cube_offset for d in draws])
+    _check_tasks(believed, goal)  # the reference is planned for the believed start
+    _check_tasks(start, goal)
+    W, V, steps = _plan_references(believed, goal)
+    length = 1 + steps.sum(axis=1)
+    limit = config.max_episode_steps
+    max_steps = np.full(len(rngs), limit, dtype=np.int64) if limit else length - 1 + config.episode_margin
+    return _Plans(start, goal, believed, q0, draws, W, V, steps, max_steps)
 
 
 def sample_episode(
@@ -494,26 +653,20 @@ def sample_episode(
     Raises:
         ValueError: bad options, or ranges from which no valid episode can be drawn.
     """
-    opts = validate_options(options)
-    draw = perturb.sample_episode(config.perturbation, rng)
-    start = _uniform_pose(rng, config.ranges.cube_initial)
-    goal = _uniform_pose(rng, config.ranges.cube_goal)
-    q0 = sample_initial_config(rng, config.ranges)
-    start = opts.get("cube_initial", start)
-    goal = opts.get("cube_goal", goal)
-    believed = tuple(float(v) for v in np.asarray(start) - draw.cube_offset)
-    task = Task(cube_initial=believed, cube_goal=goal)  # ValueError on overlap
-    Task(cube_initial=start, cube_goal=goal)
-    reference = reference_from_task(task)
-    max_steps = config.max_episode_steps or (len(reference) - 1 + config.episode_margin)
+    p = _sample_plans(config, [rng], [options])
+
+    def triple(a: Array) -> tuple[float, float, float]:
+        return float(a[0]), float(a[1]), float(a[2])
+
     return Episode(
-        cube_initial=start,
-        cube_goal=goal,
-        cube_believed=(believed[0], believed[1], believed[2]),
-        config0=opts.get("initial_config", q0),
-        reference=reference,
-        draw=draw,
-        max_steps=max_steps,
+        cube_initial=triple(p.cube_initial[0]),
+        cube_goal=triple(p.cube_goal[0]),
+        cube_believed=triple(p.cube_believed[0]),
+        config0=p.config0[0],
+        draw=p.draws[0],
+        max_steps=int(p.max_steps[0]),
+        waypoints=p.waypoints[0],
+        segment_steps=tuple(int(s) for s in p.steps[0]),
     )
 
 
@@ -524,13 +677,14 @@ class StepResult(NamedTuple):
     """What ``Engine.step`` returns, one entry per lane.
 
     Attributes:
-        obs: (N, OBS_DIM) float64 observations.
+        obs: (N, OBS_DIM) observations, of the engine's ``obs_dtype`` (float64 by default).
         reward: (N,) float64.
         terminated: (N,) bool: success or unrecoverable failure.
         truncated: (N,) bool: the step limit, when not terminated.
         info: {name: (N, ...) array}: ``is_success``, ``Xerr``, ``Xerr_true``, ``grasped``,
             ``joint_limit_contacts``, ``joint_limit_contacts_total``, ``cube_event``,
-            ``failure`` and ``reward_<term>`` for each reward term.
+            ``failure`` and ``reward_<term>`` for each reward term. Every array is new (none
+            shares memory with the engine).
     """
 
     obs: Array
@@ -574,58 +728,181 @@ class PolicySettings:
         return dict(OBS_INDEX)
 
 
+def controller_settings(controller: Controller, dt: float = DT) -> Array:
+    """The packed (``_kernels.S_SIZE``,) settings of a controller's J_e solve and integral clip.
+
+    What ``control.pi_step`` builds from the same controller (read-only: it is cached).
+    """
+    c = controller
+    return _settings(c.limits, c.speed_limit, dt, c.method, c.rcond, MAX_PASSES, c.solver, c.integral_limit)
+
+
+def _pack_config(cfg: EngineConfig) -> Array:
+    """The (``_engine_kernels.C_SIZE``,) settings vector of the step kernel."""
+    c, p, g = cfg.controller, cfg.perturbation, GEOMETRY
+    v = np.zeros(EK.C_SIZE)
+    v[EK.C_GEO : EK.C_GEO + len(_geo(g))] = _geo(g)
+    v[EK.C_SET : EK.C_SET + len(controller_settings(c))] = controller_settings(c)
+    v[EK.C_KP : EK.C_KP + 36] = c.Kp.ravel()
+    v[EK.C_KI : EK.C_KI + 36] = c.Ki.ravel()
+    v[EK.C_TWIST : EK.C_TWIST + 6] = cfg.twist_scale
+    v[EK.C_H0 : EK.C_H0 + 12] = g.H0.ravel()
+    v[EK.C_INV_LW] = 1.0 / (g.half_length + g.half_width)
+    v[EK.C_SPEED_NOISE], v[EK.C_CHASSIS_NOISE] = p.speed_noise, p.chassis_noise
+    v[EK.C_EXACT], v[EK.C_NOISE] = float(p.odometry_exact), float(p.per_step_noise)
+    v[EK.C_TWIST_MODE], v[EK.C_DENSE] = float(cfg.control_mode == "twist"), float(cfg.reward_type == "dense")
+    v[EK.C_WEIGHTS : EK.C_WEIGHTS + 6] = [getattr(cfg.reward_weights, t) for t in rewards.TERM_NAMES]
+    gt, pt = cfg.grasp_tolerance, cfg.place_tolerance
+    v[EK.C_GRASP : EK.C_GRASP + 4] = gt.position, gt.centering, gt.approach_angle, gt.alignment
+    v[EK.C_PLACE : EK.C_PLACE + 3] = pt.position, pt.yaw, pt.max_drop_height
+    v[EK.C_CONTACT_TOL] = JOINT_CONTACT_TOL
+    return v
+
+
 class Engine(PolicySettings):
     """N lanes of the pick-and-place task, stepped together.
 
     Args:
         num_lanes: N >= 1.
         config: settings shared by every lane.
-        capacity: initial reference rows per lane; grows when a longer reference arrives.
+        window: reference rows each lane holds at a time (>= 2); the window is refilled from the
+            lane's plan every ``window - 1`` steps. The state of a lane takes about
+            ``2.4 + 0.1 * window`` kB (8.5 kB at the default 64).
+        obs_dtype: dtype of the observations the engine returns, float64 or float32 (the kernels
+            write them directly; float32 rounds the float64 values as ``astype`` does).
 
-    Attributes:
+    Attributes (views of the packed state, one row per lane; writes go through):
         q_true: (N, 12) true configurations.
         q_bel: (N, 12) believed configurations (odometry chassis; arm and wheels equal q_true).
         u_act: (N, 9) actual wheel and joint speeds of the last step, rad/s.
         integral: (N, 6) PI integral of the last observation.
         X_err: (N, 6) error twist of the last observation.
         steps: (N,) steps taken in the current episode.
-        ref_poses: (N, capacity, 4, 4) each lane's reference, padded with its last pose.
-        ref_gripper: (N, capacity) reference gripper flags, padded.
-        ref_segment: (N, capacity) reference segment index, padded.
         ref_len: (N,) reference rows.
         max_steps: (N,) step limit of each episode.
-        cube: the cubes (a batched ``CubeState``).
+        cube: the cubes (a batched ``CubeState``; its arrays are views, except ``grasped`` and
+            ``event``, which are copies).
+        cube_initial, cube_goal, cube_believed: (N, 3) floor poses of each episode.
+        goal_vec: (N, 5) goal vectors (``rewards.goal_vector``) of the goals.
     """
 
-    def __init__(self, num_lanes: int, config: EngineConfig | None = None, capacity: int = 3072) -> None:
+    def __init__(
+        self,
+        num_lanes: int,
+        config: EngineConfig | None = None,
+        window: int = 64,
+        obs_dtype: npt.DTypeLike = np.float64,
+    ) -> None:
         self.n = _count(num_lanes, "num_lanes", 1)
         self.config = config if config is not None else EngineConfig()
-        n, c = self.n, _count(capacity, "capacity", 2)
-        self._lanes = np.arange(n)
-        self._limit = self.config.speed_vector
-        self._exact = self.config.perturbation.odometry_exact
-        self.q_true = np.zeros((n, N_CONFIG))
-        self.q_bel = np.zeros((n, N_CONFIG))
-        self.u_act = np.zeros((n, N_CONTROLS))
-        self.integral = np.zeros((n, 6))
-        self.X_err = np.zeros((n, 6))
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.ref_poses = np.broadcast_to(np.eye(4), (n, c, 4, 4)).copy()
-        self.ref_gripper = np.zeros((n, c))
-        self.ref_segment = np.zeros((n, c), dtype=np.int64)
-        self.ref_len = np.full(n, 2, dtype=np.int64)
-        self.max_steps = np.ones(n, dtype=np.int64)
-        self.cube = CubeState.at_rest(np.ones(n), np.zeros(n), np.zeros(n))
+        self.obs_dtype = np.dtype(obs_dtype)
+        if self.obs_dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
+            raise ValueError(f"obs_dtype must be float64 or float32, got {self.obs_dtype}")
+        n, w = self.n, _count(window, "window", 2)
+        self._cfg = _pack_config(self.config)
+        self._f = np.zeros((n, EK.F_SIZE))
+        self._i = np.zeros((n, EK.I_SIZE), dtype=np.int64)
+        self._key = np.zeros(n, dtype=np.uint64)
+        self._win = np.zeros((n, w, EK.WINDOW_ROW))
+        self._wp = np.broadcast_to(np.eye(4), (n, 9, 4, 4)).copy()  # plan: waypoints
+        self._twists = np.zeros((n, 8, 6))  # plan: segment twists
+        self._seg_steps = np.ones((n, 8), dtype=np.int64)  # plan: segment step counts
+        self._rows = np.arange(w)
+        self._ucmd = np.zeros((1, N_CONTROLS))  # step_span's twist-mode input, unused in speeds mode
+        self._out: tuple[Any, ...] | None = None  # the buffers of step(reuse_outputs=True), made on first use
+        # Below ~1000 lanes a refill's fixed cost (~0.1 ms) outweighs its rows: when one lane must
+        # refill, those due within a quarter window come along, so refills come ~w/4 steps apart.
+        self._slack = w // 4 if n < _BATCH_REFILL_BELOW else 0
+        self._action_dim = self.config.action_dim
+        self._twist = self.config.control_mode == "twist"
+        self._dense = self.config.reward_type == "dense"
         self.cube_initial = np.zeros((n, 3))
         self.cube_goal = np.zeros((n, 3))
         self.cube_believed = np.zeros((n, 3))
-        self.T_sg = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
         self.goal_vec = np.zeros((n, rewards.GOAL_DIM))
-        self.slip = np.zeros((n, 4))
-        self.lag_beta = np.zeros(n)
-        self.noise_key = np.zeros(n, dtype=np.uint64)
-        self.released = np.zeros(n, dtype=bool)
-        self.contacts_total = np.zeros(n, dtype=np.int64)
+        idle = _Plans(
+            np.tile([1.0, 0.0, 0.0], (n, 1)),
+            np.tile([0.0, -1.0, 0.0], (n, 1)),
+            np.tile([1.0, 0.0, 0.0], (n, 1)),
+            np.zeros((n, N_CONFIG)),
+            [perturb.EpisodeDraw(np.zeros(4), 0.0, np.zeros(3), 0)] * n,
+            self._wp.copy(),
+            self._twists.copy(),
+            np.ones((n, 8), dtype=np.int64),
+            np.ones(n, dtype=np.int64),
+        )
+        self._load(np.arange(n), idle)  # a valid state before the first reset (all at rest)
+
+    # ---- views of the packed state ------------------------------------------------------
+
+    def _fv(self, start: int, width: int) -> Array:
+        return self._f[:, start : start + width]
+
+    @property
+    def q_true(self) -> Array:
+        """(N, 12) true configurations (a view)."""
+        return self._fv(EK.F_Q_TRUE, N_CONFIG)
+
+    @property
+    def q_bel(self) -> Array:
+        """(N, 12) believed configurations (a view)."""
+        return self._fv(EK.F_Q_BEL, N_CONFIG)
+
+    @property
+    def u_act(self) -> Array:
+        """(N, 9) actual speeds of the last step, rad/s (a view)."""
+        return self._fv(EK.F_U, N_CONTROLS)
+
+    @property
+    def integral(self) -> Array:
+        """(N, 6) PI integral of the last observation (a view)."""
+        return self._fv(EK.F_INTEGRAL, 6)
+
+    @property
+    def X_err(self) -> Array:
+        """(N, 6) error twist of the last observation (a view)."""
+        return self._fv(EK.F_X_ERR, 6)
+
+    @property
+    def T_sg(self) -> Array:
+        """(N, 4, 4) goal frames (a view)."""
+        return self._fv(EK.F_T_SG, 16).reshape(self.n, 4, 4)
+
+    @property
+    def steps(self) -> NDArray[np.int64]:
+        """(N,) steps taken in the current episode (a view)."""
+        return self._i[:, EK.I_STEPS]
+
+    @property
+    def ref_len(self) -> NDArray[np.int64]:
+        """(N,) reference rows (a view)."""
+        return self._i[:, EK.I_LEN]
+
+    @property
+    def max_steps(self) -> NDArray[np.int64]:
+        """(N,) step limit of each episode (a view)."""
+        return self._i[:, EK.I_MAX]
+
+    @property
+    def contacts_total(self) -> NDArray[np.int64]:
+        """(N,) joint-limit contacts in the current episode (a view)."""
+        return self._i[:, EK.I_CONTACTS]
+
+    @property
+    def released(self) -> NDArray[np.bool_]:
+        """(N,) the cube was let go properly since its last capture (a copy)."""
+        return self._i[:, EK.I_RELEASED] != 0
+
+    @property
+    def cube(self) -> CubeState:
+        """The cubes as a batched ``CubeState`` (T_sc, T_ec, drop_height views; grasped, event copies)."""
+        return CubeState(
+            T_sc=self._fv(EK.F_T_SC, 16).reshape(self.n, 4, 4),
+            grasped=self._i[:, EK.I_GRASPED] != 0,
+            T_ec=self._fv(EK.F_T_EC, 16).reshape(self.n, 4, 4),
+            event=self._i[:, EK.I_EVENT].astype(np.int8),
+            drop_height=self._f[:, EK.F_DROP],
+        )
 
     # ---- reset ------------------------------------------------------------------------
 
@@ -662,21 +939,30 @@ class Engine(PolicySettings):
             raise ValueError(
                 f"need one options entry per reset lane: {len(idx)} lanes, {len(per_lane)} entries"
             )
-        episodes = [sample_episode(self.config, rng, opt) for rng, opt in zip(rngs, per_lane, strict=True)]
-        self._grow(max(len(e.reference) for e in episodes))
-        for i, ep in zip(idx, episodes, strict=True):
-            self._load(int(i), ep)
-        m = self._measure(idx, self._rows(idx))
-        self.X_err[idx], self.integral[idx] = m.X_err, m.integral
-        obs = self._observe(idx, m)
+        shared = len({id(r) for r in rngs}) < len(rngs)  # then draw lane after lane, in order
+        step = 1 if shared else _RESET_CHUNK  # chunks bound the planning's temporaries
+        for c in range(0, len(idx), step):
+            self._load(
+                idx[c : c + step], _sample_plans(self.config, rngs[c : c + step], per_lane[c : c + step])
+            )
+        obs, xerr = self._observe(idx, measure=True)
+        k = len(idx)
+        zeros = np.zeros(k, dtype=bool)
         info: dict[str, Any] = {
-            "cube_initial": self.cube_initial[idx].copy(),
-            "cube_goal": self.cube_goal[idx].copy(),
-            "cube_initial_believed": self.cube_believed[idx].copy(),
-            "initial_config": self.q_true[idx].copy(),
-            "reference_length": self.ref_len[idx].copy(),
-            "max_episode_steps": self.max_steps[idx].copy(),
-            **self._reset_info(idx, m),
+            "cube_initial": self.cube_initial[idx],
+            "cube_goal": self.cube_goal[idx],
+            "cube_initial_believed": self.cube_believed[idx],
+            "initial_config": self._f[idx, EK.F_Q_TRUE : EK.F_Q_TRUE + N_CONFIG],
+            "reference_length": self._i[idx, EK.I_LEN],
+            "max_episode_steps": self._i[idx, EK.I_MAX],
+            "is_success": zeros,
+            "Xerr": xerr[0],
+            "Xerr_true": xerr[1],
+            "grasped": zeros.copy(),
+            "joint_limit_contacts": np.zeros(k, dtype=np.int64),
+            "joint_limit_contacts_total": np.zeros(k, dtype=np.int64),
+            "cube_event": np.zeros(k, dtype=np.int8),
+            "failure": zeros.copy(),
         }
         return obs, info
 
@@ -691,61 +977,109 @@ class Engine(PolicySettings):
             raise ValueError(f"lanes must be distinct indices in [0, {self.n}), got {a.tolist()}")
         return a
 
-    def _grow(self, rows: int) -> None:
-        cap = self.ref_poses.shape[1]
-        if rows <= cap:
-            return
-        new = max(rows, int(cap * 1.25))
-        pad = new - cap
-        self.ref_poses = np.concatenate(
-            [self.ref_poses, np.repeat(self.ref_poses[:, -1:], pad, axis=1)], axis=1
+    def _load(self, idx: NDArray[np.int64], p: _Plans) -> None:
+        """Write k lanes' episodes into the state and fill their reference windows from row 0."""
+        f, it = self._f, self._i
+        f[idx] = 0.0
+        f[idx, EK.F_Q_TRUE : EK.F_Q_TRUE + N_CONFIG] = p.config0
+        f[idx, EK.F_Q_BEL : EK.F_Q_BEL + N_CONFIG] = p.config0
+        f[idx, EK.F_T_SC : EK.F_T_SC + 16] = CubeState.at_rest(*p.cube_initial.T).T_sc.reshape(-1, 16)
+        f[idx, EK.F_T_EC : EK.F_T_EC + 16] = np.eye(4).ravel()
+        T_sg = _cube_frames(p.cube_goal)
+        f[idx, EK.F_T_SG : EK.F_T_SG + 16] = T_sg.reshape(-1, 16)
+        f[idx, EK.F_GOAL : EK.F_GOAL + 3] = p.cube_goal
+        f[idx, EK.F_DROP] = np.nan
+        f[idx, EK.F_SLIP : EK.F_SLIP + 4] = [d.slip for d in p.draws]
+        f[idx, EK.F_BETA] = [d.lag_beta for d in p.draws]
+        it[idx] = 0
+        it[idx, EK.I_LEN] = 1 + p.steps.sum(axis=1)
+        it[idx, EK.I_MAX] = p.max_steps
+        it[idx, EK.I_ENDS : EK.I_ENDS + 8] = np.cumsum(p.steps, axis=1)
+        self._key[idx] = np.array([d.noise_key for d in p.draws], dtype=np.uint64)
+        self._wp[idx], self._twists[idx], self._seg_steps[idx] = p.waypoints, p.twists, p.steps
+        self.cube_initial[idx], self.cube_goal[idx], self.cube_believed[idx] = (
+            p.cube_initial,
+            p.cube_goal,
+            p.cube_believed,
         )
-        self.ref_gripper = np.concatenate(
-            [self.ref_gripper, np.repeat(self.ref_gripper[:, -1:], pad, axis=1)], axis=1
-        )
-        self.ref_segment = np.concatenate(
-            [self.ref_segment, np.repeat(self.ref_segment[:, -1:], pad, axis=1)], axis=1
-        )
+        self.goal_vec[idx] = rewards.goal_vector(T_sg, p.cube_goal[:, 2])
+        self._refill(idx, np.zeros(len(idx), dtype=np.int64))
 
-    def _load(self, i: int, ep: Episode) -> None:
-        """Write one lane's episode into the arrays."""
-        ref = ep.reference
-        L = len(ref)
-        self.ref_poses[i, :L] = ref.poses
-        self.ref_poses[i, L:] = ref.poses[-1]
-        self.ref_gripper[i, :L] = ref.gripper
-        self.ref_gripper[i, L:] = ref.gripper[-1]
-        self.ref_segment[i, :L] = ref.segment
-        self.ref_segment[i, L:] = ref.segment[-1]
-        self.ref_len[i] = L
-        self.max_steps[i] = ep.max_steps
-        self.q_true[i] = ep.config0
-        self.q_bel[i] = ep.config0
-        self.u_act[i] = 0.0
-        self.integral[i] = 0.0
-        self.steps[i] = 0
-        self.cube_initial[i] = ep.cube_initial
-        self.cube_goal[i] = ep.cube_goal
-        self.cube_believed[i] = ep.cube_believed
-        self.T_sg[i] = cube_pose(*ep.cube_goal)
-        self.goal_vec[i] = rewards.goal_vector(self.T_sg[i : i + 1], np.array([ep.cube_goal[2]]))[0]
-        self.slip[i] = ep.draw.slip
-        self.lag_beta[i] = ep.draw.lag_beta
-        self.noise_key[i] = np.uint64(ep.draw.noise_key)
-        self.released[i] = False
-        self.contacts_total[i] = 0
-        c = self.cube
-        fresh = CubeState.at_rest(*ep.cube_initial)
-        c.T_sc[i], c.grasped[i], c.T_ec[i] = fresh.T_sc, False, fresh.T_ec
-        c.event[i], c.drop_height[i] = 0, np.nan
+    # ---- reference rows ---------------------------------------------------------------
+
+    def _reference_rows(self, idx: NDArray[np.int64], rows: NDArray[np.int64]) -> Array:
+        """(k, m, 4, 4) reference poses of lanes ``idx`` at rows (k, m) (clamped to the last row)."""
+        k, m = rows.shape
+        dst = np.empty((k, m, EK.WINDOW_ROW))
+        self._rows_into(np.ascontiguousarray(idx, dtype=np.int64), np.arange(k), rows, dst)
+        out = np.zeros((k, m, 4, 4))
+        out[:, :, :3, :] = dst.reshape(k, m, 3, 4)
+        out[:, :, 3, 3] = 1.0
+        return out
+
+    def _rows_into(
+        self, idx: NDArray[np.int64], dlanes: NDArray[np.int64], rows: NDArray[np.int64], dst: Array
+    ) -> None:
+        """Rows (k, m) of lanes ``idx`` into ``dst[dlanes[a], p]`` (top three rows of each pose).
+
+        ``trajectory.reference_trajectory``'s operations, element by element (the module
+        docstring): ``_engine_kernels.rows_prep`` sorts copies from motion rows, whose time
+        scaling is ``trajectory._polynomial`` and pose ``W_i @ exp6(s V_i)`` with numpy's product.
+        """
+        total = rows.size
+        u = np.empty(total)
+        mlane, mseg, ma, mp = (np.empty(total, dtype=np.int64) for _ in range(4))
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        M = EK.rows_prep(idx, dlanes, rows, self._i, self._seg_steps, self._wp, dst, u, mlane, mseg, ma, mp)
+        if M:
+            s = _polynomial(u[:M], _TRAJECTORY["time_scaling"])
+            W, E = np.empty((M, 4, 4)), np.empty((M, 4, 4))
+            EK.run(EK.rows_exp_span, M, EK.ROWS_EXP_SCRATCH, s, mlane, mseg, self._wp, self._twists, W, E)
+            EK.rows_store(EK.matmul(W, E), ma, mp, dst)
+
+    def _refill(self, idx: NDArray[np.int64], base: NDArray[np.int64]) -> None:
+        """Fill the windows of lanes ``idx`` with their reference rows base .. base + window - 1."""
+        w = len(self._rows)
+        step = max(1, _REFILL_ROWS // w)  # lanes per chunk: bounded temporaries for huge batches
+        for c in range(0, len(idx), step):
+            i, b = np.ascontiguousarray(idx[c : c + step], dtype=np.int64), base[c : c + step]
+            self._rows_into(i, i, b[:, None] + self._rows, self._win)
+            self._i[i, EK.I_BASE] = b
+
+    def reference(self, lane: int) -> Trajectory:
+        """The whole reference lane ``lane`` tracks, ``trajectory.reference_from_task`` of its task."""
+        believed = tuple(float(v) for v in self.cube_believed[lane])
+        goal = tuple(float(v) for v in self.cube_goal[lane])
+        return reference_from_task(Task(cube_initial=believed, cube_goal=goal))  # type: ignore[arg-type]
+
+    def _current_rows(self) -> NDArray[np.int64]:
+        return np.minimum(self.steps, self.ref_len - 1)
+
+    def reference_now(self) -> Array:
+        """(N, 4, 4) the reference pose X_d of each lane's current row."""
+        return self._reference_rows(np.arange(self.n), self._current_rows()[:, None])[:, 0]
+
+    def segment_now(self) -> NDArray[np.int64]:
+        """(N,) the 0-based reference segment of each lane's current row."""
+        rows = self._current_rows()
+        ends = self._i[:, EK.I_ENDS : EK.I_ENDS + 8]
+        return np.minimum((rows[:, None] > ends).sum(axis=1), 7)
+
+    def gripper_now(self) -> Array:
+        """(N,) the gripper flag of each lane's current row (0 open, 1 closed)."""
+        return np.asarray(EK._SEG_GRIPPER)[self.segment_now()]
 
     # ---- step -------------------------------------------------------------------------
 
-    def step(self, actions: Array) -> StepResult:
+    def step(self, actions: Array, reuse_outputs: bool = False) -> StepResult:
         """Advance every lane by one 0.01 s step (see the module docstring).
 
         Args:
-            actions: (N, action_dim) normalised actions; values are clipped to [-1, 1].
+            actions: (N, action_dim) finite normalised actions; values are clipped to [-1, 1]
+                (the envs check finiteness; the engine does not).
+            reuse_outputs: write the result into buffers the engine keeps and reuses, valid
+                until the next step (for a caller that converts them at once, as the single
+                env does); by default every returned array is new.
 
         Returns:
             The StepResult of every lane.
@@ -753,208 +1087,99 @@ class Engine(PolicySettings):
         Raises:
             ValueError: ``actions`` has the wrong shape.
         """
-        cfg = self.config
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.n, cfg.action_dim):
-            raise ValueError(f"actions must have shape ({self.n}, {cfg.action_dim}), got {a.shape}")
-        a = np.clip(a, -1.0, 1.0)
-        contact = self._advance(a)
-        self.steps += 1
-        rows = self._rows(self._lanes)
-        T_se, event = self._step_cube(rows)
-        m = self._measure(self._lanes, rows, T_se)
-        self.X_err, self.integral = m.X_err, m.integral
-        captured = event == CubeEvent.CAPTURED
-        failure = (event == CubeEvent.CLOSED_ON_NOTHING) | (event == CubeEvent.DROPPED)
-        self.released = np.where(captured, False, self.released | (event == CubeEvent.RELEASED))
-        success = self._success()
-        terminated = success | failure
-        truncated = ~terminated & (self.steps >= self.max_steps)
-        n_contacts = contact.sum(axis=1)
-        self.contacts_total += n_contacts
-        X_err_true = m.X_err if self._exact else log6(trans_inv(T_se) @ m.X_d)
-        if cfg.reward_type == "dense":
-            terms = rewards.dense_terms(
-                X_err_true, captured, success, failure, n_contacts, a, cfg.reward_weights
-            )
-            reward = rewards.total(terms)
-        else:
-            reward = success.astype(np.float64)
-            terms = {"success": reward}
+        a = actions
+        if not (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous):
+            a = np.ascontiguousarray(a, dtype=np.float64)
+        n = self.n
+        if a.shape != (n, self._action_dim):
+            raise ValueError(f"actions must have shape ({n}, {self._action_dim}), got {a.shape}")
+        out = self._outputs() if not reuse_outputs else self._out or self._reusable()
+        obs, xerr, terms, flags, counts, event = out
+        ucmd = self._ucmd
+        if self._twist:
+            ucmd = np.empty((n, N_CONTROLS))
+            EK.run(EK.twist_span, n, EK.TWIST_SCRATCH, a, self._f, self._cfg, ucmd)
+        if EK.run(
+            EK.step_span, n, EK.STEP_SCRATCH, a, ucmd, self._f, self._i, self._key, self._win, self._cfg, *out
+        ):
+            idx = np.flatnonzero(flags[EK.B_REFILL] if not self._slack else self._due(self._slack))
+            self._refill(idx, self._i[idx, EK.I_STEPS] + 1)
         info: dict[str, NDArray[Any]] = {
-            "is_success": success,
-            "Xerr": m.X_err.copy(),
-            "Xerr_true": X_err_true.copy(),
-            "grasped": self.cube.grasped.copy(),
-            "joint_limit_contacts": n_contacts,
-            "joint_limit_contacts_total": self.contacts_total.copy(),
-            "cube_event": event.copy(),
-            "failure": failure,
-            **{f"reward_{k}": v for k, v in terms.items()},
+            "is_success": flags[EK.B_SUCCESS],
+            "Xerr": xerr[0],
+            "Xerr_true": xerr[1],
+            "grasped": flags[EK.B_GRASPED],
+            "joint_limit_contacts": counts[0],
+            "joint_limit_contacts_total": counts[1],
+            "cube_event": event,
+            "failure": flags[EK.B_FAILURE],
         }
-        return StepResult(self._observe(self._lanes, m), reward, terminated, truncated, info)
-
-    def _commanded_speeds(self, a: Array) -> Array:
-        """(N, 9) commanded speeds of the clipped actions, within the speed limit."""
-        cfg = self.config
-        if cfg.control_mode == "speeds":
-            return a * self._limit
-        c = cfg.controller
-        res = twist_to_speeds(
-            self.q_bel,
-            a * cfg.twist_scale,
-            jacobian(self.q_bel),
-            DT,
-            limits=c.limits,
-            method=c.method,
-            speed_limit=c.speed_limit,
-            rcond=c.rcond,
-            solver=c.solver,
-        )
-        return np.clip(res.speeds, -self._limit, self._limit)
-
-    def _advance(self, a: Array) -> NDArray[np.bool_]:
-        """Move the robots one step; returns the (N, 5) joints stopped at a bound."""
-        p = self.config.perturbation
-        limits = self.config.controller.limits
-        normals = (
-            perturb.hash_normal(self.noise_key, self.steps, perturb.N_NOISE) if p.per_step_noise else None
-        )
-        u = perturb.actuate(self.u_act, self._commanded_speeds(a), self.lag_beta, p.speed_noise, normals)
-        u = np.clip(u, -self._limit, self._limit)
-        q_free = next_state_unchecked(self.q_bel, u, DT, self._limit)
-        q_bel, stopped = clamp_to_limits(q_free, limits)
-        # Every joint past a bound stops there; a contact is counted when the command overshot it
-        # by more than float32 rounding of a normalised action can (a PI command that lands on
-        # the bound exactly, as the directional method's does, is no contact).
-        contact = (
-            stopped & (np.abs(q_free[:, ARM] - q_bel[:, ARM]) > JOINT_CONTACT_TOL)
-            if stopped.any()
-            else stopped
-        )
-        if self._exact:
-            q_true = q_bel
+        if self._dense:
+            for k, key in enumerate(_TERM_KEYS):
+                info[key] = terms[1 + k]
         else:
-            q_true = q_bel.copy()
-            inc = perturb.ground_increments(u[:, :4], self.slip, DT, p.chassis_noise, normals)
-            q_true[:, :3] = odometry(self.q_true[:, :3], inc)
-        if stopped.any():
-            u[:, 4:] = np.where(stopped, 0.0, u[:, 4:])  # a joint stopped at its bound has stopped
-        self.u_act, self.q_bel, self.q_true = u, q_bel, q_true
-        return contact
+            info["reward_success"] = terms[EK.T_REWARD]
+        return StepResult(obs, terms[EK.T_REWARD], flags[EK.B_TERMINATED], flags[EK.B_TRUNCATED], info)
 
-    def _rows(self, lanes: NDArray[np.int64]) -> NDArray[np.int64]:
-        """(n,) the reference row of each lane's current step, held at the last row."""
-        return np.minimum(self.steps[lanes], self.ref_len[lanes] - 1)
+    def _due(self, slack: int) -> NDArray[np.bool_]:
+        """(N,) lanes whose window runs out within ``slack`` steps (the kernel's refill test, ahead)."""
+        it = self._i
+        rows = np.minimum(it[:, EK.I_STEPS] + 2 + slack, it[:, EK.I_LEN] - 1)
+        return rows > it[:, EK.I_BASE] + len(self._rows) - 1
 
-    def _next_rows(self, lanes: NDArray[np.int64], rows: NDArray[np.int64]) -> NDArray[np.int64]:
-        """(n,) the row after ``rows``, held at the last row."""
-        return np.minimum(rows + 1, self.ref_len[lanes] - 1)
+    def _reusable(self) -> tuple[Any, ...]:
+        self._out = self._outputs()
+        return self._out
 
-    def _step_cube(self, rows: NDArray[np.int64]) -> tuple[Array, NDArray[np.int8]]:
-        """Advance the cubes with the true gripper poses; returns (T_se true (N, 4, 4), events)."""
-        T_se = ee_pose(self.q_true)
-        lanes = self._lanes
-        g_now = self.ref_gripper[lanes, rows]
-        g_prev = self.ref_gripper[lanes, np.maximum(rows - 1, 0)]
-        cube = self.cube
-        if not (cube.grasped.any() or np.any(g_now != g_prev)):
-            # No cube is carried and no gripper moves: step_cube would change nothing but the event.
-            self.cube = replace(cube, event=np.zeros(self.n, dtype=np.int8))
-        else:
-            cfg = self.config
-            self.cube = step_cube(cube, T_se, g_prev, g_now, cfg.grasp_tolerance, cfg.place_tolerance)
-        return T_se, self.cube.event
-
-    def _success(self) -> NDArray[np.bool_]:
-        """(N,) the reference is done and the cube rests on its goal within tolerance, let go properly."""
-        done = self.steps >= self.ref_len - 1
-        if not done.any():
-            return done
-        within = place_errors(self.cube.T_sc, self.cube_goal).within(self.config.place_tolerance)
-        return done & ~self.cube.grasped & self.released & within
+    def _outputs(self) -> tuple[Array, Array, Array, NDArray[np.bool_], NDArray[np.int64], NDArray[np.int8]]:
+        """New step_span output arrays: obs, xerr, terms, flags, counts, event."""
+        n = self.n
+        return (
+            np.empty((n, OBS_DIM), dtype=self.obs_dtype),
+            np.empty((2, n, 6)),
+            np.empty((7, n)),
+            np.empty((EK.B_SIZE, n), dtype=np.bool_),
+            np.empty((2, n), dtype=np.int64),
+            np.empty(n, dtype=np.int8),
+        )
 
     # ---- observation ------------------------------------------------------------------
 
-    class _Measured(NamedTuple):
-        T_se: Array  # (n, 4, 4) true end effector
-        X: Array  # (n, 4, 4) believed end effector
-        X_d: Array
-        X_d_next: Array
-        X_err: Array
-        integral: Array
-        rows: NDArray[np.int64]
-        next_rows: NDArray[np.int64]
-
-    def _measure(
-        self, lanes: NDArray[np.int64], rows: NDArray[np.int64], T_se: Array | None = None
-    ) -> Engine._Measured:
-        """X_err and the integral of the current rows, as ``feedback_control`` computes them."""
-        if T_se is None:
-            T_se = ee_pose(self.q_true[lanes])
-        X = T_se if self._exact else ee_pose(self.q_bel[lanes])
-        next_rows = self._next_rows(lanes, rows)
-        X_d = self.ref_poses[lanes, rows]
-        X_d_next = self.ref_poses[lanes, next_rows]
-        c = self.config.controller
-        out = feedback_control(X, X_d, X_d_next, c.Kp, c.Ki, self.integral[lanes], DT, c.integral_limit)
-        return Engine._Measured(T_se, X, X_d, X_d_next, out.X_err, out.integral, rows, next_rows)
-
-    def _observe(self, lanes: NDArray[np.int64], m: Engine._Measured) -> Array:
-        """(n, OBS_DIM) float64 observation of the lanes (a new array); blocks in OBS_FIELDS order."""
-        n = len(lanes)
-        q = self.q_bel[lanes]
-        poses = np.stack([m.X, m.X_d, m.X_d_next], axis=1)[:, :, :3]  # (n, 3, 3, 4)
-        # T_ec and T_eg: the true cube and goal seen from the true gripper (the wrist camera).
-        seen = trans_inv(m.T_se)[:, None] @ np.stack([self.cube.T_sc[lanes], self.T_sg[lanes]], axis=1)
-        segment = np.zeros((n, len(SEGMENT_NAMES)))
-        segment[np.arange(n), self.ref_segment[lanes, m.rows]] = 1.0
-        progress = np.minimum(self.steps[lanes] / (self.ref_len[lanes] - 1), 1.0)
-        return np.concatenate(
-            [
-                np.cos(q[:, :1]),
-                np.sin(q[:, :1]),
-                q[:, 1:3],
-                q[:, ARM],
-                self.ref_gripper[lanes, m.rows][:, None],
-                self.ref_gripper[lanes, m.next_rows][:, None],
-                np.concatenate([poses[..., :3].reshape(n, 3, 9), poses[..., 3]], axis=2).reshape(n, 36),
-                m.X_err,
-                m.integral,
-                np.concatenate(
-                    [seen[:, :, :3, 3], seen[:, :, :3, :2].transpose(0, 1, 3, 2).reshape(n, 2, 6)], axis=2
-                ).reshape(n, 18),
-                progress[:, None],
-                segment,
-            ],
-            axis=1,
+    def _observe(self, idx: NDArray[np.int64], measure: bool) -> tuple[Array, Array]:
+        k = len(idx)
+        obs = np.empty((k, OBS_DIM), dtype=self.obs_dtype)
+        xerr = np.empty((2, k, 6))
+        lanes = np.ascontiguousarray(idx, dtype=np.int64)
+        EK.run(
+            EK.observe_span,
+            k,
+            EK.OBSERVE_SCRATCH,
+            lanes,
+            measure,
+            self._f,
+            self._i,
+            self._win,
+            self._cfg,
+            obs,
+            xerr,
         )
+        return obs, xerr
 
-    def _reset_info(self, lanes: NDArray[np.int64], m: Engine._Measured) -> dict[str, NDArray[Any]]:
-        n = len(lanes)
-        X_err_true = m.X_err if self._exact else log6(trans_inv(m.T_se) @ m.X_d)
-        zeros = np.zeros(n, dtype=bool)
-        return {
-            "is_success": zeros,
-            "Xerr": m.X_err.copy(),
-            "Xerr_true": X_err_true.copy(),
-            "grasped": zeros.copy(),
-            "joint_limit_contacts": np.zeros(n, dtype=np.int64),
-            "joint_limit_contacts_total": np.zeros(n, dtype=np.int64),
-            "cube_event": np.zeros(n, dtype=np.int8),
-            "failure": zeros.copy(),
-        }
+    def observe(self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_]) -> Array:
+        """(k, OBS_DIM) observations of the lanes' current state (what their last step returned).
+
+        Raises:
+            ValueError: bad lanes.
+        """
+        return self._observe(self._lane_indices(lanes), measure=False)[0]
 
     # ---- views for wrappers -----------------------------------------------------------
 
-    def gripper_now(self) -> Array:
-        """(N,) the gripper flag of each lane's current row (0 open, 1 closed)."""
-        return self.ref_gripper[self._lanes, self._rows(self._lanes)]
-
     def achieved_goal(self) -> Array:
         """(N, 5) goal vectors of the true cube poses (``rewards.goal_vector``)."""
-        yaw = np.asarray(rest_yaw(self.cube.T_sc), dtype=np.float64).reshape(self.n)
-        return rewards.goal_vector(self.cube.T_sc, yaw)
+        T_sc = self._fv(EK.F_T_SC, 16).reshape(self.n, 4, 4)
+        yaw = np.asarray(rest_yaw(T_sc), dtype=np.float64).reshape(self.n)
+        return rewards.goal_vector(T_sc, yaw)
 
 
 __all__ = [
@@ -975,6 +1200,7 @@ __all__ = [
     "ObsField",
     "PolicySettings",
     "StepResult",
+    "controller_settings",
     "initial_errors",
     "sample_episode",
     "sample_initial_config",

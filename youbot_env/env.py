@@ -1,7 +1,8 @@
 """The Gymnasium envs: ``YoubotPickAndPlaceEnv`` (flat observation) and its goal-conditioned variant.
 
 Both are thin wrappers over one lane of :class:`youbot_env.engine.Engine`: ``step`` validates
-the action, calls ``Engine.step`` and converts the lane's arrays to Python values. The class
+the action, calls ``Engine.step`` (one fused kernel call) and converts the lane's arrays to
+Python values. The class
 docstring's tables are generated from ``engine.OBS_FIELDS`` and ``ARGUMENTS`` (the tests hold
 ``ARGUMENTS`` to ``inspect.signature``), so the docs cannot drift from the code.
 """
@@ -219,7 +220,7 @@ def _as_action(action: Any, shape: tuple[int, ...]) -> Array:
         raise ValueError(f"action must be a numeric array of shape {shape}, got {action!r}") from exc
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         bad = int(np.flatnonzero(~np.isfinite(a))[0])
         raise ValueError(f"action must be finite, got {a[bad]} at index {bad}")
     return a
@@ -309,7 +310,7 @@ def engine_config(
 
 def _py(value: NDArray[Any]) -> Any:
     """One lane's info entry as a Python value: bool / int / float for scalars, else an array copy."""
-    return value[0].item() if value.ndim == 1 else value[0].copy()
+    return value.item(0) if value.ndim == 1 else value[0].copy()
 
 
 class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArray[np.floating]]):
@@ -471,8 +472,9 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         )
         self.reward_type = reward_type
         self.obs_dtype = np.dtype(obs_dtype)
-        self.engine = Engine(1, self.config)
+        self.engine = Engine(1, self.config, obs_dtype=self.obs_dtype)
         self.action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), np.float32)
+        self._action_shape = (self.config.action_dim,)
         self.observation_space = self._make_observation_space()
         self.render_width, self.render_height = int(render_width), int(render_height)
         self._renderer: Any = None
@@ -523,12 +525,12 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step(): no episode is running (not started, or ended)")
-        a = _as_action(action, self.action_space.shape)
-        res = self.engine.step(a[None])
-        terminated, truncated = bool(res.terminated[0]), bool(res.truncated[0])
+        a = _as_action(action, self._action_shape)
+        res = self.engine.step(a[None], reuse_outputs=True)  # converted to new Python values here
+        terminated, truncated = bool(res.terminated.item(0)), bool(res.truncated.item(0))
         self._needs_reset = terminated or truncated
         info = {k: _py(v) for k, v in res.info.items()}
-        reward = self._reward(float(res.reward[0]), info)
+        reward = self._reward(res.reward.item(0), info)
         if self.render_mode == "human":
             self.render()
         return self._obs(res.obs[0]), reward, terminated, truncated, info
@@ -570,14 +572,13 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         if not self._started:
             raise ResetNeeded("call reset() before render()")
         e = self.engine
-        row = int(min(e.steps[0], e.ref_len[0] - 1))
-        seg = int(e.ref_segment[0, row])
+        seg = int(e.segment_now()[0])
         frame = self._get_renderer().frame(
             e.q_true[0],
-            float(e.ref_gripper[0, row]),
+            float(e.gripper_now()[0]),
             e.cube.T_sc[0],
             tuple(float(v) for v in e.cube_goal[0]),
-            T_se_ref=e.ref_poses[0, row],
+            T_se_ref=e.reference_now()[0],
             text=f"t = {e.steps[0] * DT:5.2f} s   segment {seg + 1} ({SEGMENT_NAMES[seg]})",
         )
         if self.render_mode == "rgb_array":

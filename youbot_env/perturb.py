@@ -1,8 +1,10 @@
 """Physical perturbations a feedback controller working from odometry cannot fully remove.
 
-Pure numpy, no Gymnasium: the batched engine (:mod:`youbot_env.engine`) calls these functions on
-``(N, ...)`` lane arrays. Every perturbation has a magnitude in :class:`Perturbation`; all zero
-(``NOMINAL``) is the capstone's ideal kinematic robot, and ``PERTURBED`` holds the magnitudes of
+No Gymnasium: these functions take ``(N, ...)`` lane arrays, and their arithmetic is the lane
+functions of :mod:`youbot_env._engine_kernels`, which the batched engine's fused step kernel
+(:mod:`youbot_env.engine`) runs for every lane, so this module and the engine cannot drift
+apart. Every perturbation has a magnitude in :class:`Perturbation`; all zero (``NOMINAL``) is
+the capstone's ideal kinematic robot, and ``PERTURBED`` holds the magnitudes of
 ``YoubotPickAndPlacePerturbed-v0``.
 
 Randomness has two sources, so that lane i with seed s behaves exactly like a single env with
@@ -61,6 +63,7 @@ Example:
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,12 +75,6 @@ U64 = NDArray[np.uint64]
 
 N_NOISE: int = N_CONTROLS + 3
 """Normal draws per lane and step: 9 speed-noise factors, then 3 chassis-twist components."""
-
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
-_COMPONENT_BITS = np.uint64(16)
-_TWO_PI = 2.0 * np.pi
 
 
 @dataclass(frozen=True)
@@ -169,8 +166,8 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
     Returns:
         The episode's parameters.
     """
-    slip = rng.uniform(0.0, 1.0, N_WHEELS) * p.wheel_slip
-    tau = rng.uniform(0.0, 1.0) * p.actuator_lag
+    slip = rng.random(N_WHEELS) * p.wheel_slip  # rng.uniform(0, 1, n) bit for bit: 0 + 1 * x is x
+    tau = rng.random() * p.actuator_lag
     offset = rng.standard_normal(3) * np.array(
         [p.cube_position_error, p.cube_position_error, p.cube_yaw_error]
     )
@@ -180,16 +177,18 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
     )
 
 
-def _splitmix64(x: U64) -> U64:
-    """The splitmix64 finalizer (Steele, Lea, Flood 2014): a bijective 64-bit mixer."""
-    z = x + _GOLDEN
-    z = (z ^ (z >> np.uint64(30))) * _MIX1
-    z = (z ^ (z >> np.uint64(27))) * _MIX2
-    return z ^ (z >> np.uint64(31))
+def _kernels() -> Any:
+    """The kernels module, imported on first use (importing this module stays numba-free)."""
+    from . import _engine_kernels
+
+    return _engine_kernels
 
 
 def hash_uniform(key: U64, step: NDArray[np.integer], n: int) -> Array:
     """Counter-based uniforms in (0, 1): a hash of (key, step, component).
+
+    splitmix64 of ``key ^ splitmix64((step << 16) | component)``, its top 53 bits mapped to
+    ``(h + 0.5) 2^-53`` (``_engine_kernels.hash_uniform_lane``).
 
     Args:
         key: (N,) uint64 per-lane noise keys.
@@ -199,14 +198,17 @@ def hash_uniform(key: U64, step: NDArray[np.integer], n: int) -> Array:
     Returns:
         (N, n) float64 uniforms in the open interval (0, 1), 53 random bits each.
     """
-    key = np.asarray(key, dtype=np.uint64)[:, None]
-    counter = (np.asarray(step).astype(np.uint64)[:, None] << _COMPONENT_BITS) | np.arange(n, dtype=np.uint64)
-    h = _splitmix64(key ^ _splitmix64(counter))
-    return ((h >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    k, s = _key_step(key, step)
+    out = np.empty((len(k), n))
+    _kernels().hash_uniform_all(k, s, out)
+    return out
 
 
 def hash_normal(key: U64, step: NDArray[np.integer], n: int) -> Array:
     """Counter-based standard normals by Box-Muller on ``hash_uniform`` pairs.
+
+    The first ceil(n / 2) uniforms give the radii, the next ceil(n / 2) the angles; the normals
+    are the cosines, then the sines (``_engine_kernels.hash_normal_lane``).
 
     Args:
         key: (N,) uint64 per-lane noise keys.
@@ -216,17 +218,28 @@ def hash_normal(key: U64, step: NDArray[np.integer], n: int) -> Array:
     Returns:
         (N, n) float64 standard normal draws.
     """
-    m = (n + 1) // 2
-    u = hash_uniform(key, step, 2 * m)
-    r = np.sqrt(-2.0 * np.log(u[:, :m]))
-    t = _TWO_PI * u[:, m:]
-    return np.concatenate([r * np.cos(t), r * np.sin(t)], axis=1)[:, :n]
+    k, s = _key_step(key, step)
+    out = np.empty((len(k), n))
+    _kernels().hash_normal_all(k, s, out)
+    return out
+
+
+def _key_step(key: U64, step: NDArray[np.integer]) -> tuple[U64, NDArray[np.int64]]:
+    k = np.ascontiguousarray(key, dtype=np.uint64).reshape(-1)
+    s = np.ascontiguousarray(np.broadcast_to(np.asarray(step, dtype=np.int64), k.shape))
+    return k, s
+
+
+def _f64(a: Any, shape: tuple[int, ...]) -> Array:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), shape))
 
 
 def actuate(u_prev: Array, u_cmd: Array, lag_beta: Array, speed_noise: float, normals: Array | None) -> Array:
     """Actual wheel and joint speeds: the first-order lag of the command, times the speed noise.
 
-    With ``lag_beta = 0`` and no noise this returns ``u_cmd`` bit for bit (u_cmd + 0 * (...)).
+    ``u = u_cmd + beta (u_prev - u_cmd)``, then ``u (1 + speed_noise n)`` when noise is drawn
+    (``_engine_kernels.actuate_lane``). With ``lag_beta = 0`` and no noise this returns
+    ``u_cmd`` bit for bit (u_cmd + 0 * (...)).
 
     Args:
         u_prev: (N, 9) actual speeds of the previous step, rad/s.
@@ -238,10 +251,15 @@ def actuate(u_prev: Array, u_cmd: Array, lag_beta: Array, speed_noise: float, no
     Returns:
         (N, 9) actual speeds, rad/s (not yet speed-limited).
     """
-    u = u_cmd + lag_beta[:, None] * (u_prev - u_cmd)
-    if normals is not None and speed_noise > 0.0:
-        u = u * (1.0 + speed_noise * normals[:, :N_CONTROLS])
-    return u
+    cmd = np.asarray(u_cmd, dtype=np.float64)
+    shape = cmd.shape
+    noisy = normals is not None and speed_noise > 0.0
+    z = _f64(normals, (shape[0], np.shape(normals)[1])) if normals is not None else np.zeros(shape)
+    out = np.empty(shape)
+    _kernels().actuate_all(
+        _f64(u_prev, shape), _f64(cmd, shape), _f64(lag_beta, shape[:1]), float(speed_noise), z, noisy, out
+    )
+    return out
 
 
 def ground_increments(
@@ -254,8 +272,9 @@ def ground_increments(
 ) -> Array:
     """Wheel-angle increments as the floor sees them: slip removed, chassis-twist noise added.
 
-    The noise twist n = (n_omega, n_vx, n_vy) enters as ``H(0) n dt`` so that ``F`` of the result
-    is the slipped twist plus n exactly (F H(0) = I).
+    ``u (1 - s) dt``, plus ``H(0) n dt`` for the noise twist n = (n_omega, n_vx, n_vy) (std
+    ``chassis_noise / (l + w)`` rad/s and ``chassis_noise`` m/s), so that ``F`` of the result is
+    the slipped twist plus n exactly (F H(0) = I) (``_engine_kernels.ground_lane``).
 
     Args:
         wheel_speeds: (N, 4) actual wheel speeds, rad/s.
@@ -268,14 +287,23 @@ def ground_increments(
     Returns:
         (N, 4) effective wheel increments, rad, for ``kinematics.odometry``.
     """
-    inc = wheel_speeds * (1.0 - slip) * dt
-    if normals is not None and chassis_noise > 0.0:
-        scale = chassis_noise * np.array([1.0 / (geometry.half_length + geometry.half_width), 1.0, 1.0])
-        n = normals[:, N_CONTROLS : N_CONTROLS + 3] * scale
-        H0 = geometry.H0
-        # Written out rather than n @ H0.T: BLAS may round a lane differently for other batch sizes.
-        inc = inc + (n[:, 0:1] * H0[:, 0] + n[:, 1:2] * H0[:, 1] + n[:, 2:3] * H0[:, 2]) * dt
-    return inc
+    u = np.asarray(wheel_speeds, dtype=np.float64)
+    shape = u.shape
+    noisy = normals is not None and chassis_noise > 0.0
+    z = _f64(normals, (shape[0], N_NOISE)) if normals is not None else np.zeros((shape[0], N_NOISE))
+    out = np.empty(shape)
+    _kernels().ground_all(
+        _f64(u, shape),
+        _f64(slip, shape),
+        float(dt),
+        float(chassis_noise),
+        z,
+        noisy,
+        np.ascontiguousarray(geometry.H0, dtype=np.float64).reshape(-1),
+        1.0 / (geometry.half_length + geometry.half_width),
+        out,
+    )
+    return out
 
 
 __all__ = [

@@ -102,6 +102,10 @@ def dense_terms(
 ) -> dict[str, Array]:
     """The weighted dense terms, each (N,); their sum is the dense reward.
 
+    The arithmetic is ``_engine_kernels.dense_terms_lane``, the one the engine's step kernel
+    runs: ``|omega|`` and ``|v|`` as square roots of sequential sums of squares, the action's
+    mean square as a sequential sum over its d entries divided by d; penalties as ``0 - w x``.
+
     Args:
         X_err_true: (N, 6) log(X_true^-1 X_d), the true end-effector error twist, rad and m.
         captured: (N,) the gripper captured the cube this step.
@@ -120,17 +124,24 @@ def dense_terms(
         >>> float(t["grasp"][0]), float(t["joint_limit"][0])
         (10.0, -0.2)
     """
-    sq = np.square(X_err_true)
-    err = np.sqrt(sq[:, :3].sum(axis=1)) + np.sqrt(sq[:, 3:].sum(axis=1))
-    # Penalties as 0 - w x, so an absent penalty reads 0.0 rather than -0.0.
-    return {
-        "tracking": 0.0 - weights.tracking * err,
-        "grasp": weights.grasp * captured.astype(np.float64),
-        "place": weights.place * success.astype(np.float64),
-        "failure": 0.0 - weights.failure * failure.astype(np.float64),
-        "joint_limit": 0.0 - weights.joint_limit * contacts.astype(np.float64),
-        "action": 0.0 - weights.action * (np.square(action).sum(axis=1) / action.shape[1]),
-    }
+    from . import _engine_kernels  # the step kernel's own lane function; imported on first use
+
+    x = np.ascontiguousarray(X_err_true, dtype=np.float64)
+    a = np.ascontiguousarray(action, dtype=np.float64)
+    n = x.shape[0]
+    out = np.empty((len(TERM_NAMES), n))
+    w = np.array([getattr(weights, t) for t in TERM_NAMES])
+    _engine_kernels.dense_terms_all(
+        x,
+        np.ascontiguousarray(captured, dtype=np.bool_),
+        np.ascontiguousarray(success, dtype=np.bool_),
+        np.ascontiguousarray(failure, dtype=np.bool_),
+        np.ascontiguousarray(contacts, dtype=np.int64),
+        a,
+        w,
+        out,
+    )
+    return dict(zip(TERM_NAMES, out, strict=True))
 
 
 def total(terms: dict[str, Array]) -> Array:

@@ -1,10 +1,10 @@
 """``YoubotPickAndPlaceVectorEnv``: N pick-and-place envs stepped as arrays by one batched engine.
 
 A Gymnasium 1.x ``VectorEnv`` over :class:`youbot_env.engine.Engine` with N lanes: ``step``
-validates the (N, d) actions, calls ``Engine.step`` once and resets the lanes whose episode
-ended on the previous call (``AutoresetMode.NEXT_STEP``); there is no Python loop over envs in
-``step`` (only the per-lane episode planning in ``Engine.reset_lanes``, on the steps where some
-lane resets).
+validates the (N, d) actions, calls ``Engine.step`` once (one fused numba kernel over the lanes)
+and resets the lanes whose episode ended on the previous call (``AutoresetMode.NEXT_STEP``);
+there is no Python loop over envs in ``step`` (only the per-lane random draws in
+``Engine.reset_lanes``, on the steps where some lane resets).
 
 Lane i seeded with s behaves exactly like ``gym.make(id)`` reset with seed s: its generator is
 built as ``gymnasium.Env.reset`` builds the single env's (``gymnasium.utils.seeding.np_random``)
@@ -74,9 +74,8 @@ def as_actions(actions: Any, shape: tuple[int, ...]) -> Array:
         raise ValueError(f"actions must be a numeric array of shape {shape}, got {actions!r}") from exc
     if a.shape != shape:
         raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {a.shape}")
-    finite = np.isfinite(a)
-    if not finite.all():
-        env, idx = (int(v[0]) for v in np.nonzero(~finite))
+    if not np.isfinite(a).all():
+        env, idx = (int(v[0]) for v in np.nonzero(~np.isfinite(a)))
         raise ValueError(f"actions must be finite, got {a[env, idx]} in env {env} at index {idx}")
     return a
 
@@ -151,12 +150,12 @@ class YoubotPickAndPlaceVectorEnv(
         check_arguments(args["obs_dtype"], args["control_mode"], args["render_width"], args["render_height"])
         engine_args = {k: v for k, v in args.items() if k not in _NOT_ENGINE}
         self.config = engine_config(reward_type=check_reward_type(args["reward_type"]), **engine_args)
-        self.engine = Engine(num_envs, self.config)
+        self.obs_dtype = np.dtype(args["obs_dtype"])
+        self.engine = Engine(num_envs, self.config, obs_dtype=self.obs_dtype)
         self.num_envs = self.engine.n
         self.render_mode = None
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
-        self.obs_dtype = np.dtype(args["obs_dtype"])
         self.single_observation_space = spaces.Box(
             OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
         )
@@ -212,9 +211,8 @@ class YoubotPickAndPlaceVectorEnv(
         self._autoreset[idx] = False
         obs = np.zeros((self.num_envs, OBS_DIM), dtype=self.obs_dtype)
         obs[idx] = obs_k
-        if not mask.all():
-            obs[~mask] = self._last_obs[~mask]
-        self._last_obs = obs.copy()
+        if not mask.all():  # the others keep their last observation: that of their current state
+            obs[~mask] = self.engine.observe(~mask)
         return obs, _masked(info_k, idx, self.num_envs)
 
     def step(
@@ -236,10 +234,11 @@ class YoubotPickAndPlaceVectorEnv(
             raise ResetNeeded("call reset() before step()")
         a = as_actions(actions, (self.num_envs, self.config.action_dim))
         res = self.engine.step(a)
-        obs = res.obs.astype(self.obs_dtype)
+        obs = res.obs  # a new array every step, of obs_dtype
         reward, terminated, truncated = res.reward, res.terminated, res.truncated
         info: dict[str, Any] = dict(res.info)
-        info.update({f"_{k}": np.ones(self.num_envs, dtype=bool) for k in res.info})
+        valid = np.ones((len(res.info), self.num_envs), dtype=bool)  # every step key is valid for every env
+        info.update({f"_{k}": m for k, m in zip(res.info, valid, strict=True)})
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             resetting = self._autoreset
             if resetting.any():
@@ -260,8 +259,7 @@ class YoubotPickAndPlaceVectorEnv(
                 obs_k, info_k = self.engine.reset_lanes(idx, [self._rngs[i] for i in idx])
                 obs[idx] = obs_k
                 info = _overlay(info, info_k, idx, self.num_envs)
-        self._last_obs = obs
-        return obs.copy(), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the engine holds only arrays."""
