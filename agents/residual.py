@@ -31,9 +31,9 @@ until the grasp; while the cube is held it also corrects for where the cube sits
 fingers (PI grasps it ~4 mm off centre).
 Driving it to zero is the task: a fixed hand-written correction ``4 (task_error - X_err)``
 added to the PI twist succeeds on 197 of the perturbed seeds 1000-1199 where PI alone succeeds
-on 95 (``tests/test_residual.py`` checks the formula against the engine's ground truth, and
-the correction on 12 seeds PI fails). The
-agent is not given that gain: it learns what to add, and when, from the reward.
+on 96 (95 in the env's twist mode). ``tests/test_residual.py`` checks the formula against the
+engine's ground truth, and the correction on 12 seeds PI fails. The agent is not given that
+gain: it learns what to add, and when, from the reward.
 
 The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
 D = 86), the PI command (``Mixer.observe``: the PI action ``a_PI``, d entries, or for a twist
@@ -215,10 +215,12 @@ def task_weight_of(config: Any, task_weight: float | None) -> float:
     return w
 
 
-def believed_frames(engine: Any) -> tuple[Array, Array]:
-    """((N, 4, 4) believed cube starts, (N, 4, 4) goals) of an engine's lanes, {s}."""
-    T_sc = np.stack([cube_pose(*c) for c in np.asarray(engine.cube_believed, dtype=np.float64)])
-    return T_sc, np.array(engine.T_sg, dtype=np.float64)
+def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tuple[Array, Array]:
+    """((n, 4, 4) believed cube starts, (n, 4, 4) goals) of an engine's lanes (all: None), {s}."""
+    idx = np.arange(engine.n) if lanes is None else np.asarray(lanes)
+    believed = np.asarray(engine.cube_believed, dtype=np.float64)[idx]
+    T_sc = np.stack([cube_pose(*c) for c in believed]) if len(idx) else np.zeros((0, 4, 4))
+    return T_sc, np.array(engine.T_sg[idx], dtype=np.float64)
 
 
 class Mixer:

@@ -114,7 +114,11 @@ class ResidualVecEnv(VecEnvWrapper):
         """Step; finished envs' terminal observations get their own episode's features."""
         old = self._frames
         obs, rewards, dones, infos = self.venv.step_wait()
-        self._frames = believed_frames(self.engine) if dones.any() else old
+        if dones.any():  # only the lanes that reset planned a new episode
+            done_lanes = np.flatnonzero(dones)
+            T_sc, T_sg = old[0].copy(), old[1].copy()
+            T_sc[done_lanes], T_sg[done_lanes] = believed_frames(self.engine, done_lanes)
+            self._frames = (T_sc, T_sg)
         out, self.pi_action, err = self._features(obs, self._frames, self.mixer)
         done_idx = np.flatnonzero(dones)
         if done_idx.size:
