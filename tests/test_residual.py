@@ -17,7 +17,7 @@ from youbot_env.cli import main
 pytest.importorskip("stable_baselines3")
 
 from agents.residual_vec import ResidualVecEnv
-from train.cli import EVAL_KEYS, evaluate, load_policy, wilson_interval
+from train.cli import EVAL_KEYS, evaluate, load_hyperparams, load_policy, wilson_interval
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 TINY = {
@@ -232,6 +232,28 @@ def test_wilson_interval_known_value() -> None:
 
 
 # --- the CLI --------------------------------------------------------------------------------
+
+
+def test_config_file_flat_or_per_env_id(tmp_path: Path) -> None:
+    base = load_hyperparams("sac", "YoubotPickAndPlacePerturbed-v0", None)
+    flat = tmp_path / "flat.yml"
+    flat.write_text("batch_size: 1024\npolicy_kwargs: {net_arch: [32, 32]}\n")
+    hp = load_hyperparams("sac", "YoubotPickAndPlacePerturbed-v0", flat)
+    assert hp["batch_size"] == 1024 and hp["policy_kwargs"]["net_arch"] == [32, 32]
+    assert hp["n_envs"] == base["n_envs"]  # everything else from train/sac.yml
+    # A copy of train/sac.yml's layout: "default", then the env id's mapping, over the shipped file.
+    table = tmp_path / "table.yml"
+    table.write_text(
+        "default: {batch_size: 64, gamma: 0.9}\n"
+        "YoubotPickAndPlacePerturbed-v0:\n"
+        "  {batch_size: 2048, env_kwargs: {reward_weights: {joint_limit: 5.0}}}\n"
+        "YoubotPickAndPlace-v0: {batch_size: 7}\n"
+    )
+    hp = load_hyperparams("sac", "YoubotPickAndPlacePerturbed-v0", table)
+    assert (hp["batch_size"], hp["gamma"]) == (2048, 0.9)
+    assert hp["env_kwargs"]["reward_weights"]["joint_limit"] == 5.0
+    assert "default" not in hp and "YoubotPickAndPlace-v0" not in hp
+    assert load_hyperparams("sac", "YoubotPickAndPlace-v0", table)["batch_size"] == 7
 
 
 def _check_eval_json(path: Path, episodes: int) -> dict:

@@ -26,6 +26,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -524,7 +525,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, Any]:
-    """``train/<algo>.yml``'s ``default`` mapping, then its ``env_id`` mapping, then ``config``'s."""
+    """``train/<algo>.yml``'s ``default`` mapping, then its ``env_id`` mapping, then ``config``'s.
+
+    ``config`` is either a flat mapping of hyperparameters or a table laid out like
+    ``train/<algo>.yml`` (top-level ``default`` and/or env-id keys, RL Zoo style), of which its
+    ``default`` and then its ``env_id`` mappings are merged in; nested mappings (``policy_kwargs``,
+    ``env_kwargs``) merge key by key.
+    """
     import yaml
 
     if algo not in ALGOS:
@@ -537,8 +544,18 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
         extra = yaml.safe_load(config.read_text()) or {}
         if not isinstance(extra, dict):
             raise ValueError(f"--config {config}: expected a mapping of hyperparameters")
+        if _is_table(extra):
+            extra = _merge(dict(extra.get("default") or {}), extra.get(env_id) or {})
         hp = _merge(hp, extra)
     return hp
+
+
+def _is_table(doc: dict[str, Any]) -> bool:
+    """A hyperparameter file laid out per env id (``default`` or ``Name-vN`` keys holding mappings)."""
+    return any(
+        isinstance(v, dict) and (k == "default" or re.fullmatch(r"[\w.:/]+-v\d+", str(k)) is not None)
+        for k, v in doc.items()
+    )
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -817,7 +834,12 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
-    t.add_argument("--config", type=Path, metavar="FILE.yml", help="hyperparameter overrides (a mapping)")
+    t.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE.yml",
+        help="hyperparameter overrides: a mapping, or a table like train/<algo>.yml",
+    )
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoint")
     t.add_argument(
         "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"
