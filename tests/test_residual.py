@@ -264,6 +264,10 @@ def _check_eval_json(path: Path, episodes: int) -> dict:
     assert doc["max_tracking_error"] >= doc["mean_tracking_error"] > 0
     assert doc["mean_grasp_error"] is None or doc["mean_grasp_error"] >= 0
     assert isinstance(doc["joint_limit_contacts"], int)
+    steps = doc["mean_episode_length"] * episodes
+    assert doc["joint_limit_contacts_per_1k_steps"] == pytest.approx(
+        1000 * doc["joint_limit_contacts"] / steps
+    )
     assert doc["mean_episode_length"] == 100
     return doc
 

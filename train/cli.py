@@ -70,6 +70,7 @@ EVAL_KEYS: tuple[str, ...] = (
     "max_tracking_error",
     "mean_grasp_error",
     "joint_limit_contacts",
+    "joint_limit_contacts_per_1k_steps",
     "mean_episode_length",
     "mean_return",
 )
@@ -367,6 +368,11 @@ def summarize(stats: EpisodeStats, policy: str, env_id: str, seed: int) -> dict[
         "max_tracking_error": float(np.max(stats.max_xerr)),
         "mean_grasp_error": float(np.mean(stats.grasp_error)) if stats.grasp_error else None,
         "joint_limit_contacts": int(sum(stats.joint_limit_contacts)),
+        # A policy whose grasps fail ends its episodes early (closing on nothing terminates), so
+        # it has fewer steps in which to touch a limit: the rate is the fair comparison.
+        "joint_limit_contacts_per_1k_steps": 1000.0
+        * sum(stats.joint_limit_contacts)
+        / max(sum(stats.length), 1),
         "mean_episode_length": float(np.mean(stats.length)),
         "mean_return": float(np.mean(stats.ret)),
     }
@@ -439,7 +445,7 @@ def _record_video(env: Any, directory: Path, episodes: int) -> Any:
 def format_table(docs: list[dict[str, Any]]) -> str:
     """A text table of evaluation documents, one row per policy."""
     head = f"{'policy':<28} {'success':>9} {'95% CI':>15} {'mean|Xerr|':>11} {'max|Xerr|':>10} "
-    head += f"{'jl contacts':>11} {'length':>8}"
+    head += f"{'jl contacts':>11} {'/1k steps':>9} {'length':>8}"
     lines = [head, "-" * len(head)]
     for d in docs:
         lo, hi = d["success_ci95"]
@@ -447,7 +453,8 @@ def format_table(docs: list[dict[str, Any]]) -> str:
             f"{Path(d['policy']).name if d['policy'] != 'pi' else 'pi':<28} "
             f"{d['successes']:>4}/{d['episodes']:<4} {f'[{lo:.3f}, {hi:.3f}]':>15} "
             f"{d['mean_tracking_error']:>11.4f} {d['max_tracking_error']:>10.4f} "
-            f"{d['joint_limit_contacts']:>11} {d['mean_episode_length']:>8.1f}"
+            f"{d['joint_limit_contacts']:>11} {d['joint_limit_contacts_per_1k_steps']:>9.3f} "
+            f"{d['mean_episode_length']:>8.1f}"
         )
     return "\n".join(lines)
 

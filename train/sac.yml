@@ -30,13 +30,13 @@ default:
   policy_kwargs:
     net_arch: [256, 256]
 # The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
-# ppo.yml), 16 lanes of the batched engine feeding one gradient step per vector step; the
-# The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
-# ppo.yml); 64 lanes of the batched engine feed one gradient step per vector step, with small
-# networks (a 256x256 SAC step costs 27 ms here, a 64x64 one a few); the actor is frozen for
-# the first actor_warmup steps while the critic learns the PI's values.
+# ppo.yml); 64 lanes of the batched engine feed one gradient step of 1024 samples per vector
+# step, with small networks (a 64x64 SAC step costs ~15 ms on this CPU, a 256x256 one ~33 ms;
+# 1024 samples cost little more than 256 and made the learning curve rise: 0.54, 0.84, 0.94 at
+# 0.5-1.5 M steps vs 0.79 at 1 M with 256) and torch's fused Adam; the actor is frozen for the
+# first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
-  n_timesteps: 4000000
+  n_timesteps: 3000000
   n_envs: 64
   residual_space: twist
   residual_reward: task
@@ -45,12 +45,14 @@ YoubotPickAndPlacePerturbed-v0:
   buffer_size: 1000000
   learning_starts: 1000
   actor_warmup: 100000
+  batch_size: 1024
   train_freq: 1
   gradient_steps: 1
   gamma: 0.98
   ent_coef: auto_0.001
-  eval_freq: 1000000
+  eval_freq: 500000
   eval_episodes: 100
-  checkpoint_freq: 1000000
+  checkpoint_freq: 500000
   policy_kwargs:
     net_arch: [64, 64]
+    optimizer_kwargs: {fused: true}
