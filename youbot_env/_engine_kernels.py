@@ -426,12 +426,17 @@ def _put_pose(T, obs, n, off):  # pragma: no cover - numba
 
 @_ijit
 def _put_seen(Tinv, T, obs, n, off, A):  # pragma: no cover - numba
-    """Frame T seen from Tinv (= T_se^-1): position, x axis, y axis into obs[n, off:off + 9]."""
-    _mul44(Tinv, T, A)
+    """Frame T seen from Tinv (= T_se^-1): position, x axis, y axis into obs[n, off:off + 9].
+
+    The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits);
+    A is unused (kept for the callers' scratch layout).
+    """
     for i in range(3):
-        obs[n, off + i] = A[i, 3]
-        obs[n, off + 3 + i] = A[i, 0]
-        obs[n, off + 6 + i] = A[i, 1]
+        for j, o in ((3, 0), (0, 3), (1, 6)):
+            s = 0.0
+            for k in range(4):
+                s += Tinv[i, k] * T[k, j]
+            obs[n, off + o + i] = s
 
 
 @_ijit
@@ -1048,14 +1053,29 @@ def _scratch(threads: int, sizes: tuple[int, int, int]) -> list[tuple[Any, Any, 
     bufs = cache.get(key)
     if bufs is None:
         nf, ni, nb = (max(v, 1) for v in sizes)
-        wf, wi, wb = (
-            np.empty((threads, nf)),
-            np.empty((threads, ni), np.int64),
-            np.empty((threads, nb), np.bool_),
-        )
+        wf, wi, wb = (_padded(threads, n, dt) for n, dt in ((nf, np.float64), (ni, np.int64), (nb, np.bool_)))
         bufs = [(wf[c], wi[c], wb[c]) for c in range(threads)]
         cache[key] = bufs
     return bufs
+
+
+_LINE = 128
+"""Bytes between two workers' scratch: two cache lines (the adjacent-line prefetcher pairs them)."""
+
+
+def _padded(threads: int, n: int, dtype: Any) -> Any:
+    """(threads, n) rows of ``dtype``, each starting on its own _LINE-aligned block.
+
+    Workers write their scratch for every lane; rows that shared a cache line (the bool rows are
+    5 bytes long) made the two threads' cores invalidate each other's copy of it all the time,
+    which cost more than a third of a threaded step.
+    """
+    item = np.dtype(dtype).itemsize
+    stride = -(-n * item // _LINE) * _LINE + _LINE  # whole lines, then one line of gap
+    raw = np.zeros(threads * stride + _LINE, dtype=np.uint8)
+    start = -raw.ctypes.data % _LINE
+    block = raw[start : start + threads * stride].reshape(threads, stride)
+    return block.view(dtype)[:, :n]
 
 
 def run(kernel: Callable[..., Any], n: int, scratch: tuple[int, int, int], *args: Any) -> int:
