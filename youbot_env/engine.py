@@ -109,6 +109,8 @@ _CANDIDATES = 64
 """Initial configurations tried per batch of the rejection sampler."""
 _MAX_TRIES = 200
 """Batches of candidates before the initial-configuration sampler gives up with a ValueError."""
+_CANDIDATE_STAGES = ((0, 8), (8, _CANDIDATES))
+"""Candidates whose errors are computed first, then the rest of the batch if none of those fit."""
 
 
 # --- the observation layout ---------------------------------------------------------------
@@ -528,11 +530,22 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
         q = np.zeros((len(pending), _CANDIDATES, N_CONFIG))
         for j, i in enumerate(pending):  # rng.uniform(lo, hi, (64, 8)) bit for bit, see _uniform_pose
             q[j, :, :8] = lo + span * rngs[i].random((_CANDIDATES, 8))
-        angle, dist = initial_errors(q.reshape(-1, N_CONFIG))
-        ok = ((angle >= a_lo) & (angle <= a_hi) & (dist >= d_lo) & (dist <= d_hi)).reshape(len(pending), -1)
-        found = ok.any(axis=1)
-        out[pending[found]] = q[found, ok[found].argmax(axis=1)]
-        pending = pending[~found]
+        # The first fitting candidate is taken, so the errors are computed for the first few
+        # candidates of every batch, and only then for the rest of the batches with none fitting
+        # (about a quarter fit at the defaults); each candidate's numbers do not depend on what
+        # else is in the call, so the choice is the one of checking all 64.
+        undecided = np.arange(len(pending))
+        for c0, c1 in _CANDIDATE_STAGES:
+            angle, dist = initial_errors(q[undecided, c0:c1].reshape(-1, N_CONFIG))
+            fits = (angle >= a_lo) & (angle <= a_hi) & (dist >= d_lo) & (dist <= d_hi)
+            ok = fits.reshape(len(undecided), c1 - c0)
+            found = ok.any(axis=1)
+            hit = undecided[found]
+            out[pending[hit]] = q[hit, c0 + ok[found].argmax(axis=1)]
+            undecided = undecided[~found]
+            if not len(undecided):
+                break
+        pending = pending[undecided]
         if not len(pending):
             return out
     raise ValueError(
