@@ -371,10 +371,13 @@ def test_eval_video(tmp_path: Path) -> None:
     assert [p.suffix for p in (tmp_path / "video").glob("*.mp4")] == [".mp4"]
 
 
-def test_shipped_residual_model_beats_pi_on_perturbed_seeds() -> None:
-    # The README's model (agents/models/ppo_perturbed) on seeds 1000-1011, where PI fails 6.
-    model = Path(__file__).parents[1] / "agents" / "models" / "ppo_perturbed" / "model.zip"
+@pytest.mark.parametrize(("name", "least"), [("ppo_perturbed", 11), ("sac_perturbed", 8)])
+def test_shipped_residual_model_beats_pi_on_perturbed_seeds(name: str, least: int) -> None:
+    # The README's models (agents/models/*) on seeds 1000-1011, where PI fails 6 (PPO scores 12,
+    # SAC 9 here), touching the joint limits no more often per step than PI.
+    model = Path(__file__).parents[1] / "agents" / "models" / name / "model.zip"
     doc, _ = evaluate(str(model), PERTURBED, 12, 1000)
     pi, _ = evaluate("pi", PERTURBED, 12, 1000)
-    assert doc["successes"] >= 11 and pi["successes"] <= 7, (doc["successes"], pi["successes"])
+    assert doc["successes"] >= least and pi["successes"] <= 7, (doc["successes"], pi["successes"])
+    assert doc["joint_limit_contacts_per_1k_steps"] <= pi["joint_limit_contacts_per_1k_steps"]
     assert doc["joint_limit_contacts"] <= pi["joint_limit_contacts"] + 3

@@ -442,6 +442,14 @@ def _record_video(env: Any, directory: Path, episodes: int) -> Any:
     return RecordVideo(env, str(directory), episode_trigger=lambda e: e < n, disable_logger=True)
 
 
+def policy_label(policy: str) -> str:
+    """A short name of an evaluated policy: ``"pi"``, or the model zip with its folder."""
+    if policy == "pi":
+        return policy
+    path = Path(policy)
+    return f"{path.parent.name}/{path.name}" if path.parent.name else path.name
+
+
 def format_table(docs: list[dict[str, Any]]) -> str:
     """A text table of evaluation documents, one row per policy."""
     head = f"{'policy':<28} {'success':>9} {'95% CI':>15} {'mean|Xerr|':>11} {'max|Xerr|':>10} "
@@ -450,7 +458,7 @@ def format_table(docs: list[dict[str, Any]]) -> str:
     for d in docs:
         lo, hi = d["success_ci95"]
         lines.append(
-            f"{Path(d['policy']).name if d['policy'] != 'pi' else 'pi':<28} "
+            f"{policy_label(d['policy']):<28} "
             f"{d['successes']:>4}/{d['episodes']:<4} {f'[{lo:.3f}, {hi:.3f}]':>15} "
             f"{d['mean_tracking_error']:>11.4f} {d['max_tracking_error']:>10.4f} "
             f"{d['joint_limit_contacts']:>11} {d['joint_limit_contacts_per_1k_steps']:>9.3f} "
@@ -466,7 +474,7 @@ def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = ["pi" if d["policy"] == "pi" else Path(d["policy"]).name for d in docs]
+    labels = [policy_label(d["policy"]).replace("/", "/\n") for d in docs]  # two lines: no overlap
     rates = np.array([d["success_rate"] for d in docs])
     ci = np.array([d["success_ci95"] for d in docs])
     x = np.arange(len(docs))

@@ -36,7 +36,7 @@ default:
 # 0.5-1.5 M steps vs 0.79 at 1 M with 256) and torch's fused Adam; the actor is frozen for the
 # first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
-  n_timesteps: 3000000
+  n_timesteps: 2000000
   n_envs: 64
   residual_space: twist
   residual_reward: task
