@@ -425,11 +425,10 @@ def _put_pose(T, obs, n, off):  # pragma: no cover - numba
 
 
 @_ijit
-def _put_seen(Tinv, T, obs, n, off, A):  # pragma: no cover - numba
+def _put_seen(Tinv, T, obs, n, off):  # pragma: no cover - numba
     """Frame T seen from Tinv (= T_se^-1): position, x axis, y axis into obs[n, off:off + 9].
 
-    The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits);
-    A is unused (kept for the callers' scratch layout).
+    The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits).
     """
     for i in range(3):
         for j, o in ((3, 0), (0, 3), (1, 6)):
@@ -440,7 +439,7 @@ def _put_seen(Tinv, T, obs, n, off, A):  # pragma: no cover - numba
 
 
 @_ijit
-def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, n, A, B):  # pragma: no cover
+def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, n, A):  # pragma: no cover
     """Obs[n] (OBS_SIZE,) of the lane whose state is in fs, s (X_err and integral included)."""
     for k in range(O_SEGMENT, OBS_SIZE):
         obs[n, k] = 0.0  # every other entry is written below
@@ -461,8 +460,8 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, n, A, B):
         obs[n, O_X_ERR + k] = fs[F_X_ERR + k]
         obs[n, O_INTEGRAL + k] = fs[F_INTEGRAL + k]
     trans_inv_lane(T_se, A)
-    _put_seen(A, T_sc, obs, n, O_CUBE, B)
-    _put_seen(A, T_sg, obs, n, O_CUBE + 9, B)
+    _put_seen(A, T_sc, obs, n, O_CUBE)
+    _put_seen(A, T_sg, obs, n, O_CUBE + 9)
     obs[n, O_PROGRESS] = min(np.float64(s[I_STEPS]) / np.float64(s[I_LEN] - 1), 1.0)
     obs[n, O_SEGMENT + seg] = 1.0
 
@@ -740,7 +739,7 @@ def step_span(
             xerr[0, n, k] = xe[k]
             xerr[1, n, k] = xt[k]
         _outcome(s, goal, cfg, w6, ev, contacts, T_sc, xt, ac, d, n, terms, flags, counts, event, t6)
-        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, n, A, B)
+        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, n, A)
         # the next step needs rows t + 1 and t + 2 in the window
         refill = min(t + 2, L - 1) > s[I_BASE] + n_win - 1
         flags[B_REFILL, n] = refill
@@ -803,7 +802,7 @@ def observe_span(lanes, measure, f, it, win, cfg, obs, xerr, wf, wi, wb, i0, i1)
         for k in range(6):
             xerr[0, p, k] = xe[k]
             xerr[1, p, k] = xt[k]
-        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, p, A, B)
+        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, row, nrow, obs, p, A)
         _store_lane(fs, s, f, it, n)
 
 
