@@ -31,10 +31,10 @@ default:
     net_arch: [256, 256]
 # The perturbed id: a twist residual through the PI's J_e solve, task-error reward (see
 # ppo.yml); 64 lanes of the batched engine feed one gradient step of 1024 samples per vector
-# step, with small networks (a 64x64 SAC step costs ~15 ms on this CPU, a 256x256 one ~33 ms;
-# 1024 samples cost little more than 256 and made the learning curve rise: 0.54, 0.84, 0.94 at
-# 0.5-1.5 M steps vs 0.79 at 1 M with 256) and torch's fused Adam; the actor is frozen for the
-# first actor_warmup steps while the critic learns the PI's values.
+# step, with small networks (on this CPU a 64x64 SAC step costs 13 ms with 256 samples and 16 ms
+# with 1024, a 256x256 one 33 ms with 256; the 1024 samples made the learning curve rise: 0.54,
+# 0.84, 0.94 at 0.5-1.5 M steps vs 0.79 at 1 M with 256) and torch's fused Adam; the actor is
+# frozen for the first actor_warmup steps while the critic learns the PI's values.
 YoubotPickAndPlacePerturbed-v0:
   n_timesteps: 2000000
   n_envs: 64
