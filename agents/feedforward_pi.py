@@ -2,7 +2,7 @@
 
 ``FeedforwardPIPolicy`` is a pure function of the observation: it reads the believed gripper
 pose X, the references X_d and X_d,next, the integral and the arm joints from the flat
-observation (``youbot_env.engine.OBS_INDEX``), and computes what ``simulate.control_step``
+observation (``youbot_env.sim.engine.OBS_INDEX``), and computes what ``simulate.control_step``
 computes: ``control.feedback_control`` (V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral),
 then ``control.twist_to_speeds`` on ``kinematics.jacobian`` with the env's joint-limit
 method. ``control_step`` itself takes a configuration with the raw heading phi, which the
@@ -11,7 +11,7 @@ observed X; J_e and the joint-limit handling need only the arm joints.
 
 ``predict`` follows Stable-Baselines3's ``PolicyPredictor``, so ``evaluate_policy`` scores it
 like a learned agent, and takes one observation or a batch (N, D): the whole batch is one call
-of the fused kernel ``youbot_env._engine_kernels.pi_span`` (observation -> X, X_d, X_d,next ->
+of the fused kernel ``youbot_env.sim._kernels.pi_span`` (observation -> X, X_d, X_d,next ->
 the lane functions of ``feedback_control`` -> J_e -> ``twist_to_speeds`` -> normalised action),
 split over two threads for large batches.
 With ``obs_dtype="float64"`` the env's rollout under this policy is the rollout of
@@ -37,11 +37,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env import _engine_kernels as EK
-from youbot_env.engine import OBS_DIM, Engine, EngineConfig, controller_settings
-from youbot_env.kinematics import _geo
-from youbot_env.params import GEOMETRY, N_CONTROLS
-from youbot_env.simulate import Controller
+from youbot_env.core.control import Controller
+from youbot_env.core.kinematics import _geo
+from youbot_env.core.params import GEOMETRY, N_CONTROLS
+from youbot_env.sim import _kernels as EK
+from youbot_env.sim.engine import OBS_DIM, Engine, EngineConfig, controller_settings
 
 Array = NDArray[np.float64]
 

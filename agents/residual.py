@@ -14,7 +14,7 @@ rollout is the PI rollout bit for bit (``tests/test_residual.py``).
 
 What the residual can see that PI cannot use. The PI controller tracks the reference planned
 for the *believed* cube start, from odometry. On ``YoubotPickAndPlacePerturbed-v0`` both are
-off by millimetres (``youbot_env.perturb``) and the grasp misses. The wrist camera (the
+off by millimetres (``youbot_env.sim.perturb``) and the grasp misses. The wrist camera (the
 observation's ``cube_*`` and ``goal_*`` entries, relative to the true gripper) shows where the
 cube and the goal really are. ``task_error`` turns that into the gripper's error against the
 reference re-anchored on what the camera sees, a twist in {e} (rad, m):
@@ -48,7 +48,7 @@ is what wins the grasp and the place.
 ``reward="env"`` passes the env's reward through. Sparse envs' rewards are passed through.
 
 ``ResidualVecEnv`` is the same wrapper for SB3's ``VecEnv`` over the native batched engine
-(``youbot_env.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
+(``youbot_env.envs.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
 steps N lanes in one call.
 
 Example:
@@ -68,9 +68,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from youbot_env.engine import OBS_DIM, OBS_INDEX
-from youbot_env.se3 import log6, trans_inv
-from youbot_env.task import Task, cube_pose
+from youbot_env.core.se3 import log6, trans_inv
+from youbot_env.core.task import Task, cube_pose
+from youbot_env.sim.engine import OBS_DIM, OBS_INDEX
 
 from .feedforward_pi import FeedforwardPIPolicy
 

@@ -1,7 +1,7 @@
 """``ResidualVecEnv``: ``ResidualPI`` for SB3's ``VecEnv`` over the native batched engine.
 
 The same functions as :mod:`agents.residual` (``task_error``, ``observation_features``,
-``task_reward``) on all N lanes at once, over :class:`youbot_env.sb3.YoubotSB3VecEnv`, so
+``task_reward``) on all N lanes at once, over :class:`youbot_env.envs.sb3.YoubotSB3VecEnv`, so
 training steps N envs in one call with no per-env Python env. Lane i matches
 ``ResidualPI(gym.make(env_id))`` reset with seed s + i (``tests/test_residual.py``).
 
@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from youbot_env.sb3 import YoubotSB3VecEnv
+from youbot_env.envs.sb3 import YoubotSB3VecEnv
 
 from .feedforward_pi import FeedforwardPIPolicy
 from .residual import (

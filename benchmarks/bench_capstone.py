@@ -5,16 +5,16 @@ Prints one table with the two ratios the issue targets, measured in this process
 - control loop, in process: our loop (``run_capstone``'s one ``_kernels.pi_rollout`` call, numba
   JIT, warm) against the textbook loop ``oracle.mr_control_step`` (FKinBody, JacobianBody,
   MatrixLog6, Adjoint, numpy pinv, NextState) over the same 2594-step reference. Target >= 100x.
-- whole process, as subprocesses: ``youbot run best --no-plot`` (``python -m youbot_env.cli``)
+- whole process, as subprocesses: ``youbot run best --no-plot`` (``python -m youbot_env.capstone.cli``)
   against ``benchmarks/mr_solution.py``, a standalone typical solution of the same task (imports,
   ``mr.ScrewTrajectory`` reference, the mr loop, ``np.savetxt`` of the three CSVs). Target >= 10x.
 
-``youbot run`` starts numpy with one OpenBLAS thread (``youbot_env._cli_startup``; it does no large
+``youbot run`` starts numpy with one OpenBLAS thread (``youbot_env.capstone._cli_startup``; it does no large
 linear algebra); one more row shows it with numpy's default thread pool, as the mr solution runs.
 
 Every time is the best of ``--repeats`` runs (other jobs share the machine; the load average is
 printed). Each subprocess first runs once unmeasured, which fills the caches a normal install
-has after its first run: numba's, the ahead-of-time kernels of ``youbot_env._aot`` and Python
+has after its first run: numba's, the ahead-of-time kernels of ``youbot_env.capstone._aot`` and Python
 bytecode (the children run with ``PYTHONPYCACHEPREFIX`` set to a temporary directory and
 without ``PYTHONDONTWRITEBYTECODE``, so neither recompiles its sources on every start).
 
@@ -33,14 +33,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from oracle import mr_control_step
 
 from youbot_env import _aot
-from youbot_env.cases import CASES, INITIAL_CONFIG
-from youbot_env.oracle import mr_control_step
-from youbot_env.params import SPEED_LIMIT
-from youbot_env.simulate import Controller, run_capstone
-from youbot_env.task import Task
-from youbot_env.trajectory import reference_from_task
+from youbot_env.capstone.simulate import run_capstone
+from youbot_env.core.cases import CASES, INITIAL_CONFIG
+from youbot_env.core.control import Controller
+from youbot_env.core.params import SPEED_LIMIT
+from youbot_env.core.task import Task
+from youbot_env.core.trajectory import reference_from_task
 
 MR_SOLUTION = Path(__file__).with_name("mr_solution.py")
 CONTROL_TARGET, PROCESS_TARGET = 100.0, 10.0
@@ -87,7 +88,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         env["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
-        cli = [sys.executable, "-m", "youbot_env.cli"]
+        cli = [sys.executable, "-m", "youbot_env.capstone.cli"]
         ours_cmd = [*cli, "run", "best", "--no-plot", "--out", f"{tmp}/ours"]
         ours_proc = _process_seconds(ours_cmd, env, repeats)
         default_blas = {**env, "OPENBLAS_NUM_THREADS": str(os.cpu_count() or 1)}  # numpy's own default

@@ -15,7 +15,7 @@ Usage::
     python benchmarks/bench_kernels.py            # the tables
     python benchmarks/bench_kernels.py --startup  # also cold-compile / warm-import times
 
-``--startup`` runs ``python -c "import youbot_env.simulate; <one control step>"`` in fresh
+``--startup`` runs ``python -c "import youbot_env.capstone.simulate; <one control step>"`` in fresh
 processes with an empty, then a filled, ``NUMBA_CACHE_DIR``.
 """
 
@@ -32,17 +32,18 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from youbot_env import _kernels, cases, control, kinematics, se3
-from youbot_env.simulate import Controller, control_step
-from youbot_env.task import Task
-from youbot_env.trajectory import reference_from_task
+from youbot_env.core import _kernels as _kernels
+from youbot_env.core import cases, control, kinematics, se3
+from youbot_env.core.control import Controller, control_step
+from youbot_env.core.task import Task
+from youbot_env.core.trajectory import reference_from_task
 
 try:
-    from youbot_env.oracle import mr_control_step
+    from oracle import mr_control_step
 except ImportError:  # pragma: no cover - the oracle module is optional here
     import modern_robotics as mr
 
-    from youbot_env.params import GEOMETRY
+    from youbot_env.core.params import GEOMETRY
 
     def mr_control_step(config, Xd, Xd_next, Kp, Ki, integral, dt, speed_limit):  # type: ignore[no-redef]
         """The textbook capstone step with modern_robotics (inline fallback of oracle.mr_control_step)."""
@@ -275,8 +276,9 @@ def batched_table() -> None:
 
 
 STARTUP = (
-    "import time; t = time.perf_counter(); import numpy as np; import youbot_env.simulate as s; "
-    "from youbot_env import cases, kinematics; from youbot_env.params import T_SE_INITIAL_REFERENCE as X; "
+    "import time; t = time.perf_counter(); import numpy as np; import youbot_env.capstone.simulate as s; "
+    "from youbot_env import cases, kinematics; "
+    "from youbot_env.core.params import T_SE_INITIAL_REFERENCE as X; "
     "c = s.Controller.from_gains(4, 0.2); q = cases.INITIAL_CONFIG; "
     "r = s.control_step(q, np.zeros(6), X, X, 0.01, c); "
     "kinematics.next_state_unchecked(q, r.controls, 0.01, 12.3); "
@@ -285,7 +287,7 @@ STARTUP = (
 
 
 def startup_table() -> None:
-    print('Start-up: python -c "import youbot_env.simulate; <one control_step + next_state>"')
+    print('Start-up: python -c "import youbot_env.capstone.simulate; <one control_step + next_state>"')
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         for label in ("cold (empty numba cache, compiles)", "warm (cache filled)", "warm again"):

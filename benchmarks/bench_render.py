@@ -11,9 +11,9 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env.params import CUBE_GOAL, CUBE_INITIAL, T_SE_INITIAL_REFERENCE
-from youbot_env.render import Renderer
-from youbot_env.task import cube_pose
+from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL, T_SE_INITIAL_REFERENCE
+from youbot_env.core.task import cube_pose
+from youbot_env.envs.render import Renderer
 
 
 def moving_configs(n: int) -> NDArray[np.float64]:

@@ -4,7 +4,7 @@ Prints one table of env-steps/s (one env-step = one env advanced by 0.01 s), eac
 of a few repeats, with its ratio to the modern_robotics reference step measured in the same run
 (the machine is shared, so absolute rates move with its load; the ratios much less):
 
-- ``modern_robotics`` reference: ``youbot_env.oracle.mr_control_step`` (FK, feedback, pinv,
+- ``modern_robotics`` reference: ``oracle.mr_control_step`` (FK, feedback, pinv,
   NextState with the ``modern_robotics`` package), one call per step;
 - the single env (``gym.make``), random actions and the feedforward + PI policy in the loop;
 - ``YoubotPickAndPlaceVectorEnv`` at N = 1, 64, 1024, 4096, 16384, random actions and the batched
@@ -37,16 +37,16 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from oracle import mr_control_step
 
 from agents.feedforward_pi import FeedforwardPIPolicy
-from youbot_env.cases import INITIAL_CONFIG
-from youbot_env.engine import DEFAULT_KI, DEFAULT_KP, Engine
-from youbot_env.oracle import mr_control_step
-from youbot_env.params import DT, SPEED_LIMIT
-from youbot_env.simulate import Controller
-from youbot_env.task import Task
-from youbot_env.trajectory import reference_from_task
-from youbot_env.vector_env import YoubotPickAndPlaceVectorEnv
+from youbot_env.core.cases import INITIAL_CONFIG
+from youbot_env.core.control import Controller
+from youbot_env.core.params import DT, SPEED_LIMIT
+from youbot_env.core.task import Task
+from youbot_env.core.trajectory import reference_from_task
+from youbot_env.envs.vector_env import YoubotPickAndPlaceVectorEnv
+from youbot_env.sim.engine import DEFAULT_KI, DEFAULT_KP, Engine
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_render import fps as render_fps
@@ -130,7 +130,7 @@ def random_episode_length(n: int = 256) -> float:
 def bench_sb3_step(kind: str, n: int, steps: int) -> float:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from youbot_env.sb3 import YoubotSB3VecEnv
+    from youbot_env.envs.sb3 import YoubotSB3VecEnv
 
     venv = YoubotSB3VecEnv(n) if kind == "native" else DummyVecEnv([lambda: gym.make(ENV_ID)] * n)
     venv.seed(SEED)
@@ -151,7 +151,7 @@ def bench_sb3_learn(kind: str, n: int, timesteps: int) -> float:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from youbot_env.sb3 import YoubotSB3VecEnv
+    from youbot_env.envs.sb3 import YoubotSB3VecEnv
 
     torch.set_num_threads(1)
     venv = YoubotSB3VecEnv(n) if kind == "native" else DummyVecEnv([lambda: gym.make(ENV_ID)] * n)

@@ -4,12 +4,12 @@ This is the baseline ``bench_capstone.py`` times as a whole process, the way pub
 solutions are written: import numpy and modern_robotics, build the 8-segment reference segment by
 segment with ``mr.ScrewTrajectory``, run the feedforward + PI loop one step at a time with
 ``FKinBody`` / ``JacobianBody`` / ``MatrixLog6`` / ``Adjoint`` / ``np.linalg.pinv`` / NextState
-(``youbot_env.oracle``, the package's mr-based test oracle), then write the Scene 8 reference,
+(``oracle``, the package's mr-based test oracle), then write the Scene 8 reference,
 the Scene 6 configurations and the X_err log with ``np.savetxt``.
 
 It runs the same task as ``youbot run best``: the same initial configuration, cube poses, grasp
 frames, gains (Kp = 4, Ki = 0.2), speed limit and segment durations (the duration rule of
-``youbot_env.trajectory``, written out here with mr calls), so both runs have 2594 control steps.
+``youbot_env.core.trajectory``, written out here with mr calls), so both runs have 2594 control steps.
 Like most public solutions it applies no joint limits and solves with the plain pseudo-inverse.
 It imports only numpy, modern_robotics and the package's numpy-only modules (params, cases,
 oracle): no numba, no gymnasium.
@@ -27,10 +27,17 @@ from pathlib import Path
 
 import modern_robotics as mr
 import numpy as np
+from oracle import mr_control_step
 
-from youbot_env.cases import CASES, INITIAL_CONFIG
-from youbot_env.oracle import mr_control_step
-from youbot_env.params import CUBE_SIDE, DT, GRASP_PITCH, SPEED_LIMIT, STANDOFF_HEIGHT, T_SE_INITIAL_REFERENCE
+from youbot_env.core.cases import CASES, INITIAL_CONFIG
+from youbot_env.core.params import (
+    CUBE_SIDE,
+    DT,
+    GRASP_PITCH,
+    SPEED_LIMIT,
+    STANDOFF_HEIGHT,
+    T_SE_INITIAL_REFERENCE,
+)
 
 MAX_LINEAR_SPEED = 0.25  # m/s, as the package's reference_trajectory default
 MAX_ANGULAR_SPEED = 0.5  # rad/s

@@ -12,8 +12,8 @@ import argparse
 import time
 
 from agents.feedforward_pi import success_rate
-from youbot_env import perturb
-from youbot_env.engine import EngineConfig
+from youbot_env.sim import perturb
+from youbot_env.sim.engine import EngineConfig
 
 
 def main() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from youbot_env.params import GEOMETRY, N_CONFIG, YoubotGeometry
+from youbot_env.core.params import GEOMETRY, N_CONFIG, YoubotGeometry
 
 SEED = 20240613
 """Seed of every random draw in the tests (no randomness without a seed)."""

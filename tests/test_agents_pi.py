@@ -10,12 +10,13 @@ from hypothesis import strategies as st
 
 from agents import FeedforwardPIPolicy
 from agents.feedforward_pi import previous_integral, success_rate
-from youbot_env import perturb
-from youbot_env.cases import INITIAL_CONFIG
-from youbot_env.engine import DEFAULT_KI, DEFAULT_KP, OBS_DIM, EngineConfig
-from youbot_env.params import CUBE_GOAL, CUBE_INITIAL
-from youbot_env.simulate import Controller, run_capstone
-from youbot_env.task import Task
+from youbot_env.capstone.simulate import run_capstone
+from youbot_env.core.cases import INITIAL_CONFIG
+from youbot_env.core.control import Controller
+from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
+from youbot_env.core.task import Task
+from youbot_env.sim import perturb
+from youbot_env.sim.engine import DEFAULT_KI, DEFAULT_KP, OBS_DIM, EngineConfig
 
 CAPSTONE = {"cube_initial": CUBE_INITIAL, "cube_goal": CUBE_GOAL, "initial_config": INITIAL_CONFIG}
 

@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from youbot_env.cases import CASES, INITIAL_CONFIG
-from youbot_env.cli import main
-from youbot_env.csv_io import read_configs, read_rows, write_configs
-from youbot_env.params import T_SE_INITIAL_REFERENCE
-from youbot_env.simulate import pose_offset
-from youbot_env.task import Task
-from youbot_env.trajectory import reference_from_task
+from youbot_env.capstone.cli import main
+from youbot_env.capstone.simulate import pose_offset
+from youbot_env.core.cases import CASES, INITIAL_CONFIG
+from youbot_env.core.csv_io import read_configs, read_rows, write_configs
+from youbot_env.core.params import T_SE_INITIAL_REFERENCE
+from youbot_env.core.task import Task
+from youbot_env.core.trajectory import reference_from_task
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def test_overshoot_overshoots_and_settles_within_segment1(runs):
 
 def test_help_explains_every_option_with_units():
     out = subprocess.run(
-        [sys.executable, "-m", "youbot_env.cli", "run", "--help"], capture_output=True, text=True
+        [sys.executable, "-m", "youbot_env.capstone.cli", "run", "--help"], capture_output=True, text=True
     )
     assert out.returncode == 0
     for opt in ("--cube-initial", "--cube-goal", "--kp", "--ki", "--no-joint-limits", "--joint-limit-method",
@@ -188,106 +188,28 @@ def _python(code: str, *args: str, **env: str) -> str:
     return out.stdout
 
 
-def test_cli_modules_import_neither_numba_nor_gymnasium_nor_matplotlib():
+def test_public_import_paths_of_the_readme_keep_working():
     code = (
-        "import sys\n"
-        "import youbot_env.cli, youbot_env.simulate, youbot_env.check, youbot_env.csv_io, youbot_env.report\n"
-        "print(sorted(m for m in ('numba', 'llvmlite', 'gymnasium', 'matplotlib') if m in sys.modules))\n"
+        "from youbot_env.kinematics import next_state, ee_pose, jacobian\n"
+        "from youbot_env.control import feedback_control\n"
+        "from youbot_env.wrappers import RecordRollout\n"
+        "from youbot_env.task import Task\n"
+        "from youbot_env.simulate import Controller, run_capstone\n"
+        "from youbot_env.cases import INITIAL_CONFIG\n"
+        "from youbot_env.env import YoubotPickAndPlaceEnv\n"
+        "from youbot_env.vector_env import YoubotPickAndPlaceVectorEnv\n"
+        "from youbot_env.sb3 import YoubotSB3VecEnv\n"
+        "from agents import FeedforwardPIPolicy\n"
+        "from youbot_env.core import kinematics, control\n"
+        "print(next_state is kinematics.next_state, feedback_control is control.feedback_control)\n"
     )
-    assert _python(code).split() == ["[]"]
+    assert _python(code).split() == ["True", "True"]
 
 
 def test_envs_are_registered_whichever_of_gymnasium_and_youbot_env_is_imported_first():
-    later = (
-        "import importlib.util, sys, youbot_env\n"
-        "assert 'gymnasium' not in sys.modules\n"
-        "assert importlib.util.find_spec('gymnasium') is not None  # a look-up only, no import\n"
-        "import gymnasium as gym\n"
-        "print(all(i in gym.registry for i in youbot_env.ENV_IDS))\n"
-        "print(gym.__spec__.loader is gym.__loader__, type(gym.__loader__).__name__)\n"
-        "print(any(getattr(f, 'youbot_env_hook', False) for f in sys.meta_path))\n"
-        "env = gym.make_vec('YoubotPickAndPlace-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
-        "print(type(env.unwrapped).__name__)\n"
-    )
-    expected = ["True", "True", "SourceFileLoader", "False", "YoubotPickAndPlaceVectorEnv"]
-    assert _python(later).split() == expected
-    first = "import gymnasium as gym, youbot_env\nprint(all(i in gym.registry for i in youbot_env.ENV_IDS))\n"
-    assert _python(first).split() == ["True"]
-
-
-def _aot_build_or_skip() -> Path:
-    from youbot_env import _aot
-
-    path = _aot.artefact_path()
-    if not path.is_file() and not _aot.build_in_subprocess(path):
-        note = path.with_name(path.name + ".failed")
-        why = note.read_text()[-500:] if note.exists() else ""
-        pytest.skip(f"no ahead-of-time build on this machine: {why}")
-    return path
-
-
-def _deliverables(d: Path) -> dict[str, str]:
-    files = {p.name: p.read_text() for p in sorted(d.iterdir())}
-    for name, text in files.items():  # the log's command line and wall time differ between runs
-        if name.startswith("log_"):
-            files[name] = "\n".join(
-                line for line in text.splitlines() if not line.startswith(("command:", "wall_time_s:"))
-            )
-    return files
-
-
-def test_run_on_aot_kernels_never_imports_numba_and_writes_the_jit_files(tmp_path):
-    _aot_build_or_skip()
-    main_then_report = (
-        "import sys\nfrom youbot_env.cli import main\n"
-        "code = main(sys.argv[1:])\n"
-        "print(code, 'numba' in sys.modules)\n"
-    )
-    aot, jit = tmp_path / "aot", tmp_path / "jit"
-    run = ["run", "newTask", "--no-plot", "--out"]
-    assert _python(main_then_report, *run, str(aot)).split()[-2:] == ["0", "False"]
-    assert _python(main_then_report, *run, str(jit), YOUBOT_AOT="0").split()[-2:] == ["0", "True"]
-    assert _deliverables(aot) == _deliverables(jit)
-    poses = ["--cube-initial", "-0.5", "1.0", "0.5", "--cube-goal", "1.0", "-0.5", "-0.8"]
-    check = ["check", str(aot / "robot_config_newTask.csv"), *poses]
-    assert _python(main_then_report, *check).split()[-2:] == ["0", "False"]
-
-
-def test_a_failed_aot_build_falls_back_to_the_jit_and_is_not_retried(tmp_path, monkeypatch):
-    from youbot_env import _aot, _kernels
-
-    calls = []
-
-    def failing_run(*args, **kwargs):
-        calls.append(args)
-        return subprocess.CompletedProcess(args, 1, "", "error: no C compiler")
-
-    monkeypatch.setattr(_aot, "cache_dir", lambda: tmp_path)
-    monkeypatch.setattr(_kernels, "is_materialized", lambda: False)
-    monkeypatch.setattr(subprocess, "run", failing_run)
-    assert _aot.enable() is False
-    assert _aot.enable() is False
-    assert len(calls) == 1  # the failure is remembered for this build key
-    (note,) = tmp_path.glob("*.failed")
-    assert "no C compiler" in note.read_text()
-    monkeypatch.setenv("YOUBOT_AOT", "0")
-    assert _aot.enable() is False
-
-
-@pytest.mark.parametrize(
-    ("argv", "preset", "expected"),
-    [
-        (["run", "best"], None, "1"),
-        (["check", "x.csv"], None, "1"),
-        (["train"], None, "None"),
-        (["run"], "3", "3"),
-    ],
-)
-def test_run_and_check_start_numpy_with_one_openblas_thread(argv, preset, expected):
-    code = f"import os, sys\nsys.argv = ['youbot', *{argv!r}]\nimport youbot_env.cli\n"
-    code += "print(os.environ.get('OPENBLAS_NUM_THREADS'))\n"
-    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
-    if preset is not None:
-        env["OPENBLAS_NUM_THREADS"] = preset
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
-    assert out.stdout.split() == [expected]
+    for code in (
+        "import youbot_env\nimport gymnasium as gym\n",
+        "import gymnasium as gym\nimport youbot_env\n",
+    ):
+        code += "print(all(i in gym.registry for i in youbot_env.ENV_IDS))\n"
+        assert _python(code).split() == ["True"]

@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from youbot_env import csv_io
-from youbot_env.csv_io import (
+from youbot_env.core import csv_io
+from youbot_env.core.csv_io import (
     read_configs,
     read_reference,
     read_rows,
@@ -18,8 +18,8 @@ from youbot_env.csv_io import (
     write_rows,
     write_xerr,
 )
-from youbot_env.task import Task
-from youbot_env.trajectory import reference_from_task
+from youbot_env.core.task import Task
+from youbot_env.core.trajectory import reference_from_task
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 matrices = st.tuples(st.integers(1, 12), st.integers(1, 14)).flatmap(

@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from youbot_env import cube
-from youbot_env.cube import (
+from youbot_env.core import cube
+from youbot_env.core.cube import (
     REST_HEIGHT,
     CubeEvent,
     CubeState,
@@ -33,10 +33,10 @@ from youbot_env.cube import (
     step_cube,
     track_cube,
 )
-from youbot_env.kinematics import ee_pose
-from youbot_env.params import CUBE_SIDE, GRASP_PITCH
-from youbot_env.se3 import trans_inv
-from youbot_env.task import cube_pose, grasp_frames
+from youbot_env.core.kinematics import ee_pose
+from youbot_env.core.params import CUBE_SIDE, GRASP_PITCH
+from youbot_env.core.se3 import trans_inv
+from youbot_env.core.task import cube_pose, grasp_frames
 
 T_CE, _ = grasp_frames()
 T_EC = trans_inv(T_CE)

@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 
 from agents.feedforward_pi import FeedforwardPIPolicy
-from youbot_env import perturb
-from youbot_env.control import feedback_control
-from youbot_env.cube import CubeEvent
-from youbot_env.engine import (
+from youbot_env.core.control import feedback_control
+from youbot_env.core.cube import CubeEvent
+from youbot_env.core.kinematics import chassis_twist, ee_pose
+from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL, JOINT_LIMITS
+from youbot_env.core.se3 import trans_inv
+from youbot_env.core.task import cube_pose
+from youbot_env.sim import perturb
+from youbot_env.sim.engine import (
     OBS_DIM,
     OBS_FIELDS,
     OBS_HIGH,
@@ -22,10 +26,6 @@ from youbot_env.engine import (
     sample_episode,
     validate_options,
 )
-from youbot_env.kinematics import chassis_twist, ee_pose
-from youbot_env.params import CUBE_GOAL, CUBE_INITIAL, JOINT_LIMITS
-from youbot_env.se3 import trans_inv
-from youbot_env.task import cube_pose
 
 SEED = 20240613  # tests/conftest.py SEED: no randomness without a seed
 
@@ -150,9 +150,9 @@ def test_reference_windows_hold_reference_from_task_bit_for_bit():
 
 def test_batched_plans_equal_the_trajectory_modules(rng):
     # The engine plans all reset lanes at once; each plan must be trajectory's for that task.
-    from youbot_env.engine import _plan_references
-    from youbot_env.task import Task
-    from youbot_env.trajectory import reference_from_task, segment_durations, segment_waypoints
+    from youbot_env.core.task import Task
+    from youbot_env.core.trajectory import reference_from_task, segment_durations, segment_waypoints
+    from youbot_env.sim.engine import _plan_references
 
     starts = rng.uniform([0.5, -0.5, -np.pi], [1.5, 0.5, np.pi], size=(300, 3))
     goals = rng.uniform([-0.5, -1.5, -np.pi], [0.5, -0.5, np.pi], size=(300, 3))
@@ -185,7 +185,7 @@ def test_a_long_episode_with_a_small_window_tracks_the_whole_reference():
 
 
 def test_the_kernels_observation_offsets_are_obs_index():
-    from youbot_env import _engine_kernels as EK
+    from youbot_env.sim import _kernels as EK
 
     for name, off in [
         ("cos_phi", EK.O_COS), ("sin_phi", EK.O_SIN), ("chassis_xy", EK.O_XY), ("arm", EK.O_ARM),
@@ -200,11 +200,11 @@ def test_the_kernels_observation_offsets_are_obs_index():
 
 def test_the_kernels_cube_model_is_step_cube(rng):
     # The step kernel's per-lane cube (follow, capture, release, drop) against cube.step_cube.
-    from youbot_env import _engine_kernels as EK
-    from youbot_env.cube import CubeState, step_cube
-    from youbot_env.engine import _pack_config
-    from youbot_env.se3 import exp6
-    from youbot_env.task import grasp_frames
+    from youbot_env.core.cube import CubeState, step_cube
+    from youbot_env.core.se3 import exp6
+    from youbot_env.core.task import grasp_frames
+    from youbot_env.sim import _kernels as EK
+    from youbot_env.sim.engine import _pack_config
 
     cfg = _pack_config(EngineConfig())
     grasp = grasp_frames()[0]
@@ -255,7 +255,7 @@ def test_sampled_episodes_respect_their_ranges():
 
 def test_the_fast_uniform_draws_are_generator_uniform():
     # reset draws low + (high - low) * random() itself: Generator.uniform's own formula.
-    from youbot_env.engine import _uniform_pose
+    from youbot_env.sim.engine import _uniform_pose
 
     box = EpisodeRanges().cube_goal
     lo, hi = np.array([-0.3, 0.1, -2.0]), np.array([0.7, 0.9, 1.5])

@@ -16,11 +16,11 @@ from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import check_env
 
 import youbot_env
-from youbot_env import env as env_module
-from youbot_env.cases import INITIAL_CONFIG
-from youbot_env.engine import OBS_DIM, OBS_INDEX
-from youbot_env.env import ARGUMENTS, RENDER_FPS, YoubotPickAndPlaceEnv, YoubotPickAndPlaceGoalEnv
-from youbot_env.params import CUBE_GOAL, CUBE_INITIAL
+from youbot_env.core.cases import INITIAL_CONFIG
+from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
+from youbot_env.envs import env as env_module
+from youbot_env.envs.env import ARGUMENTS, RENDER_FPS, YoubotPickAndPlaceEnv, YoubotPickAndPlaceGoalEnv
+from youbot_env.sim.engine import OBS_DIM, OBS_INDEX
 
 ENV_IDS = youbot_env.ENV_IDS
 ALLOWED_WARNINGS = (
@@ -72,7 +72,7 @@ def _assert_same(a, b) -> None:
 def test_every_id_is_registered_with_a_string_entry_point():
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
-        assert isinstance(spec.entry_point, str) and spec.entry_point.startswith("youbot_env.env:")
+        assert isinstance(spec.entry_point, str) and spec.entry_point.startswith("youbot_env.envs.env:")
     assert gym.spec("YoubotPickAndPlacePerturbed-v0").kwargs["wheel_slip"] > 0
 
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from youbot_env.cases import CASES, INITIAL_CONFIG
-from youbot_env.control import IMPROVED, PLAIN, twist_to_speeds
-from youbot_env.kinematics import jacobian
-from youbot_env.params import JOINT_LIMITS
-from youbot_env.simulate import Controller, run_capstone
-from youbot_env.task import Task
+from youbot_env.capstone.simulate import run_capstone
+from youbot_env.core.cases import CASES, INITIAL_CONFIG
+from youbot_env.core.control import IMPROVED, PLAIN, Controller, twist_to_speeds
+from youbot_env.core.kinematics import jacobian
+from youbot_env.core.params import JOINT_LIMITS
+from youbot_env.core.task import Task
 
 OVERSHOOT = CASES["overshoot"]
 

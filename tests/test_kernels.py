@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from youbot_env import _kernels, control, kinematics
-from youbot_env.cases import INITIAL_CONFIG
-from youbot_env.control import gain_matrix, pi_step, pinv, twist_to_speeds
-from youbot_env.params import JOINT_LIMITS
+from youbot_env.core import _kernels as _kernels
+from youbot_env.core import control, kinematics
+from youbot_env.core.cases import INITIAL_CONFIG
+from youbot_env.core.control import gain_matrix, pi_step, pinv, twist_to_speeds
+from youbot_env.core.params import JOINT_LIMITS
 
 DT = 0.01
 J3 = 2  # index of J3 among the arm joints; its speed is control 4 + 2 = 6
@@ -215,9 +216,9 @@ def test_none_method_ignores_limits() -> None:
 
 def _python_loop(task, config0, controller, k):
     """The control loop as a Python loop of control_step and next_state (run_capstone before the kernel)."""
-    from youbot_env.kinematics import next_state_unchecked
-    from youbot_env.simulate import control_step
-    from youbot_env.trajectory import reference_from_task
+    from youbot_env.core.control import control_step
+    from youbot_env.core.kinematics import next_state_unchecked
+    from youbot_env.core.trajectory import reference_from_task
 
     traj = reference_from_task(task, k=k)
     n = len(traj)
@@ -244,8 +245,9 @@ def _python_loop(task, config0, controller, k):
     ],
 )
 def test_pi_rollout_equals_the_python_loop_bit_for_bit(kind, method, k, speed_limit) -> None:
-    from youbot_env.simulate import Controller, run_capstone
-    from youbot_env.task import Task
+    from youbot_env.capstone.simulate import run_capstone
+    from youbot_env.core.control import Controller
+    from youbot_env.core.task import Task
 
     make = Controller.capstone if kind == "capstone" else Controller.from_gains
     controller = make(4.0, 0.2 if kind == "improved" else 6.0, method=method, speed_limit=speed_limit)
@@ -260,117 +262,3 @@ def test_pi_rollout_equals_the_python_loop_bit_for_bit(kind, method, k, speed_li
 
 
 # --- deferred numba and the ahead-of-time build ----------------------------------------------------
-
-
-def test_kernels_become_numba_dispatchers_on_first_lookup_only():
-    import subprocess
-    import sys
-
-    code = (
-        "import sys\n"
-        "from youbot_env import _kernels as K, control, kinematics, se3\n"
-        "print('numba' in sys.modules, K.is_materialized())\n"
-        "from youbot_env._kernels import pi_step_lane, _jit\n"
-        "import numba\n"
-        "print(isinstance(pi_step_lane, numba.core.registry.CPUDispatcher), K.is_materialized())\n"
-        "print(_jit.__module__.split('.')[0], K.N_THREADS == numba.config.NUMBA_NUM_THREADS)\n"
-        "print(K.use_aot({'log6_all': print}), 'pi_rollout' in dir(K))\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300
-    )
-    assert out.stdout.split() == ["False", "False", "True", "True", "numba", "True", "False", "True"]
-    with pytest.raises(AttributeError, match="no attribute 'no_such_kernel'"):
-        _kernels.no_such_kernel  # noqa: B018
-    with pytest.raises(ValueError, match="not kernels"):
-        _kernels.use_aot({"lanes": print})
-
-
-@pytest.fixture(scope="module")
-def aot():
-    from youbot_env import _aot
-
-    path = _aot.artefact_path()
-    if not path.is_file() and not _aot.build_in_subprocess(path):
-        note = path.with_name(path.name + ".failed")
-        why = note.read_text()[-500:] if note.exists() else ""
-        pytest.skip(f"no ahead-of-time build on this machine: {why}")
-    return _aot.load(path)
-
-
-def _poses(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Random poses, a quarter of them rotated by almost exactly pi (log3's special branch)."""
-    from youbot_env.se3 import exp6
-
-    V = rng.normal(size=(n, 6))
-    q = n // 4
-    w = V[:q, :3]
-    V[:q, :3] = w / np.linalg.norm(w, axis=1, keepdims=True) * (np.pi - rng.uniform(0, 1e-5, size=(q, 1)))
-    V[q : 2 * q, :3] *= 1e-8  # below _SMALL: the Taylor branches
-    return np.ascontiguousarray(exp6(V))
-
-
-def test_aot_build_equals_the_numba_kernels_bit_for_bit(aot, rng):
-    from youbot_env import _aot
-
-    poses = _poses(rng, 400)
-    configs = rng.uniform(-3, 3, size=(400, 12))
-    twists = rng.normal(size=(400, 6)) * 3
-    geo = kinematics._geo(kinematics.GEOMETRY)
-    cases = {
-        "trans_inv_all": ((poses,), (4, 4)),
-        "log3_all": ((poses,), (3,)),
-        "log6_all": ((poses,), (6,)),
-        "exp6_all": ((twists,), (4, 4)),
-        "ee_pose_all": ((configs, geo), (4, 4)),
-    }
-    assert set(cases) | {"pi_rollout"} == set(_aot.EXPORTS)
-    for name, (args, inner) in cases.items():
-        a, b = np.empty((400, *inner)), np.empty((400, *inner))
-        getattr(aot, name)(*args, a)
-        _kernels.jit_kernel(name)(*args, b)
-        np.testing.assert_array_equal(a, b, err_msg=name)
-
-
-@pytest.mark.parametrize("method", ["directional", "seed"])
-def test_aot_rollout_equals_the_numba_rollout_bit_for_bit(aot, method):
-    from youbot_env.simulate import Controller
-    from youbot_env.task import Task
-    from youbot_env.trajectory import reference_from_task
-
-    controller = (
-        Controller.capstone(4.0, 6.0, method=method) if method == "seed" else Controller.from_gains(4, 0.2)
-    )
-    traj = reference_from_task(Task())
-    n = len(traj)
-    args = (
-        INITIAL_CONFIG.copy(),
-        np.ascontiguousarray(traj.poses),
-        controller.Kp,
-        controller.Ki,
-        controller.settings(traj.dt),
-        kinematics._geo(kinematics.GEOMETRY),
-    )
-    outs = [(np.empty((n, 12)), np.empty((n - 1, 6)), np.zeros((n - 1, 5), dtype=bool)) for _ in range(2)]
-    assert aot.pi_rollout(*args, *outs[0]) == _kernels.jit_kernel("pi_rollout")(*args, *outs[1])
-    for a, b in zip(*outs, strict=True):
-        np.testing.assert_array_equal(a, b)
-
-
-def test_aot_guard_sends_other_dtypes_and_layouts_to_the_jit(aot, monkeypatch):
-    from youbot_env import _aot
-
-    monkeypatch.setattr(_kernels, "jit_kernel", lambda name: lambda *args: ("jit", name))
-    log6 = _aot.guarded("log6_all", aot.log6_all)
-    T = np.broadcast_to(np.eye(4), (3, 4, 4)).copy()
-    out = np.full((3, 6), np.nan)
-    assert log6(T, out) is None and not np.isnan(out).any()  # the extension
-    readonly = T.copy()
-    readonly.setflags(write=False)
-    assert log6(readonly, out) is None  # read-only inputs are fine
-    for bad in (np.asfortranarray(T), T.astype(np.float32), T[:, :, :3], T[0]):
-        assert log6(bad, out) == ("jit", "log6_all")
-    frozen = out.copy()
-    frozen.setflags(write=False)
-    assert log6(T, frozen) == ("jit", "log6_all")  # an output must be writable
-    assert log6(T) == ("jit", "log6_all")

@@ -5,16 +5,17 @@ from __future__ import annotations
 import modern_robotics as mr
 import numpy as np
 import pytest
-
-from youbot_env import checks, kinematics, se3
-from youbot_env.oracle import (
+from oracle import (
     mr_control_step,
     mr_ee_pose,
     mr_feedback_control,
     mr_jacobian,
     mr_next_state,
 )
-from youbot_env.params import GEOMETRY, YoubotGeometry
+
+from youbot_env.core import kinematics, se3
+from youbot_env.core import validate as checks
+from youbot_env.core.params import GEOMETRY, YoubotGeometry
 
 N_RANDOM = 250
 TOL = 1e-9

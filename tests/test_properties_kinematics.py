@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from youbot_env import kinematics, se3
+from youbot_env.core import kinematics, se3
 
 ANGLE = st.floats(-2 * np.pi, 2 * np.pi, allow_nan=False, allow_infinity=False)
 POSITION = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)

@@ -12,10 +12,10 @@ import pytest
 
 pytest.importorskip("pygame")
 
-from youbot_env.kinematics import arm_points
-from youbot_env.params import CUBE_GOAL, CUBE_INITIAL, CUBE_SIDE, T_SE_INITIAL_REFERENCE
-from youbot_env.render import HumanWindow, PygameNotInstalled, Renderer, _import_pygame
-from youbot_env.task import cube_pose
+from youbot_env.core.kinematics import arm_points
+from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL, CUBE_SIDE, T_SE_INITIAL_REFERENCE
+from youbot_env.core.task import cube_pose
+from youbot_env.envs.render import HumanWindow, PygameNotInstalled, Renderer, _import_pygame
 
 START = np.array([-0.6, -0.2, 0.25, 0.0, -0.2, -0.7, -1.2, 0.0, 0.0, 0.0, 0.0, 0.0])
 SCENE_XY = np.array([START[1:3], CUBE_INITIAL[:2], CUBE_GOAL[:2]])
@@ -187,13 +187,13 @@ def run_python(code: str, **env_changes: str | None) -> subprocess.CompletedProc
 
 
 def test_importing_the_module_does_not_import_pygame():
-    out = run_python("import sys, youbot_env.render; print('pygame' in sys.modules)")
+    out = run_python("import sys, youbot_env.envs.render; print('pygame' in sys.modules)")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
 
 
 HUMAN_WINDOW_FAILS = """
-    from youbot_env.render import HumanWindow
+    from youbot_env.envs.render import HumanWindow
     try:
         HumanWindow(64, 48, 30)
     except RuntimeError as exc:
@@ -221,8 +221,8 @@ def test_human_window_runs_on_the_dummy_driver():
     out = run_python(
         """
         import numpy as np
-        from youbot_env.render import HumanWindow, Renderer
-        from youbot_env.task import cube_pose
+        from youbot_env.envs.render import HumanWindow, Renderer
+        from youbot_env.core.task import cube_pose
         frame = Renderer(64, 48).frame(np.zeros(12), 0.0, cube_pose(1, 0, 0), (0, -1, 0))
         window = HumanWindow(64, 48, fps=1000)
         window.show(frame)

@@ -12,7 +12,7 @@ import pytest
 
 from agents import FeedforwardPIPolicy, ResidualPI, make_residual_env
 from agents.residual import N_FEATURES, TASK_ERROR_SCALE, x_err
-from youbot_env.cli import main
+from youbot_env.capstone.cli import main
 
 pytest.importorskip("stable_baselines3")
 
@@ -106,9 +106,9 @@ def test_task_error_is_x_err_on_the_nominal_env_until_the_grasp() -> None:
 
 def _truth(engine: object, X_d: np.ndarray) -> np.ndarray:
     """task_error from the engine's ground truth (true gripper, true cube), not the observation."""
-    from youbot_env.kinematics import ee_pose
-    from youbot_env.se3 import log6, trans_inv
-    from youbot_env.task import Task, cube_pose
+    from youbot_env.core.kinematics import ee_pose
+    from youbot_env.core.se3 import log6, trans_inv
+    from youbot_env.core.task import Task, cube_pose
 
     T_se = ee_pose(engine.q_true[0])
     if engine.cube.grasped[0]:
@@ -119,7 +119,7 @@ def _truth(engine: object, X_d: np.ndarray) -> np.ndarray:
 
 
 def test_task_error_against_the_ground_truth_on_the_perturbed_env() -> None:
-    from youbot_env.engine import OBS_INDEX
+    from youbot_env.sim.engine import OBS_INDEX
 
     env = make_residual_env(PERTURBED, obs_dtype="float64")
     obs, _ = env.reset(seed=1002)  # PI grasps (and places) this one

@@ -6,7 +6,7 @@ import modern_robotics as mr
 import numpy as np
 import pytest
 
-from youbot_env import se3
+from youbot_env.core import se3
 
 N_RANDOM = 250
 TOL = 1e-9

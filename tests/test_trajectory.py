@@ -2,10 +2,10 @@ import modern_robotics as mr
 import numpy as np
 import pytest
 
-from youbot_env.params import DT, T_SE_INITIAL_REFERENCE
-from youbot_env.se3 import log3, log6, trans_inv
-from youbot_env.task import Task, cube_pose, grasp_frames
-from youbot_env.trajectory import (
+from youbot_env.core.params import DT, T_SE_INITIAL_REFERENCE
+from youbot_env.core.se3 import log3, log6, trans_inv
+from youbot_env.core.task import Task, cube_pose, grasp_frames
+from youbot_env.core.trajectory import (
     HOLD_SEGMENTS,
     SEGMENT_NAMES,
     TIME_SCALING_PEAK_RATE,

@@ -9,10 +9,10 @@ from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
 
 from agents.feedforward_pi import FeedforwardPIPolicy
-from youbot_env import _engine_kernels as EK
-from youbot_env.engine import OBS_DIM
-from youbot_env.kinematics import ee_pose
-from youbot_env.vector_env import YoubotPickAndPlaceVectorEnv
+from youbot_env.core.kinematics import ee_pose
+from youbot_env.envs.vector_env import YoubotPickAndPlaceVectorEnv
+from youbot_env.sim import _kernels as EK
+from youbot_env.sim.engine import OBS_DIM
 
 SEED = 20240613  # tests/conftest.py SEED
 IDS = ("YoubotPickAndPlace-v0", "YoubotPickAndPlacePerturbed-v0")
@@ -293,7 +293,7 @@ def test_a_million_random_lane_steps_stay_finite_and_in_se3():
 
 
 def _sb3():
-    return pytest.importorskip("youbot_env.sb3", exc_type=ImportError)
+    return pytest.importorskip("youbot_env.envs.sb3", exc_type=ImportError)
 
 
 def test_sb3_adapter_semantics():

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from agents import FeedforwardPIPolicy
-from youbot_env.csv_io import read_configs, read_xerr
-from youbot_env.cube import replay
-from youbot_env.wrappers import SIDECAR_KEYS, RecordRollout
+from youbot_env.core.csv_io import read_configs, read_xerr
+from youbot_env.core.cube import replay
+from youbot_env.envs.wrappers import SIDECAR_KEYS, RecordRollout
 
 
 def _run_episode(env: gym.Env, policy: FeedforwardPIPolicy, seed: int) -> dict:
@@ -32,7 +32,7 @@ def test_replayed_rollouts_reach_the_envs_verdict(tmp_path, env_id, seeds):
     policy = FeedforwardPIPolicy(env)
     verdicts = []
     try:
-        from youbot_env import check
+        from youbot_env.capstone import check_csv as check
     except ImportError:  # the checker module is optional here
         check = None
     for k, seed in enumerate(seeds):

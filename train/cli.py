@@ -156,7 +156,7 @@ def make_env(
     """The env of a policy: ``gym.make`` (+ ``RecordRollout``) (+ ``ResidualPI`` when ``residual``)."""
     import gymnasium as gym
 
-    from youbot_env.wrappers import RecordRollout
+    from youbot_env.envs.wrappers import RecordRollout
 
     check_env_id(env_id)
     kwargs = dict(env_kwargs)
@@ -183,7 +183,7 @@ def make_vec_env(env_id: str, env_kwargs: dict[str, Any], residual: dict[str, An
     check_env_id(env_id)
     name = env_id.rpartition(":")[2]
     if residual is None:
-        from youbot_env.sb3 import YoubotSB3VecEnv
+        from youbot_env.envs.sb3 import YoubotSB3VecEnv
 
         return YoubotSB3VecEnv(n, name, **env_kwargs)
     from agents.residual_vec import ResidualVecEnv
@@ -250,7 +250,7 @@ def run_episodes(env: Any, policy: Any, episodes: int, seed: int, deterministic:
     The tracking error of a step is ``|info["Xerr"]|`` (the 6-vector's 2-norm); the grasp error
     is ``grasp_error`` of the observation of the step where the gripper closed.
     """
-    from youbot_env.cube import CubeEvent
+    from youbot_env.core.cube import CubeEvent
 
     closing = (int(CubeEvent.CAPTURED), int(CubeEvent.CLOSED_ON_NOTHING))
     stats = EpisodeStats()
@@ -280,8 +280,8 @@ def run_episodes(env: Any, policy: Any, episodes: int, seed: int, deterministic:
 
 def grasp_error(obs: NDArray[Any]) -> NDArray[np.float64]:
     """(n,) distance of the seen cube centre from the grasp point of {e}, m, of (n, >= 86) observations."""
-    from youbot_env.engine import OBS_INDEX
-    from youbot_env.task import Task
+    from youbot_env.core.task import Task
+    from youbot_env.sim.engine import OBS_INDEX
 
     o = np.asarray(obs, dtype=np.float64)
     target = np.linalg.inv(Task().T_ce_grasp)[:3, 3]
@@ -305,7 +305,7 @@ def run_episodes_vec(
         seed: seed of lane 0.
         deterministic: passed to ``predict``.
     """
-    from youbot_env.cube import CubeEvent
+    from youbot_env.core.cube import CubeEvent
 
     n = venv.num_envs
     if n != episodes:
@@ -495,7 +495,7 @@ def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStat
 
 
 def _write_json(path: Path, doc: Any) -> None:
-    from youbot_env.report import atomic_write_text
+    from youbot_env.capstone.report import atomic_write_text
 
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
 

@@ -25,8 +25,8 @@ import numpy as np
 from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
 
-from .kinematics import arm_points, base_pose, ee_pose
-from .params import CUBE_SIDE, GEOMETRY, N_CONFIG, WHEELS, YoubotGeometry
+from youbot_env.core.kinematics import arm_points, base_pose, ee_pose
+from youbot_env.core.params import CUBE_SIDE, GEOMETRY, N_CONFIG, WHEELS, YoubotGeometry
 
 Array = NDArray[np.float64]
 Color = tuple[int, int, int]
@@ -167,7 +167,7 @@ class Renderer:
 
     Example:
         >>> import pytest; _ = pytest.importorskip("pygame")
-        >>> from youbot_env.task import cube_pose
+        >>> from youbot_env.core.task import cube_pose
         >>> r = Renderer(160, 120)
         >>> r.frame(np.zeros(12), 0.0, cube_pose(1.0, 0.0, 0.0), (0.0, -1.0, 0.0)).shape
         (120, 160, 3)

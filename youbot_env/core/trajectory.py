@@ -33,7 +33,7 @@ no pose is repeated at a boundary: ``N = 1 + sum(n_i)``. The gripper column swit
 first row of segment 3 and 1 -> 0 at the first row of segment 7, and nowhere else.
 
 Example:
-    >>> from youbot_env.task import Task
+    >>> from youbot_env.core.task import Task
     >>> traj = reference_from_task(Task())
     >>> len(traj), traj.durations
     (2595, (8.37, 1.13, 0.63, 1.13, 11.79, 1.13, 0.63, 1.13))
@@ -52,12 +52,12 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from . import checks
-from .params import DT
-from .se3 import exp6, log3, log6, trans_inv
+from youbot_env.core import validate as checks
+from youbot_env.core.params import DT
+from youbot_env.core.se3 import exp6, log3, log6, trans_inv
 
 if TYPE_CHECKING:
-    from .task import Task
+    from youbot_env.core.task import Task
 
 Array = NDArray[np.float64]
 Method = Literal["screw", "cartesian"]

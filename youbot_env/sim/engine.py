@@ -3,10 +3,10 @@
 All state lives in arrays with a leading lane dimension N (configurations, odometry, lagged
 speeds, the PI integral, the cube, step counters, each lane's reference plan and a window of its
 reference rows, its episode parameters). :meth:`Engine.step` advances every lane with one fused
-numba kernel (:mod:`youbot_env._engine_kernels`, split over threads for large N), no Python loop
+numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for large N), no Python loop
 over lanes; :meth:`Engine.reset_lanes` starts new episodes in some lanes, the only place with
 per-lane Python work (the lanes' random draws; the planning itself is batched). The single
-Gymnasium env (:class:`youbot_env.env.YoubotPickAndPlaceEnv`) is this engine with N = 1; a vector
+Gymnasium env (:class:`youbot_env.envs.env.YoubotPickAndPlaceEnv`) is this engine with N = 1; a vector
 env is the same engine with N > 1.
 
 One step of lane i, from row t of its reference to row t + 1 (0.01 s):
@@ -35,7 +35,7 @@ uses, so every row equals ``reference_from_task(task).poses`` bit for bit
 
 Randomness: each lane's ``np.random.Generator`` is used only in ``reset_lanes`` (episode poses,
 initial error, perturbation parameters and a noise key); per-step noise is a counter-based hash
-of (key, step, component) (:mod:`youbot_env.perturb`). Lane i reset with generator G therefore
+of (key, step, component) (:mod:`youbot_env.sim.perturb`). Lane i reset with generator G therefore
 behaves bit for bit like a single env reset with G, whatever N is.
 """
 
@@ -50,13 +50,12 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from . import _engine_kernels as EK
-from . import checks, perturb, rewards
-from .cases import CASES, INITIAL_CONFIG
-from .control import MAX_PASSES, _settings
-from .cube import CubeState, GraspTolerance, PlaceTolerance, rest_yaw
-from .kinematics import _geo, ee_pose
-from .params import (
+from youbot_env.core import validate as checks
+from youbot_env.core.cases import CASES, INITIAL_CONFIG
+from youbot_env.core.control import MAX_PASSES, Controller, _settings
+from youbot_env.core.cube import CubeState, GraspTolerance, PlaceTolerance, rest_yaw
+from youbot_env.core.kinematics import _geo, ee_pose
+from youbot_env.core.params import (
     ARM,
     CUBE_SIDE,
     DT,
@@ -67,10 +66,9 @@ from .params import (
     T_SE_INITIAL_REFERENCE,
     WORKSPACE_RADIUS,
 )
-from .se3 import log6, trans_inv
-from .simulate import Controller
-from .task import MIN_CUBE_SEPARATION, Task, grasp_frames
-from .trajectory import (
+from youbot_env.core.se3 import log6, trans_inv
+from youbot_env.core.task import MIN_CUBE_SEPARATION, Task, grasp_frames
+from youbot_env.core.trajectory import (
     HOLD_SEGMENTS,
     SEGMENT_NAMES,
     TIME_SCALING_PEAK_RATE,
@@ -80,6 +78,8 @@ from .trajectory import (
     reference_from_task,
     reference_trajectory,
 )
+from youbot_env.sim import _kernels as EK
+from youbot_env.sim import perturb, rewards
 
 Array = NDArray[np.float64]
 ControlMode = Literal["speeds", "twist"]

@@ -35,11 +35,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import checks
-from .params import N_CONFIG
+from youbot_env.core import validate as checks
+from youbot_env.core.params import N_CONFIG
 
 if TYPE_CHECKING:
-    from .trajectory import Trajectory
+    from youbot_env.core.trajectory import Trajectory
 
 Array = NDArray[np.float64]
 PathLike = str | os.PathLike[str]

@@ -1,10 +1,10 @@
 """Fused numba kernels of the batched engine and the batched PI policy.
 
-The kinematics, SE(3) and control math are those of :mod:`youbot_env._kernels` (the one
+The kinematics, SE(3) and control math are those of :mod:`youbot_env.core._kernels` (the one
 implementation); this module strings their lane functions together so that a whole engine step,
 or a whole PI prediction, is one compiled pass over the lanes with no Python in between:
 
-- ``step_span``: actions -> commanded speeds -> lag and noise (:mod:`youbot_env.perturb`'s
+- ``step_span``: actions -> commanded speeds -> lag and noise (:mod:`youbot_env.sim.perturb`'s
   models) -> NextState with joint stops -> true chassis -> cube (follow, capture, release, the
   model of ``cube.step_cube``) -> X_err and integral (as ``feedback_control_lane``) -> success,
   failure, reward -> observation, for lanes ``i0 <= n < i1``; ``twist_span`` first solves a
@@ -18,7 +18,7 @@ or a whole PI prediction, is one compiled pass over the lanes with no Python in 
   two numpy operations (``trajectory._polynomial`` and the 4 x 4 products) that the engine keeps
   numpy's so that every row is ``reference_trajectory``'s bit for bit.
 - small drivers (``hash_normal_all``, ``actuate_all``, ``ground_all``, ``dense_terms_all``,
-  ``previous_integral_all``) through which :mod:`youbot_env.perturb`, :mod:`youbot_env.rewards`
+  ``previous_integral_all``) through which :mod:`youbot_env.sim.perturb`, :mod:`youbot_env.sim.rewards`
   and the PI policy run the very lane functions the step kernel inlines.
 
 The span kernels are compiled without numba's runtime (``_span``), take their scratch from the
@@ -48,8 +48,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from . import _kernels as K
-from ._kernels import (
+from youbot_env.core import _kernels as K
+from youbot_env.core._kernels import (
     G_SIZE,
     S_DT,
     S_ILIMIT,
@@ -72,8 +72,8 @@ from ._kernels import (
     trans_inv_lane,
     twist_to_speeds_lane,
 )
-from .params import CUBE_SIDE
-from .trajectory import HOLD_SEGMENTS, SEGMENT_GRIPPER
+from youbot_env.core.params import CUBE_SIDE
+from youbot_env.core.trajectory import HOLD_SEGMENTS, SEGMENT_GRIPPER
 
 _jit = njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 _ijit = njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")

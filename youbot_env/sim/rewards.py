@@ -26,8 +26,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from .cube import PlaceTolerance
-from .params import CUBE_SIDE
+from youbot_env.core.cube import PlaceTolerance
+from youbot_env.core.params import CUBE_SIDE
 
 Array = NDArray[np.float64]
 RewardType = Literal["dense", "sparse"]
@@ -124,7 +124,9 @@ def dense_terms(
         >>> float(t["grasp"][0]), float(t["joint_limit"][0])
         (10.0, -0.2)
     """
-    from . import _engine_kernels  # the step kernel's own lane function; imported on first use
+    from youbot_env.sim import (
+        kernels as _engine_kernels,  # the step kernel's own lane function; imported on first use
+    )
 
     x = np.ascontiguousarray(X_err_true, dtype=np.float64)
     a = np.ascontiguousarray(action, dtype=np.float64)

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from . import checks
-from .csv_io import N_ROW_COLUMNS, gripper_column, read_rows
-from .cube import RolloutVerdict, replay
-from .params import ARM, CUBE_GOAL, CUBE_INITIAL, DT, SPEED_LIMIT, WHEELS
+from youbot_env.core import validate as checks
+from youbot_env.core.csv_io import N_ROW_COLUMNS, gripper_column, read_rows
+from youbot_env.core.cube import RolloutVerdict, replay
+from youbot_env.core.params import ARM, CUBE_GOAL, CUBE_INITIAL, DT, SPEED_LIMIT, WHEELS
 
 SPEED_TOLERANCE: float = 1e-6
 """Relative slack on the speed limit, for the rounding of angles written to text."""

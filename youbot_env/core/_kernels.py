@@ -5,35 +5,29 @@ the ``*_all`` drivers loop over the lanes of C-contiguous ``(N, ...)`` arrays. `
 splits a large batch over threads, each running ``pi_step_span`` (the GIL is released) on a
 chunk of lanes with the same lane function, so the numbers do not depend on the split. The
 public functions in
-:mod:`youbot_env.se3`, :mod:`youbot_env.kinematics` and :mod:`youbot_env.control` validate, reshape
+:mod:`youbot_env.core.se3`, :mod:`youbot_env.core.kinematics` and :mod:`youbot_env.core.control`
+validate, reshape
 to ``(N, ...)`` and call these; nothing here validates its input.
 
 Geometry reaches the kernels as one float64 vector built by ``pack_geometry`` from
-:data:`youbot_env.params.GEOMETRY` (via ``kinematics._layout``); no number is retyped here. The
+:data:`youbot_env.core.params.GEOMETRY` (via ``kinematics._layout``); no number is retyped here. The
 ``G_*`` offsets index that vector.
 
 All kernels are compiled with ``cache=True`` and ``fastmath=False`` (IEEE arithmetic, so the
 results match the closed forms they replace to rounding) and numpy's error model (a division by
 zero gives inf/nan, never an exception, as in numpy).
 
-Importing this module does not import numba (about 0.2 s with its first-call set-up, most of a
-``youbot run``). The kernels are defined as plain functions and become numba dispatchers all at
-once, ``materialize()``, the first time any of them (or ``_jit``, ``_ijit``, ``N_THREADS``) is
-looked up as a module attribute: ``K.log6_all(...)``, ``from ._kernels import pi_step_lane`` and
-numba resolving ``K.some_lane`` inside another module's kernel all do that. ``use_aot`` lets the
-``youbot`` CLI run the drivers it needs from an ahead-of-time compiled build of these same
-functions (``youbot_env._aot``) without importing numba at all; any other lookup still
-materializes the numba dispatchers, and from then on they are used.
+Compiled once per install and kept in numba's cache (``cache=True``): the first call after an
+install compiles (see ``youbot_env.core.compile``), later processes load the machine code.
 """
 
 from __future__ import annotations
 
 import os
-import threading
-from collections.abc import Callable, Mapping
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 
 if TYPE_CHECKING:
@@ -41,27 +35,12 @@ if TYPE_CHECKING:
 
 JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy", "nogil": True}
 """``numba.njit`` options of every kernel."""
-INLINE_OPTIONS: dict[str, Any] = {**JIT_OPTIONS, "inline": "always"}
-"""For lane functions: inlined into their callers (a call passing array views costs ~60 ns)."""
 
-_DEFERRED: dict[str, tuple[Callable[..., Any], dict[str, Any]]] = {}
-"""Every kernel of this module in definition order: name -> (Python function, njit options)."""
+_jit = numba.njit(**JIT_OPTIONS)
+_ijit = _jit  # lane functions: LLVM inlines the small ones; numba's IR-level inlining costs compile time
 
-
-def _deferred(options: dict[str, Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """A decorator recording a kernel for ``materialize``; the module drops the name at its end."""
-
-    def record(func: Callable[..., Any]) -> Callable[..., Any]:
-        _DEFERRED[func.__name__] = (func, options)
-        return func
-
-    return record
-
-
-# Inside this module's body ``_jit`` / ``_ijit`` only record kernels; once the module is loaded the
-# names resolve (``__getattr__``) to the real ``numba.njit(**JIT_OPTIONS)`` / ``(**INLINE_OPTIONS)``.
-_jit = _deferred(JIT_OPTIONS)
-_ijit = _deferred(INLINE_OPTIONS)
+N_THREADS: int = int(numba.config.NUMBA_NUM_THREADS)
+"""The threads ``run_pi_step`` splits a large batch over (NUMBA_NUM_THREADS)."""
 
 _SMALL = 1e-6
 """Angles below this use Taylor series instead of the closed-form ratios (as before in se3)."""
@@ -1456,9 +1435,7 @@ _pool_pid = -1
 
 def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
     """``pi_step_all``, on N_THREADS threads (contiguous chunks of lanes) for large batches."""
-    if not _materialized:  # a plain Python function: its global look-ups need the dispatchers
-        materialize()
-    threads: int = globals()["N_THREADS"]
+    threads = N_THREADS
     n = state.shape[0]
     if n < PARALLEL_MIN_LANES_PI or threads < 2:
         return int(pi_step_all(state, Kp, Ki, settings, geo, buf, blocked))
@@ -1602,89 +1579,3 @@ def shaped(out: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:
     if not batch:
         return out[0]
     return out.reshape(batch + out.shape[1:])
-
-
-# --- numba on first use; ahead-of-time drivers for the CLI ----------------------------------------
-
-_LAZY_NAMES: frozenset[str] = frozenset(("_jit", "_ijit", "N_THREADS"))
-"""Names besides the kernels that exist only once numba is imported."""
-
-_materialized = False
-_materialize_lock = threading.Lock()
-_aot: dict[str, Callable[..., Any]] = {}
-
-
-def materialize() -> None:
-    """Import numba and turn every kernel into its ``njit`` dispatcher (once; thread-safe).
-
-    All dispatchers are created before any is published, and published in one ``dict.update``,
-    so no kernel can compile while a kernel it calls is still a plain function. The numba cache
-    (``cache=True``) keys on the functions' source, so it is the one an eager import would use.
-    """
-    global _materialized
-    if _materialized:
-        return
-    with _materialize_lock:
-        if _materialized:
-            return
-        import numba
-
-        made: dict[str, Any] = {name: numba.njit(**opts)(func) for name, (func, opts) in _DEFERRED.items()}
-        made["_jit"] = numba.njit(**JIT_OPTIONS)
-        made["_ijit"] = numba.njit(**INLINE_OPTIONS)
-        made["N_THREADS"] = int(numba.config.NUMBA_NUM_THREADS)
-        globals().update(made)
-        _materialized = True
-
-
-def is_materialized() -> bool:
-    """True once numba is imported and the kernels are numba dispatchers."""
-    return _materialized
-
-
-def jit_kernel(name: str) -> Callable[..., Any]:
-    """The numba dispatcher of kernel ``name`` (materializes them first if needed)."""
-    materialize()
-    return globals()[name]
-
-
-def use_aot(functions: Mapping[str, Callable[..., Any]]) -> bool:
-    """Serve these drivers (ahead-of-time builds of the kernels of the same names) until numba loads.
-
-    Args:
-        functions: kernel name -> callable with the kernel's arguments and results, normally the
-            guarded functions of ``youbot_env._aot.load``.
-
-    Returns:
-        False if the numba dispatchers are already in use (then nothing changes), else True.
-    """
-    unknown = set(functions) - set(_DEFERRED)
-    if unknown:
-        raise ValueError(f"not kernels of this module: {sorted(unknown)}")
-    with _materialize_lock:
-        if _materialized:
-            return False
-        _aot.update(functions)
-        return True
-
-
-def __getattr__(name: str) -> Any:
-    """A kernel (or ``_jit``, ``_ijit``, ``N_THREADS``) on its first look-up: AOT build or numba."""
-    if name in _aot:
-        with _materialize_lock:
-            if not _materialized:
-                globals()[name] = _aot[name]  # later look-ups skip __getattr__; materialize() replaces it
-                return _aot[name]
-    if name in _DEFERRED or name in _LAZY_NAMES:
-        materialize()
-        return globals()[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_DEFERRED, *_LAZY_NAMES})
-
-
-for _name in _DEFERRED:  # the plain functions stay in _DEFERRED; the names resolve on first use
-    del globals()[_name]
-del _name, _jit, _ijit

@@ -1,14 +1,14 @@
 """A plain ``modern_robotics`` implementation of the capstone step: test oracle and benchmark baseline.
 
 This module exists ONLY so the tests have an independent reference to hold the fast, batched
-kernels in :mod:`youbot_env.kinematics` and :mod:`youbot_env.se3` against, and so the benchmarks
+kernels in :mod:`youbot_env.core.kinematics` and :mod:`youbot_env.core.se3` against, and so the benchmarks
 have a textbook baseline to time. The package never uses it in the environment. It is written the
 straightforward way, one configuration at a time, with loops and ``modern_robotics`` calls where
 the textbook uses them (MR ch. 13 and the capstone wiki), and it does not validate its inputs.
 
 Conventions (shared/capstone.md): a configuration is (12,) = (phi, x, y, J1..J5, W1..W4); controls
 are (9,) = wheel speeds u1..u4 then joint speeds thetadot1..5. All geometry comes from
-:data:`youbot_env.params.GEOMETRY`.
+:data:`youbot_env.core.params.GEOMETRY`.
 """
 
 from __future__ import annotations

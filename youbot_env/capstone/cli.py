@@ -3,19 +3,10 @@
 ``eval`` and ``train`` (residual RL) are added by ``agents``/``train`` when installed.
 Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line.
 
-``run`` and ``check`` start fast: this module and the ones they use import neither numba,
-Gymnasium nor matplotlib (``--no-plot``), their kernels come from the ahead-of-time build of
-``youbot_env._aot`` (built once, on the first run after an install or a kernel change; the numba
-JIT if that is impossible) and they run with one OpenBLAS thread (``_cli_startup``). A warm
-``youbot run best --no-plot`` takes about 0.2 s, of which the 2594-step control loop is 6 ms
-(``benchmarks/bench_capstone.py``).
 """
 
 from __future__ import annotations
 
-from . import _cli_startup  # first of all: it must run before numpy is imported
-
-# isort: split
 import argparse
 import json
 import shlex
@@ -27,10 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, checks
-from .cases import CASES, INITIAL_CONFIG, get_case
-from .control import JOINT_LIMIT_METHODS
-from .params import DT, GRASP_PITCH, JOINT_LIMITS, SPEED_LIMIT, STANDOFF_HEIGHT, JointLimits
+from youbot_env import __version__
+from youbot_env.core import validate as checks
+from youbot_env.core.cases import CASES, INITIAL_CONFIG, get_case
+from youbot_env.core.control import JOINT_LIMIT_METHODS
+from youbot_env.core.params import DT, GRASP_PITCH, JOINT_LIMITS, SPEED_LIMIT, STANDOFF_HEIGHT, JointLimits
 
 CONFIG_KEYS = {
     "initial_config": "12 numbers (phi, x, y, J1..J5, W1..W4), rad / m",
@@ -193,10 +185,11 @@ def _gain(values: list[float] | None, default: float, name: str) -> Any:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``youbot run``: simulate a case and write its deliverables."""
-    from .csv_io import write_configs, write_reference, write_xerr
-    from .report import atomic_write_text, format_log, plot_xerr
-    from .simulate import Controller, pose_offset, run_capstone
-    from .task import Task, grasp_frames
+    from youbot_env.capstone.report import atomic_write_text, format_log, plot_xerr
+    from youbot_env.capstone.simulate import pose_offset, run_capstone
+    from youbot_env.core.control import Controller
+    from youbot_env.core.csv_io import write_configs, write_reference, write_xerr
+    from youbot_env.core.task import Task, grasp_frames
 
     case = get_case(args.case)
     cfg = _load_config(args.config)
@@ -309,7 +302,7 @@ def _max_after_segment1(rollout: Any) -> float:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """``youbot check``: judge any Scene 6 CSV with the cube model."""
-    from .check import check_file
+    from youbot_env.capstone.check_csv import check_file
 
     report = check_file(
         args.file,
@@ -320,14 +313,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     )
     print(report.text())
     if args.json:
-        from .report import atomic_write_text
+        from youbot_env.capstone.report import atomic_write_text
 
         atomic_write_text(args.json, json.dumps(report.as_dict(), indent=2) + "\n")
     return 0 if report.success else 1
 
 
-_CORE_COMMANDS = _cli_startup.COMMANDS
-"""The commands of this module (the rest come from ``train.cli``); they run on ``_aot`` kernels."""
+_CORE_COMMANDS: tuple[str, ...] = ("run", "check")
+"""The commands of this module (the rest come from ``train.cli``)."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -335,10 +328,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(plugins=not (argv and argv[0] in _CORE_COMMANDS))
     args = parser.parse_args(argv)
-    if args.command in _CORE_COMMANDS:
-        from . import _aot
-
-        _aot.enable()  # the kernels these commands use, without importing numba (see _aot)
     try:
         return int(args.func(args))
     except (ValueError, FileNotFoundError, IsADirectoryError) as exc:

@@ -82,7 +82,7 @@ State is held in small arrays with optional leading batch dimensions (``T_sc`` (
 ``replay`` judges a whole Scene 6 rollout.
 
 Example:
-    >>> from youbot_env.task import cube_pose, grasp_frames
+    >>> from youbot_env.core.task import cube_pose, grasp_frames
     >>> T_sc = cube_pose(1.0, 0.0, 0.0)
     >>> capture_check(T_sc @ grasp_frames()[0], T_sc)[0]
     True
@@ -98,10 +98,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import checks
-from .kinematics import ee_pose
-from .params import CUBE_SIDE, GEOMETRY, N_CONFIG, YoubotGeometry
-from .se3 import trans_inv
+from youbot_env.core import validate as checks
+from youbot_env.core.kinematics import ee_pose
+from youbot_env.core.params import CUBE_SIDE, GEOMETRY, N_CONFIG, YoubotGeometry
+from youbot_env.core.se3 import trans_inv
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -229,7 +229,7 @@ def rest_yaw(T_sc: Array) -> Array | float:
         Yaw in (-pi, pi], rad: a float for one pose, (...,) for a batch.
 
     Example:
-        >>> from youbot_env.task import cube_pose
+        >>> from youbot_env.core.task import cube_pose
         >>> round(rest_yaw(cube_pose(0.0, 0.0, 0.3)), 6)
         0.3
     """
@@ -432,7 +432,7 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
         ValueError: a malformed pose or goal.
 
     Example:
-        >>> from youbot_env.task import cube_pose
+        >>> from youbot_env.core.task import cube_pose
         >>> place_check(cube_pose(0.0, -1.0, np.radians(-89.0)), (0.0, -1.0, 0.0))
         (True, 'cube rests 0.000 m and 1.0 deg (modulo 90 deg) from the goal')
     """

@@ -4,7 +4,7 @@ Every function accepts any number of leading batch dimensions: a pose is ``(...,
 ``(..., 6)`` ordered (omega; v) as in Modern Robotics. These replace ``modern_robotics``'s
 ``TransInv``, ``Adjoint``, ``MatrixExp6``/``MatrixLog6`` and ``MatrixExp3``/``MatrixLog3`` in the
 hot loop; the tests hold them to ``modern_robotics`` over random inputs. The math is in the numba
-kernels of :mod:`youbot_env._kernels` (``*_lane``); these wrappers reshape to ``(N, ...)`` lanes.
+kernels of :mod:`youbot_env.core._kernels` (``*_lane``); these wrappers reshape to ``(N, ...)`` lanes.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels as K
+from youbot_env.core import _kernels as K
 
 Array = NDArray[np.float64]
 

@@ -1,8 +1,8 @@
 """Physical perturbations a feedback controller working from odometry cannot fully remove.
 
 No Gymnasium: these functions take ``(N, ...)`` lane arrays, and their arithmetic is the lane
-functions of :mod:`youbot_env._engine_kernels`, which the batched engine's fused step kernel
-(:mod:`youbot_env.engine`) runs for every lane, so this module and the engine cannot drift
+functions of :mod:`youbot_env.sim._kernels`, which the batched engine's fused step kernel
+(:mod:`youbot_env.sim.engine`) runs for every lane, so this module and the engine cannot drift
 apart. Every perturbation has a magnitude in :class:`Perturbation`; all zero (``NOMINAL``) is
 the capstone's ideal kinematic robot, and ``PERTURBED`` holds the magnitudes of
 ``YoubotPickAndPlacePerturbed-v0``.
@@ -68,7 +68,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .params import DT, GEOMETRY, N_CONTROLS, N_WHEELS, YoubotGeometry
+from youbot_env.core.params import DT, GEOMETRY, N_CONTROLS, N_WHEELS, YoubotGeometry
 
 Array = NDArray[np.float64]
 U64 = NDArray[np.uint64]
@@ -179,7 +179,7 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
 
 def _kernels() -> Any:
     """The kernels module, imported on first use (importing this module stays numba-free)."""
-    from . import _engine_kernels
+    from youbot_env.sim import _kernels as _engine_kernels
 
     return _engine_kernels
 

@@ -1,0 +1,99 @@
+"""The capstone loop: reference trajectory, FF+PI control (``core.control``), NextState, cube verdict."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from youbot_env.core import _kernels as K
+from youbot_env.core import validate as checks
+from youbot_env.core.control import Controller, _gain
+from youbot_env.core.cube import RolloutVerdict, replay
+from youbot_env.core.kinematics import _geo, ee_pose
+from youbot_env.core.params import DT, GEOMETRY, N_CONFIG
+from youbot_env.core.se3 import log6
+from youbot_env.core.task import Task
+from youbot_env.core.trajectory import Trajectory, reference_from_task
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """A whole capstone run, sampled every 0.01 s (every k-th control step).
+
+    Attributes:
+        configs: (M, 12) robot configurations; the first is the initial one, the last a real state.
+        gripper: (M,) gripper command of each row (0 open, 1 closed).
+        X_err: (M - 1, 6) error twist at each sampled control step.
+        blocked: (M - 1, 5) bool, joints blocked by the joint-limit method at each sampled step.
+        segment: (M,) reference segment index (0..7) of each row.
+        reference: the reference trajectory the run tracked.
+        verdict: the cube model's grasp / place verdict.
+        wall_time: seconds spent in the control loop.
+    """
+
+    configs: Array
+    gripper: Array
+    X_err: Array
+    blocked: NDArray[np.bool_]
+    segment: NDArray[np.int_]
+    reference: Trajectory
+    verdict: RolloutVerdict
+    wall_time: float
+
+    def scene6_rows(self) -> Array:
+        """(M, 13) CoppeliaSim Scene 6 rows: configuration then gripper."""
+        return np.column_stack([self.configs, self.gripper])
+
+
+def run_capstone(
+    task: Task, config0: Array, controller: Controller, *, k: int = 1, **trajectory_kwargs: Any
+) -> Rollout:
+    """Track the 8-segment reference for ``task`` from ``config0`` and judge the result.
+
+    The whole control loop is one kernel call (``_kernels.pi_rollout``): per step the same
+    ``pi_step`` lane function ``control_step`` runs, then NextState, so the numbers equal a
+    Python loop of ``control_step`` and ``next_state`` bit for bit (``tests/test_kernels.py``).
+
+    Args:
+        task: cube poses and grasp frames.
+        config0: (12,) initial robot configuration.
+        controller: gains and joint-limit settings.
+        k: control steps per 0.01 s (the reference has k rows per 0.01 s).
+        **trajectory_kwargs: passed on to ``reference_trajectory`` (method, time_scaling, speeds).
+
+    Returns:
+        The Rollout, sampled every 0.01 s.
+    """
+    config0 = checks.as_array(config0, "config0", (N_CONFIG,), batch=False)
+    traj = reference_from_task(task, k=k, **trajectory_kwargs)
+    n = len(traj)
+    configs = np.empty((n, N_CONFIG))
+    X_err = np.empty((n - 1, 6))
+    blocked = np.zeros((n - 1, 5), dtype=bool)
+    settings = controller.settings(traj.dt)
+    poses = np.ascontiguousarray(traj.poses)
+    q0 = np.array(config0, dtype=np.float64)
+    Kp, Ki, geo = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), _geo(GEOMETRY)
+    start = time.perf_counter()
+    K.pi_rollout(q0, poses, Kp, Ki, settings, geo, configs, X_err, blocked)
+    wall = time.perf_counter() - start
+    configs, gripper = configs[::k], traj.gripper[::k]
+    verdict = replay(configs, gripper, task.cube_initial, task.cube_goal)
+    return Rollout(configs, gripper, X_err[::k], blocked[::k], traj.segment[::k], traj, verdict, wall)
+
+
+def pose_offset(config: Array, T_ref: Array) -> tuple[float, float]:
+    """Rotation angle (rad) and distance (m) between ee_pose(config) and a reference pose."""
+    T = ee_pose(config)
+    err = np.linalg.inv(T) @ T_ref
+    return float(np.linalg.norm(log6(err)[:3])), float(np.linalg.norm(T[:3, 3] - T_ref[:3, 3]))
+
+
+# Controller is re-exported: it lives in core.control.
+__all__ = ["DT", "Controller", "Rollout", "pose_offset", "run_capstone"]

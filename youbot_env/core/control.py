@@ -1,0 +1,660 @@
+"""Task-space feedforward + PI control and the twist-to-speeds solve with joint limits.
+
+The controller of capstone Milestone 3 (MR eq. 11.16 in the end-effector frame):
+
+    X_err = log(X^-1 X_d),  V_d = log(X_d^-1 X_d,next) / dt,
+    V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki * integral(X_err dt),
+
+then speeds = pinv(J_e) V, wheels first. Joint limits are handled by zeroing the J_e column of a
+joint and solving again (capstone wiki), with three selectable methods:
+
+- ``"directional"`` (default): a joint is blocked only while the command would carry it past a
+  bound *and* moves it outward; it then travels exactly to the bound and the rest of the twist is
+  re-solved without it. A joint on or past a bound whose command points back inside is free, so
+  the arm never locks.
+- ``"seed"``: the original capstone-report method, reproduced on purpose: predict the next state,
+  zero the column of every joint that would be outside its bounds (whatever the direction), solve
+  again, up to 10 passes. A joint that is outside its bounds can never move again: its predicted
+  state is always outside, its column always zero ("locked at the limit").
+- ``"none"``: no joint limits.
+
+``pi_step`` fuses the whole step (X = ee_pose(config), feedback_control, J_e, twist_to_speeds)
+into one numba kernel call. All functions accept leading batch dimensions, broadcast against each
+other; gains, limits and the speed limit are shared across the batch. The math lives in the numba
+kernels of :mod:`youbot_env.core._kernels`; the functions here validate and reshape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Literal, NamedTuple, get_args
+
+import numpy as np
+from numpy.typing import NDArray
+
+from youbot_env.core import _kernels as K
+from youbot_env.core import validate as checks
+from youbot_env.core.kinematics import _geo
+from youbot_env.core.params import (
+    ARM,
+    GEOMETRY,
+    JOINT_LIMITS,
+    N_ARM,
+    N_CONFIG,
+    N_CONTROLS,
+    SPEED_LIMIT,
+    JointLimits,
+)
+
+Array = NDArray[np.float64]
+
+JointLimitMethod = Literal["directional", "seed", "none"]
+JOINT_LIMIT_METHODS: tuple[str, ...] = get_args(JointLimitMethod)
+_METHOD_CODE: dict[str, int] = {
+    "directional": K.METHOD_DIRECTIONAL,
+    "seed": K.METHOD_SEED,
+    "none": K.METHOD_NONE,
+}
+
+PINV_RCOND: float = 1e-3
+"""Relative pseudo-inverse cut-off: singular values below ``PINV_RCOND * sigma_max`` count as zero.
+
+``sigma_max`` of J_e is about 1, and the wheel columns give singular values of only 0.012-0.025,
+so 1e-2 would silently drop the chassis (shared/capstone.md); 1e-3 keeps it and still discards
+the exact zeros left by blocked joints and near-singular arm directions.
+"""
+
+MAX_PASSES: int = 10
+"""Re-solves per step for joint limits (the capstone report's number)."""
+
+NOMINAL_POSTURE: tuple[float, float, float, float, float] = (0.0, -0.9, -1.7, -0.14, 0.0)
+"""Arm posture J1..J5 (rad) the improved controller's null-space term pulls towards.
+
+It is the arm at the nominal grasp (gripper 22.5 deg from vertical at the cube centre, 0.025 m),
+mid-range in every joint of the limit table, so the arm arrives at each grasp and release
+with room to spare instead of drifting to a stretched or folded posture.
+"""
+
+
+class ControlOutput(NamedTuple):
+    """Result of ``feedback_control``.
+
+    Attributes:
+        V: (..., 6) commanded body twist of {e} (omega; v), rad/s and m/s, in {e}.
+        X_err: (..., 6) error twist log(X^-1 X_d) in {e}, rad and m.
+        integral: (..., 6) the updated running integral of X_err, rad s and m s.
+        V_d: (..., 6) feedforward reference twist in {e_d}, rad/s and m/s.
+    """
+
+    V: Array
+    X_err: Array
+    integral: Array
+    V_d: Array
+
+
+class SpeedsResult(NamedTuple):
+    """Result of ``twist_to_speeds``.
+
+    Attributes:
+        speeds: (..., 9) wheel speeds u1..u4 then joint speeds, rad/s (not yet speed-limited).
+        blocked: (..., 5) bool, the arm joints whose J_e column ended up zeroed this step.
+        passes: number of solves used (1 when no joint limit was touched).
+    """
+
+    speeds: Array
+    blocked: NDArray[np.bool_]
+    passes: int
+
+
+@dataclass(frozen=True)
+class Solver:
+    """How ``twist_to_speeds`` turns a twist into speeds, beyond the joint-limit method.
+
+    ``PLAIN`` (the default) is the capstone's: speeds = pinv(J_e) V. ``IMPROVED`` adds three
+    standard remedies for what the capstone report saw go wrong:
+
+    - a weighted pseudo-inverse: the wheel columns count ``wheel_weight`` times, so the chassis,
+      not a stretched or folded arm, takes the large motions (a wheel turn moves {e} only ~0.02 m
+      per rad, which an unweighted minimum-norm solve treats as expensive);
+    - a null-space term (I - J^+ J) z with z = -posture_gain (theta - posture) that pulls the arm
+      towards ``posture`` without changing the end-effector twist;
+    - ``scale_speeds``: when a speed exceeds its limit the whole vector is scaled down, which keeps
+      the twist's direction (NextState's elementwise clip bends it), and the null-space term only
+      gets what is left of the speed budget.
+
+    Attributes:
+        wheel_weight: weight of the wheel columns (1: plain pinv), > 0.
+        posture_gain: null-space posture gain, 1/s (0: off), >= 0.
+        posture: (5,) arm posture J1..J5 the null-space term pulls towards, rad.
+        scale_speeds: scale the speed vector into the speed limit.
+    """
+
+    wheel_weight: float = 1.0
+    posture_gain: float = 0.0
+    posture: tuple[float, float, float, float, float] = NOMINAL_POSTURE
+    scale_speeds: bool = False
+
+    def __post_init__(self) -> None:
+        checks.positive(self.wheel_weight, "wheel_weight")
+        if not (np.isfinite(self.posture_gain) and self.posture_gain >= 0):
+            raise ValueError(f"posture_gain must be a finite number >= 0, got {self.posture_gain!r}")
+        posture = checks.as_array(self.posture, "posture", (N_ARM,), batch=False)
+        object.__setattr__(self, "posture", tuple(float(x) for x in posture))
+
+
+PLAIN = Solver()
+"""The capstone's solve: plain pinv(J_e), no posture term, no speed scaling."""
+IMPROVED = Solver(wheel_weight=5.0, posture_gain=3.0, scale_speeds=True)
+"""The default of ``simulate.Controller``: weighted pinv (wheels x5), posture pull 3/s, scaling."""
+
+
+def gain_matrix(gain: object, name: str) -> Array:
+    """Turn a scalar, 6 diagonal values or a 6x6 matrix into a (6, 6) gain matrix.
+
+    Args:
+        gain: scalar, (6,) diagonal or (6, 6) matrix, each entry finite and >= 0 on the diagonal.
+        name: parameter name for error messages ("Kp", "Ki").
+
+    Returns:
+        (6, 6) float64 matrix, ordered (omega; v) like the twists.
+
+    Raises:
+        ValueError: other shapes, non-finite or negative diagonal entries.
+    """
+    a = np.asarray(gain, dtype=np.float64) if not isinstance(gain, (int, float)) else np.float64(gain)
+    if a.ndim == 0:
+        a = np.full(6, float(a))
+    if a.shape == (6,):
+        a = np.diag(a)
+    if a.shape != (6, 6):
+        raise ValueError(f"{name} must be a scalar, 6 values or a 6x6 matrix, got shape {a.shape}")
+    a = checks.as_array(a, name, (6, 6), batch=False)
+    if np.any(np.diag(a) < 0):
+        raise ValueError(f"{name} diagonal entries must be >= 0, got {np.diag(a)}")
+    return a
+
+
+class PIStep(NamedTuple):
+    """Result of ``pi_step``.
+
+    Attributes:
+        speeds: (..., 9) wheel speeds u1..u4 then joint speeds, rad/s (not yet speed-limited).
+        X_err: (..., 6) error twist log(X^-1 X_d) in {e}, rad and m.
+        integral: (..., 6) the updated running integral of X_err, rad s and m s.
+        V: (..., 6) commanded body twist of {e}, rad/s and m/s.
+        V_d: (..., 6) feedforward reference twist in {e_d}, rad/s and m/s.
+        blocked: (..., 5) bool, the arm joints whose J_e column ended up zeroed this step.
+    """
+
+    speeds: Array
+    X_err: Array
+    integral: Array
+    V: Array
+    V_d: Array
+    blocked: NDArray[np.bool_]
+
+
+def _gain(gain: Array, name: str) -> Array:
+    """A (6, 6) gain as the C-contiguous writable float64 array the kernels take."""
+    a = gain if type(gain) is np.ndarray and gain.dtype == np.float64 else np.asarray(gain, dtype=np.float64)
+    if a.shape != (6, 6):
+        raise ValueError(f"{name} must be a (6, 6) matrix (see gain_matrix), got shape {a.shape}")
+    flags = a.flags
+    if not (flags.c_contiguous and flags.writeable):
+        a = np.array(a, order="C")
+    return a
+
+
+def _make_settings(
+    limits: JointLimits,
+    speed_limit: float | Array,
+    dt: float,
+    method: str,
+    rcond: float,
+    max_passes: int,
+    solver: Solver,
+    integral_limit: float,
+) -> Array:
+    try:
+        code = _METHOD_CODE[method]
+    except (KeyError, TypeError):
+        raise ValueError(f"method must be one of {JOINT_LIMIT_METHODS}, got {method!r}") from None
+    return K.pack_settings(
+        limits.lower,
+        limits.upper,
+        speed_limit,
+        float(dt),
+        float(rcond),
+        code,
+        int(max_passes),
+        solver.wheel_weight,
+        solver.posture_gain,
+        solver.posture,
+        solver.scale_speeds,
+        float(integral_limit),
+    )
+
+
+_cached_settings = lru_cache(maxsize=64)(_make_settings)
+
+
+def _settings(
+    limits: JointLimits,
+    speed_limit: float | Array,
+    dt: float,
+    method: str,
+    rcond: float,
+    max_passes: int,
+    solver: Solver | None = None,
+    integral_limit: float = np.inf,
+) -> Array:
+    """The packed (``_kernels.S_SIZE``,) settings; cached unless the speed limit is an array."""
+    solver = PLAIN if solver is None else solver
+    args = (limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
+    try:
+        return _cached_settings(*args)
+    except TypeError:  # an unhashable (array) speed limit
+        return _make_settings(*args)
+
+
+def feedback_control(
+    X: Array,
+    X_d: Array,
+    X_d_next: Array,
+    Kp: Array,
+    Ki: Array,
+    integral: Array,
+    dt: float,
+    integral_limit: float = np.inf,
+) -> ControlOutput:
+    """Feedforward plus PI task-space control (capstone Milestone 3, MR eq. 11.16).
+
+    Args:
+        X: (..., 4, 4) current end-effector pose T_se.
+        X_d: (..., 4, 4) reference pose now.
+        X_d_next: (..., 4, 4) reference pose one step ``dt`` later.
+        Kp: (6, 6) proportional gain, 1/s.
+        Ki: (6, 6) integral gain, 1/s^2.
+        integral: (..., 6) running integral of X_err before this step.
+        dt: time step, s.
+        integral_limit: the updated integral is clipped to +-integral_limit per component
+            (anti-windup: a long blocked or saturated stretch cannot wind it up); inf: off.
+
+    Returns:
+        ControlOutput with the twist V in {e}, X_err, the updated integral and V_d.
+
+    Example (Milestone 3, Kp = Ki = 0): V_d = (0, 0, 0, 20, 0, 10) and
+    V = [Ad(X^-1 X_d)] V_d = (0, 0, 0, 21.409, 0, 6.455).
+    """
+    X_d_lanes, X_d_next_lanes = K.lanes(X_d, (4, 4), "X_d"), K.lanes(X_d_next, (4, 4), "X_d_next")
+    V_d_batch = np.broadcast_shapes(X_d_lanes[1], X_d_next_lanes[1])  # V_d keeps this shape
+    (X, X_d, X_d_next, integral), batch = K.broadcast_lanes(
+        K.lanes(X, (4, 4), "X"), X_d_lanes, X_d_next_lanes, K.lanes(integral, (6,), "integral")
+    )
+    out = np.empty((4, X.shape[0], 6))
+    K.feedback_control_all(
+        X, X_d, X_d_next, _gain(Kp, "Kp"), _gain(Ki, "Ki"), integral, float(dt), float(integral_limit), out
+    )
+    V, X_err, integral_next, V_d = (K.shaped(o, batch) for o in out)
+    return ControlOutput(V=V, X_err=X_err, integral=integral_next, V_d=_unbroadcast(V_d, V_d_batch))
+
+
+def _unbroadcast(a: Array, batch: tuple[int, ...]) -> Array:
+    """The (*batch, ...) part of ``a`` whose batch dims were broadcast up from ``batch``."""
+    lead = a.ndim - 1 - len(batch)
+    if lead == 0 and a.shape[:-1] == batch:
+        return a
+    index = (0,) * lead + tuple(slice(None) if b != 1 else slice(0, 1) for b in batch)
+    return np.ascontiguousarray(a[index])
+
+
+def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
+    """Batched pseudo-inverse with the relative cut-off ``rcond`` (see ``PINV_RCOND``).
+
+    Equals ``numpy.linalg.pinv(J, rcond=rcond)`` to rounding, rank-deficient matrices and zeroed
+    columns included (``_kernels._pinv_body``: J^T (J J^T)^-1 with a Newton step when no singular
+    value can be cut, a pivoted QR when J is exactly rank-deficient, one-sided Jacobi otherwise).
+
+    Args:
+        J: (..., m, n) matrices.
+        rcond: singular values below ``rcond * sigma_max`` are treated as zero.
+
+    Returns:
+        (..., n, m) Moore-Penrose pseudo-inverses.
+    """
+    a = np.asarray(J, dtype=np.float64)
+    if a.ndim < 2:
+        raise ValueError(f"J must have shape (..., m, n), got {a.shape}")
+    m, n = a.shape[-2:]
+    wide = m <= n  # the kernel wants m <= n; pinv(J^T) = pinv(J)^T
+    lanes, batch = K.lanes(a if wide else np.swapaxes(a, -1, -2), (m, n) if wide else (n, m), "J")
+    out = np.empty((lanes.shape[0], lanes.shape[2], lanes.shape[1]))
+    (K.pinv_je_all if lanes.shape[1:] == (6, N_CONTROLS) else K.pinv_any_all)(lanes, float(rcond), out)
+    out = K.shaped(out, batch)
+    return out if wide else np.swapaxes(out, -1, -2)
+
+
+def twist_to_speeds(
+    config: Array,
+    V: Array,
+    J_e: Array,
+    dt: float,
+    *,
+    limits: JointLimits = JOINT_LIMITS,
+    method: JointLimitMethod = "directional",
+    speed_limit: float | Array = np.inf,
+    rcond: float = PINV_RCOND,
+    max_passes: int = MAX_PASSES,
+    solver: Solver = PLAIN,
+    locked: NDArray[np.bool_] | None = None,
+) -> SpeedsResult:
+    """Solve J_e speeds = V for wheel and joint speeds, honouring joint limits.
+
+    Each pass solves with the columns of the blocked joints removed, predicts the joint angles
+    after ``dt`` (with the speeds clipped to ``speed_limit`` as ``next_state`` will clip them),
+    and blocks the joints the method says must not move (see the module docstring).
+
+    Args:
+        config: (..., 12) current configuration.
+        V: (..., 6) commanded body twist of {e}.
+        J_e: (..., 6, 9) Jacobian at ``config``.
+        dt: step the speeds will be applied for, s.
+        limits: joint bounds, rad.
+        method: ``"directional"``, ``"seed"`` or ``"none"``.
+        speed_limit: the elementwise bound ``next_state`` will apply, rad/s: a scalar or (9,)
+            (the joints use entries 4..8).
+        rcond: pseudo-inverse cut-off.
+        max_passes: maximum number of solves per step.
+        solver: weighted pinv / posture / speed-scaling options (``PLAIN`` or ``IMPROVED``).
+        locked: (..., 5) bool, for ``"seed"`` only: the joints zeroed at earlier steps, which the
+            seed method keeps zeroed (pass the previous step's ``blocked``).
+
+    Returns:
+        SpeedsResult(speeds (..., 9), blocked (..., 5), passes).
+    """
+    settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver)
+    (q, V, J), batch = K.broadcast_lanes(
+        K.lanes(config, (N_CONFIG,), "config"), K.lanes(V, (6,), "V"), K.lanes(J_e, (6, N_CONTROLS), "J_e")
+    )
+    n = q.shape[0]
+    speeds = np.empty((n, N_CONTROLS))
+    blocked = _locked_lanes(locked, n, method)
+    passes = K.twist_to_speeds_all(q, V, J, settings, speeds, blocked)
+    return SpeedsResult(K.shaped(speeds, batch), K.shaped(blocked, batch), int(passes))
+
+
+def _locked_lanes(locked: NDArray[np.bool_] | None, n: int, method: str) -> NDArray[np.bool_]:
+    """The (n, 5) blocked buffer the kernels fill; for the seed it starts as the locked joints."""
+    if locked is None or method != "seed":
+        return np.zeros((n, N_ARM), dtype=np.bool_)
+    a = np.asarray(locked, dtype=np.bool_)
+    if a.shape[-1:] != (N_ARM,):
+        raise ValueError(f"locked must have shape (..., 5), got {a.shape}")
+    return np.array(np.broadcast_to(a.reshape(-1, N_ARM), (n, N_ARM)), order="C")
+
+
+_ONE_LANE = ((N_CONFIG,), (6,), (4, 4), (4, 4))
+
+
+def _pi_state(config: Array, integral: Array, X_d: Array, X_d_next: Array) -> tuple[Array, tuple[int, ...]]:
+    """Pack pi_step's per-lane inputs into one (N, ``_kernels.I_SIZE``) array, plus the batch shape."""
+    try:
+        one = (config.shape, integral.shape, X_d.shape, X_d_next.shape) == _ONE_LANE  # type: ignore[attr-defined]
+    except AttributeError:
+        one = False
+    if one:
+        state = np.concatenate((config, integral, X_d.ravel(), X_d_next.ravel()))  # type: ignore[union-attr]
+        return (state if state.dtype == np.float64 else state.astype(np.float64))[None], ()
+    (q, integral, X_d, X_d_next), batch = K.broadcast_lanes(
+        K.lanes(config, (N_CONFIG,), "config"),
+        K.lanes(integral, (6,), "integral"),
+        K.lanes(X_d, (4, 4), "X_d"),
+        K.lanes(X_d_next, (4, 4), "X_d_next"),
+    )
+    n = q.shape[0]
+    return np.concatenate((q, integral, X_d.reshape(n, 16), X_d_next.reshape(n, 16)), axis=1), batch
+
+
+def pi_step(
+    config: Array,
+    integral: Array,
+    X_d: Array,
+    X_d_next: Array,
+    dt: float,
+    Kp: Array,
+    Ki: Array,
+    *,
+    limits: JointLimits = JOINT_LIMITS,
+    method: JointLimitMethod = "directional",
+    speed_limit: float | Array = np.inf,
+    rcond: float = PINV_RCOND,
+    max_passes: int = MAX_PASSES,
+    solver: Solver = PLAIN,
+    integral_limit: float = np.inf,
+    locked: NDArray[np.bool_] | None = None,
+) -> PIStep:
+    """One FF+PI control step, fused: X = ee_pose(config), feedback_control, J_e, twist_to_speeds.
+
+    The same numbers as calling those four functions in turn (capstone geometry), in one kernel
+    call for the whole batch.
+
+    Args:
+        config: (..., 12) current configuration.
+        integral: (..., 6) running integral of X_err before this step.
+        X_d: (..., 4, 4) reference pose now.
+        X_d_next: (..., 4, 4) reference pose one step ``dt`` later.
+        dt: control period, s.
+        Kp: (6, 6) proportional gain, 1/s (build it with ``gain_matrix``).
+        Ki: (6, 6) integral gain, 1/s^2.
+        limits: joint bounds, rad.
+        method: joint-limit method, ``"directional"``, ``"seed"`` or ``"none"``.
+        speed_limit: the elementwise bound ``next_state`` will apply, rad/s: a scalar or (9,).
+        rcond: pseudo-inverse cut-off.
+        max_passes: maximum number of solves per step.
+        solver: weighted pinv / posture / speed-scaling options (``PLAIN`` or ``IMPROVED``).
+        integral_limit: clip of the updated integral per component (see ``feedback_control``).
+        locked: (..., 5) bool, for ``"seed"`` only: the joints zeroed at earlier steps.
+
+    Returns:
+        PIStep(speeds, X_err, integral, V, V_d, blocked) in the broadcast batch shape of the inputs.
+    """
+    settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
+    state, batch = _pi_state(config, integral, X_d, X_d_next)
+    n = state.shape[0]
+    buf = np.empty(K.O_SIZE * n)
+    blocked = _locked_lanes(locked, n, method)
+    K.run_pi_step(state, _gain(Kp, "Kp"), _gain(Ki, "Ki"), settings, _geo(GEOMETRY), buf, blocked)
+    if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
+        return PIStep(
+            buf[K.O_SPEEDS : K.O_X_ERR],
+            buf[K.O_X_ERR : K.O_INTEGRAL],
+            buf[K.O_INTEGRAL : K.O_V],
+            buf[K.O_V : K.O_V_D],
+            buf[K.O_V_D : K.O_SIZE],
+            blocked[0],
+        )
+    fields = (
+        buf[K.O_SPEEDS * n : K.O_X_ERR * n].reshape((*batch, N_CONTROLS)),
+        *(buf[k * n : (k + 6) * n].reshape((*batch, 6)) for k in (K.O_X_ERR, K.O_INTEGRAL, K.O_V, K.O_V_D)),
+    )
+    return PIStep(*fields, blocked.reshape((*batch, N_ARM)))
+
+
+def clamp_to_limits(config: Array, limits: JointLimits = JOINT_LIMITS) -> tuple[Array, NDArray[np.bool_]]:
+    """Stop arm joints at their bounds (the env's hard limit, whatever the policy commands).
+
+    Args:
+        config: (..., 12) configuration after a step.
+        limits: joint bounds, rad.
+
+    Returns:
+        (config with J1..J5 clipped into [lower, upper], (..., 5) bool mask of joints that hit a bound).
+    """
+    theta = config[..., ARM]
+    clipped = np.clip(theta, limits.lower, limits.upper)
+    contact = clipped != theta
+    if not np.any(contact):
+        return config, contact
+    out = config.copy()
+    out[..., ARM] = clipped
+    return out, contact
+
+
+INTEGRAL_LIMIT: float = 0.1
+"""Default anti-windup clip of each X_err integral component (rad s, m s).
+
+While a joint sits blocked at a bound the error cannot be removed and a plain integral winds
+up; once free, the stored integral then drives an overshoot that takes seconds to unwind. 0.1
+caps Ki * integral at 0.02 for the ``best`` gains and still lets ``overshoot``'s Ki = 6 swing.
+"""
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Feedforward + PI controller settings.
+
+    Attributes:
+        Kp: (6, 6) proportional gain, 1/s (build from scalars with ``Controller.from_gains``).
+        Ki: (6, 6) integral gain, 1/s^2.
+        method: joint-limit method, ``"directional"`` (default), ``"seed"`` or ``"none"``.
+        limits: arm joint bounds used by ``method``, rad.
+        speed_limit: elementwise wheel/joint speed bound applied by NextState, rad/s.
+        rcond: relative pseudo-inverse cut-off for the J_e solve.
+        solver: ``control.IMPROVED`` (weighted pinv, posture pull, speed scaling; the default) or
+            ``control.PLAIN`` (the capstone's plain pinv).
+        integral_limit: anti-windup clip of each integral component (rad s, m s); inf: off.
+    """
+
+    Kp: Array = field(default_factory=lambda: gain_matrix(2.0, "Kp"))
+    Ki: Array = field(default_factory=lambda: gain_matrix(0.0, "Ki"))
+    method: JointLimitMethod = "directional"
+    limits: JointLimits = JOINT_LIMITS
+    speed_limit: float | Array = SPEED_LIMIT
+    rcond: float = PINV_RCOND
+    solver: Solver = IMPROVED
+    integral_limit: float = INTEGRAL_LIMIT
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "Kp", gain_matrix(self.Kp, "Kp"))
+        object.__setattr__(self, "Ki", gain_matrix(self.Ki, "Ki"))
+        if self.method not in JOINT_LIMIT_METHODS:
+            raise ValueError(f"method must be one of {JOINT_LIMIT_METHODS}, got {self.method!r}")
+        object.__setattr__(self, "speed_limit", checks.speed_bound(self.speed_limit))
+        rcond = checks.positive(self.rcond, "rcond")
+        if rcond >= 1.0:
+            raise ValueError(f"rcond must lie in (0, 1), got {rcond}")
+        if not (self.integral_limit > 0):  # inf allowed
+            raise ValueError(f"integral_limit must be > 0 (inf: off), got {self.integral_limit!r}")
+
+    @classmethod
+    def from_gains(cls, kp: Any, ki: Any, **kwargs: Any) -> Controller:
+        """Build from scalar / 6-value / 6x6 gains (see ``control.gain_matrix``)."""
+        return cls(Kp=gain_matrix(kp, "Kp"), Ki=gain_matrix(ki, "Ki"), **kwargs)
+
+    @classmethod
+    def capstone(cls, kp: Any, ki: Any, method: JointLimitMethod = "seed", **kwargs: Any) -> Controller:
+        """The capstone report's controller in full: plain pinv, no posture term, no anti-windup.
+
+        With ``method="seed"`` this is the method whose arm locks at high gains.
+        """
+        kwargs.setdefault("solver", PLAIN)
+        kwargs.setdefault("integral_limit", np.inf)
+        return cls.from_gains(kp, ki, method=method, **kwargs)
+
+    def settings(self, dt: float) -> Array:
+        """(``_kernels.S_SIZE``,) the kernels' packed settings for control period ``dt`` (s)."""
+        return _settings(
+            self.limits,
+            self.speed_limit,
+            dt,
+            self.method,
+            self.rcond,
+            MAX_PASSES,
+            self.solver,
+            self.integral_limit,
+        )
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """One control step.
+
+    Attributes:
+        controls: (..., 9) wheel then joint speeds, rad/s, before NextState's speed limit.
+        control: the ControlOutput (V, X_err, integral, V_d).
+        blocked: (..., 5) bool, joints whose J_e column was zeroed this step.
+    """
+
+    controls: Array
+    control: ControlOutput
+    blocked: NDArray[np.bool_]
+
+
+def control_step(
+    config: Array,
+    integral: Array,
+    X_d: Array,
+    X_d_next: Array,
+    dt: float,
+    controller: Controller,
+    locked: NDArray[np.bool_] | None = None,
+) -> ControlStep:
+    """FF+PI control of one step: X and J_e from ``config``, twist, speeds with joint limits.
+
+    Args:
+        config: (..., 12) current configuration.
+        integral: (..., 6) running integral of X_err.
+        X_d: (..., 4, 4) reference pose now; X_d_next: the next one, ``dt`` later.
+        X_d_next: (..., 4, 4) reference pose at t + dt.
+        dt: control period, s.
+        controller: gains and joint-limit settings.
+        locked: (..., 5) the previous step's ``blocked`` (used by the seed method only, whose
+            zeroed columns stay zeroed).
+
+    Returns:
+        ControlStep with the speeds (..., 9), the ControlOutput and the blocked-joint mask.
+    """
+    step = pi_step(
+        config,
+        integral,
+        X_d,
+        X_d_next,
+        dt,
+        controller.Kp,
+        controller.Ki,
+        limits=controller.limits,
+        method=controller.method,
+        speed_limit=controller.speed_limit,
+        rcond=controller.rcond,
+        solver=controller.solver,
+        integral_limit=controller.integral_limit,
+        locked=locked,
+    )
+    out = ControlOutput(V=step.V, X_err=step.X_err, integral=step.integral, V_d=step.V_d)
+    return ControlStep(controls=step.speeds, control=out, blocked=step.blocked)
+
+
+__all__ = [
+    "IMPROVED",
+    "INTEGRAL_LIMIT",
+    "JOINT_LIMIT_METHODS",
+    "MAX_PASSES",
+    "NOMINAL_POSTURE",
+    "PINV_RCOND",
+    "PLAIN",
+    "ControlOutput",
+    "ControlStep",
+    "Controller",
+    "JointLimitMethod",
+    "PIStep",
+    "Solver",
+    "SpeedsResult",
+    "clamp_to_limits",
+    "control_step",
+    "feedback_control",
+    "gain_matrix",
+    "pi_step",
+    "pinv",
+    "twist_to_speeds",
+]

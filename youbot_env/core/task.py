@@ -1,0 +1,126 @@
+"""The pick-and-place task: cube poses, grasp frames and their validation.
+
+A cube pose is given as (x, y, theta) on the floor: position of its centre in {s} (m) and yaw
+about z (rad). ``T_sc`` is its (4, 4) frame, centre at z = CUBE_SIDE / 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from youbot_env.core import validate as checks
+from youbot_env.core.params import (
+    CUBE_GOAL,
+    CUBE_INITIAL,
+    CUBE_SIDE,
+    GRASP_PITCH,
+    STANDOFF_HEIGHT,
+    T_SE_INITIAL_REFERENCE,
+    WORKSPACE_RADIUS,
+)
+
+Array = NDArray[np.float64]
+
+MIN_CUBE_SEPARATION: float = 2.0 * CUBE_SIDE
+"""Start and goal centres closer than this (m) would make the cubes overlap (or nearly)."""
+
+
+def cube_pose(x: float, y: float, theta: float) -> Array:
+    """Frame of a cube resting on the floor.
+
+    Args:
+        x: centre x in {s}, m.
+        y: centre y in {s}, m.
+        theta: yaw about the {s} z axis, rad.
+
+    Returns:
+        (4, 4) T_sc with the centre at z = CUBE_SIDE / 2.
+
+    Example:
+        >>> cube_pose(1.0, 0.0, 0.0)[:3, 3]
+        array([1.   , 0.   , 0.025])
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, CUBE_SIDE / 2.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_HEIGHT) -> tuple[Array, Array]:
+    """Gripper frames relative to the cube: T_ce,grasp and T_ce,standoff.
+
+    {e} is turned by ``pitch`` about the cube's y axis, so its z axis (the approach direction)
+    points down and forward and its y axis (the fingers' closing direction) is the cube's y axis.
+
+    Args:
+        pitch: rotation about the cube's y axis, rad; pi points the gripper straight down,
+            3 pi / 4 tilts it 45 deg.
+        standoff_height: height of the standoff above the grasp along the cube z axis, m (> 0).
+
+    Returns:
+        (T_ce_grasp, T_ce_standoff), each (4, 4), {e} in the cube frame {c}.
+    """
+    standoff_height = checks.positive(standoff_height, "standoff_height")
+    c, s = np.cos(pitch), np.sin(pitch)
+    grasp = np.array([[c, 0.0, s, 0.0], [0.0, 1.0, 0.0, 0.0], [-s, 0.0, c, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    standoff = grasp.copy()
+    standoff[2, 3] = standoff_height
+    return grasp, standoff
+
+
+def _cube_triplet(value: object, name: str) -> tuple[float, float, float]:
+    a = checks.as_array(value, name, (3,), batch=False)
+    r = float(np.hypot(a[0], a[1]))
+    if r > WORKSPACE_RADIUS:
+        raise ValueError(
+            f"{name} is out of reach: its centre is {r:.2f} m from the origin; "
+            f"allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
+        )
+    return float(a[0]), float(a[1]), float(a[2])
+
+
+@dataclass(frozen=True)
+class Task:
+    """One pick-and-place task, validated on construction.
+
+    Attributes:
+        cube_initial: (x, y, theta) of the cube's start, m, m, rad.
+        cube_goal: (x, y, theta) of the cube's goal, m, m, rad.
+        T_se_initial: (4, 4) first pose of the reference trajectory, {e} in {s}.
+        T_ce_grasp: (4, 4) {e} in {c} at the grasp.
+        T_ce_standoff: (4, 4) {e} in {c} at the standoff above the grasp.
+    """
+
+    cube_initial: tuple[float, float, float] = CUBE_INITIAL
+    cube_goal: tuple[float, float, float] = CUBE_GOAL
+    T_se_initial: Array = field(default_factory=lambda: T_SE_INITIAL_REFERENCE.copy())
+    T_ce_grasp: Array = field(default_factory=lambda: grasp_frames()[0])
+    T_ce_standoff: Array = field(default_factory=lambda: grasp_frames()[1])
+
+    def __post_init__(self) -> None:
+        start = _cube_triplet(self.cube_initial, "cube_initial")
+        goal = _cube_triplet(self.cube_goal, "cube_goal")
+        gap = float(np.hypot(start[0] - goal[0], start[1] - goal[1]))
+        if gap < MIN_CUBE_SEPARATION:
+            raise ValueError(
+                f"cube_initial and cube_goal overlap: centres {gap:.3f} m apart, "
+                f"need >= {MIN_CUBE_SEPARATION} m"
+            )
+        object.__setattr__(self, "cube_initial", start)
+        object.__setattr__(self, "cube_goal", goal)
+        for name in ("T_se_initial", "T_ce_grasp", "T_ce_standoff"):
+            object.__setattr__(self, name, checks.pose(getattr(self, name), name, batch=False))
+
+    @property
+    def T_sc_initial(self) -> Array:
+        """(4, 4) the cube's start frame in {s}."""
+        return cube_pose(*self.cube_initial)
+
+    @property
+    def T_sc_final(self) -> Array:
+        """(4, 4) the cube's goal frame in {s}."""
+        return cube_pose(*self.cube_goal)
+
+
+__all__ = ["MIN_CUBE_SEPARATION", "Task", "cube_pose", "grasp_frames"]

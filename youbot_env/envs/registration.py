@@ -1,0 +1,42 @@
+"""The Gymnasium ids of this package, registered in one place."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+from gymnasium.envs.registration import register, registry
+
+from youbot_env.sim.perturb import PERTURBED
+
+ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceEnv"
+GOAL_ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceGoalEnv"
+VECTOR_ENTRY_POINT = "youbot_env.envs.vector_env:YoubotPickAndPlaceVectorEnv"
+
+SPECS: dict[str, dict[str, object]] = {
+    "YoubotPickAndPlace-v0": {"entry_point": ENTRY_POINT, "kwargs": {}, "vector": True},
+    "YoubotPickAndPlacePerturbed-v0": {
+        "entry_point": ENTRY_POINT,
+        "kwargs": asdict(PERTURBED),
+        "vector": True,
+    },
+    "YoubotPickAndPlaceGoal-v0": {"entry_point": GOAL_ENTRY_POINT, "kwargs": {}, "vector": False},
+}
+"""id -> entry point, kwargs and whether it has a native vector env (the Dict goal id has none)."""
+
+ENV_IDS: tuple[str, ...] = tuple(SPECS)
+"""Every id this package registers."""
+
+
+def register_envs() -> None:
+    """Register every id (skips ids already registered, e.g. after ``importlib.reload``)."""
+    for env_id, spec in SPECS.items():
+        if env_id in registry:
+            continue
+        # gym.make_vec(id, num_envs=n, vectorization_mode="vector_entry_point") builds the batched
+        # engine's vector env (one Engine, n lanes) for the flat-observation ids.
+        register(
+            id=env_id,
+            entry_point=spec["entry_point"],
+            kwargs=spec["kwargs"],
+            vector_entry_point=VECTOR_ENTRY_POINT if spec["vector"] else None,
+        )

@@ -1,0 +1,317 @@
+"""``YoubotPickAndPlaceVectorEnv``: N pick-and-place envs stepped as arrays by one batched engine.
+
+A Gymnasium 1.x ``VectorEnv`` over :class:`youbot_env.sim.engine.Engine` with N lanes: ``step``
+validates the (N, d) actions, calls ``Engine.step`` once (one fused numba kernel over the lanes)
+and resets the lanes whose episode ended on the previous call (``AutoresetMode.NEXT_STEP``);
+there is no Python loop over envs in ``step`` (only the per-lane random draws in
+``Engine.reset_lanes``, on the steps where some lane resets).
+
+Lane i seeded with s behaves exactly like ``gym.make(id)`` reset with seed s: its generator is
+built as ``gymnasium.Env.reset`` builds the single env's (``gymnasium.utils.seeding.np_random``)
+and is used only when that lane resets, and the engine's per-step noise is counter-based
+(:mod:`youbot_env.sim.perturb`), so a lane's rollout does not depend on N or on the other lanes.
+
+Example:
+    >>> import gymnasium as gym
+    >>> envs = gym.make_vec("youbot_env:YoubotPickAndPlace-v0", num_envs=3,
+    ...                     vectorization_mode="vector_entry_point")
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape, envs.action_space.shape, bool(info["_Xerr"].all())
+    ((3, 86), (3, 9), True)
+    >>> envs.close()
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from youbot_env.envs.env import (
+    PolicySettings,
+    YoubotPickAndPlaceEnv,
+    check_arguments,
+    check_reward_type,
+    engine_config,
+)
+from youbot_env.sim.engine import OBS_DIM, OBS_HIGH, OBS_LOW, Engine
+
+Array = NDArray[np.float64]
+
+_SINGLE_SIGNATURE = inspect.signature(YoubotPickAndPlaceEnv.__init__)
+_NOT_ENGINE = ("self", "render_mode", "obs_dtype", "render_width", "render_height", "reward_type")
+
+_AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+
+
+def _autoreset_mode(value: str | AutoresetMode) -> AutoresetMode:
+    """NEXT_STEP or SAME_STEP, from the enum, its value ("NextStep") or its name ("next_step")."""
+    by_name = {m.name.lower(): m for m in _AUTORESET_MODES} | {m.value: m for m in _AUTORESET_MODES}
+    mode = value if isinstance(value, AutoresetMode) else by_name.get(str(value))
+    if mode not in _AUTORESET_MODES:
+        raise ValueError(f'autoreset_mode must be "next_step" or "same_step", got {value!r}')
+    return mode  # type: ignore[return-value]
+
+
+def _bind(render_mode: str | None, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """Every single-env constructor argument, defaults filled in; TypeError on an unknown one."""
+    bound = _SINGLE_SIGNATURE.bind(None, render_mode, **kwargs)
+    bound.apply_defaults()
+    return dict(bound.arguments)
+
+
+def as_actions(actions: Any, shape: tuple[int, ...]) -> Array:
+    """Validate a batch of actions: numeric, of ``shape`` (N, d), finite; returned as float64.
+
+    Raises:
+        ValueError: not numeric, the wrong shape, or a NaN / inf entry (its env and index named).
+    """
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"actions must be a numeric array of shape {shape}, got {actions!r}") from exc
+    if a.shape != shape:
+        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {a.shape}")
+    if not np.isfinite(a).all():
+        env, idx = (int(v[0]) for v in np.nonzero(~np.isfinite(a)))
+        raise ValueError(f"actions must be finite, got {a[env, idx]} in env {env} at index {idx}")
+    return a
+
+
+def lane_seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
+    """The per-lane seeds of ``reset(seed=...)``: s + i for an int s, a list as given, or None.
+
+    Raises:
+        ValueError: a list whose length is not ``n``.
+    """
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed must be an int, None or a list of {n} seeds, got {len(seeds)} seeds")
+    return seeds
+
+
+class YoubotPickAndPlaceVectorEnv(
+    PolicySettings, VectorEnv[NDArray[np.floating], NDArray[np.floating], NDArray[Any]]
+):
+    """``num_envs`` copies of ``YoubotPickAndPlaceEnv`` stepped together by one ``Engine``.
+
+    The task, spaces, rewards and episode ends are those of ``YoubotPickAndPlaceEnv`` (see its
+    docstring); each batched array holds one row per env.
+
+    - ``reset(seed=s)`` seeds env i with s + i (or takes a list of seeds); env i with seed s is
+      the single env reset with seed s. ``options`` (the single env's) apply to every env that
+      resets; ``options={"reset_mask": mask}`` resets only the masked envs (SAME_STEP usage).
+    - Autoreset (``metadata["autoreset_mode"]``): ``NEXT_STEP`` by default: the step after an
+      env terminates or truncates resets it, returning its reset observation, reward 0 and
+      terminated = truncated = False, and ignores its action. With
+      ``autoreset_mode="same_step"``, a finished env is reset within the step that ended it:
+      the reset observation is returned, and ``info["final_obs"]`` / ``info["final_info"]``
+      hold the last observation and info (the SB3 adapter uses this).
+    - ``info`` is Gymnasium's vector format: each key an (N, ...) array with an ``_key`` bool
+      mask of the envs it is valid for. Reset-only keys (``cube_initial`` (N, 3) arrays rather
+      than tuples, ``cube_goal``, ``cube_initial_believed``, ``initial_config``,
+      ``reference_length``, ``max_episode_steps``) are masked to the envs that reset.
+    - Rendering is not supported (``render_mode`` must be None).
+
+    Args:
+        num_envs: N >= 1.
+        render_mode: must be None.
+        autoreset_mode: ``"next_step"`` (default) or ``"same_step"``.
+        **kwargs: every keyword argument of ``YoubotPickAndPlaceEnv``, same defaults
+            (``gym.make_vec`` passes the registered id's kwargs).
+
+    Raises:
+        TypeError: an argument ``YoubotPickAndPlaceEnv`` does not take.
+        ValueError: a bad argument value (as the single env raises), or a render mode.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        *,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError(
+                f"YoubotPickAndPlaceVectorEnv does not render: render_mode must be None, got {render_mode!r}"
+            )
+        mode = _autoreset_mode(autoreset_mode)
+        args = _bind(render_mode, kwargs)
+        check_arguments(args["obs_dtype"], args["control_mode"], args["render_width"], args["render_height"])
+        engine_args = {k: v for k, v in args.items() if k not in _NOT_ENGINE}
+        self.config = engine_config(reward_type=check_reward_type(args["reward_type"]), **engine_args)
+        self.obs_dtype = np.dtype(args["obs_dtype"])
+        self.engine = Engine(num_envs, self.config, obs_dtype=self.obs_dtype)
+        self.num_envs = self.engine.n
+        self.render_mode = None
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.single_observation_space = spaces.Box(
+            OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
+        )
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+
+    # ---- the settings the PI policy reads (as on the single env) ------------------------
+
+    # ---- Gymnasium API ------------------------------------------------------------------
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.floating], dict[str, Any]]:
+        """Start new episodes in every env (or those of ``options["reset_mask"]``).
+
+        Args:
+            seed: None (keep each env's generator; a fresh random one on the first reset), an int
+                s (env i gets s + i) or a list of ``num_envs`` seeds.
+            options: the single env's reset options, applied to every reset env, plus an
+                optional ``reset_mask`` (N,) bool.
+
+        Returns:
+            (obs (N, OBS_DIM), info in the vector format).
+
+        Raises:
+            ValueError: a bad seed list, mask or options (as the single env raises).
+        """
+        opts = dict(options) if options is not None else {}
+        mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=bool)))
+        if mask.dtype != bool or mask.shape != (self.num_envs,):
+            raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask!r}")
+        if not self._started and not mask.all():
+            raise ResetNeeded("the first reset() must reset every env (no reset_mask)")
+        if not mask.any():
+            raise ValueError("reset_mask selects no env to reset")
+        seeds = lane_seeds(seed, self.num_envs)
+        if isinstance(seed, int) and not isinstance(seed, bool):
+            self._np_random, self._np_random_seed = seeding.np_random(seed)  # VectorEnv.np_random
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None or self._rngs[i] is None:
+                seed_i = seeds[i]
+                self._rngs[i], _ = seeding.np_random(None if seed_i is None else int(seed_i))
+        idx = np.flatnonzero(mask)
+        obs_k, info_k = self.engine.reset_lanes(idx, [self._rngs[i] for i in idx], opts or None)
+        self._started = True
+        self._autoreset[idx] = False
+        obs = np.zeros((self.num_envs, OBS_DIM), dtype=self.obs_dtype)
+        obs[idx] = obs_k
+        if not mask.all():  # the others keep their last observation: that of their current state
+            obs[~mask] = self.engine.observe(~mask)
+        return obs, _masked(info_k, idx, self.num_envs)
+
+    def step(
+        self, actions: Any
+    ) -> tuple[NDArray[np.floating], Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Step every env by 0.01 s; envs that ended on the previous call reset instead (NEXT_STEP).
+
+        Args:
+            actions: (N, action_dim) normalised actions; clipped to [-1, 1].
+
+        Returns:
+            (obs (N, OBS_DIM), reward (N,), terminated (N,), truncated (N,), info).
+
+        Raises:
+            gymnasium.error.ResetNeeded: before the first ``reset``.
+            ValueError: actions of the wrong shape, or with NaN / inf entries.
+        """
+        if not self._started:
+            raise ResetNeeded("call reset() before step()")
+        a = as_actions(actions, (self.num_envs, self.config.action_dim))
+        res = self.engine.step(a)
+        obs = res.obs  # a new array every step, of obs_dtype
+        reward, terminated, truncated = res.reward, res.terminated, res.truncated
+        info: dict[str, Any] = dict(res.info)
+        valid = np.ones((len(res.info), self.num_envs), dtype=bool)  # every step key is valid for every env
+        info.update({f"_{k}": m for k, m in zip(res.info, valid, strict=True)})
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            resetting = self._autoreset
+            if resetting.any():
+                idx = np.flatnonzero(resetting)
+                obs_k, info_k = self.engine.reset_lanes(idx, [self._rngs[i] for i in idx])
+                obs[idx] = obs_k
+                reward, terminated, truncated = reward.copy(), terminated.copy(), truncated.copy()
+                reward[idx], terminated[idx], truncated[idx] = 0.0, False, False
+                info = _overlay(info, info_k, idx, self.num_envs)
+            self._autoreset = terminated | truncated
+        else:
+            done = terminated | truncated
+            if done.any():
+                idx = np.flatnonzero(done)
+                info["final_obs"], info["_final_obs"] = _final_obs(obs, idx), done.copy()
+                final = {**info, **{f"_{k}": done.copy() for k in res.info}}
+                info["final_info"], info["_final_info"] = final, done.copy()
+                obs_k, info_k = self.engine.reset_lanes(idx, [self._rngs[i] for i in idx])
+                obs[idx] = obs_k
+                info = _overlay(info, info_k, idx, self.num_envs)
+        return obs, reward, terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release: the engine holds only arrays."""
+
+
+def _final_obs(obs: NDArray[np.floating], idx: NDArray[np.int64]) -> NDArray[Any]:
+    """Object array of the last observations of the envs in ``idx`` (None elsewhere), as Gymnasium."""
+    out = np.full(obs.shape[0], None, dtype=object)
+    for i in idx:
+        out[i] = obs[i].copy()
+    return out
+
+
+def _masked(info_k: Mapping[str, NDArray[Any]], idx: NDArray[np.int64], n: int) -> dict[str, Any]:
+    """Vector info of per-lane arrays ``info_k`` (k, ...) valid for lanes ``idx`` only."""
+    out: dict[str, Any] = {}
+    for key, val in info_k.items():
+        arr = np.zeros((n, *val.shape[1:]), dtype=val.dtype)
+        arr[idx] = val
+        mask = np.zeros(n, dtype=bool)
+        mask[idx] = True
+        out[key], out[f"_{key}"] = arr, mask
+    return out
+
+
+def _overlay(
+    info: dict[str, Any], info_k: Mapping[str, NDArray[Any]], idx: NDArray[np.int64], n: int
+) -> dict[str, Any]:
+    """``info`` with lanes ``idx`` replaced by their reset info ``info_k``.
+
+    Step keys a reset does not return (the reward terms) are masked out for those lanes.
+    """
+    out = dict(info)
+    for key, val in info_k.items():
+        if key in info:
+            arr = info[key].copy()
+            arr[idx] = val
+            out[key] = arr
+        else:
+            out.update(_masked({key: val}, idx, n))
+    for key in set(info) - set(info_k):
+        if not key.startswith("_") and key not in ("final_obs", "final_info"):
+            mask = info[f"_{key}"].copy()
+            mask[idx] = False
+            out[f"_{key}"] = mask
+    return out
+
+
+__all__ = ["YoubotPickAndPlaceVectorEnv", "as_actions", "lane_seeds"]

@@ -1,0 +1,123 @@
+"""Wrappers of the pick-and-place envs.
+
+``RecordRollout`` writes every finished episode as capstone deliverables that ``youbot check``
+can judge on its own: the Scene 6 CSV of the TRUE robot states (13 columns, via
+``csv_io.write_configs``), the X_err CSV (6 columns, the observed error at each control step)
+and a JSON sidecar with the episode's true cube poses.
+
+Example:
+    >>> import tempfile, gymnasium as gym
+    >>> from agents import FeedforwardPIPolicy
+    >>> env = RecordRollout(gym.make("youbot_env:YoubotPickAndPlace-v0"), tempfile.mkdtemp())
+    >>> policy = FeedforwardPIPolicy(env)
+    >>> obs, info = env.reset(seed=3)
+    >>> done = False
+    >>> while not done:
+    ...     obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
+    ...     done = terminated or truncated
+    >>> sorted(p.name for p in env.written[0])
+    ['rollout-00000.csv', 'rollout-00000.json', 'rollout-00000_Xerr.csv']
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from youbot_env.capstone.report import atomic_write_text
+from youbot_env.core.csv_io import write_configs, write_xerr
+
+SIDECAR_KEYS: tuple[str, ...] = ("cube_initial", "cube_goal", "seed", "env_id", "is_success")
+"""Keys of the JSON sidecar ``<name>.json`` (``youbot check`` reads the cube poses from it)."""
+
+
+class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """Write each finished episode as ``<name>.csv``, ``<name>_Xerr.csv`` and ``<name>.json``.
+
+    ``<name>`` is ``{name_prefix}-{episode:05d}``. An episode is written when ``step`` returns
+    ``terminated`` or ``truncated``; one cut short by ``reset`` or ``close`` is dropped. Each file
+    is written atomically (a temporary file renamed over the target), the sidecar last, so a
+    sidecar always describes complete CSVs.
+
+    - ``<name>.csv``: Scene 6 rows (phi, x, y, J1..J5, W1..W4, gripper) of the TRUE states, one per
+      0.01 s from the first state to the last, so ``cube.replay`` of it with the sidecar's cube
+      poses reaches the env's ``is_success``.
+    - ``<name>_Xerr.csv``: the observed X_err (believed state) at each control step, one row
+      fewer than the Scene 6 CSV (as ``simulate.run_capstone``).
+    - ``<name>.json``: ``cube_initial`` and ``cube_goal`` (true, [x, y, theta]), ``seed`` (the
+      ``reset`` seed, or null), ``env_id`` (the spec id, or null) and ``is_success``.
+
+    Args:
+        env: a youbot_env pick-and-place env (possibly wrapped).
+        directory: output directory, created if missing.
+        name_prefix: file name prefix.
+
+    Attributes:
+        written: one (csv, xerr, json) path tuple per written episode.
+    """
+
+    def __init__(
+        self, env: gym.Env[Any, Any], directory: str | os.PathLike[str], name_prefix: str = "rollout"
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, directory=str(directory), name_prefix=name_prefix)
+        gym.Wrapper.__init__(self, env)
+        if not hasattr(env.unwrapped, "scene6_row"):
+            raise ValueError(
+                f"RecordRollout needs a youbot_env pick-and-place env, got {type(env.unwrapped).__name__}"
+            )
+        if not name_prefix or os.sep in name_prefix:
+            raise ValueError(f"name_prefix must be a non-empty file name part, got {name_prefix!r}")
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.name_prefix = name_prefix
+        self.episode = 0
+        self.written: list[tuple[Path, Path, Path]] = []
+        self._rows: list[NDArray[np.float64]] = []
+        self._xerr: list[NDArray[np.float64]] = []
+        self._meta: dict[str, Any] = {}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the env and start recording an episode."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        spec = self.env.spec
+        self._rows = [self.env.unwrapped.scene6_row()]  # type: ignore[attr-defined]
+        self._xerr = [np.asarray(info["Xerr"], dtype=np.float64)]
+        self._meta = {
+            "cube_initial": list(info["cube_initial"]),
+            "cube_goal": list(info["cube_goal"]),
+            "seed": seed,
+            "env_id": spec.id if spec is not None else None,
+        }
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env, record the new true state, and write the episode when it ends."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._rows.append(self.env.unwrapped.scene6_row())  # type: ignore[attr-defined]
+        if terminated or truncated:
+            self._write(bool(info["is_success"]))
+        else:
+            self._xerr.append(np.asarray(info["Xerr"], dtype=np.float64))
+        return obs, reward, terminated, truncated, info
+
+    def _write(self, is_success: bool) -> None:
+        name = f"{self.name_prefix}-{self.episode:05d}"
+        rows = np.array(self._rows)
+        csv = write_configs(self.directory / f"{name}.csv", rows[:, :12], rows[:, 12])
+        xerr = write_xerr(self.directory / f"{name}_Xerr.csv", np.array(self._xerr))
+        meta = {**self._meta, "is_success": is_success}
+        sidecar = atomic_write_text(self.directory / f"{name}.json", json.dumps(meta, indent=2) + "\n")
+        self.written.append((csv, xerr, sidecar))
+        self.episode += 1
+        self._rows, self._xerr = [], []
+
+
+__all__ = ["SIDECAR_KEYS", "RecordRollout"]
