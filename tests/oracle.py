@@ -17,7 +17,7 @@ import modern_robotics as mr
 import numpy as np
 from numpy.typing import NDArray
 
-from .params import GEOMETRY
+from youbot_env.core.params import GEOMETRY
 
 Array = NDArray[np.float64]
 
