@@ -29,6 +29,10 @@ from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.extending import intrinsic
+
+from youbot_env.core.params import CUBE_SIDE
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -128,6 +132,36 @@ def pack_geometry(
 
 
 # --- small dense helpers ---------------------------------------------------------------------------
+
+
+@intrinsic
+def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """A * b + c rounded once (LLVM's ``llvm.fma.f64``), for float64 a, b, c inside kernels."""
+    sig = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@_ijit
+def matmul_np(A, B, out, n):  # pragma: no cover - numba
+    """out[:n, :n] = A[:n, :n] @ B[:n, :n] in numpy's order: a fused multiply-add chain over k.
+
+    ``numpy.matmul`` of small float64 matrices (OpenBLAS's dgemm on an FMA machine) computes each
+    entry as fma(a_i(n-1) b_(n-1)j, ..., fma(a_i1 b_1j, a_i0 b_0j)); this kernel does the same,
+    so the reference poses are numpy's bit for bit (``tests/test_trajectory.py``). out must not
+    alias A or B.
+    """
+    for i in range(n):
+        for j in range(n):
+            s = A[i, 0] * B[0, j]
+            for k in range(1, n):
+                s = fma(A[i, k], B[k, j], s)
+            out[i, j] = s
 
 
 @_ijit
@@ -1143,7 +1177,291 @@ def pi_step_lane(
     )
 
 
+# --- the cube (the model of youbot_env.core.cube, one lane) ----------------------------------------
+
+REST_HEIGHT: float = CUBE_SIDE / 2.0
+"""Height of the centre of a cube resting on the floor, m."""
+GRIPPER_CLOSED: float = 0.5
+"""A gripper value >= this counts as closed (Scene 6 CSVs use 0 open, 1 closed)."""
+EV_NONE, EV_CAPTURED, EV_CLOSED_ON_NOTHING, EV_RELEASED, EV_DROPPED = 0, 1, 2, 3, 4
+"""``cube.CubeEvent`` values, as returned by ``cube_step``."""
+_QUARTER = np.pi / 2.0
+
+
+@_ijit
+def rest_yaw(T):  # pragma: no cover - numba
+    """Yaw (rad, (-pi, pi]) a (4, 4) cube frame rests at: heading of the axis after the most vertical."""
+    up = 0
+    best = abs(T[2, 0])
+    if abs(T[2, 1]) > best:
+        up = 1
+        best = abs(T[2, 1])
+    if abs(T[2, 2]) > best:
+        up = 2
+    ref = (up + 1) % 3
+    return np.arctan2(T[1, ref], T[0, ref])
+
+
+@_ijit
+def wrap(angle, period):  # pragma: no cover - numba
+    """Angle mapped into [-period / 2, period / 2) (same units as period)."""
+    return (angle + period / 2.0) % period - period / 2.0
+
+
+@_ijit
+def grasp_errors_lane(T_se, T_sc):  # pragma: no cover - numba
+    """(position m, centering m, tilt rad, alignment rad) of a cube against {e}, as a tuple.
+
+    T_se, T_sc: (4, 4) {e} and {c} in {s}. Position: the cube centre's distance from {e}'s origin
+    in {e}'s x-z plane; centering: |its e_y offset|; tilt: e_y out of the horizontal plane, in
+    [0, pi/2]; alignment: |e_y's heading - rest_yaw(T_sc)| modulo 90 deg, in [0, pi/4].
+    """
+    dx = T_sc[0, 3] - T_se[0, 3]
+    dy = T_sc[1, 3] - T_se[1, 3]
+    dz = T_sc[2, 3] - T_se[2, 3]
+    p0 = T_se[0, 0] * dx + T_se[1, 0] * dy + T_se[2, 0] * dz
+    p1 = T_se[0, 1] * dx + T_se[1, 1] * dy + T_se[2, 1] * dz
+    p2 = T_se[0, 2] * dx + T_se[1, 2] * dy + T_se[2, 2] * dz
+    tilt = np.arcsin(min(max(abs(T_se[2, 1]), 0.0), 1.0))
+    skew = wrap(np.arctan2(T_se[1, 1], T_se[0, 1]) - rest_yaw(T_sc), _QUARTER)
+    return np.hypot(p0, p2), abs(p1), tilt, abs(skew)
+
+
+@_ijit
+def grasp_within(T_se, T_sc, tol):  # pragma: no cover - numba
+    """True if every ``grasp_errors_lane`` error is <= tol (4,) (GraspTolerance's field order)."""
+    pos, cen, tilt, align = grasp_errors_lane(T_se, T_sc)
+    return pos <= tol[0] and cen <= tol[1] and tilt <= tol[2] and align <= tol[3]
+
+
+@_ijit
+def place_errors_lane(T_sc, goal):  # pragma: no cover - numba
+    """(position m, yaw rad) of a (4, 4) cube frame against goal (3,) (x, y, theta), as a tuple.
+
+    Position: centre to (x, y, REST_HEIGHT); yaw: |rest_yaw - theta| modulo 90 deg.
+    """
+    dx = T_sc[0, 3] - goal[0]
+    dy = T_sc[1, 3] - goal[1]
+    dz = T_sc[2, 3] - REST_HEIGHT
+    return np.sqrt(dx * dx + dy * dy + dz * dz), abs(wrap(rest_yaw(T_sc) - goal[2], _QUARTER))
+
+
+@_ijit
+def place_within(T_sc, goal, tol):  # pragma: no cover - numba
+    """True if both ``place_errors_lane`` errors are <= tol[0] (m), tol[1] (rad) (PlaceTolerance)."""
+    pos, yaw = place_errors_lane(T_sc, goal)
+    return pos <= tol[0] and yaw <= tol[1]
+
+
+@_ijit
+def floor_frame(x, y, yaw, T):  # pragma: no cover - numba
+    """T (4, 4) = an upright cube resting on the floor: centre (x, y, REST_HEIGHT) m, yaw rad."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[0, 0], T[0, 1], T[0, 2], T[0, 3] = c, -s, 0.0, x
+    T[1, 0], T[1, 1], T[1, 2], T[1, 3] = s, c, 0.0, y
+    T[2, 0], T[2, 1], T[2, 2], T[2, 3] = 0.0, 0.0, 1.0, REST_HEIGHT
+    T[3, 0], T[3, 1], T[3, 2], T[3, 3] = 0.0, 0.0, 0.0, 1.0
+
+
+@_ijit
+def rest_pose(T):  # pragma: no cover - numba
+    """Overwrite the (4, 4) cube frame T with its rest pose: upright on the floor below, rest_yaw(T)."""
+    floor_frame(T[0, 3], T[1, 3], rest_yaw(T), T)
+
+
+@_ijit
+def cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, A):  # pragma: no cover
+    """One row of the cube model (``cube.step_cube``): follow, then capture or release.
+
+    Args:
+        T_se: (4, 4) {e} in {s} at this row.
+        T_sc: (4, 4) cube frame in {s}, updated in place.
+        T_ec: (4, 4) cube frame in {e} while held, updated in place at a capture.
+        held: the cube is held before this row.
+        g_prev: gripper value at the previous row (0 open, 1 closed).
+        g_now: gripper value at this row.
+        grasp_tol: (4,) GraspTolerance fields (position m, centering m, approach rad, alignment rad).
+        max_drop: PlaceTolerance.max_drop_height, m.
+        A: (4, 4) scratch.
+
+    Returns:
+        (event EV_*, height of the centre above REST_HEIGHT before any release (m), held after).
+    """
+    if held:
+        _mul44(T_se, T_ec, A)
+        for r in range(4):
+            for c in range(4):
+                T_sc[r, c] = A[r, c]
+    was_closed = g_prev >= GRIPPER_CLOSED
+    is_closed = g_now >= GRIPPER_CLOSED
+    closing = (not was_closed) and is_closed and not held
+    release = was_closed and (not is_closed) and held
+    capture = closing and grasp_within(T_se, T_sc, grasp_tol)
+    height = T_sc[2, 3] - REST_HEIGHT
+    if release:
+        rest_pose(T_sc)
+    if capture:
+        trans_inv_lane(T_se, A)
+        _mul44(A, T_sc, T_ec)
+    now_held = (held or capture) and not release
+    if capture:
+        return EV_CAPTURED, height, now_held
+    if closing:
+        return EV_CLOSED_ON_NOTHING, height, now_held
+    if release:
+        return (EV_DROPPED if height > max_drop else EV_RELEASED), height, now_held
+    return EV_NONE, height, now_held
+
+
+# --- the reference trajectory (youbot_env.core.trajectory), one row ---------------------------------
+
+N_SEGMENTS = 8
+"""Segments of a pick-and-place reference (nine waypoints)."""
+HOLD_SEGMENTS: tuple[int, ...] = (2, 6)
+"""0-based segments that hold their pose while the gripper closes / opens."""
+
+
+@_ijit
+def _is_hold(seg):  # pragma: no cover - numba
+    return seg == HOLD_SEGMENTS[0] or seg == HOLD_SEGMENTS[1]
+
+
+@_ijit
+def time_scaling_lane(u, quintic):  # pragma: no cover - numba
+    """s(u) for u in [0, 1]: 10 u^3 - 15 u^4 + 6 u^5 (quintic) or 3 u^2 - 2 u^3, numpy's operations."""
+    u = min(max(u, 0.0), 1.0)
+    if quintic:
+        return u**3.0 * (10.0 + u * (-15.0 + 6.0 * u))
+    return u * u * (3.0 - 2.0 * u)
+
+
+@_ijit
+def _copy44(A, out):  # pragma: no cover - numba
+    for i in range(4):
+        for j in range(4):
+            out[i, j] = A[i, j]
+
+
+@_ijit
+def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # pragma: no cover - numba
+    """Row t of a reference from its plan: T_se (4, 4), {e} in {s}, into out.
+
+    Row 0 is W[0]; row t of segment i (rows ends[i-1] + 1 .. ends[i], ends[-1] = 0) is, with
+    n = ends[i] - ends[i-1], j = t - ends[i-1] and s = time scaling of j / n:
+    W[i + 1] for j = n or a hold segment; screw: W[i] @ exp6(s V_i); Cartesian: rotation
+    R_i @ exp3(s omega_i), position p_i + s (p_(i+1) - p_i). Rows past ends[7] hold the last one.
+    The operations are ``trajectory.reference_trajectory``'s former numpy ones, in their order.
+
+    Args:
+        W: (9, 4, 4) waypoints in {s}.
+        twists: (8, 6) per segment: screw, the body twist log6(W_i^-1 W_(i+1)) (rad, m); Cartesian,
+            the rotation vector log3(R_i^T R_(i+1)) in [:3] ([3:] unused).
+        ends: (8,) int64 cumulative row counts: the last row of each segment.
+        cartesian: 1 for Cartesian motions, 0 for screw motions.
+        quintic: 1 for the quintic time scaling, 0 for the cubic one.
+        t: the row (int).
+        out: (4, 4) the pose.
+        E: (4, 4) scratch.
+        tw: (6,) scratch.
+    """
+    r = min(max(t, 0), ends[N_SEGMENTS - 1])
+    seg = 0
+    for k in range(N_SEGMENTS):
+        if ends[k] < r:
+            seg += 1
+    seg = min(seg, N_SEGMENTS - 1)
+    start = ends[seg - 1] if seg > 0 else 0
+    n = ends[seg] - start
+    j = r - start
+    if r == 0:
+        _copy44(W[0], out)
+        return
+    if j >= n or _is_hold(seg):
+        _copy44(W[seg + 1], out)
+        return
+    s = time_scaling_lane(np.float64(j) / np.float64(n), quintic)
+    if not cartesian:
+        for c in range(6):
+            tw[c] = s * twists[seg, c]
+        exp6_lane(tw, E)
+        matmul_np(W[seg], E, out, 4)
+        return
+    for c in range(3):
+        tw[c] = s * twists[seg, c]
+        tw[c + 3] = 0.0
+    exp6_lane(tw, E)
+    matmul_np(W[seg], E, out, 3)
+    for i in range(3):
+        out[i, 3] = W[seg, i, 3] + s * (W[seg + 1, i, 3] - W[seg, i, 3])
+        out[3, i] = 0.0
+    out[3, 3] = 1.0
+
+
 # --- drivers ----------------------------------------------------------------------------------------
+
+
+@_jit
+def reference_rows_all(W, twists, ends, cartesian, quintic, out):  # pragma: no cover - numba
+    """Out (N, 4, 4) = rows 0 .. N - 1 of one reference (``reference_pose_lane``'s arguments)."""
+    E, tw = np.empty((4, 4)), np.empty(6)
+    for t in range(out.shape[0]):
+        reference_pose_lane(W, twists, ends, cartesian, quintic, t, out[t], E, tw)
+
+
+@_jit
+def cube_step_all(
+    T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, event, height
+):  # pragma: no cover
+    """``cube_step`` of every lane.
+
+    T_sc, T_ec (N, 4, 4) and held (N,) bool in place; event (N,) int8 and height (N,) m out;
+    T_se (N, 4, 4), g_prev, g_now (N,); grasp_tol (4,), max_drop m.
+    """
+    A = np.empty((4, 4))
+    for i in range(T_se.shape[0]):
+        e, h, now = cube_step(T_se[i], T_sc[i], T_ec[i], held[i], g_prev[i], g_now[i], grasp_tol, max_drop, A)
+        event[i], height[i], held[i] = e, h, now
+
+
+@_jit
+def cube_track(
+    T_se, gripper, T_sc, T_ec, grasp_tol, max_drop, poses, grasped, event, height
+):  # pragma: no cover
+    """One cube through the rows of a rollout (``cube_step`` per row; open before row 0).
+
+    T_se (N, 4, 4) and gripper (N,) per row; T_sc, T_ec (4, 4): the start (resting, not held),
+    updated in place to the final state; out per row: poses (N, 4, 4), grasped (N,) bool,
+    event (N,) int8, height (N,) m.
+    """
+    A = np.empty((4, 4))
+    held, prev = False, 0.0
+    for r in range(T_se.shape[0]):
+        e, h, held = cube_step(T_se[r], T_sc, T_ec, held, prev, gripper[r], grasp_tol, max_drop, A)
+        _copy44(T_sc, poses[r])
+        grasped[r], event[r], height[r], prev = held, e, h, gripper[r]
+
+
+@_jit
+def cube_errors_all(T_se, T_sc, goal, grasp, place, yaw, rest):  # pragma: no cover - numba
+    """The cube's numbers per lane, for T_se, T_sc (N, 4, 4) and goal (N, 3).
+
+    Out: grasp (N, 4) ``grasp_errors_lane``, place (N, 2) ``place_errors_lane``, yaw (N,)
+    ``rest_yaw`` (rad) and rest (N, 4, 4) ``rest_pose``.
+    """
+    for i in range(T_sc.shape[0]):
+        grasp[i, 0], grasp[i, 1], grasp[i, 2], grasp[i, 3] = grasp_errors_lane(T_se[i], T_sc[i])
+        place[i, 0], place[i, 1] = place_errors_lane(T_sc[i], goal[i])
+        yaw[i] = rest_yaw(T_sc[i])
+        floor_frame(T_sc[i, 0, 3], T_sc[i, 1, 3], yaw[i], rest[i])
+
+
+@_jit
+def floor_frames_all(xyt, out):  # pragma: no cover - numba
+    """Out (N, 4, 4) = ``floor_frame`` of each row (x m, y m, yaw rad) of xyt (N, 3)."""
+    for i in range(xyt.shape[0]):
+        floor_frame(xyt[i, 0], xyt[i, 1], xyt[i, 2], out[i])
+
+
 # ``*_all`` (called from Python) runs every lane. ``pi_step_span`` runs lanes i0 <= i < i1 and
 # releases the GIL, so ``run_pi_step`` can split a large batch over threads; both call the same
 # lane function, so they give identical numbers. Python-facing drivers take few arguments: the

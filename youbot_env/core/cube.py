@@ -98,40 +98,34 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.kinematics import ee_pose
-from youbot_env.core.params import CUBE_SIDE, GEOMETRY, N_CONFIG, YoubotGeometry
-from youbot_env.core.se3 import trans_inv
+from youbot_env.core.params import GEOMETRY, N_CONFIG, YoubotGeometry
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-REST_HEIGHT: float = CUBE_SIDE / 2.0
-"""Height of the centre of a cube resting on the floor, m."""
+REST_HEIGHT: float = K.REST_HEIGHT
+"""Height of the centre of a cube resting on the floor, m (CUBE_SIDE / 2)."""
 
-GRIPPER_CLOSED: float = 0.5
+GRIPPER_CLOSED: float = K.GRIPPER_CLOSED
 """A gripper value >= this counts as closed (Scene 6 CSVs use 0 open, 1 closed)."""
-
-_QUARTER = np.pi / 2.0
 
 
 class CubeEvent(IntEnum):
     """What one step did to the cube (stored as int8 in ``CubeState.event``)."""
 
-    NONE = 0
+    NONE = K.EV_NONE
     """Nothing changed state: the cube rests or is carried."""
-    CAPTURED = 1
+    CAPTURED = K.EV_CAPTURED
     """The gripper closed and captured the cube."""
-    CLOSED_ON_NOTHING = 2
+    CLOSED_ON_NOTHING = K.EV_CLOSED_ON_NOTHING
     """The gripper closed, but the cube was not within ``GraspTolerance``."""
-    RELEASED = 3
+    RELEASED = K.EV_RELEASED
     """The gripper opened and the cube settled within ``max_drop_height``."""
-    DROPPED = 4
+    DROPPED = K.EV_DROPPED
     """The gripper opened and the cube fell from more than ``max_drop_height``."""
-
-
-# Plain ints for the inner loop (enum attribute look-ups cost more than the arithmetic).
-_NONE, _CAPTURED, _CLOSED_ON_NOTHING, _RELEASED, _DROPPED = (int(e) for e in CubeEvent)
 
 
 @dataclass(frozen=True)
@@ -188,11 +182,6 @@ class PlaceTolerance:
             )
 
 
-def _wrap(angle: Any, period: float) -> Array:
-    """Map angles into [-period / 2, period / 2)."""
-    return (np.asarray(angle, dtype=np.float64) + period / 2.0) % period - period / 2.0
-
-
 def _out(a: Array) -> Array | float:
     """Return a 0-d result as a Python float and any other as the array."""
     return float(a) if np.ndim(a) == 0 else a
@@ -204,14 +193,50 @@ def _mm(length: float) -> str:
 
 
 def _floor_frame(x: Any, y: Any, yaw: Any) -> Array:
-    """(..., 4, 4) upright cube frames resting on the floor: the batched ``task.cube_pose``."""
+    """(..., 4, 4) upright cube frames resting on the floor (``_kernels.floor_frame``), x, y m, yaw rad."""
     x, y, yaw = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (x, y, yaw)))
-    c, s = np.cos(yaw), np.sin(yaw)
-    T = np.zeros((*x.shape, 4, 4))
-    T[..., 0, 0], T[..., 0, 1], T[..., 1, 0], T[..., 1, 1] = c, -s, s, c
-    T[..., 2, 2] = T[..., 3, 3] = 1.0
-    T[..., 0, 3], T[..., 1, 3], T[..., 2, 3] = x, y, REST_HEIGHT
-    return T
+    xyt = np.stack([x.reshape(-1), y.reshape(-1), yaw.reshape(-1)], axis=-1)
+    out = np.empty((len(xyt), 4, 4))
+    K.floor_frames_all(xyt, out)
+    return out.reshape((*x.shape, 4, 4))
+
+
+def _lanes(a: Any, batch: tuple[int, ...], inner: tuple[int, ...]) -> Array:
+    """``a`` broadcast to (*batch, *inner), as a C-contiguous float64 (N, *inner) array."""
+    full = np.broadcast_to(np.asarray(a, dtype=np.float64), (*batch, *inner))
+    return np.ascontiguousarray(full).reshape((-1, *inner))
+
+
+def _cube_numbers(T_sc: Any, T_se: Any = None, goal: Any = None) -> tuple[Array, Array, Array, Array]:
+    """The cube model's numbers (``_kernels.cube_errors_all``) in the inputs' broadcast batch shape.
+
+    Args:
+        T_sc: (..., 4, 4) cube frames in {s}.
+        T_se: (..., 4, 4) end-effector frames in {s} (the grasp errors are only meaningful with it).
+        goal: (..., 3) goals (x, y, theta) (the place errors are only meaningful with it).
+
+    Returns:
+        grasp (..., 4), place (..., 2), rest yaw (...,) rad and rest pose (..., 4, 4).
+    """
+    T_sc = np.asarray(T_sc, dtype=np.float64)
+    shapes = [T_sc.shape[:-2]]
+    if T_se is not None:
+        shapes.append(np.shape(T_se)[:-2])
+    if goal is not None:
+        shapes.append(np.shape(goal)[:-1])
+    batch = np.broadcast_shapes(*shapes)
+    sc = _lanes(T_sc, batch, (4, 4))
+    se = sc if T_se is None else _lanes(T_se, batch, (4, 4))
+    g = np.zeros((len(sc), 3)) if goal is None else _lanes(goal, batch, (3,))
+    n = len(sc)
+    grasp, place, yaw, rest = np.empty((n, 4)), np.empty((n, 2)), np.empty(n), np.empty((n, 4, 4))
+    K.cube_errors_all(se, sc, g, grasp, place, yaw, rest)
+    return (
+        grasp.reshape((*batch, 4)),
+        place.reshape((*batch, 2)),
+        yaw.reshape(batch),
+        rest.reshape((*batch, 4, 4)),
+    )
 
 
 def rest_yaw(T_sc: Array) -> Array | float:
@@ -233,10 +258,7 @@ def rest_yaw(T_sc: Array) -> Array | float:
         >>> round(rest_yaw(cube_pose(0.0, 0.0, 0.3)), 6)
         0.3
     """
-    R = np.asarray(T_sc, dtype=np.float64)[..., :3, :3]
-    up = np.argmax(np.abs(R[..., 2, :]), axis=-1)
-    pick = np.arange(3) == ((up + 1) % 3)[..., None]  # (..., 3) one-hot of the reference axis
-    return _out(np.arctan2((R[..., 1, :] * pick).sum(-1), (R[..., 0, :] * pick).sum(-1)))
+    return _out(_cube_numbers(T_sc)[2])
 
 
 def rest_pose(T_sc: Array) -> Array:
@@ -248,8 +270,7 @@ def rest_pose(T_sc: Array) -> Array:
     Returns:
         (..., 4, 4) upright frame: centre (x, y) kept, z = REST_HEIGHT, yaw ``rest_yaw(T_sc)``.
     """
-    T_sc = np.asarray(T_sc, dtype=np.float64)
-    return _floor_frame(T_sc[..., 0, 3], T_sc[..., 1, 3], rest_yaw(T_sc))
+    return _cube_numbers(T_sc)[3]
 
 
 def planar_pose(T_sc: Array) -> Array:
@@ -262,7 +283,7 @@ def planar_pose(T_sc: Array) -> Array:
         (..., 3) x (m), y (m), yaw in (-pi, pi] (rad).
     """
     T_sc = np.asarray(T_sc, dtype=np.float64)
-    return np.stack([T_sc[..., 0, 3], T_sc[..., 1, 3], np.asarray(rest_yaw(T_sc))], axis=-1)
+    return np.stack([T_sc[..., 0, 3], T_sc[..., 1, 3], _cube_numbers(T_sc)[2]], axis=-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -324,20 +345,9 @@ def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
     Returns:
         The four errors, each (...,). All are 0 at the nominal grasp ``T_se = T_sc T_ce,grasp``.
     """
-    T_se = np.asarray(T_se, dtype=np.float64)
-    T_sc = np.asarray(T_sc, dtype=np.float64)
-    R_se = T_se[..., :3, :3]
-    p_e = np.einsum("...ji,...j->...i", R_se, T_sc[..., :3, 3] - T_se[..., :3, 3])  # centre in {e}
-    e_y = R_se[..., :, 1]
-    tilt = np.arcsin(np.clip(np.abs(e_y[..., 2]), 0.0, 1.0))
-    # The cube's face normals (its x and y axes) repeat every 90 deg, so compare e_y's heading with
-    # the cube's yaw modulo 90 deg.
-    skew = _wrap(np.arctan2(e_y[..., 1], e_y[..., 0]) - rest_yaw(T_sc), _QUARTER)
+    e = _cube_numbers(T_sc, T_se=T_se)[0]
     return GraspErrors(
-        position=np.hypot(p_e[..., 0], p_e[..., 2]),
-        centering=np.abs(p_e[..., 1]),
-        tilt=tilt,
-        alignment=np.abs(skew),
+        position=e[..., 0][()], centering=e[..., 1][()], tilt=e[..., 2][()], alignment=e[..., 3][()]
     )
 
 
@@ -407,13 +417,8 @@ def place_errors(T_sc: Array, goal: Any) -> PlaceErrors:
     Returns:
         The position and yaw errors, each (...,).
     """
-    T_sc = np.asarray(T_sc, dtype=np.float64)
-    goal = np.asarray(goal, dtype=np.float64)
-    centre = np.stack([goal[..., 0], goal[..., 1], np.full(goal.shape[:-1], REST_HEIGHT)], axis=-1)
-    return PlaceErrors(
-        position=np.linalg.norm(T_sc[..., :3, 3] - centre, axis=-1),
-        yaw=np.abs(_wrap(np.asarray(rest_yaw(T_sc)) - goal[..., 2], _QUARTER)),
-    )
+    e = _cube_numbers(T_sc, goal=goal)[1]
+    return PlaceErrors(position=e[..., 0][()], yaw=e[..., 1][()])
 
 
 def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) -> tuple[bool, str]:
@@ -502,20 +507,16 @@ class CubeState:
 
 
 def _note(
-    event: int,
-    errors: GraspErrors | None,
-    height: float,
-    T_rest: Array,
-    grasp_tol: GraspTolerance,
-    place_tol: PlaceTolerance,
+    event: int, T_se: Array, T_sc: Array, height: float, grasp_tol: GraspTolerance, place_tol: PlaceTolerance
 ) -> str:
-    """Describe a single env's step event in words, with numbers."""
-    if event == CubeEvent.CAPTURED and errors is not None:
-        return f"captured (cube centre {float(errors.position):.3f} m from the gripper)"
-    if event == CubeEvent.CLOSED_ON_NOTHING and errors is not None:
+    """Describe a single env's step event in words, with numbers (T_se, T_sc (4, 4) after the step)."""
+    if event in (CubeEvent.CAPTURED, CubeEvent.CLOSED_ON_NOTHING):
+        errors = grasp_errors(T_se, T_sc)
+        if event == CubeEvent.CAPTURED:
+            return f"captured (cube centre {float(errors.position):.3f} m from the gripper)"
         return "closed on nothing: " + "; ".join(errors.failures(grasp_tol))
     if event in (CubeEvent.RELEASED, CubeEvent.DROPPED):
-        x, y, yaw = planar_pose(T_rest)
+        x, y, yaw = planar_pose(T_sc)
         how = "dropped" if event == CubeEvent.DROPPED else "released"
         limit = f" (max {place_tol.max_drop_height:g})" if event == CubeEvent.DROPPED else ""
         return (
@@ -553,40 +554,33 @@ def step_cube(
     """
     grasp_tol = GraspTolerance() if grasp_tol is None else grasp_tol
     place_tol = PlaceTolerance() if place_tol is None else place_tol
-    T_se = np.asarray(T_se, dtype=np.float64)
-    was_closed = np.asarray(gripper_prev) >= GRIPPER_CLOSED
-    is_closed = np.asarray(gripper_now) >= GRIPPER_CLOSED
-    held = state.grasped
-    T_sc = np.where(held[..., None, None], T_se @ state.T_ec, state.T_sc)
-    closing = ~was_closed & is_closed & ~held
-    release = was_closed & ~is_closed & held
-    # Most rows neither close nor open the gripper: measure and settle only when some env does.
-    errors = grasp_errors(T_se, T_sc) if closing.any() else None
-    capture = closing if errors is None else closing & errors.within(grasp_tol)
-    height = T_sc[..., 2, 3] - REST_HEIGHT
-    T_sc_new = np.where(release[..., None, None], rest_pose(T_sc), T_sc) if release.any() else T_sc
-    T_ec = (
-        np.where(capture[..., None, None], trans_inv(T_se) @ T_sc, state.T_ec)
-        if capture.any()
-        else state.T_ec
+    batch = np.broadcast_shapes(
+        state.grasped.shape, np.shape(T_se)[:-2], np.shape(gripper_prev), np.shape(gripper_now)
     )
-    dropped = release & (height > place_tol.max_drop_height)
-    event = np.where(
-        capture,
-        _CAPTURED,
-        np.where(
-            closing, _CLOSED_ON_NOTHING, np.where(dropped, _DROPPED, np.where(release, _RELEASED, _NONE))
-        ),
-    ).astype(np.int8)
-    single = event.ndim == 0
+    T_sc, T_ec = _lanes(state.T_sc, batch, (4, 4)).copy(), _lanes(state.T_ec, batch, (4, 4)).copy()
+    held = np.broadcast_to(np.asarray(state.grasped, dtype=bool), batch).reshape(-1).copy()
+    event, height = np.empty(len(held), dtype=np.int8), np.empty(len(held))
+    g_prev, g_now = _lanes(gripper_prev, batch, ()), _lanes(gripper_now, batch, ())
+    gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
+    K.cube_step_all(_lanes(T_se, batch, (4, 4)), T_sc, T_ec, held, g_prev, g_now, gtol, drop, event, height)
+    event, height, T_sc = event.reshape(batch), height.reshape(batch), T_sc.reshape((*batch, 4, 4))
+    release = (event == CubeEvent.RELEASED) | (event == CubeEvent.DROPPED)
+    note = ""
+    if not batch:
+        note = _note(int(event), T_se, T_sc, float(height), grasp_tol, place_tol)
     return CubeState(
-        T_sc=T_sc_new,
-        grasped=(held | capture) & ~release,
-        T_ec=T_ec,
+        T_sc=T_sc,
+        grasped=held.reshape(batch),
+        T_ec=T_ec.reshape((*batch, 4, 4)),
         event=event,
         drop_height=np.where(release, height, state.drop_height),
-        note=_note(int(event), errors, float(height), T_sc_new, grasp_tol, place_tol) if single else "",
+        note=note,
     )
+
+
+def _grasp_vector(tol: GraspTolerance) -> Array:
+    """(4,) the tolerances in ``_kernels.grasp_within``'s order."""
+    return np.array([tol.position, tol.centering, tol.approach_angle, tol.alignment])
 
 
 @dataclass(frozen=True, eq=False)
@@ -646,28 +640,35 @@ def track_cube(
     Raises:
         ValueError: wrong shapes, non-finite values, gripper values outside [0, 1].
     """
+    grasp_tol = GraspTolerance() if grasp_tol is None else grasp_tol
+    place_tol = PlaceTolerance() if place_tol is None else place_tol
     configs, gripper = _rollout_inputs(configs, gripper)
     start = checks.as_array(cube_initial, "cube_initial", (3,), batch=False)
-    T_se = ee_pose(configs, geometry)  # every row at once
+    T_se = np.ascontiguousarray(ee_pose(configs, geometry))  # every row at once
     n = len(configs)
-    closed = gripper >= GRIPPER_CLOSED
-    edges = np.flatnonzero(closed != np.concatenate(([False], closed[:-1])))  # open before row 0
-    stepped = edges.tolist() if edges.size and edges[-1] == n - 1 else [*edges.tolist(), n - 1]
-    state = CubeState.at_rest(*start)
-    poses = np.empty((n, 4, 4))
-    grasped = np.empty(n, dtype=bool)
-    events: list[tuple[int, CubeEvent, str]] = []
-    row0 = 0  # first row not yet filled
-    for row in stepped:
-        held = bool(state.grasped)  # constant over rows row0..row - 1: no gripper edge there
-        poses[row0:row] = T_se[row0:row] @ state.T_ec if held else state.T_sc
-        grasped[row0:row] = held
-        prev = gripper[row - 1] if row else 0.0
-        state = step_cube(state, T_se[row], prev, gripper[row], grasp_tol, place_tol)
-        poses[row], grasped[row], row0 = state.T_sc, state.grasped, row + 1
-        if state.event != CubeEvent.NONE:
-            events.append((row, CubeEvent(int(state.event)), state.note))
-    return CubeTrack(T_sc=poses, grasped=grasped, events=tuple(events), final=state)
+    T_sc, T_ec = _floor_frame(*start), np.eye(4)
+    poses, grasped = np.empty((n, 4, 4)), np.empty(n, dtype=bool)
+    event, height = np.empty(n, dtype=np.int8), np.empty(n)
+    gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
+    K.cube_track(T_se, np.ascontiguousarray(gripper), T_sc, T_ec, gtol, drop, poses, grasped, event, height)
+    events = tuple(
+        (
+            int(r),
+            CubeEvent(int(event[r])),
+            _note(int(event[r]), T_se[r], poses[r], float(height[r]), grasp_tol, place_tol),
+        )
+        for r in np.flatnonzero(event != CubeEvent.NONE)
+    )
+    releases = np.flatnonzero((event == CubeEvent.RELEASED) | (event == CubeEvent.DROPPED))
+    final = CubeState(
+        T_sc=T_sc,
+        grasped=np.array(grasped[-1]),
+        T_ec=T_ec,
+        event=np.array(event[-1]),
+        drop_height=np.array(height[releases[-1]] if releases.size else np.nan),
+        note=events[-1][2] if events and events[-1][0] == n - 1 else "",
+    )
+    return CubeTrack(T_sc=poses, grasped=grasped, events=events, final=final)
 
 
 @dataclass(frozen=True)
