@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
@@ -110,9 +111,8 @@ class EngineConfig:
         ranges: where random episodes start.
         reward_type: ``"dense"`` or ``"sparse"``.
         reward_weights: weights of the dense terms.
-        max_episode_steps: fixed episode limit, or None for the reference length - 1 plus
-            ``episode_margin``.
-        episode_margin: steps allowed after the reference ends, when ``max_episode_steps`` is None.
+        max_episode_steps: cap on every episode's step limit, or None (see ``episode_limit``).
+        episode_margin: steps allowed after the reference ends (see ``episode_limit``).
         grasp_tolerance: the cube model's capture tolerances.
         place_tolerance: the cube model's place tolerances.
     """
@@ -146,6 +146,23 @@ class EngineConfig:
                 self, "max_episode_steps", _count(self.max_episode_steps, "max_episode_steps", 1)
             )
         object.__setattr__(self, "episode_margin", _count(self.episode_margin, "episode_margin", 0))
+
+    def episode_limit(self, reference_rows: npt.ArrayLike) -> NDArray[np.int64]:
+        """Step limit of episodes whose references have ``reference_rows`` rows.
+
+        The env's own limit is the step after which the reference has run ``episode_margin``
+        steps past its last row: rows - 1 + ``episode_margin``. ``max_episode_steps`` caps it, so
+        the episode is truncated at the step Gymnasium's ``TimeLimit(max_episode_steps)`` over
+        the uncapped env would truncate it.
+
+        Args:
+            reference_rows: (k,) row counts of the episodes' references.
+
+        Returns:
+            (k,) int64 step limits.
+        """
+        own = np.asarray(reference_rows, dtype=np.int64) - 1 + self.episode_margin
+        return own if self.max_episode_steps is None else np.minimum(own, self.max_episode_steps)
 
     @property
     def action_dim(self) -> int:

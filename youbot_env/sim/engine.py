@@ -449,8 +449,7 @@ def _sample_plans(
     _check_tasks(start, goal)
     W, V, steps = _plan_references(believed, goal)
     length = 1 + steps.sum(axis=1)
-    limit = config.max_episode_steps
-    max_steps = np.full(len(rngs), limit, dtype=np.int64) if limit else length - 1 + config.episode_margin
+    max_steps = config.episode_limit(length)
     return _Plans(start, goal, believed, q0, draws, W, V, steps, max_steps)
 
 
