@@ -1,7 +1,9 @@
 import modern_robotics as mr
+import numba
 import numpy as np
 import pytest
 
+from youbot_env.core import _kernels as K
 from youbot_env.core.params import DT, T_SE_INITIAL_REFERENCE
 from youbot_env.core.se3 import log3, log6, trans_inv
 from youbot_env.core.task import Task, cube_pose, grasp_frames
@@ -10,6 +12,7 @@ from youbot_env.core.trajectory import (
     SEGMENT_NAMES,
     TIME_SCALING_PEAK_RATE,
     Trajectory,
+    plan_twists,
     reference_from_task,
     reference_trajectory,
     segment_durations,
@@ -275,6 +278,45 @@ def test_segment_matches_modern_robotics(method, mr_fn, seg, scaling, order):
     np.testing.assert_allclose(tr.poses[rows][~coarse], ref[~coarse], atol=1e-9)
     np.testing.assert_allclose(tr.poses[rows][coarse], ref[coarse], atol=2e-6)
     assert np.count_nonzero(~coarse) > 0.9 * n
+
+
+# ----- the lane evaluator -------------------------------------------------------------------
+
+
+def test_lane_evaluator_holds_the_last_row_past_the_end(traj):
+    W = waypoints()
+    ends = np.cumsum(np.round(np.array(traj.durations) / DT).astype(np.int64))
+    out = np.empty((len(traj) + 3, 4, 4))
+    K.reference_rows_all(W, plan_twists(W, "screw"), ends, 0, 1, out)
+    np.testing.assert_array_equal(out[: len(traj)], traj.poses)
+    np.testing.assert_array_equal(out[len(traj) :], np.broadcast_to(W[-1], (3, 4, 4)))
+
+
+@numba.njit
+def _matmul_np_all(A, B, out, n):  # pragma: no cover - numba
+    for m in range(A.shape[0]):
+        K.matmul_np(A[m], B[m], out[m], n)
+
+
+@pytest.mark.parametrize("n", [3, 4])
+def test_matmul_np_is_numpy_matmul_bit_for_bit(n):
+    # The reference rows were numpy's products (OpenBLAS: an FMA chain); the kernel keeps their bits.
+    A, B = np.random.default_rng(3).standard_normal((2, 500, n, n))
+    out = np.empty((500, n, n))
+    _matmul_np_all(A, B, out, n)
+    np.testing.assert_array_equal(out, A @ B)
+
+
+@pytest.mark.parametrize(
+    ("kind", "numpy_form"),
+    [
+        ("cubic", lambda u: u * u * (3.0 - 2.0 * u)),
+        ("quintic", lambda u: u**3 * (10.0 + u * (-15.0 + 6.0 * u))),
+    ],
+)
+def test_time_scaling_is_the_numpy_polynomial_bit_for_bit(kind, numpy_form):
+    u = np.random.default_rng(4).random(1000)
+    np.testing.assert_array_equal(time_scaling(u, kind), numpy_form(u))
 
 
 # ----- Scene 8 rows -------------------------------------------------------------------------

@@ -1409,6 +1409,13 @@ def reference_rows_all(W, twists, ends, cartesian, quintic, out):  # pragma: no 
 
 
 @_jit
+def time_scaling_all(u, quintic, out):  # pragma: no cover - numba
+    """Out (N,) = ``time_scaling_lane`` of u (N,) (quintic: 1 quintic, 0 cubic)."""
+    for i in range(u.shape[0]):
+        out[i] = time_scaling_lane(u[i], quintic)
+
+
+@_jit
 def cube_step_all(
     T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, event, height
 ):  # pragma: no cover

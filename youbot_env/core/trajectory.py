@@ -52,9 +52,10 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.params import DT
-from youbot_env.core.se3 import exp6, log3, log6, trans_inv
+from youbot_env.core.se3 import log3, log6, trans_inv
 
 if TYPE_CHECKING:
     from youbot_env.core.task import Task
@@ -66,7 +67,7 @@ TimeScaling = Literal["cubic", "quintic"]
 SEGMENT_NAMES: tuple[str, ...] = ("standoff", "down", "close", "up", "carry", "down", "open", "up")
 """Names of the 8 segments, in order (0-based index = ``Trajectory.segment`` value)."""
 
-HOLD_SEGMENTS: tuple[int, ...] = (2, 6)
+HOLD_SEGMENTS: tuple[int, ...] = K.HOLD_SEGMENTS
 """0-based indices of the segments that hold the pose while the gripper closes / opens."""
 
 SEGMENT_GRIPPER: tuple[float, ...] = (0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0)
@@ -157,10 +158,11 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
 
 
 def _polynomial(u: Array, kind: str) -> Array:
-    u = np.clip(u, 0.0, 1.0)
-    if kind == "cubic":
-        return u * u * (3.0 - 2.0 * u)
-    return u**3 * (10.0 + u * (-15.0 + 6.0 * u))
+    """``_kernels.time_scaling_lane`` of every entry of u (validated ``kind``), a new array."""
+    flat = np.ascontiguousarray(u, dtype=np.float64).reshape(-1)
+    out = np.empty_like(flat)
+    K.time_scaling_all(flat, int(kind == "quintic"), out)
+    return out.reshape(np.shape(u))
 
 
 def segment_waypoints(
@@ -243,7 +245,7 @@ def _segment_steps(
     W = checks.pose(waypoints, "waypoints")
     if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
         raise ValueError(f"waypoints must have shape (9, 4, 4), got {W.shape}")
-    V = log6(trans_inv(W[:-1]) @ W[1:])  # (8, 6) body twists of the screw motions
+    V = screw_twists(W)
     angle = np.linalg.norm(V[:, :3], axis=-1)
     if method == "screw":
         length = np.linalg.norm(V[:, 3:], axis=-1)  # |v_b| = speed of the {e} origin per unit s
@@ -296,20 +298,36 @@ def segment_durations(
     return tuple(round(n * DT, 2) for n in steps)
 
 
-def _segment_poses(X_start: Array, X_end: Array, s: Array, method: str) -> Array:
-    """Poses at path parameters ``s`` (n,) between two waypoints, all in one batched call."""
+def screw_twists(waypoints: Array) -> Array:
+    """Body twists of the screw motions between consecutive waypoints: log6(W_i^-1 W_(i+1)).
+
+    Args:
+        waypoints: (..., 9, 4, 4) poses in {s} (not validated).
+
+    Returns:
+        (..., 8, 6) twists (omega rad; v m) per unit path parameter s, in {e} at the segment start.
+    """
+    W = np.asarray(waypoints, dtype=np.float64)
+    return log6(trans_inv(W[..., :-1, :, :]) @ W[..., 1:, :, :])
+
+
+def plan_twists(waypoints: Array, method: str) -> Array:
+    """The (8, 6) ``twists`` argument of ``_kernels.reference_pose_lane`` for one reference.
+
+    Args:
+        waypoints: (9, 4, 4) poses in {s} (validated ones).
+        method: ``"screw"`` (body twists, ``screw_twists``) or ``"cartesian"`` (the rotation
+            vectors log3(R_i^T R_(i+1)) in [:3], zeros in [3:]).
+
+    Returns:
+        (8, 6) float64, C-contiguous.
+    """
+    W = np.asarray(waypoints, dtype=np.float64)
     if method == "screw":
-        V = log6(trans_inv(X_start) @ X_end)
-        out = X_start @ exp6(s[:, None] * V)
-    else:
-        R0, p0, p1 = X_start[:3, :3], X_start[:3, 3], X_end[:3, 3]
-        w = log3(R0.T @ X_end[:3, :3])
-        twists = np.concatenate([s[:, None] * w, np.zeros((len(s), 3))], axis=-1)
-        out = np.zeros((len(s), 4, 4))
-        out[:, :3, :3] = R0 @ exp6(twists)[:, :3, :3]
-        out[:, :3, 3] = p0 + s[:, None] * (p1 - p0)
-        out[:, 3, 3] = 1.0
-    out[-1] = X_end  # the segment ends on its waypoint exactly, with no drift into the next one
+        return np.ascontiguousarray(screw_twists(W))
+    out = np.zeros((len(W) - 1, 6))
+    for i in range(len(W) - 1):
+        out[i, :3] = log3(W[i, :3, :3].T @ W[i + 1, :3, :3])
     return out
 
 
@@ -358,20 +376,16 @@ def reference_trajectory(
     steps = _segment_steps(
         W, method, time_scaling, max_linear_speed, max_angular_speed, min_duration, gripper_time
     )
-    poses, gripper, segment = [W[:1]], [np.zeros(1)], [np.zeros(1, dtype=np.int_)]
-    for i, n_steps in enumerate(steps):
-        n = n_steps * k
-        if i in HOLD_SEGMENTS:
-            poses.append(np.broadcast_to(W[i + 1], (n, 4, 4)))
-        else:
-            s = _polynomial(np.arange(1, n + 1) / n, time_scaling)
-            poses.append(_segment_poses(W[i], W[i + 1], s, method))
-        gripper.append(np.full(n, SEGMENT_GRIPPER[i]))
-        segment.append(np.full(n, i, dtype=np.int_))
+    n = np.array(steps, dtype=np.int64) * k  # rows per segment
+    ends = np.cumsum(n)
+    poses = np.empty((1 + int(ends[-1]), 4, 4))
+    twists = plan_twists(W, method)
+    K.reference_rows_all(W, twists, ends, int(method == "cartesian"), int(time_scaling == "quintic"), poses)
+    segment = np.concatenate([np.zeros(1, dtype=np.int_), np.repeat(np.arange(len(n)), n)])
     return Trajectory(
-        poses=np.concatenate(poses),
-        gripper=np.concatenate(gripper),
-        segment=np.concatenate(segment),
+        poses=poses,
+        gripper=np.asarray(SEGMENT_GRIPPER)[segment],
+        segment=segment,
         dt=DT / k,
         durations=tuple(round(n * DT, 2) for n in steps),
     )
