@@ -98,8 +98,6 @@ METHOD_NONE = 2
 
 PINV_MAX_SWEEPS = 40
 """Cap on one-sided Jacobi sweeps (6 to 8 suffice in double precision)."""
-PINV_STRUCT_TOL = 1e-13
-"""Trailing |R_jj| below this fraction of |R_00| (QR with pivoting of J^T) mark an exact rank deficiency."""
 PINV_GRAM_MAX_R = 1e8
 """Largest condition bound tr(A) tr(A^-1) >= kappa(J)^2 for the Gram-matrix pinv (see _pinv_gram)."""
 _JACOBI_TOL = 1e-15
@@ -754,191 +752,35 @@ def _pinv_jacobi(J, rcond, P, A, Q, norms, m, n):  # pragma: no cover - numba
 
 
 def pinv_scratch_size(m: int, n: int) -> int:
-    """Floats of ``_pinv_body`` scratch for an (m, n) matrix."""
-    return m * n + 4 * m * m + 4 * m
-
-
-@_ijit
-def _pivot(B, cn, perm, j, m, n):  # pragma: no cover - numba
-    """Swap the remaining column of largest norm into column j (QR with column pivoting)."""
-    p = j
-    for b in range(j + 1, m):
-        if cn[b] > cn[p]:
-            p = b
-    if p != j:
-        for a in range(n):
-            B[a, j], B[a, p] = B[a, p], B[a, j]
-        cn[j], cn[p] = cn[p], cn[j]
-        perm[j], perm[p] = perm[p], perm[j]
-
-
-@_ijit
-def _householder_qrcp(B, vec, m, n):  # pragma: no cover - numba
-    """In-place Householder QR with column pivoting of B (n, m): B Pi = Q R.
-
-    On return B[j:, j] holds the j-th reflector v (H_j = I - beta_j v v^T) and B[j, j + 1:] the
-    j-th row of R off the diagonal; vec rows: 0 diag(R), 1 beta, 2 squared column norms (scratch),
-    3 the permutation (column j of B Pi is column perm[j] of B), as floats.
-    """
-    rdiag, beta, cn, perm = vec[0], vec[1], vec[2], vec[3]
-    for b in range(m):
-        perm[b] = b
-        s = 0.0
-        for a in range(n):
-            s += B[a, b] * B[a, b]
-        cn[b] = s
-    for j in range(m):
-        _pivot(B, cn, perm, j, m, n)
-        s = 0.0
-        for a in range(j, n):
-            s += B[a, j] * B[a, j]
-        norm = np.sqrt(s)
-        if norm == 0.0:  # the largest remaining column is zero: so are all the others
-            for k in range(j, m):
-                rdiag[k] = 0.0
-                beta[k] = 0.0
-            return
-        x0 = B[j, j]
-        alpha = -norm if x0 >= 0.0 else norm
-        B[j, j] = x0 - alpha
-        beta[j] = 1.0 / (norm * (norm + abs(x0)))  # 2 / (v^T v)
-        rdiag[j] = alpha
-        for b in range(j + 1, m):
-            d = 0.0
-            for a in range(j, n):
-                d += B[a, j] * B[a, b]
-            d *= beta[j]
-            s = 0.0
-            for a in range(j, n):
-                B[a, b] -= d * B[a, j]
-                if a > j:
-                    s += B[a, b] * B[a, b]
-            cn[b] = s  # recomputed, not downdated: no cancellation
-
-
-@_ijit
-def _pinv_structural(J, rcond, P, B, R1, G, W, X, vec, m, n):  # pragma: no cover - numba
-    """pinv(J) for an exactly rank-deficient J (the usual one with blocked joints); else False.
-
-    QR with column pivoting of J^T gives J^T Pi = Q R. When the trailing diagonal of R vanishes
-    (|R_jj| <= PINV_STRUCT_TOL |R_00| for j >= r), J is J_r = Pi R1^T Q1^T plus a part of norm
-    ~1e-16 |J| that numpy's cut-off drops too (R1 = R[:r], Q1 = Q[:, :r]); then
-    pinv(J) = Q1 pinv(R1^T) Pi^T, with pinv(R1^T) = (R1 R1^T)^-1 R1 by Cholesky plus one Newton
-    step, provided the same condition bound as ``_pinv_gram`` proves that none of the r kept
-    singular values is cut.
-    """
-    for a in range(n):
-        for b in range(m):
-            B[a, b] = J[b, a]
-    _householder_qrcp(B, vec, m, n)
-    rdiag = vec[0]
-    r = 0
-    while r < m and abs(rdiag[r]) > PINV_STRUCT_TOL * abs(rdiag[0]):
-        r += 1
-    if r == 0 or r == m or rcond <= 1e3 * PINV_STRUCT_TOL:
-        return False
-    return _structural_pinv(rcond, P, B, R1, G, W, X, vec, r, m, n)
-
-
-@_ijit
-def _left_inverse(Rv, G, W, X, r, m):  # pragma: no cover - numba
-    """X = pinv(Rv^T) = (Rv Rv^T)^-1 Rv (r, m) from W = L^-1 of Rv Rv^T, then one Newton step.
-
-    Newton-Schulz for a left inverse, X <- (2I - X Rv^T) X, removes the Gram matrix's rounding.
-    """
-    for i in range(r):  # (Rv Rv^T)^-1 = W^T W into G
-        for j in range(i, r):
-            s = 0.0
-            for k in range(j, r):
-                s += W[k, i] * W[k, j]
-            G[i, j] = s
-            G[j, i] = s
-    for i in range(r):
-        for b in range(m):
-            s = 0.0
-            for k in range(r):
-                s += G[i, k] * Rv[k, b]
-            X[i, b] = s
-    for i in range(r):
-        for j in range(r):
-            s = 2.0 if i == j else 0.0
-            for k in range(m):
-                s -= X[i, k] * Rv[j, k]
-            G[i, j] = s
-    for b in range(m):
-        for i in range(r):
-            W[0, i] = X[i, b]
-        for i in range(r):
-            s = 0.0
-            for k in range(r):
-                s += G[i, k] * W[0, k]
-            X[i, b] = s
-
-
-@_ijit
-def _apply_q1(P, B, X, vec, r, m, n):  # pragma: no cover - numba
-    """P = Q1 [X Pi^T; 0] (n, m), Q1 the first r Householder reflectors stored in B."""
-    beta, perm = vec[1], vec[3]
-    for a in range(n):
-        for b in range(m):
-            P[a, b] = 0.0
-    for i in range(r):
-        for b in range(m):
-            P[i, int(perm[b])] = X[i, b]
-    for j in range(r - 1, -1, -1):
-        for b in range(m):
-            d = 0.0
-            for a in range(j, n):
-                d += B[a, j] * P[a, b]
-            d *= beta[j]
-            for a in range(j, n):
-                P[a, b] -= d * B[a, j]
-
-
-@_ijit
-def _structural_pinv(rcond, P, B, R1, G, W, X, vec, r, m, n):  # pragma: no cover - numba
-    """The rank-r tail of ``_pinv_structural``: P = Q1 pinv(R1^T) Pi^T from the QR in B and vec."""
-    rdiag = vec[0]
-    for i in range(r):  # R1 = R[:r] (r, m), upper trapezoidal
-        for b in range(m):
-            R1[i, b] = rdiag[i] if b == i else (B[i, b] if b > i else 0.0)
-    Rv = R1[:r]
-    trace = _gram_cholesky(Rv, G, r, m)
-    if trace < 0.0:
-        return False
-    bound = trace * _lower_inverse(G, W, r)
-    if not (bound <= PINV_GRAM_MAX_R and 2.0 * bound * rcond * rcond < 1.0):
-        return False
-    _left_inverse(Rv, G, W, X, r, m)
-    _apply_q1(P, B, X, vec, r, m, n)
-    return True
+    """Floats of ``_pinv_body`` scratch for an (m, n) matrix: A (m, n), Q, G, W (m, m), norms (m,)."""
+    return m * n + 3 * m * m + m
 
 
 @_ijit
 def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     """Moore-Penrose pseudo-inverse P (n, m) of J (m, n), m <= n, with numpy's relative cut-off.
 
-    Three exact routes, cheapest first: ``_pinv_gram`` when no singular value can be cut (the
-    usual J_e); ``_pinv_structural`` when J is exactly rank-deficient (J_e with blocked joints);
-    otherwise one-sided Jacobi on J's rows: plane rotations Q (m, m) orthogonalise them, A = Q J
-    has orthogonal rows a_k, so J = Q^T diag(sigma) U^T with sigma_k = |a_k| and
-    pinv(J) = sum_k a_k^T q_k / sigma_k^2 over the sigma_k > rcond * max(sigma) (numpy's rule).
-    Rows that fall below _JACOBI_TOL * |J|_F are rounding noise of a rank deficiency and are not
-    rotated further (their sigma is cut anyway). w is a (pinv_scratch_size(m, n),) scratch buffer.
-    Called with literal m, n (``pinv_je``), the loops unroll.
+    ``_pinv_gram`` when its condition bound proves that no singular value is cut (the usual
+    J_e), else one-sided Jacobi on J's rows (``_pinv_jacobi``: rank-deficient and ill-conditioned
+    J, e.g. J_e with blocked joints). w is a (pinv_scratch_size(m, n),) scratch buffer. Called
+    with literal m, n (``pinv_je``), the loops unroll.
+
+    Why two algorithms (measured on the 17.9 k unblocked and 8.1 k blocked J_e solves of the three
+    capstone cases, 2-core machine, load ~2): the Gram route takes 0.81 us per J_e, Jacobi 2.6 us
+    on the same matrices, and Gram is what ~70 % of the solves of a run take. A third route,
+    Householder QR with pivoting for exactly rank-deficient J_e (2.2 us, Jacobi 2.6 us on those),
+    did not pay and was deleted; those solves now go through Jacobi, which moves their results by
+    up to 3e-12 (both are within 4e-12 of numpy.linalg.pinv).
     """
     mn, mm = m * n, m * m
     A = w[0:mn].reshape((m, n))
     Q = w[mn : mn + mm].reshape((m, m))
     G = w[mn + mm : mn + 2 * mm].reshape((m, m))
     W = w[mn + 2 * mm : mn + 3 * mm].reshape((m, m))
-    X = w[mn + 3 * mm : mn + 4 * mm].reshape((m, m))
-    vec = w[mn + 4 * mm : mn + 4 * mm + 4 * m].reshape((4, m))
+    norms = w[mn + 3 * mm : mn + 3 * mm + m]
     if _pinv_gram(J, rcond, P, G, W, m, n):
         return
-    if _pinv_structural(J, rcond, P, A.reshape((n, m)), Q, G, W, X, vec, m, n):
-        return
-    _pinv_jacobi(J, rcond, P, A, Q, vec[0], m, n)
+    _pinv_jacobi(J, rcond, P, A, Q, norms, m, n)
 
 
 @_jit
@@ -1126,7 +968,7 @@ def twist_to_speeds_lane(
     return passes
 
 
-_PINV_SCRATCH_JE = 6 * 9 + 4 * 36 + 4 * 6
+_PINV_SCRATCH_JE = 6 * 9 + 3 * 36 + 6
 """pinv_scratch_size(6, 9), as a constant for numba."""
 _TTS_SCRATCH = _PINV_SCRATCH_JE + 15
 """twist_to_speeds_lane's w: the pinv scratch, then 15 floats for the posture term."""
@@ -1618,7 +1460,7 @@ def pinv_je_all(J, rcond, out):  # pragma: no cover - numba
 def pinv_any_all(J, rcond, out):  # pragma: no cover - numba
     """Pseudo-inverses of (N, m, n) matrices, m <= n, into out (N, n, m)."""
     m, n = J.shape[1], J.shape[2]
-    w = np.empty(m * n + 4 * m * m + 4 * m)  # pinv_scratch_size(m, n)
+    w = np.empty(m * n + 3 * m * m + m)  # pinv_scratch_size(m, n)
     for i in range(J.shape[0]):
         pinv_any(J[i], rcond, out[i], w)
 
