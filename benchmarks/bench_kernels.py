@@ -246,12 +246,12 @@ def _pi_step(n: int, rng: np.random.Generator, cold: bool = False) -> Callable[[
 
 def _forced(threshold: int, make: Callable[[], Callable[[], None]], n: int) -> float:
     """Lane-steps per second with pi_step's thread threshold set to ``threshold``."""
-    saved = _kernels.PARALLEL_MIN_LANES_PI
+    saved = _kernels.PARALLEL_MIN_LANES
     try:
-        _kernels.PARALLEL_MIN_LANES_PI = threshold
+        _kernels.PARALLEL_MIN_LANES = threshold
         return n / _best_time(make())
     finally:
-        _kernels.PARALLEL_MIN_LANES_PI = saved
+        _kernels.PARALLEL_MIN_LANES = saved
 
 
 def batched_table() -> None:
@@ -268,7 +268,7 @@ def batched_table() -> None:
         cold = n / _best_time(_pi_step(n, rng, cold=True))
         print(f"  {n:>6}  {err:>24,.0f}  {pi:>19,.0f}  {serial:>9,.0f}  {threads:>9,.0f}  {cold:>11,.0f}")
     print(
-        f"  pi_step: desynchronised capstone runs; threads from N >= {_kernels.PARALLEL_MIN_LANES_PI} "
+        f"  pi_step: desynchronised capstone runs; threads from N >= {_kernels.PARALLEL_MIN_LANES} "
         "('serial' / 'threads' force one or the other); 'cold starts': every lane at the initial\n"
         "  configuration on a random reference row (large errors, joints at their limits most steps)"
     )

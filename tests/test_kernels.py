@@ -79,7 +79,7 @@ def _pi_inputs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
 
 
 @pytest.mark.parametrize("method", control.JOINT_LIMIT_METHODS)
-@pytest.mark.parametrize("n", [7, _kernels.PARALLEL_MIN_LANES_PI + 45])  # serial, then threaded
+@pytest.mark.parametrize("n", [7, _kernels.PARALLEL_MIN_LANES + 45])  # serial, then threaded
 def test_pi_step_batched_equals_looped_bit_for_bit(rng: np.random.Generator, method: str, n: int) -> None:
     q, integral, X_d, X_d_next = _pi_inputs(rng, n)
     Kp, Ki = gain_matrix(3.0, "Kp"), gain_matrix(0.5, "Ki")
@@ -262,3 +262,17 @@ def test_pi_rollout_equals_the_python_loop_bit_for_bit(kind, method, k, speed_li
 
 
 # --- deferred numba and the ahead-of-time build ----------------------------------------------------
+
+
+def test_run_chunks_covers_every_lane_once_in_order(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_kernels, "N_THREADS", 3)
+
+    def kernel(tag: str, worker: int, i0: int, i1: int) -> tuple[str, int, int, int]:
+        return tag, worker, i0, i1
+
+    n = _kernels.PARALLEL_MIN_LANES * 4
+    out = _kernels.run_chunks(kernel, n, "t", extra=[(0,), (1,), (2,)])
+    assert out == [("t", 0, 0, n // 3), ("t", 1, n // 3, 2 * n // 3), ("t", 2, 2 * n // 3, n)]
+    assert _kernels.run_chunks(kernel, 10, "t", extra=[(7,)]) == [("t", 7, 0, 10)]  # small: one chunk
+    with pytest.raises(ValueError, match="extra must hold n_chunks"):
+        _kernels.run_chunks(kernel, n, "t", extra=[(0,)])

@@ -35,6 +35,7 @@ from numba.extending import intrinsic
 from youbot_env.core.params import CUBE_SIDE
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
     from concurrent.futures import ThreadPoolExecutor
 
 JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy", "nogil": True}
@@ -44,7 +45,7 @@ _jit = numba.njit(**JIT_OPTIONS)
 _ijit = _jit  # lane functions: LLVM inlines the small ones; numba's IR-level inlining costs compile time
 
 N_THREADS: int = int(numba.config.NUMBA_NUM_THREADS)
-"""The threads ``run_pi_step`` splits a large batch over (NUMBA_NUM_THREADS)."""
+"""The threads ``run_chunks`` splits a large batch over (NUMBA_NUM_THREADS)."""
 
 _SMALL = 1e-6
 """Angles below this use Taylor series instead of the closed-form ratios (as before in se3)."""
@@ -1583,42 +1584,69 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
 
 # --- Python-side plumbing shared by the public wrappers -------------------------------------------
 
-# N_THREADS (numba.config.NUMBA_NUM_THREADS): set by ``materialize``, the threads ``run_pi_step``
-# splits a large batch over.
-
-PARALLEL_MIN_LANES_PI: int = 256
-"""Batches at least this large run ``pi_step`` on N_THREADS threads.
+PARALLEL_MIN_LANES: int = 256
+"""Batches at least this large are split over N_THREADS threads (``run_chunks``).
 
 Measured on the 2-core development machine (benchmarks/bench_kernels.py): two threads run a
-4096-lane pi_step ~1.6x faster, and cost more than they save below ~100 lanes. The cheap kernels
-(next_state, ee_pose, log6, ...) stay serial: at ~50-200 ns per lane, a thread hand-off (~30 us)
-or numba's ``parallel=True`` (slower at N = 4096 with the default OpenMP layer, no faster with the
-workqueue layer) does not pay.
+4096-lane pi_step ~1.6x faster, and cost more than they save below ~100 lanes (a hand-off costs
+~30 us). The cheap kernels (next_state, ee_pose, log6, ...) stay serial: at ~50-200 ns per lane,
+a thread hand-off or numba's ``parallel=True`` (slower at N = 4096 with the default OpenMP layer,
+no faster with the workqueue layer) does not pay.
 """
 
 _pool: ThreadPoolExecutor | None = None
 _pool_pid = -1
 
 
-def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
-    """``pi_step_all``, on N_THREADS threads (contiguous chunks of lanes) for large batches."""
-    threads = N_THREADS
-    n = state.shape[0]
-    if n < PARALLEL_MIN_LANES_PI or threads < 2:
-        return int(pi_step_all(state, Kp, Ki, settings, geo, buf, blocked))
+def n_chunks(n: int) -> int:
+    """How many chunks ``run_chunks`` splits n lanes into: N_THREADS from PARALLEL_MIN_LANES, else 1."""
+    return N_THREADS if n >= PARALLEL_MIN_LANES and N_THREADS > 1 else 1
+
+
+def run_chunks(
+    kernel: Callable[..., Any], n: int, *args: Any, extra: Sequence[tuple[Any, ...]] = ()
+) -> list[Any]:
+    """``kernel(*args, *extra[c], i0, i1)`` for contiguous chunks c of the lanes 0 .. n - 1.
+
+    The ``n_chunks(n)`` chunks run on one shared thread pool (this thread takes chunk 0); the
+    kernel must release the GIL (``nogil=True``) for them to overlap. Every lane is computed by
+    the same code whatever the split, so results do not depend on it.
+
+    Args:
+        kernel: a compiled span kernel taking its lane range [i0, i1) last.
+        n: number of lanes.
+        *args: the kernel's leading arguments, shared by all chunks.
+        extra: per-chunk arguments (``n_chunks(n)`` tuples, e.g. each worker's scratch), or ().
+
+    Returns:
+        The kernel's return value of each chunk, in chunk order.
+    """
+    chunks = n_chunks(n)
+    per = list(extra) if extra else [()] * chunks
+    if len(per) != chunks:
+        raise ValueError(f"extra must hold n_chunks(n) = {chunks} tuples, got {len(per)}")
+    if chunks == 1:
+        return [kernel(*args, *per[0], 0, n)]
+    cuts = [n * c // chunks for c in range(chunks + 1)]
+    pool = _thread_pool(chunks - 1)
+    futures = [pool.submit(kernel, *args, *per[c], cuts[c], cuts[c + 1]) for c in range(1, chunks)]
+    return [kernel(*args, *per[0], cuts[0], cuts[1]), *(f.result() for f in futures)]
+
+
+def _thread_pool(workers: int) -> ThreadPoolExecutor:
+    """The process's pool of ``workers`` threads (re-created in a forked child, which has none)."""
     global _pool, _pool_pid
-    if _pool is None or _pool_pid != os.getpid():  # a forked child gets a pool without threads
+    if _pool is None or _pool_pid != os.getpid():
         from concurrent.futures import ThreadPoolExecutor
 
-        _pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="youbot-kernels")
+        _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="youbot-kernels")
         _pool_pid = os.getpid()
-    cuts = [n * c // threads for c in range(threads + 1)]
-    args = (state, Kp, Ki, settings, geo, buf, blocked)
-    futures = [_pool.submit(pi_step_span, *args, cuts[c], cuts[c + 1]) for c in range(1, threads)]
-    most = int(pi_step_span(*args, cuts[0], cuts[1]))
-    for f in futures:
-        most = max(most, int(f.result()))
-    return most
+    return _pool
+
+
+def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
+    """``pi_step_all`` split over threads (``run_chunks``); returns the most twist_to_speeds passes."""
+    return int(max(run_chunks(pi_step_span, state.shape[0], state, Kp, Ki, settings, geo, buf, blocked)))
 
 
 _F64 = np.dtype(np.float64)
