@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import pickle
 import re
@@ -19,7 +20,10 @@ import youbot_env
 from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
 from youbot_env.envs import env as env_module
-from youbot_env.envs.env import ARGUMENTS, RENDER_FPS, YoubotPickAndPlaceEnv, YoubotPickAndPlaceGoalEnv
+from youbot_env.envs.env import RENDER_FPS, YoubotPickAndPlaceEnv, YoubotPickAndPlaceGoalEnv
+from youbot_env.sim import config as settings
+from youbot_env.sim import perturb
+from youbot_env.sim.config import FIELD_NAMES, EngineConfig, EnvConfig
 from youbot_env.sim.engine import OBS_DIM, OBS_INDEX
 
 ENV_IDS = youbot_env.ENV_IDS
@@ -136,20 +140,104 @@ def test_observation_table_rows_match_the_space():
     assert env_module.observation_table() in YoubotPickAndPlaceEnv.__doc__
 
 
-def test_documented_arguments_match_the_signature():
+def test_documented_arguments_are_the_constructor_and_the_config_fields():
     params = inspect.signature(YoubotPickAndPlaceEnv.__init__).parameters
-    documented = {a.name: a.default for a in ARGUMENTS}
-    assert list(documented) == [p for p in params if p != "self"]
-    for name, default in documented.items():
-        assert params[name].default == default, name
-    doc = YoubotPickAndPlaceEnv.__doc__
-    for a in ARGUMENTS:
-        assert f"| ``{a.name}`` | {a.type} | ``{a.default!r}`` |" in doc
-    goal = inspect.signature(YoubotPickAndPlaceGoalEnv.__init__).parameters
+    assert list(params) == ["self", "render_mode", "config", "kwargs"]
+    assert params["kwargs"].kind is inspect.Parameter.VAR_KEYWORD
+    assert params["render_mode"].default is None and params["config"].default is None
+    table = env_module.arguments_table()
+    assert table in YoubotPickAndPlaceEnv.__doc__
+    assert "| Parameter | Type | Default | Unit | Description |" in table
+    rows = re.findall(r"^ *\| ``(\w+)`` \| (.+?) \| ``(.+?)`` \| (.+?) \| (.+?) \|$", table, flags=re.M)
+    assert [r[0] for r in rows] == ["render_mode", "config", *FIELD_NAMES]
+    for f, row in zip(dataclasses.fields(EnvConfig), rows[2:], strict=True):
+        assert row[1:] == (
+            str(f.type).replace(" | ", " or "),
+            repr(f.default),
+            f.metadata["unit"],
+            f.metadata["doc"],
+        )
+    # every documented name reaches the env through gym.make, with its documented default
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
     assert (
-        goal["reward_type"].default == "sparse"
-        and '"sparse"`` (default)' in YoubotPickAndPlaceGoalEnv.__doc__
+        gym.make("YoubotPickAndPlace-v0", **defaults).unwrapped.env_config == EnvConfig() == settings.NOMINAL
     )
+    goal = gym.make("YoubotPickAndPlaceGoal-v0").unwrapped
+    assert goal.env_config == env_module.GOAL_DEFAULTS and goal.env_config.reward_type == "sparse"
+    assert '"sparse"``\n            (the default here)' in YoubotPickAndPlaceGoalEnv.__doc__
+
+
+def test_unknown_arguments_raise_listing_the_allowed_names():
+    allowed = r"unknown env argument\(s\) \['kd'\]; allowed: \['control_mode', 'reward_type'"
+    with pytest.raises(TypeError, match=allowed):
+        YoubotPickAndPlaceEnv(kd=1.0)
+    with pytest.raises(TypeError, match=allowed):
+        gym.make("YoubotPickAndPlace-v0", kd=1.0)
+    with pytest.raises(TypeError, match=allowed):
+        EnvConfig.from_mapping({"kp": 1.0, "kd": 1.0})
+    with pytest.raises(ValueError, match="config must be an EnvConfig or None, got dict"):
+        YoubotPickAndPlaceEnv(config={"kp": 1.0})
+    with pytest.raises(ValueError, match="env arguments must be a mapping of names to values, got list"):
+        EnvConfig.from_mapping([("kp", 1.0)])
+
+
+def test_config_normalises_round_trips_and_derives_the_engine_settings():
+    c = EnvConfig(kp=np.float64(3), ki=[0.1] * 6, speed_limit=np.full(9, 8.0), cube_yaw_error=np.float32(0.5))
+    assert type(c.kp) is float and c.kp == 3.0 and c.ki == (0.1,) * 6 and c.speed_limit == (8.0,) * 9
+    assert c.overrides() == {"kp": 3.0, "ki": (0.1,) * 6, "speed_limit": (8.0,) * 9, "cube_yaw_error": 0.5}
+    assert EnvConfig.from_mapping(c.overrides()) == c  # a YAML env_kwargs mapping reads the same
+    assert pickle.loads(pickle.dumps(c)) == c
+    assert EnvConfig.from_mapping({"kp": 2.0}, base=c) == dataclasses.replace(c, kp=2.0)
+    assert EnvConfig.from_mapping(None, base=c) is c
+    assert EnvConfig(reward_weights={"grasp": 5}).reward_weights == {
+        **dataclasses.asdict(youbot_env.sim.rewards.RewardWeights()),
+        "grasp": 5.0,
+    }
+    # the registered ids' kwargs are the presets'
+    assert gym.spec("YoubotPickAndPlacePerturbed-v0").kwargs == settings.PERTURBED.overrides()
+    assert gym.make("YoubotPickAndPlacePerturbed-v0").unwrapped.env_config == settings.PERTURBED
+    assert settings.PERTURBED.perturbation == perturb.PERTURBED
+    # keyword arguments override a config; the engine's settings are derived in one place
+    env = YoubotPickAndPlaceEnv(config=c, control_mode="twist")
+    assert env.env_config == dataclasses.replace(c, control_mode="twist")
+    assert isinstance(env.config, EngineConfig) and env.config.control_mode == "twist"
+    assert repr(env.config) == repr(env.env_config.engine_config())
+    np.testing.assert_array_equal(env.config.controller.Kp, 3.0 * np.eye(6))
+    np.testing.assert_array_equal(env.config.controller.speed_limit, np.full(9, 8.0))
+    assert env.config.perturbation.cube_yaw_error == 0.5 and env.config.ranges == settings.EpisodeRanges()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"control_mode": "torque"}, r"control_mode must be one of \('speeds', 'twist'\), got 'torque'"),
+        ({"reward_type": "shaped"}, r"reward_type must be one of \('dense', 'sparse'\), got 'shaped'"),
+        ({"joint_limit_method": "clip"}, "joint_limit_method must be one of"),
+        ({"obs_dtype": "float16"}, r"obs_dtype must be one of \('float32', 'float64'\), got 'float16'"),
+        ({"kp": (1.0, 2.0)}, r"kp must be a scalar, 6 values or a 6x6 matrix, got shape \(2,\)"),
+        ({"ki": -1.0}, "ki diagonal entries must be >= 0"),
+        ({"speed_limit": 0.0}, r"speed_limit must be a finite number in \(0, inf\), got 0.0"),
+        ({"max_linear_speed": -1}, "max_linear_speed must be a finite number in"),
+        ({"reward_weights": {"speed": 1.0}}, r"unknown reward weights \['speed'\]"),
+        ({"cube_goal_range": ((0, 0, 0), (1, 1))}, "cube_goal_range"),
+        ({"initial_error_angle": (1.0, 0.5)}, "initial_error_angle must be"),
+        ({"wheel_slip": 1.5}, r"wheel_slip must lie in \[0, 1\), got 1.5"),
+        ({"speed_noise": -0.1}, "speed_noise must be a finite number >= 0, got -0.1"),
+        ({"max_episode_steps": 0}, "max_episode_steps must be an int >= 1, got 0"),
+        ({"episode_margin": 2.5}, "episode_margin must be an int >= 0, got 2.5"),
+        ({"render_width": 8}, "render_width must be an int >= 16, got 8"),
+    ],
+)
+def test_bad_settings_raise_naming_the_field(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        EnvConfig(**kwargs)
+    with pytest.raises(ValueError, match=match):
+        YoubotPickAndPlaceEnv(**kwargs)
+
+
+def test_constructor_rejects_a_bad_render_mode():
+    with pytest.raises(ValueError, match="render_mode must be None or one of"):
+        YoubotPickAndPlaceEnv(render_mode="ascii")
 
 
 def test_docstring_has_gymnasium_sections_in_order():
@@ -295,28 +383,59 @@ def test_episode_end_truncates_and_then_needs_reset():
     assert flags == [False] * 4 + [True]
     with pytest.raises(ResetNeeded):
         env.step(np.zeros(9))
-    wrapped = gym.make("YoubotPickAndPlace-v0", max_episode_steps=3)  # gym.make's TimeLimit
-    wrapped.reset(seed=0)
-    assert [wrapped.step(np.zeros(9, dtype=np.float32))[3] for _ in range(3)] == [False, False, True]
     _, info = YoubotPickAndPlaceEnv().reset(seed=0)
-    assert info["max_episode_steps"] == info["reference_length"] - 1 + 100
+    assert info["max_episode_steps"] == info["reference_length"] - 1 + 100 == 3002
 
 
-def test_constructor_rejects_bad_arguments():
-    with pytest.raises(ValueError, match="control_mode must be one of"):
-        YoubotPickAndPlaceEnv(control_mode="torque")
-    with pytest.raises(ValueError, match="reward_type must be one of"):
-        YoubotPickAndPlaceEnv(reward_type="shaped")
-    with pytest.raises(ValueError, match="unknown reward weights"):
-        YoubotPickAndPlaceEnv(reward_weights={"speed": 1.0})
-    with pytest.raises(ValueError, match="obs_dtype"):
-        YoubotPickAndPlaceEnv(obs_dtype="float16")
-    with pytest.raises(ValueError, match="max_episode_steps must be an int >= 1"):
-        YoubotPickAndPlaceEnv(max_episode_steps=0)
-    with pytest.raises(ValueError, match="wheel_slip must lie in"):
-        YoubotPickAndPlaceEnv(wheel_slip=1.5)
-    with pytest.raises(ValueError, match="render_mode must be None or one of"):
-        YoubotPickAndPlaceEnv(render_mode="ascii")
+def test_episode_limit_is_the_reference_plus_the_margin_capped_by_max_episode_steps():
+    rows = np.array([2393, 2903])
+    np.testing.assert_array_equal(EngineConfig().episode_limit(rows), [2492, 3002])
+    np.testing.assert_array_equal(EngineConfig(episode_margin=0).episode_limit(rows), [2392, 2902])
+    np.testing.assert_array_equal(EngineConfig(max_episode_steps=2500).episode_limit(rows), [2492, 2500])
+    np.testing.assert_array_equal(EngineConfig(max_episode_steps=10**6).episode_limit(rows), [2492, 3002])
+
+
+def _end_step(step, horizon: int = 4000) -> tuple[int, bool, bool]:
+    """(step, terminated, truncated) of the first step that ends the episode."""
+    for t in range(1, horizon + 1):
+        terminated, truncated = step()
+        if terminated or truncated:
+            return t, terminated, truncated
+    raise AssertionError("no episode end")
+
+
+@pytest.mark.parametrize("limit", [9, 700, 10**6, None])
+def test_max_episode_steps_truncates_at_the_same_step_on_every_path(limit):
+    """gym.make's TimeLimit, the class, the vector env and the SB3 adapter end lane 1 alike.
+
+    Lane 1 seeded 1 (nominal) fails at step 782 with zero actions (the gripper closes on
+    nothing): a limit of 9 or 700 truncates first; 10**6 or none leaves that step unchanged.
+    """
+    kw = {} if limit is None else {"max_episode_steps": limit}
+    expected = (limit, False, True) if limit is not None and limit < 782 else (782, True, False)
+    single = gym.make("YoubotPickAndPlace-v0", **kw)
+    assert single.spec.max_episode_steps == limit
+    direct = YoubotPickAndPlaceEnv(**kw)
+    vec = gym.make_vec("YoubotPickAndPlace-v0", 2, vectorization_mode="vector_entry_point", **kw)
+    for env in (single, direct):
+        env.reset(seed=1)
+        a = np.zeros(9, dtype=np.float32)
+        assert _end_step(lambda env=env, a=a: env.step(a)[2:4]) == expected
+    vec.reset(seed=0)
+    a2 = np.zeros((2, 9), dtype=np.float32)
+    assert _end_step(lambda: tuple(bool(x[1]) for x in vec.step(a2)[2:4])) == expected
+    sb3 = pytest.importorskip("youbot_env.envs.sb3")
+    venv = sb3.YoubotSB3VecEnv(2, **kw)
+    venv.seed(0)
+    venv.reset()
+
+    def sb3_step() -> tuple[bool, bool]:
+        _, _, dones, infos = venv.step(a2)
+        return bool(dones[1] and not infos[1]["TimeLimit.truncated"]), bool(
+            infos[1].get("TimeLimit.truncated")
+        )
+
+    assert _end_step(sb3_step) == expected
 
 
 def test_twist_mode_has_a_six_dimensional_action():

@@ -2,16 +2,15 @@
 
 Both are thin wrappers over one lane of :class:`youbot_env.sim.engine.Engine`: ``step`` validates
 the action, calls ``Engine.step`` (one fused kernel call) and converts the lane's arrays to
-Python values. The class
-docstring's tables are generated from ``engine.OBS_FIELDS`` and ``ARGUMENTS`` (the tests hold
-``ARGUMENTS`` to ``inspect.signature``), so the docs cannot drift from the code.
+Python values. The constructor's keyword arguments are the fields of
+:class:`youbot_env.sim.config.EnvConfig`. The class docstring's tables are generated from
+``engine.OBS_FIELDS`` and the ``EnvConfig`` fields, so the docs cannot drift from the code.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import asdict
-from typing import Any, NamedTuple, SupportsFloat
+from dataclasses import replace
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -19,23 +18,12 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import NDArray
 
-from youbot_env.core.control import JOINT_LIMIT_METHODS, Controller
-from youbot_env.core.params import CONTROL_COLUMNS, DT, SPEED_LIMIT
+from youbot_env.core.params import CONTROL_COLUMNS, DT
 from youbot_env.core.trajectory import SEGMENT_NAMES
-from youbot_env.sim import perturb, rewards
-from youbot_env.sim.engine import (
-    CONTROL_MODES,
-    DEFAULT_KI,
-    DEFAULT_KP,
-    OBS_DIM,
-    OBS_FIELDS,
-    OBS_HIGH,
-    OBS_LOW,
-    Engine,
-    EngineConfig,
-    EpisodeRanges,
-    PolicySettings,
-)
+from youbot_env.sim import config as settings
+from youbot_env.sim import rewards
+from youbot_env.sim.config import EngineConfig, EnvConfig, argument_row, markdown_table
+from youbot_env.sim.engine import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_LOW, Engine, PolicySettings
 
 Array = NDArray[np.float64]
 
@@ -44,108 +32,23 @@ FRAME_SKIP: int = 1
 RENDER_FPS: int = round(1.0 / (DT * FRAME_SKIP))
 """Frames per simulated second: one frame per env step, so videos play in real time."""
 
-_RANGES = EpisodeRanges()
-
-
-class ArgDoc(NamedTuple):
-    """One row of the Arguments table: name, type, default, description."""
-
-    name: str
-    type: str
-    default: Any
-    description: str
-
-
-ARGUMENTS: tuple[ArgDoc, ...] = (
-    ArgDoc(
+CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
+    argument_row(
         "render_mode",
-        "str or None",
+        "str | None",
         None,
+        "-",
         '``None``, ``"rgb_array"`` (HxWx3 uint8 frames) or ``"human"`` (a window)',
     ),
-    ArgDoc(
-        "control_mode",
-        "str",
-        "speeds",
-        '``"speeds"``: 9 wheel and joint speeds; ``"twist"``: a 6-D body twist of {e}',
-    ),
-    ArgDoc("reward_type", "str", "dense", '``"dense"`` (weighted terms) or ``"sparse"`` (1 on success)'),
-    ArgDoc(
-        "reward_weights",
-        "Mapping or None",
+    argument_row(
+        "config",
+        "EnvConfig | None",
         None,
-        "dense weights by term name; None: ``rewards.RewardWeights()``",
+        "-",
+        "whole settings; the keyword arguments below override its fields",
     ),
-    ArgDoc(
-        "kp",
-        "float or (6,)",
-        DEFAULT_KP,
-        "PI proportional gain read by the PI policy, 1/s (capstone ``best``)",
-    ),
-    ArgDoc("ki", "float or (6,)", DEFAULT_KI, "PI integral gain read by the PI policy, 1/s^2"),
-    ArgDoc(
-        "speed_limit",
-        "float or (9,)",
-        SPEED_LIMIT,
-        "wheel and joint speed bound; action 1 in speeds mode, rad/s",
-    ),
-    ArgDoc(
-        "joint_limit_method",
-        "str",
-        "directional",
-        "J_e solve of the twist mode and the PI policy: " + ", ".join(JOINT_LIMIT_METHODS),
-    ),
-    ArgDoc("max_angular_speed", "float", 1.0, "twist mode: angular speed of action 1, rad/s"),
-    ArgDoc("max_linear_speed", "float", 0.5, "twist mode: linear speed of action 1, m/s"),
-    ArgDoc(
-        "cube_initial_range",
-        "((3,), (3,))",
-        _RANGES.cube_initial,
-        "low and high (x, y, theta) of the random true cube start, m, m, rad",
-    ),
-    ArgDoc(
-        "cube_goal_range",
-        "((3,), (3,))",
-        _RANGES.cube_goal,
-        "low and high (x, y, theta) of the random cube goal",
-    ),
-    ArgDoc(
-        "initial_error_angle",
-        "(2,)",
-        _RANGES.initial_error_angle,
-        "min, max angle of the first gripper pose from the reference's, rad",
-    ),
-    ArgDoc(
-        "initial_error_distance",
-        "(2,)",
-        _RANGES.initial_error_distance,
-        "min, max distance of the first gripper pose from the reference's, m",
-    ),
-    ArgDoc("wheel_slip", "float", 0.0, "largest per-wheel slip fraction (``perturb``)"),
-    ArgDoc("chassis_noise", "float", 0.0, "std of the per-step chassis twist noise, m/s"),
-    ArgDoc("actuator_lag", "float", 0.0, "largest first-order speed-loop time constant, s"),
-    ArgDoc("speed_noise", "float", 0.0, "std of the per-step multiplicative speed noise"),
-    ArgDoc("cube_position_error", "float", 0.0, "std of the believed-vs-true cube start x and y, m"),
-    ArgDoc("cube_yaw_error", "float", 0.0, "std of the believed-vs-true cube start yaw, rad"),
-    ArgDoc(
-        "max_episode_steps", "int or None", None, "step limit; None: reference rows - 1 + ``episode_margin``"
-    ),
-    ArgDoc(
-        "episode_margin",
-        "int",
-        100,
-        "steps allowed after the reference ends (when ``max_episode_steps`` is None)",
-    ),
-    ArgDoc(
-        "obs_dtype",
-        "str",
-        "float32",
-        '``"float32"``, or ``"float64"`` (the PI policy then reproduces ``run_capstone`` bit for bit)',
-    ),
-    ArgDoc("render_width", "int", 480, "frame width, px"),
-    ArgDoc("render_height", "int", 480, "frame height, px"),
 )
-"""The constructor's keyword arguments: the docstring's Arguments table, tested against the signature."""
+"""The Arguments table's rows of the two named parameters; the ``EnvConfig`` fields follow them."""
 
 
 # --- docstring tables ---------------------------------------------------------------------
@@ -155,12 +58,6 @@ def _fmt_bound(v: float) -> str:
     if np.isinf(v):
         return "-Inf" if v < 0 else "Inf"
     return f"{v:.4g}"
-
-
-def _table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join("    " + line for line in lines)
 
 
 def observation_table() -> str:
@@ -174,7 +71,7 @@ def observation_table() -> str:
                 (str(i), f"{label}: {f.description}", f.frame, f.unit, _fmt_bound(lo), _fmt_bound(hi))
             )
             i += 1
-    return _table(("Num", "Observation", "Frame", "Unit", "Min", "Max"), rows)
+    return markdown_table(("Num", "Observation", "Frame", "Unit", "Min", "Max"), rows)
 
 
 def action_table() -> str:
@@ -194,18 +91,15 @@ def action_table() -> str:
     head = ("Num", "Action", "Unit", "Min", "Max")
     return (
         '    ``control_mode="speeds"``, (9,):\n\n'
-        + _table(head, speeds)
+        + markdown_table(head, speeds)
         + '\n\n    ``control_mode="twist"``, (6,), in {e}:\n\n'
-        + _table(head, twist)
+        + markdown_table(head, twist)
     )
 
 
 def arguments_table() -> str:
-    """The Arguments table from ``ARGUMENTS``."""
-    return _table(
-        ("Parameter", "Type", "Default", "Description"),
-        [(f"``{a.name}``", a.type, f"``{a.default!r}``", a.description) for a in ARGUMENTS],
-    )
+    """The Arguments table: ``render_mode``, ``config``, then every ``EnvConfig`` field."""
+    return settings.arguments_table(CONSTRUCTOR_ROWS)
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -223,88 +117,6 @@ def _as_action(action: Any, shape: tuple[int, ...]) -> Array:
         bad = int(np.flatnonzero(~np.isfinite(a))[0])
         raise ValueError(f"action must be finite, got {a[bad]} at index {bad}")
     return a
-
-
-def check_arguments(obs_dtype: str, control_mode: str, render_width: int, render_height: int) -> None:
-    """Validate the constructor arguments that are not engine settings (shared with the vector env).
-
-    Raises:
-        ValueError: an unknown ``obs_dtype`` or ``control_mode``, or a frame smaller than 16 px.
-    """
-    if obs_dtype not in ("float32", "float64"):
-        raise ValueError(f'obs_dtype must be "float32" or "float64", got {obs_dtype!r}')
-    if control_mode not in CONTROL_MODES:
-        raise ValueError(f"control_mode must be one of {CONTROL_MODES}, got {control_mode!r}")
-    if int(render_width) < 16 or int(render_height) < 16:
-        raise ValueError(
-            f"render_width and render_height must be >= 16 px, got {render_width} x {render_height}"
-        )
-
-
-def check_reward_type(reward_type: str) -> rewards.RewardType:
-    """``reward_type`` itself, once checked to be one of ``rewards.REWARD_TYPES``.
-
-    Raises:
-        ValueError: an unknown reward type.
-    """
-    if reward_type not in rewards.REWARD_TYPES:
-        raise ValueError(f"reward_type must be one of {rewards.REWARD_TYPES}, got {reward_type!r}")
-    return reward_type  # type: ignore[return-value]
-
-
-def engine_config(
-    *,
-    control_mode: str,
-    reward_type: rewards.RewardType,
-    reward_weights: Mapping[str, float] | None,
-    kp: Any,
-    ki: Any,
-    speed_limit: Any,
-    joint_limit_method: str,
-    max_angular_speed: float,
-    max_linear_speed: float,
-    cube_initial_range: Any,
-    cube_goal_range: Any,
-    initial_error_angle: Any,
-    initial_error_distance: Any,
-    wheel_slip: float,
-    chassis_noise: float,
-    actuator_lag: float,
-    speed_noise: float,
-    cube_position_error: float,
-    cube_yaw_error: float,
-    max_episode_steps: int | None,
-    episode_margin: int,
-) -> EngineConfig:
-    """The ``EngineConfig`` of the env arguments of the same names (see ``ARGUMENTS``).
-
-    The one place constructor arguments become engine settings, for the single env and the
-    vector env alike (``reward_type`` here is the engine's, already checked).
-
-    Raises:
-        ValueError: from the settings' own validation (gains, ranges, perturbations, weights).
-    """
-    return EngineConfig(
-        controller=Controller.from_gains(kp, ki, method=joint_limit_method, speed_limit=speed_limit),
-        control_mode=control_mode,  # type: ignore[arg-type]
-        max_angular_speed=max_angular_speed,
-        max_linear_speed=max_linear_speed,
-        perturbation=perturb.Perturbation(
-            wheel_slip=wheel_slip,
-            chassis_noise=chassis_noise,
-            actuator_lag=actuator_lag,
-            speed_noise=speed_noise,
-            cube_position_error=cube_position_error,
-            cube_yaw_error=cube_yaw_error,
-        ),
-        ranges=EpisodeRanges(
-            cube_initial_range, cube_goal_range, initial_error_angle, initial_error_distance
-        ),
-        reward_type=reward_type,
-        reward_weights=rewards.RewardWeights.from_mapping(reward_weights),
-        max_episode_steps=max_episode_steps,
-        episode_margin=episode_margin,
-    )
 
 
 def _py(value: NDArray[Any]) -> Any:
@@ -383,11 +195,22 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     ``terminated`` on success (the cube rests within ``cube.PlaceTolerance`` of its goal, let
     go from no higher than its ``max_drop_height``, and the reference is done) or on an
     unrecoverable failure (the gripper closed on nothing, or dropped the cube from height).
-    ``truncated`` when the episode reaches ``max_episode_steps`` (default: the episode's
-    reference rows - 1 + ``episode_margin``). ``info``: ``is_success``, ``Xerr`` (believed
-    X_err, (6,)), ``Xerr_true``, ``grasped``, ``joint_limit_contacts`` (this step),
-    ``joint_limit_contacts_total``, ``cube_event`` (``cube.CubeEvent``), ``failure`` and the
-    reward terms. Call ``reset`` after an episode ends.
+    ``info``: ``is_success``, ``Xerr`` (believed X_err, (6,)), ``Xerr_true``, ``grasped``,
+    ``joint_limit_contacts`` (this step), ``joint_limit_contacts_total``, ``cube_event``
+    (``cube.CubeEvent``), ``failure`` and the reward terms. Call ``reset`` after an episode ends.
+
+    ``truncated`` when the episode reaches its step limit. The env's own limit is the
+    episode's reference rows - 1 + ``episode_margin`` steps (the reference's length differs
+    per episode): ``episode_margin`` steps after the reference's last row. ``max_episode_steps=n``
+    means Gymnasium's ``TimeLimit(n)`` wherever it is set, so the episode is truncated at step
+    min(n, own limit) on every path: ``gym.make(id, max_episode_steps=n)`` adds the
+    ``TimeLimit`` wrapper (and reports n as ``env.spec.max_episode_steps``); this class built
+    directly, the vector env (``gym.make_vec(id, n_envs, vectorization_mode="vector_entry_point",
+    max_episode_steps=n)``, which is how Gymnasium hands the limit to a vector entry point), the
+    SB3 adapter and ``youbot eval --max-episode-steps`` cap the limit inside the engine
+    (``EngineConfig.episode_limit``). ``info["max_episode_steps"]`` at reset is the limit the
+    env applies itself (not a ``TimeLimit`` wrapper's). On a step that both ends the task and
+    reaches the limit, the engine reports ``terminated`` only, ``TimeLimit`` both flags.
 
     ## Arguments
 
@@ -400,9 +223,16 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     <<ARGS_TABLE>>
 
-    The registered ids: ``YoubotPickAndPlace-v0`` (these defaults),
-    ``YoubotPickAndPlacePerturbed-v0`` (<<PERTURBED>>) and ``YoubotPickAndPlaceGoal-v0``
-    (``YoubotPickAndPlaceGoalEnv``: these defaults, a Dict observation, a sparse reward).
+    The keyword arguments are the fields of ``youbot_env.sim.config.EnvConfig`` (validated
+    there: a bad value raises ValueError naming it, an unknown name TypeError listing the
+    allowed ones); ``config=EnvConfig(...)`` passes them at once and the keyword arguments
+    override its fields. The env keeps them as ``env.env_config``, and the engine's settings
+    derived from them (``EnvConfig.engine_config``) as ``env.config``.
+
+    The registered ids: ``YoubotPickAndPlace-v0`` (these defaults, ``config.NOMINAL``),
+    ``YoubotPickAndPlacePerturbed-v0`` (``config.PERTURBED``: <<PERTURBED>>) and
+    ``YoubotPickAndPlaceGoal-v0`` (``YoubotPickAndPlaceGoalEnv``: these defaults, a Dict
+    observation, a sparse reward).
 
     ## Version History
 
@@ -412,77 +242,29 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}  # noqa: RUF012
 
     def __init__(
-        self,
-        render_mode: str | None = None,
-        *,
-        control_mode: str = "speeds",
-        reward_type: str = "dense",
-        reward_weights: Mapping[str, float] | None = None,
-        kp: Any = DEFAULT_KP,
-        ki: Any = DEFAULT_KI,
-        speed_limit: Any = SPEED_LIMIT,
-        joint_limit_method: str = "directional",
-        max_angular_speed: float = 1.0,
-        max_linear_speed: float = 0.5,
-        cube_initial_range: Any = _RANGES.cube_initial,
-        cube_goal_range: Any = _RANGES.cube_goal,
-        initial_error_angle: Any = _RANGES.initial_error_angle,
-        initial_error_distance: Any = _RANGES.initial_error_distance,
-        wheel_slip: float = 0.0,
-        chassis_noise: float = 0.0,
-        actuator_lag: float = 0.0,
-        speed_noise: float = 0.0,
-        cube_position_error: float = 0.0,
-        cube_yaw_error: float = 0.0,
-        max_episode_steps: int | None = None,
-        episode_margin: int = 100,
-        obs_dtype: str = "float32",
-        render_width: int = 480,
-        render_height: int = 480,
+        self, render_mode: str | None = None, *, config: EnvConfig | None = None, **kwargs: Any
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
-        check_arguments(obs_dtype, control_mode, render_width, render_height)
+        self.env_config = EnvConfig.from_mapping(kwargs, base=config)
         self.render_mode = render_mode
-        self.config = engine_config(
-            control_mode=control_mode,
-            reward_type=self._engine_reward_type(reward_type),
-            reward_weights=reward_weights,
-            kp=kp,
-            ki=ki,
-            speed_limit=speed_limit,
-            joint_limit_method=joint_limit_method,
-            max_angular_speed=max_angular_speed,
-            max_linear_speed=max_linear_speed,
-            cube_initial_range=cube_initial_range,
-            cube_goal_range=cube_goal_range,
-            initial_error_angle=initial_error_angle,
-            initial_error_distance=initial_error_distance,
-            wheel_slip=wheel_slip,
-            chassis_noise=chassis_noise,
-            actuator_lag=actuator_lag,
-            speed_noise=speed_noise,
-            cube_position_error=cube_position_error,
-            cube_yaw_error=cube_yaw_error,
-            max_episode_steps=max_episode_steps,
-            episode_margin=episode_margin,
-        )
-        self.reward_type = reward_type
-        self.obs_dtype = np.dtype(obs_dtype)
+        self.config = self._engine_config()
+        self.reward_type = self.env_config.reward_type
+        self.obs_dtype = np.dtype(self.env_config.obs_dtype)
         self.engine = Engine(1, self.config, obs_dtype=self.obs_dtype)
         self.action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), np.float32)
         self._action_shape = (self.config.action_dim,)
         self.observation_space = self._make_observation_space()
-        self.render_width, self.render_height = int(render_width), int(render_height)
+        self.render_width, self.render_height = self.env_config.render_width, self.env_config.render_height
         self._renderer: Any = None
         self._window: Any = None
         self._needs_reset = True
         self._started = False
 
-    def _engine_reward_type(self, reward_type: str) -> rewards.RewardType:
-        return check_reward_type(reward_type)
+    def _engine_config(self) -> EngineConfig:
+        return self.env_config.engine_config()
 
     def _make_observation_space(self) -> spaces.Space[Any]:
         return spaces.Box(
@@ -606,6 +388,10 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         return state
 
 
+GOAL_DEFAULTS: EnvConfig = EnvConfig(reward_type="sparse")
+"""The settings of ``YoubotPickAndPlaceGoalEnv`` without ``config``: a sparse ``compute_reward``."""
+
+
 class YoubotPickAndPlaceGoalEnv(YoubotPickAndPlaceEnv):
     """The pick-and-place task with a goal-conditioned Dict observation, for HER.
 
@@ -629,16 +415,19 @@ class YoubotPickAndPlaceGoalEnv(YoubotPickAndPlaceEnv):
 
     Args:
         render_mode: see ``YoubotPickAndPlaceEnv``.
-        reward_type: ``"sparse"`` (default) or ``"dense"``, of ``compute_reward``.
-        **kwargs: every other ``YoubotPickAndPlaceEnv`` argument.
+        config: the settings; None: ``GOAL_DEFAULTS`` (``reward_type="sparse"``, else the defaults).
+        **kwargs: ``EnvConfig`` fields overriding ``config``'s; ``reward_type``: ``"sparse"``
+            (the default here) or ``"dense"``, of ``compute_reward``.
     """
 
-    def __init__(self, render_mode: str | None = None, *, reward_type: str = "sparse", **kwargs: Any) -> None:
-        super().__init__(render_mode, reward_type=reward_type, **kwargs)
+    def __init__(
+        self, render_mode: str | None = None, *, config: EnvConfig | None = None, **kwargs: Any
+    ) -> None:
+        super().__init__(render_mode, config=GOAL_DEFAULTS if config is None else config, **kwargs)
 
-    def _engine_reward_type(self, reward_type: str) -> rewards.RewardType:
-        super()._engine_reward_type(reward_type)
-        return "sparse"  # the engine's own reward is not used; sparse is the cheaper one
+    def _engine_config(self) -> EngineConfig:
+        # The engine's own reward is not used; sparse is the cheaper one.
+        return replace(self.env_config, reward_type="sparse").engine_config()
 
     def _make_observation_space(self) -> spaces.Space[Any]:
         dt = self.obs_dtype
@@ -683,7 +472,7 @@ def _fill_docs() -> None:
     doc = doc.replace("    <<ARGS_TABLE>>", arguments_table())
     doc = doc.replace("<<OBS_DIM>>", str(OBS_DIM))
     doc = doc.replace(
-        "<<PERTURBED>>", ", ".join(f"``{k}={v!r}``" for k, v in asdict(perturb.PERTURBED).items())
+        "<<PERTURBED>>", ", ".join(f"``{k}={v!r}``" for k, v in settings.PERTURBED.overrides().items())
     )
     YoubotPickAndPlaceEnv.__doc__ = doc
 
@@ -691,14 +480,12 @@ def _fill_docs() -> None:
 _fill_docs()
 
 __all__ = [
-    "ARGUMENTS",
+    "CONSTRUCTOR_ROWS",
+    "GOAL_DEFAULTS",
     "RENDER_FPS",
     "YoubotPickAndPlaceEnv",
     "YoubotPickAndPlaceGoalEnv",
     "action_table",
     "arguments_table",
-    "check_arguments",
-    "check_reward_type",
-    "engine_config",
     "observation_table",
 ]

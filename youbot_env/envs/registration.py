@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
-
 from gymnasium.envs.registration import register, registry
 
-from youbot_env.sim.perturb import PERTURBED
+from youbot_env.sim.config import PERTURBED
 
 ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceEnv"
 GOAL_ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceGoalEnv"
@@ -16,7 +14,7 @@ SPECS: dict[str, dict[str, object]] = {
     "YoubotPickAndPlace-v0": {"entry_point": ENTRY_POINT, "kwargs": {}, "vector": True},
     "YoubotPickAndPlacePerturbed-v0": {
         "entry_point": ENTRY_POINT,
-        "kwargs": asdict(PERTURBED),
+        "kwargs": PERTURBED.overrides(),
         "vector": True,
     },
     "YoubotPickAndPlaceGoal-v0": {"entry_point": GOAL_ENTRY_POINT, "kwargs": {}, "vector": False},

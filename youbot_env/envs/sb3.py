@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from youbot_env.core.control import Controller
 from youbot_env.envs.vector_env import YoubotPickAndPlaceVectorEnv
+from youbot_env.sim.config import EnvConfig
 
 try:
     from stable_baselines3.common.vec_env import VecEnv
@@ -67,19 +68,27 @@ class YoubotSB3VecEnv(VecEnv):
         num_envs: N >= 1.
         env_id: the registered id whose kwargs are the starting point (``YoubotPickAndPlace-v0``
             or ``YoubotPickAndPlacePerturbed-v0``).
-        **kwargs: ``YoubotPickAndPlaceEnv`` arguments overriding the id's.
+        config: settings to start from instead of the id's kwargs (``sim.config.EnvConfig``).
+        **kwargs: ``EnvConfig`` fields overriding those; ``max_episode_steps=n`` truncates as
+            ``gym.make(env_id, max_episode_steps=n)`` does.
 
     Seeding follows SB3: ``seed(s)`` then ``reset()`` seeds env i with s + i, so env i matches
     ``gym.make(env_id)`` reset with seed s + i.
     """
 
-    def __init__(self, num_envs: int = 1, env_id: str = "YoubotPickAndPlace-v0", **kwargs: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        env_id: str = "YoubotPickAndPlace-v0",
+        *,
+        config: EnvConfig | None = None,
+        **kwargs: Any,
+    ) -> None:
         spec = gym.spec(env_id)
         if spec.vector_entry_point is None:
             raise ValueError(f"{env_id} has no native vector env; use DummyVecEnv instead")
-        self.venv = YoubotPickAndPlaceVectorEnv(
-            num_envs, autoreset_mode="same_step", **{**spec.kwargs, **kwargs}
-        )
+        base = EnvConfig.from_mapping(spec.kwargs) if config is None else config
+        self.venv = YoubotPickAndPlaceVectorEnv(num_envs, autoreset_mode="same_step", config=base, **kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: NDArray[np.floating] | None = None
 

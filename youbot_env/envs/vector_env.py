@@ -23,7 +23,6 @@ Example:
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -35,19 +34,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from youbot_env.envs.env import (
-    PolicySettings,
-    YoubotPickAndPlaceEnv,
-    check_arguments,
-    check_reward_type,
-    engine_config,
-)
-from youbot_env.sim.engine import OBS_DIM, OBS_HIGH, OBS_LOW, Engine
+from youbot_env.sim.config import EnvConfig
+from youbot_env.sim.engine import OBS_DIM, OBS_HIGH, OBS_LOW, Engine, PolicySettings
 
 Array = NDArray[np.float64]
-
-_SINGLE_SIGNATURE = inspect.signature(YoubotPickAndPlaceEnv.__init__)
-_NOT_ENGINE = ("self", "render_mode", "obs_dtype", "render_width", "render_height", "reward_type")
 
 _AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
@@ -59,13 +49,6 @@ def _autoreset_mode(value: str | AutoresetMode) -> AutoresetMode:
     if mode not in _AUTORESET_MODES:
         raise ValueError(f'autoreset_mode must be "next_step" or "same_step", got {value!r}')
     return mode  # type: ignore[return-value]
-
-
-def _bind(render_mode: str | None, kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """Every single-env constructor argument, defaults filled in; TypeError on an unknown one."""
-    bound = _SINGLE_SIGNATURE.bind(None, render_mode, **kwargs)
-    bound.apply_defaults()
-    return dict(bound.arguments)
 
 
 def as_actions(actions: Any, shape: tuple[int, ...]) -> Array:
@@ -125,15 +108,22 @@ class YoubotPickAndPlaceVectorEnv(
       ``reference_length``, ``max_episode_steps``) are masked to the envs that reset.
     - Rendering is not supported (``render_mode`` must be None).
 
+    - The settings are the single env's (``youbot_env.sim.config.EnvConfig``), kept as
+      ``env_config``; ``config`` holds the engine's. ``max_episode_steps=n`` caps every env's
+      step limit as Gymnasium's ``TimeLimit(n)`` caps the single env's (``gym.make_vec`` hands
+      its ``max_episode_steps`` to a vector entry point this way), so env i is truncated at the
+      step ``gym.make(id, max_episode_steps=n)`` is (see "Episode End" there).
+
     Args:
         num_envs: N >= 1.
         render_mode: must be None.
         autoreset_mode: ``"next_step"`` (default) or ``"same_step"``.
-        **kwargs: every keyword argument of ``YoubotPickAndPlaceEnv``, same defaults
-            (``gym.make_vec`` passes the registered id's kwargs).
+        config: the settings; None: the defaults.
+        **kwargs: ``EnvConfig`` fields overriding ``config``'s (``gym.make_vec`` passes the
+            registered id's kwargs and its own).
 
     Raises:
-        TypeError: an argument ``YoubotPickAndPlaceEnv`` does not take.
+        TypeError: a name that is not an ``EnvConfig`` field.
         ValueError: a bad argument value (as the single env raises), or a render mode.
     """
 
@@ -145,6 +135,7 @@ class YoubotPickAndPlaceVectorEnv(
         render_mode: str | None = None,
         *,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        config: EnvConfig | None = None,
         **kwargs: Any,
     ) -> None:
         if render_mode is not None:
@@ -152,11 +143,9 @@ class YoubotPickAndPlaceVectorEnv(
                 f"YoubotPickAndPlaceVectorEnv does not render: render_mode must be None, got {render_mode!r}"
             )
         mode = _autoreset_mode(autoreset_mode)
-        args = _bind(render_mode, kwargs)
-        check_arguments(args["obs_dtype"], args["control_mode"], args["render_width"], args["render_height"])
-        engine_args = {k: v for k, v in args.items() if k not in _NOT_ENGINE}
-        self.config = engine_config(reward_type=check_reward_type(args["reward_type"]), **engine_args)
-        self.obs_dtype = np.dtype(args["obs_dtype"])
+        self.env_config = EnvConfig.from_mapping(kwargs, base=config)
+        self.config = self.env_config.engine_config()
+        self.obs_dtype = np.dtype(self.env_config.obs_dtype)
         self.engine = Engine(num_envs, self.config, obs_dtype=self.obs_dtype)
         self.num_envs = self.engine.n
         self.render_mode = None

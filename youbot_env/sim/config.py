@@ -6,8 +6,8 @@ random episodes start, :func:`validate_options` checks ``reset(options=...)``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -16,9 +16,9 @@ from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import CASES
-from youbot_env.core.control import Controller
+from youbot_env.core.control import JOINT_LIMIT_METHODS, Controller, gain_matrix
 from youbot_env.core.cube import GraspTolerance, PlaceTolerance
-from youbot_env.core.params import ARM, JOINT_LIMITS, N_CONFIG, N_CONTROLS, WORKSPACE_RADIUS
+from youbot_env.core.params import ARM, JOINT_LIMITS, N_CONFIG, N_CONTROLS, SPEED_LIMIT, WORKSPACE_RADIUS
 from youbot_env.core.task import MIN_CUBE_SEPARATION, Task
 from youbot_env.sim import perturb, rewards
 
@@ -245,13 +245,262 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     return out
 
 
+# --- the env's settings -------------------------------------------------------------------
+
+OBS_DTYPES: tuple[str, ...] = ("float32", "float64")
+"""Observation dtypes the envs offer."""
+MIN_RENDER_SIZE: int = 16
+"""Smallest frame width and height, px."""
+_RANGES = EpisodeRanges()
+_PERTURBATION_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(perturb.Perturbation))
+
+
+def _setting(default: Any, unit: str, doc: str) -> Any:
+    """A field of ``EnvConfig``: its default, its unit and its one-line description (metadata)."""
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+def _choice(value: Any, name: str, allowed: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
+    return value
+
+
+def _gain(value: Any, name: str) -> Any:
+    gain_matrix(value, name)  # the controller's own check, under the argument's name
+    return _plain(value)
+
+
+def _plain(value: Any) -> Any:
+    """A scalar as a float, an array-like as nested tuples of floats (hashable, readable, picklable)."""
+    a = np.asarray(value, dtype=np.float64)
+    return float(a) if a.ndim == 0 else tuple(_plain(v) for v in a)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Every keyword argument of the pick-and-place envs: one frozen, validated record.
+
+    ``YoubotPickAndPlaceEnv(**kwargs)``, ``gym.make(id, **kwargs)``, the vector env, the SB3
+    adapter and the YAML ``env_kwargs`` of ``youbot train`` all build one with
+    :meth:`from_mapping`; :meth:`engine_config` turns it into the engine's settings. Each field's
+    default, unit and description (``dataclasses.fields(EnvConfig)[i].metadata``) are the env
+    docstring's Arguments table (:func:`arguments_table`). Values are validated and normalised
+    at construction (array-likes become tuples of floats), so equal settings compare equal.
+
+    Raises:
+        ValueError: a bad value, naming the field, what came and what is allowed.
+    """
+
+    control_mode: str = _setting(
+        "speeds", "-", '``"speeds"``: 9 wheel and joint speeds; ``"twist"``: a 6-D body twist of {e}'
+    )
+    reward_type: str = _setting("dense", "-", '``"dense"`` (weighted terms) or ``"sparse"`` (1 on success)')
+    reward_weights: Mapping[str, float] | None = _setting(
+        None, "-", "dense weights by term name (``rewards.TERM_NAMES``); None: ``rewards.RewardWeights()``"
+    )
+    kp: float | tuple[float, ...] = _setting(
+        DEFAULT_KP,
+        "1/s",
+        "PI proportional gain read by the PI policy: scalar, (6,) or 6x6 (capstone ``best``)",
+    )
+    ki: float | tuple[float, ...] = _setting(DEFAULT_KI, "1/s^2", "PI integral gain read by the PI policy")
+    speed_limit: float | tuple[float, ...] = _setting(
+        SPEED_LIMIT, "rad/s", "wheel and joint speed bound, scalar or (9,); action 1 in speeds mode"
+    )
+    joint_limit_method: str = _setting(
+        "directional", "-", "J_e solve of the twist mode and the PI policy: " + ", ".join(JOINT_LIMIT_METHODS)
+    )
+    max_angular_speed: float = _setting(1.0, "rad/s", "twist mode: angular speed of action 1")
+    max_linear_speed: float = _setting(0.5, "m/s", "twist mode: linear speed of action 1")
+    cube_initial_range: tuple[tuple[float, float, float], tuple[float, float, float]] = _setting(
+        _RANGES.cube_initial, "m, m, rad", "low and high (x, y, theta) of the random true cube start"
+    )
+    cube_goal_range: tuple[tuple[float, float, float], tuple[float, float, float]] = _setting(
+        _RANGES.cube_goal, "m, m, rad", "low and high (x, y, theta) of the random cube goal"
+    )
+    initial_error_angle: tuple[float, float] = _setting(
+        _RANGES.initial_error_angle, "rad", "min, max angle of the first gripper pose from the reference's"
+    )
+    initial_error_distance: tuple[float, float] = _setting(
+        _RANGES.initial_error_distance,
+        "m",
+        "min, max distance of the first gripper pose from the reference's",
+    )
+    wheel_slip: float = _setting(0.0, "-", "largest per-wheel slip fraction, in [0, 1) (``perturb``)")
+    chassis_noise: float = _setting(0.0, "m/s", "std of the per-step chassis twist noise")
+    actuator_lag: float = _setting(0.0, "s", "largest first-order speed-loop time constant")
+    speed_noise: float = _setting(0.0, "-", "std of the per-step multiplicative speed noise")
+    cube_position_error: float = _setting(0.0, "m", "std of the believed-vs-true cube start x and y")
+    cube_yaw_error: float = _setting(0.0, "rad", "std of the believed-vs-true cube start yaw")
+    max_episode_steps: int | None = _setting(
+        None, "steps", "cap on the step limit, as Gymnasium's ``TimeLimit`` (see Episode End); None: none"
+    )
+    episode_margin: int = _setting(
+        100, "steps", "the env's own limit: truncated this many steps after the reference's last row"
+    )
+    obs_dtype: str = _setting(
+        "float32", "-", '``"float32"``, or ``"float64"`` (the PI policy then reproduces ``run_capstone``)'
+    )
+    render_width: int = _setting(480, "px", "frame width")
+    render_height: int = _setting(480, "px", "frame height")
+
+    def __post_init__(self) -> None:
+        def put(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        _choice(self.control_mode, "control_mode", CONTROL_MODES)
+        _choice(self.reward_type, "reward_type", rewards.REWARD_TYPES)
+        _choice(self.joint_limit_method, "joint_limit_method", JOINT_LIMIT_METHODS)
+        put("obs_dtype", _choice(self.obs_dtype, "obs_dtype", OBS_DTYPES))
+        put("kp", _gain(self.kp, "kp"))
+        put("ki", _gain(self.ki, "ki"))
+        put("speed_limit", _plain(checks.speed_bound(self.speed_limit, "speed_limit")))
+        put("max_angular_speed", checks.positive(self.max_angular_speed, "max_angular_speed"))
+        put("max_linear_speed", checks.positive(self.max_linear_speed, "max_linear_speed"))
+        r = EpisodeRanges(
+            self.cube_initial_range,
+            self.cube_goal_range,
+            self.initial_error_angle,
+            self.initial_error_distance,
+        )
+        put("cube_initial_range", r.cube_initial)
+        put("cube_goal_range", r.cube_goal)
+        put("initial_error_angle", r.initial_error_angle)
+        put("initial_error_distance", r.initial_error_distance)
+        p = perturb.Perturbation(**{name: getattr(self, name) for name in _PERTURBATION_FIELDS})
+        for name in _PERTURBATION_FIELDS:
+            put(name, getattr(p, name))
+        if self.reward_weights is not None:
+            put("reward_weights", asdict(rewards.RewardWeights.from_mapping(self.reward_weights)))
+        if self.max_episode_steps is not None:
+            put("max_episode_steps", _count(self.max_episode_steps, "max_episode_steps", 1))
+        put("episode_margin", _count(self.episode_margin, "episode_margin", 0))
+        put("render_width", _count(self.render_width, "render_width", MIN_RENDER_SIZE))
+        put("render_height", _count(self.render_height, "render_height", MIN_RENDER_SIZE))
+
+    @classmethod
+    def from_mapping(
+        cls, values: Mapping[str, Any] | None = None, base: EnvConfig | None = None
+    ) -> EnvConfig:
+        """The config of keyword arguments (a YAML ``env_kwargs`` mapping reads the same).
+
+        Args:
+            values: field name -> value; None or {}: ``base`` itself.
+            base: the config the values override; None: the defaults.
+
+        Raises:
+            TypeError: a name that is not a field (the allowed names are listed).
+            ValueError: ``values`` is not a mapping, ``base`` not an ``EnvConfig``, or a bad value.
+        """
+        if base is not None and not isinstance(base, EnvConfig):
+            raise ValueError(f"config must be an EnvConfig or None, got {type(base).__name__}")
+        if values is None:
+            values = {}
+        if not isinstance(values, Mapping):
+            raise ValueError(
+                f"env arguments must be a mapping of names to values, got {type(values).__name__}"
+            )
+        unknown = sorted(str(k) for k in set(values) - set(FIELD_NAMES))
+        if unknown:
+            raise TypeError(f"unknown env argument(s) {unknown}; allowed: {list(FIELD_NAMES)}")
+        if base is None:
+            return cls(**values)
+        return replace(base, **values) if values else base
+
+    def overrides(self) -> dict[str, Any]:
+        """The fields that differ from the defaults, in field order (e.g. a registered id's kwargs)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != f.default}
+
+    @property
+    def controller(self) -> Controller:
+        """The PI settings: ``kp``, ``ki``, ``joint_limit_method``, ``speed_limit``."""
+        return Controller.from_gains(
+            self.kp, self.ki, method=self.joint_limit_method, speed_limit=self.speed_limit
+        )  # type: ignore[arg-type]
+
+    @property
+    def perturbation(self) -> perturb.Perturbation:
+        """The perturbation magnitudes of the six perturbation fields."""
+        return perturb.Perturbation(**{name: getattr(self, name) for name in _PERTURBATION_FIELDS})
+
+    @property
+    def ranges(self) -> EpisodeRanges:
+        """Where random episodes start: the two cube ranges and the initial-error ranges."""
+        return EpisodeRanges(
+            self.cube_initial_range,
+            self.cube_goal_range,
+            self.initial_error_angle,
+            self.initial_error_distance,
+        )
+
+    def engine_config(self) -> EngineConfig:
+        """The engine's settings: the one place env arguments become ``EngineConfig`` fields."""
+        return EngineConfig(
+            controller=self.controller,
+            control_mode=self.control_mode,  # type: ignore[arg-type]
+            max_angular_speed=self.max_angular_speed,
+            max_linear_speed=self.max_linear_speed,
+            perturbation=self.perturbation,
+            ranges=self.ranges,
+            reward_type=self.reward_type,  # type: ignore[arg-type]
+            reward_weights=rewards.RewardWeights.from_mapping(self.reward_weights),
+            max_episode_steps=self.max_episode_steps,
+            episode_margin=self.episode_margin,
+        )
+
+
+FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EnvConfig))
+"""The names ``EnvConfig`` (and so every env constructor and ``gym.make``) accepts, in table order."""
+NOMINAL = EnvConfig()
+"""The settings of ``YoubotPickAndPlace-v0``: the defaults."""
+PERTURBED = EnvConfig(**asdict(perturb.PERTURBED))
+"""The settings of ``YoubotPickAndPlacePerturbed-v0``: the defaults with ``perturb.PERTURBED``."""
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]], indent: str = "    ") -> str:
+    """A Markdown table (as the env docstrings show them), each line prefixed with ``indent``."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(indent + line for line in lines)
+
+
+ARGUMENT_COLUMNS: tuple[str, ...] = ("Parameter", "Type", "Default", "Unit", "Description")
+"""The Arguments table's columns."""
+
+
+def argument_row(name: str, type_: str, default: Any, unit: str, doc: str) -> tuple[str, ...]:
+    """One row of the Arguments table, formatted as the table shows it (``X | Y`` types as ``X or Y``)."""
+    return (f"``{name}``", type_.replace(" | ", " or "), f"``{default!r}``", unit, doc)
+
+
+def arguments_table(leading: Sequence[tuple[str, ...]] = ()) -> str:
+    """The Arguments table: the ``leading`` rows (``argument_row``), then one per ``EnvConfig`` field."""
+    rows = [*leading]
+    rows += [
+        argument_row(f.name, str(f.type), f.default, f.metadata["unit"], f.metadata["doc"])
+        for f in fields(EnvConfig)
+    ]
+    return markdown_table(ARGUMENT_COLUMNS, rows)
+
+
 __all__ = [
+    "ARGUMENT_COLUMNS",
     "CONTROL_MODES",
     "DEFAULT_KI",
     "DEFAULT_KP",
+    "FIELD_NAMES",
+    "MIN_RENDER_SIZE",
+    "NOMINAL",
+    "OBS_DTYPES",
     "OPTION_KEYS",
+    "PERTURBED",
     "ControlMode",
     "EngineConfig",
+    "EnvConfig",
     "EpisodeRanges",
+    "argument_row",
+    "arguments_table",
+    "markdown_table",
     "validate_options",
 ]
