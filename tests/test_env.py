@@ -438,6 +438,37 @@ def test_max_episode_steps_truncates_at_the_same_step_on_every_path(limit):
     assert _end_step(sb3_step) == expected
 
 
+@pytest.mark.parametrize("limit", [None, 2400, 3000])
+def test_the_envs_own_limit_truncates_alike_on_both_paths(limit):
+    """Seed 1001 of the perturbed id: the PI policy carries the cube but misses the place
+    tolerance, so the episode runs to its own limit, reference rows - 1 + episode_margin = 2457,
+    unless max_episode_steps stops it before (2400); a larger one (3000) changes nothing."""
+    from agents import FeedforwardPIPolicy
+
+    env_id, kw = "YoubotPickAndPlacePerturbed-v0", {"episode_margin": 20}
+    kw |= {} if limit is None else {"max_episode_steps": limit}
+    expected = (min(limit or 2457, 2457), False, True)
+    single = gym.make(env_id, **kw)
+    pi = FeedforwardPIPolicy(single)
+    obs, info = single.reset(seed=1001)
+    assert info["max_episode_steps"] == info["reference_length"] - 1 + 20 == 2457  # the env's own
+    ends = []
+    for t in range(1, 4000):
+        obs, _, terminated, truncated, _ = single.step(pi.predict(obs)[0])
+        if terminated or truncated:
+            ends.append((t, terminated, truncated))
+            break
+    vec = gym.make_vec(env_id, 1, vectorization_mode="vector_entry_point", **kw)
+    obs, info = vec.reset(seed=1001)
+    assert info["max_episode_steps"].tolist() == [expected[0]]  # the vector env applies the cap itself
+    for t in range(1, 4000):
+        obs, _, terminated, truncated, _ = vec.step(pi.predict(obs)[0])
+        if terminated[0] or truncated[0]:
+            ends.append((t, bool(terminated[0]), bool(truncated[0])))
+            break
+    assert ends == [expected, expected]
+
+
 def test_twist_mode_has_a_six_dimensional_action():
     env = gym.make("YoubotPickAndPlace-v0", control_mode="twist")
     assert env.action_space.shape == (6,)

@@ -236,7 +236,10 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     ## Version History
 
-    - v0: initial release (nominal, perturbed and goal-conditioned ids).
+    - v0: initial release (nominal, perturbed and goal-conditioned ids). Later in v0, spaces,
+      dynamics and rewards unchanged: the settings became one ``EnvConfig`` (``config=``), and
+      ``max_episode_steps`` given to the env itself caps its own limit as ``TimeLimit`` does
+      (it used to replace it, so a limit above the own one truncated later than ``gym.make``'s).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}  # noqa: RUF012

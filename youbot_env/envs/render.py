@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from youbot_env.core.kinematics import arm_points, base_pose, ee_pose
 from youbot_env.core.params import CUBE_SIDE, GEOMETRY, N_CONFIG, WHEELS, YoubotGeometry
+from youbot_env.sim.config import MIN_RENDER_SIZE
 
 Array = NDArray[np.float64]
 Color = tuple[int, int, int]
@@ -155,7 +156,7 @@ class Renderer:
     """Off-screen renderer of the youBot scene with a fixed oblique orthographic camera.
 
     Args:
-        width: image width, px (>= 16).
+        width: image width, px (>= ``sim.config.MIN_RENDER_SIZE``, 16).
         height: image height, px (>= 16).
         view_center: (x, y) floor point in {s} shown at the image centre, m; None for the origin.
         view_span: floor distance shown across the smaller image side, m (> 0).
@@ -183,8 +184,8 @@ class Renderer:
         view_span: float = 3.0,
         geometry: YoubotGeometry = GEOMETRY,
     ) -> None:
-        if int(width) < 16 or int(height) < 16:
-            raise ValueError(f"width and height must be >= 16 px, got {width} x {height}")
+        if int(width) < MIN_RENDER_SIZE or int(height) < MIN_RENDER_SIZE:
+            raise ValueError(f"width and height must be >= {MIN_RENDER_SIZE} px, got {width} x {height}")
         if not np.isfinite(view_span) or view_span <= 0:
             raise ValueError(f"view_span must be a finite number of metres > 0, got {view_span!r}")
         self._pg = _import_pygame()
