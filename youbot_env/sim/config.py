@@ -1,6 +1,9 @@
 """Every setting of the pick-and-place engine and envs, validated in one place (no Gymnasium here).
 
-:class:`EngineConfig` holds what is fixed for the life of an engine, :class:`EpisodeRanges` where
+:class:`EnvConfig` is every keyword argument of the envs (type, default, unit, description and
+validation of each, and the docstring's Arguments table built from them); ``NOMINAL`` and
+``PERTURBED`` are the registered ids' settings. :meth:`EnvConfig.engine_config` derives
+:class:`EngineConfig`, what is fixed for the life of an engine; :class:`EpisodeRanges` says where
 random episodes start, :func:`validate_options` checks ``reset(options=...)``.
 """
 
@@ -281,12 +284,18 @@ def _plain(value: Any) -> Any:
 class EnvConfig:
     """Every keyword argument of the pick-and-place envs: one frozen, validated record.
 
-    ``YoubotPickAndPlaceEnv(**kwargs)``, ``gym.make(id, **kwargs)``, the vector env, the SB3
-    adapter and the YAML ``env_kwargs`` of ``youbot train`` all build one with
-    :meth:`from_mapping`; :meth:`engine_config` turns it into the engine's settings. Each field's
+    ``YoubotPickAndPlaceEnv(**kwargs)``, ``gym.make(id, **kwargs)``, the vector env and the SB3
+    adapter build one with :meth:`from_mapping`, which also validates a YAML ``env_kwargs``
+    mapping the same way; :meth:`engine_config` turns it into the engine's settings. Each field's
     default, unit and description (``dataclasses.fields(EnvConfig)[i].metadata``) are the env
     docstring's Arguments table (:func:`arguments_table`). Values are validated and normalised
     at construction (array-likes become tuples of floats), so equal settings compare equal.
+
+    >>> cfg = EnvConfig.from_mapping({"reward_weights": {"joint_limit": 1.0}}, base=PERTURBED)
+    >>> cfg.reward_weights["joint_limit"], cfg.wheel_slip, cfg.engine_config().action_dim
+    (1.0, 0.02, 9)
+    >>> EnvConfig(kp=[4.0] * 6).overrides()
+    {'kp': (4.0, 4.0, 4.0, 4.0, 4.0, 4.0)}
 
     Raises:
         ValueError: a bad value, naming the field, what came and what is allowed.
