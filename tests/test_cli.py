@@ -172,7 +172,7 @@ def test_check_malformed_csv_names_row_and_column(tmp_path, capsys):
     assert "row 1 has 3 columns, expected 13" in capsys.readouterr().err
 
 
-# --- start-up: what the CLI imports, lazy env registration, ahead-of-time kernels -----------------
+# --- start-up: public import paths, env registration, the first run's compile notice --------------
 
 
 def _python(code: str, *args: str, **env: str) -> str:
@@ -213,3 +213,79 @@ def test_envs_are_registered_whichever_of_gymnasium_and_youbot_env_is_imported_f
     ):
         code += "print(all(i in gym.registry for i in youbot_env.ENV_IDS))\n"
         assert _python(code).split() == ["True"]
+
+
+_NOTICE = "compiles its numba kernels once"
+
+
+def test_compile_notice_shows_in_a_fresh_cache_dir_then_not_after_the_stamp(tmp_path):
+    code = (
+        "import sys\n"
+        "from youbot_env.core.first_run import mark_compiled, notice_compile\n"
+        "print(notice_compile('a test job', 12.0))\n"
+        "if sys.argv[1] == 'mark':\n"
+        "    mark_compiled('a test job')\n"
+    )
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+        return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env)
+
+    first = run("no-mark")  # no stamp written: the next process says it again
+    assert first.returncode == 0, first.stderr
+    assert first.stdout.split() == ["True"]
+    assert first.stderr == (
+        "youbot-env: a test job compiles its numba kernels once (about 12 s on a 2-core machine); "
+        "later runs load them from numba's cache\n"
+    )
+    assert run("mark").stderr.count(_NOTICE) == 1
+    stamps = list(tmp_path.glob("youbot_env-kernels-a-test-job-*.stamp"))
+    assert len(stamps) == 1 and json.loads(stamps[0].read_text())["what"] == "a test job"
+    assert not list(tmp_path.glob(".*.tmp"))  # written through a temporary file and a rename
+    second = run("mark")
+    assert (second.stdout.split(), second.stderr) == (["False"], "")
+
+
+def test_youbot_run_says_it_compiles_on_its_first_run_only(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # numba's own default cache
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")  # where the stamp goes without NUMBA_CACHE_DIR
+    cli = [sys.executable, "-m", "youbot_env.capstone.cli"]
+    cmd = [*cli, "run", "best", "--no-plot", "--out", str(tmp_path)]
+    first = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+    second = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+    assert first.returncode == second.returncode == 0, first.stderr + second.stderr
+    assert first.stderr.startswith("youbot-env: youbot run " + _NOTICE)
+    assert _NOTICE not in second.stderr
+    assert list((tmp_path / "cache" / "youbot_env").glob("youbot_env-kernels-youbot-run-*.stamp"))
+    assert "(control loop " in second.stdout and "(compile " not in second.stdout  # nothing compiled
+    log = (tmp_path / "log_best.txt").read_text()
+    assert "compile_time_s: 0.0\n" in log and "control_loop_s: " in log
+
+
+def test_stamp_follows_the_kernel_sources(tmp_path, monkeypatch):
+    from youbot_env.core import first_run
+
+    src = tmp_path / "_kernels.py"
+    src.write_text("x = 1\n")
+    monkeypatch.setattr(first_run, "KERNEL_SOURCES", (src,))
+    monkeypatch.setattr(first_run.numba.config, "CACHE_DIR", str(tmp_path))
+    before = first_run.stamp_path("job")
+    assert before.parent == tmp_path and not first_run.is_compiled("job")
+    assert first_run.mark_compiled("job") == before and first_run.is_compiled("job")
+    assert first_run.stamp_path("other job") != before
+    src.write_text("x = 2\n")  # an edited kernel source is a new build: numba recompiles it
+    assert first_run.stamp_path("job") != before and not first_run.is_compiled("job")
+
+
+def test_compile_timer_counts_compiles_not_cached_calls():
+    import numba
+
+    from youbot_env.core.first_run import compile_timer
+
+    add_one = numba.njit(lambda x: x + 1)
+    with compile_timer() as first:
+        assert add_one(1) == 2
+    with compile_timer() as second:
+        assert add_one(2) == 3
+    assert first.seconds > 0.0
+    assert second.seconds == 0.0

@@ -13,16 +13,23 @@ import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from youbot_env import __version__
 from youbot_env.core import validate as checks
-from youbot_env.core.cases import CASES, INITIAL_CONFIG, get_case
-from youbot_env.core.control import JOINT_LIMIT_METHODS
+from youbot_env.core.cases import CASES, INITIAL_CONFIG, Case, get_case
+from youbot_env.core.control import JOINT_LIMIT_METHODS, Controller
 from youbot_env.core.params import DT, GRASP_PITCH, JOINT_LIMITS, SPEED_LIMIT, STANDOFF_HEIGHT, JointLimits
+from youbot_env.core.task import Task, grasp_frames
+
+if TYPE_CHECKING:
+    from youbot_env.capstone.simulate import Rollout
+    from youbot_env.core.cube import RolloutVerdict
 
 CONFIG_KEYS = {
     "initial_config": "12 numbers (phi, x, y, J1..J5, W1..W4), rad / m",
@@ -76,7 +83,15 @@ def build_parser(*, plugins: bool = True) -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"youbot-env {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_run_parser(sub, fmt)
+    _add_check_parser(sub, fmt)
+    if plugins:
+        _add_plugins(sub, fmt)
+    return p
 
+
+def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
+    """Add ``youbot run`` and its options to the subparsers ``sub``."""
     r = sub.add_parser(
         "run",
         help="run a capstone case and write Scene 6 CSV, Xerr CSV/plot, reference and log",
@@ -116,6 +131,9 @@ def build_parser(*, plugins: bool = True) -> argparse.ArgumentParser:
                    + "; command-line options win")  # fmt: skip
     r.set_defaults(func=cmd_run)
 
+
+def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
+    """Add ``youbot check`` and its options to the subparsers ``sub``."""
     c = sub.add_parser(
         "check",
         help="replay a Scene 6 CSV through the cube model and judge grasp and place",
@@ -138,10 +156,6 @@ def build_parser(*, plugins: bool = True) -> argparse.ArgumentParser:
     c.add_argument("--dt", type=float, default=DT, help="time between rows, s")
     c.add_argument("--json", type=Path, metavar="FILE", help="also write the verdict as JSON")
     c.set_defaults(func=cmd_check)
-
-    if plugins:
-        _add_plugins(sub, fmt)
-    return p
 
 
 def _add_plugins(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
@@ -183,14 +197,93 @@ def _gain(values: list[float] | None, default: float, name: str) -> Any:
     return values[0] if len(values) == 1 else np.array(values)
 
 
+@dataclass(frozen=True)
+class RunSetup:
+    """What ``youbot run`` simulates, built from the command line and ``--config``.
+
+    Attributes:
+        case: the capstone case (name, default cube poses and gains).
+        task: cube poses and grasp frames.
+        config0: (12,) initial configuration, rad / m.
+        controller: gains, joint-limit method and limits, speed limit.
+        method: the joint-limit method (``none`` with ``--no-joint-limits``).
+        kind: ``improved`` or ``capstone`` controller.
+        limits: the joint-limit table, rad.
+        speed_limit: elementwise wheel and joint speed bound, rad/s.
+        trajectory: keyword arguments for ``reference_trajectory`` taken from ``--config``.
+    """
+
+    case: Case
+    task: Task
+    config0: NDArray[np.float64]
+    controller: Controller
+    method: str
+    kind: str
+    limits: JointLimits
+    speed_limit: float
+    trajectory: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class RunTiming:
+    """Measured seconds of one ``youbot run``.
+
+    Attributes:
+        wall: the job, from the reference plan to the last file written (compile included).
+        compile: numba compiling the kernels inside it (first run after an install; 0.0 after).
+        loop: the control loop alone (one kernel call).
+    """
+
+    wall: float
+    compile: float
+    loop: float
+
+
+FIRST_RUN = "youbot run"
+"""The job name of ``youbot run`` in the compile notice and its stamp (``core.first_run``)."""
+
+FIRST_RUN_SECONDS = 25.0
+"""How long the first ``youbot run`` compiles its kernels on a 2-core machine, s (measured below).
+
+``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot --out /tmp/r`` prints ``compile X s``.
+"""
+
+_TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
+    ("method", "trajectory_method"),
+    ("time_scaling", "time_scaling"),
+    ("max_linear_speed", "max_linear_speed"),
+    ("max_angular_speed", "max_angular_speed"),
+    ("min_duration", "min_duration"),
+    ("gripper_time", "gripper_time"),
+)
+"""(``reference_trajectory`` keyword, ``--config`` key) pairs."""
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """``youbot run``: simulate a case and write its deliverables."""
-    from youbot_env.capstone.report import atomic_write_text, format_log, plot_xerr
+    from youbot_env.capstone.report import atomic_write_text, format_log
     from youbot_env.capstone.simulate import pose_offset, run_capstone
-    from youbot_env.core.control import Controller
-    from youbot_env.core.csv_io import write_configs, write_reference, write_xerr
-    from youbot_env.core.task import Task, grasp_frames
+    from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
+    setup = _setup_run(args)
+    notice_compile(FIRST_RUN, FIRST_RUN_SECONDS)
+    start = time.perf_counter()
+    with compile_timer() as compiled:
+        rollout = run_capstone(setup.task, setup.config0, setup.controller, k=args.k, **setup.trajectory)
+        offset = pose_offset(setup.config0, rollout.reference.poses[0])
+    mark_compiled(FIRST_RUN)
+    _write_deliverables(args.out, setup, rollout, plot=not args.no_plot)
+    timing = RunTiming(time.perf_counter() - start, compiled.seconds, rollout.wall_time)
+    results = _results(rollout, offset, timing)
+    command = "youbot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    log = format_log(command, _parameters(args, setup, rollout), results)
+    atomic_write_text(args.out / f"log_{setup.case.name}.txt", log)
+    print(_summary(setup.case.name, results, rollout.verdict, timing, args.out))
+    return 0 if rollout.verdict.success else 1
+
+
+def _setup_run(args: argparse.Namespace) -> RunSetup:
+    """Validate the command line and ``--config`` and build the task and controller."""
     case = get_case(args.case)
     cfg = _load_config(args.config)
     if not isinstance(args.k, int) or args.k < 1:
@@ -223,33 +316,30 @@ def cmd_run(args: argparse.Namespace) -> int:
         speed_limit=speed_limit,
         rcond=cfg.get("rcond", 1e-3),
     )
-    traj_kwargs = {
-        key: cfg[name]
-        for key, name in (
-            ("method", "trajectory_method"),
-            ("time_scaling", "time_scaling"),
-            ("max_linear_speed", "max_linear_speed"),
-            ("max_angular_speed", "max_angular_speed"),
-            ("min_duration", "min_duration"),
-            ("gripper_time", "gripper_time"),
-        )
-        if name in cfg
-    }
-    start = time.perf_counter()
-    rollout = run_capstone(task, config0, controller, k=args.k, **traj_kwargs)
-    out: Path = args.out
-    name = case.name
+    trajectory = {key: cfg[name] for key, name in _TRAJECTORY_KEYS if name in cfg}
+    return RunSetup(case, task, config0, controller, method, kind, limits, speed_limit, trajectory)
+
+
+def _write_deliverables(out: Path, setup: RunSetup, rollout: Rollout, *, plot: bool) -> None:
+    """Write the Scene 6, X_err and reference CSVs of a run into ``out``, and the X_err plot if ``plot``."""
+    from youbot_env.capstone.report import plot_xerr
+    from youbot_env.core.csv_io import write_configs, write_reference, write_xerr
+
+    name, controller = setup.case.name, setup.controller
     write_configs(out / f"robot_config_{name}.csv", rollout.configs, rollout.gripper)
     write_xerr(out / f"xerr_{name}.csv", rollout.X_err)
     write_reference(out / f"reference_{name}.csv", rollout.reference)
-    if not args.no_plot:
+    if plot:
         plot_xerr(out / f"xerr_{name}.png", rollout.X_err, DT, f"X_err, case {name} (Kp, Ki diag. "
                   f"{np.diag(controller.Kp).tolist()}, {np.diag(controller.Ki).tolist()})")  # fmt: skip
-    wall = time.perf_counter() - start
+
+
+def _results(rollout: Rollout, offset: tuple[float, float], timing: RunTiming) -> dict[str, Any]:
+    """The ``[results]`` section of the log: errors, verdict and the measured seconds."""
     v = rollout.verdict
-    angle, dist = pose_offset(config0, rollout.reference.poses[0])
+    angle, dist = offset
     final_err = rollout.X_err[-1]
-    results = {
+    return {
         "steps": len(rollout.configs) - 1,
         "rows": len(rollout.configs),
         "initial_error_deg_m": f"{np.degrees(angle):.1f} deg, {dist:.3f} m",
@@ -262,40 +352,51 @@ def cmd_run(args: argparse.Namespace) -> int:
         "success": v.success,
         "verdict": v.reason,
         "final_cube": tuple(round(x, 4) for x in v.final_cube),
-        "wall_time_s": round(wall, 3),
+        "wall_time_s": round(timing.wall, 3),
+        "compile_time_s": round(timing.compile, 3),
+        "control_loop_s": round(timing.loop, 4),
     }
-    params = {
-        "case": name,
+
+
+def _parameters(args: argparse.Namespace, setup: RunSetup, rollout: Rollout) -> dict[str, Any]:
+    """The ``[parameters]`` section of the log: everything the run was given."""
+    task, controller, limits = setup.task, setup.controller, setup.limits
+    reference = rollout.reference
+    return {
+        "case": setup.case.name,
         "cube_initial": task.cube_initial,
         "cube_goal": task.cube_goal,
         "Kp": controller.Kp,
         "Ki": controller.Ki,
-        "joint_limit_method": method,
-        "controller": kind,
+        "joint_limit_method": setup.method,
+        "controller": setup.kind,
         "solver": controller.solver,
         "integral_limit": controller.integral_limit,
         "joint_limits_lower": limits.lower,
         "joint_limits_upper": limits.upper,
-        "speed_limit": speed_limit,
+        "speed_limit": setup.speed_limit,
         "k": args.k,
-        "initial_config": config0,
+        "initial_config": setup.config0,
         "T_ce_grasp": task.T_ce_grasp,
         "T_ce_standoff": task.T_ce_standoff,
-        "trajectory": rollout.reference.describe() if hasattr(rollout.reference, "describe") else traj_kwargs,
-        "segment_durations_s": rollout.reference.durations,
+        "trajectory": reference.describe() if hasattr(reference, "describe") else setup.trajectory,
+        "segment_durations_s": reference.durations,
         "config_file": str(args.config) if args.config else None,
     }
-    command = "youbot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    atomic_write_text(out / f"log_{name}.txt", format_log(command, params, results))
-    print(
+
+
+def _summary(name: str, results: dict[str, Any], v: RolloutVerdict, timing: RunTiming, out: Path) -> str:
+    """The one line ``youbot run`` prints: the verdict, then the measured seconds."""
+    compiled = f"compile {timing.compile:.2f} s, once; " if timing.compile > 0 else ""
+    return (
         f"{name}: {results['steps']} steps, final |Xerr| {results['final_xerr_norm']:.2e}, "
         f"{'grasped' if v.grasped else 'not grasped'}, {'placed' if v.placed else 'not placed'} "
-        f"-> {'SUCCESS' if v.success else 'FAILURE'} ({v.reason}); wall {wall:.2f} s; files in {out}"
+        f"-> {'SUCCESS' if v.success else 'FAILURE'} ({v.reason}); wall {timing.wall:.2f} s "
+        f"({compiled}control loop {timing.loop:.3f} s); files in {out}"
     )
-    return 0 if v.success else 1
 
 
-def _max_after_segment1(rollout: Any) -> float:
+def _max_after_segment1(rollout: Rollout) -> float:
     later = rollout.X_err[rollout.segment[:-1] >= 1]
     return float(np.linalg.norm(later, axis=1).max()) if len(later) else 0.0
 

@@ -34,7 +34,8 @@ class Rollout:
         segment: (M,) reference segment index (0..7) of each row.
         reference: the reference trajectory the run tracked.
         verdict: the cube model's grasp / place verdict.
-        wall_time: seconds spent in the control loop.
+        wall_time: seconds spent in the control loop (the kernel call, without numba's compile or
+            cache load of the first call in a process).
     """
 
     configs: Array
@@ -80,6 +81,8 @@ def run_capstone(
     poses = np.ascontiguousarray(traj.poses)
     q0 = np.array(config0, dtype=np.float64)
     Kp, Ki, geo = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), _geo(GEOMETRY)
+    # One step first, so the timed call below neither compiles nor loads the kernel (first call).
+    K.pi_rollout(q0, poses[:2], Kp, Ki, settings, geo, configs[:2], X_err[:1], blocked[:1])
     start = time.perf_counter()
     K.pi_rollout(q0, poses, Kp, Ki, settings, geo, configs, X_err, blocked)
     wall = time.perf_counter() - start

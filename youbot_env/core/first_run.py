@@ -1,0 +1,155 @@
+"""The first run after an install compiles the numba kernels once: say so first, measure it, remember it.
+
+The kernels are ``numba.njit(cache=True)`` dispatchers: the first process that calls them compiles
+them (tens of seconds on a 2-core machine) and stores the machine code in numba's cache; later
+processes load it in well under a second. numba cannot tell beforehand which of the two a call will
+do, so this module keeps its own record: a stamp file per job (``what``), written after that job
+has run its kernels once. Its name holds a hash of everything numba's cache depends on that we
+can see: the package version, the Python and numba versions, and the path, size, modification
+time and bytes of each kernel source file (numba recompiles when any of these changes; a changed
+source shows the notice once more for every job). It lives in numba's cache directory when
+``NUMBA_CACHE_DIR`` is set (so a fresh one shows the notice again), else in the per-user cache
+directory ``$XDG_CACHE_HOME/youbot_env`` (default ``~/.cache/youbot_env``). If numba's own cache
+is deleted behind the stamp's back, the compile is not announced, but :func:`compile_timer` still
+measures it.
+
+A job calls, in this order::
+
+    notice_compile("youbot run", seconds=25.0)  # before the first kernel call: one WARNING if new
+    with compile_timer() as compiled:  # numba's seconds spent compiling (not loading) inside
+        ...  # the work that calls the kernels
+    mark_compiled("youbot run")  # after it succeeded: later runs say nothing
+
+The notice is logged through ``logging.getLogger("youbot_env")`` at WARNING, which Python shows on
+stderr when the application has not configured logging.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba
+from numba.core import event
+
+logger = logging.getLogger("youbot_env")
+
+_PACKAGE = Path(__file__).resolve().parent.parent
+KERNEL_SOURCES: tuple[Path, ...] = (_PACKAGE / "core" / "_kernels.py", _PACKAGE / "sim" / "_kernels.py")
+"""The source files of every numba kernel of the package (what numba's cache is keyed on)."""
+
+
+def stamp_dir() -> Path:
+    """The folder of the stamps: ``NUMBA_CACHE_DIR`` if set, else the per-user cache folder."""
+    if numba.config.CACHE_DIR:
+        return Path(numba.config.CACHE_DIR)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "youbot_env"
+
+
+def _key(what: str) -> str:
+    """Hex digest of the job name, the versions and the kernel sources (path, size, mtime, bytes)."""
+    from youbot_env import __version__
+
+    h = hashlib.sha256()
+    for part in (what, __version__, sys.version, numba.__version__):
+        h.update(part.encode() + b"\0")
+    for path in KERNEL_SOURCES:
+        st = path.stat()
+        h.update(f"{path}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:20]
+
+
+def stamp_path(what: str) -> Path:
+    """The stamp file of job ``what`` for the current versions and kernel sources."""
+    slug = re.sub(r"[^A-Za-z0-9]+", "-", what).strip("-").lower() or "job"
+    return stamp_dir() / f"youbot_env-kernels-{slug}-{_key(what)}.stamp"
+
+
+def is_compiled(what: str) -> bool:
+    """Whether job ``what`` has run its kernels once with the current versions and sources."""
+    return stamp_path(what).is_file()
+
+
+def notice_compile(what: str, seconds: float) -> bool:
+    """Log one WARNING that ``what`` compiles its kernels now, if it has not done so before.
+
+    Call it before the first kernel call, so the line comes before the wait.
+
+    Args:
+        what: the job, as the user knows it (``"youbot run"``); it also names the stamp.
+        seconds: how long the compile takes, measured on a 2-core machine, s.
+
+    Returns:
+        True if the notice was logged (no stamp yet), False on a warm cache.
+    """
+    if is_compiled(what):
+        return False
+    logger.warning(
+        "youbot-env: %s compiles its numba kernels once (about %.0f s on a 2-core machine); "
+        "later runs load them from numba's cache",
+        what,
+        seconds,
+    )
+    return True
+
+
+def mark_compiled(what: str) -> Path | None:
+    """Write the stamp of ``what`` (atomically), after its kernels ran; later notices stay silent.
+
+    Returns:
+        The stamp path, or None if the folder is not writable (the notice then shows again).
+    """
+    path = stamp_path(what)
+    if path.is_file():
+        return path
+    text = json.dumps({"what": what, "sources": [str(p) for p in KERNEL_SOURCES], "numba": numba.__version__})
+    tmp: str | None = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text + "\n")
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        logger.debug("youbot-env: cannot write the compile stamp %s: %s", path, exc)
+        return None
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+@dataclass
+class CompileTime:
+    """Seconds numba spent compiling inside a :func:`compile_timer` block (0.0: all loaded or warm)."""
+
+    seconds: float = 0.0
+
+
+@contextmanager
+def compile_timer() -> Iterator[CompileTime]:
+    """Measure the wall time numba spends compiling (not loading from its cache) inside the block.
+
+    Uses numba's documented event API (``numba.core.event``, event ``"numba:compile"``, broadcast
+    only when a dispatcher compiles; nested compiles count once). The result is filled in when the
+    block ends.
+    """
+    measured = CompileTime()
+
+    def add(duration: float) -> None:
+        measured.seconds += duration
+
+    with event.install_timer("numba:compile", add):
+        yield measured
