@@ -4,7 +4,7 @@ This is the baseline ``bench_capstone.py`` times as a whole process, the way pub
 solutions are written: import numpy and modern_robotics, build the 8-segment reference segment by
 segment with ``mr.ScrewTrajectory``, run the feedforward + PI loop one step at a time with
 ``FKinBody`` / ``JacobianBody`` / ``MatrixLog6`` / ``Adjoint`` / ``np.linalg.pinv`` / NextState
-(``oracle``, the package's mr-based test oracle), then write the Scene 8 reference,
+(``tests/oracle.py``, the package's mr-based test oracle), then write the Scene 8 reference,
 the Scene 6 configurations and the X_err log with ``np.savetxt``.
 
 It runs the same task as ``youbot run best``: the same initial configuration, cube poses, grasp
@@ -12,7 +12,7 @@ frames, gains (Kp = 4, Ki = 0.2), speed limit and segment durations (the duratio
 ``youbot_env.core.trajectory``, written out here with mr calls), so both runs have 2594 control steps.
 Like most public solutions it applies no joint limits and solves with the plain pseudo-inverse.
 It imports only numpy, modern_robotics and the package's numpy-only modules (params, cases,
-oracle): no numba, no gymnasium.
+``tests/oracle.py``): no numba, no gymnasium.
 
 Usage: ``python benchmarks/mr_solution.py [--out DIR]``; prints the steps, the final |X_err| and
 the seconds spent.
@@ -22,11 +22,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
 import modern_robotics as mr
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the oracle lives with the tests
 from oracle import mr_control_step
 
 from youbot_env.core.cases import CASES, INITIAL_CONFIG

@@ -3,6 +3,9 @@
 ``eval`` and ``train`` (residual RL) are added by ``agents``/``train`` when installed.
 Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line.
 
+The first ``run`` / ``check`` after an install compiles the numba kernels (numba's cache keeps
+them); each says so on stderr before it starts (``core.first_run``), and ``run`` reports the
+compile seconds apart from the control loop's.
 """
 
 from __future__ import annotations
@@ -239,13 +242,12 @@ class RunTiming:
     loop: float
 
 
-FIRST_RUN = "youbot run"
-"""The job name of ``youbot run`` in the compile notice and its stamp (``core.first_run``)."""
+COMPILE_SECONDS: dict[str, float] = {"youbot run": 25.0, "youbot check": 6.0}
+"""How long each command's first run after an install compiles its numba kernels, s.
 
-FIRST_RUN_SECONDS = 25.0
-"""How long the first ``youbot run`` compiles its kernels on a 2-core machine, s (measured below).
-
-``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot --out /tmp/r`` prints ``compile X s``.
+The figure its compile notice quotes (``core.first_run``); the command names its stamp. Measured on
+the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``: ``youbot run best --no-plot``
+prints ``compile X s``; ``youbot check`` as the process time less a warm run's.
 """
 
 _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
@@ -266,12 +268,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
     setup = _setup_run(args)
-    notice_compile(FIRST_RUN, FIRST_RUN_SECONDS)
+    notice_compile("youbot run", COMPILE_SECONDS["youbot run"])
     start = time.perf_counter()
     with compile_timer() as compiled:
         rollout = run_capstone(setup.task, setup.config0, setup.controller, k=args.k, **setup.trajectory)
         offset = pose_offset(setup.config0, rollout.reference.poses[0])
-    mark_compiled(FIRST_RUN)
+    mark_compiled("youbot run")
     _write_deliverables(args.out, setup, rollout, plot=not args.no_plot)
     timing = RunTiming(time.perf_counter() - start, compiled.seconds, rollout.wall_time)
     results = _results(rollout, offset, timing)
@@ -404,14 +406,18 @@ def _max_after_segment1(rollout: Rollout) -> float:
 def cmd_check(args: argparse.Namespace) -> int:
     """``youbot check``: judge any Scene 6 CSV with the cube model."""
     from youbot_env.capstone.check_csv import check_file
+    from youbot_env.core.first_run import mark_compiled, notice_compile
 
+    speed_limit, dt = checks.positive(args.speed_limit, "--speed-limit"), checks.positive(args.dt, "--dt")
+    notice_compile("youbot check", COMPILE_SECONDS["youbot check"])
     report = check_file(
         args.file,
         cube_initial=tuple(args.cube_initial) if args.cube_initial else None,
         cube_goal=tuple(args.cube_goal) if args.cube_goal else None,
-        speed_limit=checks.positive(args.speed_limit, "--speed-limit"),
-        dt=checks.positive(args.dt, "--dt"),
+        speed_limit=speed_limit,
+        dt=dt,
     )
+    mark_compiled("youbot check")
     print(report.text())
     if args.json:
         from youbot_env.capstone.report import atomic_write_text
