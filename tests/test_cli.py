@@ -289,3 +289,16 @@ def test_compile_timer_counts_compiles_not_cached_calls():
         assert add_one(2) == 3
     assert first.seconds > 0.0
     assert second.seconds == 0.0
+
+
+def test_run_summary_says_compile_apart_from_the_control_loop():
+    from types import SimpleNamespace
+
+    from youbot_env.capstone.cli import RunTiming, _summary
+
+    v = SimpleNamespace(grasped=True, placed=True, success=True, reason="ok")
+    results = {"steps": 2594, "final_xerr_norm": 3.1e-3}
+    first = _summary("best", results, v, RunTiming(wall=21.5, compile=21.2, loop=0.0081), Path("out"))
+    warm = _summary("best", results, v, RunTiming(wall=0.3, compile=0.0, loop=0.0081), Path("out"))
+    assert first.endswith("; wall 21.50 s (compile 21.20 s, once; control loop 0.008 s); files in out")
+    assert warm.endswith("; wall 0.30 s (control loop 0.008 s); files in out")
