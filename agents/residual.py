@@ -95,8 +95,12 @@ def _frame(obs: Array, p: slice, axes: slice) -> Array:
     """(n, 4, 4) the frame of an observation's position and x, y axes (z = x cross y)."""
     T = np.zeros((obs.shape[0], 4, 4))
     xy = obs[:, axes].reshape(-1, 2, 3)
-    T[:, :3, 0], T[:, :3, 1] = xy[:, 0], xy[:, 1]
-    T[:, :3, 2] = np.cross(xy[:, 0], xy[:, 1])
+    x, y = xy[:, 0], xy[:, 1]
+    T[:, :3, 0], T[:, :3, 1] = x, y
+    # x cross y, written out: the products and differences of np.cross, without its overhead.
+    T[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+    T[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+    T[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
     T[:, :3, 3] = obs[:, p]
     T[:, 3, 3] = 1.0
     return T
@@ -135,15 +139,30 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
     o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
     if o.ndim != 2 or o.shape[1] != OBS_DIM:
         raise ValueError(f"obs must have shape (n, {OBS_DIM}), got {np.shape(obs)}")
-    T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
-    T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
-    X_d = _pose(o, _IX["X_d_R"], _IX["X_d_p"])
-    pick = T_ec @ trans_inv(T_sc_believed) @ X_d
-    place = T_eg @ trans_inv(T_sg) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP)
-    held = o[:, _IX["gripper"]][:, 0] > 0.5
-    e = log6(np.where(held[:, None, None], place, pick))
+    n = o.shape[0]
+    T_sc_believed, T_sg = np.broadcast_to(T_sc_believed, (n, 4, 4)), np.broadcast_to(T_sg, (n, 4, 4))
+    err = x_err(o)  # the released lanes keep it
     released = np.argmax(o[:, _IX["segment"]], axis=1) >= RELEASED_SEGMENT
-    return np.where(released[:, None], x_err(o), e)
+    held = o[:, _IX["gripper"]][:, 0] > 0.5
+    E = np.empty((n, 4, 4))
+    # Each lane's products alone (row subsets of the same stacked matmuls, so the same bits).
+    for lanes, place in ((~held & ~released, False), (held & ~released, True)):
+        if lanes.any():
+            E[lanes] = _reanchored(o[lanes], T_sc_believed[lanes], T_sg[lanes], place)
+    active = ~released
+    if active.any():
+        err[active] = log6(E[active])
+    return err
+
+
+def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Array:
+    """(n, 4, 4) E of the module docstring: the pick's (gripper open) or the place's (cube held)."""
+    T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
+    X_d = _pose(o, _IX["X_d_R"], _IX["X_d_p"])
+    if not place:
+        return T_ec @ trans_inv(T_sc_believed) @ X_d
+    T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
+    return T_eg @ trans_inv(T_sg) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP)
 
 
 def observation_features(obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array) -> NDArray[np.float32]:

@@ -1,9 +1,15 @@
-"""``ResidualVecEnv``: ``ResidualPI`` for SB3's ``VecEnv`` over the native batched engine.
+"""The residual agent on N lanes of one batched engine: ``ResidualVecEnv`` and ``ResidualAgent``.
 
-The same functions as :mod:`agents.residual` (``task_error``, ``observation_features``,
-``task_reward``) on all N lanes at once, over :class:`youbot_env.envs.sb3.YoubotSB3VecEnv`, so
-training steps N envs in one call with no per-env Python env. Lane i matches
-``ResidualPI(gym.make(env_id))`` reset with seed s + i (``tests/test_residual.py``).
+Both run the functions of :mod:`agents.residual` (``task_error``, ``observation_features``,
+``Mixer``, ``task_reward``) on all N lanes at once (``lane_features``):
+
+- ``ResidualVecEnv`` is ``ResidualPI`` for SB3's ``VecEnv`` over
+  :class:`youbot_env.envs.sb3.YoubotSB3VecEnv` (training: N envs in one call, no per-env Python
+  env). Lane i matches ``ResidualPI(gym.make(env_id))`` reset with seed s + i
+  (``tests/test_residual.py``).
+- ``ResidualAgent`` is a trained residual model as a policy of the env's own observations: its
+  ``predict`` takes the (N, 86) observations of any vector env over an engine and returns the
+  env actions (PI plus residual), so ``train.evaluate`` scores it with the loop it runs for PI.
 
 SB3 resets a finished env within the step; its ``terminal_observation`` is turned into an
 agent observation with the believed cube and goal of the episode that ended (kept from before
@@ -48,6 +54,21 @@ from .residual import (
 Array = NDArray[np.float64]
 
 
+def lane_features(
+    obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer
+) -> tuple[NDArray[np.float32], Array, Array]:
+    """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, PI command, task error (N, 6)).
+
+    Args:
+        obs: (N, D) env observations.
+        frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
+        mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
+    """
+    a = mixer.observe(obs)
+    err = task_error(obs, *frames)
+    return observation_features(obs, a, err), a, err
+
+
 class ResidualVecEnv(VecEnvWrapper):
     """N residual envs of one batched engine (see the module docstring).
 
@@ -90,19 +111,12 @@ class ResidualVecEnv(VecEnvWrapper):
         self._tracking_weight = task_weight_of(self.engine.config, task_weight)
         self._frames = believed_frames(self.engine)
 
-    def _features(
-        self, obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer
-    ) -> tuple[NDArray[np.float32], Array, Array]:
-        a = mixer.observe(obs)
-        err = task_error(obs, *frames)
-        return observation_features(obs, a, err), a, err
-
     def reset(self) -> NDArray[np.float32]:
         """Reset every env (seeds from ``seed``); agent observations (N, D + d + 12)."""
         obs = self.venv.reset()
         self.reset_infos = self.venv.reset_infos
         self._frames = believed_frames(self.engine)
-        out, self.pi_action, _ = self._features(obs, self._frames, self.mixer)
+        out, self.pi_action, _ = lane_features(obs, self._frames, self.mixer)
         return out
 
     def step_async(self, actions: NDArray[Any]) -> None:
@@ -119,11 +133,11 @@ class ResidualVecEnv(VecEnvWrapper):
             T_sc, T_sg = old[0].copy(), old[1].copy()
             T_sc[done_lanes], T_sg[done_lanes] = believed_frames(self.engine, done_lanes)
             self._frames = (T_sc, T_sg)
-        out, self.pi_action, err = self._features(obs, self._frames, self.mixer)
+        out, self.pi_action, err = lane_features(obs, self._frames, self.mixer)
         done_idx = np.flatnonzero(dones)
         if done_idx.size:
             term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
-            t_out, _, t_err = self._features(term, (old[0][done_idx], old[1][done_idx]), self.term_mixer)
+            t_out, _, t_err = lane_features(term, (old[0][done_idx], old[1][done_idx]), self.term_mixer)
             err = err.copy()
             err[done_idx] = t_err  # the reward of a finished step is about its own last state
             for k, i in enumerate(done_idx):
@@ -137,4 +151,73 @@ class ResidualVecEnv(VecEnvWrapper):
         return out, np.asarray(rewards, dtype=np.float32), dones, infos
 
 
-__all__ = ["ResidualVecEnv"]
+class ResidualAgent:
+    """A trained residual model as a policy of N engine lanes' own observations.
+
+    ``predict`` forms the agent's observations of the lanes (``lane_features``, the believed
+    frames re-planned for the lanes that start an episode), asks the model for its residuals
+    in one batched forward pass, and returns the env actions ``Mixer.env_action``: what
+    ``ResidualVecEnv`` sends to the engine for the same model (tests/test_evaluate.py).
+
+    Args:
+        model: has SB3's ``predict(observation, deterministic=...)`` on (N, D + pi_dim + 12) batches.
+        engine: the ``youbot_env.sim.engine.Engine`` whose lanes make the observations (its
+            believed cube starts and goals anchor the task error; its settings give the PI).
+        residual_scale: the model's residual scale, > 0.
+        space: the model's residual space, ``"speeds"`` or ``"twist"``; None: the engine's
+            ``control_mode``.
+
+    Raises:
+        ValueError: as ``ResidualPI`` for a bad scale or space.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        engine: Any,
+        residual_scale: float = DEFAULT_RESIDUAL_SCALE,
+        space: ResidualSpace | None = None,
+    ) -> None:
+        space = engine.control_mode if space is None else space
+        scale = check_residual_args(residual_scale, space, engine.control_mode, "task")
+        self.model, self.engine = model, engine
+        self.mixer = Mixer(FeedforwardPIPolicy(engine), scale, space, engine.config.twist_scale)
+        n = engine.n
+        self._frames = (np.tile(np.eye(4), (n, 1, 1)), np.tile(np.eye(4), (n, 1, 1)))
+        self._planned = np.zeros(n, dtype=bool)
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[Array, Any]:
+        """(N, d) env actions (float64, in [-1, 1]) of the lanes' (N, D) observations.
+
+        Args:
+            observation: (N, D) env observations, row i from engine lane i.
+            state: passed through (the model is not recurrent).
+            episode_start: (N,) bool, the lanes whose observation is the first of an episode
+                (their believed frames are re-read from the engine); None: every lane.
+            deterministic: passed to the model's ``predict``.
+
+        Raises:
+            ValueError: observations that are not (N, D) for the engine's N lanes.
+        """
+        obs = np.asarray(observation)
+        n = self.engine.n
+        if obs.ndim != 2 or obs.shape[0] != n:
+            raise ValueError(f"observation must have shape ({n}, D), one row per lane, got {obs.shape}")
+        start = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
+        lanes = np.flatnonzero(start | ~self._planned)
+        if lanes.size:
+            self._frames[0][lanes], self._frames[1][lanes] = believed_frames(self.engine, lanes)
+            self._planned[lanes] = True
+        agent_obs, pi_command, _ = lane_features(obs, self._frames, self.mixer)
+        residual, _ = self.model.predict(agent_obs, deterministic=deterministic)
+        a = np.asarray(residual, dtype=np.float64).reshape(n, -1)
+        return self.mixer.env_action(pi_command, a), state
+
+
+__all__ = ["ResidualAgent", "ResidualVecEnv", "lane_features"]

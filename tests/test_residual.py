@@ -1,9 +1,11 @@
-"""Residual RL: the ResidualPI wrapper, ``youbot train`` / ``youbot eval`` and their statistics."""
+"""Residual RL: the ResidualPI wrapper, and ``youbot train`` / ``youbot eval`` end to end.
+
+The evaluation loop and its statistics: tests/test_evaluate.py.
+"""
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import gymnasium as gym
@@ -17,7 +19,9 @@ from youbot_env.capstone.cli import main
 pytest.importorskip("stable_baselines3")
 
 from agents.residual_vec import ResidualVecEnv
-from train.cli import EVAL_KEYS, evaluate, load_hyperparams, load_policy, wilson_interval
+from train.config import load_hyperparams
+from train.models import load_policy
+from train.stats import EVAL_KEYS
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 TINY = {
@@ -191,16 +195,6 @@ def test_vector_residual_lanes_equal_single_residual_envs(kw: dict) -> None:
     assert step == 60
 
 
-def test_batched_eval_equals_one_by_one() -> None:
-    kw = {"max_episode_steps": 1500}
-    batched, _ = evaluate("pi", PERTURBED, 3, 5, kw)
-    one_by_one, _ = evaluate("pi", PERTURBED, 3, 5, kw, record_dir=None, video_dir=None, batched=False)
-    for key in ("successes", "mean_tracking_error", "max_tracking_error", "joint_limit_contacts"):
-        assert batched[key] == pytest.approx(one_by_one[key], rel=1e-9), key
-    assert batched["mean_grasp_error"] == pytest.approx(one_by_one["mean_grasp_error"], rel=1e-9)
-    assert batched["mean_grasp_error"] is not None
-
-
 def test_bad_wrapper_arguments() -> None:
     with pytest.raises(ValueError, match="residual_scale must be"):
         make_residual_env("YoubotPickAndPlace-v0", residual_scale=0.0)
@@ -212,23 +206,6 @@ def test_bad_wrapper_arguments() -> None:
         make_residual_env("YoubotPickAndPlace-v0", task_weight=-1.0)
     with pytest.raises(ValueError, match="flat Box"):
         make_residual_env("YoubotPickAndPlaceGoal-v0")
-
-
-# --- statistics -----------------------------------------------------------------------------
-
-
-def test_wilson_interval_known_value() -> None:
-    low, high = wilson_interval(45, 50)
-    z = 1.959963984540054
-    p, n = 0.9, 50
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    assert (low, high) == pytest.approx((centre - half, centre + half), abs=1e-15)
-    assert (round(low, 4), round(high, 4)) == (0.7864, 0.9565)
-    assert wilson_interval(0, 10)[0] == 0.0
-    assert wilson_interval(10, 10)[1] == 1.0
-    with pytest.raises(ValueError, match="successes"):
-        wilson_interval(3, 2)
 
 
 # --- the CLI --------------------------------------------------------------------------------
@@ -369,15 +346,3 @@ def test_eval_video(tmp_path: Path) -> None:
     argv = ["eval", "--policy", "pi", "--env", PERTURBED, "--episodes", "1", "--max-episode-steps", "20"]
     assert main([*argv, "--video", str(tmp_path / "video")]) == 0
     assert [p.suffix for p in (tmp_path / "video").glob("*.mp4")] == [".mp4"]
-
-
-@pytest.mark.parametrize(("name", "least"), [("ppo_perturbed", 11), ("sac_perturbed", 8)])
-def test_shipped_residual_model_beats_pi_on_perturbed_seeds(name: str, least: int) -> None:
-    # The README's models (agents/models/*) on seeds 1000-1011, where PI fails 6 (PPO scores 12,
-    # SAC 9 here), touching the joint limits no more often per step than PI.
-    model = Path(__file__).parents[1] / "agents" / "models" / name / "model.zip"
-    doc, _ = evaluate(str(model), PERTURBED, 12, 1000)
-    pi, _ = evaluate("pi", PERTURBED, 12, 1000)
-    assert doc["successes"] >= least and pi["successes"] <= 7, (doc["successes"], pi["successes"])
-    assert doc["joint_limit_contacts_per_1k_steps"] <= pi["joint_limit_contacts_per_1k_steps"]
-    assert doc["joint_limit_contacts"] <= pi["joint_limit_contacts"] + 3

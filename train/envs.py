@@ -1,0 +1,96 @@
+"""The envs of training and evaluation, built from an env id, its kwargs and a residual setting.
+
+``residual`` below is the ``ResidualPI`` argument mapping a model's sidecar names
+(``models.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
+the PI controller.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Any
+
+
+def check_env_id(env_id: str) -> None:
+    """Raise ``ValueError`` naming ``env_id`` and the youbot ids if Gymnasium does not know it."""
+    import gymnasium as gym
+
+    import youbot_env
+
+    module, _, name = env_id.rpartition(":")
+    try:
+        if module:  # gym.make's "module:id" form imports the module first
+            importlib.import_module(module)
+        gym.spec(name)
+    except (gym.error.Error, ImportError) as exc:
+        raise ValueError(
+            f"unknown env id {env_id!r} ({exc}); youbot ids: {', '.join(youbot_env.ENV_IDS)}"
+        ) from None
+
+
+def is_native(env_id: str) -> bool:
+    """True when ``env_id`` has the batched engine's vector env (a ``vector_entry_point``)."""
+    import gymnasium as gym
+
+    return gym.spec(env_id.rpartition(":")[2]).vector_entry_point is not None
+
+
+def make_env(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    residual: dict[str, Any] | None = None,
+    render_mode: str | None = None,
+    record_dir: Path | None = None,
+) -> Any:
+    """One env: ``gym.make`` (+ ``RecordRollout`` into ``record_dir``) (+ ``ResidualPI`` of ``residual``)."""
+    import gymnasium as gym
+
+    from youbot_env.envs.wrappers import RecordRollout
+
+    check_env_id(env_id)
+    kwargs = dict(env_kwargs)
+    if render_mode is not None:
+        kwargs["render_mode"] = render_mode
+    env = gym.make(env_id, **kwargs)
+    if record_dir is not None:
+        env = RecordRollout(env, record_dir)
+    if residual is not None:
+        from agents.residual import ResidualPI
+
+        env = ResidualPI(env, **residual)
+    return env
+
+
+def make_lanes(env_id: str, env_kwargs: dict[str, Any], n: int) -> Any:
+    """N envs of one batched engine: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``."""
+    import gymnasium as gym
+
+    check_env_id(env_id)
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
+
+
+def make_sb3_vec_env(
+    env_id: str, env_kwargs: dict[str, Any], residual: dict[str, Any], n: int, seed: int
+) -> Any:
+    """N seeded training envs with SB3's VecEnv API (lane i gets seed + i at the first ``reset``).
+
+    ``ResidualVecEnv`` lanes of one engine under a ``VecMonitor`` when the id has them, else SB3's
+    ``make_vec_env`` of N ``make_env`` envs (each under a ``Monitor``) in a ``DummyVecEnv``.
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    check_env_id(env_id)
+    if not is_native(env_id):
+        return make_vec_env(
+            lambda: make_env(env_id, env_kwargs, residual), n_envs=n, seed=seed, vec_env_cls=DummyVecEnv
+        )
+    from agents.residual_vec import ResidualVecEnv
+
+    venv = VecMonitor(ResidualVecEnv(n, env_id.rpartition(":")[2], **residual, **env_kwargs))
+    venv.seed(seed)
+    return venv
+
+
+__all__ = ["check_env_id", "is_native", "make_env", "make_lanes", "make_sb3_vec_env"]

@@ -1,0 +1,268 @@
+"""``youbot eval``'s evaluation: one loop over the arrays of a vector env, episode i with seed S + i.
+
+``run_lanes`` runs one episode in every lane of a Gymnasium vector env (lane i reset with seed
+S + i) and reads what it scores from the step's arrays: ``info["is_success"]``,
+``info["joint_limit_contacts_total"]``, ``info["Xerr"]`` (N, 6) and ``info["cube_event"]``.
+The policy is anything with SB3's ``predict(observation, state, episode_start, deterministic)``
+on (N, D) batches, one forward pass for all lanes: ``agents.FeedforwardPIPolicy``, or a trained
+residual model as ``agents.residual_vec.ResidualAgent``.
+
+``evaluate`` runs the episodes as the N lanes of one batched engine
+(``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``). Lane i of that
+engine is the single env reset with seed S + i, so these are the episodes of a one-by-one run;
+when CSVs or videos are recorded (the recording wrappers wrap one env), or the id has no
+vector entry point, the same loop runs one episode at a time on a one-env ``SyncVectorEnv``.
+
+Example:
+    >>> doc, stats = evaluate("pi", "YoubotPickAndPlace-v0", 2, 1000)
+    >>> doc["successes"], stats.length.shape
+    (2, (2,))
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .envs import check_env_id, is_native, make_env, make_lanes
+from .models import load_policy, residual_of
+from .stats import EpisodeStats, summarize
+
+Array = NDArray[np.float64]
+
+
+def grasp_error(obs: NDArray[Any]) -> Array:
+    """(n,) distance of the seen cube centre from the grasp point of {e}, m, of (n, >= 86) observations."""
+    from youbot_env.core.task import Task
+    from youbot_env.sim.engine import OBS_INDEX
+
+    o = np.asarray(obs, dtype=np.float64)
+    target = np.linalg.inv(Task().T_ce_grasp)[:3, 3]
+    return np.linalg.norm(o[:, OBS_INDEX["cube_p"]] - target, axis=1)
+
+
+class _Tally:
+    """Running per-lane sums of an evaluation (lanes that ended are no longer counted)."""
+
+    def __init__(self, xerr0: Array) -> None:
+        from youbot_env.core.cube import CubeEvent
+
+        n = xerr0.shape[0]
+        err = np.linalg.norm(xerr0, axis=1)
+        self.err_sum, self.err_max, self.count = err.copy(), err.copy(), np.ones(n)
+        self.length = np.zeros(n, dtype=np.int64)
+        self.ret = np.zeros(n)
+        self.grasp = np.full(n, np.nan)
+        self.success = np.zeros(n, dtype=bool)
+        self.contacts = np.zeros(n, dtype=np.int64)
+        self.closing = (int(CubeEvent.CAPTURED), int(CubeEvent.CLOSED_ON_NOTHING))
+
+    def step(self, live: NDArray[np.bool_], obs: NDArray[Any], reward: Array, info: dict[str, Any]) -> None:
+        """Count a step of the ``live`` lanes: length, return, |X_err|, the grasp error when closing."""
+        self.length += live
+        self.count += live
+        np.add(self.ret, reward, out=self.ret, where=live)
+        err = np.linalg.norm(info["Xerr"], axis=1)
+        np.add(self.err_sum, err, out=self.err_sum, where=live)
+        np.maximum(self.err_max, err, out=self.err_max, where=live)
+        event = info["cube_event"]
+        closed = live & ((event == self.closing[0]) | (event == self.closing[1])) & np.isnan(self.grasp)
+        if closed.any():
+            self.grasp[closed] = grasp_error(_flat(obs)[closed])
+
+    def end(self, ended: NDArray[np.bool_], info: dict[str, Any]) -> None:
+        """Record the outcome of the lanes whose episode ended on this step."""
+        self.success[ended] = info["is_success"][ended]
+        self.contacts[ended] = info["joint_limit_contacts_total"][ended]
+
+    def stats(self) -> EpisodeStats:
+        """The per-episode results, lane i first."""
+        return EpisodeStats.of(
+            success=self.success,
+            length=self.length,
+            mean_xerr=self.err_sum / self.count,
+            max_xerr=self.err_max,
+            grasp_error=self.grasp[np.isfinite(self.grasp)],
+            joint_limit_contacts=self.contacts,
+            ret=self.ret,
+        )
+
+
+def _flat(obs: Any) -> NDArray[Any]:
+    """The flat observations of a batch (the goal env's ``"observation"`` entry)."""
+    return obs["observation"] if isinstance(obs, dict) else obs
+
+
+def run_lanes(envs: Any, policy: Any, seed: int, deterministic: bool = True) -> EpisodeStats:
+    """One episode in every lane of ``envs``, lane i reset with seed ``seed + i``.
+
+    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP``
+    autoreset) and keep stepping until every lane has finished; those steps are not counted.
+    The |X_err| of a step is the 2-norm of ``info["Xerr"]``; an episode's mean counts its reset
+    state and every step. The grasp error is that of the observation of the step where the
+    gripper closed (``cube_event`` captured or closed on nothing).
+
+    Args:
+        envs: a Gymnasium vector env of youbot envs with ``NEXT_STEP`` autoreset (the native
+            ``YoubotPickAndPlaceVectorEnv`` or a ``SyncVectorEnv``).
+        policy: has ``predict(observation, state, episode_start, deterministic)`` on (N, D)
+            batches; ``episode_start`` marks the lanes whose observation starts an episode.
+        seed: seed of lane 0.
+        deterministic: passed to ``predict``.
+
+    Returns:
+        The ``EpisodeStats`` of the N episodes, lane order.
+    """
+    obs, info = envs.reset(seed=seed)
+    tally = _Tally(np.asarray(info["Xerr"], dtype=np.float64))
+    live = np.ones(envs.num_envs, dtype=bool)
+    start, ended = live.copy(), ~live
+    while live.any():
+        action, _ = policy.predict(obs, None, start, deterministic)
+        obs, reward, terminated, truncated, info = envs.step(action)
+        start = ended  # the lanes that ended on the previous step were reset by this one
+        ended = terminated | truncated
+        tally.step(live, obs, reward, info)
+        tally.end(ended & live, info)
+        live &= ~ended
+    return tally.stats()
+
+
+def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
+    """The policy of the engine's lanes: PI for no model, else the residual model's ``ResidualAgent``."""
+    from agents import FeedforwardPIPolicy
+
+    if model is None:
+        return FeedforwardPIPolicy(engine)
+    from agents.residual_vec import ResidualAgent
+
+    residual = residual_of(meta or {})
+    return ResidualAgent(model, engine, residual["residual_scale"], residual["space"])
+
+
+def run_batched(
+    model: Any, meta: dict[str, Any] | None, env_id: str, env_kwargs: dict[str, Any], episodes: int, seed: int
+) -> EpisodeStats:
+    """``episodes`` episodes as the lanes of one batched engine (see the module docstring)."""
+    envs = make_lanes(env_id, env_kwargs, episodes)
+    try:
+        return run_lanes(envs, agent_of(model, meta, envs.unwrapped.engine), seed)
+    finally:
+        envs.close()
+
+
+def run_one_by_one(
+    model: Any,
+    meta: dict[str, Any] | None,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    seed: int,
+    record_dir: Path | None = None,
+    video_dir: Path | None = None,
+) -> EpisodeStats:
+    """The same episodes, one at a time in a one-env ``SyncVectorEnv`` through the recording wrappers.
+
+    ``RecordRollout`` writes each episode's CSVs into ``record_dir``; ``RecordVideo`` the first
+    three episodes' MP4s into ``video_dir``. Arguments as ``run_episodes``.
+    """
+    import gymnasium as gym
+
+    def build() -> Any:
+        env = make_env(env_id, env_kwargs, None, "rgb_array" if video_dir else None, record_dir)
+        return env if video_dir is None else _record_video(env, video_dir, episodes)
+
+    envs = gym.vector.SyncVectorEnv([build])
+    try:
+        policy = agent_of(model, meta, envs.envs[0].unwrapped.engine)
+        return EpisodeStats.concatenate([run_lanes(envs, policy, seed + i) for i in range(episodes)])
+    finally:
+        envs.close()
+
+
+def _record_video(env: Any, directory: Path, episodes: int) -> Any:
+    import importlib.util
+
+    if importlib.util.find_spec("moviepy") is None:
+        raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
+    from gymnasium.wrappers import RecordVideo
+
+    n = min(3, episodes)
+    return RecordVideo(env, str(directory), episode_trigger=lambda e: e < n, disable_logger=True)
+
+
+def run_episodes(
+    model: Any,
+    meta: dict[str, Any] | None,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    seed: int,
+    record_dir: Path | None = None,
+    video_dir: Path | None = None,
+    batched: bool = True,
+) -> EpisodeStats:
+    """``run_batched`` when the id has a vector entry point and nothing is recorded, else ``run_one_by_one``.
+
+    Args:
+        model: an SB3 model, or None for the PI controller.
+        meta: the model's sidecar (``residual_scale``, ``space``); None for PI.
+        env_id: the env's Gymnasium id.
+        env_kwargs: env arguments over the id's.
+        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
+        seed: seed of episode 0.
+        record_dir: write each episode's CSVs here (one by one, ``RecordRollout``).
+        video_dir: record MP4s of the first three episodes here (one by one).
+        batched: False runs one by one even without recording (the same episodes).
+    """
+    if batched and record_dir is None and video_dir is None and is_native(env_id):
+        return run_batched(model, meta, env_id, env_kwargs, episodes, seed)
+    return run_one_by_one(model, meta, env_id, env_kwargs, episodes, seed, record_dir, video_dir)
+
+
+def evaluate(
+    spec: str,
+    env_id: str,
+    episodes: int,
+    seed: int,
+    env_kwargs: dict[str, Any] | None = None,
+    record_dir: Path | None = None,
+    video_dir: Path | None = None,
+    batched: bool = True,
+) -> tuple[dict[str, Any], EpisodeStats]:
+    """Evaluate ``"pi"`` or a model zip on ``env_id``: (``summarize`` document, per-episode stats).
+
+    Args:
+        spec: ``"pi"`` or the path of a model zip written by ``youbot train`` (its ``model.json``
+            names the env kwargs and residual settings).
+        env_id: a Gymnasium id of this package (or ``"module:id"``).
+        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
+        seed: seed of episode 0.
+        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
+        record_dir: write each episode's CSVs here (one by one).
+        video_dir: record MP4s of the first three episodes here (one by one).
+        batched: False runs one by one even without recording (the same episodes).
+
+    Raises:
+        ValueError: an unknown env id, or a bad policy file.
+        FileNotFoundError: a missing model zip or sidecar.
+    """
+    check_env_id(env_id)
+    model, meta = load_policy(spec)
+    kwargs = {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
+    stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
+    return summarize(stats, spec, env_id, seed), stats
+
+
+__all__ = [
+    "agent_of",
+    "evaluate",
+    "grasp_error",
+    "run_batched",
+    "run_episodes",
+    "run_lanes",
+    "run_one_by_one",
+]

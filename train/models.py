@@ -1,0 +1,94 @@
+"""Saved models of ``youbot train``: the SB3 classes, the ``model.json`` sidecar, loading, JSON files.
+
+The sidecar beside a model zip names what ``youbot eval`` needs to rebuild the model's env:
+``algo``, ``wrapper`` (``"ResidualPI"``), ``env_id``, ``env_kwargs``, and the residual
+arguments ``residual_scale``, ``space``, ``reward``, ``task_weight``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+from typing import Any
+
+from .config import ALGOS, positive_int
+
+SIDECAR = "model.json"
+"""File name of the sidecar, next to the model zip (or one folder up, for checkpoints)."""
+
+
+def require_rl(torch_threads: int | None = None) -> None:
+    """ImportError saying what to install unless SB3 and torch are; set torch's thread count.
+
+    Args:
+        torch_threads: torch's intra-op threads (None: leave torch's default).
+    """
+    for mod in ("stable_baselines3", "torch"):
+        if importlib.util.find_spec(mod) is None:
+            raise ImportError(f"{mod} is not installed: pip install 'youbot-env[rl]'")
+    if torch_threads is not None:
+        import torch
+
+        # One intra-op thread: with small MLPs and a shared 2-core CPU, torch's second thread
+        # spin-waits against the env (measured: 118 SAC steps/s with 1 thread, 8 with 2).
+        torch.set_num_threads(positive_int(torch_threads, "--torch-threads"))
+
+
+def algo_class(algo: str) -> Any:
+    """The SB3 class of ``algo`` (``"sac"``, ``"ppo"`` or ``"td3"``)."""
+    import stable_baselines3 as sb3
+
+    return {"sac": sb3.SAC, "ppo": sb3.PPO, "td3": sb3.TD3}[algo]
+
+
+def read_sidecar(model_path: Path) -> dict[str, Any]:
+    """The ``model.json`` of a saved model: next to the zip, or one folder up (checkpoints).
+
+    Raises:
+        FileNotFoundError: no model file, or no sidecar.
+    """
+    if not model_path.is_file():
+        raise FileNotFoundError(f"no such model file: {model_path}")
+    for folder in (model_path.parent, model_path.parent.parent):
+        if (folder / SIDECAR).is_file():
+            return dict(json.loads((folder / SIDECAR).read_text()))
+    raise FileNotFoundError(f"no {SIDECAR} next to {model_path} (written by youbot train)")
+
+
+def write_json(path: Path, doc: Any) -> None:
+    """Write ``doc`` as indented JSON, atomically (a temporary file renamed over ``path``)."""
+    from youbot_env.capstone.report import atomic_write_text
+
+    atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
+
+
+def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
+    """The ``ResidualPI`` arguments a model's sidecar names (``reward`` "env" for older sidecars)."""
+    return {
+        "residual_scale": float(meta["residual_scale"]),
+        "space": str(meta["space"]),
+        "reward": str(meta.get("reward", "env")),
+        "task_weight": meta.get("task_weight"),
+    }
+
+
+def load_policy(spec: str) -> tuple[Any, dict[str, Any] | None]:
+    """(SB3 model, sidecar) of a model zip written by ``youbot train``; (None, None) for ``"pi"``.
+
+    Raises:
+        FileNotFoundError: no model file or sidecar.
+        ValueError: a sidecar naming an unknown algo.
+    """
+    if spec == "pi":
+        return None, None
+    require_rl()
+    path = Path(spec)
+    meta = read_sidecar(path)
+    algo = meta.get("algo")
+    if algo not in ALGOS:
+        raise ValueError(f"{path}: {SIDECAR} names algo {algo!r}, expected one of {ALGOS}")
+    return algo_class(algo).load(str(path), device="cpu"), meta
+
+
+__all__ = ["SIDECAR", "algo_class", "load_policy", "read_sidecar", "require_rl", "residual_of", "write_json"]

@@ -1,0 +1,50 @@
+"""The ``youbot eval --compare`` plot: success rates with their intervals, and tracking errors."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .stats import EpisodeStats, policy_label
+
+
+def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStats]) -> Path:
+    """Write a PNG: success rates with Wilson 95 % intervals, and per-episode mean |X_err| boxes.
+
+    Args:
+        path: the PNG to write (atomically: a temporary file renamed over it).
+        docs: one ``summarize`` document per policy.
+        stats: the ``EpisodeStats`` of each document, same order.
+
+    Returns:
+        ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [policy_label(d["policy"]).replace("/", "/\n") for d in docs]  # two lines: no overlap
+    rates = np.array([d["success_rate"] for d in docs])
+    ci = np.array([d["success_ci95"] for d in docs])
+    x = np.arange(len(docs))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(4 + 2 * len(docs), 4.5))
+    ax1.bar(x, rates, yerr=np.abs(ci.T - rates), capsize=6, color="tab:blue")
+    ax1.set(xticks=x, xticklabels=labels, ylim=(0, 1.05), ylabel="success rate (95 % Wilson CI)")
+    ax1.set_title(f"{docs[0]['env_id']}, {docs[0]['episodes']} episodes")
+    ax2.boxplot([s.mean_xerr for s in stats])
+    ax2.set_xticks(x + 1, labels)
+    ax2.set(ylabel="episode mean |X_err|", title="tracking error")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix or '.png'}")
+    fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+__all__ = ["plot_compare"]

@@ -1,0 +1,356 @@
+"""``youbot train``: residual SAC / PPO / TD3 on the PI controller with Stable-Baselines3.
+
+``plan_run`` resolves a run (hyperparameters, env, residual settings, run name); ``write_run_files``
+writes into the run's folder ``out``:
+
+- ``args.json`` (``args_resume.json`` when resuming): every argument, the run name
+  ``{env_id}__residual_{algo}__{seed}__{time}`` and the resolved hyperparameters;
+- ``model.json``: the sidecar ``youbot eval`` reads to rebuild the env of a saved model
+  (algo, wrapper, residual_scale, space, reward, task_weight, env id and kwargs).
+
+``train`` then writes TensorBoard event files (``out/<run name>_1``, with ``eval/success_rate``),
+``checkpoint/model.zip`` (+ ``checkpoint/replay_buffer.pkl`` for SAC and TD3, and
+``checkpoint/state.json``) every ``checkpoint_freq`` env steps, ``best_model.zip`` (best
+``eval/success_rate``, then lowest tracking error), ``evaluations.jsonl`` and ``model.zip``;
+every file is written to a temporary name and renamed over the old one. A resumed run loads
+``out/checkpoint`` and trains on to the same ``n_timesteps`` with ``reset_num_timesteps=False``,
+so the step count (and the TensorBoard curve) continues.
+
+Needs the ``rl`` extra (stable-baselines3, torch).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from .config import EXTRA_KEYS, OFF_POLICY, apply_overrides, load_hyperparams
+from .envs import check_env_id, make_env, make_sb3_vec_env
+from .evaluate import run_episodes
+from .models import SIDECAR, algo_class, write_json
+from .stats import summarize
+
+EVAL_SEED_BASE: int = 1_000_000
+"""Seeds of the evaluation episodes during training: EVAL_SEED_BASE + k, held out from training."""
+
+
+@dataclass(frozen=True)
+class TrainRun:
+    """Everything a training run is made of, resolved before anything is written.
+
+    Attributes:
+        algo: ``"sac"``, ``"ppo"`` or ``"td3"``.
+        env_id: the Gymnasium id trained on.
+        seed: seed of the model and of the training envs (lane i: seed + i).
+        out: the run's folder.
+        hp: the merged hyperparameters (``config.load_hyperparams`` + overrides).
+        env_kwargs: env arguments (the hyperparameters' ``env_kwargs`` + command-line ones).
+        residual: the ``ResidualPI`` arguments (``residual_scale``, ``space``, ``reward``,
+            ``task_weight``).
+        run_name: the TensorBoard run name.
+        resume: continue from ``out/checkpoint``.
+    """
+
+    algo: str
+    env_id: str
+    seed: int
+    out: Path
+    hp: dict[str, Any]
+    env_kwargs: dict[str, Any]
+    residual: dict[str, Any]
+    run_name: str
+    resume: bool
+
+    @property
+    def checkpoint(self) -> Path:
+        """The folder of the checkpoint (``out/checkpoint``)."""
+        return self.out / "checkpoint"
+
+
+def plan_run(
+    algo: str,
+    env_id: str,
+    seed: int,
+    out: Path,
+    config: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    env_overrides: dict[str, Any] | None = None,
+    resume: bool = False,
+) -> TrainRun:
+    """Resolve a run: hyperparameters (yml, ``config``, ``overrides``), env kwargs, residual, name.
+
+    Raises:
+        ValueError: an unknown algo or env id, or a bad hyperparameter.
+        FileNotFoundError: a missing config file, or ``resume`` without a checkpoint.
+    """
+    check_env_id(env_id)
+    hp = apply_overrides(load_hyperparams(algo, env_id, config), overrides or {})
+    if resume and not (out / "checkpoint" / "model.zip").is_file():
+        raise FileNotFoundError(f"--resume: no checkpoint at {out / 'checkpoint' / 'model.zip'}")
+    env_kwargs = {**dict(hp.get("env_kwargs") or {}), **(env_overrides or {})}
+    run_name = f"{env_id}__residual_{algo}__{seed}__{int(time.time())}"
+    if resume:  # continue the TensorBoard run of the first invocation
+        run_name = _previous_run(out, run_name)
+    residual = residual_settings(hp, env_id, env_kwargs)
+    return TrainRun(algo, env_id, seed, out, hp, env_kwargs, residual, run_name, resume)
+
+
+def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The ``ResidualPI`` arguments of the hyperparameters; the space defaults to the env's control mode."""
+    space = hp.get("residual_space")
+    if not space:
+        probe = make_env(env_id, env_kwargs)
+        space = probe.unwrapped.control_mode
+        probe.close()
+    return {
+        "residual_scale": float(hp.get("residual_scale", 0.2)),
+        "space": str(space),
+        "reward": str(hp.get("residual_reward", "task")),
+        "task_weight": hp.get("task_weight"),
+    }
+
+
+def _previous_run(out: Path, default: str) -> str:
+    prev = out / "args.json"
+    return str(json.loads(prev.read_text()).get("run_name", default)) if prev.is_file() else default
+
+
+def write_run_files(run: TrainRun, args: dict[str, Any]) -> None:
+    """Write ``model.json`` and ``args.json`` (``args_resume.json`` when resuming) into ``run.out``.
+
+    Args:
+        run: the planned run.
+        args: the command-line arguments, recorded as given (paths as strings).
+    """
+    run.out.mkdir(parents=True, exist_ok=True)
+    sidecar = {"algo": run.algo, "wrapper": "ResidualPI", "env_id": run.env_id, "env_kwargs": run.env_kwargs}
+    write_json(run.out / SIDECAR, {**sidecar, **run.residual})
+    record = {k: (str(v) if isinstance(v, Path) else v) for k, v in args.items()}
+    doc = {"run_name": run.run_name, "args": record, "hyperparams": run.hp}
+    write_json(run.out / ("args_resume.json" if run.resume else "args.json"), doc)
+
+
+# --- the model --------------------------------------------------------------------------------
+
+
+def build_model(run: TrainRun, vec_env: Any) -> Any:
+    """A new SB3 model of ``run.hp`` (SB3's own keys), its actor shrunk so the residual starts near 0.
+
+    Raises:
+        ValueError: hyperparameters SB3 does not take.
+    """
+    sb3_kwargs = {k: v for k, v in run.hp.items() if k not in EXTRA_KEYS}
+    policy = sb3_kwargs.pop("policy", "MlpPolicy")
+    if run.algo == "td3" and "action_noise_sigma" in run.hp:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        d = vec_env.action_space.shape[0]
+        sigma = float(run.hp["action_noise_sigma"])
+        sb3_kwargs["action_noise"] = NormalActionNoise(np.zeros(d), sigma * np.ones(d))
+    try:
+        model = algo_class(run.algo)(
+            policy,
+            vec_env,
+            seed=run.seed,
+            device="cpu",
+            verbose=0,
+            tensorboard_log=str(run.out),
+            **sb3_kwargs,
+        )
+    except TypeError as exc:
+        raise ValueError(f"bad {run.algo} hyperparameters: {exc}") from None
+    shrink_actor(model, run.algo, float(run.hp.get("actor_init_scale", 1.0)), run.hp.get("init_log_std"))
+    return model
+
+
+def load_checkpoint(run: TrainRun, vec_env: Any) -> Any:
+    """The model of ``run.checkpoint`` on ``vec_env``, with its replay buffer (off-policy)."""
+    model = algo_class(run.algo).load(
+        str(run.checkpoint / "model.zip"), env=vec_env, device="cpu", tensorboard_log=str(run.out)
+    )
+    buffer = run.checkpoint / "replay_buffer.pkl"
+    if run.algo in OFF_POLICY and buffer.is_file():
+        model.load_replay_buffer(str(buffer))
+    return model
+
+
+def shrink_actor(model: Any, algo: str, scale: float, init_log_std: float | None) -> None:
+    """Scale the actor's output layer by ``scale`` (and set SAC's log-std bias): residual ~0 at start."""
+    import torch as th
+
+    with th.no_grad():
+        if algo == "sac":
+            model.actor.mu.weight.mul_(scale)
+            model.actor.mu.bias.zero_()
+            if init_log_std is not None:
+                model.actor.log_std.weight.mul_(scale)
+                model.actor.log_std.bias.fill_(init_log_std)
+        elif algo == "td3":
+            last = [m for m in model.actor.mu if isinstance(m, th.nn.Linear)][-1]
+            last.weight.mul_(scale)
+            last.bias.zero_()
+            model.actor_target.load_state_dict(model.actor.state_dict())
+        else:
+            model.policy.action_net.weight.mul_(scale)
+            model.policy.action_net.bias.zero_()
+
+
+def freeze_actor(model: Any, algo: str, frozen: bool) -> None:
+    """Stop (or restart) the actor's updates: the critic warms up on the near-PI actor first.
+
+    With ``requires_grad`` off the actor loss still back-propagates into the critic, but SB3
+    zeroes the critic's gradients before each critic step, so only the critic learns.
+    """
+    actor = model.policy.action_net if algo == "ppo" else model.actor
+    for p in actor.parameters():
+        p.requires_grad_(not frozen)
+
+
+# --- files ------------------------------------------------------------------------------------
+
+
+def atomic_save(model: Any, path: Path) -> None:
+    """``model.save`` to a temporary zip renamed over ``path``."""
+    tmp = path.with_name(f".{path.stem}.tmp.zip")
+    model.save(str(tmp))
+    os.replace(tmp, path)
+
+
+def save_checkpoint(model: Any, out: Path, algo: str) -> None:
+    """Write ``out/checkpoint``: model zip, replay buffer (off-policy) and ``state.json``, each atomically."""
+    ckpt = out / "checkpoint"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    atomic_save(model, ckpt / "model.zip")
+    if algo in OFF_POLICY:
+        tmp = ckpt / ".replay_buffer.tmp.pkl"
+        model.save_replay_buffer(str(tmp))
+        os.replace(tmp, ckpt / "replay_buffer.pkl")
+    write_json(ckpt / "state.json", {"num_timesteps": int(model.num_timesteps)})
+
+
+def save_final(model: Any, run: TrainRun) -> None:
+    """The last checkpoint and ``model.zip``; ``best_model.zip`` too when no evaluation wrote one."""
+    save_checkpoint(model, run.out, run.algo)
+    atomic_save(model, run.out / "model.zip")
+    if not (run.out / "best_model.zip").is_file():
+        shutil.copyfile(run.out / "model.zip", run.out / "best_model.zip")
+
+
+# --- the callback -----------------------------------------------------------------------------
+
+
+class EvalAndCheckpoint(BaseCallback):
+    """The training callback: evaluations, checkpoints, the end of the actor's warm-up.
+
+    Every ``eval_freq`` env steps it evaluates on held-out seeds and keeps the best model; every
+    ``checkpoint_freq`` it checkpoints; after ``actor_warmup`` steps it unfreezes the actor.
+    The evaluation (``eval_episodes`` episodes, seeds ``EVAL_SEED_BASE + k``) logs
+    ``eval/success_rate``, ``eval/mean_tracking_error``, ``eval/mean_return`` and
+    ``eval/mean_ep_length`` and appends its document to ``out/evaluations.jsonl``.
+    """
+
+    def __init__(self, run: TrainRun) -> None:
+        super().__init__()
+        self.run = run
+        self.sidecar = {"env_kwargs": run.env_kwargs, **run.residual}
+        self.next_eval = self.next_ckpt = self.warmup = 0
+        self.best: tuple[float, float] | None = None
+
+    def _on_training_start(self) -> None:
+        hp, n = self.run.hp, self.num_timesteps
+        self.warmup = int(hp.get("actor_warmup", 0))
+        if n < self.warmup:
+            freeze_actor(self.model, self.run.algo, True)
+        self.next_eval = (n // hp["eval_freq"] + 1) * hp["eval_freq"]
+        self.next_ckpt = (n // hp["checkpoint_freq"] + 1) * hp["checkpoint_freq"]
+
+    def _on_step(self) -> bool:
+        if self.warmup and self.num_timesteps >= self.warmup:
+            freeze_actor(self.model, self.run.algo, False)
+            self.warmup = 0
+        if self.num_timesteps >= self.next_eval:
+            self.next_eval += self.run.hp["eval_freq"]
+            self.evaluate()
+        if self.num_timesteps >= self.next_ckpt:
+            self.next_ckpt += self.run.hp["checkpoint_freq"]
+            save_checkpoint(self.model, self.run.out, self.run.algo)
+        return True
+
+    def evaluate(self) -> None:
+        """Evaluate the model now: log, keep the best model, append to ``evaluations.jsonl``."""
+        run = self.run
+        stats = run_episodes(
+            self.model, self.sidecar, run.env_id, run.env_kwargs, run.hp["eval_episodes"], EVAL_SEED_BASE
+        )
+        doc = summarize(stats, "training", "", EVAL_SEED_BASE)
+        self.logger.record("eval/success_rate", doc["success_rate"])
+        self.logger.record("eval/mean_tracking_error", doc["mean_tracking_error"])
+        self.logger.record("eval/mean_return", doc["mean_return"])
+        self.logger.record("eval/mean_ep_length", doc["mean_episode_length"])
+        self.logger.dump(self.num_timesteps)
+        key = (doc["success_rate"], -doc["mean_tracking_error"])
+        if self.best is None or key > self.best:
+            self.best = key
+            atomic_save(self.model, run.out / "best_model.zip")
+        with (run.out / "evaluations.jsonl").open("a") as f:
+            f.write(json.dumps({"num_timesteps": self.num_timesteps, **doc}) + "\n")
+
+
+# --- the run ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a finished ``train`` reports: the model, its total and this run's steps, the wall time (s)."""
+
+    model: Any
+    steps: int
+    new_steps: int
+    wall: float
+
+
+def train(run: TrainRun, progress_bar: bool = False) -> TrainResult:
+    """Train (or resume) ``run`` to ``hp["n_timesteps"]`` env steps and save its files.
+
+    Args:
+        run: from ``plan_run`` (``write_run_files`` written).
+        progress_bar: SB3's progress bar (needs tqdm and rich).
+    """
+    vec_env = make_sb3_vec_env(run.env_id, run.env_kwargs, run.residual, run.hp["n_envs"], run.seed)
+    model = load_checkpoint(run, vec_env) if run.resume else build_model(run, vec_env)
+    remaining = run.hp["n_timesteps"] - (model.num_timesteps if run.resume else 0)
+    start, n0 = time.perf_counter(), model.num_timesteps
+    try:
+        if remaining > 0:
+            model.learn(
+                remaining,
+                callback=EvalAndCheckpoint(run),
+                tb_log_name=run.run_name,
+                reset_num_timesteps=not run.resume,
+                progress_bar=progress_bar,
+            )
+    finally:
+        vec_env.close()
+    wall = time.perf_counter() - start
+    save_final(model, run)
+    return TrainResult(model, int(model.num_timesteps), int(model.num_timesteps - n0), wall)
+
+
+__all__ = [
+    "EVAL_SEED_BASE",
+    "EvalAndCheckpoint",
+    "TrainResult",
+    "TrainRun",
+    "plan_run",
+    "save_checkpoint",
+    "train",
+    "write_run_files",
+]
