@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core._kernels import run_chunks
 from youbot_env.core.control import Controller
 from youbot_env.core.kinematics import _geo
 from youbot_env.core.params import GEOMETRY, N_CONTROLS
@@ -175,7 +176,7 @@ class FeedforwardPIPolicy:
         n = o.shape[0]
         V_in = self._no_twist if V is None else np.ascontiguousarray(V, dtype=np.float64).reshape(n, 6)
         out = np.empty((n, width))
-        EK.run(EK.pi_span, n, EK.PI_SCRATCH, o, self._pcfg, mode, V_in, out)
+        run_chunks(EK.pi_span, n, o, self._pcfg, mode, V_in, out)
         return out
 
 

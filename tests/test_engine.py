@@ -132,17 +132,22 @@ def test_reset_lanes_rejects_bad_arguments():
         e.step(np.zeros((1, 9)))
 
 
-def test_reference_windows_hold_reference_from_task_bit_for_bit():
-    # Each lane holds only a window of its reference, refilled from the plan: every row must be
-    # the row of trajectory.reference_from_task, for any window size and any believed cube.
+def test_the_kernel_reference_rows_are_reference_from_task_bit_for_bit():
+    # A lane holds only its reference's plan; the kernel evaluates any row from it, and every row
+    # must be the row of trajectory.reference_from_task, for any believed cube.
+    from youbot_env.sim import _kernels as EK
+
     e, _ = _engine(64, list(range(64)), perturbation=perturb.PERTURBED)
     for i in range(64):
         ref = e.reference(i)
         L = len(ref)
         assert e.ref_len[i] == L
-        rows = e._reference_rows(np.array([i]), np.arange(L)[None])[0]
-        np.testing.assert_array_equal(rows, ref.poses)
-    ends = e._i[:, 8:16]  # cumulative segment ends: the segment and gripper of every row
+        rows = np.empty((L + 2, 4, 4))
+        lanes, at = np.full(L + 2, i), np.arange(L + 2)  # two rows past the end hold the last one
+        EK.reference_rows(e._wp, e._twists, e._i, e._cfg, lanes, at, rows)
+        np.testing.assert_array_equal(rows[:L], ref.poses)
+        np.testing.assert_array_equal(rows[L:], ref.poses[[-1, -1]])
+    ends = e._i[:, EK.I_ENDS : EK.I_ENDS + 8]  # cumulative segment ends: the segment and gripper of every row
     ref = e.reference(5)
     seg = (np.arange(len(ref))[:, None] > ends[5]).sum(axis=1)
     np.testing.assert_array_equal(seg, ref.segment)
@@ -166,8 +171,9 @@ def test_batched_plans_equal_the_trajectory_modules(rng):
     np.testing.assert_array_equal(np.round(steps * 0.01, 2), durations)
 
 
-def test_a_long_episode_with_a_small_window_tracks_the_whole_reference():
-    e = Engine(1, window=3)
+def test_a_long_episode_observes_every_reference_row():
+    # The step kernel keeps X_d,next of one step as X_d of the next: every row still matches.
+    e = Engine(1)
     opts = {"cube_initial": (3.0, 2.0, 0.0), "cube_goal": (-3.0, -2.0, 0.0)}
     obs, info = e.reset_lanes([0], [np.random.default_rng(0)], [opts])
     ref = e.reference(0)
@@ -196,40 +202,6 @@ def test_the_kernels_observation_offsets_are_obs_index():
     ]:  # fmt: skip
         assert OBS_INDEX[name].start == off, name
     assert OBS_DIM == EK.OBS_SIZE
-
-
-def test_the_kernels_cube_model_is_step_cube(rng):
-    # The step kernel's per-lane cube (follow, capture, release, drop) against cube.step_cube.
-    from youbot_env.core.cube import CubeState, step_cube
-    from youbot_env.core.se3 import exp6
-    from youbot_env.core.task import grasp_frames
-    from youbot_env.sim import _kernels as EK
-    from youbot_env.sim.engine import _pack_config
-
-    cfg = _pack_config(EngineConfig())
-    grasp = grasp_frames()[0]
-    events = set()
-    for k in range(400):
-        held = k % 2 == 1
-        cube = CubeState.at_rest(*rng.uniform([-1, -1, -np.pi], [1, 1, np.pi]))
-        T_se = cube.T_sc @ grasp @ exp6(rng.normal(0.0, [0.1, 0.1, 0.1, 0.01, 0.01, 0.01]))
-        if held:  # carried from a slightly lifted grasp
-            T_ec = trans_inv(T_se) @ cube.T_sc
-            cube = CubeState(cube.T_sc, np.array(True), T_ec, np.array(0, dtype=np.int8), np.array(np.nan))
-            T_se = T_se @ exp6(rng.normal(0.0, [0.05, 0.05, 0.05, 0.02, 0.02, 0.02]))
-        g_prev, g_now = (1.0, 0.0) if held else (0.0, 1.0)
-        want = step_cube(cube, T_se, g_prev, g_now)
-        st = np.zeros(EK.I_SIZE, dtype=np.int64)
-        st[EK.I_GRASPED] = int(held)
-        T_sc, T_ec = cube.T_sc.copy(), cube.T_ec.copy()
-        ev, height = EK._cube_step(T_se, T_sc, T_ec, st, g_prev, g_now, cfg, np.empty((4, 4)))
-        assert ev == int(want.event) and bool(st[EK.I_GRASPED]) == bool(want.grasped)
-        np.testing.assert_allclose(T_sc, want.T_sc, atol=1e-12)
-        np.testing.assert_allclose(T_ec, want.T_ec, atol=1e-12)
-        if held:
-            assert height == pytest.approx(float(want.drop_height), abs=1e-12)
-        events.add(ev)
-    assert events == {1, 2, 3, 4}  # captured, closed on nothing, released and dropped all seen
 
 
 # --- episodes -----------------------------------------------------------------------------------

@@ -1,13 +1,13 @@
 """The batched simulation engine behind the pick-and-place envs: N lanes stepped at once.
 
 All state lives in arrays with a leading lane dimension N (configurations, odometry, lagged
-speeds, the PI integral, the cube, step counters, each lane's reference plan and a window of its
-reference rows, its episode parameters). :meth:`Engine.step` advances every lane with one fused
-numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for large N), no Python loop
-over lanes; :meth:`Engine.reset_lanes` starts new episodes in some lanes, the only place with
-per-lane Python work (the lanes' random draws; the planning itself is batched). The single
-Gymnasium env (:class:`youbot_env.envs.env.YoubotPickAndPlaceEnv`) is this engine with N = 1; a vector
-env is the same engine with N > 1.
+speeds, the PI integral, the cube, step counters, each lane's reference plan and the two
+reference poses of its last observation, its episode parameters). :meth:`Engine.step` advances
+every lane with one fused numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for
+large N), no Python loop over lanes; :meth:`Engine.reset_lanes` starts new episodes in some
+lanes, the only place with per-lane Python work (the lanes' random draws; the planning itself
+is batched). The single Gymnasium env (:class:`youbot_env.envs.env.YoubotPickAndPlaceEnv`) is
+this engine with N = 1; a vector env is the same engine with N > 1.
 
 One step of lane i, from row t of its reference to row t + 1 (0.01 s):
 
@@ -28,10 +28,10 @@ One step of lane i, from row t of its reference to row t + 1 (0.01 s):
 
 References. A lane does not store its whole reference (2600+ rows of 4 x 4 poses, ~0.3 MB; 20 GB
 for 65,536 lanes): it stores the reference's plan (the nine waypoints, the eight segment twists
-and step counts of ``trajectory.reference_trajectory``) and a window of ``window`` rows, which
-is refilled from the plan with the very numpy operations ``trajectory.reference_trajectory``
-uses, so every row equals ``reference_from_task(task).poses`` bit for bit
-(``tests/test_engine.py``). The gripper flag and segment of a row follow from the step counts.
+and row counts of ``trajectory.reference_trajectory``), and the step kernel evaluates the row it
+needs with ``core._kernels.reference_pose_lane``, the function ``reference_trajectory`` computes
+its rows with, so every row equals ``reference_from_task(task).poses`` bit for bit
+(``tests/test_engine.py``). The gripper flag and segment of a row follow from the row counts.
 
 Randomness: each lane's ``np.random.Generator`` is used only in ``reset_lanes`` (episode poses,
 initial error, perturbation parameters and a noise key); per-step noise is a counter-based hash
@@ -50,12 +50,12 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
+from youbot_env.core import _kernels as K
 from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.control import MAX_PASSES, Controller, _settings
 from youbot_env.core.cube import CubeState, rest_yaw
 from youbot_env.core.kinematics import _geo, ee_pose
 from youbot_env.core.params import (
-    CUBE_SIDE,
     DT,
     GEOMETRY,
     JOINT_LIMITS,
@@ -68,13 +68,14 @@ from youbot_env.core.se3 import log6, trans_inv
 from youbot_env.core.task import MIN_CUBE_SEPARATION, Task, grasp_frames
 from youbot_env.core.trajectory import (
     HOLD_SEGMENTS,
+    SEGMENT_GRIPPER,
     SEGMENT_NAMES,
     TIME_SCALING_PEAK_RATE,
     Trajectory,
-    _polynomial,
     _steps,
     reference_from_task,
     reference_trajectory,
+    screw_twists,
 )
 from youbot_env.sim import _kernels as EK
 from youbot_env.sim import perturb, rewards
@@ -238,16 +239,11 @@ OBS_HIGH: Array = _bounds("high")
 _TRAJECTORY: dict[str, Any] = dict(reference_trajectory.__kwdefaults__ or {})
 """The keyword defaults of ``trajectory.reference_trajectory``: the reference every episode tracks."""
 if _TRAJECTORY.get("method") != "screw" or _TRAJECTORY.get("k") != 1:  # pragma: no cover
-    raise RuntimeError("the engine's reference rows implement the screw method with k = 1 only")
+    raise RuntimeError("the engine plans screw-motion references with k = 1 only")
 _GRASP, _STANDOFF = grasp_frames()
 _TERM_KEYS = tuple(f"reward_{name}" for name in rewards.TERM_NAMES)
 _RESET_CHUNK = 2048
 """Lanes planned per batch in ``reset_lanes`` (the initial-configuration candidates take 6 kB a lane)."""
-_BATCH_REFILL_BELOW = 1024
-"""Lane count below which window refills are batched (``Engine._slack``)."""
-_REFILL_ROWS = 65536
-"""Reference rows computed per batch when windows are refilled (about 30 MB of temporaries)."""
-_HOLD = np.isin(np.arange(len(SEGMENT_NAMES)), HOLD_SEGMENTS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,17 +370,16 @@ def sample_initial_config(rng: np.random.Generator, ranges: EpisodeRanges) -> Ar
 
 
 def _cube_frames(poses: Array) -> Array:
-    """(k, 4, 4) ``task.cube_pose`` of (k, 3) floor poses."""
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    T = np.zeros((len(poses), 4, 4))
-    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
-    T[:, 2, 2] = T[:, 3, 3] = 1.0
-    T[:, 0, 3], T[:, 1, 3], T[:, 2, 3] = poses[:, 0], poses[:, 1], CUBE_SIDE / 2.0
-    return T
+    """(k, 4, 4) frames of cubes resting at (k, 3) floor poses (x, y, theta): ``CubeState.at_rest``'s."""
+    return CubeState.at_rest(poses[:, 0], poses[:, 1], poses[:, 2]).T_sc
 
 
 def _check_tasks(starts: Array, goals: Array) -> None:
-    """Raise ``Task``'s ValueError for the first (start, goal) pair it would refuse, if any."""
+    """Raise ``Task``'s ValueError for the first (start, goal) pair it would refuse, if any.
+
+    A vectorised pre-test picks the pairs ``Task`` may refuse (constructing a ``Task`` per lane
+    costs ~0.1 ms, more than the rest of a reset); ``Task`` itself decides and words the error.
+    """
     reach = np.maximum(np.hypot(starts[:, 0], starts[:, 1]), np.hypot(goals[:, 0], goals[:, 1]))
     gap = np.hypot(starts[:, 0] - goals[:, 0], starts[:, 1] - goals[:, 1])
     for i in np.flatnonzero((reach > WORKSPACE_RADIUS) | (gap < MIN_CUBE_SEPARATION)):
@@ -392,11 +387,11 @@ def _check_tasks(starts: Array, goals: Array) -> None:
 
 
 def _plan_references(believed: Array, goals: Array) -> tuple[Array, Array, NDArray[np.int64]]:
-    """Waypoints (k, 9, 4, 4), segment twists (k, 8, 6) and step counts (k, 8) of k tasks.
+    """Waypoints (k, 9, 4, 4), segment twists (k, 8, 6) and row counts (k, 8) of k tasks.
 
-    The same numpy operations as ``trajectory.segment_waypoints`` and the duration rule of
-    ``trajectory.segment_durations`` (with ``reference_trajectory``'s defaults), batched over
-    the tasks; each task's numbers equal those of ``reference_from_task`` bit for bit.
+    ``trajectory.segment_waypoints``' products, batched over the tasks, then trajectory's own
+    ``screw_twists`` and ``_steps`` (its duration rounding) with ``reference_trajectory``'s
+    defaults: each task's plan is the one ``reference_from_task`` computes its rows from.
     """
     k = len(believed)
     T_sc0, T_sc1 = _cube_frames(believed), _cube_frames(goals)
@@ -406,7 +401,7 @@ def _plan_references(believed: Array, goals: Array) -> tuple[Array, Array, NDArr
     start = [start_standoff, start_grasp, start_grasp, start_standoff]
     goal = [goal_standoff, goal_grasp, goal_grasp, goal_standoff]
     W = np.stack([first, *start, *goal], axis=1)  # segment_waypoints' order
-    V = log6(trans_inv(W[:, :-1]) @ W[:, 1:])  # (k, 8, 6)
+    V = screw_twists(W)  # (k, 8, 6)
     angle = np.linalg.norm(V[..., :3], axis=-1)
     length = np.linalg.norm(V[..., 3:], axis=-1)  # screw: |v_b| is the {e} origin's speed per unit s
     rate = TIME_SCALING_PEAK_RATE[_TRAJECTORY["time_scaling"]]
@@ -414,13 +409,8 @@ def _plan_references(believed: Array, goals: Array) -> tuple[Array, Array, NDArr
         rate * np.maximum(length / _TRAJECTORY["max_linear_speed"], angle / _TRAJECTORY["max_angular_speed"]),
         _TRAJECTORY["min_duration"],
     )
-    # trajectory._steps is ceil(round(T / DT, 6)): that is ceil(T / DT) unless T / DT lies just
-    # above a whole number, where the rounding may take it down; those few go through _steps.
-    v = T / DT
-    steps = np.ceil(v).astype(np.int64)
-    for i, j in zip(*np.nonzero(v - np.floor(v) < 1e-5), strict=True):
-        steps[i, j] = _steps(float(T[i, j]))
-    steps[:, _HOLD] = _steps(_TRAJECTORY["gripper_time"])
+    steps = np.array([[_steps(t) for t in row] for row in T.tolist()], dtype=np.int64).reshape(k, 8)
+    steps[:, list(HOLD_SEGMENTS)] = _steps(_TRAJECTORY["gripper_time"])
     return W, V, steps
 
 
@@ -557,7 +547,7 @@ def controller_settings(controller: Controller, dt: float = DT) -> Array:
 
 
 def _pack_config(cfg: EngineConfig) -> Array:
-    """The (``_engine_kernels.C_SIZE``,) settings vector of the step kernel."""
+    """The (``sim._kernels.C_SIZE``,) settings vector of the step kernel."""
     c, p, g = cfg.controller, cfg.perturbation, GEOMETRY
     v = np.zeros(EK.C_SIZE)
     v[EK.C_GEO : EK.C_GEO + len(_geo(g))] = _geo(g)
@@ -575,6 +565,8 @@ def _pack_config(cfg: EngineConfig) -> Array:
     v[EK.C_GRASP : EK.C_GRASP + 4] = gt.position, gt.centering, gt.approach_angle, gt.alignment
     v[EK.C_PLACE : EK.C_PLACE + 3] = pt.position, pt.yaw, pt.max_drop_height
     v[EK.C_CONTACT_TOL] = JOINT_CONTACT_TOL
+    v[EK.C_CARTESIAN] = float(_TRAJECTORY["method"] == "cartesian")
+    v[EK.C_QUINTIC] = float(_TRAJECTORY["time_scaling"] == "quintic")
     return v
 
 
@@ -584,9 +576,6 @@ class Engine(PolicySettings):
     Args:
         num_lanes: N >= 1.
         config: settings shared by every lane.
-        window: reference rows each lane holds at a time (>= 2); the window is refilled from the
-            lane's plan every ``window - 1`` steps. The state of a lane takes about
-            ``2.4 + 0.1 * window`` kB (8.5 kB at the default 64).
         obs_dtype: dtype of the observations the engine returns, float64 or float32 (the kernels
             write them directly; float32 rounds the float64 values as ``astype`` does).
 
@@ -609,7 +598,6 @@ class Engine(PolicySettings):
         self,
         num_lanes: int,
         config: EngineConfig | None = None,
-        window: int = 64,
         obs_dtype: npt.DTypeLike = np.float64,
     ) -> None:
         self.n = _count(num_lanes, "num_lanes", 1)
@@ -617,21 +605,15 @@ class Engine(PolicySettings):
         self.obs_dtype = np.dtype(obs_dtype)
         if self.obs_dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
             raise ValueError(f"obs_dtype must be float64 or float32, got {self.obs_dtype}")
-        n, w = self.n, _count(window, "window", 2)
+        n = self.n
         self._cfg = _pack_config(self.config)
         self._f = np.zeros((n, EK.F_SIZE))
         self._i = np.zeros((n, EK.I_SIZE), dtype=np.int64)
         self._key = np.zeros(n, dtype=np.uint64)
-        self._win = np.zeros((n, w, EK.WINDOW_ROW))
         self._wp = np.broadcast_to(np.eye(4), (n, 9, 4, 4)).copy()  # plan: waypoints
         self._twists = np.zeros((n, 8, 6))  # plan: segment twists
-        self._seg_steps = np.ones((n, 8), dtype=np.int64)  # plan: segment step counts
-        self._rows = np.arange(w)
         self._ucmd = np.zeros((1, N_CONTROLS))  # step_span's twist-mode input, unused in speeds mode
         self._out: tuple[Any, ...] | None = None  # the buffers of step(reuse_outputs=True), made on first use
-        # Below ~1000 lanes a refill's fixed cost (~0.1 ms) outweighs its rows: when one lane must
-        # refill, those due within a quarter window come along, so refills come ~w/4 steps apart.
-        self._slack = w // 4 if n < _BATCH_REFILL_BELOW else 0
         self._action_dim = self.config.action_dim
         self._twist = self.config.control_mode == "twist"
         self._dense = self.config.reward_type == "dense"
@@ -651,6 +633,7 @@ class Engine(PolicySettings):
             np.ones(n, dtype=np.int64),
         )
         self._load(np.arange(n), idle)  # a valid state before the first reset (all at rest)
+        self._observe(np.arange(n), measure=True)
 
     # ---- views of the packed state ------------------------------------------------------
 
@@ -797,12 +780,12 @@ class Engine(PolicySettings):
         return a
 
     def _load(self, idx: NDArray[np.int64], p: _Plans) -> None:
-        """Write k lanes' episodes into the state and fill their reference windows from row 0."""
+        """Write k lanes' episodes into the state (``_observe(..., measure=True)`` completes it)."""
         f, it = self._f, self._i
         f[idx] = 0.0
         f[idx, EK.F_Q_TRUE : EK.F_Q_TRUE + N_CONFIG] = p.config0
         f[idx, EK.F_Q_BEL : EK.F_Q_BEL + N_CONFIG] = p.config0
-        f[idx, EK.F_T_SC : EK.F_T_SC + 16] = CubeState.at_rest(*p.cube_initial.T).T_sc.reshape(-1, 16)
+        f[idx, EK.F_T_SC : EK.F_T_SC + 16] = _cube_frames(p.cube_initial).reshape(-1, 16)
         f[idx, EK.F_T_EC : EK.F_T_EC + 16] = np.eye(4).ravel()
         T_sg = _cube_frames(p.cube_goal)
         f[idx, EK.F_T_SG : EK.F_T_SG + 16] = T_sg.reshape(-1, 16)
@@ -815,55 +798,15 @@ class Engine(PolicySettings):
         it[idx, EK.I_MAX] = p.max_steps
         it[idx, EK.I_ENDS : EK.I_ENDS + 8] = np.cumsum(p.steps, axis=1)
         self._key[idx] = np.array([d.noise_key for d in p.draws], dtype=np.uint64)
-        self._wp[idx], self._twists[idx], self._seg_steps[idx] = p.waypoints, p.twists, p.steps
+        self._wp[idx], self._twists[idx] = p.waypoints, p.twists
         self.cube_initial[idx], self.cube_goal[idx], self.cube_believed[idx] = (
             p.cube_initial,
             p.cube_goal,
             p.cube_believed,
         )
         self.goal_vec[idx] = rewards.goal_vector(T_sg, p.cube_goal[:, 2])
-        self._refill(idx, np.zeros(len(idx), dtype=np.int64))
 
     # ---- reference rows ---------------------------------------------------------------
-
-    def _reference_rows(self, idx: NDArray[np.int64], rows: NDArray[np.int64]) -> Array:
-        """(k, m, 4, 4) reference poses of lanes ``idx`` at rows (k, m) (clamped to the last row)."""
-        k, m = rows.shape
-        dst = np.empty((k, m, EK.WINDOW_ROW))
-        self._rows_into(np.ascontiguousarray(idx, dtype=np.int64), np.arange(k), rows, dst)
-        out = np.zeros((k, m, 4, 4))
-        out[:, :, :3, :] = dst.reshape(k, m, 3, 4)
-        out[:, :, 3, 3] = 1.0
-        return out
-
-    def _rows_into(
-        self, idx: NDArray[np.int64], dlanes: NDArray[np.int64], rows: NDArray[np.int64], dst: Array
-    ) -> None:
-        """Rows (k, m) of lanes ``idx`` into ``dst[dlanes[a], p]`` (top three rows of each pose).
-
-        ``trajectory.reference_trajectory``'s operations, element by element (the module
-        docstring): ``_engine_kernels.rows_prep`` sorts copies from motion rows, whose time
-        scaling is ``trajectory._polynomial`` and pose ``W_i @ exp6(s V_i)`` with numpy's product.
-        """
-        total = rows.size
-        u = np.empty(total)
-        mlane, mseg, ma, mp = (np.empty(total, dtype=np.int64) for _ in range(4))
-        rows = np.ascontiguousarray(rows, dtype=np.int64)
-        M = EK.rows_prep(idx, dlanes, rows, self._i, self._seg_steps, self._wp, dst, u, mlane, mseg, ma, mp)
-        if M:
-            s = _polynomial(u[:M], _TRAJECTORY["time_scaling"])
-            W, E = np.empty((M, 4, 4)), np.empty((M, 4, 4))
-            EK.run(EK.rows_exp_span, M, EK.ROWS_EXP_SCRATCH, s, mlane, mseg, self._wp, self._twists, W, E)
-            EK.rows_store(EK.matmul(W, E), ma, mp, dst)
-
-    def _refill(self, idx: NDArray[np.int64], base: NDArray[np.int64]) -> None:
-        """Fill the windows of lanes ``idx`` with their reference rows base .. base + window - 1."""
-        w = len(self._rows)
-        step = max(1, _REFILL_ROWS // w)  # lanes per chunk: bounded temporaries for huge batches
-        for c in range(0, len(idx), step):
-            i, b = np.ascontiguousarray(idx[c : c + step], dtype=np.int64), base[c : c + step]
-            self._rows_into(i, i, b[:, None] + self._rows, self._win)
-            self._i[i, EK.I_BASE] = b
 
     def reference(self, lane: int) -> Trajectory:
         """The whole reference lane ``lane`` tracks, ``trajectory.reference_from_task`` of its task."""
@@ -876,7 +819,11 @@ class Engine(PolicySettings):
 
     def reference_now(self) -> Array:
         """(N, 4, 4) the reference pose X_d of each lane's current row."""
-        return self._reference_rows(np.arange(self.n), self._current_rows()[:, None])[:, 0]
+        out = np.empty((self.n, 4, 4))
+        EK.reference_rows(
+            self._wp, self._twists, self._i, self._cfg, np.arange(self.n), self._current_rows(), out
+        )
+        return out
 
     def segment_now(self) -> NDArray[np.int64]:
         """(N,) the 0-based reference segment of each lane's current row."""
@@ -886,7 +833,7 @@ class Engine(PolicySettings):
 
     def gripper_now(self) -> Array:
         """(N,) the gripper flag of each lane's current row (0 open, 1 closed)."""
-        return np.asarray(EK._SEG_GRIPPER)[self.segment_now()]
+        return np.asarray(SEGMENT_GRIPPER)[self.segment_now()]
 
     # ---- step -------------------------------------------------------------------------
 
@@ -917,12 +864,10 @@ class Engine(PolicySettings):
         ucmd = self._ucmd
         if self._twist:
             ucmd = np.empty((n, N_CONTROLS))
-            EK.run(EK.twist_span, n, EK.TWIST_SCRATCH, a, self._f, self._cfg, ucmd)
-        if EK.run(
-            EK.step_span, n, EK.STEP_SCRATCH, a, ucmd, self._f, self._i, self._key, self._win, self._cfg, *out
-        ):
-            idx = np.flatnonzero(flags[EK.B_REFILL] if not self._slack else self._due(self._slack))
-            self._refill(idx, self._i[idx, EK.I_STEPS] + 1)
+            K.run_chunks(EK.twist_span, n, a, self._f, self._cfg, ucmd)
+        K.run_chunks(
+            EK.step_span, n, a, ucmd, self._f, self._i, self._key, self._wp, self._twists, self._cfg, *out
+        )
         info: dict[str, NDArray[Any]] = {
             "is_success": flags[EK.B_SUCCESS],
             "Xerr": xerr[0],
@@ -939,12 +884,6 @@ class Engine(PolicySettings):
         else:
             info["reward_success"] = terms[EK.T_REWARD]
         return StepResult(obs, terms[EK.T_REWARD], flags[EK.B_TERMINATED], flags[EK.B_TRUNCATED], info)
-
-    def _due(self, slack: int) -> NDArray[np.bool_]:
-        """(N,) lanes whose window runs out within ``slack`` steps (the kernel's refill test, ahead)."""
-        it = self._i
-        rows = np.minimum(it[:, EK.I_STEPS] + 2 + slack, it[:, EK.I_LEN] - 1)
-        return rows > it[:, EK.I_BASE] + len(self._rows) - 1
 
     def _reusable(self) -> tuple[Any, ...]:
         self._out = self._outputs()
@@ -969,19 +908,8 @@ class Engine(PolicySettings):
         obs = np.empty((k, OBS_DIM), dtype=self.obs_dtype)
         xerr = np.empty((2, k, 6))
         lanes = np.ascontiguousarray(idx, dtype=np.int64)
-        EK.run(
-            EK.observe_span,
-            k,
-            EK.OBSERVE_SCRATCH,
-            lanes,
-            measure,
-            self._f,
-            self._i,
-            self._win,
-            self._cfg,
-            obs,
-            xerr,
-        )
+        f, it, wp, tw, cfg = self._f, self._i, self._wp, self._twists, self._cfg
+        K.run_chunks(EK.observe_span, k, lanes, measure, f, it, wp, tw, cfg, obs, xerr)
         return obs, xerr
 
     def observe(self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_]) -> Array:

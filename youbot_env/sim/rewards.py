@@ -124,9 +124,7 @@ def dense_terms(
         >>> float(t["grasp"][0]), float(t["joint_limit"][0])
         (10.0, -0.2)
     """
-    from youbot_env.sim import (
-        kernels as _engine_kernels,  # the step kernel's own lane function; imported on first use
-    )
+    from youbot_env.sim import _kernels as _engine_kernels  # the step kernel's lane function; imported here
 
     x = np.ascontiguousarray(X_err_true, dtype=np.float64)
     a = np.ascontiguousarray(action, dtype=np.float64)
