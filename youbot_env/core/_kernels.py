@@ -100,7 +100,7 @@ METHOD_NONE = 2
 PINV_MAX_SWEEPS = 40
 """Cap on one-sided Jacobi sweeps (6 to 8 suffice in double precision)."""
 PINV_GRAM_MAX_R = 1e8
-"""Largest condition bound tr(A) tr(A^-1) >= kappa(J)^2 for the Gram-matrix pinv (see _pinv_gram)."""
+"""Largest condition bound tr(A) tr(A^-1) >= kappa(J)^2 for the Gram-matrix pinv (see _pinv_body)."""
 _JACOBI_TOL = 1e-15
 """Rows count as orthogonal once |a_i . a_j| <= tol * |a_i| |a_j|."""
 
@@ -650,30 +650,6 @@ def _gram_pinv(J, P, G, W, m, n):  # pragma: no cover - numba
 
 
 @_ijit
-def _pinv_gram(J, rcond, P, G, W, m, n):  # pragma: no cover - numba
-    """pinv(J) = J^T (J J^T)^-1 by Cholesky, when that is both exact and accurate; else False.
-
-    With A = J J^T, lambda_max <= tr(A) and lambda_min >= 1 / tr(A^-1), so the condition bound
-    R = tr(A) tr(A^-1) >= kappa(J)^2. R < 1 / rcond^2 proves no singular value is cut, and
-    R <= PINV_GRAM_MAX_R keeps the Gram matrix's eps * kappa^2 rounding small enough (< ~2e-8)
-    for one Newton-Schulz step to remove it. J is (m, n); G, W (m, m) are scratch. Called with
-    literal m, n, the loops unroll (3x faster).
-    """
-    trace = _gram_cholesky(J, G, m, n)
-    if trace < 0.0:
-        return False
-    # Every pivot L_jj^2 >= lambda_min, so R >= tr / L_jj^2: reject before inverting L.
-    for j in range(m):
-        if trace > PINV_GRAM_MAX_R * G[j, j] * G[j, j]:
-            return False
-    r = trace * _lower_inverse(G, W, m)
-    if not (r <= PINV_GRAM_MAX_R and r * rcond * rcond < 1.0):
-        return False
-    _gram_pinv(J, P, G, W, m, n)
-    return True
-
-
-@_ijit
 def _jacobi_sweeps(A, Q, norms, tiny, m, n):  # pragma: no cover - numba
     """Rotate the rows of A (and Q alike) until they are mutually orthogonal (one-sided Jacobi).
 
@@ -720,16 +696,12 @@ def _jacobi_sweeps(A, Q, norms, tiny, m, n):  # pragma: no cover - numba
 
 
 @_ijit
-def _pinv_jacobi(J, rcond, P, A, Q, norms, m, n):  # pragma: no cover - numba
-    """The one-sided Jacobi SVD branch of _pinv_body for an (m, n) J (see there); norms (m,) scratch."""
-    frob2 = 0.0
-    for i in range(m):
-        for k in range(n):
-            A[i, k] = J[i, k]
-            frob2 += J[i, k] * J[i, k]
-        for k in range(m):
-            Q[i, k] = 1.0 if i == k else 0.0
-    _jacobi_sweeps(A, Q, norms, _JACOBI_TOL * _JACOBI_TOL * frob2, m, n)
+def _jacobi_pinv(A, Q, rcond, P, m, n):  # pragma: no cover - numba
+    """P (n, m) = sum_k a_k^T q_k / sigma_k^2 over the kept rows a_k of A = Q J (sigma_k = |a_k|).
+
+    A row is kept when sigma_k > rcond * max(sigma) (numpy's cut-off); ``_jacobi_sweeps`` has made
+    the rows orthogonal.
+    """
     smax = 0.0
     for i in range(m):
         s2 = 0.0
@@ -758,13 +730,37 @@ def pinv_scratch_size(m: int, n: int) -> int:
 
 
 @_ijit
+def _gram_route(J, rcond, G, W, m, n):  # pragma: no cover - numba
+    """True if the Gram route is exact and accurate for J (m, n): see ``_pinv_body``; G, W (m, m).
+
+    Leaves L (L L^T = J J^T) in G's lower triangle and W = L^-1 for ``_gram_pinv``. With
+    A = J J^T, lambda_max <= tr(A) and lambda_min >= 1 / tr(A^-1), so R = tr(A) tr(A^-1) >=
+    kappa(J)^2; every pivot L_jj^2 >= lambda_min, so R >= tr / L_jj^2 rejects before inverting L.
+    """
+    trace = _gram_cholesky(J, G, m, n)
+    if trace < 0.0:
+        return False
+    for j in range(m):
+        if trace > PINV_GRAM_MAX_R * G[j, j] * G[j, j]:
+            return False
+    r = trace * _lower_inverse(G, W, m)
+    return r <= PINV_GRAM_MAX_R and r * rcond * rcond < 1.0
+
+
+@_ijit
 def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     """Moore-Penrose pseudo-inverse P (n, m) of J (m, n), m <= n, with numpy's relative cut-off.
 
-    ``_pinv_gram`` when its condition bound proves that no singular value is cut (the usual
-    J_e), else one-sided Jacobi on J's rows (``_pinv_jacobi``: rank-deficient and ill-conditioned
-    J, e.g. J_e with blocked joints). w is a (pinv_scratch_size(m, n),) scratch buffer. Called
-    with literal m, n (``pinv_je``), the loops unroll.
+    The Gram route, P = J^T (J J^T)^-1 by Cholesky plus one Newton-Schulz step (``_gram_pinv``),
+    when its bound R = tr(A) tr(A^-1) >= kappa(J)^2 (A = J J^T) proves that no singular value is
+    cut (R < 1 / rcond^2) and that the Gram matrix's eps * kappa^2 rounding is small enough for
+    the Newton step to remove (R <= PINV_GRAM_MAX_R): the usual J_e. Otherwise one-sided Jacobi
+    on J's rows (rank-deficient and ill-conditioned J, e.g. J_e with blocked joints): plane
+    rotations Q (m, m) orthogonalise them (``_jacobi_sweeps``), A = Q J has orthogonal rows, so
+    J = Q^T diag(sigma) U^T and ``_jacobi_pinv`` sums the kept terms. Rows that fall below
+    _JACOBI_TOL * |J|_F are rounding noise of a rank deficiency and are not rotated further.
+    w is a (pinv_scratch_size(m, n),) scratch buffer; called with literal m, n (6, 9 from
+    ``_solve``), LLVM unrolls the loops.
 
     Why two algorithms (measured on the 17.9 k unblocked and 8.1 k blocked J_e solves of the three
     capstone cases, 2-core machine, load ~2): the Gram route takes 0.81 us per J_e, Jacobi 2.6 us
@@ -775,31 +771,27 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     """
     mn, mm = m * n, m * m
     A = w[0:mn].reshape((m, n))
-    Q = w[mn : mn + mm].reshape((m, m))
-    G = w[mn + mm : mn + 2 * mm].reshape((m, m))
-    W = w[mn + 2 * mm : mn + 3 * mm].reshape((m, m))
-    norms = w[mn + 3 * mm : mn + 3 * mm + m]
-    if _pinv_gram(J, rcond, P, G, W, m, n):
+    QGW = w[mn : mn + 3 * mm].reshape((3, m, m))
+    Q, G, W = QGW[0], QGW[1], QGW[2]
+    if _gram_route(J, rcond, G, W, m, n):
+        _gram_pinv(J, P, G, W, m, n)
         return
-    _pinv_jacobi(J, rcond, P, A, Q, norms, m, n)
-
-
-@_jit
-def pinv_je(J, rcond, P, w):  # pragma: no cover - numba
-    """``_pinv_body`` for a (6, 9) J_e: literal sizes, so the loops unroll."""
-    _pinv_body(J, rcond, P, w, 6, 9)
-
-
-@_jit
-def pinv_any(J, rcond, P, w):  # pragma: no cover - numba
-    """``_pinv_body`` for any (m, n) J with m <= n (compiled only when such a shape is used)."""
-    _pinv_body(J, rcond, P, w, J.shape[0], J.shape[1])
+    frob2 = 0.0
+    for i in range(m):
+        for k in range(n):
+            A[i, k] = J[i, k]
+            frob2 += J[i, k] * J[i, k]
+        for k in range(m):
+            Q[i, k] = 1.0 if i == k else 0.0
+    norms = w[mn + 3 * mm : mn + 3 * mm + m]
+    _jacobi_sweeps(A, Q, norms, _JACOBI_TOL * _JACOBI_TOL * frob2, m, n)
+    _jacobi_pinv(A, Q, rcond, P, m, n)
 
 
 @_ijit
 def _solve(J, V, rcond, speeds, P, w):  # pragma: no cover - numba
     """Speeds = pinv(J) V for a (6, 9) J; P (9, 6) and w (pinv_scratch_size(6, 9),) are scratch."""
-    pinv_je(J, rcond, P, w)
+    _pinv_body(J, rcond, P, w, 6, 9)
     for a in range(J.shape[1]):
         s = 0.0
         for b in range(J.shape[0]):
@@ -981,15 +973,12 @@ Vr (6,); fixed (5,); the pinv scratch."""
 @_ijit
 def _pi_scratch(w):  # pragma: no cover - numba
     """Carve pi_step_lane's scratch out of one flat (_PI_SCRATCH,) buffer."""
-    X = w[0:16].reshape((4, 4))
-    T0e = w[16:32].reshape((4, 4))
-    A = w[32:48].reshape((4, 4))
-    B = w[48:64].reshape((4, 4))
-    C = w[64:80].reshape((4, 4))
+    m4 = w[0:80].reshape((5, 4, 4))
+    X, T0e, A, B, C = m4[0], m4[1], m4[2], m4[3], m4[4]
     pts = w[80:89].reshape((3, 3))
     Ad = w[89:125].reshape((6, 6))
-    J = w[125:179].reshape((6, 9))
-    Jf = w[179:233].reshape((6, 9))
+    JJ = w[125:233].reshape((2, 6, 9))
+    J, Jf = JJ[0], JJ[1]
     P = w[233:287].reshape((9, 6))
     Vr = w[287:293]
     fixed = w[293:298]
@@ -1223,21 +1212,15 @@ def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # 
         _copy44(W[seg + 1], out)
         return
     s = time_scaling_lane(np.float64(j) / np.float64(n), quintic)
-    if not cartesian:
-        for c in range(6):
-            tw[c] = s * twists[seg, c]
-        exp6_lane(tw, E)
-        matmul_np(W[seg], E, out, 4)
-        return
-    for c in range(3):
-        tw[c] = s * twists[seg, c]
-        tw[c + 3] = 0.0
+    for c in range(6):
+        tw[c] = 0.0 if cartesian and c >= 3 else s * twists[seg, c]
     exp6_lane(tw, E)
-    matmul_np(W[seg], E, out, 3)
-    for i in range(3):
-        out[i, 3] = W[seg, i, 3] + s * (W[seg + 1, i, 3] - W[seg, i, 3])
-        out[3, i] = 0.0
-    out[3, 3] = 1.0
+    matmul_np(W[seg], E, out, 3 if cartesian else 4)  # Cartesian: R_i exp3(s omega_i) only
+    if cartesian:
+        for i in range(3):
+            out[i, 3] = W[seg, i, 3] + s * (W[seg + 1, i, 3] - W[seg, i, 3])
+            out[3, i] = 0.0
+        out[3, 3] = 1.0
 
 
 # --- drivers ----------------------------------------------------------------------------------------
@@ -1249,6 +1232,21 @@ def reference_rows_all(W, twists, ends, cartesian, quintic, out):  # pragma: no 
     E, tw = np.empty((4, 4)), np.empty(6)
     for t in range(out.shape[0]):
         reference_pose_lane(W, twists, ends, cartesian, quintic, t, out[t], E, tw)
+
+
+@_jit
+def screw_twists_all(W, out):  # pragma: no cover - numba
+    """Out (N, k - 1, 6) = log6(W_i^-1 W_(i+1)) for each of the N chains of k poses W (N, k, 4, 4).
+
+    The product is ``matmul_np`` (numpy's), so the twists are those of
+    ``se3.log6(se3.trans_inv(W[:, :-1]) @ W[:, 1:])`` bit for bit.
+    """
+    A, B = np.empty((4, 4)), np.empty((4, 4))
+    for c in range(W.shape[0]):
+        for i in range(W.shape[1] - 1):
+            trans_inv_lane(W[c, i], A)
+            matmul_np(A, W[c, i + 1], B, 4)
+            log6_lane(B, out[c, i])
 
 
 @_jit
@@ -1275,16 +1273,16 @@ def cube_step_all(
 
 @_jit
 def cube_track(
-    T_se, gripper, T_sc, T_ec, grasp_tol, max_drop, poses, grasped, event, height
+    T_se, gripper, T_sc, T_ec, held, grasp_tol, max_drop, poses, grasped, event, height
 ):  # pragma: no cover
-    """One cube through the rows of a rollout (``cube_step`` per row; open before row 0).
+    """One cube through the rows of a rollout (``cube_step`` per row; the gripper open before row 0).
 
-    T_se (N, 4, 4) and gripper (N,) per row; T_sc, T_ec (4, 4): the start (resting, not held),
-    updated in place to the final state; out per row: poses (N, 4, 4), grasped (N,) bool,
-    event (N,) int8, height (N,) m.
+    T_se (N, 4, 4) and gripper (N,) per row; T_sc, T_ec (4, 4) and held (bool): the start,
+    T_sc, T_ec updated in place to the final state; out per row: poses (N, 4, 4), grasped (N,)
+    bool, event (N,) int8, height (N,) m.
     """
     A = np.empty((4, 4))
-    held, prev = False, 0.0
+    prev = 0.0
     for r in range(T_se.shape[0]):
         e, h, held = cube_step(T_se[r], T_sc, T_ec, held, prev, gripper[r], grasp_tol, max_drop, A)
         _copy44(T_sc, poses[r])
@@ -1390,8 +1388,9 @@ def arm_pose_all(th, geo, out):  # pragma: no cover - numba
 @_jit
 def ee_pose_all(q, geo, out):  # pragma: no cover - numba
     w = np.empty((4, 4, 4))
+    pts = np.empty((3, 3))
     for i in range(q.shape[0]):
-        ee_pose_lane(q[i], geo, out[i], w[0], w[1, :3, :3], w[2], w[3])
+        ee_pose_lane(q[i], geo, out[i], w[0], pts, w[2], w[3])
 
 
 @_jit
@@ -1405,23 +1404,26 @@ def arm_jacobian_all(th, geo, out):  # pragma: no cover - numba
 @_jit
 def base_jacobian_all(th, geo, out):  # pragma: no cover - numba
     w, Ad = np.empty((4, 4, 4)), np.empty((6, 6))
+    pts = np.empty((3, 3))
     for i in range(th.shape[0]):
-        arm_fk_lane(th[i], geo, w[0], w[1, :3, :3])
+        arm_fk_lane(th[i], geo, w[0], pts)
         base_jacobian_lane(w[0], geo, out[i], w[2], w[3], Ad)
 
 
 @_jit
 def jacobian_all(q, geo, out):  # pragma: no cover - numba
     w, Ad = np.empty((4, 4, 4)), np.empty((6, 6))
+    pts = np.empty((3, 3))
     for i in range(q.shape[0]):
-        jacobian_lane(q[i], geo, out[i], w[0], w[1, :3, :3], w[2], w[3], Ad)
+        jacobian_lane(q[i], geo, out[i], w[0], pts, w[2], w[3], Ad)
 
 
 @_jit
 def arm_points_all(q, geo, out):  # pragma: no cover - numba
     w = np.empty((4, 4, 4))
+    pts = np.empty((3, 3))
     for i in range(q.shape[0]):
-        arm_points_lane(q[i], geo, out[i], w[0], w[1, :3, :3], w[2], w[3])
+        arm_points_lane(q[i], geo, out[i], w[0], pts, w[2], w[3])
 
 
 @_jit
@@ -1454,7 +1456,7 @@ def pinv_je_all(J, rcond, out):  # pragma: no cover - numba
     """Pseudo-inverses of (N, 6, 9) J_e matrices into out (N, 9, 6)."""
     w = np.empty(_PINV_SCRATCH_JE)
     for i in range(J.shape[0]):
-        pinv_je(J[i], rcond, out[i], w)
+        _pinv_body(J[i], rcond, out[i], w, 6, 9)
 
 
 @_jit
@@ -1463,7 +1465,7 @@ def pinv_any_all(J, rcond, out):  # pragma: no cover - numba
     m, n = J.shape[1], J.shape[2]
     w = np.empty(m * n + 3 * m * m + m)  # pinv_scratch_size(m, n)
     for i in range(J.shape[0]):
-        pinv_any(J[i], rcond, out[i], w)
+        _pinv_body(J[i], rcond, out[i], w, m, n)
 
 
 @_jit

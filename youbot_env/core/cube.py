@@ -202,9 +202,12 @@ def _floor_frame(x: Any, y: Any, yaw: Any) -> Array:
 
 
 def _lanes(a: Any, batch: tuple[int, ...], inner: tuple[int, ...]) -> Array:
-    """``a`` broadcast to (*batch, *inner), as a C-contiguous float64 (N, *inner) array."""
+    """``a`` broadcast to (*batch, *inner), as a new C-contiguous, writable float64 (N, *inner) array.
+
+    Always writable, so the kernels see one array type (numba compiles read-only arrays apart).
+    """
     full = np.broadcast_to(np.asarray(a, dtype=np.float64), (*batch, *inner))
-    return np.ascontiguousarray(full).reshape((-1, *inner))
+    return np.array(full, order="C").reshape((-1, *inner))
 
 
 def _cube_numbers(T_sc: Any, T_se: Any = None, goal: Any = None) -> tuple[Array, Array, Array, Array]:
@@ -557,7 +560,7 @@ def step_cube(
     batch = np.broadcast_shapes(
         state.grasped.shape, np.shape(T_se)[:-2], np.shape(gripper_prev), np.shape(gripper_now)
     )
-    T_sc, T_ec = _lanes(state.T_sc, batch, (4, 4)).copy(), _lanes(state.T_ec, batch, (4, 4)).copy()
+    T_sc, T_ec = _lanes(state.T_sc, batch, (4, 4)), _lanes(state.T_ec, batch, (4, 4))
     held = np.broadcast_to(np.asarray(state.grasped, dtype=bool), batch).reshape(-1).copy()
     event, height = np.empty(len(held), dtype=np.int8), np.empty(len(held))
     g_prev, g_now = _lanes(gripper_prev, batch, ()), _lanes(gripper_now, batch, ())
@@ -650,7 +653,9 @@ def track_cube(
     poses, grasped = np.empty((n, 4, 4)), np.empty(n, dtype=bool)
     event, height = np.empty(n, dtype=np.int8), np.empty(n)
     gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
-    K.cube_track(T_se, np.ascontiguousarray(gripper), T_sc, T_ec, gtol, drop, poses, grasped, event, height)
+    K.cube_track(
+        T_se, _lanes(gripper, (n,), ()), T_sc, T_ec, False, gtol, drop, poses, grasped, event, height
+    )
     events = tuple(
         (
             int(r),

@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.params import DT
-from youbot_env.core.se3 import log3, log6, trans_inv
+from youbot_env.core.se3 import log3
 
 if TYPE_CHECKING:
     from youbot_env.core.task import Task
@@ -305,10 +305,15 @@ def screw_twists(waypoints: Array) -> Array:
         waypoints: (..., 9, 4, 4) poses in {s} (not validated).
 
     Returns:
-        (..., 8, 6) twists (omega rad; v m) per unit path parameter s, in {e} at the segment start.
+        (..., 8, 6) twists (omega rad; v m) per unit path parameter s, in {e} at the segment start;
+        ``se3.log6(se3.trans_inv(W_i) @ W_(i+1))`` bit for bit (``_kernels.screw_twists_all``).
     """
     W = np.asarray(waypoints, dtype=np.float64)
-    return log6(trans_inv(W[..., :-1, :, :]) @ W[..., 1:, :, :])
+    k = W.shape[-3]
+    chains = np.array(W.reshape((-1, k, 4, 4)), order="C")
+    out = np.empty((len(chains), k - 1, 6))
+    K.screw_twists_all(chains, out)
+    return out.reshape((*W.shape[:-3], k - 1, 6))
 
 
 def plan_twists(waypoints: Array, method: str) -> Array:
