@@ -20,7 +20,7 @@ pytest.importorskip("stable_baselines3")
 
 from agents.residual_vec import ResidualVecEnv
 from train.config import load_hyperparams
-from train.models import load_policy
+from train.models import load_policy, load_predictor
 from train.stats import EVAL_KEYS
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
@@ -281,6 +281,9 @@ def test_train_then_eval_smoke(tmp_path: Path, algo: str) -> None:
     obs = np.random.default_rng(0).uniform(-1, 1, (5, *model.observation_space.shape)).astype(np.float32)
     expected = model.predict(obs, deterministic=True)[0]
     np.testing.assert_array_equal(again.predict(obs, deterministic=True)[0], expected)
+    # youbot eval's loader (the policy alone, no optimizers) predicts the same actions too
+    predictor, _ = load_predictor(str(out / "model.zip"))
+    np.testing.assert_array_equal(predictor.predict(obs, deterministic=True)[0], expected)
 
 
 @pytest.mark.slow

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .envs import check_env_id, is_native, make_env, make_lanes
-from .models import load_policy, residual_of
+from .models import load_predictor, residual_of
 from .stats import EpisodeStats, summarize
 
 Array = NDArray[np.float64]
@@ -251,7 +251,7 @@ def evaluate(
         FileNotFoundError: a missing model zip or sidecar.
     """
     check_env_id(env_id)
-    model, meta = load_policy(spec)
+    model, meta = load_predictor(spec)
     kwargs = {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
     return summarize(stats, spec, env_id, seed), stats

@@ -91,4 +91,53 @@ def load_policy(spec: str) -> tuple[Any, dict[str, Any] | None]:
     return algo_class(algo).load(str(path), device="cpu"), meta
 
 
-__all__ = ["SIDECAR", "algo_class", "load_policy", "read_sidecar", "require_rl", "residual_of", "write_json"]
+class _NoOptimizer:
+    """Stands in for the policy's optimizer when only ``predict`` is needed (see ``load_predictor``)."""
+
+    def __init__(self, params: Any, **kwargs: Any) -> None:
+        del params, kwargs
+
+
+def load_predictor(spec: str) -> tuple[Any, dict[str, Any] | None]:
+    """(SB3 policy, sidecar) of a model zip, for ``predict`` only; (None, None) for ``"pi"``.
+
+    The policy is built as the algorithm's ``_setup_model`` builds it (same class, spaces and
+    ``policy_kwargs``, PPO's ``use_sde``) and given the zip's ``policy`` weights, so its
+    ``predict`` is the loaded model's ``predict`` bit for bit (tests/test_evaluate.py). It has
+    no optimizer: building torch's optimizers imports ``torch._dynamo`` (about 2 s), and an
+    evaluation never steps them.
+
+    Raises:
+        FileNotFoundError: no model file or sidecar.
+        ValueError: a sidecar naming an unknown algo.
+    """
+    if spec == "pi":
+        return None, None
+    require_rl()
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    path = Path(spec)
+    meta = read_sidecar(path)
+    algo = meta.get("algo")
+    if algo not in ALGOS:
+        raise ValueError(f"{path}: {SIDECAR} names algo {algo!r}, expected one of {ALGOS}")
+    data, params, _ = load_from_zip_file(path, device="cpu")
+    kwargs = {**data["policy_kwargs"], "optimizer_class": _NoOptimizer}
+    if algo == "ppo":
+        kwargs["use_sde"] = data["use_sde"]
+    policy = data["policy_class"](data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
+    policy.load_state_dict(params["policy"])
+    policy.set_training_mode(False)
+    return policy, meta
+
+
+__all__ = [
+    "SIDECAR",
+    "algo_class",
+    "load_policy",
+    "load_predictor",
+    "read_sidecar",
+    "require_rl",
+    "residual_of",
+    "write_json",
+]
