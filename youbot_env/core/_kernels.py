@@ -730,24 +730,6 @@ def pinv_scratch_size(m: int, n: int) -> int:
 
 
 @_ijit
-def _gram_route(J, rcond, G, W, m, n):  # pragma: no cover - numba
-    """True if the Gram route is exact and accurate for J (m, n): see ``_pinv_body``; G, W (m, m).
-
-    Leaves L (L L^T = J J^T) in G's lower triangle and W = L^-1 for ``_gram_pinv``. With
-    A = J J^T, lambda_max <= tr(A) and lambda_min >= 1 / tr(A^-1), so R = tr(A) tr(A^-1) >=
-    kappa(J)^2; every pivot L_jj^2 >= lambda_min, so R >= tr / L_jj^2 rejects before inverting L.
-    """
-    trace = _gram_cholesky(J, G, m, n)
-    if trace < 0.0:
-        return False
-    for j in range(m):
-        if trace > PINV_GRAM_MAX_R * G[j, j] * G[j, j]:
-            return False
-    r = trace * _lower_inverse(G, W, m)
-    return r <= PINV_GRAM_MAX_R and r * rcond * rcond < 1.0
-
-
-@_ijit
 def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     """Moore-Penrose pseudo-inverse P (n, m) of J (m, n), m <= n, with numpy's relative cut-off.
 
@@ -760,7 +742,7 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     J = Q^T diag(sigma) U^T and ``_jacobi_pinv`` sums the kept terms. Rows that fall below
     _JACOBI_TOL * |J|_F are rounding noise of a rank deficiency and are not rotated further.
     w is a (pinv_scratch_size(m, n),) scratch buffer; called with literal m, n (6, 9 from
-    ``_solve``), LLVM unrolls the loops.
+    ``twist_to_speeds_lane``), LLVM unrolls the loops.
 
     Why two algorithms (measured on the 17.9 k unblocked and 8.1 k blocked J_e solves of the three
     capstone cases, 2-core machine, load ~2): the Gram route takes 0.81 us per J_e, Jacobi 2.6 us
@@ -773,9 +755,17 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     A = w[0:mn].reshape((m, n))
     QGW = w[mn : mn + 3 * mm].reshape((3, m, m))
     Q, G, W = QGW[0], QGW[1], QGW[2]
-    if _gram_route(J, rcond, G, W, m, n):
-        _gram_pinv(J, P, G, W, m, n)
-        return
+    # With A = J J^T = L L^T: lambda_max <= tr(A), lambda_min >= 1 / tr(A^-1) = 1 / |L^-1|_F^2,
+    # and every pivot L_jj^2 >= lambda_min, so tr / L_jj^2 <= R rejects before inverting L.
+    trace = _gram_cholesky(J, G, m, n)
+    gram = trace >= 0.0
+    for j in range(m):
+        gram = gram and trace <= PINV_GRAM_MAX_R * G[j, j] * G[j, j]
+    if gram:
+        r = trace * _lower_inverse(G, W, m)
+        if r <= PINV_GRAM_MAX_R and r * rcond * rcond < 1.0:
+            _gram_pinv(J, P, G, W, m, n)
+            return
     frob2 = 0.0
     for i in range(m):
         for k in range(n):
@@ -786,17 +776,6 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     norms = w[mn + 3 * mm : mn + 3 * mm + m]
     _jacobi_sweeps(A, Q, norms, _JACOBI_TOL * _JACOBI_TOL * frob2, m, n)
     _jacobi_pinv(A, Q, rcond, P, m, n)
-
-
-@_ijit
-def _solve(J, V, rcond, speeds, P, w):  # pragma: no cover - numba
-    """Speeds = pinv(J) V for a (6, 9) J; P (9, 6) and w (pinv_scratch_size(6, 9),) are scratch."""
-    _pinv_body(J, rcond, P, w, 6, 9)
-    for a in range(J.shape[1]):
-        s = 0.0
-        for b in range(J.shape[0]):
-            s += P[a, b] * V[b]
-        speeds[a] = s
 
 
 @_ijit
@@ -931,21 +910,37 @@ def twist_to_speeds_lane(
             blocked[j] = False
     wp = w[0:_PINV_SCRATCH_JE]
     post = w[_PINV_SCRATCH_JE : _PINV_SCRATCH_JE + 15]
-    _weighted(J, blocked, weight, Jf)
-    _rest_twist(J, V, blocked, fixed, Vr)
-    _solve(Jf, Vr, rcond, speeds, P, wp)
-    passes = 1
-    if method != METHOD_NONE:
-        while passes < max_passes:
-            if not _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):
-                break
-            _weighted(J, blocked, weight, Jf)
-            _rest_twist(J, V, blocked, fixed, Vr)
-            _solve(Jf, Vr, rcond, speeds, P, wp)
+    passes = 0
+    while True:  # solve; block the joints it drives past a limit; solve again with them fixed
+        _weighted(J, blocked, weight, Jf)
+        _rest_twist(J, V, blocked, fixed, Vr)
+        _pinv_body(Jf, rcond, P, wp, 6, 9)
+        for a in range(9):
+            s = 0.0
+            for b in range(6):
+                s += P[a, b] * Vr[b]
+            speeds[a] = s
+        if passes > 0:
             for j in range(5):
                 if blocked[j]:
                     speeds[4 + j] = fixed[j]
-            passes += 1
+        passes += 1
+        if method == METHOD_NONE or passes >= max_passes:
+            break
+        if not _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):
+            break
+    _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post)
+    return passes
+
+
+@_ijit
+def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no cover - numba
+    """Wheel weight back in, then S_POSTURE_GAIN's null-space term and S_SCALE's speed scaling.
+
+    speeds (9,) come from the last weighted solve (Jf (6, 9), P = pinv(Jf) (9, 6)); post (15,)
+    is scratch for ``_posture_step``.
+    """
+    weight = bounds[S_WEIGHT]
     use_post = bounds[S_POSTURE_GAIN] > 0.0
     if use_post:
         _posture_step(q, bounds, blocked, Jf, P, post)
@@ -958,7 +953,6 @@ def twist_to_speeds_lane(
     elif use_post:
         for c in range(9):
             speeds[c] += post[c]
-    return passes
 
 
 _PINV_SCRATCH_JE = 6 * 9 + 3 * 36 + 6
@@ -968,21 +962,6 @@ _TTS_SCRATCH = _PINV_SCRATCH_JE + 15
 _PI_SCRATCH = 16 * 5 + 9 + 36 + 54 * 2 + 54 + 6 + 5 + _TTS_SCRATCH
 """pi_step scratch, floats: X, T0e, A, B, C (4, 4); pts (3, 3); Ad (6, 6); J, Jf (6, 9); P (9, 6);
 Vr (6,); fixed (5,); the pinv scratch."""
-
-
-@_ijit
-def _pi_scratch(w):  # pragma: no cover - numba
-    """Carve pi_step_lane's scratch out of one flat (_PI_SCRATCH,) buffer."""
-    m4 = w[0:80].reshape((5, 4, 4))
-    X, T0e, A, B, C = m4[0], m4[1], m4[2], m4[3], m4[4]
-    pts = w[80:89].reshape((3, 3))
-    Ad = w[89:125].reshape((6, 6))
-    JJ = w[125:233].reshape((2, 6, 9))
-    J, Jf = JJ[0], JJ[1]
-    P = w[233:287].reshape((9, 6))
-    Vr = w[287:293]
-    fixed = w[293:298]
-    return X, T0e, A, B, C, pts, Ad, J, Jf, P, Vr, fixed, w[298 : 298 + _TTS_SCRATCH]
 
 
 @_jit
@@ -995,7 +974,14 @@ def pi_step_lane(
     w is a (_PI_SCRATCH,) scratch buffer. The arm's forward kinematics is computed once and shared
     by X and J_e (the same lane functions ee_pose_lane and jacobian_lane use).
     """
-    X, T0e, A, B, C, pts, Ad, J, Jf, P, Vr, fixed, wp = _pi_scratch(w)
+    m4 = w[0:80].reshape((5, 4, 4))
+    X, T0e, A, B, C = m4[0], m4[1], m4[2], m4[3], m4[4]
+    pts = w[80:89].reshape((3, 3))
+    Ad = w[89:125].reshape((6, 6))
+    JJ = w[125:233].reshape((2, 6, 9))
+    J, Jf = JJ[0], JJ[1]
+    P = w[233:287].reshape((9, 6))
+    Vr, fixed, wp = w[287:293], w[293:298], w[298 : 298 + _TTS_SCRATCH]
     th = q[3:8]
     arm_fk_lane(th, geo, T0e, pts)
     _ee_from_arm(q, geo, T0e, X, A, B)
@@ -1529,15 +1515,6 @@ def pi_step_span(state, Kp, Ki, settings, geo, buf, blocked, i0, i1):  # pragma:
 
 
 @_jit
-def pi_step_all(state, Kp, Ki, settings, geo, buf, blocked):  # pragma: no cover - numba
-    """state: (N, I_SIZE) packed inputs; buf: (O_SIZE * N,) flat output (see pi_views); blocked (N, 5).
-
-    Returns the largest number of twist_to_speeds passes over the lanes.
-    """
-    return pi_step_span(state, Kp, Ki, settings, geo, buf, blocked, 0, state.shape[0])
-
-
-@_jit
 def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked):  # pragma: no cover - numba
     """A whole FF+PI run in one call: N - 1 ``pi_step_lane`` steps, each followed by NextState.
 
@@ -1647,7 +1624,11 @@ def _thread_pool(workers: int) -> ThreadPoolExecutor:
 
 
 def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
-    """``pi_step_all`` split over threads (``run_chunks``); returns the most twist_to_speeds passes."""
+    """``pi_step_span`` over all lanes, split over threads (``run_chunks``).
+
+    state: (N, I_SIZE) packed inputs; buf: (O_SIZE * N,) flat output (``pi_views``); blocked
+    (N, 5) bool. Returns the largest number of twist_to_speeds passes over the lanes.
+    """
     return int(max(run_chunks(pi_step_span, state.shape[0], state, Kp, Ki, settings, geo, buf, blocked)))
 
 
