@@ -64,8 +64,9 @@ from youbot_env.core._kernels import (
     S_SIZE,
     S_SPEED,
     S_UPPER,
+    _ee_from_arm,
+    arm_fk_lane,
     cube_step,
-    ee_pose_lane,
     feedback_control_lane,
     jacobian_lane,
     log6_lane,
@@ -304,10 +305,25 @@ def _rows(s):  # pragma: no cover - numba
 
 
 @_jit
-def _pose_at(wp, tw, n, s, cfg, row, out, E, v):  # pragma: no cover - numba
-    """Out (4, 4) = row ``row`` of lane n's reference (``reference_pose_lane`` on its plan)."""
-    ends = s[I_ENDS : I_ENDS + _N_SEG]
-    reference_pose_lane(wp[n], tw[n], ends, int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC]), row, out, E, v)
+def _pose_at(wp, tw, n, ends, kind, row, out, E, v):  # pragma: no cover - numba
+    """Out (4, 4) = row ``row`` of lane n's reference (``reference_pose_lane`` on its plan).
+
+    ends: (8,) the lane's segment ends (a view of its int state); kind: ``_plan_kind(cfg)``.
+    """
+    reference_pose_lane(wp[n], tw[n], ends, kind[0], kind[1], row, out, E, v)
+
+
+@_jit
+def _plan_kind(cfg):  # pragma: no cover - numba
+    """(cartesian, quintic) ints of ``reference_pose_lane`` from the settings."""
+    return int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC])
+
+
+@_jit
+def _ee(q, th, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
+    """X = ee_pose(q) (4, 4) as ``ee_pose_lane``, with th = q[3:8] a view made by the caller."""
+    arm_fk_lane(th, geo, T0e, pts)
+    _ee_from_arm(q, geo, T0e, X, A, B)
 
 
 @_jit
@@ -406,23 +422,25 @@ def _put_errors(xerr, n, xe, xt):  # pragma: no cover - numba
 def _solver_arrays():  # pragma: no cover - numba
     """Chunk-local scratch of ``_speeds_at``.
 
-    J, Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), m (3, 4, 4), pts (3, 3), Ad (6, 6), w
+    J, Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), T0e, A, B (4, 4), pts (3, 3), Ad (6, 6), w
     (_TTS_SCRATCH,), blocked (5,) bool.
     """
     return (
         np.zeros((6, 9)), np.zeros((6, 9)), np.zeros(6), np.zeros(5), np.zeros((9, 6)),
-        np.zeros((3, 4, 4)), np.zeros((3, 3)), np.zeros((6, 6)), np.zeros(K._TTS_SCRATCH),
-        np.zeros(5, dtype=np.bool_),
+        np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((3, 3)), np.zeros((6, 6)),
+        np.zeros(K._TTS_SCRATCH), np.zeros(5, dtype=np.bool_),
     )  # fmt: skip
 
 
 @_jit
-def _speeds_at(q, V, st, geo, speeds, J, Jf, Vr, fixed, P, m, pts, Ad, wt, blocked):  # pragma: no cover
+def _speeds_at(
+    q, V, st, geo, speeds, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked
+):  # pragma: no cover
     """Speeds (9,) = control.twist_to_speeds(q, V, jacobian(q)) with the settings st.
 
     The other arguments are ``_solver_arrays``' scratch.
     """
-    jacobian_lane(q, geo, J, m[0], pts, m[1], m[2], Ad)
+    jacobian_lane(q, geo, J, T0e, pts, A, B, Ad)
     for j in range(5):
         blocked[j] = False  # control._locked_lanes: no locked joints
     twist_to_speeds_lane(
@@ -438,7 +456,7 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
     ``control.twist_to_speeds`` at the believed configuration, clipped to the speed limit. A pass
     of its own, so the speeds mode's step kernel carries no solver.
     """
-    J, Jf, Vr, fixed, P, m, pts, Ad, wt, blocked = _solver_arrays()
+    J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked = _solver_arrays()
     q, Vt, sp = np.zeros(12), np.zeros(6), np.zeros(9)
     st = cfg[C_SET : C_SET + S_SIZE]
     geo = cfg[C_GEO : C_GEO + G_SIZE]
@@ -447,7 +465,7 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
             q[k] = f[n, F_Q_BEL + k]
         for c in range(6):
             Vt[c] = min(max(a[n, c], -1.0), 1.0) * cfg[C_TWIST + c]
-        _speeds_at(q, Vt, st, geo, sp, J, Jf, Vr, fixed, P, m, pts, Ad, wt, blocked)
+        _speeds_at(q, Vt, st, geo, sp, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked)
         for c in range(9):
             ucmd[n, c] = min(max(sp[c], -st[S_SPEED + c]), st[S_SPEED + c])
 
@@ -456,13 +474,12 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
 
 
 @_jit
-def _command(a, ucmd_in, n, cfg, ac, ucmd):  # pragma: no cover - numba
+def _command(a, ucmd_in, n, twist, limit, ac, ucmd):  # pragma: no cover - numba
     """Ac[:d] = the action of lane n clipped to [-1, 1]; ucmd (9,) = its commanded speeds, rad/s."""
     for c in range(a.shape[1]):
         ac[c] = min(max(a[n, c], -1.0), 1.0)
-    twist = cfg[C_TWIST_MODE] > 0.0
     for c in range(9):
-        ucmd[c] = ucmd_in[n, c] if twist else ac[c] * cfg[C_SET + S_SPEED + c]
+        ucmd[c] = ucmd_in[n, c] if twist else ac[c] * limit[c]
 
 
 @_jit
@@ -485,55 +502,50 @@ def _clamp(qf, qb, st, cfg, stopped):  # pragma: no cover - numba
 
 
 @_jit
-def _actuate(fs, s, key, cfg, ucmd, normals, uniforms, u):  # pragma: no cover - numba
+def _actuate(u_act, beta, step, key, cfg, limit, ucmd, normals, uniforms, u):  # pragma: no cover - numba
     """U (9,) = the actual speeds: lag and noise of the command, clipped to the speed limit."""
     noisy = cfg[C_NOISE] > 0.0
     if noisy:
-        hash_normal_lane(key, s[I_STEPS], N_NOISE, uniforms, normals)
-    u_act = fs[F_U : F_U + 9]
-    actuate_lane(u_act, ucmd, fs[F_BETA], cfg[C_SPEED_NOISE], normals, noisy and cfg[C_SPEED_NOISE] > 0.0, u)
+        hash_normal_lane(key, step, N_NOISE, uniforms, normals)
+    actuate_lane(u_act, ucmd, beta, cfg[C_SPEED_NOISE], normals, noisy and cfg[C_SPEED_NOISE] > 0.0, u)
     for c in range(9):
-        lim = cfg[C_SET + S_SPEED + c]
-        u[c] = min(max(u[c], -lim), lim)
+        u[c] = min(max(u[c], -limit[c]), limit[c])
 
 
 @_jit
-def _move(fs, s, key, cfg, st, geo, ucmd, vecs, stopped):  # pragma: no cover - numba
+def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: no cover - numba
     """Lag, noise, NextState with joint stops and the true chassis of one lane; returns contacts.
 
-    Updates the configurations, the actual speeds and the step counter in fs, s; vecs rows
-    0..5 are scratch (normals, uniforms, u, qf, qb, inc).
+    Updates the configurations, the actual speeds and the step counter in fs, s. q: the chunk's
+    views (q_true, q_bel, u_act, slip) of fs; w: scratch vectors (normals, uniforms, u, qf, qb, inc).
     """
-    normals, uniforms, u, qf, qb, inc = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5]
+    q_true, q_bel, u_act, slip = q
+    normals, uniforms, u, qf, qb, inc = w
     dt = st[S_DT]
-    _actuate(fs, s, key, cfg, ucmd, normals, uniforms, u)
-    q_bel = fs[F_Q_BEL : F_Q_BEL + 12]
-    next_state_lane(q_bel, u, dt, st[S_SPEED : S_SPEED + 9], geo, qf)
+    _actuate(u_act, fs[F_BETA], s[I_STEPS], key, cfg, limit, ucmd, normals, uniforms, u)
+    next_state_lane(q_bel, u, dt, limit, geo, qf)
     contacts = _clamp(qf, qb, st, cfg, stopped)
     if cfg[C_EXACT] > 0.0:
         for k in range(3):
             qf[k] = qb[k]
     else:  # the floor sees slipped, noisy wheels; the odometry integrates the encoders
         noisy = cfg[C_NOISE] > 0.0 and cfg[C_CHASSIS_NOISE] > 0.0
-        slip = fs[F_SLIP : F_SLIP + 4]
-        ground_lane(
-            u, slip, dt, cfg[C_CHASSIS_NOISE], normals, noisy, cfg[C_H0 : C_H0 + 12], cfg[C_INV_LW], inc
-        )
-        odometry_lane(fs[F_Q_TRUE : F_Q_TRUE + 3], inc, geo, qf)  # the old true chassis -> qf[0:3]
+        ground_lane(u, slip, dt, cfg[C_CHASSIS_NOISE], normals, noisy, H0, cfg[C_INV_LW], inc)
+        odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):
-        fs[F_Q_TRUE + k] = qf[k] if k < 3 else qb[k]
-        fs[F_Q_BEL + k] = qb[k]
+        q_true[k] = qf[k] if k < 3 else qb[k]
+        q_bel[k] = qb[k]
     for j in range(5):
         if stopped[j]:
             u[4 + j] = 0.0  # a joint stopped at its bound has stopped
     for c in range(9):
-        fs[F_U + c] = u[c]
+        u_act[c] = u[c]
     s[I_STEPS] += 1
     return contacts
 
 
 @_jit
-def _cube(fs, s, cfg, T_se, T_sc, T_ec, A):  # pragma: no cover - numba
+def _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A):  # pragma: no cover - numba
     """The cube after the step (``cube_step``, gripper flags of rows t - 1 and t); returns the event.
 
     T_se is the true gripper pose; T_sc, T_ec (views of fs) are updated in place.
@@ -542,7 +554,6 @@ def _cube(fs, s, cfg, T_se, T_sc, T_ec, A):  # pragma: no cover - numba
     g_prev = _SEG_GRIPPER[_segment(max(row - 1, 0), s)]
     g_now = _SEG_GRIPPER[_segment(row, s)]
     held = s[I_GRASPED] != 0
-    grasp_tol = cfg[C_GRASP : C_GRASP + 4]
     ev, height, now_held = cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, cfg[C_PLACE + 2], A)
     s[I_GRASPED] = 1 if now_held else 0
     if ev in (EV_RELEASED, EV_DROPPED):
@@ -552,7 +563,7 @@ def _cube(fs, s, cfg, T_se, T_sc, T_ec, A):  # pragma: no cover - numba
 
 
 @_jit
-def _reference(wp, tw, n, s, cfg, Xd, Xdn, E, v):  # pragma: no cover - numba
+def _reference(wp, tw, n, s, ends, kind, Xd, Xdn, E, v):  # pragma: no cover - numba
     """Xd, Xdn (views of fs) move on one row: X_d is the previous X_d,next, X_d,next the next row's.
 
     After a step, min(t, L - 1) is the previous step's min(t + 1, L - 1), so the stored pose is
@@ -561,28 +572,14 @@ def _reference(wp, tw, n, s, cfg, Xd, Xdn, E, v):  # pragma: no cover - numba
     for i in range(4):
         for j in range(4):
             Xd[i, j] = Xdn[i, j]
-    _pose_at(wp, tw, n, s, cfg, _rows(s)[1], Xdn, E, v)
+    _pose_at(wp, tw, n, ends, kind, _rows(s)[1], Xdn, E, v)
 
 
 @_jit
-def _outcome(
-    s, fs, cfg, ev, contacts, T_sc, xt, ac, d, n, terms, flags, counts, event, t6
-):  # pragma: no cover
-    """Success, failure, termination, truncation and reward of lane n after its step."""
-    t = s[I_STEPS]
-    captured = ev == EV_CAPTURED
-    failure = ev in (EV_CLOSED_ON_NOTHING, EV_DROPPED)
-    if captured:
-        s[I_RELEASED] = 0
-    elif ev == EV_RELEASED:
-        s[I_RELEASED] = 1
-    grasped = s[I_GRASPED] != 0
-    success = t >= s[I_LEN] - 1 and not grasped and s[I_RELEASED] != 0
-    success = success and place_within(T_sc, fs[F_GOAL : F_GOAL + 3], cfg[C_PLACE : C_PLACE + 2])
-    terminated = success or failure
-    s[I_CONTACTS] += contacts
+def _reward(cfg, w6, xt, captured, success, failure, contacts, ac, d, n, terms, t6):  # pragma: no cover
+    """Terms[:, n]: the dense terms and their sum (``rewards``), or the sparse reward."""
     if cfg[C_DENSE] > 0.0:
-        dense_terms_lane(xt, captured, success, failure, contacts, ac, d, cfg[C_WEIGHTS : C_WEIGHTS + 6], t6)
+        dense_terms_lane(xt, captured, success, failure, contacts, ac, d, w6, t6)
         r = 0.0
         for k in range(6):
             terms[1 + k, n] = t6[k]
@@ -590,6 +587,24 @@ def _outcome(
         terms[T_REWARD, n] = r
     else:
         terms[T_REWARD, n] = 1.0 if success else 0.0
+
+
+@_jit
+def _outcome(s, ev, contacts, placed, n, flags, counts, event):  # pragma: no cover - numba
+    """Success, failure, termination and truncation of lane n after its step; returns success, failure.
+
+    placed: the cube lies within the place tolerance of the goal.
+    """
+    t = s[I_STEPS]
+    failure = ev in (EV_CLOSED_ON_NOTHING, EV_DROPPED)
+    if ev == EV_CAPTURED:
+        s[I_RELEASED] = 0
+    elif ev == EV_RELEASED:
+        s[I_RELEASED] = 1
+    grasped = s[I_GRASPED] != 0
+    success = t >= s[I_LEN] - 1 and not grasped and s[I_RELEASED] != 0 and placed
+    terminated = success or failure
+    s[I_CONTACTS] += contacts
     flags[B_TERMINATED, n] = terminated
     flags[B_TRUNCATED, n] = (not terminated) and t >= s[I_MAX]
     flags[B_SUCCESS, n] = success
@@ -598,6 +613,31 @@ def _outcome(
     counts[0, n] = contacts
     counts[1, n] = s[I_CONTACTS]
     event[n] = ev
+    return success, failure
+
+
+@_jit
+def _fs_views(fs):  # pragma: no cover - numba
+    """The views of a lane's float state the named steps use, made once per chunk.
+
+    (q_true, q_bel, u_act, slip), (T_sc, T_ec, T_sg, X_d, X_d,next (4, 4)), (J1..J5 true,
+    J1..J5 believed, goal (x, y, theta)).
+    """
+    m44 = (
+        fs[F_T_SC : F_T_SC + 16].reshape((4, 4)),
+        fs[F_T_EC : F_T_EC + 16].reshape((4, 4)),
+        fs[F_T_SG : F_T_SG + 16].reshape((4, 4)),
+        fs[F_X_D : F_X_D + 16].reshape((4, 4)),
+        fs[F_X_D_NEXT : F_X_D_NEXT + 16].reshape((4, 4)),
+    )
+    moving = (
+        fs[F_Q_TRUE : F_Q_TRUE + 12],
+        fs[F_Q_BEL : F_Q_BEL + 12],
+        fs[F_U : F_U + 9],
+        fs[F_SLIP : F_SLIP + 4],
+    )
+    other = (fs[F_Q_TRUE + 3 : F_Q_TRUE + 8], fs[F_Q_BEL + 3 : F_Q_BEL + 8], fs[F_GOAL : F_GOAL + 3])
+    return moving, m44, other
 
 
 @_jit
@@ -625,28 +665,31 @@ def step_span(
         i1: one past the last lane.
     """
     fs, s, mats, pts, vecs, stopped = _lane_arrays()
-    T_sc, T_ec = fs[F_T_SC : F_T_SC + 16].reshape((4, 4)), fs[F_T_EC : F_T_EC + 16].reshape((4, 4))
-    T_sg = fs[F_T_SG : F_T_SG + 16].reshape((4, 4))
-    Xd, Xdn = fs[F_X_D : F_X_D + 16].reshape((4, 4)), fs[F_X_D_NEXT : F_X_D_NEXT + 16].reshape((4, 4))
+    q, (T_sc, T_ec, T_sg, Xd, Xdn), (th_true, th_bel, goal) = _fs_views(fs)
+    q_true, q_bel = q[0], q[1]
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
-    ac, ucmd, xe, xt, t6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10]
-    geo, st = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE]
-    q_true, q_bel = fs[F_Q_TRUE : F_Q_TRUE + 12], fs[F_Q_BEL : F_Q_BEL + 12]
-    exact = cfg[C_EXACT] > 0.0
+    w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
+    ac, ucmd, xe, xt, t6, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
+    geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
+    limit, H0, w6 = st[S_SPEED : S_SPEED + 9], cfg[C_H0 : C_H0 + 12], cfg[C_WEIGHTS : C_WEIGHTS + 6]
+    grasp_tol, place_tol = cfg[C_GRASP : C_GRASP + 4], cfg[C_PLACE : C_PLACE + 2]
+    exact, twist, kind, d = cfg[C_EXACT] > 0.0, cfg[C_TWIST_MODE] > 0.0, _plan_kind(cfg), a.shape[1]
     for n in range(i0, i1):
         _load_lane(f, it, n, fs, s)
-        _command(a, ucmd_in, n, cfg, ac, ucmd)
-        contacts = _move(fs, s, key[n], cfg, st, geo, ucmd, vecs, stopped)
-        ee_pose_lane(q_true, geo, T_se, T0e, pts, A, B)  # the cube follows the TRUE gripper
-        ev = _cube(fs, s, cfg, T_se, T_sc, T_ec, A)
-        _reference(wp, tw, n, s, cfg, Xd, Xdn, E, vecs[11])
+        _command(a, ucmd_in, n, twist, limit, ac, ucmd)
+        contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
+        _ee(q_true, th_true, geo, T_se, T0e, pts, A, B)  # the cube follows the TRUE gripper
+        ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
+        _reference(wp, tw, n, s, ends, kind, Xd, Xdn, E, v6)
         if exact:
             X[:, :] = T_se
         else:
-            ee_pose_lane(q_bel, geo, X, T0e, pts, A, B)
+            _ee(q_bel, th_bel, geo, X, T0e, pts, A, B)
         _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
         _put_errors(xerr, n, xe, xt)
-        _outcome(s, fs, cfg, ev, contacts, T_sc, xt, ac, a.shape[1], n, terms, flags, counts, event, t6)
+        placed = place_within(T_sc, goal, place_tol)
+        success, failure = _outcome(s, ev, contacts, placed, n, flags, counts, event)
+        _reward(cfg, w6, xt, ev == EV_CAPTURED, success, failure, contacts, ac, d, n, terms, t6)
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, obs, n, A)
         _store_lane(fs, s, f, it, n)
 
@@ -660,21 +703,20 @@ def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # prag
     otherwise the stored ones are used and nothing changes.
     """
     fs, s, mats, pts, vecs, _ = _lane_arrays()
-    T_sc, T_sg = fs[F_T_SC : F_T_SC + 16].reshape((4, 4)), fs[F_T_SG : F_T_SG + 16].reshape((4, 4))
-    Xd, Xdn = fs[F_X_D : F_X_D + 16].reshape((4, 4)), fs[F_X_D_NEXT : F_X_D_NEXT + 16].reshape((4, 4))
+    q, (T_sc, _, T_sg, Xd, Xdn), (th_true, th_bel, _) = _fs_views(fs)
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
-    xe, xt = vecs[8], vecs[9]
-    geo, st = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE]
-    exact = cfg[C_EXACT] > 0.0
+    xe, xt, v6 = vecs[8], vecs[9], vecs[11]
+    geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
+    exact, kind = cfg[C_EXACT] > 0.0, _plan_kind(cfg)
     for p in range(i0, i1):
         n = lanes[p]
         _load_lane(f, it, n, fs, s)
-        ee_pose_lane(fs[F_Q_TRUE : F_Q_TRUE + 12], geo, T_se, T0e, pts, A, B)
-        ee_pose_lane(fs[F_Q_BEL : F_Q_BEL + 12], geo, X, T0e, pts, A, B)
+        _ee(q[0], th_true, geo, T_se, T0e, pts, A, B)
+        _ee(q[1], th_bel, geo, X, T0e, pts, A, B)
         if measure:
             row, nrow = _rows(s)
-            _pose_at(wp, tw, n, s, cfg, row, Xd, E, vecs[11])
-            _pose_at(wp, tw, n, s, cfg, nrow, Xdn, E, vecs[11])
+            _pose_at(wp, tw, n, ends, kind, row, Xd, E, v6)
+            _pose_at(wp, tw, n, ends, kind, nrow, Xdn, E, v6)
             for k in range(6):
                 fs[F_INTEGRAL + k] = 0.0
             _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
@@ -695,12 +737,13 @@ def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # prag
 def reference_rows(wp, tw, it, cfg, lanes, rows, out):  # pragma: no cover - numba
     """Out (k, 4, 4) = the reference pose of lanes[a] at rows[a] (clamped to its last row)."""
     E, v = np.zeros((4, 4)), np.zeros(6)
-    s = np.zeros(I_SIZE, dtype=np.int64)
+    ends = np.zeros(_N_SEG, dtype=np.int64)
+    kind = _plan_kind(cfg)
     for a in range(lanes.shape[0]):
         n = lanes[a]
-        for k in range(I_SIZE):
-            s[k] = it[n, k]
-        _pose_at(wp, tw, n, s, cfg, rows[a], out[a], E, v)
+        for k in range(_N_SEG):
+            ends[k] = it[n, I_ENDS + k]
+        _pose_at(wp, tw, n, ends, kind, rows[a], out[a], E, v)
 
 
 # --- the batched PI policy -----------------------------------------------------------------------
@@ -748,19 +791,19 @@ PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 
 
 @_jit
-def _pi_twist(o, n, pcfg, X, Xd, Xdn, C, vec, A, B, Ad):  # pragma: no cover - numba
-    """Vec[3] = the FF + PI twist of observation o[n]: ``feedback_control_lane`` on the observed poses."""
-    integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
-    dt, ilim = pcfg[P_SET + S_DT], pcfg[P_SET + S_ILIMIT]
+def _pi_twist(o, n, Kp, Ki, dt, ilim, X, Xd, Xdn, C, A, B, Ad, vec):  # pragma: no cover - numba
+    """Vec[3] = the FF + PI twist of observation o[n]: ``feedback_control_lane`` on the observed poses.
+
+    vec (6, 6) rows: the observed integral, X_err, the recovered previous integral, V, X_err, V_d.
+    """
     _obs_pose(o, n, O_X, X)
     _obs_pose(o, n, O_X_D, Xd)
     _obs_pose(o, n, O_X_D_NEXT, Xdn)
     for k in range(6):
-        integ[k] = o[n, O_INTEGRAL + k]
-        xe[k] = o[n, O_X_ERR + k]
+        vec[0, k] = o[n, O_INTEGRAL + k]
+        vec[1, k] = o[n, O_X_ERR + k]
+    integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
     previous_integral_lane(integ, xe, dt, prev)
-    Kp = pcfg[P_KP : P_KP + 36].reshape((6, 6))
-    Ki = pcfg[P_KI : P_KI + 36].reshape((6, 6))
     feedback_control_lane(X, Xd, Xdn, Kp, Ki, prev, dt, ilim, V, X_err, integ, V_d, A, B, C, Ad)
 
 
@@ -782,11 +825,18 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
         i0: first lane.
         i1: one past the last lane.
     """
-    J, Jf, Vr, fixed, P, m, pts, Ad, wt, blocked = _solver_arrays()
-    mats, vec = np.zeros((4, 4, 4)), np.zeros((6, 6))
+    J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked = _solver_arrays()
+    X, Xd, Xdn, C, vec = (
+        np.zeros((4, 4)),
+        np.zeros((4, 4)),
+        np.zeros((4, 4)),
+        np.zeros((4, 4)),
+        np.zeros((6, 6)),
+    )
     q, speeds = np.zeros(12), np.zeros(9)  # chassis and wheels enter neither J_e nor the joint limits
     st, geo = pcfg[P_SET : P_SET + S_SIZE], pcfg[P_GEO : P_GEO + G_SIZE]
-    V = vec[3]
+    Kp, Ki = pcfg[P_KP : P_KP + 36].reshape((6, 6)), pcfg[P_KI : P_KI + 36].reshape((6, 6))
+    dt, ilim, V = st[S_DT], st[S_ILIMIT], vec[3]
     speeds_out = mode == PI_SPEEDS or pcfg[P_TWIST] == 0.0
     d = out.shape[1]
     for n in range(i0, i1):
@@ -794,7 +844,7 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
             for k in range(6):
                 V[k] = V_in[n, k]
         else:
-            _pi_twist(o, n, pcfg, mats[0], mats[1], mats[2], mats[3], vec, m[0], m[1], Ad)
+            _pi_twist(o, n, Kp, Ki, dt, ilim, X, Xd, Xdn, C, A, B, Ad, vec)
         if mode == PI_TWIST:
             for k in range(6):
                 out[n, k] = V[k]
@@ -803,7 +853,7 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
         if speeds_out:
             for j in range(5):
                 q[3 + j] = o[n, O_ARM + j]
-            _speeds_at(q, V, st, geo, speeds, J, Jf, Vr, fixed, P, m, pts, Ad, wt, blocked)
+            _speeds_at(q, V, st, geo, speeds, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked)
             cmd = speeds
         for c in range(d):
             out[n, c] = cmd[c] if mode == PI_SPEEDS else min(max(cmd[c] / pcfg[P_SCALE + c], -1.0), 1.0)
