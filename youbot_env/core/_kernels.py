@@ -1046,13 +1046,6 @@ def grasp_errors_lane(T_se, T_sc):  # pragma: no cover - numba
 
 
 @_ijit
-def grasp_within(T_se, T_sc, tol):  # pragma: no cover - numba
-    """True if every ``grasp_errors_lane`` error is <= tol (4,) (GraspTolerance's field order)."""
-    pos, cen, tilt, align = grasp_errors_lane(T_se, T_sc)
-    return pos <= tol[0] and cen <= tol[1] and tilt <= tol[2] and align <= tol[3]
-
-
-@_ijit
 def place_errors_lane(T_sc, goal):  # pragma: no cover - numba
     """(position m, yaw rad) of a (4, 4) cube frame against goal (3,) (x, y, theta), as a tuple.
 
@@ -1114,7 +1107,12 @@ def cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, A):  #
     is_closed = g_now >= GRIPPER_CLOSED
     closing = (not was_closed) and is_closed and not held
     release = was_closed and (not is_closed) and held
-    capture = closing and grasp_within(T_se, T_sc, grasp_tol)
+    capture = False
+    if closing:  # GraspTolerance: every error within its bound
+        pos, cen, tilt, align = grasp_errors_lane(T_se, T_sc)
+        capture = (
+            pos <= grasp_tol[0] and cen <= grasp_tol[1] and tilt <= grasp_tol[2] and align <= grasp_tol[3]
+        )
     height = T_sc[2, 3] - REST_HEIGHT
     if release:
         rest_pose(T_sc)
@@ -1137,11 +1135,6 @@ N_SEGMENTS = 8
 """Segments of a pick-and-place reference (nine waypoints)."""
 HOLD_SEGMENTS: tuple[int, ...] = (2, 6)
 """0-based segments that hold their pose while the gripper closes / opens."""
-
-
-@_ijit
-def _is_hold(seg):  # pragma: no cover - numba
-    return seg == HOLD_SEGMENTS[0] or seg == HOLD_SEGMENTS[1]
 
 
 @_ijit
@@ -1194,7 +1187,7 @@ def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # 
     if r == 0:
         _copy44(W[0], out)
         return
-    if j >= n or _is_hold(seg):
+    if j >= n or seg == HOLD_SEGMENTS[0] or seg == HOLD_SEGMENTS[1]:
         _copy44(W[seg + 1], out)
         return
     s = time_scaling_lane(np.float64(j) / np.float64(n), quintic)
@@ -1231,7 +1224,7 @@ def screw_twists_all(W, out):  # pragma: no cover - numba
     for c in range(W.shape[0]):
         for i in range(W.shape[1] - 1):
             trans_inv_lane(W[c, i], A)
-            matmul_np(A, W[c, i + 1], B, 4)
+            matmul_np(A, W[c, i + 1], B, W.shape[3])  # a run-time 4: reference_pose_lane's type
             log6_lane(B, out[c, i])
 
 

@@ -582,7 +582,7 @@ def step_cube(
 
 
 def _grasp_vector(tol: GraspTolerance) -> Array:
-    """(4,) the tolerances in ``_kernels.grasp_within``'s order."""
+    """(4,) the tolerances in ``_kernels.cube_step``'s order."""
     return np.array([tol.position, tol.centering, tol.approach_angle, tol.alignment])
 
 

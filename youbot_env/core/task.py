@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.params import (
     CUBE_GOAL,
@@ -43,8 +44,9 @@ def cube_pose(x: float, y: float, theta: float) -> Array:
         >>> cube_pose(1.0, 0.0, 0.0)[:3, 3]
         array([1.   , 0.   , 0.025])
     """
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, CUBE_SIDE / 2.0], [0.0, 0.0, 0.0, 1.0]])
+    out = np.empty((1, 4, 4))
+    K.floor_frames_all(np.array([[x, y, theta]], dtype=np.float64), out)  # the cube model's frame
+    return out[0]
 
 
 def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_HEIGHT) -> tuple[Array, Array]:
