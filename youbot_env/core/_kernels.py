@@ -1,24 +1,25 @@
-"""Numba kernels: the one implementation of the kinematics, SE(3) and control math.
+"""Numba kernels: the one implementation of the kinematics, SE(3), control, cube and reference math.
 
 Each ``*_lane`` function computes one robot (one "lane") into caller-provided float64 buffers;
-the ``*_all`` drivers loop over the lanes of C-contiguous ``(N, ...)`` arrays. ``run_pi_step``
-splits a large batch over threads, each running ``pi_step_span`` (the GIL is released) on a
-chunk of lanes with the same lane function, so the numbers do not depend on the split. The
-public functions in
-:mod:`youbot_env.core.se3`, :mod:`youbot_env.core.kinematics` and :mod:`youbot_env.core.control`
-validate, reshape
-to ``(N, ...)`` and call these; nothing here validates its input.
+the ``*_all`` drivers loop over the lanes of C-contiguous ``(N, ...)`` arrays, and
+``run_chunks`` splits a large batch into contiguous chunks of lanes over ``N_THREADS`` threads
+(one pool; the kernels release the GIL), each chunk computed by the same lane function, so the
+numbers do not depend on the split. The public functions in :mod:`youbot_env.core.se3`,
+:mod:`~youbot_env.core.kinematics`, :mod:`~youbot_env.core.control`, :mod:`~youbot_env.core.cube`
+and :mod:`~youbot_env.core.trajectory` validate, reshape to ``(N, ...)`` and call these; the
+engine's kernels (:mod:`youbot_env.sim._kernels`) call the lane functions. Nothing here
+validates its input.
 
 Geometry reaches the kernels as one float64 vector built by ``pack_geometry`` from
 :data:`youbot_env.core.params.GEOMETRY` (via ``kinematics._layout``); no number is retyped here. The
 ``G_*`` offsets index that vector.
 
-All kernels are compiled with ``cache=True`` and ``fastmath=False`` (IEEE arithmetic, so the
-results match the closed forms they replace to rounding) and numpy's error model (a division by
-zero gives inf/nan, never an exception, as in numpy).
-
-Compiled once per install and kept in numba's cache (``cache=True``): the first call after an
-install compiles (see ``youbot_env.core.compile``), later processes load the machine code.
+Every kernel is a plain ``numba.njit`` with ``JIT_OPTIONS``: ``fastmath=False`` (IEEE
+arithmetic, so the results match the closed forms they replace to rounding), numpy's error model
+(a division by zero gives inf/nan, never an exception) and ``cache=True``: the first call after
+an install compiles, later processes load the machine code from numba's cache. Compile time
+grows with the number of functions and specialisations, so the lanes keep one array type each
+(C-contiguous, writable float64) and few small helpers.
 """
 
 from __future__ import annotations
@@ -42,7 +43,6 @@ JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": 
 """``numba.njit`` options of every kernel."""
 
 _jit = numba.njit(**JIT_OPTIONS)
-_ijit = _jit  # lane functions: LLVM inlines the small ones; numba's IR-level inlining costs compile time
 
 N_THREADS: int = int(numba.config.NUMBA_NUM_THREADS)
 """The threads ``run_chunks`` splits a large batch over (NUMBA_NUM_THREADS)."""
@@ -146,7 +146,7 @@ def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover
     return sig, codegen
 
 
-@_ijit
+@_jit
 def matmul_np(A, B, out, n):  # pragma: no cover - numba
     """out[:n, :n] = A[:n, :n] @ B[:n, :n] in numpy's order: a fused multiply-add chain over k.
 
@@ -163,7 +163,7 @@ def matmul_np(A, B, out, n):  # pragma: no cover - numba
             out[i, j] = s
 
 
-@_ijit
+@_jit
 def _mul44(A, B, out):  # pragma: no cover - numba
     """Out = A @ B for (4, 4) arrays (out must not alias A or B)."""
     for i in range(4):
@@ -174,7 +174,7 @@ def _mul44(A, B, out):  # pragma: no cover - numba
             out[i, j] = s
 
 
-@_ijit
+@_jit
 def _load44(v, off, out):  # pragma: no cover - numba
     """Copy a row-major (4, 4) matrix stored at v[off:off + 16] into out."""
     for i in range(4):
@@ -185,7 +185,7 @@ def _load44(v, off, out):  # pragma: no cover - numba
 # --- SE(3) (MR ch. 3) ------------------------------------------------------------------------------
 
 
-@_ijit
+@_jit
 def hat3_lane(w, out):  # pragma: no cover - numba
     """[w] (3, 3) of a 3-vector."""
     out[0, 0] = 0.0
@@ -199,7 +199,7 @@ def hat3_lane(w, out):  # pragma: no cover - numba
     out[2, 2] = 0.0
 
 
-@_ijit
+@_jit
 def trans_inv_lane(T, out):  # pragma: no cover - numba
     """(R, p)^-1 = (R^T, -R^T p); T's last row is not read."""
     for i in range(3):
@@ -210,7 +210,7 @@ def trans_inv_lane(T, out):  # pragma: no cover - numba
     out[3, 3] = 1.0
 
 
-@_ijit
+@_jit
 def adjoint_lane(T, out):  # pragma: no cover - numba
     """[Ad_T] (6, 6) = [[R, 0], [[p] R, R]] (MR eq. 3.83)."""
     px, py, pz = T[0, 3], T[1, 3], T[2, 3]
@@ -227,7 +227,7 @@ def adjoint_lane(T, out):  # pragma: no cover - numba
         out[5, j] = -py * r0 + px * r1
 
 
-@_ijit
+@_jit
 def _sinc_terms(theta):  # pragma: no cover - numba
     """Return sin(t)/t, (1 - cos t)/t^2 and (t - sin t)/t^3, by Taylor series below _SMALL."""
     t2 = theta * theta
@@ -237,7 +237,7 @@ def _sinc_terms(theta):  # pragma: no cover - numba
     return s / theta, (1.0 - np.cos(theta)) / t2, (theta - s) / (t2 * theta)
 
 
-@_ijit
+@_jit
 def exp6_lane(V, out):  # pragma: no cover - numba
     """e^[V] (4, 4) of a twist (omega; v) (MR eq. 3.88): R = I + a W + b W^2, p = (I + b W + c W^2) v."""
     wx, wy, wz = V[0], V[1], V[2]
@@ -264,7 +264,7 @@ def exp6_lane(V, out):  # pragma: no cover - numba
     out[3, 3] = 1.0
 
 
-@_ijit
+@_jit
 def log3_lane(R):  # pragma: no cover - numba
     """Rotation vector omega_hat * theta, theta in [0, pi], of R[:3, :3] (MR 3.2.3.3), as a tuple."""
     cos_t = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
@@ -297,7 +297,7 @@ def log3_lane(R):  # pragma: no cover - numba
     return vx * ratio, vy * ratio, vz * ratio
 
 
-@_ijit
+@_jit
 def log6_lane(T, out):  # pragma: no cover - numba
     """Twist (omega; v) with e^[V] = T (MR eq. 3.91-3.92), rotation angle in [0, pi]."""
     wx, wy, wz = log3_lane(T)
@@ -322,7 +322,7 @@ def log6_lane(T, out):  # pragma: no cover - numba
 # --- chassis (MR ch. 13) ---------------------------------------------------------------------------
 
 
-@_ijit
+@_jit
 def _planar_twist(geo, u0, u1, u2, u3):  # pragma: no cover - numba
     """(omega_bz, v_bx, v_by) = F u; pairwise sums, so symmetric wheel patterns cancel exactly."""
     f = G_F
@@ -332,7 +332,7 @@ def _planar_twist(geo, u0, u1, u2, u3):  # pragma: no cover - numba
     return wz, vx, vy
 
 
-@_ijit
+@_jit
 def _odometry(phi, x, y, wz, vx, vy):  # pragma: no cover - numba
     """Exact chassis update for a constant body twist over one step (MR eq. 13.35), as a tuple."""
     # sin(w)/w and (1 - cos w)/w = (w / 2) (sin(w/2) / (w/2))^2, both smooth through w = 0.
@@ -350,20 +350,20 @@ def _odometry(phi, x, y, wz, vx, vy):  # pragma: no cover - numba
     return phi + wz, x + c * dx_b - s * dy_b, y + s * dx_b + c * dy_b
 
 
-@_ijit
+@_jit
 def chassis_twist_lane(u, geo, out):  # pragma: no cover - numba
     """Out (3,) = F u for wheel speeds u (4,)."""
     out[0], out[1], out[2] = _planar_twist(geo, u[0], u[1], u[2], u[3])
 
 
-@_ijit
+@_jit
 def odometry_lane(chassis, inc, geo, out):  # pragma: no cover - numba
     """New (phi, x, y) after wheel-angle increments inc (4,)."""
     wz, vx, vy = _planar_twist(geo, inc[0], inc[1], inc[2], inc[3])
     out[0], out[1], out[2] = _odometry(chassis[0], chassis[1], chassis[2], wz, vx, vy)
 
 
-@_ijit
+@_jit
 def next_state_lane(q, u, dt, speed, geo, out):  # pragma: no cover - numba
     """NextState: clip u to +-speed (9,), Euler for joints and wheels, exact odometry for the chassis."""
     for j in range(5):
@@ -380,7 +380,7 @@ def next_state_lane(q, u, dt, speed, geo, out):  # pragma: no cover - numba
     out[0], out[1], out[2] = _odometry(q[0], q[1], q[2], wz, vx, vy)
 
 
-@_ijit
+@_jit
 def base_pose_lane(q, geo, out):  # pragma: no cover - numba
     """T_sb (4, 4) from (phi, x, y) = q[:3]."""
     c, s = np.cos(q[0]), np.sin(q[0])
@@ -405,7 +405,7 @@ def base_pose_lane(q, geo, out):  # pragma: no cover - numba
 # --- arm (closed form of FKinBody / JacobianBody for the z, -y, -y, -y, z layout) ----------------
 
 
-@_ijit
+@_jit
 def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
     """T_0e (4, 4) and the J2, J3, J4 axis points pts (3, 3), in {0}, for arm angles th (5,)."""
     c1, s1 = np.cos(th[0]), np.sin(th[0])
@@ -447,7 +447,7 @@ def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
     T0e[3, 3] = 1.0
 
 
-@_ijit
+@_jit
 def _ee_from_arm(q, geo, T0e, X, A, B):  # pragma: no cover - numba
     """X = T_sb T_b0 T_0e for a T0e already computed; A, B are scratch."""
     base_pose_lane(q, geo, A)
@@ -456,7 +456,7 @@ def _ee_from_arm(q, geo, T0e, X, A, B):  # pragma: no cover - numba
     _mul44(B, T0e, X)
 
 
-@_ijit
+@_jit
 def ee_pose_lane(q, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
     """X = T_se = T_sb T_b0 T_0e (4, 4); T0e, pts, A, B are scratch."""
     arm_fk_lane(q[3:8], geo, T0e, pts)
@@ -513,7 +513,7 @@ def jacobian_lane(q, geo, J, T0e, pts, A, B, Ad):  # pragma: no cover - numba
     arm_jacobian_lane(th, T0e, pts, geo, J, 4)
 
 
-@_ijit
+@_jit
 def arm_points_lane(q, geo, out, T0e, pts, A, B):  # pragma: no cover - numba
     """Arm base {0}, J2, J3, J4 axes and {e}'s origin in {s}, out (5, 3)."""
     arm_fk_lane(q[3:8], geo, T0e, pts)
@@ -567,7 +567,7 @@ def feedback_control_lane(
         V[i] = ff + p + k
 
 
-@_ijit
+@_jit
 def _gram_cholesky(J, G, m, n):  # pragma: no cover - numba
     """L with L L^T = J J^T into G's lower triangle; returns tr(J J^T), or -1 if not positive definite."""
     for i in range(m):
@@ -595,7 +595,7 @@ def _gram_cholesky(J, G, m, n):  # pragma: no cover - numba
     return trace
 
 
-@_ijit
+@_jit
 def _lower_inverse(G, W, m):  # pragma: no cover - numba
     """W = L^-1 for the lower-triangular L in G; returns |L^-1|_F^2 = tr((L L^T)^-1)."""
     frob = 0.0
@@ -613,7 +613,7 @@ def _lower_inverse(G, W, m):  # pragma: no cover - numba
     return frob
 
 
-@_ijit
+@_jit
 def _gram_pinv(J, P, G, W, m, n):  # pragma: no cover - numba
     """P = J^T (J J^T)^-1 from W = L^-1, then one Newton-Schulz step P <- P (2I - J P).
 
@@ -649,7 +649,7 @@ def _gram_pinv(J, P, G, W, m, n):  # pragma: no cover - numba
             P[a, b] = s
 
 
-@_ijit
+@_jit
 def _jacobi_sweeps(A, Q, norms, tiny, m, n):  # pragma: no cover - numba
     """Rotate the rows of A (and Q alike) until they are mutually orthogonal (one-sided Jacobi).
 
@@ -695,7 +695,7 @@ def _jacobi_sweeps(A, Q, norms, tiny, m, n):  # pragma: no cover - numba
             return
 
 
-@_ijit
+@_jit
 def _jacobi_pinv(A, Q, rcond, P, m, n):  # pragma: no cover - numba
     """P (n, m) = sum_k a_k^T q_k / sigma_k^2 over the kept rows a_k of A = Q J (sigma_k = |a_k|).
 
@@ -729,7 +729,7 @@ def pinv_scratch_size(m: int, n: int) -> int:
     return m * n + 3 * m * m + m
 
 
-@_ijit
+@_jit
 def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     """Moore-Penrose pseudo-inverse P (n, m) of J (m, n), m <= n, with numpy's relative cut-off.
 
@@ -778,7 +778,7 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     _jacobi_pinv(A, Q, rcond, P, m, n)
 
 
-@_ijit
+@_jit
 def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma: no cover - numba
     """Block the joints the method says must not move; True if any joint was newly blocked.
 
@@ -805,7 +805,7 @@ def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma:
     return any_new
 
 
-@_ijit
+@_jit
 def _weighted(J, blocked, weight, Jf):  # pragma: no cover - numba
     """Jf = J with the wheel columns times ``weight`` and the blocked joints' columns zeroed."""
     for r in range(6):
@@ -815,7 +815,7 @@ def _weighted(J, blocked, weight, Jf):  # pragma: no cover - numba
             Jf[r, 4 + j] = 0.0 if blocked[j] else J[r, 4 + j]
 
 
-@_ijit
+@_jit
 def _rest_twist(J, V, blocked, fixed, Vr):  # pragma: no cover - numba
     """Vr = V - J[:, 4:] @ (fixed on blocked joints): the twist left for the free columns."""
     for r in range(6):
@@ -826,7 +826,7 @@ def _rest_twist(J, V, blocked, fixed, Vr):  # pragma: no cover - numba
         Vr[r] = rest
 
 
-@_ijit
+@_jit
 def _posture_step(q, bounds, blocked, Jf, P, post):  # pragma: no cover - numba
     """Null-space pull towards the posture: post[:9] = (I - pinv(Jf) Jf) z, z = -k (theta - posture).
 
@@ -852,7 +852,7 @@ def _posture_step(q, bounds, blocked, Jf, P, post):  # pragma: no cover - numba
         post[c] -= s
 
 
-@_ijit
+@_jit
 def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover - numba
     """Keep the task speeds' direction inside the speed limit, then add what fits of ``post``.
 
@@ -890,7 +890,7 @@ def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover
         speeds[c] += alpha * post[c]
 
 
-@_ijit
+@_jit
 def twist_to_speeds_lane(
     q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, w
 ):  # pragma: no cover - numba
@@ -933,7 +933,7 @@ def twist_to_speeds_lane(
     return passes
 
 
-@_ijit
+@_jit
 def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no cover - numba
     """Wheel weight back in, then S_POSTURE_GAIN's null-space term and S_SCALE's speed scaling.
 
@@ -1006,7 +1006,7 @@ EV_NONE, EV_CAPTURED, EV_CLOSED_ON_NOTHING, EV_RELEASED, EV_DROPPED = 0, 1, 2, 3
 _QUARTER = np.pi / 2.0
 
 
-@_ijit
+@_jit
 def rest_yaw(T):  # pragma: no cover - numba
     """Yaw (rad, (-pi, pi]) a (4, 4) cube frame rests at: heading of the axis after the most vertical."""
     up = 0
@@ -1020,13 +1020,13 @@ def rest_yaw(T):  # pragma: no cover - numba
     return np.arctan2(T[1, ref], T[0, ref])
 
 
-@_ijit
+@_jit
 def wrap(angle, period):  # pragma: no cover - numba
     """Angle mapped into [-period / 2, period / 2) (same units as period)."""
     return (angle + period / 2.0) % period - period / 2.0
 
 
-@_ijit
+@_jit
 def grasp_errors_lane(T_se, T_sc):  # pragma: no cover - numba
     """(position m, centering m, tilt rad, alignment rad) of a cube against {e}, as a tuple.
 
@@ -1045,7 +1045,7 @@ def grasp_errors_lane(T_se, T_sc):  # pragma: no cover - numba
     return np.hypot(p0, p2), abs(p1), tilt, abs(skew)
 
 
-@_ijit
+@_jit
 def place_errors_lane(T_sc, goal):  # pragma: no cover - numba
     """(position m, yaw rad) of a (4, 4) cube frame against goal (3,) (x, y, theta), as a tuple.
 
@@ -1057,14 +1057,14 @@ def place_errors_lane(T_sc, goal):  # pragma: no cover - numba
     return np.sqrt(dx * dx + dy * dy + dz * dz), abs(wrap(rest_yaw(T_sc) - goal[2], _QUARTER))
 
 
-@_ijit
+@_jit
 def place_within(T_sc, goal, tol):  # pragma: no cover - numba
     """True if both ``place_errors_lane`` errors are <= tol[0] (m), tol[1] (rad) (PlaceTolerance)."""
     pos, yaw = place_errors_lane(T_sc, goal)
     return pos <= tol[0] and yaw <= tol[1]
 
 
-@_ijit
+@_jit
 def floor_frame(x, y, yaw, T):  # pragma: no cover - numba
     """T (4, 4) = an upright cube resting on the floor: centre (x, y, REST_HEIGHT) m, yaw rad."""
     c, s = np.cos(yaw), np.sin(yaw)
@@ -1074,13 +1074,13 @@ def floor_frame(x, y, yaw, T):  # pragma: no cover - numba
     T[3, 0], T[3, 1], T[3, 2], T[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
-@_ijit
+@_jit
 def rest_pose(T):  # pragma: no cover - numba
     """Overwrite the (4, 4) cube frame T with its rest pose: upright on the floor below, rest_yaw(T)."""
     floor_frame(T[0, 3], T[1, 3], rest_yaw(T), T)
 
 
-@_ijit
+@_jit
 def cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, A):  # pragma: no cover
     """One row of the cube model (``cube.step_cube``): follow, then capture or release.
 
@@ -1137,7 +1137,7 @@ HOLD_SEGMENTS: tuple[int, ...] = (2, 6)
 """0-based segments that hold their pose while the gripper closes / opens."""
 
 
-@_ijit
+@_jit
 def time_scaling_lane(u, quintic):  # pragma: no cover - numba
     """s(u) for u in [0, 1]: 10 u^3 - 15 u^4 + 6 u^5 (quintic) or 3 u^2 - 2 u^3, numpy's operations."""
     u = min(max(u, 0.0), 1.0)
@@ -1146,14 +1146,14 @@ def time_scaling_lane(u, quintic):  # pragma: no cover - numba
     return u * u * (3.0 - 2.0 * u)
 
 
-@_ijit
+@_jit
 def _copy44(A, out):  # pragma: no cover - numba
     for i in range(4):
         for j in range(4):
             out[i, j] = A[i, j]
 
 
-@_ijit
+@_jit
 def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # pragma: no cover - numba
     """Row t of a reference from its plan: T_se (4, 4), {e} in {s}, into out.
 
@@ -1477,7 +1477,7 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
     return most
 
 
-@_ijit
+@_jit
 def pi_views(buf, n):  # pragma: no cover - numba
     """Speeds (n, 9), X_err, integral, V, V_d (n, 6): the fields of the flat output buffer."""
     return (
