@@ -404,8 +404,10 @@ def _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B):  # pragma: no cover - nu
     if exact:
         for k in range(6):
             xt[k] = xe[k]
-    else:
-        _true_error(T_se, Xd, xt, A, B)
+    else:  # log6(T_se^-1 X_d), the error of the true end effector
+        trans_inv_lane(T_se, A)
+        mul44(A, Xd, B)
+        log6_lane(B, xt)
 
 
 @_jit
@@ -502,19 +504,8 @@ def _clamp(qf, qb, st, cfg, stopped):  # pragma: no cover - numba
 
 
 @_jit
-def _actuate(u_act, beta, step, key, cfg, limit, ucmd, normals, uniforms, u):  # pragma: no cover - numba
-    """U (9,) = the actual speeds: lag and noise of the command, clipped to the speed limit."""
-    noisy = cfg[C_NOISE] > 0.0
-    if noisy:
-        hash_normal_lane(key, step, N_NOISE, uniforms, normals)
-    actuate_lane(u_act, ucmd, beta, cfg[C_SPEED_NOISE], normals, noisy and cfg[C_SPEED_NOISE] > 0.0, u)
-    for c in range(9):
-        u[c] = min(max(u[c], -limit[c]), limit[c])
-
-
-@_jit
 def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: no cover - numba
-    """Lag, noise, NextState with joint stops and the true chassis of one lane; returns contacts.
+    """Lag, noise and speed limit, NextState with joint stops, the true chassis; returns contacts.
 
     Updates the configurations, the actual speeds and the step counter in fs, s. q: the chunk's
     views (q_true, q_bel, u_act, slip) of fs; w: scratch vectors (normals, uniforms, u, qf, qb, inc).
@@ -522,14 +513,19 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
     q_true, q_bel, u_act, slip = q
     normals, uniforms, u, qf, qb, inc = w
     dt = st[S_DT]
-    _actuate(u_act, fs[F_BETA], s[I_STEPS], key, cfg, limit, ucmd, normals, uniforms, u)
+    noisy = cfg[C_NOISE] > 0.0
+    if noisy:
+        hash_normal_lane(key, s[I_STEPS], N_NOISE, uniforms, normals)
+    actuate_lane(u_act, ucmd, fs[F_BETA], cfg[C_SPEED_NOISE], normals, noisy and cfg[C_SPEED_NOISE] > 0.0, u)
+    for c in range(9):
+        u[c] = min(max(u[c], -limit[c]), limit[c])
     next_state_lane(q_bel, u, dt, limit, geo, qf)
     contacts = _clamp(qf, qb, st, cfg, stopped)
     if cfg[C_EXACT] > 0.0:
         for k in range(3):
             qf[k] = qb[k]
     else:  # the floor sees slipped, noisy wheels; the odometry integrates the encoders
-        noisy = cfg[C_NOISE] > 0.0 and cfg[C_CHASSIS_NOISE] > 0.0
+        noisy = noisy and cfg[C_CHASSIS_NOISE] > 0.0
         ground_lane(u, slip, dt, cfg[C_CHASSIS_NOISE], normals, noisy, H0, cfg[C_INV_LW], inc)
         odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):
@@ -572,7 +568,7 @@ def _reference(wp, tw, n, s, ends, kind, Xd, Xdn, E, v):  # pragma: no cover - n
     for i in range(4):
         for j in range(4):
             Xd[i, j] = Xdn[i, j]
-    _pose_at(wp, tw, n, ends, kind, _rows(s)[1], Xdn, E, v)
+    reference_pose_lane(wp[n], tw[n], ends, kind[0], kind[1], _rows(s)[1], Xdn, E, v)
 
 
 @_jit
@@ -678,13 +674,15 @@ def step_span(
         _load_lane(f, it, n, fs, s)
         _command(a, ucmd_in, n, twist, limit, ac, ucmd)
         contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
-        _ee(q_true, th_true, geo, T_se, T0e, pts, A, B)  # the cube follows the TRUE gripper
+        arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
+        _ee_from_arm(q_true, geo, T0e, T_se, A, B)
         ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
         _reference(wp, tw, n, s, ends, kind, Xd, Xdn, E, v6)
         if exact:
             X[:, :] = T_se
         else:
-            _ee(q_bel, th_bel, geo, X, T0e, pts, A, B)
+            arm_fk_lane(th_bel, geo, T0e, pts)
+            _ee_from_arm(q_bel, geo, T0e, X, A, B)
         _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
         _put_errors(xerr, n, xe, xt)
         placed = place_within(T_sc, goal, place_tol)
