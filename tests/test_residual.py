@@ -20,8 +20,10 @@ pytest.importorskip("stable_baselines3")
 
 from agents.residual_vec import ResidualVecEnv
 from train.config import load_hyperparams
+from train.evaluate import evaluate
 from train.models import load_policy, load_predictor
 from train.stats import EVAL_KEYS
+from train.train import EVAL_SEED_BASE
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 TINY = {
@@ -284,6 +286,21 @@ def test_train_then_eval_smoke(tmp_path: Path, algo: str) -> None:
     # youbot eval's loader (the policy alone, no optimizers) predicts the same actions too
     predictor, _ = load_predictor(str(out / "model.zip"))
     np.testing.assert_array_equal(predictor.predict(obs, deterministic=True)[0], expected)
+
+
+@pytest.mark.slow
+def test_training_evaluations_are_youbot_eval_on_held_out_seeds(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert _train(tmp_path, "ppo", out, 256, "--eval-freq", "128", "--eval-episodes", "2") == 0
+    docs = [json.loads(line) for line in (out / "evaluations.jsonl").read_text().splitlines()]
+    assert [d["num_timesteps"] for d in docs] == [128, 256]
+    assert all(d["episodes"] == 2 and d["seed"] == EVAL_SEED_BASE for d in docs)
+    assert (out / "best_model.zip").is_file()
+    # best_model.zip is the model its evaluation scored: youbot eval on the same seeds agrees.
+    best = max(docs, key=lambda d: (d["success_rate"], -d["mean_tracking_error"]))
+    doc, _ = evaluate(str(out / "best_model.zip"), PERTURBED, 2, EVAL_SEED_BASE, {"max_episode_steps": 100})
+    for key in ("successes", "mean_tracking_error", "joint_limit_contacts", "mean_return"):
+        assert doc[key] == best[key], key
 
 
 @pytest.mark.slow
