@@ -154,15 +154,11 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
         array([0.     , 0.15625, 0.5    , 1.     ])
     """
     _check_choice(kind, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
-    return _polynomial(np.asarray(t_over_T, dtype=np.float64), kind)
-
-
-def _polynomial(u: Array, kind: str) -> Array:
-    """``_kernels.time_scaling_lane`` of every entry of u (validated ``kind``), a new array."""
-    flat = np.ascontiguousarray(u, dtype=np.float64).reshape(-1)
+    u = np.asarray(t_over_T, dtype=np.float64)
+    flat = np.array(u.reshape(-1), order="C")
     out = np.empty_like(flat)
-    K.time_scaling_all(flat, int(kind == "quintic"), out)
-    return out.reshape(np.shape(u))
+    K.time_scaling_all(flat, int(kind == "quintic"), out)  # the reference rows' s(u)
+    return out.reshape(u.shape)
 
 
 def segment_waypoints(
