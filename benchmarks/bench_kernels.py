@@ -13,16 +13,18 @@ Prints a table of
 Usage::
 
     python benchmarks/bench_kernels.py            # the tables
-    python benchmarks/bench_kernels.py --startup  # also cold-compile / warm-import times
+    python benchmarks/bench_kernels.py --compile  # youbot run best: cold compile, warm run
 
-``--startup`` runs ``python -c "import youbot_env.capstone.simulate; <one control step>"`` in fresh
-processes with an empty, then a filled, ``NUMBA_CACHE_DIR``.
+``--compile`` runs ``youbot run best --no-plot`` in a fresh process with an empty, then the filled,
+``NUMBA_CACHE_DIR``, and prints wall and CPU seconds and each top-level kernel's compile CPU
+seconds (numba's event API). On a shared machine compare CPU seconds, not wall.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -275,39 +277,62 @@ def batched_table() -> None:
     print()
 
 
-STARTUP = (
-    "import time; t = time.perf_counter(); import numpy as np; import youbot_env.capstone.simulate as s; "
-    "from youbot_env import cases, kinematics; "
-    "from youbot_env.core.params import T_SE_INITIAL_REFERENCE as X; "
-    "c = s.Controller.from_gains(4, 0.2); q = cases.INITIAL_CONFIG; "
-    "r = s.control_step(q, np.zeros(6), X, X, 0.01, c); "
-    "kinematics.next_state_unchecked(q, r.controls, 0.01, 12.3); "
-    "print(time.perf_counter() - t)"
-)
+COMPILE_PROBE = """
+import sys, time, resource
+import numba.core.event as ev
+top, depth = [], [0]
+class Top(ev.Listener):  # CPU seconds of every top-level kernel compile (callees included)
+    def on_start(self, event):
+        depth[0] += 1
+        if depth[0] == 1:
+            self.t = time.process_time()
+    def on_end(self, event):
+        depth[0] -= 1
+        if depth[0] == 0:
+            top.append((event.data["dispatcher"].py_func.__name__, time.process_time() - self.t))
+ev.register("numba:compile", Top())
+from youbot_env.capstone.cli import main
+main(["run", "best", "--no-plot", "--out", sys.argv[1]])
+print("KERNELS", ";".join(f"{n}={t:.2f}" for n, t in top))
+"""
 
 
-def startup_table() -> None:
-    print('Start-up: python -c "import youbot_env.capstone.simulate; <one control_step + next_state>"')
-    with tempfile.TemporaryDirectory() as cache:
+def compile_table() -> None:
+    """Cold and warm ``youbot run best`` as whole processes: wall and CPU s, and each kernel's compile."""
+    print("youbot run best --no-plot, whole process (fresh NUMBA_CACHE_DIR, then the filled one)")
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        for label in ("cold (empty numba cache, compiles)", "warm (cache filled)", "warm again"):
+        for label in ("cold (compiles)", "warm (cache filled)"):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
-            out = subprocess.run(
-                [sys.executable, "-c", STARTUP], env=env, capture_output=True, text=True, check=True
+            run = subprocess.run(
+                [sys.executable, "-c", COMPILE_PROBE, out],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
             )
             wall = time.perf_counter() - start
-            print(f"  {label:<36} {wall:6.2f} s wall, {float(out.stdout):6.2f} s from import to step done")
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+            print(f"  {label:<22} {wall:6.2f} s wall, {cpu:6.2f} s CPU (load {os.getloadavg()[0]:.1f})")
+            kernels = run.stdout.split("KERNELS ")[-1].strip()
+            if kernels:
+                print(f"    compile CPU s per top-level kernel: {kernels.replace(';', ', ')}")
     print()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--startup", action="store_true", help="also time cold compile and warm import")
+    parser.add_argument(
+        "--compile", action="store_true", help="only time youbot run's cold compile and warm run"
+    )
     args = parser.parse_args()
+    if args.compile:
+        compile_table()
+        return
     single_lane_table()
     batched_table()
-    if args.startup:
-        startup_table()
 
 
 if __name__ == "__main__":
