@@ -119,6 +119,25 @@ def test_lanes_that_finish_early_are_not_counted() -> None:
     assert stats.grasp_error.size == 0  # nobody closed the gripper in 0.4 s
 
 
+def test_eval_says_when_it_compiles_and_prints_its_wall_time(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    from youbot_env.capstone.cli import main
+    from youbot_env.core import first_run
+
+    monkeypatch.setattr(first_run, "stamp_dir", lambda: tmp_path)  # no stamp yet: a "first" run
+    argv = ["eval", "--policy", "pi", "--episodes", "2", "--max-episode-steps", "30"]
+    for first in (True, False):
+        caplog.clear()
+        assert main(argv) == 0
+        assert ("youbot eval compiles its numba kernels once" in caplog.text) == first
+        out = capsys.readouterr().out
+        assert "wall " in out and "for 60 env steps (compiling kernels " in out
+
+
 def test_pi_eval_imports_no_torch() -> None:
     # youbot eval --policy pi needs neither SB3 nor torch (their import is seconds).
     code = (

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import time
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,11 @@ TRAIN_FLAGS: dict[str, str] = {
     "residual_scale": "residual_scale",
 }
 """``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
+EVAL_COMPILE_SECONDS: float = 45.0
+"""How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
+quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
+``youbot eval --policy pi --episodes 2`` printed ``compiling kernels 48.8 s`` (39 s of CPU, with
+three other jobs on the two cores); a learned model's first eval then compiles nothing more."""
 
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -66,29 +72,48 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``)."""
     episodes = positive_int(args.episodes, "--episodes")
-    if any(spec != "pi" for spec in [args.policy, *(args.compare or [])] if spec):
+    specs = args.compare or ([args.policy] if args.policy else [])
+    if not specs:
+        raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
+    if args.compare and args.out is None:
+        raise ValueError("--compare needs --out FILE.png")
+    if any(spec != "pi" for spec in specs):
         require_rl(torch_threads=1)  # see require_rl
-    kw = _env_overrides(args)
+    record = (None, None) if args.compare else (args.export_csv, args.video)
+    results = _timed_evaluations(specs, args.env, episodes, args.seed, _env_overrides(args), *record)
+    docs = [doc for doc, _ in results]
     if args.compare:
-        if args.out is None:
-            raise ValueError("--compare needs --out FILE.png")
         from .plots import plot_compare
 
-        results = [evaluate(spec, args.env, episodes, args.seed, kw) for spec in args.compare]
-        docs, stats = [r[0] for r in results], [r[1] for r in results]
-        print(format_table(docs))
-        plot_compare(args.out, docs, stats)
-        if args.json:
-            write_json(args.json, docs)
+        plot_compare(args.out, docs, [stats for _, stats in results])
         print(f"wrote {args.out}")
-        return 0
-    if args.policy is None:
-        raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
-    doc, _ = evaluate(args.policy, args.env, episodes, args.seed, kw, args.export_csv, args.video)
-    print(format_table([doc]))
     if args.json:
-        write_json(args.json, doc)
+        write_json(args.json, docs if args.compare else docs[0])
     return 0
+
+
+def _timed_evaluations(
+    specs: list[str],
+    env_id: str,
+    episodes: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    record_dir: Path | None,
+    video_dir: Path | None,
+) -> list[tuple[dict[str, Any], Any]]:
+    """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
+    from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
+
+    notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
+    start = time.perf_counter()
+    with compile_timer() as compiled:
+        results = [evaluate(s, env_id, episodes, seed, env_kwargs, record_dir, video_dir) for s in specs]
+    mark_compiled("youbot eval")
+    wall = time.perf_counter() - start
+    print(format_table([doc for doc, _ in results]))
+    steps = sum(int(stats.length.sum()) for _, stats in results)
+    print(f"wall {wall:.2f} s for {steps} env steps (compiling kernels {compiled.seconds:.1f} s of it)")
+    return results
 
 
 def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
