@@ -232,3 +232,13 @@ def test_residual_agent_rejects_a_batch_of_the_wrong_size() -> None:
         agent.predict(np.zeros((3, 86), dtype=np.float32))
     with pytest.raises(ValueError, match="residual_scale must be"):
         ResidualAgent(_RowModel(), envs.unwrapped.engine, 0.0)
+
+
+@pytest.mark.parametrize("module", ["train.stats", "train.config", "train.evaluate"])
+def test_docstring_examples(module: str) -> None:
+    # pytest's --doctest-modules collects youbot_env/ and agents/ only.
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module))
+    assert result.attempted > 0 and result.failed == 0

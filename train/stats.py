@@ -56,7 +56,8 @@ class EpisodeStats:
         grasp_error: (k,) m, distance of the seen cube centre from the grasp point when the
             gripper closed, for the k <= n episodes where it closed.
         joint_limit_contacts: (n,) int, ``info["joint_limit_contacts_total"]`` at the end.
-        ret: (n,) the sum of the env's rewards.
+        ret: (n,) the sum of the env's rewards (the env's own, whatever reward a residual
+            agent was trained on, so policies compare).
     """
 
     success: NDArray[np.bool_]

@@ -254,7 +254,10 @@ class EvalAndCheckpoint(BaseCallback):
     ``checkpoint_freq`` it checkpoints; after ``actor_warmup`` steps it unfreezes the actor.
     The evaluation (``eval_episodes`` episodes, seeds ``EVAL_SEED_BASE + k``) logs
     ``eval/success_rate``, ``eval/mean_tracking_error``, ``eval/mean_return`` and
-    ``eval/mean_ep_length`` and appends its document to ``out/evaluations.jsonl``.
+    ``eval/mean_ep_length`` and appends its document to ``out/evaluations.jsonl``. It is
+    ``youbot eval`` (``evaluate.run_episodes``), so ``eval/mean_return`` is the env's own return,
+    the same reward for every policy, not the residual's task reward the agent is trained on
+    (``rollout/ep_rew_mean``).
     """
 
     def __init__(self, run: TrainRun) -> None:
