@@ -1431,16 +1431,8 @@ def feedback_control_all(X, Xd, Xdn, Kp, Ki, integral, dt, ilim, out):  # pragma
 
 
 @_jit
-def pinv_je_all(J, rcond, out):  # pragma: no cover - numba
-    """Pseudo-inverses of (N, 6, 9) J_e matrices into out (N, 9, 6)."""
-    w = np.empty(_PINV_SCRATCH_JE)
-    for i in range(J.shape[0]):
-        _pinv_body(J[i], rcond, out[i], w, 6, 9)
-
-
-@_jit
-def pinv_any_all(J, rcond, out):  # pragma: no cover - numba
-    """Pseudo-inverses of (N, m, n) matrices, m <= n, into out (N, n, m)."""
+def pinv_all(J, rcond, out):  # pragma: no cover - numba
+    """Pseudo-inverses of (N, m, n) matrices, m <= n, into out (N, n, m) (``_pinv_body``)."""
     m, n = J.shape[1], J.shape[2]
     w = np.empty(m * n + 3 * m * m + m)  # pinv_scratch_size(m, n)
     for i in range(J.shape[0]):

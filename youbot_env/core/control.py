@@ -314,7 +314,7 @@ def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
 
     Equals ``numpy.linalg.pinv(J, rcond=rcond)`` to rounding, rank-deficient matrices and zeroed
     columns included (``_kernels._pinv_body``: J^T (J J^T)^-1 with a Newton step when no singular
-    value can be cut, a pivoted QR when J is exactly rank-deficient, one-sided Jacobi otherwise).
+    value can be cut, one-sided Jacobi otherwise).
 
     Args:
         J: (..., m, n) matrices.
@@ -330,7 +330,7 @@ def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
     wide = m <= n  # the kernel wants m <= n; pinv(J^T) = pinv(J)^T
     lanes, batch = K.lanes(a if wide else np.swapaxes(a, -1, -2), (m, n) if wide else (n, m), "J")
     out = np.empty((lanes.shape[0], lanes.shape[2], lanes.shape[1]))
-    (K.pinv_je_all if lanes.shape[1:] == (6, N_CONTROLS) else K.pinv_any_all)(lanes, float(rcond), out)
+    K.pinv_all(lanes, float(rcond), out)
     out = K.shaped(out, batch)
     return out if wide else np.swapaxes(out, -1, -2)
 
