@@ -24,15 +24,30 @@ the split.
   ``previous_integral_all``) through which :mod:`youbot_env.sim.perturb`,
   :mod:`youbot_env.sim.rewards` and the PI policy run the very lane functions the step kernel calls.
 
-Structure, and what it buys. All kernels are plain ``njit`` functions (numba's runtime on, no
-private flags, no IR-level inlining). Arrays passed between numba functions carry reference
-counts, so a kernel makes its working arrays once per chunk, not per lane: it copies a lane's row
-of the state into chunk-local arrays (``_load_lane``), hands views made once per chunk to the
-named steps and writes the row back (``_store_lane``); the shared (N, ...) arrays are indexed
-with the lane number, never sliced per lane, except the lane's plan (two views a lane). The
-reference poses are computed in the kernel from each lane's plan, one pose a step (the other is
-the previous step's X_d,next), instead of a window of rows refilled with numpy every 64th step
-(that step cost ~6x a normal one).
+Structure, and what it buys (measured at N = 4096 on one thread, CPU time per lane and step, a
+PI rollout 300 steps from reset, 2-core machine at load ~3, +-10 %). All kernels are plain
+``njit`` functions: numba's runtime on, no private flags, no IR-level inlining. The previous
+kernels, compiled without the runtime and with ``inline="always"``, took 785 ns plus a numpy
+refill of a 64-row reference window every 64th step (~670 ns a lane and step on average);
+deleting only the two flags made a whole ``Engine.step`` 1.7x slower (3.5 -> 6.0 ms at N = 4096).
+What wins it back:
+
+- No window: the step computes one reference pose (``reference_pose_lane``, ~350 ns; the other
+  pose is the previous step's X_d,next, the same row), so no step is 6x slower than the others.
+- Working arrays once per chunk: a kernel makes its arrays at the start of its chunk
+  (``_lane_arrays``), copies a lane's state row into them (``_load_lane``) and back
+  (``_store_lane``) and hands views made once per chunk to the named steps; the shared (N, ...)
+  arrays are indexed with the lane number and never sliced or passed to a call per lane (the
+  observation row, the reward terms and the lane's plan go through chunk-local copies): a view
+  shares its parent's reference count, which both threads would change lane after lane. (On the
+  loaded 2-core machine this made no measurable difference, +-10 %; it costs nothing on one
+  thread.)
+- Few call levels in the hot path: every numba call with array arguments that can fail keeps
+  an incref/decref pair per argument that numba's refcount pruning cannot remove (~5 ns each),
+  so the step calls the core lane functions directly, not through wrappers (-10 %).
+
+This layout: 1340-1570 ns a lane and step, every step; ``pi_span`` 4.7 us (the J_e solve), as
+before.
 
 State layout. The engine keeps each lane's float state in one row of an ``(N, F_SIZE)`` array
 (``F_*`` offsets: configurations, speeds, integral, cube frames, the reference poses of the last
@@ -327,17 +342,17 @@ def _ee(q, th, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
 
 
 @_jit
-def _put_pose(T, obs, n, off):  # pragma: no cover - numba
-    """Rotation row-major then position of T into obs[n, off:off + 12]."""
+def _put_pose(T, ob, off):  # pragma: no cover - numba
+    """Rotation row-major then position of T into ob[off:off + 12]."""
     for i in range(3):
         for j in range(3):
-            obs[n, off + 3 * i + j] = T[i, j]
-        obs[n, off + 9 + i] = T[i, 3]
+            ob[off + 3 * i + j] = T[i, j]
+        ob[off + 9 + i] = T[i, 3]
 
 
 @_jit
-def _put_seen(Tinv, T, obs, n, off):  # pragma: no cover - numba
-    """Frame T seen from Tinv (= T_se^-1): position, x axis, y axis into obs[n, off:off + 9].
+def _put_seen(Tinv, T, ob, off):  # pragma: no cover - numba
+    """Frame T seen from Tinv (= T_se^-1): position, x axis, y axis into ob[off:off + 9].
 
     The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits).
     """
@@ -346,36 +361,47 @@ def _put_seen(Tinv, T, obs, n, off):  # pragma: no cover - numba
             acc = 0.0
             for k in range(4):
                 acc += Tinv[i, k] * T[k, j]
-            obs[n, off + o + i] = acc
+            ob[off + o + i] = acc
 
 
 @_jit
-def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, obs, n, A):  # pragma: no cover - numba
-    """Obs[n] (OBS_SIZE,) of the lane whose state is in fs, s (X_err and integral included)."""
+def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cover - numba
+    """Ob (OBS_SIZE,) = the observation of the lane whose state is in fs, s (X_err, integral included).
+
+    Into a chunk-local row the caller copies to the shared output (``_put_row``): a shared array
+    handed to a call would have its reference count changed by both threads, lane after lane.
+    """
     row, nrow = _rows(s)
     for k in range(O_SEGMENT, OBS_SIZE):
-        obs[n, k] = 0.0  # every other entry is written below
+        ob[k] = 0.0  # every other entry is written below
     phi = fs[F_Q_BEL]
-    obs[n, O_COS] = np.cos(phi)
-    obs[n, O_SIN] = np.sin(phi)
-    obs[n, O_XY] = fs[F_Q_BEL + 1]
-    obs[n, O_XY + 1] = fs[F_Q_BEL + 2]
+    ob[O_COS] = np.cos(phi)
+    ob[O_SIN] = np.sin(phi)
+    ob[O_XY] = fs[F_Q_BEL + 1]
+    ob[O_XY + 1] = fs[F_Q_BEL + 2]
     for j in range(5):
-        obs[n, O_ARM + j] = fs[F_Q_BEL + 3 + j]
+        ob[O_ARM + j] = fs[F_Q_BEL + 3 + j]
     seg = _segment(row, s)
-    obs[n, O_GRIP] = _SEG_GRIPPER[seg]
-    obs[n, O_GRIP_NEXT] = _SEG_GRIPPER[_segment(nrow, s)]
-    _put_pose(X, obs, n, O_X)
-    _put_pose(Xd, obs, n, O_X_D)
-    _put_pose(Xdn, obs, n, O_X_D_NEXT)
+    ob[O_GRIP] = _SEG_GRIPPER[seg]
+    ob[O_GRIP_NEXT] = _SEG_GRIPPER[_segment(nrow, s)]
+    _put_pose(X, ob, O_X)
+    _put_pose(Xd, ob, O_X_D)
+    _put_pose(Xdn, ob, O_X_D_NEXT)
     for k in range(6):
-        obs[n, O_X_ERR + k] = fs[F_X_ERR + k]
-        obs[n, O_INTEGRAL + k] = fs[F_INTEGRAL + k]
+        ob[O_X_ERR + k] = fs[F_X_ERR + k]
+        ob[O_INTEGRAL + k] = fs[F_INTEGRAL + k]
     trans_inv_lane(T_se, A)
-    _put_seen(A, T_sc, obs, n, O_CUBE)
-    _put_seen(A, T_sg, obs, n, O_CUBE + 9)
-    obs[n, O_PROGRESS] = min(np.float64(s[I_STEPS]) / np.float64(s[I_LEN] - 1), 1.0)
-    obs[n, O_SEGMENT + seg] = 1.0
+    _put_seen(A, T_sc, ob, O_CUBE)
+    _put_seen(A, T_sg, ob, O_CUBE + 9)
+    ob[O_PROGRESS] = min(np.float64(s[I_STEPS]) / np.float64(s[I_LEN] - 1), 1.0)
+    ob[O_SEGMENT + seg] = 1.0
+
+
+@_jit
+def _put_row(ob, obs, n):  # pragma: no cover - numba
+    """Obs[n] = ob, rounded to obs's dtype as ``astype`` rounds."""
+    for k in range(OBS_SIZE):
+        obs[n, k] = ob[k]
 
 
 @_jit
@@ -559,30 +585,41 @@ def _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A):  # pragma: no cover - num
 
 
 @_jit
-def _reference(wp, tw, n, s, ends, kind, Xd, Xdn, E, v):  # pragma: no cover - numba
+def _reference(wp, tw, n, s, ends, kind, Xd, Xdn, W, V, E, v):  # pragma: no cover - numba
     """Xd, Xdn (views of fs) move on one row: X_d is the previous X_d,next, X_d,next the next row's.
 
     After a step, min(t, L - 1) is the previous step's min(t + 1, L - 1), so the stored pose is
-    that row's, bit for bit: one reference pose is computed per step.
+    that row's, bit for bit: one reference pose is computed per step. The lane's plan is copied
+    into the chunk-local W (9, 4, 4), V (8, 6) first (cheaper than views of the shared plan
+    arrays, whose reference counts both threads would change).
     """
     for i in range(4):
         for j in range(4):
             Xd[i, j] = Xdn[i, j]
-    reference_pose_lane(wp[n], tw[n], ends, kind[0], kind[1], _rows(s)[1], Xdn, E, v)
+    for g in range(9):
+        for i in range(4):
+            for j in range(4):
+                W[g, i, j] = wp[n, g, i, j]
+    for g in range(8):
+        for c in range(6):
+            V[g, c] = tw[n, g, c]
+    reference_pose_lane(W, V, ends, kind[0], kind[1], _rows(s)[1], Xdn, E, v)
 
 
 @_jit
-def _reward(cfg, w6, xt, captured, success, failure, contacts, ac, d, n, terms, t6):  # pragma: no cover
-    """Terms[:, n]: the dense terms and their sum (``rewards``), or the sparse reward."""
+def _reward(cfg, w6, xt, captured, success, failure, contacts, ac, d, t7):  # pragma: no cover - numba
+    """T7 = (reward, the six dense terms): their sum (``rewards``), or the sparse reward (terms 0)."""
+    t6 = t7[1:7]
     if cfg[C_DENSE] > 0.0:
         dense_terms_lane(xt, captured, success, failure, contacts, ac, d, w6, t6)
         r = 0.0
         for k in range(6):
-            terms[1 + k, n] = t6[k]
             r = r + t6[k]  # rewards.total: the terms added in TERM_NAMES order
-        terms[T_REWARD, n] = r
+        t7[T_REWARD] = r
     else:
-        terms[T_REWARD, n] = 1.0 if success else 0.0
+        for k in range(6):
+            t6[k] = 0.0
+        t7[T_REWARD] = 1.0 if success else 0.0
 
 
 @_jit
@@ -665,7 +702,8 @@ def step_span(
     q_true, q_bel = q[0], q[1]
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
-    ac, ucmd, xe, xt, t6, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
+    ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
+    ob, W, V = np.zeros(OBS_SIZE), np.zeros((9, 4, 4)), np.zeros((8, 6))
     geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
     limit, H0, w6 = st[S_SPEED : S_SPEED + 9], cfg[C_H0 : C_H0 + 12], cfg[C_WEIGHTS : C_WEIGHTS + 6]
     grasp_tol, place_tol = cfg[C_GRASP : C_GRASP + 4], cfg[C_PLACE : C_PLACE + 2]
@@ -677,7 +715,7 @@ def step_span(
         arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
         _ee_from_arm(q_true, geo, T0e, T_se, A, B)
         ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
-        _reference(wp, tw, n, s, ends, kind, Xd, Xdn, E, v6)
+        _reference(wp, tw, n, s, ends, kind, Xd, Xdn, W, V, E, v6)
         if exact:
             X[:, :] = T_se
         else:
@@ -687,8 +725,11 @@ def step_span(
         _put_errors(xerr, n, xe, xt)
         placed = place_within(T_sc, goal, place_tol)
         success, failure = _outcome(s, ev, contacts, placed, n, flags, counts, event)
-        _reward(cfg, w6, xt, ev == EV_CAPTURED, success, failure, contacts, ac, d, n, terms, t6)
-        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, obs, n, A)
+        _reward(cfg, w6, xt, ev == EV_CAPTURED, success, failure, contacts, ac, d, t7)
+        for k in range(7):
+            terms[k, n] = t7[k]
+        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
+        _put_row(ob, obs, n)
         _store_lane(fs, s, f, it, n)
 
 
@@ -703,7 +744,7 @@ def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # prag
     fs, s, mats, pts, vecs, _ = _lane_arrays()
     q, (T_sc, _, T_sg, Xd, Xdn), (th_true, th_bel, _) = _fs_views(fs)
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
-    xe, xt, v6 = vecs[8], vecs[9], vecs[11]
+    xe, xt, v6, ob = vecs[8], vecs[9], vecs[11], np.zeros(OBS_SIZE)
     geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
     exact, kind = cfg[C_EXACT] > 0.0, _plan_kind(cfg)
     for p in range(i0, i1):
@@ -727,7 +768,8 @@ def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # prag
             else:
                 _true_error(T_se, Xd, xt, A, B)
         _put_errors(xerr, p, xe, xt)
-        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, obs, p, A)
+        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
+        _put_row(ob, obs, p)
         _store_lane(fs, s, f, it, n)
 
 
