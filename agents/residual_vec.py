@@ -6,14 +6,13 @@ Both run the functions of :mod:`agents.residual` (``task_error``, ``observation_
 - ``ResidualVecEnv`` is ``ResidualPI`` for SB3's ``VecEnv`` over
   :class:`youbot_env.envs.sb3.YoubotSB3VecEnv` (training: N envs in one call, no per-env Python
   env). Lane i matches ``ResidualPI(gym.make(env_id))`` reset with seed s + i
-  (``tests/test_residual.py``).
+  (``tests/test_residual.py``). SB3 resets a finished env within the step; its
+  ``terminal_observation`` is turned into an agent observation with the believed cube and goal
+  of the episode that ended (kept from before the step), not of the new one.
 - ``ResidualAgent`` is a trained residual model as a policy of the env's own observations: its
   ``predict`` takes the (N, 86) observations of any vector env over an engine and returns the
-  env actions (PI plus residual), so ``train.evaluate`` scores it with the loop it runs for PI.
-
-SB3 resets a finished env within the step; its ``terminal_observation`` is turned into an
-agent observation with the believed cube and goal of the episode that ended (kept from before
-the step), not of the new one.
+  env actions (PI plus residual), so ``train.evaluate`` scores it with the loop it runs for PI
+  (lane i matches ``ResidualPI(gym.make(env_id))`` too, ``tests/test_evaluate.py``).
 
 Requires the ``rl`` extra (stable-baselines3).
 
