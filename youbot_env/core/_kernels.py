@@ -228,20 +228,16 @@ def adjoint_lane(T, out):  # pragma: no cover - numba
 
 
 @_jit
-def _sinc_terms(theta):  # pragma: no cover - numba
-    """Return sin(t)/t, (1 - cos t)/t^2 and (t - sin t)/t^3, by Taylor series below _SMALL."""
-    t2 = theta * theta
-    if theta < _SMALL:
-        return 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
-    s = np.sin(theta)
-    return s / theta, (1.0 - np.cos(theta)) / t2, (theta - s) / (t2 * theta)
-
-
-@_jit
 def exp6_lane(V, out):  # pragma: no cover - numba
     """e^[V] (4, 4) of a twist (omega; v) (MR eq. 3.88): R = I + a W + b W^2, p = (I + b W + c W^2) v."""
     wx, wy, wz = V[0], V[1], V[2]
-    a, b, c = _sinc_terms(np.sqrt(wx * wx + wy * wy + wz * wz))
+    theta = np.sqrt(wx * wx + wy * wy + wz * wz)
+    t2 = theta * theta  # a, b, c = sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3; Taylor below _SMALL
+    if theta < _SMALL:
+        a, b, c = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+    else:
+        sin_t = np.sin(theta)
+        a, b, c = sin_t / theta, (1.0 - np.cos(theta)) / t2, (theta - sin_t) / (t2 * theta)
     # W = [w] and W^2 = w w^T - |w|^2 I, entry by entry.
     s00, s11, s22 = -(wy * wy + wz * wz), -(wx * wx + wz * wz), -(wx * wx + wy * wy)
     s01, s02, s12 = wx * wy, wx * wz, wy * wz
@@ -806,18 +802,17 @@ def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma:
 
 
 @_jit
-def _weighted(J, blocked, weight, Jf):  # pragma: no cover - numba
-    """Jf = J with the wheel columns times ``weight`` and the blocked joints' columns zeroed."""
+def _free_columns(J, V, blocked, fixed, weight, Jf, Vr):  # pragma: no cover - numba
+    """The system of one solve pass: Jf (6, 9) and Vr (6,) from J (6, 9) and V (6,).
+
+    Jf = J with the wheel columns times ``weight`` and the blocked joints' columns zeroed;
+    Vr = V - J[:, 4:] @ (fixed on blocked joints), the twist left for the free columns.
+    """
     for r in range(6):
         for c in range(4):
             Jf[r, c] = J[r, c] * weight
         for j in range(5):
             Jf[r, 4 + j] = 0.0 if blocked[j] else J[r, 4 + j]
-
-
-@_jit
-def _rest_twist(J, V, blocked, fixed, Vr):  # pragma: no cover - numba
-    """Vr = V - J[:, 4:] @ (fixed on blocked joints): the twist left for the free columns."""
     for r in range(6):
         rest = V[r]
         for j in range(5):
@@ -912,8 +907,7 @@ def twist_to_speeds_lane(
     post = w[_PINV_SCRATCH_JE : _PINV_SCRATCH_JE + 15]
     passes = 0
     while True:  # solve; block the joints it drives past a limit; solve again with them fixed
-        _weighted(J, blocked, weight, Jf)
-        _rest_twist(J, V, blocked, fixed, Vr)
+        _free_columns(J, V, blocked, fixed, weight, Jf, Vr)
         _pinv_body(Jf, rcond, P, wp, 6, 9)
         for a in range(9):
             s = 0.0
