@@ -542,7 +542,8 @@ def step_cube(
     A gripper value >= GRIPPER_CLOSED counts as closed. Open -> closed captures the cube when
     ``grasp_errors`` are within ``grasp_tol``, else records CLOSED_ON_NOTHING. Closed -> open
     releases a held cube onto the floor below (``rest_pose``), and counts it DROPPED if it fell
-    more than ``place_tol.max_drop_height``. Inputs are not validated (this is the inner loop).
+    more than ``place_tol.max_drop_height``. The model is ``_kernels.cube_step``, run on every
+    lane (the engine's kernels run the same function). Inputs are not validated.
 
     Args:
         state: the cube before this row; one env or a batch of shape ``B``.
@@ -621,13 +622,12 @@ def track_cube(
     place_tol: PlaceTolerance | None = None,
     geometry: YoubotGeometry = GEOMETRY,
 ) -> CubeTrack:
-    """The cube through every row of a Scene 6 rollout: ``step_cube`` on each row, in effect.
+    """The cube through every row of a Scene 6 rollout: ``step_cube``'s model on each row.
 
-    Only a row where the gripper opens or closes can change the cube's state (a capture needs an
-    open -> closed edge, a release a closed -> open one), so ``step_cube`` runs on those rows and
-    on the last one. In between, the cube either rests (its pose repeats) or is carried
-    (``T_se @ T_ec``, batched over the stretch). The result is that of ``step_cube`` applied to
-    every row in turn, bit for bit (``tests/test_cube.py`` holds the two to each other).
+    One kernel call (``_kernels.cube_track``) steps the cube model (``_kernels.cube_step``, the
+    function ``step_cube`` and the engine run) through all rows, with ``ee_pose`` batched once
+    for all rows; the words of each event are composed afterwards from the rows' numbers. The
+    result is that of ``step_cube`` applied to every row in turn, bit for bit.
 
     Args:
         configs: (N, 12) robot configurations (phi, x, y, J1..J5, W1..W4), one per 0.01 s row.
