@@ -32,6 +32,11 @@ rows at t = j * dt for j = 1..n_i after its start, so its last row is its end wa
 no pose is repeated at a boundary: ``N = 1 + sum(n_i)``. The gripper column switches 0 -> 1 at the
 first row of segment 3 and 1 -> 0 at the first row of segment 7, and nowhere else.
 
+Plan and rows. A reference is planned once as the nine waypoints, the eight segments' twists
+(``plan_twists``) and the cumulative row counts; any row t is then a function of that plan,
+``_kernels.reference_pose_lane``. ``reference_trajectory`` evaluates it for every row and the
+engine's step kernel for the rows it needs, so both see the same poses bit for bit.
+
 Example:
     >>> from youbot_env.core.task import Task
     >>> traj = reference_from_task(Task())
