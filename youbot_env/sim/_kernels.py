@@ -831,20 +831,14 @@ PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 
 
 @_jit
-def _pi_twist(o, n, Kp, Ki, dt, ilim, X, Xd, Xdn, C, A, B, Ad, vec):  # pragma: no cover - numba
-    """Vec[3] = the FF + PI twist of observation o[n]: ``feedback_control_lane`` on the observed poses.
-
-    vec (6, 6) rows: the observed integral, X_err, the recovered previous integral, V, X_err, V_d.
-    """
+def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
+    """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n]."""
     _obs_pose(o, n, O_X, X)
     _obs_pose(o, n, O_X_D, Xd)
     _obs_pose(o, n, O_X_D_NEXT, Xdn)
     for k in range(6):
-        vec[0, k] = o[n, O_INTEGRAL + k]
-        vec[1, k] = o[n, O_X_ERR + k]
-    integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
-    previous_integral_lane(integ, xe, dt, prev)
-    feedback_control_lane(X, Xd, Xdn, Kp, Ki, prev, dt, ilim, V, X_err, integ, V_d, A, B, C, Ad)
+        integ[k] = o[n, O_INTEGRAL + k]
+        xe[k] = o[n, O_X_ERR + k]
 
 
 @_jit
@@ -876,24 +870,32 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     q, speeds = np.zeros(12), np.zeros(9)  # chassis and wheels enter neither J_e nor the joint limits
     st, geo = pcfg[P_SET : P_SET + S_SIZE], pcfg[P_GEO : P_GEO + G_SIZE]
     Kp, Ki = pcfg[P_KP : P_KP + 36].reshape((6, 6)), pcfg[P_KI : P_KI + 36].reshape((6, 6))
-    dt, ilim, V = st[S_DT], st[S_ILIMIT], vec[3]
+    integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
+    dt, ilim = st[S_DT], st[S_ILIMIT]
+    method, rcond, passes = int(st[S_METHOD]), st[S_RCOND], int(st[S_PASSES])
     speeds_out = mode == PI_SPEEDS or pcfg[P_TWIST] == 0.0
     d = out.shape[1]
     for n in range(i0, i1):
         if mode == PI_SPEEDS:
             for k in range(6):
                 V[k] = V_in[n, k]
-        else:
-            _pi_twist(o, n, Kp, Ki, dt, ilim, X, Xd, Xdn, C, A, B, Ad, vec)
+        else:  # feedback_control on the observed poses and the recovered previous integral
+            _read_obs(o, n, X, Xd, Xdn, integ, xe)
+            previous_integral_lane(integ, xe, dt, prev)
+            feedback_control_lane(X, Xd, Xdn, Kp, Ki, prev, dt, ilim, V, X_err, integ, V_d, A, B, C, Ad)
         if mode == PI_TWIST:
             for k in range(6):
                 out[n, k] = V[k]
             continue
         cmd = V
-        if speeds_out:
+        if speeds_out:  # _speeds_at's calls, made here: one call level less per lane
             for j in range(5):
                 q[3 + j] = o[n, O_ARM + j]
-            _speeds_at(q, V, st, geo, speeds, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked)
+                blocked[j] = False  # control._locked_lanes: no locked joints
+            jacobian_lane(q, geo, J, T0e, pts, A, B, Ad)
+            twist_to_speeds_lane(
+                q, V, J, dt, st, method, rcond, passes, speeds, blocked, Jf, Vr, fixed, P, wt
+            )
             cmd = speeds
         for c in range(d):
             out[n, c] = cmd[c] if mode == PI_SPEEDS else min(max(cmd[c] / pcfg[P_SCALE + c], -1.0), 1.0)
