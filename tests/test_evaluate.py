@@ -82,7 +82,8 @@ def test_pi_on_perturbed_seeds_known_episodes() -> None:
     doc, stats = evaluate("pi", PERTURBED, 12, 1000)
     assert stats.success.astype(int).tolist() == PI_SUCCESS
     assert stats.joint_limit_contacts.tolist() == [2, 2, 2, 2, 2, 3, 3, 2, 2, 2, 2, 2]
-    assert int(stats.length.sum()) == 23093
+    # Lanes run on after their episode ended until the last one ends (2965 steps): not counted.
+    assert stats.length.tolist() == [1100, 2537, 2580, 1038, 2965, 2538, 2846, 790, 2319, 827, 1017, 2536]
     assert doc["mean_tracking_error"] == pytest.approx(0.03821551687348315, rel=1e-12)
 
 
@@ -106,8 +107,13 @@ def test_batched_eval_equals_one_by_one() -> None:
     assert batched["successes"] == one_by_one["successes"]
 
 
-def test_lanes_that_finish_early_are_not_counted() -> None:
-    # Lane 0 is truncated at 40 steps and lane 1 at 40 too; a third run with 80 steps differs.
+def test_bad_episode_count() -> None:
+    for batched in (True, False):
+        with pytest.raises(ValueError, match="episodes must be an integer >= 1, got 0"):
+            evaluate("pi", PERTURBED, 0, 0, batched=batched)
+
+
+def test_truncated_lanes_count_their_steps_only() -> None:
     envs = gym.make_vec(
         "YoubotPickAndPlace-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=40
     )
@@ -117,6 +123,7 @@ def test_lanes_that_finish_early_are_not_counted() -> None:
     assert stats.length.tolist() == [40, 40]
     assert not stats.success.any()
     assert stats.grasp_error.size == 0  # nobody closed the gripper in 0.4 s
+    assert stats.joint_limit_contacts.tolist() == [0, 0]
 
 
 def test_eval_says_when_it_compiles_and_prints_its_wall_time(

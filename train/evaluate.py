@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .config import positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
 from .models import load_predictor, residual_of
 from .stats import EpisodeStats, summarize
@@ -247,9 +248,10 @@ def evaluate(
         batched: False runs one by one even without recording (the same episodes).
 
     Raises:
-        ValueError: an unknown env id, or a bad policy file.
+        ValueError: fewer than one episode, an unknown env id, or a bad policy file.
         FileNotFoundError: a missing model zip or sidecar.
     """
+    positive_int(episodes, "episodes")
     check_env_id(env_id)
     model, meta = load_predictor(spec)
     kwargs = {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
