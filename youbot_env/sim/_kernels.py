@@ -25,12 +25,12 @@ the split.
   :mod:`youbot_env.sim.rewards` and the PI policy run the very lane functions the step kernel calls.
 
 Structure, and what it buys (measured at N = 4096 on one thread, CPU time per lane and step, a
-PI rollout 300 steps from reset, 2-core machine at load ~3, +-10 %). All kernels are plain
-``njit`` functions: numba's runtime on, no private flags, no IR-level inlining. The previous
-kernels, compiled without the runtime and with ``inline="always"``, took 785 ns plus a numpy
-refill of a 64-row reference window every 64th step (~670 ns a lane and step on average);
-deleting only the two flags made a whole ``Engine.step`` 1.7x slower (3.5 -> 6.0 ms at N = 4096).
-What wins it back:
+PI rollout 300 steps from reset, on the shared 2-core machine at load 2.6-3.9, so +-10-20 %). All
+kernels are plain ``njit`` functions: numba's runtime on, no private flags, no IR-level
+inlining. The previous kernels, compiled without the runtime and with ``inline="always"``, took
+785 ns a lane and step, plus a numpy refill of a 64-row reference window every 64th step (~370 ns
+a lane and step on average); deleting only the two flags made a whole ``Engine.step`` 1.7x slower
+(3.5 -> 6.0 ms at N = 4096). What wins part of it back:
 
 - No window: the step computes one reference pose (``reference_pose_lane``, ~350 ns; the other
   pose is the previous step's X_d,next, the same row), so no step is 6x slower than the others.
@@ -40,14 +40,15 @@ What wins it back:
   arrays are indexed with the lane number and never sliced or passed to a call per lane (the
   observation row, the reward terms and the lane's plan go through chunk-local copies): a view
   shares its parent's reference count, which both threads would change lane after lane. (On the
-  loaded 2-core machine this made no measurable difference, +-10 %; it costs nothing on one
-  thread.)
+  loaded 2-core machine this made no measurable difference; it costs nothing on one thread.)
 - Few call levels in the hot path: every numba call with array arguments that can fail keeps
   an incref/decref pair per argument that numba's refcount pruning cannot remove (~5 ns each),
-  so the step calls the core lane functions directly, not through wrappers (-10 %).
+  so the step and the PI kernel call the core lane functions directly, not through wrappers
+  (about -10 % for the step).
 
-This layout: 1340-1570 ns a lane and step, every step; ``pi_span`` 4.7 us (the J_e solve), as
-before.
+This layout: 1.3-1.9 us a lane and step, every step (about 1.3x the old average with its
+refills); ``pi_span`` 4.7-5.5 us (the J_e solve), as before. The rest of the gap is numba's
+reference counting of the array arguments of the core lane functions.
 
 State layout. The engine keeps each lane's float state in one row of an ``(N, F_SIZE)`` array
 (``F_*`` offsets: configurations, speeds, integral, cube frames, the reference poses of the last
