@@ -73,13 +73,42 @@ def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_H
 
 def _cube_triplet(value: object, name: str) -> tuple[float, float, float]:
     a = checks.as_array(value, name, (3,), batch=False)
-    r = float(np.hypot(a[0], a[1]))
-    if r > WORKSPACE_RADIUS:
-        raise ValueError(
-            f"{name} is out of reach: its centre is {r:.2f} m from the origin; "
-            f"allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
-        )
     return float(a[0]), float(a[1]), float(a[2])
+
+
+def check_tasks(starts: Array, goals: Array) -> None:
+    """The workspace rule of a task, for k (start, goal) pairs at once (``Task`` runs it for one).
+
+    A cube centre must lie within WORKSPACE_RADIUS of the origin, and the start and goal centres
+    at least MIN_CUBE_SEPARATION apart. Checked in that order (start, goal, separation) for
+    each pair, first pair first.
+
+    Args:
+        starts: (k, 3) cube starts (x, y, theta), m, m, rad (finite; not validated here).
+        goals: (k, 3) cube goals (x, y, theta).
+
+    Raises:
+        ValueError: the first pair that breaks the rule, with its numbers.
+    """
+    s = np.asarray(starts, dtype=np.float64).reshape(-1, 3)
+    g = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+    reach_s, reach_g = np.hypot(s[:, 0], s[:, 1]), np.hypot(g[:, 0], g[:, 1])
+    gap = np.hypot(s[:, 0] - g[:, 0], s[:, 1] - g[:, 1])
+    bad = np.flatnonzero(
+        (reach_s > WORKSPACE_RADIUS) | (reach_g > WORKSPACE_RADIUS) | (gap < MIN_CUBE_SEPARATION)
+    )
+    if not bad.size:
+        return
+    i = bad[0]
+    for name, r in (("cube_initial", reach_s[i]), ("cube_goal", reach_g[i])):
+        if r > WORKSPACE_RADIUS:
+            raise ValueError(
+                f"{name} is out of reach: its centre is {r:.2f} m from the origin; "
+                f"allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
+            )
+    raise ValueError(
+        f"cube_initial and cube_goal overlap: centres {gap[i]:.3f} m apart, need >= {MIN_CUBE_SEPARATION} m"
+    )
 
 
 @dataclass(frozen=True)
@@ -103,12 +132,7 @@ class Task:
     def __post_init__(self) -> None:
         start = _cube_triplet(self.cube_initial, "cube_initial")
         goal = _cube_triplet(self.cube_goal, "cube_goal")
-        gap = float(np.hypot(start[0] - goal[0], start[1] - goal[1]))
-        if gap < MIN_CUBE_SEPARATION:
-            raise ValueError(
-                f"cube_initial and cube_goal overlap: centres {gap:.3f} m apart, "
-                f"need >= {MIN_CUBE_SEPARATION} m"
-            )
+        check_tasks(np.array([start]), np.array([goal]))
         object.__setattr__(self, "cube_initial", start)
         object.__setattr__(self, "cube_goal", goal)
         for name in ("T_se_initial", "T_ce_grasp", "T_ce_standoff"):
@@ -125,4 +149,4 @@ class Task:
         return cube_pose(*self.cube_goal)
 
 
-__all__ = ["MIN_CUBE_SEPARATION", "Task", "cube_pose", "grasp_frames"]
+__all__ = ["MIN_CUBE_SEPARATION", "Task", "check_tasks", "cube_pose", "grasp_frames"]
