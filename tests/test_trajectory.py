@@ -6,7 +6,7 @@ import pytest
 from youbot_env.core import _kernels as K
 from youbot_env.core.params import DT, T_SE_INITIAL_REFERENCE
 from youbot_env.core.se3 import log3, log6, trans_inv
-from youbot_env.core.task import Task, cube_pose, grasp_frames
+from youbot_env.core.task import Task, check_tasks, cube_pose, grasp_frames
 from youbot_env.core.trajectory import (
     HOLD_SEGMENTS,
     SEGMENT_NAMES,
@@ -435,3 +435,23 @@ def test_segment_durations_validates_waypoints():
         segment_durations(waypoints()[:8])
     with pytest.raises(ValueError, match=r"time_scaling must be one of"):
         time_scaling(np.array([0.5]), "quartic")
+
+
+# ----- the task's workspace rule --------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("start", "goal", "match"),
+    [
+        ((9.0, 0.0, 0.0), (0.0, -1.0, 0.0), "cube_initial is out of reach: its centre is 9.00 m"),
+        ((1.0, 0.0, 0.0), (0.0, 7.0, 0.0), "cube_goal is out of reach: its centre is 7.00 m"),
+        ((1.0, 0.0, 0.0), (1.02, 0.0, 0.0), "overlap: centres 0.020 m apart, need >= 0.1 m"),
+    ],
+)
+def test_workspace_rule_one_pair_and_a_batch(start, goal, match):
+    with pytest.raises(ValueError, match=match):
+        Task(cube_initial=start, cube_goal=goal)
+    ok = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
+    check_tasks(np.array([ok[0]] * 3), np.array([ok[1]] * 3))  # no error
+    with pytest.raises(ValueError, match=match):  # the first bad pair of a batch is reported
+        check_tasks(np.array([ok[0], start, (9.5, 0.0, 0.0)]), np.array([ok[1], goal, (0.0, 0.0, 0.0)]))
