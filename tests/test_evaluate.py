@@ -113,6 +113,21 @@ def test_bad_episode_count() -> None:
             evaluate("pi", PERTURBED, 0, 0, batched=batched)
 
 
+def test_pi_on_running_lanes_only_is_the_same_evaluation() -> None:
+    from agents import FeedforwardPIPolicy
+
+    results = []
+    for live_only in (False, True):
+        envs = gym.make_vec(
+            PERTURBED, num_envs=4, vectorization_mode="vector_entry_point", max_episode_steps=1500
+        )
+        stats = run_lanes(envs, FeedforwardPIPolicy(envs.unwrapped.engine), 1000, live_only=live_only)
+        results.append(stats)
+    assert results[0].length.tolist() == [1100, 1500, 1500, 1038]
+    for key in EpisodeStats.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(results[0], key), getattr(results[1], key), err_msg=key)
+
+
 def test_truncated_lanes_count_their_steps_only() -> None:
     envs = gym.make_vec(
         "YoubotPickAndPlace-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=40

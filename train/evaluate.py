@@ -97,7 +97,9 @@ def _flat(obs: Any) -> NDArray[Any]:
     return obs["observation"] if isinstance(obs, dict) else obs
 
 
-def run_lanes(envs: Any, policy: Any, seed: int, deterministic: bool = True) -> EpisodeStats:
+def run_lanes(
+    envs: Any, policy: Any, seed: int, deterministic: bool = True, live_only: bool = False
+) -> EpisodeStats:
     """One episode in every lane of ``envs``, lane i reset with seed ``seed + i``.
 
     Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP``
@@ -113,6 +115,9 @@ def run_lanes(envs: Any, policy: Any, seed: int, deterministic: bool = True) -> 
             batches; ``episode_start`` marks the lanes whose observation starts an episode.
         seed: seed of lane 0.
         deterministic: passed to ``predict``.
+        live_only: ask ``predict`` for the lanes still running only (finished lanes get zero
+            actions): for a policy whose action of a row depends on that row alone, such as
+            ``FeedforwardPIPolicy``; PI's finished lanes are ~40 % of its lane-steps.
 
     Returns:
         The ``EpisodeStats`` of the N episodes, lane order.
@@ -121,8 +126,13 @@ def run_lanes(envs: Any, policy: Any, seed: int, deterministic: bool = True) -> 
     tally = _Tally(np.asarray(info["Xerr"], dtype=np.float64))
     live = np.ones(envs.num_envs, dtype=bool)
     start, ended = live.copy(), ~live
+    action = np.zeros(envs.action_space.shape) if live_only else None
     while live.any():
-        action, _ = policy.predict(obs, None, start, deterministic)
+        if live_only:
+            rows = np.flatnonzero(live)
+            action[rows] = policy.predict(_rows(obs, rows), None, start[rows], deterministic)[0]
+        else:
+            action, _ = policy.predict(obs, None, start, deterministic)
         obs, reward, terminated, truncated, info = envs.step(action)
         start = ended  # the lanes that ended on the previous step were reset by this one
         ended = terminated | truncated
@@ -130,6 +140,11 @@ def run_lanes(envs: Any, policy: Any, seed: int, deterministic: bool = True) -> 
         tally.end(ended & live, info)
         live &= ~ended
     return tally.stats()
+
+
+def _rows(obs: Any, rows: NDArray[np.int64]) -> Any:
+    """The observations of lanes ``rows`` (each entry of the goal env's dict)."""
+    return {k: v[rows] for k, v in obs.items()} if isinstance(obs, dict) else obs[rows]
 
 
 def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
@@ -150,7 +165,8 @@ def run_batched(
     """``episodes`` episodes as the lanes of one batched engine (see the module docstring)."""
     envs = make_lanes(env_id, env_kwargs, episodes)
     try:
-        return run_lanes(envs, agent_of(model, meta, envs.unwrapped.engine), seed)
+        policy = agent_of(model, meta, envs.unwrapped.engine)
+        return run_lanes(envs, policy, seed, live_only=model is None)  # PI acts row by row
     finally:
         envs.close()
 
