@@ -167,7 +167,8 @@ def test_pi_eval_imports_no_torch() -> None:
         "assert main(['eval', '--policy', 'pi', '--episodes', '1', '--max-episode-steps', '5']) == 0; "
         "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules, 'imported'"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 # --- residual agents ------------------------------------------------------------------------
