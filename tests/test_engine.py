@@ -153,22 +153,31 @@ def test_the_kernel_reference_rows_are_reference_from_task_bit_for_bit():
     np.testing.assert_array_equal(seg, ref.segment)
 
 
-def test_batched_plans_equal_the_trajectory_modules(rng):
-    # The engine plans all reset lanes at once; each plan must be trajectory's for that task.
+def test_a_batch_of_plans_is_the_plans_of_its_tasks(rng):
+    # The engine plans all reset lanes in one call; lane i's plan must be its task's alone.
     from youbot_env.core.task import Task
-    from youbot_env.core.trajectory import reference_from_task, segment_durations, segment_waypoints
-    from youbot_env.sim.engine import _plan_references
+    from youbot_env.core.trajectory import (
+        plan_references,
+        reference_from_task,
+        segment_durations,
+        segment_waypoints,
+    )
 
     starts = rng.uniform([0.5, -0.5, -np.pi], [1.5, 0.5, np.pi], size=(300, 3))
     goals = rng.uniform([-0.5, -1.5, -np.pi], [0.5, -0.5, np.pi], size=(300, 3))
-    W, _, steps = _plan_references(starts, goals)
+    tasks = [Task(tuple(s), tuple(g)) for s, g in zip(starts, goals, strict=True)]
+    frames = [np.array([getattr(t, name) for t in tasks]) for name in ("T_sc_initial", "T_sc_final")]
+    W = segment_waypoints(tasks[0].T_se_initial, *frames, tasks[0].T_ce_grasp, tasks[0].T_ce_standoff)
+    plan = plan_references(W)
     for i in (0, 1, 150, 299):
-        t = Task(tuple(starts[i]), tuple(goals[i]))
-        frames = (t.T_se_initial, t.T_sc_initial, t.T_sc_final, t.T_ce_grasp, t.T_ce_standoff)
-        np.testing.assert_array_equal(W[i], segment_waypoints(*frames))
-        assert 1 + steps[i].sum() == len(reference_from_task(t))
+        t = tasks[i]
+        poses = (t.T_se_initial, t.T_sc_initial, t.T_sc_final, t.T_ce_grasp, t.T_ce_standoff)
+        one = plan_references(segment_waypoints(*poses)[None])
+        for batched, single in zip(plan, one, strict=True):
+            np.testing.assert_array_equal(batched[i], single[0])
+        assert 1 + plan.ends[i, -1] == len(reference_from_task(t))
     durations = np.array([segment_durations(w) for w in W])
-    np.testing.assert_array_equal(np.round(steps * 0.01, 2), durations)
+    np.testing.assert_array_equal(np.round(plan.steps * 0.01, 2), durations)
 
 
 def test_a_long_episode_observes_every_reference_row():

@@ -12,6 +12,7 @@ from youbot_env.core.trajectory import (
     SEGMENT_NAMES,
     TIME_SCALING_PEAK_RATE,
     Trajectory,
+    plan_references,
     plan_twists,
     reference_from_task,
     reference_trajectory,
@@ -428,6 +429,18 @@ def test_bad_poses_raise(name):
     args[name] = np.eye(3)
     with pytest.raises(ValueError, match=rf"{name} must have shape \(4, 4\)"):
         reference_trajectory(**args)
+
+
+def test_plan_references_validates_its_batch_and_settings():
+    W = waypoints()
+    with pytest.raises(ValueError, match=r"waypoints must have shape \(L, 9, 4, 4\), got \(9, 4, 4\)"):
+        plan_references(W)
+    with pytest.raises(ValueError, match=r"k must be an int >= 1"):
+        plan_references(W[None], k=0)
+    with pytest.raises(ValueError, match=r"gripper_time must be >= 0.625"):
+        plan_references(W[None], gripper_time=0.5)
+    with pytest.raises(ValueError, match=r"reference_trajectory plans one reference"):
+        reference_trajectory(*(np.stack([T, T]) for T in (W[0], W[1], W[5], np.eye(4), np.eye(4))))
 
 
 def test_segment_durations_validates_waypoints():

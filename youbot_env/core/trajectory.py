@@ -33,9 +33,11 @@ no pose is repeated at a boundary: ``N = 1 + sum(n_i)``. The gripper column swit
 first row of segment 3 and 1 -> 0 at the first row of segment 7, and nowhere else.
 
 Plan and rows. A reference is planned once as the nine waypoints, the eight segments' twists
-(``plan_twists``) and the cumulative row counts; any row t is then a function of that plan,
-``_kernels.reference_pose_lane``. ``reference_trajectory`` evaluates it for every row and the
-engine's step kernel for the rows it needs, so both see the same poses bit for bit.
+(``plan_twists``) and the cumulative row counts: ``plan_references``, batched over references,
+the one planner (``reference_trajectory`` calls it for its one reference, the engine for all the
+lanes it resets). Any row t is then a function of that plan, ``_kernels.reference_pose_lane``.
+``reference_trajectory`` evaluates it for every row and the engine's step kernel for the rows it
+needs, so both see the same poses bit for bit.
 
 Example:
     >>> from youbot_env.core.task import Task
@@ -52,7 +54,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from numbers import Integral
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -169,41 +171,33 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
 def segment_waypoints(
     T_se_initial: Array, T_sc_initial: Array, T_sc_final: Array, T_ce_grasp: Array, T_ce_standoff: Array
 ) -> Array:
-    """The nine waypoints bounding the eight segments.
+    """The nine waypoints bounding the eight segments, of one reference or a batch.
 
     Args:
-        T_se_initial: (4, 4) first pose of {e} in {s}.
-        T_sc_initial: (4, 4) cube start frame {c} in {s}.
-        T_sc_final: (4, 4) cube goal frame in {s}.
-        T_ce_grasp: (4, 4) {e} in {c} at the grasp.
-        T_ce_standoff: (4, 4) {e} in {c} at the standoff.
+        T_se_initial: (..., 4, 4) first pose of {e} in {s}.
+        T_sc_initial: (..., 4, 4) cube start frame {c} in {s}.
+        T_sc_final: (..., 4, 4) cube goal frame in {s}.
+        T_ce_grasp: (..., 4, 4) {e} in {c} at the grasp.
+        T_ce_standoff: (..., 4, 4) {e} in {c} at the standoff.
+        The leading axes broadcast against each other.
 
     Returns:
-        (9, 4, 4) poses in {s}; segment i runs from waypoint i to waypoint i + 1.
+        (..., 9, 4, 4) poses in {s}; segment i runs from waypoint i to waypoint i + 1.
 
     Raises:
-        ValueError: an input is not a (4, 4) element of SE(3).
+        ValueError: an input is not a (..., 4, 4) element of SE(3).
     """
-    T_se0 = checks.pose(T_se_initial, "T_se_initial", batch=False)
-    T_sc0 = checks.pose(T_sc_initial, "T_sc_initial", batch=False)
-    T_sc1 = checks.pose(T_sc_final, "T_sc_final", batch=False)
-    grasp = checks.pose(T_ce_grasp, "T_ce_grasp", batch=False)
-    standoff = checks.pose(T_ce_standoff, "T_ce_standoff", batch=False)
+    batch = max(np.ndim(T) for T in (T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)) > 2
+    T_se0 = checks.pose(T_se_initial, "T_se_initial", batch=batch)
+    T_sc0 = checks.pose(T_sc_initial, "T_sc_initial", batch=batch)
+    T_sc1 = checks.pose(T_sc_final, "T_sc_final", batch=batch)
+    grasp = checks.pose(T_ce_grasp, "T_ce_grasp", batch=batch)
+    standoff = checks.pose(T_ce_standoff, "T_ce_standoff", batch=batch)
     start_standoff, start_grasp = T_sc0 @ standoff, T_sc0 @ grasp
     goal_standoff, goal_grasp = T_sc1 @ standoff, T_sc1 @ grasp
-    return np.stack(
-        [
-            T_se0,
-            start_standoff,
-            start_grasp,
-            start_grasp,
-            start_standoff,
-            goal_standoff,
-            goal_grasp,
-            goal_grasp,
-            goal_standoff,
-        ]
-    )
+    chain = [T_se0, start_standoff, start_grasp, start_grasp, start_standoff]
+    chain += [goal_standoff, goal_grasp, goal_grasp, goal_standoff]
+    return np.stack(np.broadcast_arrays(*chain), axis=-3)
 
 
 def _check_choice(value: Any, name: str, allowed: tuple[str, ...]) -> None:
@@ -222,16 +216,59 @@ def _steps(duration: float) -> int:
     return math.ceil(round(duration / DT, _ROUND_DECIMALS))
 
 
-def _segment_steps(
+class ReferencePlan(NamedTuple):
+    """The plans of L references: all ``_kernels.reference_pose_lane`` needs to evaluate any row.
+
+    Attributes:
+        waypoints: (L, 9, 4, 4) poses in {s} (``segment_waypoints``).
+        twists: (L, 8, 6) the segments' twists (``plan_twists``).
+        steps: (L, 8) int64, whole 0.01 s steps of each segment (the duration rule, rounded up).
+        ends: (L, 8) int64, the row of each segment's last row: ``cumsum(steps * k)``; a reference
+            has ``1 + ends[:, -1]`` rows.
+    """
+
+    waypoints: Array
+    twists: Array
+    steps: NDArray[np.int64]
+    ends: NDArray[np.int64]
+
+
+def plan_references(
     waypoints: Array,
-    method: str,
-    time_scaling: str,
-    max_linear_speed: float,
-    max_angular_speed: float,
-    min_duration: float,
-    gripper_time: float,
-) -> list[int]:
-    """Number of 0.01 s steps of each segment (validated inputs)."""
+    *,
+    k: int = 1,
+    method: Method = "screw",
+    time_scaling: TimeScaling = "quintic",
+    max_linear_speed: float = 0.25,
+    max_angular_speed: float = 0.5,
+    min_duration: float = 1.0,
+    gripper_time: float = 0.63,
+) -> ReferencePlan:
+    """Plan L references at once: their twists and segment row counts by the duration rule.
+
+    The one planner: ``reference_trajectory`` plans its one reference with it (L = 1) and the
+    engine the references of all lanes it resets.
+
+    Args:
+        waypoints: (L, 9, 4, 4) poses of {e} in {s}, as ``segment_waypoints`` returns them (which
+            checks that they are in SE(3); here only the shape and finiteness are checked).
+        k: reference rows per 0.01 s (int >= 1).
+        method: ``"screw"`` or ``"cartesian"``.
+        time_scaling: ``"cubic"`` or ``"quintic"``.
+        max_linear_speed: peak speed of the {e} origin, m/s (> 0).
+        max_angular_speed: peak angular speed of {e}, rad/s (> 0).
+        min_duration: shortest motion segment, s (> 0).
+        gripper_time: duration of each hold segment, s (>= 0.625).
+
+    Returns:
+        The plans; lane i's is the one ``reference_trajectory`` computes of waypoints[i].
+
+    Raises:
+        ValueError: a waypoint is not finite, the shape is not (L, 9, 4, 4), ``k`` is not an
+            int >= 1, a limit is not positive, ``gripper_time`` < 0.625, or ``method`` /
+            ``time_scaling`` is not one of the allowed values.
+    """
+    k = _check_k(k)
     _check_choice(method, "method", METHODS)
     _check_choice(time_scaling, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
     v_max = checks.positive(max_linear_speed, "max_linear_speed")
@@ -243,21 +280,21 @@ def _segment_steps(
             f"gripper_time must be >= {MIN_GRIPPER_TIME} s (the gripper needs that long to open or "
             f"close), got {gripper_time!r}"
         )
-    W = checks.pose(waypoints, "waypoints")
-    if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
-        raise ValueError(f"waypoints must have shape (9, 4, 4), got {W.shape}")
+    W = checks.as_array(waypoints, "waypoints", (4, 4))  # SE(3) as segment_waypoints checked it
+    if W.ndim != 4 or W.shape[1:] != (len(SEGMENT_NAMES) + 1, 4, 4):
+        raise ValueError(f"waypoints must have shape (L, 9, 4, 4), got {W.shape}")
     V = screw_twists(W)
-    angle = np.linalg.norm(V[:, :3], axis=-1)
+    angle = np.linalg.norm(V[..., :3], axis=-1)
     if method == "screw":
-        length = np.linalg.norm(V[:, 3:], axis=-1)  # |v_b| = speed of the {e} origin per unit s
+        length = np.linalg.norm(V[..., 3:], axis=-1)  # |v_b| = speed of the {e} origin per unit s
     else:
-        length = np.linalg.norm(W[1:, :3, 3] - W[:-1, :3, 3], axis=-1)
+        length = np.linalg.norm(W[:, 1:, :3, 3] - W[:, :-1, :3, 3], axis=-1)
     rate = TIME_SCALING_PEAK_RATE[time_scaling]
     T = np.maximum(rate * np.maximum(length / v_max, angle / w_max), t_min)
-    steps = [_steps(float(t)) for t in T]
-    for i in HOLD_SEGMENTS:
-        steps[i] = _steps(t_grip)
-    return steps
+    steps = np.array([[_steps(t) for t in row] for row in T.tolist()], dtype=np.int64).reshape(T.shape)
+    steps[:, list(HOLD_SEGMENTS)] = _steps(t_grip)
+    twists = np.ascontiguousarray(V) if method == "screw" else plan_twists(W, method)
+    return ReferencePlan(W, twists, steps, np.cumsum(steps * k, axis=1))
 
 
 def segment_durations(
@@ -293,10 +330,19 @@ def segment_durations(
         ValueError: a waypoint is not in SE(3), a limit is not positive, ``gripper_time`` < 0.625,
             or ``method`` / ``time_scaling`` is not one of the allowed values.
     """
-    steps = _segment_steps(
-        waypoints, method, time_scaling, max_linear_speed, max_angular_speed, min_duration, gripper_time
+    W = checks.pose(waypoints, "waypoints")
+    if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
+        raise ValueError(f"waypoints must have shape (9, 4, 4), got {W.shape}")
+    plan = plan_references(
+        W[None],
+        method=method,
+        time_scaling=time_scaling,
+        max_linear_speed=max_linear_speed,
+        max_angular_speed=max_angular_speed,
+        min_duration=min_duration,
+        gripper_time=gripper_time,
     )
-    return tuple(round(n * DT, 2) for n in steps)
+    return tuple(round(int(n) * DT, 2) for n in plan.steps[0])
 
 
 def screw_twists(waypoints: Array) -> Array:
@@ -318,23 +364,25 @@ def screw_twists(waypoints: Array) -> Array:
 
 
 def plan_twists(waypoints: Array, method: str) -> Array:
-    """The (8, 6) ``twists`` argument of ``_kernels.reference_pose_lane`` for one reference.
+    """The (8, 6) ``twists`` argument of ``_kernels.reference_pose_lane``, of one reference or a batch.
 
     Args:
-        waypoints: (9, 4, 4) poses in {s} (validated ones).
+        waypoints: (..., 9, 4, 4) poses in {s} (validated ones).
         method: ``"screw"`` (body twists, ``screw_twists``) or ``"cartesian"`` (the rotation
             vectors log3(R_i^T R_(i+1)) in [:3], zeros in [3:]).
 
     Returns:
-        (8, 6) float64, C-contiguous.
+        (..., 8, 6) float64, C-contiguous.
     """
     W = np.asarray(waypoints, dtype=np.float64)
     if method == "screw":
         return np.ascontiguousarray(screw_twists(W))
-    out = np.zeros((len(W) - 1, 6))
-    for i in range(len(W) - 1):
-        out[i, :3] = log3(W[i, :3, :3].T @ W[i + 1, :3, :3])
-    return out
+    chains = W.reshape((-1, *W.shape[-3:]))
+    out = np.zeros((len(chains), W.shape[-3] - 1, 6))
+    for c, w in enumerate(chains):
+        for i in range(len(w) - 1):
+            out[c, i, :3] = log3(w[i, :3, :3].T @ w[i + 1, :3, :3])
+    return out.reshape((*W.shape[:-3], W.shape[-3] - 1, 6))
 
 
 def reference_trajectory(
@@ -379,21 +427,33 @@ def reference_trajectory(
     """
     k = _check_k(k)
     W = segment_waypoints(T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)
-    steps = _segment_steps(
-        W, method, time_scaling, max_linear_speed, max_angular_speed, min_duration, gripper_time
+    if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
+        raise ValueError(
+            f"reference_trajectory plans one reference: each pose must be (4, 4), got {W.shape[:-3]} of them"
+        )
+    plan = plan_references(
+        W[None],
+        k=k,
+        method=method,
+        time_scaling=time_scaling,
+        max_linear_speed=max_linear_speed,
+        max_angular_speed=max_angular_speed,
+        min_duration=min_duration,
+        gripper_time=gripper_time,
     )
-    n = np.array(steps, dtype=np.int64) * k  # rows per segment
-    ends = np.cumsum(n)
+    ends = plan.ends[0]
     poses = np.empty((1 + int(ends[-1]), 4, 4))
-    twists = plan_twists(W, method)
-    K.reference_rows_all(W, twists, ends, int(method == "cartesian"), int(time_scaling == "quintic"), poses)
+    K.reference_rows_all(
+        W, plan.twists[0], ends, int(method == "cartesian"), int(time_scaling == "quintic"), poses
+    )
+    n = np.diff(ends, prepend=0)  # rows per segment
     segment = np.concatenate([np.zeros(1, dtype=np.int_), np.repeat(np.arange(len(n)), n)])
     return Trajectory(
         poses=poses,
         gripper=np.asarray(SEGMENT_GRIPPER)[segment],
         segment=segment,
         dt=DT / k,
-        durations=tuple(round(n * DT, 2) for n in steps),
+        durations=tuple(round(int(n) * DT, 2) for n in plan.steps[0]),
     )
 
 

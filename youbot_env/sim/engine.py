@@ -28,7 +28,8 @@ One step of lane i, from row t of its reference to row t + 1 (0.01 s):
 
 References. A lane does not store its whole reference (2600+ rows of 4 x 4 poses, ~0.3 MB; 20 GB
 for 65,536 lanes): it stores the reference's plan (the nine waypoints, the eight segment twists
-and row counts of ``trajectory.reference_trajectory``), and the step kernel evaluates the row it
+and row counts: ``trajectory.plan_references``, the planner of ``reference_trajectory``, called
+once for all the lanes a reset starts), and the step kernel evaluates the row it
 needs with ``core._kernels.reference_pose_lane``, the function ``reference_trajectory`` computes
 its rows with, so every row equals ``reference_from_task(task).poses`` bit for bit
 (``tests/test_engine.py``). The gripper flag and segment of a row follow from the row counts.
@@ -62,20 +63,18 @@ from youbot_env.core.params import (
     N_CONFIG,
     N_CONTROLS,
     T_SE_INITIAL_REFERENCE,
-    WORKSPACE_RADIUS,
 )
 from youbot_env.core.se3 import log6, trans_inv
-from youbot_env.core.task import MIN_CUBE_SEPARATION, Task, grasp_frames
+from youbot_env.core.task import Task, check_tasks, grasp_frames
 from youbot_env.core.trajectory import (
-    HOLD_SEGMENTS,
     SEGMENT_GRIPPER,
     SEGMENT_NAMES,
-    TIME_SCALING_PEAK_RATE,
+    ReferencePlan,
     Trajectory,
-    _steps,
+    plan_references,
     reference_from_task,
     reference_trajectory,
-    screw_twists,
+    segment_waypoints,
 )
 from youbot_env.sim import _kernels as EK
 from youbot_env.sim import perturb, rewards
@@ -284,9 +283,7 @@ class _Plans(NamedTuple):
     cube_believed: Array  # (k, 3)
     config0: Array  # (k, 12)
     draws: list[perturb.EpisodeDraw]
-    waypoints: Array  # (k, 9, 4, 4)
-    twists: Array  # (k, 8, 6) body twist log(W_i^-1 W_i+1) of each segment
-    steps: NDArray[np.int64]  # (k, 8) segment step counts
+    plan: ReferencePlan  # the k references' plans (trajectory.plan_references)
     max_steps: NDArray[np.int64]  # (k,)
 
 
@@ -374,46 +371,6 @@ def _cube_frames(poses: Array) -> Array:
     return CubeState.at_rest(poses[:, 0], poses[:, 1], poses[:, 2]).T_sc
 
 
-def _check_tasks(starts: Array, goals: Array) -> None:
-    """Raise ``Task``'s ValueError for the first (start, goal) pair it would refuse, if any.
-
-    A vectorised pre-test picks the pairs ``Task`` may refuse (constructing a ``Task`` per lane
-    costs ~0.1 ms, more than the rest of a reset); ``Task`` itself decides and words the error.
-    """
-    reach = np.maximum(np.hypot(starts[:, 0], starts[:, 1]), np.hypot(goals[:, 0], goals[:, 1]))
-    gap = np.hypot(starts[:, 0] - goals[:, 0], starts[:, 1] - goals[:, 1])
-    for i in np.flatnonzero((reach > WORKSPACE_RADIUS) | (gap < MIN_CUBE_SEPARATION)):
-        Task(cube_initial=tuple(starts[i]), cube_goal=tuple(goals[i]))
-
-
-def _plan_references(believed: Array, goals: Array) -> tuple[Array, Array, NDArray[np.int64]]:
-    """Waypoints (k, 9, 4, 4), segment twists (k, 8, 6) and row counts (k, 8) of k tasks.
-
-    ``trajectory.segment_waypoints``' products, batched over the tasks, then trajectory's own
-    ``screw_twists`` and ``_steps`` (its duration rounding) with ``reference_trajectory``'s
-    defaults: each task's plan is the one ``reference_from_task`` computes its rows from.
-    """
-    k = len(believed)
-    T_sc0, T_sc1 = _cube_frames(believed), _cube_frames(goals)
-    start_standoff, start_grasp = T_sc0 @ _STANDOFF, T_sc0 @ _GRASP
-    goal_standoff, goal_grasp = T_sc1 @ _STANDOFF, T_sc1 @ _GRASP
-    first = np.broadcast_to(T_SE_INITIAL_REFERENCE, (k, 4, 4))
-    start = [start_standoff, start_grasp, start_grasp, start_standoff]
-    goal = [goal_standoff, goal_grasp, goal_grasp, goal_standoff]
-    W = np.stack([first, *start, *goal], axis=1)  # segment_waypoints' order
-    V = screw_twists(W)  # (k, 8, 6)
-    angle = np.linalg.norm(V[..., :3], axis=-1)
-    length = np.linalg.norm(V[..., 3:], axis=-1)  # screw: |v_b| is the {e} origin's speed per unit s
-    rate = TIME_SCALING_PEAK_RATE[_TRAJECTORY["time_scaling"]]
-    T = np.maximum(
-        rate * np.maximum(length / _TRAJECTORY["max_linear_speed"], angle / _TRAJECTORY["max_angular_speed"]),
-        _TRAJECTORY["min_duration"],
-    )
-    steps = np.array([[_steps(t) for t in row] for row in T.tolist()], dtype=np.int64).reshape(k, 8)
-    steps[:, list(HOLD_SEGMENTS)] = _steps(_TRAJECTORY["gripper_time"])
-    return W, V, steps
-
-
 def _sample_plans(
     config: EngineConfig,
     rngs: Sequence[np.random.Generator],
@@ -435,12 +392,14 @@ def _sample_plans(
     start = np.array(starts, dtype=np.float64)
     goal = np.array(goals, dtype=np.float64)
     believed = start - np.array([d.cube_offset for d in draws])
-    _check_tasks(believed, goal)  # the reference is planned for the believed start
-    _check_tasks(start, goal)
-    W, V, steps = _plan_references(believed, goal)
-    length = 1 + steps.sum(axis=1)
-    max_steps = config.episode_limit(length)
-    return _Plans(start, goal, believed, q0, draws, W, V, steps, max_steps)
+    check_tasks(believed, goal)  # the reference is planned for the believed start
+    check_tasks(start, goal)
+    W = segment_waypoints(
+        T_SE_INITIAL_REFERENCE, _cube_frames(believed), _cube_frames(goal), _GRASP, _STANDOFF
+    )
+    plan = plan_references(W, **_TRAJECTORY)
+    max_steps = config.episode_limit(1 + plan.ends[:, -1])
+    return _Plans(start, goal, believed, q0, draws, plan, max_steps)
 
 
 def sample_episode(
@@ -474,8 +433,8 @@ def sample_episode(
         config0=p.config0[0],
         draw=p.draws[0],
         max_steps=int(p.max_steps[0]),
-        waypoints=p.waypoints[0],
-        segment_steps=tuple(int(s) for s in p.steps[0]),
+        waypoints=p.plan.waypoints[0],
+        segment_steps=tuple(int(s) for s in p.plan.steps[0]),
     )
 
 
@@ -627,9 +586,12 @@ class Engine(PolicySettings):
             np.tile([1.0, 0.0, 0.0], (n, 1)),
             np.zeros((n, N_CONFIG)),
             [perturb.EpisodeDraw(np.zeros(4), 0.0, np.zeros(3), 0)] * n,
-            self._wp.copy(),
-            self._twists.copy(),
-            np.ones((n, 8), dtype=np.int64),
+            ReferencePlan(
+                self._wp.copy(),
+                self._twists.copy(),
+                np.ones((n, 8), dtype=np.int64),
+                np.broadcast_to(np.arange(1, 9), (n, 8)).copy(),
+            ),
             np.ones(n, dtype=np.int64),
         )
         self._load(np.arange(n), idle)  # a valid state before the first reset (all at rest)
@@ -794,11 +756,11 @@ class Engine(PolicySettings):
         f[idx, EK.F_SLIP : EK.F_SLIP + 4] = [d.slip for d in p.draws]
         f[idx, EK.F_BETA] = [d.lag_beta for d in p.draws]
         it[idx] = 0
-        it[idx, EK.I_LEN] = 1 + p.steps.sum(axis=1)
+        it[idx, EK.I_LEN] = 1 + p.plan.ends[:, -1]
         it[idx, EK.I_MAX] = p.max_steps
-        it[idx, EK.I_ENDS : EK.I_ENDS + 8] = np.cumsum(p.steps, axis=1)
+        it[idx, EK.I_ENDS : EK.I_ENDS + 8] = p.plan.ends
         self._key[idx] = np.array([d.noise_key for d in p.draws], dtype=np.uint64)
-        self._wp[idx], self._twists[idx] = p.waypoints, p.twists
+        self._wp[idx], self._twists[idx] = p.plan.waypoints, p.plan.twists
         self.cube_initial[idx], self.cube_goal[idx], self.cube_believed[idx] = (
             p.cube_initial,
             p.cube_goal,
