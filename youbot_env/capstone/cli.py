@@ -247,7 +247,8 @@ COMPILE_SECONDS: dict[str, float] = {"youbot run": 25.0, "youbot check": 6.0}
 
 The figure its compile notice quotes (``core.first_run``); the command names its stamp. Measured on
 the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``: ``youbot run best --no-plot``
-prints ``compile X s``; ``youbot check`` as the process time less a warm run's.
+prints ``compile X s`` (22.9 and 25.7 s at load 1-2; the process 25.4 and 28.1 s); ``youbot check``
+as the process time less a warm run's (7.6 - 1.7 s).
 """
 
 _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
