@@ -11,8 +11,10 @@ It runs the same task as ``youbot run best``: the same initial configuration, cu
 frames, gains (Kp = 4, Ki = 0.2), speed limit and segment durations (the duration rule of
 ``youbot_env.core.trajectory``, written out here with mr calls), so both runs have 2594 control steps.
 Like most public solutions it applies no joint limits and solves with the plain pseudo-inverse.
-It imports only numpy, modern_robotics and the package's numpy-only modules (params, cases,
-``tests/oracle.py``): no numba, no gymnasium.
+It uses only numpy, modern_robotics, the package's constants (params, cases) and
+``tests/oracle.py``. Importing those constants imports ``youbot_env``, which registers the
+Gymnasium ids and so imports gymnasium and numba: 0.5-0.7 s of this baseline's start-up at load 2
+(measured after numpy and modern_robotics), which its time includes.
 
 Usage: ``python benchmarks/mr_solution.py [--out DIR]``; prints the steps, the final |X_err| and
 the seconds spent.
