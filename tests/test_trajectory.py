@@ -1,5 +1,4 @@
 import modern_robotics as mr
-import numba
 import numpy as np
 import pytest
 
@@ -293,19 +292,14 @@ def test_lane_evaluator_holds_the_last_row_past_the_end(traj):
     np.testing.assert_array_equal(out[len(traj) :], np.broadcast_to(W[-1], (3, 4, 4)))
 
 
-@numba.njit
-def _matmul_np_all(A, B, out, n):  # pragma: no cover - numba
-    for m in range(A.shape[0]):
-        K.matmul_np(A[m], B[m], out[m], n)
-
-
-@pytest.mark.parametrize("n", [3, 4])
-def test_matmul_np_is_numpy_matmul_bit_for_bit(n):
-    # The reference rows were numpy's products (OpenBLAS: an FMA chain); the kernel keeps their bits.
-    A, B = np.random.default_rng(3).standard_normal((2, 500, n, n))
-    out = np.empty((500, n, n))
-    _matmul_np_all(A, B, out, n)
-    np.testing.assert_array_equal(out, A @ B)
+def test_screw_twists_are_log6_of_the_relative_poses():
+    # The kernels' own 4 x 4 product; modern_robotics' MatrixLog6 is the oracle.
+    W = waypoints()
+    V = plan_twists(W, "screw")
+    np.testing.assert_allclose(V, log6(trans_inv(W[:-1]) @ W[1:]), rtol=0, atol=1e-12)
+    for i in range(len(V)):
+        expected = mr.se3ToVec(mr.MatrixLog6(mr.TransInv(W[i]) @ W[i + 1]))
+        np.testing.assert_allclose(V[i], expected, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize(

@@ -30,8 +30,6 @@ from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba.extending import intrinsic
 
 from youbot_env.core.params import CUBE_SIDE
 
@@ -131,36 +129,6 @@ def pack_geometry(
 
 
 # --- small dense helpers ---------------------------------------------------------------------------
-
-
-@intrinsic
-def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
-    """A * b + c rounded once (LLVM's ``llvm.fma.f64``), for float64 a, b, c inside kernels."""
-    sig = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        d = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
-        return builder.call(fn, args)
-
-    return sig, codegen
-
-
-@_jit
-def matmul_np(A, B, out, n):  # pragma: no cover - numba
-    """out[:n, :n] = A[:n, :n] @ B[:n, :n] in numpy's order: a fused multiply-add chain over k.
-
-    ``numpy.matmul`` of small float64 matrices (OpenBLAS's dgemm on an FMA machine) computes each
-    entry as fma(a_i(n-1) b_(n-1)j, ..., fma(a_i1 b_1j, a_i0 b_0j)); this kernel does the same,
-    so the reference poses are numpy's bit for bit (``tests/test_trajectory.py``). out must not
-    alias A or B.
-    """
-    for i in range(n):
-        for j in range(n):
-            s = A[i, 0] * B[0, j]
-            for k in range(1, n):
-                s = fma(A[i, k], B[k, j], s)
-            out[i, j] = s
 
 
 @_jit
@@ -1155,7 +1123,6 @@ def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # 
     n = ends[i] - ends[i-1], j = t - ends[i-1] and s = time scaling of j / n:
     W[i + 1] for j = n or a hold segment; screw: W[i] @ exp6(s V_i); Cartesian: rotation
     R_i @ exp3(s omega_i), position p_i + s (p_(i+1) - p_i). Rows past ends[7] hold the last one.
-    The operations are ``trajectory.reference_trajectory``'s former numpy ones, in their order.
 
     Args:
         W: (9, 4, 4) waypoints in {s}.
@@ -1188,7 +1155,7 @@ def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # 
     for c in range(6):
         tw[c] = 0.0 if cartesian and c >= 3 else s * twists[seg, c]
     exp6_lane(tw, E)
-    matmul_np(W[seg], E, out, 3 if cartesian else 4)  # Cartesian: R_i exp3(s omega_i) only
+    _mul44(W[seg], E, out)  # Cartesian: E has no translation, so out[:3, :3] = R_i exp3(s omega_i)
     if cartesian:
         for i in range(3):
             out[i, 3] = W[seg, i, 3] + s * (W[seg + 1, i, 3] - W[seg, i, 3])
@@ -1211,14 +1178,14 @@ def reference_rows_all(W, twists, ends, cartesian, quintic, out):  # pragma: no 
 def screw_twists_all(W, out):  # pragma: no cover - numba
     """Out (N, k - 1, 6) = log6(W_i^-1 W_(i+1)) for each of the N chains of k poses W (N, k, 4, 4).
 
-    The product is ``matmul_np`` (numpy's), so the twists are those of
-    ``se3.log6(se3.trans_inv(W[:, :-1]) @ W[:, 1:])`` bit for bit.
+    The product is ``_mul44``'s (the kernels' one 4 x 4 product), so within rounding these are
+    ``se3.log6(se3.trans_inv(W[:, :-1]) @ W[:, 1:])``.
     """
     A, B = np.empty((4, 4)), np.empty((4, 4))
     for c in range(W.shape[0]):
         for i in range(W.shape[1] - 1):
             trans_inv_lane(W[c, i], A)
-            matmul_np(A, W[c, i + 1], B, W.shape[3])  # a run-time 4: reference_pose_lane's type
+            _mul44(A, W[c, i + 1], B)
             log6_lane(B, out[c, i])
 
 

@@ -50,6 +50,12 @@ This layout: 1.3-1.9 us a lane and step, every step (about 1.3x the old average 
 refills); ``pi_span`` 4.7-5.5 us (the J_e solve), as before. The rest of the gap is numba's
 reference counting of the array arguments of the core lane functions.
 
+numba's cache (``cache=True``) keys each kernel on the source file it is defined in, not on the
+files of the functions it calls: after an edit of :mod:`youbot_env.core._kernels`, the kernels
+here keep the old core code compiled into them until this file changes too (or the
+``__pycache__`` folders are removed). An install writes every file anew, so users never see it;
+a developer who edits only the core lanes must clear the cache.
+
 State layout. The engine keeps each lane's float state in one row of an ``(N, F_SIZE)`` array
 (``F_*`` offsets: configurations, speeds, integral, cube frames, the reference poses of the last
 observation...), its integers in an ``(N, I_SIZE)`` int64 array (``I_*``: step counters, segment
