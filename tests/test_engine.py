@@ -422,3 +422,29 @@ def test_engine_measure_matches_feedback_control():
     out = feedback_control(ee_pose(e.q_bel), ref[None, 0], ref[None, 1], c.Kp, c.Ki, np.zeros((1, 6)), 0.01)
     np.testing.assert_array_equal(e.X_err, out.X_err)
     np.testing.assert_array_equal(e.integral, out.integral)
+
+
+# --- first run ------------------------------------------------------------------------------
+
+
+def test_the_first_engine_says_it_compiles_until_its_first_step(tmp_path, monkeypatch, caplog):
+    from youbot_env.core import first_run
+    from youbot_env.sim import engine
+
+    Engine(1).step(np.zeros((1, 9)))  # the kernels are loaded in this process before the stamp dir moves
+    monkeypatch.setattr(first_run.numba.config, "CACHE_DIR", str(tmp_path))
+    stamp = first_run.stamp_path(engine.COMPILE_JOB)
+    assert not stamp.exists()
+    with caplog.at_level("WARNING", logger="youbot_env"):
+        e = Engine(2)
+        assert [r.getMessage() for r in caplog.records] == [
+            f"youbot-env: {engine.COMPILE_JOB} compiles its numba kernels once (about 30 s on a 2-core "
+            "machine); later runs load them from numba's cache"
+        ]
+        Engine(1)  # no step yet: still not compiled, so it says it again
+        assert len(caplog.records) == 2 and not stamp.exists()
+        e.step(np.zeros((2, 9)))
+        assert stamp.is_file()
+        caplog.clear()
+        Engine(3).step(np.zeros((3, 9)))
+        assert caplog.records == []

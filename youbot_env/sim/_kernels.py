@@ -279,9 +279,17 @@ def dense_terms_lane(X_err_true, captured, success, failure, contacts, a, d, w, 
 # and ``s`` and back, and passes the views below to the named steps.
 
 
+_M44 = (F_T_SC, F_T_EC, F_T_SG, F_X_D, F_X_D_NEXT)
+"""Offsets of the five 4x4 frames of the float state that the chunk keeps as (5, 4, 4) ``m44``."""
+
+
 @_jit
 def _lane_arrays():  # pragma: no cover - numba
-    """Chunk-local arrays: fs (F_SIZE,), s (I_SIZE,) int64, mats (6, 4, 4), pts (3, 3), vecs, stopped."""
+    """Chunk-local arrays: fs (F_SIZE,), s (I_SIZE,) int64, mats (6, 4, 4), pts (3, 3), vecs, stopped, m44.
+
+    m44 (5, 4, 4): T_sc, T_ec, T_sg, X_d, X_d,next (``_M44``), copied in and out with the row
+    (not reshaped views of fs: numba's reshape brings a compiled error path of ~5 s).
+    """
     return (
         np.zeros(F_SIZE),
         np.zeros(I_SIZE, dtype=np.int64),
@@ -289,19 +297,26 @@ def _lane_arrays():  # pragma: no cover - numba
         np.zeros((3, 3)),
         np.zeros((12, 12)),
         np.zeros(5, dtype=np.bool_),
+        np.zeros((5, 4, 4)),
     )
 
 
 @_jit
-def _load_lane(f, it, n, fs, s):  # pragma: no cover - numba
+def _load_lane(f, it, n, fs, s, m44):  # pragma: no cover - numba
     for k in range(F_SIZE):
         fs[k] = f[n, k]
     for k in range(I_SIZE):
         s[k] = it[n, k]
+    for g in range(5):
+        for k in range(16):
+            m44[g, k // 4, k % 4] = f[n, _M44[g] + k]
 
 
 @_jit
-def _store_lane(fs, s, f, it, n):  # pragma: no cover - numba
+def _store_lane(fs, s, m44, f, it, n):  # pragma: no cover - numba
+    for g in range(5):
+        for k in range(16):
+            fs[_M44[g] + k] = m44[g, k // 4, k % 4]
     for k in range(F_SIZE):
         f[n, k] = fs[k]
     for k in range(I_SIZE):
@@ -349,26 +364,34 @@ def _ee(q, th, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
 
 
 @_jit
-def _put_pose(T, ob, off):  # pragma: no cover - numba
-    """Rotation row-major then position of T into ob[off:off + 12]."""
-    for i in range(3):
-        for j in range(3):
-            ob[off + 3 * i + j] = T[i, j]
-        ob[off + 9 + i] = T[i, 3]
+def _put_poses(X, Xd, Xdn, ob):  # pragma: no cover - numba
+    """Rotation row-major then position of X, X_d, X_d,next into ob[O_X:O_X + 36], 12 each.
+
+    One function for the three (not one called with three offsets: numba compiles a call with a
+    literal integer argument once per value).
+    """
+    for p, T in enumerate((X, Xd, Xdn)):
+        off = O_X + 12 * p
+        for i in range(3):
+            for j in range(3):
+                ob[off + 3 * i + j] = T[i, j]
+            ob[off + 9 + i] = T[i, 3]
 
 
 @_jit
-def _put_seen(Tinv, T, ob, off):  # pragma: no cover - numba
-    """Frame T seen from Tinv (= T_se^-1): position, x axis, y axis into ob[off:off + 9].
+def _put_seen(Tinv, T_sc, T_sg, ob):  # pragma: no cover - numba
+    """The cube and the goal seen from Tinv (= T_se^-1): position, x and y axis into ob[O_CUBE:+18].
 
     The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits).
     """
-    for i in range(3):
-        for j, o in ((3, 0), (0, 3), (1, 6)):
-            acc = 0.0
-            for k in range(4):
-                acc += Tinv[i, k] * T[k, j]
-            ob[off + o + i] = acc
+    for p, T in enumerate((T_sc, T_sg)):
+        off = O_CUBE + 9 * p
+        for i in range(3):
+            for j, o in ((3, 0), (0, 3), (1, 6)):
+                acc = 0.0
+                for k in range(4):
+                    acc += Tinv[i, k] * T[k, j]
+                ob[off + o + i] = acc
 
 
 @_jit
@@ -391,15 +414,12 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cov
     seg = _segment(row, s)
     ob[O_GRIP] = _SEG_GRIPPER[seg]
     ob[O_GRIP_NEXT] = _SEG_GRIPPER[_segment(nrow, s)]
-    _put_pose(X, ob, O_X)
-    _put_pose(Xd, ob, O_X_D)
-    _put_pose(Xdn, ob, O_X_D_NEXT)
+    _put_poses(X, Xd, Xdn, ob)
     for k in range(6):
         ob[O_X_ERR + k] = fs[F_X_ERR + k]
         ob[O_INTEGRAL + k] = fs[F_INTEGRAL + k]
     trans_inv_lane(T_se, A)
-    _put_seen(A, T_sc, ob, O_CUBE)
-    _put_seen(A, T_sg, ob, O_CUBE + 9)
+    _put_seen(A, T_sc, T_sg, ob)
     ob[O_PROGRESS] = min(np.float64(s[I_STEPS]) / np.float64(s[I_LEN] - 1), 1.0)
     ob[O_SEGMENT + seg] = 1.0
 
@@ -657,19 +677,13 @@ def _outcome(s, ev, contacts, placed, n, flags, counts, event):  # pragma: no co
 
 
 @_jit
-def _fs_views(fs):  # pragma: no cover - numba
+def _fs_views(fs, m44):  # pragma: no cover - numba
     """The views of a lane's float state the named steps use, made once per chunk.
 
-    (q_true, q_bel, u_act, slip), (T_sc, T_ec, T_sg, X_d, X_d,next (4, 4)), (J1..J5 true,
-    J1..J5 believed, goal (x, y, theta)).
+    (q_true, q_bel, u_act, slip), (T_sc, T_ec, T_sg, X_d, X_d,next (4, 4), of m44), (J1..J5
+    true, J1..J5 believed, goal (x, y, theta)).
     """
-    m44 = (
-        fs[F_T_SC : F_T_SC + 16].reshape((4, 4)),
-        fs[F_T_EC : F_T_EC + 16].reshape((4, 4)),
-        fs[F_T_SG : F_T_SG + 16].reshape((4, 4)),
-        fs[F_X_D : F_X_D + 16].reshape((4, 4)),
-        fs[F_X_D_NEXT : F_X_D_NEXT + 16].reshape((4, 4)),
-    )
+    m44 = (m44[0], m44[1], m44[2], m44[3], m44[4])
     moving = (
         fs[F_Q_TRUE : F_Q_TRUE + 12],
         fs[F_Q_BEL : F_Q_BEL + 12],
@@ -704,8 +718,8 @@ def step_span(
         i0: first lane.
         i1: one past the last lane.
     """
-    fs, s, mats, pts, vecs, stopped = _lane_arrays()
-    q, (T_sc, T_ec, T_sg, Xd, Xdn), (th_true, th_bel, goal) = _fs_views(fs)
+    fs, s, mats, pts, vecs, stopped, m44 = _lane_arrays()
+    q, (T_sc, T_ec, T_sg, Xd, Xdn), (th_true, th_bel, goal) = _fs_views(fs, m44)
     q_true, q_bel = q[0], q[1]
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
@@ -716,7 +730,7 @@ def step_span(
     grasp_tol, place_tol = cfg[C_GRASP : C_GRASP + 4], cfg[C_PLACE : C_PLACE + 2]
     exact, twist, kind, d = cfg[C_EXACT] > 0.0, cfg[C_TWIST_MODE] > 0.0, _plan_kind(cfg), a.shape[1]
     for n in range(i0, i1):
-        _load_lane(f, it, n, fs, s)
+        _load_lane(f, it, n, fs, s, m44)
         _command(a, ucmd_in, n, twist, limit, ac, ucmd)
         contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
         arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
@@ -737,7 +751,7 @@ def step_span(
             terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
         _put_row(ob, obs, n)
-        _store_lane(fs, s, f, it, n)
+        _store_lane(fs, s, m44, f, it, n)
 
 
 @_jit
@@ -748,15 +762,15 @@ def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # prag
     the integral measured from a zero integral (as ``feedback_control_lane`` does) and stored;
     otherwise the stored ones are used and nothing changes.
     """
-    fs, s, mats, pts, vecs, _ = _lane_arrays()
-    q, (T_sc, _, T_sg, Xd, Xdn), (th_true, th_bel, _) = _fs_views(fs)
+    fs, s, mats, pts, vecs, _, m44 = _lane_arrays()
+    q, (T_sc, _, T_sg, Xd, Xdn), (th_true, th_bel, _) = _fs_views(fs, m44)
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
     xe, xt, v6, ob = vecs[8], vecs[9], vecs[11], np.zeros(OBS_SIZE)
     geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
     exact, kind = cfg[C_EXACT] > 0.0, _plan_kind(cfg)
     for p in range(i0, i1):
         n = lanes[p]
-        _load_lane(f, it, n, fs, s)
+        _load_lane(f, it, n, fs, s, m44)
         _ee(q[0], th_true, geo, T_se, T0e, pts, A, B)
         _ee(q[1], th_bel, geo, X, T0e, pts, A, B)
         if measure:
@@ -777,7 +791,7 @@ def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # prag
         _put_errors(xerr, p, xe, xt)
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
         _put_row(ob, obs, p)
-        _store_lane(fs, s, f, it, n)
+        _store_lane(fs, s, m44, f, it, n)
 
 
 @_jit
@@ -820,29 +834,27 @@ def previous_integral_all(integral, X_err, dt, out):  # pragma: no cover - numba
     previous_integral_lane(integral, X_err, dt, out)
 
 
-@_jit
-def _obs_pose(o, n, off, T):  # pragma: no cover - numba
-    """T (4, 4) from a rotation (row-major) and position block o[n, off:off + 12]."""
-    for i in range(3):
-        for j in range(3):
-            T[i, j] = o[n, off + 3 * i + j]
-        T[i, 3] = o[n, off + 9 + i]
-    T[3, 0] = 0.0
-    T[3, 1] = 0.0
-    T[3, 2] = 0.0
-    T[3, 3] = 1.0
-
-
 PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 """pi_span's outputs: the normalised action, the PI twist V, or the speeds of given twists."""
 
 
 @_jit
 def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
-    """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n]."""
-    _obs_pose(o, n, O_X, X)
-    _obs_pose(o, n, O_X_D, Xd)
-    _obs_pose(o, n, O_X_D_NEXT, Xdn)
+    """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n].
+
+    Each pose from a rotation (row-major) and position block o[n, off:off + 12], off = O_X,
+    O_X_D, O_X_D_NEXT (12 apart).
+    """
+    for p, T in enumerate((X, Xd, Xdn)):
+        off = O_X + 12 * p
+        for i in range(3):
+            for j in range(3):
+                T[i, j] = o[n, off + 3 * i + j]
+            T[i, 3] = o[n, off + 9 + i]
+        T[3, 0] = 0.0
+        T[3, 1] = 0.0
+        T[3, 2] = 0.0
+        T[3, 3] = 1.0
     for k in range(6):
         integ[k] = o[n, O_INTEGRAL + k]
         xe[k] = o[n, O_X_ERR + k]
@@ -876,7 +888,10 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     )
     q, speeds = np.zeros(12), np.zeros(9)  # chassis and wheels enter neither J_e nor the joint limits
     st, geo = pcfg[P_SET : P_SET + S_SIZE], pcfg[P_GEO : P_GEO + G_SIZE]
-    Kp, Ki = pcfg[P_KP : P_KP + 36].reshape((6, 6)), pcfg[P_KI : P_KI + 36].reshape((6, 6))
+    Kp, Ki = np.zeros((6, 6)), np.zeros((6, 6))  # copies, not reshaped views (_lane_arrays)
+    for k in range(36):
+        Kp[k // 6, k % 6] = pcfg[P_KP + k]
+        Ki[k // 6, k % 6] = pcfg[P_KI + k]
     integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
     dt, ilim = st[S_DT], st[S_ILIMIT]
     method, rcond, passes = int(st[S_METHOD]), st[S_RCOND], int(st[S_PASSES])

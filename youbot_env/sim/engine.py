@@ -38,6 +38,11 @@ Randomness: each lane's ``np.random.Generator`` is used only in ``reset_lanes`` 
 initial error, perturbation parameters and a noise key); per-step noise is a counter-based hash
 of (key, step, component) (:mod:`youbot_env.sim.perturb`). Lane i reset with generator G therefore
 behaves bit for bit like a single env reset with G, whatever N is.
+
+First run. The kernels are compiled by the first process that runs them (then loaded from
+numba's cache): the first Engine of a fresh install logs one WARNING that it compiles them
+(``core.first_run.notice_compile``, before any kernel runs) and, after its first step,
+writes the stamp that keeps later processes silent (``mark_compiled``).
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ from youbot_env.core import _kernels as K
 from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.control import MAX_PASSES, Controller, _settings
 from youbot_env.core.cube import CubeState, rest_yaw
+from youbot_env.core.first_run import mark_compiled, notice_compile
 from youbot_env.core.kinematics import _geo, ee_pose
 from youbot_env.core.params import (
     DT,
@@ -241,6 +247,11 @@ if _TRAJECTORY.get("method") != "screw" or _TRAJECTORY.get("k") != 1:  # pragma:
     raise RuntimeError("the engine plans screw-motion references with k = 1 only")
 _GRASP, _STANDOFF = grasp_frames()
 _TERM_KEYS = tuple(f"reward_{name}" for name in rewards.TERM_NAMES)
+COMPILE_JOB = "the youbot env"
+"""The name of the engine's compile notice and stamp (``core.first_run``)."""
+COMPILE_SECONDS = 30.0
+"""What the notice quotes: the first gym.make, reset, step of the perturbed id on a fresh numba
+cache compile 30-33 s of kernels (2-core machine, load ~1); a first PI prediction ~15 s more."""
 _RESET_CHUNK = 2048
 """Lanes planned per batch in ``reset_lanes`` (the initial-configuration candidates take 6 kB a lane)."""
 
@@ -594,6 +605,8 @@ class Engine(PolicySettings):
             ),
             np.ones(n, dtype=np.int64),
         )
+        self._unmarked = True  # until the first step has run: then the compile stamp is written
+        notice_compile(COMPILE_JOB, COMPILE_SECONDS)
         self._load(np.arange(n), idle)  # a valid state before the first reset (all at rest)
         self._observe(np.arange(n), measure=True)
 
@@ -830,6 +843,9 @@ class Engine(PolicySettings):
         K.run_chunks(
             EK.step_span, n, a, ucmd, self._f, self._i, self._key, self._wp, self._twists, self._cfg, *out
         )
+        if self._unmarked:
+            self._unmarked = False
+            mark_compiled(COMPILE_JOB)
         info: dict[str, NDArray[Any]] = {
             "is_success": flags[EK.B_SUCCESS],
             "Xerr": xerr[0],
