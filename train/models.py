@@ -73,6 +73,16 @@ def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _model_sidecar(spec: str) -> tuple[Path, dict[str, Any], str]:
+    """(path, sidecar, algo) of a model zip written by ``youbot train``; the algo must be known."""
+    path = Path(spec)
+    meta = read_sidecar(path)
+    algo = meta.get("algo")
+    if algo not in ALGOS:
+        raise ValueError(f"{path}: {SIDECAR} names algo {algo!r}, expected one of {ALGOS}")
+    return path, meta, algo
+
+
 def load_policy(spec: str) -> tuple[Any, dict[str, Any] | None]:
     """(SB3 model, sidecar) of a model zip written by ``youbot train``; (None, None) for ``"pi"``.
 
@@ -83,11 +93,7 @@ def load_policy(spec: str) -> tuple[Any, dict[str, Any] | None]:
     if spec == "pi":
         return None, None
     require_rl()
-    path = Path(spec)
-    meta = read_sidecar(path)
-    algo = meta.get("algo")
-    if algo not in ALGOS:
-        raise ValueError(f"{path}: {SIDECAR} names algo {algo!r}, expected one of {ALGOS}")
+    path, meta, algo = _model_sidecar(spec)
     return algo_class(algo).load(str(path), device="cpu"), meta
 
 
@@ -116,11 +122,7 @@ def load_predictor(spec: str) -> tuple[Any, dict[str, Any] | None]:
     require_rl()
     from stable_baselines3.common.save_util import load_from_zip_file
 
-    path = Path(spec)
-    meta = read_sidecar(path)
-    algo = meta.get("algo")
-    if algo not in ALGOS:
-        raise ValueError(f"{path}: {SIDECAR} names algo {algo!r}, expected one of {ALGOS}")
+    path, meta, algo = _model_sidecar(spec)
     data, params, _ = load_from_zip_file(path, device="cpu")
     kwargs = {**data["policy_kwargs"], "optimizer_class": _NoOptimizer}
     if algo == "ppo":
