@@ -688,13 +688,8 @@ def _jacobi_pinv(A, Q, rcond, P, m, n):  # pragma: no cover - numba
                     P[a, b] += w * Q[i, b]
 
 
-def pinv_scratch_size(m: int, n: int) -> int:
-    """Floats of ``_pinv_body`` scratch for an (m, n) matrix: A (m, n), Q, G, W (m, m), norms (m,)."""
-    return m * n + 3 * m * m + m
-
-
 @_jit
-def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
+def _pinv_body(J, rcond, P, A, QGW, norms, m, n):  # pragma: no cover - numba
     """Moore-Penrose pseudo-inverse P (n, m) of J (m, n), m <= n, with numpy's relative cut-off.
 
     The Gram route, P = J^T (J J^T)^-1 by Cholesky plus one Newton-Schulz step (``_gram_pinv``),
@@ -705,8 +700,9 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     rotations Q (m, m) orthogonalise them (``_jacobi_sweeps``), A = Q J has orthogonal rows, so
     J = Q^T diag(sigma) U^T and ``_jacobi_pinv`` sums the kept terms. Rows that fall below
     _JACOBI_TOL * |J|_F are rounding noise of a rank deficiency and are not rotated further.
-    w is a (pinv_scratch_size(m, n),) scratch buffer; called with literal m, n (6, 9 from
-    ``twist_to_speeds_lane``), LLVM unrolls the loops.
+    A (m, n), QGW (3, m, m) (Q, G, W) and norms (m,) are scratch (arrays of their own, not
+    reshaped views of one buffer: numba's reshape compiles an error path of ~5 s); called with
+    literal m, n (6, 9 from ``twist_to_speeds_lane``), LLVM unrolls the loops.
 
     Why two algorithms (measured on the 17.9 k unblocked and 8.1 k blocked J_e solves of the three
     capstone cases, 2-core machine, load ~2): the Gram route takes 0.81 us per J_e, Jacobi 2.6 us
@@ -715,9 +711,6 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
     did not pay and was deleted; those solves now go through Jacobi, which moves their results by
     up to 3e-12 (both are within 4e-12 of numpy.linalg.pinv).
     """
-    mn, mm = m * n, m * m
-    A = w[0:mn].reshape((m, n))
-    QGW = w[mn : mn + 3 * mm].reshape((3, m, m))
     Q, G, W = QGW[0], QGW[1], QGW[2]
     # With A = J J^T = L L^T: lambda_max <= tr(A), lambda_min >= 1 / tr(A^-1) = 1 / |L^-1|_F^2,
     # and every pivot L_jj^2 >= lambda_min, so tr / L_jj^2 <= R rejects before inverting L.
@@ -737,7 +730,6 @@ def _pinv_body(J, rcond, P, w, m, n):  # pragma: no cover - numba
             frob2 += J[i, k] * J[i, k]
         for k in range(m):
             Q[i, k] = 1.0 if i == k else 0.0
-    norms = w[mn + 3 * mm : mn + 3 * mm + m]
     _jacobi_sweeps(A, Q, norms, _JACOBI_TOL * _JACOBI_TOL * frob2, m, n)
     _jacobi_pinv(A, Q, rcond, P, m, n)
 
@@ -855,7 +847,7 @@ def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover
 
 @_jit
 def twist_to_speeds_lane(
-    q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, w
+    q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, A, QGW, w
 ):  # pragma: no cover - numba
     """Solve J speeds = V with joint limits (control.twist_to_speeds for one lane); returns passes.
 
@@ -863,20 +855,20 @@ def twist_to_speeds_lane(
     times S_WEIGHT (a weighted pseudo-inverse: the chassis takes a larger share of the motion);
     then come the S_POSTURE_GAIN null-space term and S_SCALE's uniform speed scaling. For
     METHOD_SEED, ``blocked`` comes in holding the joints locked at earlier steps (the seed never
-    frees a zeroed column). Jf (6, 9), Vr (6,), fixed (5,), P (9, 6) and w (_TTS_SCRATCH,) are
-    scratch.
+    frees a zeroed column). Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), A (6, 9), QGW (3, 6, 6)
+    and w (_TTS_SCRATCH,) are scratch.
     """
     weight = bounds[S_WEIGHT]
     for j in range(5):
         fixed[j] = 0.0
         if method != METHOD_SEED:
             blocked[j] = False
-    wp = w[0:_PINV_SCRATCH_JE]
-    post = w[_PINV_SCRATCH_JE : _PINV_SCRATCH_JE + 15]
+    norms = w[0:6]
+    post = w[6:21]
     passes = 0
     while True:  # solve; block the joints it drives past a limit; solve again with them fixed
         _free_columns(J, V, blocked, fixed, weight, Jf, Vr)
-        _pinv_body(Jf, rcond, P, wp, 6, 9)
+        _pinv_body(Jf, rcond, P, A, QGW, norms, 6, 9)
         for a in range(9):
             s = 0.0
             for b in range(6):
@@ -917,11 +909,9 @@ def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no c
             speeds[c] += post[c]
 
 
-_PINV_SCRATCH_JE = 6 * 9 + 3 * 36 + 6
-"""pinv_scratch_size(6, 9), as a constant for numba."""
-_TTS_SCRATCH = _PINV_SCRATCH_JE + 15
-"""twist_to_speeds_lane's w: the pinv scratch, then 15 floats for the posture term."""
-_PI_SCRATCH = 16 * 5 + 9 + 36 + 54 * 2 + 54 + 6 + 5 + _TTS_SCRATCH
+_TTS_SCRATCH = 6 + 15
+"""Floats of twist_to_speeds_lane's vector scratch w: the pinv's row norms (6,), _posture_step's (15,)."""
+_PI_SCRATCH = 16 * 5 + 9 + 36 + 54 * 2 + 54 + 6 + 5 + 54 + 108 + _TTS_SCRATCH
 """pi_step scratch, floats: X, T0e, A, B, C (4, 4); pts (3, 3); Ad (6, 6); J, Jf (6, 9); P (9, 6);
 Vr (6,); fixed (5,); the pinv scratch."""
 
@@ -943,7 +933,8 @@ def pi_step_lane(
     JJ = w[125:233].reshape((2, 6, 9))
     J, Jf = JJ[0], JJ[1]
     P = w[233:287].reshape((9, 6))
-    Vr, fixed, wp = w[287:293], w[293:298], w[298 : 298 + _TTS_SCRATCH]
+    Vr, fixed = w[287:293], w[293:298]
+    JA, QGW, wt = w[298:352].reshape((6, 9)), w[352:460].reshape((3, 6, 6)), w[460 : 460 + _TTS_SCRATCH]
     th = q[3:8]
     arm_fk_lane(th, geo, T0e, pts)
     _ee_from_arm(q, geo, T0e, X, A, B)
@@ -953,7 +944,7 @@ def pi_step_lane(
     base_jacobian_lane(T0e, geo, J, A, B, Ad)
     arm_jacobian_lane(th, T0e, pts, geo, J, 4)
     return twist_to_speeds_lane(
-        q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, wp
+        q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, JA, QGW, wt
     )
 
 
@@ -1395,16 +1386,16 @@ def feedback_control_all(X, Xd, Xdn, Kp, Ki, integral, dt, ilim, out):  # pragma
 def pinv_all(J, rcond, out):  # pragma: no cover - numba
     """Pseudo-inverses of (N, m, n) matrices, m <= n, into out (N, n, m) (``_pinv_body``)."""
     m, n = J.shape[1], J.shape[2]
-    w = np.empty(m * n + 3 * m * m + m)  # pinv_scratch_size(m, n)
+    A, QGW, norms = np.empty((m, n)), np.empty((3, m, m)), np.empty(m)
     for i in range(J.shape[0]):
-        _pinv_body(J[i], rcond, out[i], w, m, n)
+        _pinv_body(J[i], rcond, out[i], A, QGW, norms, m, n)
 
 
 @_jit
 def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover - numba
     """Returns the largest number of passes over the lanes (the batched loop's count)."""
     Jf, Vr, fixed, P = np.empty((6, 9)), np.empty(6), np.empty(5), np.empty((9, 6))
-    w = np.empty(_TTS_SCRATCH)
+    A, QGW, w = np.empty((6, 9)), np.empty((3, 6, 6)), np.empty(_TTS_SCRATCH)
     dt, rcond = settings[S_DT], settings[S_RCOND]
     method, max_passes = int(settings[S_METHOD]), int(settings[S_PASSES])
     most = 1
@@ -1424,6 +1415,8 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
             Vr,
             fixed,
             P,
+            A,
+            QGW,
             w,
         )
         most = max(most, p)

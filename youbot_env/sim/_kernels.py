@@ -477,13 +477,13 @@ def _put_errors(xerr, n, xe, xt):  # pragma: no cover - numba
 def _solver_arrays():  # pragma: no cover - numba
     """Chunk-local scratch of ``_speeds_at``.
 
-    J, Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), T0e, A, B (4, 4), pts (3, 3), Ad (6, 6), w
-    (_TTS_SCRATCH,), blocked (5,) bool.
+    J, Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), T0e, A, B (4, 4), pts (3, 3), Ad (6, 6), wt
+    (the pinv's A (6, 9) and QGW (3, 6, 6), and a (_TTS_SCRATCH,) vector), blocked (5,) bool.
     """
     return (
         np.zeros((6, 9)), np.zeros((6, 9)), np.zeros(6), np.zeros(5), np.zeros((9, 6)),
         np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((3, 3)), np.zeros((6, 6)),
-        np.zeros(K._TTS_SCRATCH), np.zeros(5, dtype=np.bool_),
+        (np.zeros((6, 9)), np.zeros((3, 6, 6)), np.zeros(K._TTS_SCRATCH)), np.zeros(5, dtype=np.bool_),
     )  # fmt: skip
 
 
@@ -500,7 +500,7 @@ def _speeds_at(
         blocked[j] = False  # control._locked_lanes: no locked joints
     twist_to_speeds_lane(
         q, V, J, st[S_DT], st, int(st[S_METHOD]), st[S_RCOND], int(st[S_PASSES]), speeds, blocked,
-        Jf, Vr, fixed, P, wt,
+        Jf, Vr, fixed, P, wt[0], wt[1], wt[2],
     )  # fmt: skip
 
 
@@ -916,7 +916,7 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
                 blocked[j] = False  # control._locked_lanes: no locked joints
             jacobian_lane(q, geo, J, T0e, pts, A, B, Ad)
             twist_to_speeds_lane(
-                q, V, J, dt, st, method, rcond, passes, speeds, blocked, Jf, Vr, fixed, P, wt
+                q, V, J, dt, st, method, rcond, passes, speeds, blocked, Jf, Vr, fixed, P, wt[0], wt[1], wt[2]
             )
             cmd = speeds
         for c in range(d):
