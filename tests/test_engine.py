@@ -438,8 +438,9 @@ def test_the_first_engine_says_it_compiles_until_its_first_step(tmp_path, monkey
     with caplog.at_level("WARNING", logger="youbot_env"):
         e = Engine(2)
         assert [r.getMessage() for r in caplog.records] == [
-            f"youbot-env: {engine.COMPILE_JOB} compiles its numba kernels once (about 30 s on a 2-core "
-            "machine); later runs load them from numba's cache"
+            "youbot-env: the youbot env compiles its numba kernels once "
+            f"(about {engine.COMPILE_SECONDS:.0f} s on a 2-core machine); "
+            "later runs load them from numba's cache"
         ]
         Engine(1)  # no step yet: still not compiled, so it says it again
         assert len(caplog.records) == 2 and not stamp.exists()

@@ -50,6 +50,14 @@ This layout: 1.3-1.9 us a lane and step, every step (about 1.3x the old average 
 refills); ``pi_span`` 4.7-5.5 us (the J_e solve), as before. The rest of the gap is numba's
 reference counting of the array arguments of the core lane functions.
 
+Compile time (a fresh numba cache, 2-core machine, load 1-1.5). Each kernel compiles its whole
+call tree; three habits keep it short: no ``reshape`` and no array assignment (``X[:, :] = T``)
+in any kernel (either compiles numba's shape-error path with its string formatting, ~5 s once a
+process; the 4x4 frames of a lane are chunk-local (5, 4, 4) copies, ``_load_lane``), and no
+helper called with a literal integer argument (``_put_pose(X, ob, O_X)``: numba compiles one
+copy per value). The first gym.make + reset + step went 41.8 -> 26.4 s (observe_span 12 s,
+step_span 12 s); pi_span takes 13-15 s more.
+
 numba's cache (``cache=True``) keys each kernel on the source file it is defined in, not on the
 files of the functions it calls: after an edit of :mod:`youbot_env.core._kernels`, the kernels
 here keep the old core code compiled into them until this file changes too (or the
@@ -737,8 +745,9 @@ def step_span(
         _ee_from_arm(q_true, geo, T0e, T_se, A, B)
         ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
         _reference(wp, tw, n, s, ends, kind, Xd, Xdn, W, V, E, v6)
-        if exact:
-            X[:, :] = T_se
+        if exact:  # entry by entry: an array assignment compiles numba's shape-error path (~5 s)
+            for k in range(16):
+                X[k // 4, k % 4] = T_se[k // 4, k % 4]
         else:
             arm_fk_lane(th_bel, geo, T0e, pts)
             _ee_from_arm(q_bel, geo, T0e, X, A, B)
