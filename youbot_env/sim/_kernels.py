@@ -150,6 +150,8 @@ F_BETA = 101  # exp(-dt / tau) of the actuator lag
 F_X_D = 102  # (16,) reference pose of the last observation's row, row-major
 F_X_D_NEXT = 118  # (16,) reference pose of the row after it
 F_SIZE = 134
+if (F_T_EC, F_T_SG, F_X_D_NEXT, F_SIZE) != (F_T_SC + 16, F_T_EC + 16, F_X_D + 16, F_X_D + 32):
+    raise RuntimeError("_load_lane copies the frames as blocks T_sc, T_ec, T_sg and X_d, X_d,next (last)")
 
 # --- one lane's integer state, a row of (N, I_SIZE) int64 --------------------------------------
 I_STEPS = 0  # steps taken in the episode
@@ -311,22 +313,32 @@ def _lane_arrays():  # pragma: no cover - numba
 
 @_jit
 def _load_lane(f, it, n, fs, s, m44):  # pragma: no cover - numba
-    for k in range(F_SIZE):
+    """Lane n's state row into fs, s; its five frames into m44 (their entries of fs stay unused)."""
+    for k in range(F_T_SC):
         fs[k] = f[n, k]
+    for k in range(F_T_SG + 16, F_X_D):
+        fs[k] = f[n, k]
+    for g in range(5):
+        off = _M44[g]
+        for i in range(4):
+            for j in range(4):
+                m44[g, i, j] = f[n, off + 4 * i + j]
     for k in range(I_SIZE):
         s[k] = it[n, k]
-    for g in range(5):
-        for k in range(16):
-            m44[g, k // 4, k % 4] = f[n, _M44[g] + k]
 
 
 @_jit
 def _store_lane(fs, s, m44, f, it, n):  # pragma: no cover - numba
-    for g in range(5):
-        for k in range(16):
-            fs[_M44[g] + k] = m44[g, k // 4, k % 4]
-    for k in range(F_SIZE):
+    """Fs, s and the frames m44 back into lane n's state row (``_load_lane`` reversed)."""
+    for k in range(F_T_SC):
         f[n, k] = fs[k]
+    for k in range(F_T_SG + 16, F_X_D):
+        f[n, k] = fs[k]
+    for g in range(5):
+        off = _M44[g]
+        for i in range(4):
+            for j in range(4):
+                f[n, off + 4 * i + j] = m44[g, i, j]
     for k in range(I_SIZE):
         it[n, k] = s[k]
 
