@@ -58,7 +58,7 @@ def read_sidecar(model_path: Path) -> dict[str, Any]:
 
 def write_json(path: Path, doc: Any) -> None:
     """Write ``doc`` as indented JSON, atomically (a temporary file renamed over ``path``)."""
-    from youbot_env.capstone.report import atomic_write_text
+    from youbot_env.core.atomic import atomic_write_text
 
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
 

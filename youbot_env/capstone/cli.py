@@ -264,8 +264,9 @@ _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``youbot run``: simulate a case and write its deliverables."""
-    from youbot_env.capstone.report import atomic_write_text, format_log
+    from youbot_env.capstone.report import format_log
     from youbot_env.capstone.simulate import pose_offset, run_capstone
+    from youbot_env.core.atomic import atomic_write_text
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
     setup = _setup_run(args)
@@ -421,7 +422,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     mark_compiled("youbot check")
     print(report.text())
     if args.json:
-        from youbot_env.capstone.report import atomic_write_text
+        from youbot_env.core.atomic import atomic_write_text
 
         atomic_write_text(args.json, json.dumps(report.as_dict(), indent=2) + "\n")
     return 0 if report.success else 1

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -11,25 +10,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core.atomic import atomic_path
+
 XERR_LABELS: tuple[str, ...] = (
     "omega_x (rad)", "omega_y (rad)", "omega_z (rad)", "v_x (m)", "v_y (m)", "v_z (m)",
 )  # fmt: skip
 """Names and units of the six X_err components, (omega; v) in {e}."""
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and a rename (never half a file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def plot_xerr(path: str | os.PathLike[str], X_err: NDArray[np.float64], dt: float, title: str) -> Path:
@@ -63,15 +49,9 @@ def plot_xerr(path: str | os.PathLike[str], X_err: NDArray[np.float64], dt: floa
         ax.legend(loc="upper right", fontsize=8)
     ax_w.set_title(title)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     finally:
         plt.close(fig)
     return path

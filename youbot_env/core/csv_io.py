@@ -27,7 +27,6 @@ from __future__ import annotations
 import errno
 import math
 import os
-import secrets
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
+from youbot_env.core.atomic import atomic_path
 from youbot_env.core.params import N_CONFIG
 
 if TYPE_CHECKING:
@@ -107,20 +107,12 @@ def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
     if a.ndim != 2 or a.shape[0] == 0:
         raise ValueError(f"rows must have shape (N, C) with N >= 1, got {a.shape}")
     a = _matrix(a, a.shape[1], "rows")
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "x", encoding="utf-8", newline="") as f:  # "x": never clobber a stranger
-            for text in _formatted(a, fmt):
-                f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return target
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        for text in _formatted(a, fmt):
+            f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    return Path(path)
 
 
 def write_configs(path: PathLike, configs: Array, gripper: Array, *, fmt: str = DEFAULT_FMT) -> Path:

@@ -32,7 +32,6 @@ import logging
 import os
 import re
 import sys
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -40,6 +39,8 @@ from pathlib import Path
 
 import numba
 from numba.core import event
+
+from youbot_env.core.atomic import atomic_write_text
 
 logger = logging.getLogger("youbot_env")
 
@@ -114,21 +115,11 @@ def mark_compiled(what: str) -> Path | None:
     if path.is_file():
         return path
     text = json.dumps({"what": what, "sources": [str(p) for p in KERNEL_SOURCES], "numba": numba.__version__})
-    tmp: str | None = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, path)
-        tmp = None
+        return atomic_write_text(path, text + "\n")
     except OSError as exc:
         logger.debug("youbot-env: cannot write the compile stamp %s: %s", path, exc)
         return None
-    finally:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-    return path
 
 
 @dataclass

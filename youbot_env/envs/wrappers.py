@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env.capstone.report import atomic_write_text
+from youbot_env.core.atomic import atomic_write_text
 from youbot_env.core.csv_io import write_configs, write_xerr
 
 SIDECAR_KEYS: tuple[str, ...] = ("cube_initial", "cube_goal", "seed", "env_id", "is_success")
