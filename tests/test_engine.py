@@ -433,6 +433,7 @@ def test_the_first_engine_says_it_compiles_until_its_first_step(tmp_path, monkey
 
     Engine(1).step(np.zeros((1, 9)))  # the kernels are loaded in this process before the stamp dir moves
     monkeypatch.setattr(first_run.numba.config, "CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(first_run, "_announced", [])  # a fresh process
     stamp = first_run.stamp_path(engine.COMPILE_JOB)
     assert not stamp.exists()
     with caplog.at_level("WARNING", logger="youbot_env"):
@@ -442,8 +443,8 @@ def test_the_first_engine_says_it_compiles_until_its_first_step(tmp_path, monkey
             f"(about {engine.COMPILE_SECONDS:.0f} s on a 2-core machine); "
             "later runs load them from numba's cache"
         ]
-        Engine(1)  # no step yet: still not compiled, so it says it again
-        assert len(caplog.records) == 2 and not stamp.exists()
+        Engine(1)  # no step yet: still not compiled, but this process has said it once already
+        assert len(caplog.records) == 1 and not stamp.exists()
         e.step(np.zeros((2, 9)))
         assert stamp.is_file()
         caplog.clear()

@@ -38,11 +38,12 @@ TRAIN_FLAGS: dict[str, str] = {
     "residual_scale": "residual_scale",
 }
 """``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
-EVAL_COMPILE_SECONDS: float = 45.0
+EVAL_COMPILE_SECONDS: float = 42.0
 """How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
 quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot eval --policy pi --episodes 2`` printed ``compiling kernels 48.8 s`` (39 s of CPU, with
-three other jobs on the two cores); a learned model's first eval then compiles nothing more."""
+``youbot eval --policy pi --env YoubotPickAndPlacePerturbed-v0 --episodes 8`` printed
+``compiling kernels 41.2 s`` (load 1.2-1.5); a learned model's first eval then compiles nothing
+more. The engine's own notice is not repeated (one notice per process)."""
 
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:

@@ -82,6 +82,11 @@ def is_compiled(what: str) -> bool:
     return stamp_path(what).is_file()
 
 
+_announced: list[str] = []
+"""The jobs this process has announced: one notice per process (``youbot eval`` builds an engine,
+which would announce its own compile again inside the one the user was just told about)."""
+
+
 def notice_compile(what: str, seconds: float) -> bool:
     """Log one WARNING that ``what`` compiles its kernels now, if it has not done so before.
 
@@ -94,8 +99,9 @@ def notice_compile(what: str, seconds: float) -> bool:
     Returns:
         True if the notice was logged (no stamp yet), False on a warm cache.
     """
-    if is_compiled(what):
+    if is_compiled(what) or _announced:
         return False
+    _announced.append(what)
     logger.warning(
         "youbot-env: %s compiles its numba kernels once (about %.0f s on a 2-core machine); "
         "later runs load them from numba's cache",
