@@ -151,6 +151,7 @@ def test_eval_says_when_it_compiles_and_prints_its_wall_time(
     from youbot_env.core import first_run
 
     monkeypatch.setattr(first_run, "stamp_dir", lambda: tmp_path)  # no stamp yet: a "first" run
+    monkeypatch.setattr(first_run, "_announced", [])  # as in a fresh process
     argv = ["eval", "--policy", "pi", "--episodes", "2", "--max-episode-steps", "30"]
     for first in (True, False):
         caplog.clear()
