@@ -93,6 +93,15 @@ _ROUND_DECIMALS = 6
 """Durations are rounded to this many decimals of a step before ceil, so 2.01 s is 201 steps."""
 
 
+MAX_LINEAR_SPEED: float = 0.25
+"""Default peak speed of the {e} origin that sizes each motion segment, m/s."""
+MAX_ANGULAR_SPEED: float = 0.5
+"""Default peak angular speed of {e} that sizes each motion segment, rad/s."""
+MIN_DURATION: float = 1.0
+"""Default shortest motion segment, s."""
+GRIPPER_TIME: float = 0.63
+"""Default duration of each gripper hold segment, s (the gripper needs 0.625 s)."""
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """A sampled end-effector reference, one row every ``dt`` seconds.
@@ -239,10 +248,10 @@ def plan_references(
     k: int = 1,
     method: Method = "screw",
     time_scaling: TimeScaling = "quintic",
-    max_linear_speed: float = 0.25,
-    max_angular_speed: float = 0.5,
-    min_duration: float = 1.0,
-    gripper_time: float = 0.63,
+    max_linear_speed: float = MAX_LINEAR_SPEED,
+    max_angular_speed: float = MAX_ANGULAR_SPEED,
+    min_duration: float = MIN_DURATION,
+    gripper_time: float = GRIPPER_TIME,
 ) -> ReferencePlan:
     """Plan L references at once: their twists and segment row counts by the duration rule.
 
@@ -302,10 +311,10 @@ def segment_durations(
     *,
     method: Method = "screw",
     time_scaling: TimeScaling = "quintic",
-    max_linear_speed: float = 0.25,
-    max_angular_speed: float = 0.5,
-    min_duration: float = 1.0,
-    gripper_time: float = 0.63,
+    max_linear_speed: float = MAX_LINEAR_SPEED,
+    max_angular_speed: float = MAX_ANGULAR_SPEED,
+    min_duration: float = MIN_DURATION,
+    gripper_time: float = GRIPPER_TIME,
 ) -> tuple[float, ...]:
     """Durations of the eight segments by the module's duration rule.
 
@@ -395,10 +404,10 @@ def reference_trajectory(
     k: int = 1,
     method: Method = "screw",
     time_scaling: TimeScaling = "quintic",
-    max_linear_speed: float = 0.25,
-    max_angular_speed: float = 0.5,
-    min_duration: float = 1.0,
-    gripper_time: float = 0.63,
+    max_linear_speed: float = MAX_LINEAR_SPEED,
+    max_angular_speed: float = MAX_ANGULAR_SPEED,
+    min_duration: float = MIN_DURATION,
+    gripper_time: float = GRIPPER_TIME,
 ) -> Trajectory:
     """Generate the eight-segment pick-and-place reference (capstone Milestone 2).
 
