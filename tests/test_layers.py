@@ -21,14 +21,14 @@ THIRD_PARTY_BANNED: dict[str, set[str]] = {
     "core": {"gymnasium", "stable_baselines3", "torch", "agents", "train"},
     "sim": {"gymnasium", "stable_baselines3", "torch", "agents", "train"},
     "envs": {"torch", "agents", "train"},
-    "capstone": {"gymnasium", "stable_baselines3", "torch", "agents"},
+    "capstone": {"gymnasium", "stable_baselines3", "torch", "agents"},  # train: see the test
 }
-"""Layer -> top-level packages its modules never import (capstone/cli finds ``train`` as a plugin)."""
+"""Layer -> top-level packages its modules never import (capstone finds ``train`` lazily, as a plugin)."""
 
 
-def _imports(path: Path) -> set[str]:
+def _names(nodes: list[ast.stmt]) -> set[str]:
     names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in (n for top in nodes for n in ast.walk(top)):
         if isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -37,20 +37,25 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+def _imports(path: Path) -> tuple[set[str], set[str]]:
+    """(every import of the module, the imports run when the module itself is imported)."""
+    tree = ast.parse(path.read_text())
+    top = [n for n in tree.body if not isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))]
+    return _names(tree.body), _names(top)
+
+
 @pytest.mark.parametrize("layer", sorted(ALLOWED))
 def test_each_layer_imports_only_the_layers_below_it(layer: str) -> None:
     wrong = []
     for path in sorted((PACKAGE / layer).glob("*.py")):
-        for name in _imports(path):
+        every, at_import = _imports(path)
+        for name in every:
             parts = name.split(".")
             if parts[0] == "youbot_env" and len(parts) > 1 and parts[1] in ALLOWED:
                 if parts[1] not in ALLOWED[layer]:
                     wrong.append(f"{path.name} imports {name}")
-            elif parts[0] in THIRD_PARTY_BANNED[layer] and not (layer == "capstone" and parts[0] == "train"):
+            elif parts[0] in THIRD_PARTY_BANNED[layer]:
                 wrong.append(f"{path.name} imports {name}")
+        if layer == "capstone":  # train is a plugin: found when a command needs it, never at import
+            wrong += [f"{path.name} imports {n} at import" for n in at_import if n.split(".")[0] == "train"]
     assert wrong == []
-
-
-def test_capstone_finds_train_only_as_a_plugin() -> None:
-    text = (PACKAGE / "capstone" / "cli.py").read_text()
-    assert "import train" not in text.replace("find_spec", "")
