@@ -583,10 +583,11 @@ class Engine(PolicySettings):
         self._key = np.zeros(n, dtype=np.uint64)
         self._wp = np.broadcast_to(np.eye(4), (n, 9, 4, 4)).copy()  # plan: waypoints
         self._twists = np.zeros((n, 8, 6))  # plan: segment twists
-        self._ucmd = np.zeros((1, N_CONTROLS))  # step_span's twist-mode input, unused in speeds mode
         self._out: tuple[Any, ...] | None = None  # the buffers of step(reuse_outputs=True), made on first use
         self._action_dim = self.config.action_dim
         self._twist = self.config.control_mode == "twist"
+        # step_span's twist-mode input (the speeds twist_span solves), made once; unused in speeds mode
+        self._ucmd = np.zeros((n if self._twist else 1, N_CONTROLS))
         self._dense = self.config.reward_type == "dense"
         self.cube_initial = np.zeros((n, 3))
         self.cube_goal = np.zeros((n, 3))
@@ -839,7 +840,6 @@ class Engine(PolicySettings):
         obs, xerr, terms, flags, counts, event = out
         ucmd = self._ucmd
         if self._twist:
-            ucmd = np.empty((n, N_CONTROLS))
             K.run_chunks(EK.twist_span, n, a, self._f, self._cfg, ucmd)
         K.run_chunks(
             EK.step_span, n, a, ucmd, self._f, self._i, self._key, self._wp, self._twists, self._cfg, *out
