@@ -102,6 +102,7 @@ MIN_DURATION: float = 1.0
 GRIPPER_TIME: float = 0.63
 """Default duration of each gripper hold segment, s (the gripper needs 0.625 s)."""
 
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """A sampled end-effector reference, one row every ``dt`` seconds.
