@@ -14,9 +14,11 @@ the split.
   -> ``_reference`` (X_d, X_d,next from the lane's plan, ``core._kernels.reference_pose_lane``)
   -> ``_measure`` (X_err and the integral, as ``feedback_control_lane``) -> ``_outcome``
   (success, failure, reward) -> ``_observe_lane``. ``twist_span`` first solves a ``"twist"``
-  action for speeds (``twist_to_speeds``).
-- ``observe_span``: the observation of given lanes (at reset: the reference rows and X_err
-  measured from a zero integral; otherwise of the stored state, which changes nothing).
+  action for speeds (``twist_to_speeds``). The same kernel gives the observation of given lanes
+  (mode ``RESET``: the reference rows and X_err measured from a zero integral, stored;
+  ``OBSERVE``: of the stored state, which changes nothing), so the engine is one kernel to
+  compile, not two (a separate observation kernel compiled the shared call tree a second time:
+  1-3 s more on the first gym.make).
 - ``pi_span``: observation -> X, X_d, X_d,next -> ``feedback_control_lane`` -> J_e ->
   ``twist_to_speeds_lane`` -> normalised action: the floating-point operations of
   ``control.feedback_control`` followed by ``control.twist_to_speeds``.
@@ -35,7 +37,7 @@ a lane and step on average); deleting only the two flags made a whole ``Engine.s
 - No window: the step computes one reference pose (``reference_pose_lane``, ~350 ns; the other
   pose is the previous step's X_d,next, the same row), so no step is 6x slower than the others.
 - Working arrays once per chunk: a kernel makes its arrays at the start of its chunk
-  (``_lane_arrays``), copies a lane's state row into them (``_load_lane``) and back
+  (at the top of ``step_span``), copies a lane's state row into them (``_load_lane``) and back
   (``_store_lane``) and hands views made once per chunk to the named steps; the shared (N, ...)
   arrays are indexed with the lane number and never sliced or passed to a call per lane (the
   observation row, the reward terms and the lane's plan go through chunk-local copies): a view
@@ -55,8 +57,9 @@ call tree; three habits keep it short: no ``reshape`` and no array assignment (`
 in any kernel (either compiles numba's shape-error path with its string formatting, ~5 s once a
 process; the 4x4 frames of a lane are chunk-local (5, 4, 4) copies, ``_load_lane``), and no
 helper called with a literal integer argument (``_put_pose(X, ob, O_X)``: numba compiles one
-copy per value). The first gym.make + reset + step went 41.8 -> 26.4 s (observe_span 12 s,
-step_span 12 s); pi_span takes 13-15 s more.
+copy per value). The first gym.make + reset + step went 41.8 -> 26.4 s with these habits and
+to 19.5-22.6 s with the observation folded into ``step_span`` (A/B on fresh caches, same
+minute: 22.6-27.6 s before); pi_span takes 9-11 s more.
 
 numba's cache (``cache=True``) keys each kernel on the source file it is defined in, not on the
 files of the functions it calls: after an edit of :mod:`youbot_env.core._kernels`, the kernels
@@ -83,6 +86,7 @@ from youbot_env.core._kernels import (
     EV_CAPTURED,
     EV_CLOSED_ON_NOTHING,
     EV_DROPPED,
+    EV_NONE,
     EV_RELEASED,
     G_SIZE,
     S_DT,
@@ -285,30 +289,12 @@ def dense_terms_lane(X_err_true, captured, success, failure, contacts, a, d, w, 
 
 
 # --- a lane's working arrays -------------------------------------------------------------------
-# A kernel makes these once per chunk (``_lane_arrays``), copies a lane's state row into ``fs``
-# and ``s`` and back, and passes the views below to the named steps.
+# step_span makes these once per chunk, copies a lane's state row into ``fs`` and ``s`` and back,
+# and passes views of them to the named steps.
 
 
 _M44 = (F_T_SC, F_T_EC, F_T_SG, F_X_D, F_X_D_NEXT)
 """Offsets of the five 4x4 frames of the float state that the chunk keeps as (5, 4, 4) ``m44``."""
-
-
-@_jit
-def _lane_arrays():  # pragma: no cover - numba
-    """Chunk-local arrays: fs (F_SIZE,), s (I_SIZE,) int64, mats (6, 4, 4), pts (3, 3), vecs, stopped, m44.
-
-    m44 (5, 4, 4): T_sc, T_ec, T_sg, X_d, X_d,next (``_M44``), copied in and out with the row
-    (not reshaped views of fs: numba's reshape brings a compiled error path of ~5 s).
-    """
-    return (
-        np.zeros(F_SIZE),
-        np.zeros(I_SIZE, dtype=np.int64),
-        np.zeros((6, 4, 4)),
-        np.zeros((3, 3)),
-        np.zeros((12, 12)),
-        np.zeros(5, dtype=np.bool_),
-        np.zeros((5, 4, 4)),
-    )
 
 
 @_jit
@@ -359,28 +345,6 @@ def _rows(s):  # pragma: no cover - numba
     L = s[I_LEN]
     row = min(s[I_STEPS], L - 1)
     return row, min(row + 1, L - 1)
-
-
-@_jit
-def _pose_at(wp, tw, n, ends, kind, row, out, E, v):  # pragma: no cover - numba
-    """Out (4, 4) = row ``row`` of lane n's reference (``reference_pose_lane`` on its plan).
-
-    ends: (8,) the lane's segment ends (a view of its int state); kind: ``_plan_kind(cfg)``.
-    """
-    reference_pose_lane(wp[n], tw[n], ends, kind[0], kind[1], row, out, E, v)
-
-
-@_jit
-def _plan_kind(cfg):  # pragma: no cover - numba
-    """(cartesian, quintic) ints of ``reference_pose_lane`` from the settings."""
-    return int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC])
-
-
-@_jit
-def _ee(q, th, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
-    """X = ee_pose(q) (4, 4) as ``ee_pose_lane``, with th = q[3:8] a view made by the caller."""
-    arm_fk_lane(th, geo, T0e, pts)
-    _ee_from_arm(q, geo, T0e, X, A, B)
 
 
 @_jit
@@ -632,17 +596,15 @@ def _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A):  # pragma: no cover - num
 
 
 @_jit
-def _reference(wp, tw, n, s, ends, kind, Xd, Xdn, W, V, E, v):  # pragma: no cover - numba
-    """Xd, Xdn (views of fs) move on one row: X_d is the previous X_d,next, X_d,next the next row's.
+def _reference(wp, tw, n, s, ends, kind, fresh, Xd, Xdn, W, V, E, v):  # pragma: no cover - numba
+    """Xd, Xdn (views of the chunk's frames) = the reference poses of the lane's rows (``_rows``).
 
-    After a step, min(t, L - 1) is the previous step's min(t + 1, L - 1), so the stored pose is
-    that row's, bit for bit: one reference pose is computed per step. The lane's plan is copied
-    into the chunk-local W (9, 4, 4), V (8, 6) first (cheaper than views of the shared plan
-    arrays, whose reference counts both threads would change).
+    After a step (not ``fresh``), min(t, L - 1) is the previous step's min(t + 1, L - 1), so X_d
+    is the stored X_d,next, bit for bit: one reference pose is computed per step. ``fresh`` (a
+    reset) computes both. The lane's plan is copied into the chunk-local W (9, 4, 4), V (8, 6)
+    first (cheaper than views of the shared plan arrays, whose reference counts both threads
+    would change).
     """
-    for i in range(4):
-        for j in range(4):
-            Xd[i, j] = Xdn[i, j]
     for g in range(9):
         for i in range(4):
             for j in range(4):
@@ -650,7 +612,14 @@ def _reference(wp, tw, n, s, ends, kind, Xd, Xdn, W, V, E, v):  # pragma: no cov
     for g in range(8):
         for c in range(6):
             V[g, c] = tw[n, g, c]
-    reference_pose_lane(W, V, ends, kind[0], kind[1], _rows(s)[1], Xdn, E, v)
+    row, nrow = _rows(s)
+    if fresh:
+        reference_pose_lane(W, V, ends, kind[0], kind[1], row, Xd, E, v)
+    else:
+        for i in range(4):
+            for j in range(4):
+                Xd[i, j] = Xdn[i, j]
+    reference_pose_lane(W, V, ends, kind[0], kind[1], nrow, Xdn, E, v)
 
 
 @_jit
@@ -696,31 +665,24 @@ def _outcome(s, ev, contacts, placed, n, flags, counts, event):  # pragma: no co
     return success, failure
 
 
-@_jit
-def _fs_views(fs, m44):  # pragma: no cover - numba
-    """The views of a lane's float state the named steps use, made once per chunk.
-
-    (q_true, q_bel, u_act, slip), (T_sc, T_ec, T_sg, X_d, X_d,next (4, 4), of m44), (J1..J5
-    true, J1..J5 believed, goal (x, y, theta)).
-    """
-    m44 = (m44[0], m44[1], m44[2], m44[3], m44[4])
-    moving = (
-        fs[F_Q_TRUE : F_Q_TRUE + 12],
-        fs[F_Q_BEL : F_Q_BEL + 12],
-        fs[F_U : F_U + 9],
-        fs[F_SLIP : F_SLIP + 4],
-    )
-    other = (fs[F_Q_TRUE + 3 : F_Q_TRUE + 8], fs[F_Q_BEL + 3 : F_Q_BEL + 8], fs[F_GOAL : F_GOAL + 3])
-    return moving, m44, other
+STEP, RESET, OBSERVE = 0, 1, 2
+"""step_span's modes: a step; the observation after a reset (reference poses and X_err measured
+from a zero integral, stored); the observation of the stored state (nothing changes)."""
 
 
 @_jit
 def step_span(
-    a, ucmd_in, f, it, key, wp, tw, cfg, obs, xerr, terms, flags, counts, event, i0, i1
+    lanes, mode, a, ucmd_in, f, it, key, wp, tw, cfg, obs, xerr, terms, flags, counts, event, i0, i1
 ):  # pragma: no cover
-    """Advance lanes i0 <= n < i1 by one step (engine module docstring), as the named steps.
+    """Advance (``STEP``) or observe (``RESET``, ``OBSERVE``) lanes[p], i0 <= p < i1, as named steps.
+
+    Row p of every output belongs to lane lanes[p] (``STEP``: lanes = 0 .. N - 1). A, ucmd_in,
+    terms, flags, counts and event are used by ``STEP`` only (other modes: any arrays of their
+    dtype and ndim).
 
     Args:
+        lanes: (k,) int64 lane numbers.
+        mode: STEP, RESET or OBSERVE.
         a: (N, d) actions (finite; clipped to [-1, 1] here).
         ucmd_in: (N, 9) ``"twist"`` mode: the commanded speeds from ``twist_span``; else unused.
         f: (N, F_SIZE) the lanes' float state (updated).
@@ -729,87 +691,73 @@ def step_span(
         wp: (N, 9, 4, 4) reference waypoints.
         tw: (N, 8, 6) reference segment twists.
         cfg: (C_SIZE,) settings.
-        obs: (N, OBS_SIZE) observations out, float64 or float32 (rounded as astype rounds).
-        xerr: (2, N, 6) believed and true X_err out.
+        obs: (k, OBS_SIZE) observations out, float64 or float32 (rounded as astype rounds).
+        xerr: (2, k, 6) believed and true X_err out.
         terms: (7, N) reward, then the six dense terms, out.
         flags: (5, N) bool terminated, truncated, success, failure, grasped out.
         counts: (2, N) int joint-limit contacts this step and in total, out.
         event: (N,) int8 cube events out.
-        i0: first lane.
-        i1: one past the last lane.
+        i0: first row.
+        i1: one past the last row.
     """
-    fs, s, mats, pts, vecs, stopped, m44 = _lane_arrays()
-    q, (T_sc, T_ec, T_sg, Xd, Xdn), (th_true, th_bel, goal) = _fs_views(fs, m44)
-    q_true, q_bel = q[0], q[1]
+    # the chunk's working arrays, made once: a lane's state row is copied in and out (_load_lane)
+    fs, s, m44 = np.zeros(F_SIZE), np.zeros(I_SIZE, dtype=np.int64), np.zeros((5, 4, 4))
+    mats, pts, vecs, stopped = (
+        np.zeros((6, 4, 4)),
+        np.zeros((3, 3)),
+        np.zeros((12, 12)),
+        np.zeros(5, dtype=np.bool_),
+    )
+    ob, W, V = np.zeros(OBS_SIZE), np.zeros((9, 4, 4)), np.zeros((8, 6))
+    q_true, q_bel = fs[F_Q_TRUE : F_Q_TRUE + 12], fs[F_Q_BEL : F_Q_BEL + 12]
+    q = (q_true, q_bel, fs[F_U : F_U + 9], fs[F_SLIP : F_SLIP + 4])  # _move's views
+    th_true, th_bel = fs[F_Q_TRUE + 3 : F_Q_TRUE + 8], fs[F_Q_BEL + 3 : F_Q_BEL + 8]
+    goal = fs[F_GOAL : F_GOAL + 3]
+    T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
-    ob, W, V = np.zeros(OBS_SIZE), np.zeros((9, 4, 4)), np.zeros((8, 6))
     geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
     limit, H0, w6 = st[S_SPEED : S_SPEED + 9], cfg[C_H0 : C_H0 + 12], cfg[C_WEIGHTS : C_WEIGHTS + 6]
     grasp_tol, place_tol = cfg[C_GRASP : C_GRASP + 4], cfg[C_PLACE : C_PLACE + 2]
-    exact, twist, kind, d = cfg[C_EXACT] > 0.0, cfg[C_TWIST_MODE] > 0.0, _plan_kind(cfg), a.shape[1]
-    for n in range(i0, i1):
+    exact, twist, d = cfg[C_EXACT] > 0.0, cfg[C_TWIST_MODE] > 0.0, a.shape[1]
+    kind = (int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC]))  # reference_pose_lane's plan kind
+    ev, contacts = EV_NONE, 0
+    for p in range(i0, i1):
+        n = lanes[p]
         _load_lane(f, it, n, fs, s, m44)
-        _command(a, ucmd_in, n, twist, limit, ac, ucmd)
-        contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
+        if mode == STEP:
+            _command(a, ucmd_in, n, twist, limit, ac, ucmd)
+            contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
         arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
         _ee_from_arm(q_true, geo, T0e, T_se, A, B)
-        ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
-        _reference(wp, tw, n, s, ends, kind, Xd, Xdn, W, V, E, v6)
+        if mode == STEP:
+            ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
         if exact:  # entry by entry: an array assignment compiles numba's shape-error path (~5 s)
             for k in range(16):
                 X[k // 4, k % 4] = T_se[k // 4, k % 4]
         else:
             arm_fk_lane(th_bel, geo, T0e, pts)
             _ee_from_arm(q_bel, geo, T0e, X, A, B)
-        _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
-        _put_errors(xerr, n, xe, xt)
-        placed = place_within(T_sc, goal, place_tol)
-        success, failure = _outcome(s, ev, contacts, placed, n, flags, counts, event)
-        _reward(cfg, w6, xt, ev == EV_CAPTURED, success, failure, contacts, ac, d, t7)
-        for k in range(7):
-            terms[k, n] = t7[k]
-        _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
-        _put_row(ob, obs, n)
-        _store_lane(fs, s, m44, f, it, n)
-
-
-@_jit
-def observe_span(lanes, measure, f, it, wp, tw, cfg, obs, xerr, i0, i1):  # pragma: no cover - numba
-    """Observations of lanes[i0:i1] into obs[i0:i1], X_err (believed, true) into xerr[:, i0:i1].
-
-    With ``measure`` (a reset), the two reference poses are computed from the plan and X_err and
-    the integral measured from a zero integral (as ``feedback_control_lane`` does) and stored;
-    otherwise the stored ones are used and nothing changes.
-    """
-    fs, s, mats, pts, vecs, _, m44 = _lane_arrays()
-    q, (T_sc, _, T_sg, Xd, Xdn), (th_true, th_bel, _) = _fs_views(fs, m44)
-    X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
-    xe, xt, v6, ob = vecs[8], vecs[9], vecs[11], np.zeros(OBS_SIZE)
-    geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
-    exact, kind = cfg[C_EXACT] > 0.0, _plan_kind(cfg)
-    for p in range(i0, i1):
-        n = lanes[p]
-        _load_lane(f, it, n, fs, s, m44)
-        _ee(q[0], th_true, geo, T_se, T0e, pts, A, B)
-        _ee(q[1], th_bel, geo, X, T0e, pts, A, B)
-        if measure:
-            row, nrow = _rows(s)
-            _pose_at(wp, tw, n, ends, kind, row, Xd, E, v6)
-            _pose_at(wp, tw, n, ends, kind, nrow, Xdn, E, v6)
-            for k in range(6):
-                fs[F_INTEGRAL + k] = 0.0
-            _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
-        else:
+        if mode == OBSERVE:  # the stored X_err; the true one from the stored X_d
             for k in range(6):
                 xe[k] = fs[F_X_ERR + k]
-            if exact:
-                for k in range(6):
-                    xt[k] = xe[k]
-            else:
+                xt[k] = xe[k]
+            if not exact:
                 _true_error(T_se, Xd, xt, A, B)
+        else:
+            _reference(wp, tw, n, s, ends, kind, mode == RESET, Xd, Xdn, W, V, E, v6)
+            if mode == RESET:
+                for k in range(6):
+                    fs[F_INTEGRAL + k] = 0.0
+            _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
         _put_errors(xerr, p, xe, xt)
+        if mode == STEP:
+            placed = place_within(T_sc, goal, place_tol)
+            success, failure = _outcome(s, ev, contacts, placed, n, flags, counts, event)
+            _reward(cfg, w6, xt, ev == EV_CAPTURED, success, failure, contacts, ac, d, t7)
+            for k in range(7):
+                terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
         _put_row(ob, obs, p)
         _store_lane(fs, s, m44, f, it, n)
@@ -820,12 +768,12 @@ def reference_rows(wp, tw, it, cfg, lanes, rows, out):  # pragma: no cover - num
     """Out (k, 4, 4) = the reference pose of lanes[a] at rows[a] (clamped to its last row)."""
     E, v = np.zeros((4, 4)), np.zeros(6)
     ends = np.zeros(_N_SEG, dtype=np.int64)
-    kind = _plan_kind(cfg)
+    cartesian, quintic = int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC])
     for a in range(lanes.shape[0]):
         n = lanes[a]
         for k in range(_N_SEG):
             ends[k] = it[n, I_ENDS + k]
-        _pose_at(wp, tw, n, ends, kind, rows[a], out[a], E, v)
+        reference_pose_lane(wp[n], tw[n], ends, cartesian, quintic, rows[a], out[a], E, v)
 
 
 # --- the batched PI policy -----------------------------------------------------------------------
@@ -909,7 +857,7 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     )
     q, speeds = np.zeros(12), np.zeros(9)  # chassis and wheels enter neither J_e nor the joint limits
     st, geo = pcfg[P_SET : P_SET + S_SIZE], pcfg[P_GEO : P_GEO + G_SIZE]
-    Kp, Ki = np.zeros((6, 6)), np.zeros((6, 6))  # copies, not reshaped views (_lane_arrays)
+    Kp, Ki = np.zeros((6, 6)), np.zeros((6, 6))  # copies, not reshaped views (step_span)
     for k in range(36):
         Kp[k // 6, k % 6] = pcfg[P_KP + k]
         Ki[k // 6, k % 6] = pcfg[P_KI + k]
@@ -992,14 +940,16 @@ __all__ = [
     "C_SIZE",
     "F_SIZE",
     "I_SIZE",
+    "OBSERVE",
     "OBS_SIZE",
     "P_SIZE",
+    "RESET",
+    "STEP",
     "actuate_all",
     "dense_terms_all",
     "ground_all",
     "hash_normal_all",
     "hash_uniform_all",
-    "observe_span",
     "pi_span",
     "previous_integral_all",
     "reference_rows",

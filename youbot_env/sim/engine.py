@@ -588,6 +588,11 @@ class Engine(PolicySettings):
         self._twist = self.config.control_mode == "twist"
         # step_span's twist-mode input (the speeds twist_span solves), made once; unused in speeds mode
         self._ucmd = np.zeros((n if self._twist else 1, N_CONTROLS))
+        self._every_lane = np.arange(n, dtype=np.int64)  # step_span's lanes in STEP mode
+        # step_span's step-only arguments in RESET / OBSERVE mode: unused, of the right dtype and ndim
+        self._no_step = (np.zeros((0, self._action_dim)), self._ucmd[:0])
+        self._no_step_out = (np.zeros((7, 0)), np.zeros((EK.B_SIZE, 0), dtype=np.bool_),
+                             np.zeros((2, 0), dtype=np.int64), np.zeros(0, dtype=np.int8))  # fmt: skip
         self._dense = self.config.reward_type == "dense"
         self.cube_initial = np.zeros((n, 3))
         self.cube_goal = np.zeros((n, 3))
@@ -841,9 +846,8 @@ class Engine(PolicySettings):
         ucmd = self._ucmd
         if self._twist:
             K.run_chunks(EK.twist_span, n, a, self._f, self._cfg, ucmd)
-        K.run_chunks(
-            EK.step_span, n, a, ucmd, self._f, self._i, self._key, self._wp, self._twists, self._cfg, *out
-        )
+        state = (self._f, self._i, self._key, self._wp, self._twists, self._cfg)
+        K.run_chunks(EK.step_span, n, self._every_lane, EK.STEP, a, ucmd, *state, *out)
         if self._unmarked:
             self._unmarked = False
             mark_compiled(COMPILE_JOB)
@@ -887,8 +891,9 @@ class Engine(PolicySettings):
         obs = np.empty((k, OBS_DIM), dtype=self.obs_dtype)
         xerr = np.empty((2, k, 6))
         lanes = np.ascontiguousarray(idx, dtype=np.int64)
-        f, it, wp, tw, cfg = self._f, self._i, self._wp, self._twists, self._cfg
-        K.run_chunks(EK.observe_span, k, lanes, measure, f, it, wp, tw, cfg, obs, xerr)
+        state = (self._f, self._i, self._key, self._wp, self._twists, self._cfg)
+        mode = EK.RESET if measure else EK.OBSERVE
+        K.run_chunks(EK.step_span, k, lanes, mode, *self._no_step, *state, obs, xerr, *self._no_step_out)
         return obs, xerr
 
     def observe(self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_]) -> Array:
