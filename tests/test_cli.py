@@ -302,3 +302,17 @@ def test_run_summary_says_compile_apart_from_the_control_loop():
     warm = _summary("best", results, v, RunTiming(wall=0.3, compile=0.0, loop=0.0081), Path("out"))
     assert first.endswith("; wall 21.50 s (compile 21.20 s, once; control loop 0.008 s); files in out")
     assert warm.endswith("; wall 0.30 s (control loop 0.008 s); files in out")
+
+
+def test_the_console_script_runs_console_and_passes_the_exit_code(tmp_path: Path) -> None:
+    """The installed ``youbot`` is ``cli.console`` (main, then gc.freeze for a quick exit)."""
+    from importlib.metadata import entry_points
+
+    assert [ep.value for ep in entry_points(group="console_scripts", name="youbot")] == [
+        "youbot_env.capstone.cli:console"
+    ]
+    code = "import sys; from youbot_env.capstone.cli import console; sys.exit(console())"
+    missing = tmp_path / "missing.csv"
+    out = subprocess.run([sys.executable, "-c", code, "check", str(missing)], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr == f"youbot: error: [Errno 2] missing.csv: no such file: '{missing}'\n"

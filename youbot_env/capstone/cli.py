@@ -11,6 +11,7 @@ compile seconds apart from the control loop's.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import shlex
 import sys
@@ -444,5 +445,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+def console() -> int:
+    """The ``youbot`` command: :func:`main`, then an exit that skips the last garbage collection.
+
+    ``gc.freeze()`` (Python's documented API) moves every live object to the permanent
+    generation, so the interpreter's final collection does not walk the ~110,000 objects numba
+    and LLVM leave behind. A warm ``youbot run best --no-plot`` spent 0.27-0.38 s between the end
+    of ``main`` and the end of the process, and spends 0.03 s with it (7 runs each, 2-core
+    machine). Only the command does this: code that calls :func:`main` keeps its collector.
+    """
+    code = main()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(console())
