@@ -38,12 +38,13 @@ TRAIN_FLAGS: dict[str, str] = {
     "residual_scale": "residual_scale",
 }
 """``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
-EVAL_COMPILE_SECONDS: float = 42.0
+EVAL_COMPILE_SECONDS: float = 33.0
 """How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
 quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot eval --policy pi --env YoubotPickAndPlacePerturbed-v0 --episodes 8`` printed
-``compiling kernels 41.2 s`` (load 1.2-1.5); a learned model's first eval then compiles nothing
-more. The engine's own notice is not repeated (one notice per process)."""
+``youbot eval --policy pi --episodes 8`` printed ``compiling kernels`` 29.1, 30.4, 31.9, 33.5 s
+(the process 30.1-39.7 s; load 0.7-1.0, the same code from one run to the next); the engine's
+step kernel takes ~18 s of it and the PI kernel ~12 s. A learned model's first eval then
+compiles nothing more. The engine's own notice is not repeated (one notice per process)."""
 
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:

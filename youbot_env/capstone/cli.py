@@ -243,13 +243,14 @@ class RunTiming:
     loop: float
 
 
-COMPILE_SECONDS: dict[str, float] = {"youbot run": 28.0, "youbot check": 7.0}
+COMPILE_SECONDS: dict[str, float] = {"youbot run": 26.0, "youbot check": 7.0}
 """How long each command's first run after an install compiles its numba kernels, s.
 
 The figure its compile notice quotes (``core.first_run``); the command names its stamp. Measured on
 the 2-core development machine (shared, load 1-2) with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot run best --no-plot`` prints ``compile X s``: 22.9, 25.7, 28.4, 30.3 s (the process 25.4,
-28.1, 30.8, 32.7 s); ``youbot check``: the process time less a warm run's, 7.6 - 1.7 and 9.2 - 1.4 s.
+``youbot run best --no-plot`` took 25.1 and 26.9 s as a whole process (load 0.9-1.0, today's
+kernels; 25.4-32.7 s at load 1-2 before); ``youbot check``: the process time less a warm
+run's, 7.6 - 1.7 and 9.2 - 1.4 s.
 """
 
 _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (

@@ -249,10 +249,10 @@ _GRASP, _STANDOFF = grasp_frames()
 _TERM_KEYS = tuple(f"reward_{name}" for name in rewards.TERM_NAMES)
 COMPILE_JOB = "the youbot env"
 """The name of the engine's compile notice and stamp (``core.first_run``)."""
-COMPILE_SECONDS = 29.0
+COMPILE_SECONDS = 23.0
 """What the notice quotes: the first gym.make, reset, step of the perturbed id on a fresh numba
-cache took 29.3 s as a whole process (2-core machine, load 0.6; observe_span and step_span about
-12 s each); a first PI prediction (``pi_span``) adds 13-15 s."""
+cache took 19.5, 21.5, 22.6, 24.4 s as a whole process (2-core machine, load 0.7-1.0; step_span
+~18 s of it); a first PI prediction (``pi_span``) adds ~12 s."""
 _RESET_CHUNK = 2048
 """Lanes planned per batch in ``reset_lanes`` (the initial-configuration candidates take 6 kB a lane)."""
 
