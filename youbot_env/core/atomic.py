@@ -15,6 +15,16 @@ from pathlib import Path
 PathLike = str | os.PathLike[str]
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
+"""The mode ``open(path, "w")`` gives a new file under this process's umask (read once at import)."""
+
+
 @contextmanager
 def atomic_path(path: PathLike) -> Iterator[Path]:
     """A temporary path beside ``path`` that replaces ``path`` when the block ends without error.
@@ -35,6 +45,7 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     tmp = Path(name)
     try:
         yield tmp
+        os.chmod(tmp, _FILE_MODE)  # mkstemp makes the file 0600; the result gets open()'s mode
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
