@@ -5,6 +5,10 @@ Used by public functions, constructors, CLI parsing and readers; never inside in
 
 from __future__ import annotations
 
+import numbers
+import os
+from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -91,3 +95,77 @@ def pose(T: Any, name: str, *, batch: bool = True, tol: float = 1e-6) -> NDArray
     if np.abs(a[..., 3, :] - (0.0, 0.0, 0.0, 1.0)).max(initial=0.0) > tol:
         raise ValueError(f"{name} must be in SE(3): last row must be (0, 0, 0, 1)")
     return a
+
+
+def number(
+    x: Any, name: str, *, low: float | None = None, high: float | None = None, open_low: bool = False
+) -> float:
+    """``x`` as a float after checking it is a finite real in [low, high] ((low, high] if ``open_low``).
+
+    Raises:
+        TypeError: ``x`` is not a real number (a bool, a string, an array, None...).
+        ValueError: ``x`` is NaN, infinite or outside the range.
+    """
+    allowed = _range_text(low, high, open_low)
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise TypeError(f"{name} must be a real number in {allowed}, got {x!r} ({type(x).__name__})")
+    v = float(x)
+    below = low is not None and (v <= low if open_low else v < low)
+    if not np.isfinite(v) or below or (high is not None and v > high):
+        raise ValueError(f"{name} must be a finite number in {allowed}, got {x!r}")
+    return v
+
+
+def integer(x: Any, name: str, *, low: int | None = None, high: int | None = None) -> int:
+    """``x`` as an int after checking it is an integer (not a bool, not a float) in [low, high].
+
+    Raises:
+        TypeError: ``x`` is not an integer.
+        ValueError: ``x`` is outside the range.
+    """
+    allowed = _range_text(low, high, False)
+    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
+        raise TypeError(f"{name} must be an integer in {allowed}, got {x!r} ({type(x).__name__})")
+    v = int(x)
+    if (low is not None and v < low) or (high is not None and v > high):
+        raise ValueError(f"{name} must be an integer in {allowed}, got {v}")
+    return v
+
+
+def _range_text(low: float | None, high: float | None, open_low: bool) -> str:
+    lo = "-inf" if low is None else f"{low:g}"
+    hi = "inf" if high is None else f"{high:g}"
+    return f"{'(' if open_low or low is None else '['}{lo}, {hi}{')' if high is None else ']'}"
+
+
+def choice(x: Any, name: str, allowed: Iterable[str]) -> str:
+    """``x`` after checking it is one of the strings ``allowed``.
+
+    Raises:
+        TypeError: ``x`` is not a string.
+        ValueError: ``x`` is not one of ``allowed`` (the message lists them).
+    """
+    options = list(allowed)
+    if not isinstance(x, str):
+        raise TypeError(f"{name} must be one of {options}, got {x!r} ({type(x).__name__})")
+    if x not in options:
+        raise ValueError(f"{name} must be one of {options}, got {x!r}")
+    return x
+
+
+def output_path(path: Any, name: str) -> Path:
+    """``path`` as a Path after checking a file can be written there (its folder exists or can be made).
+
+    Raises:
+        TypeError: ``path`` is not a str or os.PathLike.
+        ValueError: ``path`` is an existing folder, or a file cannot be created in its folder.
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a file path, got {path!r} ({type(path).__name__})")
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{name} must be a file path, got the folder {str(p)!r}")
+    folder = next((a for a in (p.parent, *p.parent.parents) if a.exists()), Path("."))
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}: cannot write {str(p)!r}: {str(folder)!r} is not a writable folder")
+    return p
