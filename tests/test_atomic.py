@@ -32,3 +32,35 @@ def test_an_atomic_file_gets_the_mode_open_would_give(tmp_path: Path) -> None:
     plain.write_text("x")
     written = atomic_write_text(tmp_path / "atomic.txt", "x")
     assert stat.S_IMODE(written.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode) == 0o666 & ~mask
+
+
+def test_the_data_is_synced_before_the_rename_and_the_folder_after(tmp_path, monkeypatch):
+    """A power loss cannot leave the new name without its data, nor lose the rename once written."""
+    events: list[tuple[str, int]] = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def spy_fsync(fd: int) -> None:
+        info = os.fstat(fd)
+        events.append(("fsync dir" if stat.S_ISDIR(info.st_mode) else "fsync file", info.st_ino))
+        real_fsync(fd)
+
+    def spy_replace(src, dst) -> None:
+        events.append(("replace", os.stat(src).st_ino))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", spy_fsync)
+    monkeypatch.setattr(os, "replace", spy_replace)
+    for write in (
+        lambda p: atomic_write_text(p, "text\n"),
+        lambda p: _write_through_path(p, b"bytes\n"),
+    ):
+        events.clear()
+        target = tmp_path / "sub" / "out.csv"
+        write(target)
+        file_ino, dir_ino = target.stat().st_ino, target.parent.stat().st_ino
+        assert events == [("fsync file", file_ino), ("replace", file_ino), ("fsync dir", dir_ino)]
+
+
+def _write_through_path(path: Path, data: bytes) -> None:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # written by a library, never synced by it
+        fh.write(data)

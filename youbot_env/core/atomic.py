@@ -1,7 +1,10 @@
-"""Atomic file writes: a temporary file beside the target, renamed over it in one ``os.replace``.
+"""Atomic, durable file writes: a temporary file beside the target, synced, renamed over it.
 
-A crash or an exception at any moment leaves either the previous file or the new one, never half
-of one. Every file the package writes (CSVs, plots, logs, JSON, stamps) goes through here.
+A crash, a ``kill -9`` or an exception at any moment leaves either the previous file or the new
+one, never half of one; and once a write has returned, a power loss cannot undo it: the file's
+data is ``fsync``-ed before the ``os.replace`` and its folder after it (so the rename itself is on
+disk, and never a renamed name without its data). Every file the package writes (CSVs, plots,
+logs, JSON, stamps, training checkpoints) goes through here.
 """
 
 from __future__ import annotations
@@ -25,18 +28,44 @@ _FILE_MODE = 0o666 & ~_umask()
 """The mode ``open(path, "w")`` gives a new file under this process's umask (read once at import)."""
 
 
+def fsync_file(path: PathLike) -> None:
+    """Flush the data of the file ``path`` (written by anyone, closed or not) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_dir(path: PathLike) -> None:
+    """Flush the folder ``path``'s entries (names created, renamed, removed) to disk.
+
+    A no-op where folders cannot be opened (no ``os.O_DIRECTORY``: Windows).
+    """
+    flag = getattr(os, "O_DIRECTORY", None)
+    if flag is None:
+        return
+    fd = os.open(path, os.O_RDONLY | flag)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 @contextmanager
 def atomic_path(path: PathLike) -> Iterator[Path]:
     """A temporary path beside ``path`` that replaces ``path`` when the block ends without error.
 
-    Missing parent folders are created. On an exception the temporary file is removed and
-    ``path`` is untouched.
+    Missing parent folders are created. When the block ends, the temporary file is synced to disk,
+    renamed over ``path`` and the folder synced (whatever wrote the file, it should be closed by
+    then). On an exception the temporary file is removed and ``path`` is untouched.
 
     Args:
         path: the file to write.
 
     Yields:
-        The temporary path to write to (it exists, empty; its name starts with a dot).
+        The temporary path to write to (it exists, empty; its name starts with a dot and ends
+        with ``.tmp``).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -46,20 +75,23 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     try:
         yield tmp
         os.chmod(tmp, _FILE_MODE)  # mkstemp makes the file 0600; the result gets open()'s mode
+        fsync_file(tmp)
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    fsync_dir(target.parent)
 
 
 def atomic_write_text(path: PathLike, text: str) -> Path:
-    """Write ``text`` (UTF-8, newlines as given) to ``path`` atomically, synced to disk first.
+    """Write ``text`` (UTF-8, newlines as given) to ``path`` atomically and durably (``atomic_path``).
 
     Returns:
         ``path`` as a Path.
     """
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
         fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
     return Path(path)
+
+
+__all__ = ["atomic_path", "atomic_write_text", "fsync_dir", "fsync_file"]
