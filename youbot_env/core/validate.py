@@ -86,15 +86,33 @@ def pose(T: Any, name: str, *, batch: bool = True, tol: float = 1e-6) -> NDArray
         ValueError: wrong shape, non-finite, non-orthonormal rotation, det != 1, bad last row.
     """
     a = as_array(T, name, (4, 4), batch=batch)
-    R = a[..., :3, :3]
-    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0)
-    if err > tol:
+    problem, err = _se3_problem(a, tol)
+    if problem == "orthonormal":
         raise ValueError(f"{name} must be in SE(3): its rotation is not orthonormal (R^T R - I = {err:.2e})")
-    if np.any(np.linalg.det(R) < 0):
+    if problem == "det":
         raise ValueError(f"{name} must be in SE(3): its rotation has det -1 (a reflection)")
-    if np.abs(a[..., 3, :] - (0.0, 0.0, 0.0, 1.0)).max(initial=0.0) > tol:
+    if problem == "row":
         raise ValueError(f"{name} must be in SE(3): last row must be (0, 0, 0, 1)")
     return a
+
+
+def _so3_problem(R: NDArray[np.float64], tol: float) -> tuple[str, float]:
+    """("orthonormal", max |R^T R - I|), ("det", -1.0) or ("", 0.0) for (..., 3, 3) matrices."""
+    err = float(np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0))
+    if err > tol:
+        return "orthonormal", err
+    if np.any(np.linalg.det(R) < 0):
+        return "det", -1.0
+    return "", 0.0
+
+
+def _se3_problem(T: NDArray[np.float64], tol: float) -> tuple[str, float]:
+    """``_so3_problem`` of the rotation, then ("row", max |last row - (0, 0, 0, 1)|) or ("", 0.0)."""
+    problem = _so3_problem(T[..., :3, :3], tol)
+    if problem[0]:
+        return problem
+    err = float(np.abs(T[..., 3, :] - (0.0, 0.0, 0.0, 1.0)).max(initial=0.0))
+    return ("row", err) if err > tol else ("", 0.0)
 
 
 def number(
@@ -169,3 +187,156 @@ def output_path(path: Any, name: str) -> Path:
     if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{name}: cannot write {str(p)!r}: {str(folder)!r} is not a writable folder")
     return p
+
+
+POSE_TOL: float = 1e-6
+"""Default tolerance of the SE(3) / SO(3) checks: max |R^T R - I| and max |last row - (0, 0, 0, 1)|."""
+
+_REAL_KINDS = frozenset("iuf")  # numpy dtype kinds of real numbers (bool, complex, str, object are not)
+
+
+def _real(x: Any, name: str, what: str) -> NDArray[Any]:
+    """``x`` as an ndarray of real numbers (any shape), or a TypeError naming ``name``."""
+    if isinstance(x, np.ndarray):
+        a = x
+    else:
+        try:
+            a = np.asarray(x)
+        except (TypeError, ValueError) as exc:  # ragged nesting and the like
+            raise ValueError(f"{name} must be {what}, got a ragged or malformed {type(x).__name__}") from exc
+    if a.dtype.kind not in _REAL_KINDS:
+        got = f"{x!r} ({type(x).__name__})" if a.ndim == 0 else f"a {type(x).__name__} of {a.dtype} entries"
+        raise TypeError(f"{name} must be {what}, got {got}")
+    return a
+
+
+def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) -> NDArray[np.float64]:
+    """``as_array`` after checking that ``x`` holds real numbers (not bools, strings, None, objects).
+
+    Args:
+        x: array-like input.
+        name: parameter name used in the error message.
+        last_dims: required trailing shape, e.g. ``(12,)``.
+        batch: allow leading batch dimensions in front of ``last_dims``.
+
+    Returns:
+        The finite float64 array.
+
+    Raises:
+        TypeError: ``x`` is None, a string, bools, complex or objects.
+        ValueError: wrong shape, NaN or inf entries.
+    """
+    what = f"real numbers with shape {_shape_text(last_dims, batch)}"
+    return as_array(_real(x, name, what), name, last_dims, batch=batch)
+
+
+def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
+    """Check that ``T`` is a (..., 4, 4) element of SE(3) within ``tol``, with the tolerance in the message.
+
+    SE(3) within ``tol`` (default ``POSE_TOL`` = 1e-6): max |R^T R - I| <= tol, det R = +1 and
+    max |last row - (0, 0, 0, 1)| <= tol. One vectorised check for the whole batch.
+
+    Raises:
+        TypeError: ``T`` is not an array of real numbers (None, strings, bools, objects).
+        ValueError: wrong shape, non-finite, or not in SE(3) within ``tol``.
+    """
+    a = array(T, name, (4, 4), batch=batch)
+    problem, err = _se3_problem(a, tol)
+    if problem == "orthonormal":
+        raise ValueError(
+            f"{name} must be in SE(3) (rotation orthonormal within {tol:g}), got max |R^T R - I| = {err:.2e}"
+        )
+    if problem == "det":
+        raise ValueError(f"{name} must be in SE(3) (rotation with det +1), got det -1 (a reflection)")
+    if problem == "row":
+        raise ValueError(
+            f"{name} must be in SE(3) (last row (0, 0, 0, 1) within {tol:g}), got {err:.2e} away from it"
+        )
+    return a
+
+
+def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
+    """Check that ``R`` is a (..., 3, 3) rotation: max |R^T R - I| <= ``tol`` (default 1e-6), det R = +1.
+
+    Raises:
+        TypeError: ``R`` is not an array of real numbers.
+        ValueError: wrong shape, non-finite, not in SO(3) within ``tol``.
+    """
+    a = array(R, name, (3, 3), batch=batch)
+    problem, err = _so3_problem(a, tol)
+    if problem == "orthonormal":
+        raise ValueError(
+            f"{name} must be in SO(3) (orthonormal within {tol:g}), got max |R^T R - I| = {err:.2e}"
+        )
+    if problem == "det":
+        raise ValueError(f"{name} must be in SO(3) (det +1), got det -1 (a reflection)")
+    return a
+
+
+def limit(x: Any, name: str) -> float:
+    """``x`` as a float after checking it is a real number in (0, inf] (inf: no limit).
+
+    Raises:
+        TypeError: ``x`` is not a real number (a bool, a string, None...).
+        ValueError: ``x`` is NaN or <= 0.
+    """
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise TypeError(
+            f"{name} must be a real number in (0, inf] (inf: no limit), got {x!r} ({type(x).__name__})"
+        )
+    v = float(x)
+    if not v > 0.0:  # NaN fails too
+        raise ValueError(f"{name} must be a number in (0, inf] (inf: no limit), got {x!r}")
+    return v
+
+
+def limits(x: Any, name: str, n: int) -> float | NDArray[np.float64]:
+    """A scalar ``limit`` or ``n`` values each in (0, inf] (a per-entry bound, inf: none).
+
+    Raises:
+        TypeError: not real numbers.
+        ValueError: wrong shape, NaN or an entry <= 0.
+    """
+    if isinstance(x, (numbers.Real, bool)) or x is None or isinstance(x, str):
+        return limit(x, name)
+    a = _real(x, name, f"a number or {n} numbers in (0, inf]")
+    if a.ndim == 0:
+        return limit(a.item(), name)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must be a number or have shape ({n},), got shape {a.shape}")
+    a = a.astype(np.float64)
+    if not np.all(a > 0.0):  # NaN fails too
+        raise ValueError(f"{name} entries must lie in (0, inf] (inf: no limit), got {a}")
+    return a
+
+
+def instance(x: Any, name: str, kind: type | tuple[type, ...]) -> Any:
+    """``x`` after checking ``isinstance(x, kind)``.
+
+    Raises:
+        TypeError: ``x`` is of another type (the message names the expected one).
+    """
+    if not isinstance(x, kind):
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        expected = " or ".join(k.__name__ for k in kinds)
+        raise TypeError(f"{name} must be a {expected}, got {type(x).__name__}")
+    return x
+
+
+def flags(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.bool_]:
+    """``x`` as a bool array of shape (..., *last_dims) (bools, or 0/1 integers).
+
+    Raises:
+        TypeError: not bools or integers.
+        ValueError: wrong shape, or integers other than 0 and 1.
+    """
+    a = x if isinstance(x, np.ndarray) else np.asarray(x)
+    what = f"bools with shape {_shape_text(last_dims, True)}"
+    if a.dtype.kind not in "biu":
+        raise TypeError(f"{name} must be {what}, got {a.dtype} entries")
+    nd = len(last_dims)
+    if a.shape[a.ndim - nd :] != last_dims or a.ndim < nd:
+        raise ValueError(f"{name} must have shape {_shape_text(last_dims, True)}, got {a.shape}")
+    if a.dtype.kind != "b" and np.any((a != 0) & (a != 1)):
+        raise ValueError(f"{name} must be {what} (or 0/1), got {np.unique(a)}")
+    return a.astype(np.bool_, copy=False)
