@@ -404,9 +404,9 @@ def test_next_state_rejects_bad_input(config, controls, dt, limit, match) -> Non
 
 
 def test_next_state_rejects_non_numeric() -> None:
-    with pytest.raises(ValueError, match="config"):
+    with pytest.raises(TypeError, match=r"config must be real numbers with shape \(\.\.\., 12\), got a list"):
         kinematics.next_state(["a"] * 12, np.zeros(9))
-    with pytest.raises(ValueError, match="dt"):
+    with pytest.raises(TypeError, match=r"dt must be a real number in \(0, inf\), got 'fast' \(str\)"):
         kinematics.next_state(np.zeros(12), np.zeros(9), "fast")
 
 

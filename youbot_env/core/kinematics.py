@@ -7,6 +7,11 @@ leading batch dimensions, so the single env, the batched env, the CLI and the te
 same math. The math itself lives in the numba kernels of :mod:`youbot_env.core._kernels`; these
 functions validate, reshape to ``(N, ...)`` lanes and call them. ``modern_robotics`` is not used
 here; the tests use it as the oracle.
+
+Validation (once per call, vectorised over the batch; ``next_state_unchecked`` skips it): every
+array holds real finite numbers (TypeError for None, strings, bools, objects; ValueError for NaN
+or inf) with exactly the documented trailing shape (a configuration is exactly 12 entries, or
+exactly 8 where the wheels are not needed), ``geometry`` is a ``YoubotGeometry``.
 """
 
 from __future__ import annotations
@@ -55,6 +60,20 @@ def _layout(geometry: YoubotGeometry) -> _ArmLayout:
     return _ArmLayout(base_axis=base, links=links, points0=points[1:])
 
 
+def _config(config: object, name: str, lengths: tuple[int, ...]) -> Array:
+    """``config`` checked as real finite numbers whose last dimension is one of ``lengths``."""
+    a = checks.array(config, name, ())
+    if a.ndim < 1 or a.shape[-1] not in lengths:
+        allowed = " or ".join(f"(..., {n})" for n in lengths)
+        raise ValueError(f"{name} must have shape {allowed}, got {a.shape}")
+    return a
+
+
+def _checked_geo(geometry: object) -> Array:
+    """``_geo`` of ``geometry`` after checking it is a ``YoubotGeometry``."""
+    return _geo(checks.instance(geometry, "geometry", YoubotGeometry))
+
+
 @lru_cache(maxsize=8)
 def _geo(geometry: YoubotGeometry) -> Array:
     """The geometry packed for the kernels (``_kernels.pack_geometry``), built once per geometry."""
@@ -76,9 +95,9 @@ def chassis_twist(wheel_speeds: Array, geometry: YoubotGeometry = GEOMETRY) -> A
         >>> chassis_twist(np.array([10.0, 10.0, 10.0, 10.0]))  # doctest: +NORMALIZE_WHITESPACE
         array([0.   , 0.475, 0.   ])
     """
-    u, batch = K.lanes(wheel_speeds, (4,), "wheel_speeds")
+    u, batch = K.lanes(checks.array(wheel_speeds, "wheel_speeds", (4,)), (4,), "wheel_speeds")
     out = np.empty((u.shape[0], 3))
-    K.chassis_twist_all(u, _geo(geometry), out)
+    K.chassis_twist_all(u, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -93,11 +112,14 @@ def odometry(chassis: Array, wheel_increments: Array, geometry: YoubotGeometry =
     Returns:
         (..., 3) the new (phi, x, y).
     """
+    chassis = checks.array(chassis, "chassis", (3,))
+    wheel_increments = checks.array(wheel_increments, "wheel_increments", (4,))
+    geo = _checked_geo(geometry)
     c, inc, batch = K.broadcast_pair(
         K.lanes(chassis, (3,), "chassis"), K.lanes(wheel_increments, (4,), "wheel_increments")
     )
     out = np.empty((c.shape[0], 3))
-    K.odometry_all(c, inc, _geo(geometry), out)
+    K.odometry_all(c, inc, geo, out)
     return K.shaped(out, batch)
 
 
@@ -124,7 +146,9 @@ def next_state(
         (..., 12) the configuration after ``dt``.
 
     Raises:
-        ValueError: wrong shapes, non-finite values, non-positive dt or speed limit.
+        TypeError: non-numeric inputs (strings, None, bools, objects), a geometry of another type.
+        ValueError: wrong shapes (config exactly 12, controls exactly 9), non-finite values,
+            non-positive or non-finite dt or speed limit.
 
     Example:
         >>> q = np.zeros(12)
@@ -133,10 +157,11 @@ def next_state(
         >>> round(float(q[1]), 4)
         0.475
     """
-    config = checks.as_array(config, "config", (N_CONFIG,))
-    controls = checks.as_array(controls, "controls", (N_CONTROLS,))
-    dt = checks.positive(dt, "dt")
-    limit = checks.speed_bound(speed_limit)
+    config = checks.array(config, "config", (N_CONFIG,))
+    controls = checks.array(controls, "controls", (N_CONTROLS,))
+    dt = checks.number(dt, "dt", low=0.0, open_low=True)
+    limit = checks.speed_bound(checks.limits(speed_limit, "speed_limit", N_CONTROLS))
+    checks.instance(geometry, "geometry", YoubotGeometry)
     return next_state_unchecked(config, controls, dt, limit, geometry)
 
 
@@ -157,15 +182,15 @@ def base_pose(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     """Chassis pose T_sb(q) (shared/capstone.md).
 
     Args:
-        config: (..., >=3) configuration whose first entries are (phi, x, y).
+        config: (..., 12), (..., 8) or (..., 3) configuration whose first entries are (phi, x, y).
         geometry: robot constants.
 
     Returns:
         (..., 4, 4) T_sb, {b} in {s}; {b} sits ``chassis_height`` above the floor.
     """
-    q, batch = K.config_lanes(config, 3, "config")
+    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8, 3)), 3, "config")
     out = np.empty((q.shape[0], 4, 4))
-    K.base_pose_all(q, _geo(geometry), out)
+    K.base_pose_all(q, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -179,9 +204,9 @@ def arm_pose(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 4, 4) T_0e, {e} in {0}.
     """
-    th, batch = K.lanes(theta, (N_ARM,), "theta")
+    th, batch = K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
     out = np.empty((th.shape[0], 4, 4))
-    K.arm_pose_all(th, _geo(geometry), out)
+    K.arm_pose_all(th, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -199,10 +224,10 @@ def ee_pose(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
         >>> np.round(ee_pose(np.zeros(12))[:3, 3], 4)  # zero config: T_sb T_b0 M_0e
         array([0.1992, 0.    , 0.7535])
     """
-    q, batch = K.config_lanes(config, 8, "config")
+    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8)), 8, "config")
     n = q.shape[0]
     out = np.empty((n, 4, 4))
-    K.ee_pose_all(q, _geo(geometry), out)
+    K.ee_pose_all(q, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -218,9 +243,9 @@ def arm_jacobian(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 6, 5) J_arm; twist (omega; v) in {e} per unit joint speed.
     """
-    th, batch = K.lanes(theta, (N_ARM,), "theta")
+    th, batch = K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
     out = np.empty((th.shape[0], 6, N_ARM))
-    K.arm_jacobian_all(th, _geo(geometry), out)
+    K.arm_jacobian_all(th, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -234,9 +259,9 @@ def base_jacobian(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 6, 4) twist in {e} per unit wheel speed.
     """
-    th, batch = K.lanes(theta, (N_ARM,), "theta")
+    th, batch = K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
     out = np.empty((th.shape[0], 6, 4))
-    K.base_jacobian_all(th, _geo(geometry), out)
+    K.base_jacobian_all(th, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -250,10 +275,10 @@ def jacobian(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 6, 9) J_e: body twist of {e} (omega; v) per unit control, columns u1..u4, J1..J5.
     """
-    q, batch = K.config_lanes(config, 8, "config")
+    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8)), 8, "config")
     n = q.shape[0]
     out = np.empty((n, 6, N_CONTROLS))
-    K.jacobian_all(q, _geo(geometry), out)
+    K.jacobian_all(q, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 
@@ -267,9 +292,9 @@ def arm_points(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 5, 3) points in {s}, m: arm base {0}, J2, J3, J4 axes, and {e}'s origin.
     """
-    q, batch = K.config_lanes(config, 8, "config")
+    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8)), 8, "config")
     out = np.empty((q.shape[0], 5, 3))
-    K.arm_points_all(q, _geo(geometry), out)
+    K.arm_points_all(q, _checked_geo(geometry), out)
     return K.shaped(out, batch)
 
 

@@ -4,7 +4,14 @@ Every function accepts any number of leading batch dimensions: a pose is ``(...,
 ``(..., 6)`` ordered (omega; v) as in Modern Robotics. These replace ``modern_robotics``'s
 ``TransInv``, ``Adjoint``, ``MatrixExp6``/``MatrixLog6`` and ``MatrixExp3``/``MatrixLog3`` in the
 hot loop; the tests hold them to ``modern_robotics`` over random inputs. The math is in the numba
-kernels of :mod:`youbot_env.core._kernels` (``*_lane``); these wrappers reshape to ``(N, ...)`` lanes.
+kernels of :mod:`youbot_env.core._kernels` (``*_lane``); these wrappers validate their input once
+for the whole batch (real finite numbers of the right shape; poses in SE(3) and rotations in SO(3)
+within ``validate.POSE_TOL`` = 1e-6, see ``validate.transform``) and reshape to ``(N, ...)`` lanes.
+The ``_``-prefixed twins skip the checks, for callers whose inputs are already checked.
+
+Raises (every function):
+    TypeError: an input that is not real numbers (None, strings, bools, objects).
+    ValueError: a wrong shape, NaN or inf, a pose not in SE(3) or a rotation not in SO(3).
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core import _kernels as K
+from youbot_env.core import validate as checks
 
 Array = NDArray[np.float64]
 
@@ -26,7 +34,7 @@ def hat3(w: Array) -> Array:
     Returns:
         (..., 3, 3) [w] with [w] @ v == cross(w, v).
     """
-    a, batch = K.lanes(w, (3,), "w")
+    a, batch = K.lanes(checks.array(w, "w", (3,)), (3,), "w")
     out = np.empty((a.shape[0], 3, 3))
     K.hat3_all(a, out)
     return K.shaped(out, batch)
@@ -36,11 +44,16 @@ def trans_inv(T: Array) -> Array:
     """Inverse of a rigid transform: (R, p)^-1 = (R^T, -R^T p).
 
     Args:
-        T: (..., 4, 4) pose.
+        T: (..., 4, 4) pose in SE(3) (within 1e-6).
 
     Returns:
         (..., 4, 4) inverse pose.
     """
+    return _trans_inv(checks.transform(T, "T"))
+
+
+def _trans_inv(T: Array) -> Array:
+    """``trans_inv`` without the checks."""
     a, batch = K.lanes(T, (4, 4), "T")
     out = np.empty(a.shape)
     K.trans_inv_all(a, out)
@@ -51,12 +64,12 @@ def adjoint(T: Array) -> Array:
     """Adjoint representation [Ad_T] (MR eq. 3.83).
 
     Args:
-        T: (..., 4, 4) pose T_ab.
+        T: (..., 4, 4) pose T_ab in SE(3) (within 1e-6).
 
     Returns:
         (..., 6, 6) matrix mapping a twist in {b} to the same twist in {a}.
     """
-    a, batch = K.lanes(T, (4, 4), "T")
+    a, batch = K.lanes(checks.transform(T, "T"), (4, 4), "T")
     out = np.empty((a.shape[0], 6, 6))
     K.adjoint_all(a, out)
     return K.shaped(out, batch)
@@ -71,7 +84,7 @@ def exp6(V: Array) -> Array:
     Returns:
         (..., 4, 4) pose.
     """
-    a, batch = K.lanes(V, (6,), "V")
+    a, batch = K.lanes(checks.array(V, "V", (6,)), (6,), "V")
     n = a.shape[0]
     out = np.empty((n, 4, 4))
     K.exp6_all(a, out)
@@ -85,11 +98,16 @@ def log3(R: Array) -> Array:
     (R + I) / (1 - cos theta) and its sign from the skew part of R.
 
     Args:
-        R: (..., 3, 3) rotation matrix.
+        R: (..., 3, 3) rotation matrix in SO(3) (within 1e-6).
 
     Returns:
         (..., 3) rotation vector.
     """
+    return _log3(checks.rotation(R, "R"))
+
+
+def _log3(R: Array) -> Array:
+    """``log3`` without the checks."""
     a, batch = K.lanes(R, (3, 3), "R")
     out = np.empty((a.shape[0], 3))
     K.log3_all(a, out)
@@ -100,13 +118,21 @@ def log6(T: Array) -> Array:
     """Exponential coordinates of a pose, the twist V with e^[V] = T (MR eq. 3.91-3.92).
 
     Args:
-        T: (..., 4, 4) pose.
+        T: (..., 4, 4) pose in SE(3) (within 1e-6).
 
     Returns:
         (..., 6) twist (omega; v), rotation angle in [0, pi].
     """
+    return _log6(checks.transform(T, "T"))
+
+
+def _log6(T: Array) -> Array:
+    """``log6`` without the checks."""
     a, batch = K.lanes(T, (4, 4), "T")
     n = a.shape[0]
     out = np.empty((n, 6))
     K.log6_all(a, out)
     return K.shaped(out, batch)
+
+
+__all__ = ["adjoint", "exp6", "hat3", "log3", "log6", "trans_inv"]

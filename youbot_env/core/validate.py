@@ -45,6 +45,8 @@ def as_array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = Tru
 
 
 def _shape_text(last_dims: tuple[int, ...], batch: bool) -> str:
+    if not last_dims:
+        return "(...)" if batch else "()"
     inner = ", ".join(str(d) for d in last_dims)
     return f"(..., {inner})" if batch else f"({inner},)" if len(last_dims) == 1 else f"({inner})"
 
