@@ -22,6 +22,14 @@ joint and solving again (capstone wiki), with three selectable methods:
 into one numba kernel call. All functions accept leading batch dimensions, broadcast against each
 other; gains, limits and the speed limit are shared across the batch. The math lives in the numba
 kernels of :mod:`youbot_env.core._kernels`; the functions here validate and reshape.
+
+Validation (at each public function, once per call on the whole batch): arrays hold real finite
+numbers (TypeError for None, strings, bools, objects) with exactly the documented trailing shape;
+poses are in SE(3) within ``validate.POSE_TOL`` = 1e-6 (rotation orthonormal, det +1, last row
+0 0 0 1); gains are (6, 6) and finite; ``dt`` > 0; speed and integral limits in (0, inf];
+``rcond`` in [0, 1]; ``max_passes`` an int >= 1; ``method`` one of ``JOINT_LIMIT_METHODS``;
+``limits``, ``solver`` and ``controller`` of their classes. ValueError names the argument, what
+it got and what is allowed.
 """
 
 from __future__ import annotations
@@ -136,10 +144,10 @@ class Solver:
     scale_speeds: bool = False
 
     def __post_init__(self) -> None:
-        checks.positive(self.wheel_weight, "wheel_weight")
-        if not (np.isfinite(self.posture_gain) and self.posture_gain >= 0):
-            raise ValueError(f"posture_gain must be a finite number >= 0, got {self.posture_gain!r}")
-        posture = checks.as_array(self.posture, "posture", (N_ARM,), batch=False)
+        checks.number(self.wheel_weight, "wheel_weight", low=0.0, open_low=True)
+        checks.number(self.posture_gain, "posture_gain", low=0.0)
+        checks.instance(self.scale_speeds, "scale_speeds", (bool, np.bool_))
+        posture = checks.array(self.posture, "posture", (N_ARM,), batch=False)
         object.__setattr__(self, "posture", tuple(float(x) for x in posture))
 
 
@@ -160,9 +168,11 @@ def gain_matrix(gain: object, name: str) -> Array:
         (6, 6) float64 matrix, ordered (omega; v) like the twists.
 
     Raises:
+        TypeError: not real numbers (None, strings, bools, objects).
         ValueError: other shapes, non-finite or negative diagonal entries.
     """
-    a = np.asarray(gain, dtype=np.float64) if not isinstance(gain, (int, float)) else np.float64(gain)
+    plain = isinstance(gain, (int, float)) and not isinstance(gain, bool)
+    a = np.float64(gain) if plain else checks.array(gain, name, ())
     if a.ndim == 0:
         a = np.full(6, float(a))
     if a.shape == (6,):
@@ -277,16 +287,26 @@ def feedback_control(
         Kp: (6, 6) proportional gain, 1/s.
         Ki: (6, 6) integral gain, 1/s^2.
         integral: (..., 6) running integral of X_err before this step.
-        dt: time step, s.
+        dt: time step, s, > 0.
         integral_limit: the updated integral is clipped to +-integral_limit per component
-            (anti-windup: a long blocked or saturated stretch cannot wind it up); inf: off.
+            (anti-windup: a long blocked or saturated stretch cannot wind it up); inf: off; > 0.
 
     Returns:
         ControlOutput with the twist V in {e}, X_err, the updated integral and V_d.
 
+    Raises:
+        TypeError: non-numeric inputs.
+        ValueError: a pose not in SE(3) within 1e-6, wrong shapes, NaN/inf, dt <= 0, a gain not
+            (6, 6), integral_limit <= 0.
+
     Example (Milestone 3, Kp = Ki = 0): V_d = (0, 0, 0, 20, 0, 10) and
     V = [Ad(X^-1 X_d)] V_d = (0, 0, 0, 21.409, 0, 6.455).
     """
+    X, X_d, X_d_next = (checks.transform(T, n) for T, n in ((X, "X"), (X_d, "X_d"), (X_d_next, "X_d_next")))
+    integral = checks.array(integral, "integral", (6,))
+    Kp, Ki = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki")
+    dt = _dt(dt)
+    integral_limit = checks.limit(integral_limit, "integral_limit")
     X_d_lanes, X_d_next_lanes = K.lanes(X_d, (4, 4), "X_d"), K.lanes(X_d_next, (4, 4), "X_d_next")
     V_d_batch = np.broadcast_shapes(X_d_lanes[1], X_d_next_lanes[1])  # V_d keeps this shape
     (X, X_d, X_d_next, integral), batch = K.broadcast_lanes(
@@ -298,6 +318,35 @@ def feedback_control(
     )
     V, X_err, integral_next, V_d = (K.shaped(o, batch) for o in out)
     return ControlOutput(V=V, X_err=X_err, integral=integral_next, V_d=_unbroadcast(V_d, V_d_batch))
+
+
+def _dt(dt: Any) -> float:
+    """``dt`` checked: a real number > 0, s."""
+    return checks.number(dt, "dt", low=0.0, open_low=True)
+
+
+def _gain_arg(gain: Any, name: str) -> Array:
+    """A gain argument checked as a finite (6, 6) real matrix, as ``_gain`` hands it to the kernels."""
+    return _gain(checks.array(gain, name, (6, 6), batch=False), name)
+
+
+def _solve_args(
+    dt: Any, limits: Any, method: Any, speed_limit: Any, rcond: Any, max_passes: Any, solver: Any
+) -> tuple[float, JointLimits, str, float | Array, float, int, Solver]:
+    """The shared arguments of ``twist_to_speeds`` and ``pi_step``, checked."""
+    return (
+        _dt(dt),
+        checks.instance(limits, "limits", JointLimits),
+        checks.choice(method, "method", JOINT_LIMIT_METHODS),
+        checks.limits(speed_limit, "speed_limit", N_CONTROLS),
+        checks.number(rcond, "rcond", low=0.0, high=1.0),
+        checks.integer(max_passes, "max_passes", low=1),
+        checks.instance(solver, "solver", Solver),
+    )
+
+
+def _locked_arg(locked: Any) -> NDArray[np.bool_] | None:
+    return None if locked is None else checks.flags(locked, "locked", (N_ARM,))
 
 
 def _unbroadcast(a: Array, batch: tuple[int, ...]) -> Array:
@@ -317,13 +366,18 @@ def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
     value can be cut, one-sided Jacobi otherwise).
 
     Args:
-        J: (..., m, n) matrices.
-        rcond: singular values below ``rcond * sigma_max`` are treated as zero.
+        J: (..., m, n) matrices, finite.
+        rcond: singular values below ``rcond * sigma_max`` are treated as zero, in [0, 1].
 
     Returns:
         (..., n, m) Moore-Penrose pseudo-inverses.
+
+    Raises:
+        TypeError: non-numeric J or rcond.
+        ValueError: J with fewer than 2 dimensions or NaN/inf entries, rcond outside [0, 1].
     """
-    a = np.asarray(J, dtype=np.float64)
+    a = checks.array(J, "J", ())
+    rcond = checks.number(rcond, "rcond", low=0.0, high=1.0)
     if a.ndim < 2:
         raise ValueError(f"J must have shape (..., m, n), got {a.shape}")
     m, n = a.shape[-2:]
@@ -372,7 +426,18 @@ def twist_to_speeds(
 
     Returns:
         SpeedsResult(speeds (..., 9), blocked (..., 5), passes).
+
+    Raises:
+        TypeError: non-numeric arrays, a ``limits`` / ``solver`` of another class, a non-int
+            ``max_passes``, a non-string ``method``.
+        ValueError: wrong shapes, NaN/inf, dt <= 0, speed_limit <= 0, rcond outside [0, 1],
+            max_passes < 1, an unknown method.
     """
+    dt, limits, method, speed_limit, rcond, max_passes, solver = _solve_args(
+        dt, limits, method, speed_limit, rcond, max_passes, solver
+    )
+    config, V = checks.array(config, "config", (N_CONFIG,)), checks.array(V, "V", (6,))
+    J_e, locked = checks.array(J_e, "J_e", (6, N_CONTROLS)), _locked_arg(locked)
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver)
     (q, V, J), batch = K.broadcast_lanes(
         K.lanes(config, (N_CONFIG,), "config"), K.lanes(V, (6,), "V"), K.lanes(J_e, (6, N_CONTROLS), "J_e")
@@ -458,13 +523,23 @@ def pi_step(
 
     Returns:
         PIStep(speeds, X_err, integral, V, V_d, blocked) in the broadcast batch shape of the inputs.
+
+    Raises:
+        TypeError, ValueError: as ``feedback_control`` and ``twist_to_speeds``.
     """
+    dt, limits, method, speed_limit, rcond, max_passes, solver = _solve_args(
+        dt, limits, method, speed_limit, rcond, max_passes, solver
+    )
+    config, integral = checks.array(config, "config", (N_CONFIG,)), checks.array(integral, "integral", (6,))
+    X_d, X_d_next = checks.transform(X_d, "X_d"), checks.transform(X_d_next, "X_d_next")
+    Kp, Ki, locked = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki"), _locked_arg(locked)
+    integral_limit = checks.limit(integral_limit, "integral_limit")
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
     state, batch = _pi_state(config, integral, X_d, X_d_next)
     n = state.shape[0]
     buf = np.empty(K.O_SIZE * n)
     blocked = _locked_lanes(locked, n, method)
-    K.run_pi_step(state, _gain(Kp, "Kp"), _gain(Ki, "Ki"), settings, _geo(GEOMETRY), buf, blocked)
+    K.run_pi_step(state, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
     if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
         return PIStep(
             buf[K.O_SPEEDS : K.O_X_ERR],
@@ -490,7 +565,13 @@ def clamp_to_limits(config: Array, limits: JointLimits = JOINT_LIMITS) -> tuple[
 
     Returns:
         (config with J1..J5 clipped into [lower, upper], (..., 5) bool mask of joints that hit a bound).
+
+    Raises:
+        TypeError: a non-numeric config or ``limits`` that is not a ``JointLimits``.
+        ValueError: a config that is not (..., 12) finite numbers.
     """
+    config = checks.array(config, "config", (N_CONFIG,))
+    checks.instance(limits, "limits", JointLimits)
     theta = config[..., ARM]
     clipped = np.clip(theta, limits.lower, limits.upper)
     contact = clipped != theta
@@ -538,14 +619,15 @@ class Controller:
     def __post_init__(self) -> None:
         object.__setattr__(self, "Kp", gain_matrix(self.Kp, "Kp"))
         object.__setattr__(self, "Ki", gain_matrix(self.Ki, "Ki"))
-        if self.method not in JOINT_LIMIT_METHODS:
-            raise ValueError(f"method must be one of {JOINT_LIMIT_METHODS}, got {self.method!r}")
-        object.__setattr__(self, "speed_limit", checks.speed_bound(self.speed_limit))
-        rcond = checks.positive(self.rcond, "rcond")
+        checks.choice(self.method, "method", JOINT_LIMIT_METHODS)
+        checks.instance(self.limits, "limits", JointLimits)
+        limit = checks.limits(self.speed_limit, "speed_limit", N_CONTROLS)
+        object.__setattr__(self, "speed_limit", checks.speed_bound(limit))
+        rcond = checks.number(self.rcond, "rcond", low=0.0, high=1.0, open_low=True)
         if rcond >= 1.0:
             raise ValueError(f"rcond must lie in (0, 1), got {rcond}")
-        if not (self.integral_limit > 0):  # inf allowed
-            raise ValueError(f"integral_limit must be > 0 (inf: off), got {self.integral_limit!r}")
+        checks.instance(self.solver, "solver", Solver)
+        checks.limit(self.integral_limit, "integral_limit")
 
     @classmethod
     def from_gains(cls, kp: Any, ki: Any, **kwargs: Any) -> Controller:
@@ -563,11 +645,11 @@ class Controller:
         return cls.from_gains(kp, ki, method=method, **kwargs)
 
     def settings(self, dt: float) -> Array:
-        """(``_kernels.S_SIZE``,) the kernels' packed settings for control period ``dt`` (s)."""
+        """(``_kernels.S_SIZE``,) the kernels' packed settings for control period ``dt`` (s, > 0)."""
         return _settings(
             self.limits,
             self.speed_limit,
-            dt,
+            _dt(dt),
             self.method,
             self.rcond,
             MAX_PASSES,
@@ -614,7 +696,11 @@ def control_step(
 
     Returns:
         ControlStep with the speeds (..., 9), the ControlOutput and the blocked-joint mask.
+
+    Raises:
+        TypeError, ValueError: as ``pi_step``; TypeError for a ``controller`` that is not a ``Controller``.
     """
+    checks.instance(controller, "controller", Controller)
     step = pi_step(
         config,
         integral,
