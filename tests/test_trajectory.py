@@ -387,11 +387,8 @@ BAD_POSE = np.diag([1.0, 1.0, -1.0, 1.0])  # a reflection
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"k": 0}, r"k must be an int >= 1"),
-        ({"k": 1.5}, r"k must be an int >= 1"),
-        ({"k": True}, r"k must be an int >= 1"),
+        ({"k": 0}, r"k must be an integer in \[1, inf\), got 0"),
         ({"method": "linear"}, r"method must be one of \('screw', 'cartesian'\), got 'linear'"),
-        ({"time_scaling": 5}, r"time_scaling must be one of \('cubic', 'quintic'\), got 5"),
         ({"time_scaling": "linear"}, r"time_scaling must be one of"),
         ({"max_linear_speed": 0.0}, r"max_linear_speed must be a finite number in \(0, inf\)"),
         ({"max_angular_speed": -1.0}, r"max_angular_speed"),
@@ -403,6 +400,20 @@ BAD_POSE = np.diag([1.0, 1.0, -1.0, 1.0])  # a reflection
 )
 def test_bad_options_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
+        reference_from_task(TASK, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"k": 1.5}, r"k must be an integer in \[1, inf\), got 1.5 \(float\)"),
+        ({"k": True}, r"k must be an integer in \[1, inf\), got True \(bool\)"),
+        ({"time_scaling": 5}, r"time_scaling must be one of \('cubic', 'quintic'\), got 5 \(int\)"),
+        ({"max_linear_speed": "fast"}, r"max_linear_speed must be a real number in \(0, inf\), got 'fast'"),
+    ],
+)
+def test_options_of_the_wrong_kind_raise_type_error(kwargs, match):
+    with pytest.raises(TypeError, match=match):
         reference_from_task(TASK, **kwargs)
 
 
@@ -429,7 +440,7 @@ def test_plan_references_validates_its_batch_and_settings():
     W = waypoints()
     with pytest.raises(ValueError, match=r"waypoints must have shape \(L, 9, 4, 4\), got \(9, 4, 4\)"):
         plan_references(W)
-    with pytest.raises(ValueError, match=r"k must be an int >= 1"):
+    with pytest.raises(ValueError, match=r"k must be an integer in \[1, inf\), got 0"):
         plan_references(W[None], k=0)
     with pytest.raises(ValueError, match=r"gripper_time must be >= 0.625"):
         plan_references(W[None], gripper_time=0.5)

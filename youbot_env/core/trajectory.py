@@ -47,14 +47,18 @@ Example:
     >>> traj.rows()[0]
     array([ 0. ,  0. ,  1. ,  0. ,  1. ,  0. , -1. ,  0. ,  0. ,  0. ,  0. ,
             0.5,  0. ])
+
+Validation. Every public function checks its arguments once per call: poses and waypoints in
+SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite numbers
+(TypeError for None, strings, bools, objects), ``k`` an int >= 1, speeds and durations real
+numbers > 0, ``method`` / ``time_scaling`` among the allowed names (TypeError for a non-string).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from numbers import Integral
-from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,10 +66,8 @@ from numpy.typing import NDArray
 from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.params import DT
-from youbot_env.core.se3 import log3
-
-if TYPE_CHECKING:
-    from youbot_env.core.task import Task
+from youbot_env.core.se3 import _log3
+from youbot_env.core.task import Task
 
 Array = NDArray[np.float64]
 Method = Literal["screw", "cartesian"]
@@ -124,7 +126,7 @@ class Trajectory:
     def __post_init__(self) -> None:
         # Own read-only copies: a caller's arrays stay writable and later edits cannot leak in.
         for name, dtype in (("poses", np.float64), ("gripper", np.float64), ("segment", np.int_)):
-            a = np.array(getattr(self, name), dtype=dtype)
+            a = np.array(checks.array(getattr(self, name), name, ()), dtype=dtype)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
         n = self.poses.shape[0] if self.poses.ndim else 0
@@ -133,6 +135,10 @@ class Trajectory:
                 "Trajectory needs poses (N, 4, 4), gripper (N,) and segment (N,), got "
                 f"{self.poses.shape}, {self.gripper.shape}, {self.segment.shape}"
             )
+        checks.transform(self.poses, "poses")
+        checks.number(self.dt, "dt", low=0.0, open_low=True)
+        for d in self.durations:
+            checks.number(d, "durations", low=0.0)
 
     def __len__(self) -> int:
         """Number of rows N."""
@@ -164,14 +170,15 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
         (...) path parameter s in [0, 1], with s(0) = 0, s(1) = 1 and zero velocity at both ends.
 
     Raises:
-        ValueError: unknown ``kind``.
+        TypeError: non-numeric ``t_over_T``, a non-string ``kind``.
+        ValueError: unknown ``kind``, NaN or inf in ``t_over_T``.
 
     Example:
         >>> time_scaling(np.array([0.0, 0.25, 0.5, 1.0]), "cubic")
         array([0.     , 0.15625, 0.5    , 1.     ])
     """
     _check_choice(kind, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
-    u = np.asarray(t_over_T, dtype=np.float64)
+    u = checks.array(t_over_T, "t_over_T", ())
     flat = np.array(u.reshape(-1), order="C")
     out = np.empty_like(flat)
     K.time_scaling_all(flat, int(kind == "quintic"), out)  # the reference rows' s(u)
@@ -195,14 +202,15 @@ def segment_waypoints(
         (..., 9, 4, 4) poses in {s}; segment i runs from waypoint i to waypoint i + 1.
 
     Raises:
-        ValueError: an input is not a (..., 4, 4) element of SE(3).
+        TypeError: an input that is not real numbers.
+        ValueError: an input is not a (..., 4, 4) element of SE(3) within 1e-6.
     """
     batch = max(np.ndim(T) for T in (T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)) > 2
-    T_se0 = checks.pose(T_se_initial, "T_se_initial", batch=batch)
-    T_sc0 = checks.pose(T_sc_initial, "T_sc_initial", batch=batch)
-    T_sc1 = checks.pose(T_sc_final, "T_sc_final", batch=batch)
-    grasp = checks.pose(T_ce_grasp, "T_ce_grasp", batch=batch)
-    standoff = checks.pose(T_ce_standoff, "T_ce_standoff", batch=batch)
+    T_se0 = checks.transform(T_se_initial, "T_se_initial", batch=batch)
+    T_sc0 = checks.transform(T_sc_initial, "T_sc_initial", batch=batch)
+    T_sc1 = checks.transform(T_sc_final, "T_sc_final", batch=batch)
+    grasp = checks.transform(T_ce_grasp, "T_ce_grasp", batch=batch)
+    standoff = checks.transform(T_ce_standoff, "T_ce_standoff", batch=batch)
     start_standoff, start_grasp = T_sc0 @ standoff, T_sc0 @ grasp
     goal_standoff, goal_grasp = T_sc1 @ standoff, T_sc1 @ grasp
     chain = [T_se0, start_standoff, start_grasp, start_grasp, start_standoff]
@@ -211,14 +219,23 @@ def segment_waypoints(
 
 
 def _check_choice(value: Any, name: str, allowed: tuple[str, ...]) -> None:
-    if not isinstance(value, str) or value not in allowed:
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be one of {allowed}, got {value!r} ({type(value).__name__})")
+    if value not in allowed:
         raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
 
 
 def _check_k(k: Any) -> int:
-    if isinstance(k, bool) or not isinstance(k, Integral) or k < 1:
-        raise ValueError(f"k must be an int >= 1 (reference rows per 0.01 s), got {k!r}")
-    return int(k)
+    """``k`` (reference rows per 0.01 s) checked: an int >= 1."""
+    return checks.integer(k, "k", low=1)
+
+
+def _check_chain(waypoints: Any) -> Array:
+    """(..., k, 4, 4) poses in SE(3) with k >= 2, for the twist functions."""
+    W = checks.transform(waypoints, "waypoints")
+    if W.ndim < 3 or W.shape[-3] < 2:
+        raise ValueError(f"waypoints must have shape (..., k, 4, 4) with k >= 2, got {W.shape}")
+    return W
 
 
 def _steps(duration: float) -> int:
@@ -274,26 +291,27 @@ def plan_references(
         The plans; lane i's is the one ``reference_trajectory`` computes of waypoints[i].
 
     Raises:
-        ValueError: a waypoint is not finite, the shape is not (L, 9, 4, 4), ``k`` is not an
-            int >= 1, a limit is not positive, ``gripper_time`` < 0.625, or ``method`` /
+        TypeError: non-numeric waypoints or limits, a non-int ``k``, a non-string name.
+        ValueError: a waypoint is not in SE(3) within 1e-6, the shape is not (L, 9, 4, 4), ``k``
+            < 1, a limit is not positive, ``gripper_time`` < 0.625, or ``method`` /
             ``time_scaling`` is not one of the allowed values.
     """
     k = _check_k(k)
     _check_choice(method, "method", METHODS)
     _check_choice(time_scaling, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
-    v_max = checks.positive(max_linear_speed, "max_linear_speed")
-    w_max = checks.positive(max_angular_speed, "max_angular_speed")
-    t_min = checks.positive(min_duration, "min_duration")
-    t_grip = checks.positive(gripper_time, "gripper_time")
+    v_max = checks.number(max_linear_speed, "max_linear_speed", low=0.0, open_low=True)
+    w_max = checks.number(max_angular_speed, "max_angular_speed", low=0.0, open_low=True)
+    t_min = checks.number(min_duration, "min_duration", low=0.0, open_low=True)
+    t_grip = checks.number(gripper_time, "gripper_time", low=0.0, open_low=True)
     if t_grip < MIN_GRIPPER_TIME:
         raise ValueError(
             f"gripper_time must be >= {MIN_GRIPPER_TIME} s (the gripper needs that long to open or "
             f"close), got {gripper_time!r}"
         )
-    W = checks.as_array(waypoints, "waypoints", (4, 4))  # SE(3) as segment_waypoints checked it
+    W = checks.transform(waypoints, "waypoints")
     if W.ndim != 4 or W.shape[1:] != (len(SEGMENT_NAMES) + 1, 4, 4):
         raise ValueError(f"waypoints must have shape (L, 9, 4, 4), got {W.shape}")
-    V = screw_twists(W)
+    V = _screw_twists(W)
     angle = np.linalg.norm(V[..., :3], axis=-1)
     if method == "screw":
         length = np.linalg.norm(V[..., 3:], axis=-1)  # |v_b| = speed of the {e} origin per unit s
@@ -303,7 +321,7 @@ def plan_references(
     T = np.maximum(rate * np.maximum(length / v_max, angle / w_max), t_min)
     steps = np.array([[_steps(t) for t in row] for row in T.tolist()], dtype=np.int64).reshape(T.shape)
     steps[:, list(HOLD_SEGMENTS)] = _steps(t_grip)
-    twists = np.ascontiguousarray(V) if method == "screw" else plan_twists(W, method)
+    twists = np.ascontiguousarray(V) if method == "screw" else _plan_twists(W, method)
     return ReferencePlan(W, twists, steps, np.cumsum(steps * k, axis=1))
 
 
@@ -340,7 +358,7 @@ def segment_durations(
         ValueError: a waypoint is not in SE(3), a limit is not positive, ``gripper_time`` < 0.625,
             or ``method`` / ``time_scaling`` is not one of the allowed values.
     """
-    W = checks.pose(waypoints, "waypoints")
+    W = checks.transform(waypoints, "waypoints")
     if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
         raise ValueError(f"waypoints must have shape (9, 4, 4), got {W.shape}")
     plan = plan_references(
@@ -359,12 +377,21 @@ def screw_twists(waypoints: Array) -> Array:
     """Body twists of the screw motions between consecutive waypoints: log6(W_i^-1 W_(i+1)).
 
     Args:
-        waypoints: (..., 9, 4, 4) poses in {s} (not validated).
+        waypoints: (..., k, 4, 4) poses in {s} in SE(3) (within 1e-6), k >= 2 (9 for a reference).
 
     Returns:
-        (..., 8, 6) twists (omega rad; v m) per unit path parameter s, in {e} at the segment start;
-        ``se3.log6(se3.trans_inv(W_i) @ W_(i+1))`` bit for bit (``_kernels.screw_twists_all``).
+        (..., k - 1, 6) twists (omega rad; v m) per unit path parameter s, in {e} at the segment
+        start; ``se3.log6(se3.trans_inv(W_i) @ W_(i+1))`` bit for bit (``_kernels.screw_twists_all``).
+
+    Raises:
+        TypeError: non-numeric waypoints.
+        ValueError: wrong shape, NaN/inf, a waypoint not in SE(3).
     """
+    return _screw_twists(_check_chain(waypoints))
+
+
+def _screw_twists(waypoints: Array) -> Array:
+    """``screw_twists`` of checked waypoints."""
     W = np.asarray(waypoints, dtype=np.float64)
     k = W.shape[-3]
     chains = np.array(W.reshape((-1, k, 4, 4)), order="C")
@@ -377,21 +404,31 @@ def plan_twists(waypoints: Array, method: str) -> Array:
     """The (8, 6) ``twists`` argument of ``_kernels.reference_pose_lane``, of one reference or a batch.
 
     Args:
-        waypoints: (..., 9, 4, 4) poses in {s} (validated ones).
+        waypoints: (..., k, 4, 4) poses in {s} in SE(3) (within 1e-6), k >= 2 (9 for a reference).
         method: ``"screw"`` (body twists, ``screw_twists``) or ``"cartesian"`` (the rotation
             vectors log3(R_i^T R_(i+1)) in [:3], zeros in [3:]).
 
     Returns:
-        (..., 8, 6) float64, C-contiguous.
+        (..., k - 1, 6) float64, C-contiguous.
+
+    Raises:
+        TypeError: non-numeric waypoints, a non-string method.
+        ValueError: wrong shape, NaN/inf, a waypoint not in SE(3), an unknown method.
     """
+    _check_choice(method, "method", METHODS)
+    return _plan_twists(_check_chain(waypoints), method)
+
+
+def _plan_twists(waypoints: Array, method: str) -> Array:
+    """``plan_twists`` of checked waypoints and method."""
     W = np.asarray(waypoints, dtype=np.float64)
     if method == "screw":
-        return np.ascontiguousarray(screw_twists(W))
+        return np.ascontiguousarray(_screw_twists(W))
     chains = W.reshape((-1, *W.shape[-3:]))
     out = np.zeros((len(chains), W.shape[-3] - 1, 6))
     for c, w in enumerate(chains):
         for i in range(len(w) - 1):
-            out[c, i, :3] = log3(w[i, :3, :3].T @ w[i + 1, :3, :3])
+            out[c, i, :3] = _log3(w[i, :3, :3].T @ w[i + 1, :3, :3])
     return out.reshape((*W.shape[:-3], W.shape[-3] - 1, 6))
 
 
@@ -432,7 +469,8 @@ def reference_trajectory(
         the goal, exactly.
 
     Raises:
-        ValueError: a pose is not in SE(3), ``k`` is not an int >= 1, a limit is not positive,
+        TypeError: non-numeric poses or limits, a non-int ``k``, a non-string name.
+        ValueError: a pose is not in SE(3) within 1e-6, ``k`` < 1, a limit is not positive,
             ``gripper_time`` < 0.625, or ``method`` / ``time_scaling`` is unknown.
     """
     k = _check_k(k)
@@ -476,7 +514,12 @@ def reference_from_task(task: Task, **kwargs: Any) -> Trajectory:
 
     Returns:
         The reference trajectory.
+
+    Raises:
+        TypeError: ``task`` is not a ``Task``; TypeError, ValueError: bad options, as
+            ``reference_trajectory``.
     """
+    checks.instance(task, "task", Task)
     return reference_trajectory(
         task.T_se_initial,
         task.T_sc_initial,
