@@ -77,6 +77,12 @@ PlaceTolerance.max_drop_height  0.03 m                  A cube let go 3 cm above
                                                         for tracking error.
 =============================== ======================= =================================================
 
+Validation: every public function checks its arguments once per call, on the whole batch: poses
+in SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite
+numbers with the documented shapes (TypeError for None, strings, bools, objects), gripper values
+in [0, 1], tolerances real numbers > 0 and of their classes. ``rest_yaw`` checks only the shape
+and finiteness of its poses: the engine reads it at every step (``Engine.achieved_goal``).
+
 State is held in small arrays with optional leading batch dimensions (``T_sc`` (..., 4, 4),
 ``grasped`` (...,), ...). ``step_cube`` steps one env or a batch with the same code.
 ``replay`` judges a whole Scene 6 rollout.
@@ -148,7 +154,7 @@ class GraspTolerance:
 
     def __post_init__(self) -> None:
         for name in ("position", "centering", "approach_angle", "alignment"):
-            checks.positive(getattr(self, name), f"GraspTolerance.{name}")
+            checks.number(getattr(self, name), f"GraspTolerance.{name}", low=0.0, open_low=True)
         if self.approach_angle > np.pi / 2:
             raise ValueError(f"GraspTolerance.approach_angle must be <= pi/2 rad, got {self.approach_angle}")
         if self.alignment > np.pi / 4:
@@ -175,7 +181,7 @@ class PlaceTolerance:
 
     def __post_init__(self) -> None:
         for name in ("position", "yaw", "max_drop_height"):
-            checks.positive(getattr(self, name), f"PlaceTolerance.{name}")
+            checks.number(getattr(self, name), f"PlaceTolerance.{name}", low=0.0, open_low=True)
         if self.yaw > np.pi / 4:
             raise ValueError(
                 f"PlaceTolerance.yaw must be <= pi/4 rad (errors are modulo 90 deg), got {self.yaw}"
@@ -256,12 +262,17 @@ def rest_yaw(T_sc: Array) -> Array | float:
     Returns:
         Yaw in (-pi, pi], rad: a float for one pose, (...,) for a batch.
 
+    Raises:
+        TypeError: non-numeric poses.
+        ValueError: poses that are not (..., 4, 4) finite numbers (SE(3) is not checked here:
+            the engine calls this at every step).
+
     Example:
         >>> from youbot_env.core.task import cube_pose
         >>> round(rest_yaw(cube_pose(0.0, 0.0, 0.3)), 6)
         0.3
     """
-    return _out(_cube_numbers(T_sc)[2])
+    return _out(_cube_numbers(checks.array(T_sc, "T_sc", (4, 4)))[2])
 
 
 def rest_pose(T_sc: Array) -> Array:
@@ -272,8 +283,12 @@ def rest_pose(T_sc: Array) -> Array:
 
     Returns:
         (..., 4, 4) upright frame: centre (x, y) kept, z = REST_HEIGHT, yaw ``rest_yaw(T_sc)``.
+
+    Raises:
+        TypeError: non-numeric poses.
+        ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6.
     """
-    return _cube_numbers(T_sc)[3]
+    return _cube_numbers(checks.transform(T_sc, "T_sc"))[3]
 
 
 def planar_pose(T_sc: Array) -> Array:
@@ -284,8 +299,12 @@ def planar_pose(T_sc: Array) -> Array:
 
     Returns:
         (..., 3) x (m), y (m), yaw in (-pi, pi] (rad).
+
+    Raises:
+        TypeError: non-numeric poses.
+        ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6.
     """
-    T_sc = np.asarray(T_sc, dtype=np.float64)
+    T_sc = checks.transform(T_sc, "T_sc")
     return np.stack([T_sc[..., 0, 3], T_sc[..., 1, 3], _cube_numbers(T_sc)[2]], axis=-1)
 
 
@@ -347,7 +366,14 @@ def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
 
     Returns:
         The four errors, each (...,). All are 0 at the nominal grasp ``T_se = T_sc T_ce,grasp``.
+
+    Raises:
+        TypeError: non-numeric poses.
+        ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6, batch shapes
+            that do not broadcast.
     """
+    T_se, T_sc = checks.transform(T_se, "T_se"), checks.transform(T_sc, "T_sc")
+    _batch_shape(T_se=T_se.shape[:-2], T_sc=T_sc.shape[:-2])
     e = _cube_numbers(T_sc, T_se=T_se)[0]
     return GraspErrors(
         position=e[..., 0][()], centering=e[..., 1][()], tilt=e[..., 2][()], alignment=e[..., 3][()]
@@ -367,10 +393,13 @@ def capture_check(T_se: Array, T_sc: Array, tol: GraspTolerance | None = None) -
         0.030 m from the gripper (max 0.02)". Several failures are joined by "; ".
 
     Raises:
-        ValueError: a pose that is not a (4, 4) element of SE(3).
+        TypeError: non-numeric poses, a ``tol`` that is not a ``GraspTolerance``.
+        ValueError: a pose that is not a (4, 4) element of SE(3) within 1e-6.
     """
-    tol = GraspTolerance() if tol is None else tol
-    errors = grasp_errors(checks.pose(T_se, "T_se", batch=False), checks.pose(T_sc, "T_sc", batch=False))
+    tol = _tolerance(tol, "tol", GraspTolerance)
+    errors = grasp_errors(
+        checks.transform(T_se, "T_se", batch=False), checks.transform(T_sc, "T_sc", batch=False)
+    )
     bad = errors.failures(tol)
     if bad:
         return False, "; ".join(bad)
@@ -419,7 +448,14 @@ def place_errors(T_sc: Array, goal: Any) -> PlaceErrors:
 
     Returns:
         The position and yaw errors, each (...,).
+
+    Raises:
+        TypeError: non-numeric inputs.
+        ValueError: poses not in SE(3) within 1e-6, goals not (..., 3) finite numbers, batch
+            shapes that do not broadcast.
     """
+    T_sc, goal = checks.transform(T_sc, "T_sc"), checks.array(goal, "goal", (3,))
+    _batch_shape(T_sc=T_sc.shape[:-2], goal=goal.shape[:-1])
     e = _cube_numbers(T_sc, goal=goal)[1]
     return PlaceErrors(position=e[..., 0][()], yaw=e[..., 1][()])
 
@@ -437,16 +473,17 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
         (placed, reason). The reason gives both errors with their numbers.
 
     Raises:
-        ValueError: a malformed pose or goal.
+        TypeError: non-numeric inputs, a ``tol`` that is not a ``PlaceTolerance``.
+        ValueError: a pose not in SE(3) within 1e-6, a goal that is not 3 finite numbers.
 
     Example:
         >>> from youbot_env.core.task import cube_pose
         >>> place_check(cube_pose(0.0, -1.0, np.radians(-89.0)), (0.0, -1.0, 0.0))
         (True, 'cube rests 0.000 m and 1.0 deg (modulo 90 deg) from the goal')
     """
-    tol = PlaceTolerance() if tol is None else tol
-    T_sc_rest = checks.pose(T_sc_rest, "T_sc_rest", batch=False)
-    errors = place_errors(T_sc_rest, checks.as_array(goal, "goal", (3,), batch=False))
+    tol = _tolerance(tol, "tol", PlaceTolerance)
+    T_sc_rest = checks.transform(T_sc_rest, "T_sc_rest", batch=False)
+    errors = place_errors(T_sc_rest, checks.array(goal, "goal", (3,), batch=False))
     bad = errors.failures(tol)
     if bad:
         return False, "; ".join(bad)
@@ -454,6 +491,20 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
         f"cube rests {float(errors.position):.3f} m and {np.degrees(errors.yaw):.1f} deg "
         "(modulo 90 deg) from the goal"
     )
+
+
+def _tolerance(tol: Any, name: str, kind: type) -> Any:
+    """``tol``, or ``kind()`` for None, after checking it is a ``kind``."""
+    return kind() if tol is None else checks.instance(tol, name, kind)
+
+
+def _batch_shape(**shapes: tuple[int, ...]) -> tuple[int, ...]:
+    """The broadcast of the named batch shapes, or a ValueError naming them."""
+    try:
+        return np.broadcast_shapes(*shapes.values())
+    except ValueError:
+        got = ", ".join(f"{k} {v}" for k, v in shapes.items())
+        raise ValueError(f"the batch shapes must broadcast against each other, got {got}") from None
 
 
 def _identity(shape: tuple[int, ...]) -> Array:
@@ -497,7 +548,8 @@ class CubeState:
         Raises:
             ValueError: non-finite or non-numeric inputs.
         """
-        x, y, theta = (checks.as_array(v, n, ()) for v, n in ((x, "x"), (y, "y"), (theta, "theta")))
+        x, y, theta = (checks.array(v, n, ()) for v, n in ((x, "x"), (y, "y"), (theta, "theta")))
+        _batch_shape(x=x.shape, y=y.shape, theta=theta.shape)
         T_sc = _floor_frame(x, y, theta)
         shape = T_sc.shape[:-2]
         return cls(
@@ -543,7 +595,7 @@ def step_cube(
     ``grasp_errors`` are within ``grasp_tol``, else records CLOSED_ON_NOTHING. Closed -> open
     releases a held cube onto the floor below (``rest_pose``), and counts it DROPPED if it fell
     more than ``place_tol.max_drop_height``. The model is ``_kernels.cube_step``, run on every
-    lane (the engine's kernels run the same function). Inputs are not validated.
+    lane (the engine's kernels run the same function).
 
     Args:
         state: the cube before this row; one env or a batch of shape ``B``.
@@ -555,11 +607,26 @@ def step_cube(
 
     Returns:
         The new state. For one env its ``note`` describes the event.
+
+    Raises:
+        TypeError: a ``state`` that is not a ``CubeState``, non-numeric poses or gripper values,
+            tolerances of other classes.
+        ValueError: poses not in SE(3) within 1e-6 (``T_se``, ``state.T_sc``, ``state.T_ec``),
+            gripper values that are not finite numbers in [0, 1], batch shapes that do not
+            broadcast.
     """
-    grasp_tol = GraspTolerance() if grasp_tol is None else grasp_tol
-    place_tol = PlaceTolerance() if place_tol is None else place_tol
-    batch = np.broadcast_shapes(
-        state.grasped.shape, np.shape(T_se)[:-2], np.shape(gripper_prev), np.shape(gripper_now)
+    grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
+    place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
+    checks.instance(state, "state", CubeState)
+    checks.transform(state.T_sc, "state.T_sc")
+    checks.transform(state.T_ec, "state.T_ec")
+    T_se = checks.transform(T_se, "T_se")
+    gripper_prev, gripper_now = _gripper(gripper_prev, "gripper_prev"), _gripper(gripper_now, "gripper_now")
+    batch = _batch_shape(
+        state=state.grasped.shape,
+        T_se=T_se.shape[:-2],
+        gripper_prev=gripper_prev.shape,
+        gripper_now=gripper_now.shape,
     )
     T_sc, T_ec = _lanes(state.T_sc, batch, (4, 4)), _lanes(state.T_ec, batch, (4, 4))
     held = np.broadcast_to(np.asarray(state.grasped, dtype=bool), batch).reshape(-1).copy()
@@ -604,14 +671,19 @@ class CubeTrack:
     final: CubeState
 
 
+def _gripper(gripper: Any, name: str, shape: tuple[int, ...] | None = None) -> Array:
+    """Gripper values checked: finite real numbers in [0, 1] (0 open, 1 closed), of ``shape`` if given."""
+    g = checks.array(gripper, name, () if shape is None else shape, batch=shape is None)
+    if np.any((g < 0.0) | (g > 1.0)):
+        raise ValueError(f"{name} values must lie in [0, 1] (0 open, 1 closed), got {np.unique(g)}")
+    return g
+
+
 def _rollout_inputs(configs: Any, gripper: Any) -> tuple[Array, Array]:
-    configs = checks.as_array(configs, "configs", (N_CONFIG,))
+    configs = checks.array(configs, "configs", (N_CONFIG,))
     if configs.ndim != 2 or len(configs) == 0:
         raise ValueError(f"configs must have shape (N, {N_CONFIG}) with N >= 1, got {configs.shape}")
-    gripper = checks.as_array(gripper, "gripper", (len(configs),), batch=False)
-    if np.any((gripper < 0.0) | (gripper > 1.0)):
-        raise ValueError(f"gripper values must lie in [0, 1] (0 open, 1 closed), got {np.unique(gripper)}")
-    return configs, gripper
+    return configs, _gripper(gripper, "gripper", (len(configs),))
 
 
 def track_cube(
@@ -641,12 +713,13 @@ def track_cube(
         The cube pose and grasp flag after each row, and the rows where something happened.
 
     Raises:
+        TypeError: non-numeric inputs, tolerances or geometry of other classes.
         ValueError: wrong shapes, non-finite values, gripper values outside [0, 1].
     """
-    grasp_tol = GraspTolerance() if grasp_tol is None else grasp_tol
-    place_tol = PlaceTolerance() if place_tol is None else place_tol
+    grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
+    place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
     configs, gripper = _rollout_inputs(configs, gripper)
-    start = checks.as_array(cube_initial, "cube_initial", (3,), batch=False)
+    start = checks.array(cube_initial, "cube_initial", (3,), batch=False)
     T_se = np.ascontiguousarray(ee_pose(configs, geometry))  # every row at once
     n = len(configs)
     T_sc, T_ec = _floor_frame(*start), np.eye(4)
@@ -795,10 +868,11 @@ def replay(
         The verdict, with row numbers, the final cube pose and a reason sentence.
 
     Raises:
+        TypeError: non-numeric inputs, tolerances or geometry of other classes.
         ValueError: wrong shapes, non-finite values, gripper values outside [0, 1].
     """
-    place_tol = PlaceTolerance() if place_tol is None else place_tol
-    goal = checks.as_array(cube_goal, "cube_goal", (3,), batch=False)
+    place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
+    goal = checks.array(cube_goal, "cube_goal", (3,), batch=False)
     track = track_cube(configs, gripper, cube_initial, grasp_tol, place_tol, geometry)
     final = track.final
     grasp_row, release_row = _last_hold(track.events)

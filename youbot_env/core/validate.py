@@ -98,12 +98,20 @@ def pose(T: Any, name: str, *, batch: bool = True, tol: float = 1e-6) -> NDArray
     return a
 
 
+_EYE3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
 def _so3_problem(R: NDArray[np.float64], tol: float) -> tuple[str, float]:
     """("orthonormal", max |R^T R - I|), ("det", -1.0) or ("", 0.0) for (..., 3, 3) matrices."""
-    err = float(np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0))
+    if R.size == 0:
+        return "", 0.0
+    G = np.swapaxes(R, -1, -2) @ R
+    G -= _EYE3
+    err = float(np.abs(G).max())
     if err > tol:
         return "orthonormal", err
-    if np.any(np.linalg.det(R) < 0):
+    if (np.linalg.det(R) < 0).any():
         return "det", -1.0
     return "", 0.0
 
@@ -111,9 +119,9 @@ def _so3_problem(R: NDArray[np.float64], tol: float) -> tuple[str, float]:
 def _se3_problem(T: NDArray[np.float64], tol: float) -> tuple[str, float]:
     """``_so3_problem`` of the rotation, then ("row", max |last row - (0, 0, 0, 1)|) or ("", 0.0)."""
     problem = _so3_problem(T[..., :3, :3], tol)
-    if problem[0]:
+    if problem[0] or T.size == 0:
         return problem
-    err = float(np.abs(T[..., 3, :] - (0.0, 0.0, 0.0, 1.0)).max(initial=0.0))
+    err = float(np.abs(T[..., 3, :] - _LAST_ROW).max())
     return ("row", err) if err > tol else ("", 0.0)
 
 
@@ -228,6 +236,11 @@ def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) 
         TypeError: ``x`` is None, a string, bools, complex or objects.
         ValueError: wrong shape, NaN or inf entries.
     """
+    if type(x) is np.ndarray and x.dtype == np.float64:  # the common case, in few numpy calls
+        nd = len(last_dims)
+        shaped = x.shape[x.ndim - nd :] == last_dims and (x.ndim == nd or (batch and x.ndim > nd))
+        if shaped and np.isfinite(x).all():
+            return x
     what = f"real numbers with shape {_shape_text(last_dims, batch)}"
     return as_array(_real(x, name, what), name, last_dims, batch=batch)
 
