@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
 
 INITIAL_CONFIG: NDArray[np.float64] = np.array(
@@ -40,6 +41,16 @@ class Case:
     kp: float
     ki: float
     description: str
+
+    def __post_init__(self) -> None:
+        """Check the fields: strings, (3,) finite poses, gains >= 0; TypeError or ValueError."""
+        checks.instance(self.name, "name", str)
+        checks.instance(self.description, "description", str)
+        for field in ("cube_initial", "cube_goal"):
+            pose = checks.array(getattr(self, field), field, (3,), batch=False)
+            object.__setattr__(self, field, tuple(float(v) for v in pose))
+        checks.number(self.kp, "kp", low=0.0)
+        checks.number(self.ki, "ki", low=0.0)
 
 
 CASES: dict[str, Case] = {
@@ -71,8 +82,10 @@ def get_case(name: str) -> Case:
     """Look up a case by name.
 
     Raises:
+        TypeError: ``name`` is not a string.
         ValueError: unknown name; the message lists the known ones.
     """
+    checks.instance(name, "name", str)
     try:
         return CASES[name]
     except KeyError:

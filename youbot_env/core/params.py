@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
+
 DT: float = 0.01
 """Time step of every CSV row and of the simulation, s."""
 
@@ -63,6 +65,11 @@ class YoubotGeometry:
         T_b0: (4, 4) pose of the arm base {0} in the chassis frame {b}.
         M_0e: (4, 4) pose of {e} in {0} at the arm's zero configuration.
         B_list: (5, 6) body screw axes (omega; v) of J1..J5 in {e}, one per row.
+
+    Raises:
+        TypeError: a field that is not real numbers.
+        ValueError: a length that is not finite and > 0, T_b0 / M_0e not in SE(3) within 1e-6,
+            B_list not (5, 6) finite numbers.
     """
 
     wheel_radius: float = 0.0475
@@ -82,6 +89,13 @@ class YoubotGeometry:
             ]
         )
     )
+
+    def __post_init__(self) -> None:
+        for name in ("wheel_radius", "half_length", "half_width", "chassis_height"):
+            checks.number(getattr(self, name), name, low=0.0, open_low=True)
+        object.__setattr__(self, "T_b0", _ro(checks.transform(self.T_b0, "T_b0", batch=False)))
+        object.__setattr__(self, "M_0e", _ro(checks.transform(self.M_0e, "M_0e", batch=False)))
+        object.__setattr__(self, "B_list", _ro(checks.array(self.B_list, "B_list", (5, 6), batch=False)))
 
     @property
     def F(self) -> NDArray[np.float64]:
@@ -143,8 +157,8 @@ class JointLimits:
     upper: NDArray[np.float64] = field(default_factory=lambda: _ro([2.93, 1.553, -0.2, 1.0, 2.88]))
 
     def __post_init__(self) -> None:
-        lower = _ro(self.lower)
-        upper = _ro(self.upper)
+        lower = _ro(checks.array(self.lower, "lower", (), batch=True))
+        upper = _ro(checks.array(self.upper, "upper", (), batch=True))
         if lower.shape != (N_ARM,) or upper.shape != (N_ARM,):
             raise ValueError(
                 f"joint limits must have shape (5,), got lower {lower.shape}, upper {upper.shape}"

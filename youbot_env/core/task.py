@@ -2,6 +2,10 @@
 
 A cube pose is given as (x, y, theta) on the floor: position of its centre in {s} (m) and yaw
 about z (rad). ``T_sc`` is its (4, 4) frame, centre at z = CUBE_SIDE / 2.
+
+Every public function and ``Task`` check their arguments: real finite numbers (TypeError for
+None, strings, bools, objects), the documented shapes, poses in SE(3) within
+``validate.POSE_TOL`` = 1e-6, lengths > 0, the workspace rule.
 """
 
 from __future__ import annotations
@@ -40,12 +44,17 @@ def cube_pose(x: float, y: float, theta: float) -> Array:
     Returns:
         (4, 4) T_sc with the centre at z = CUBE_SIDE / 2.
 
+    Raises:
+        TypeError: an argument that is not a real number.
+        ValueError: NaN or inf.
+
     Example:
         >>> cube_pose(1.0, 0.0, 0.0)[:3, 3]
         array([1.   , 0.   , 0.025])
     """
+    xyt = [[checks.number(v, n) for v, n in ((x, "x"), (y, "y"), (theta, "theta"))]]
     out = np.empty((1, 4, 4))
-    K.floor_frames_all(np.array([[x, y, theta]], dtype=np.float64), out)  # the cube model's frame
+    K.floor_frames_all(np.array(xyt, dtype=np.float64), out)  # the cube model's frame
     return out[0]
 
 
@@ -62,8 +71,13 @@ def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_H
 
     Returns:
         (T_ce_grasp, T_ce_standoff), each (4, 4), {e} in the cube frame {c}.
+
+    Raises:
+        TypeError: an argument that is not a real number.
+        ValueError: a non-finite pitch, a standoff height <= 0 or non-finite.
     """
-    standoff_height = checks.positive(standoff_height, "standoff_height")
+    pitch = checks.number(pitch, "pitch")
+    standoff_height = checks.number(standoff_height, "standoff_height", low=0.0, open_low=True)
     c, s = np.cos(pitch), np.sin(pitch)
     grasp = np.array([[c, 0.0, s, 0.0], [0.0, 1.0, 0.0, 0.0], [-s, 0.0, c, 0.0], [0.0, 0.0, 0.0, 1.0]])
     standoff = grasp.copy()
@@ -72,7 +86,7 @@ def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_H
 
 
 def _cube_triplet(value: object, name: str) -> tuple[float, float, float]:
-    a = checks.as_array(value, name, (3,), batch=False)
+    a = checks.array(value, name, (3,), batch=False)
     return float(a[0]), float(a[1]), float(a[2])
 
 
@@ -84,14 +98,18 @@ def check_tasks(starts: Array, goals: Array) -> None:
     each pair, first pair first.
 
     Args:
-        starts: (k, 3) cube starts (x, y, theta), m, m, rad (finite; not validated here).
-        goals: (k, 3) cube goals (x, y, theta).
+        starts: (k, 3) or (3,) cube starts (x, y, theta), m, m, rad.
+        goals: the cube goals (x, y, theta), the same shape.
 
     Raises:
-        ValueError: the first pair that breaks the rule, with its numbers.
+        TypeError: non-numeric inputs.
+        ValueError: not finite, shapes other than (k, 3) / (3,) or not the same; then the first
+            pair that breaks the rule, with its numbers.
     """
-    s = np.asarray(starts, dtype=np.float64).reshape(-1, 3)
-    g = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+    s, g = checks.array(starts, "starts", (3,)), checks.array(goals, "goals", (3,))
+    if s.shape != g.shape or s.ndim > 2:
+        raise ValueError(f"starts and goals must both be (k, 3) or (3,), got {s.shape} and {g.shape}")
+    s, g = s.reshape(-1, 3), g.reshape(-1, 3)
     reach_s, reach_g = np.hypot(s[:, 0], s[:, 1]), np.hypot(g[:, 0], g[:, 1])
     gap = np.hypot(s[:, 0] - g[:, 0], s[:, 1] - g[:, 1])
     bad = np.flatnonzero(
@@ -130,13 +148,14 @@ class Task:
     T_ce_standoff: Array = field(default_factory=lambda: grasp_frames()[1])
 
     def __post_init__(self) -> None:
+        """Check the fields (see the module docstring); raises TypeError or ValueError."""
         start = _cube_triplet(self.cube_initial, "cube_initial")
         goal = _cube_triplet(self.cube_goal, "cube_goal")
         check_tasks(np.array([start]), np.array([goal]))
         object.__setattr__(self, "cube_initial", start)
         object.__setattr__(self, "cube_goal", goal)
         for name in ("T_se_initial", "T_ce_grasp", "T_ce_standoff"):
-            object.__setattr__(self, name, checks.pose(getattr(self, name), name, batch=False))
+            object.__setattr__(self, name, checks.transform(getattr(self, name), name, batch=False))
 
     @property
     def T_sc_initial(self) -> Array:
