@@ -283,12 +283,21 @@ def test_tight_initial_error_ranges_fail_clearly():
         ({"cube_initial": (1, 0, 0), "cube_goal": (1.01, 0, 0)}, "overlap"),
         ({"initial_config": np.zeros(11)}, r"initial_config must have shape \(12,\)"),
         ({"initial_config": np.zeros(12)}, "J3 = 0.0000 rad is outside its joint limits"),
-        ([("cube_goal", (0, 0, 0))], "options must be a dict"),
+        ({"initial_config": np.r_[0.0, 6.0, 0.0, np.zeros(9)]}, "puts the chassis out of the workspace"),
     ],
 )
 def test_validate_options_rejects(options, match):
     with pytest.raises(ValueError, match=match):
         validate_options(options)
+
+
+def test_validate_options_rejects_the_wrong_kind():
+    wrong = r"options must be a dict or None, got \[\('cube_goal', \(0, 0, 0\)\)\] \(list\)"
+    with pytest.raises(TypeError, match=wrong):
+        validate_options([("cube_goal", (0, 0, 0))])
+    text = r"cube_goal must be \(x, y, theta\) of real numbers, got 'far' \(str\)"
+    with pytest.raises(TypeError, match=text):
+        validate_options({"cube_goal": "far"})
 
 
 # --- per-step noise -----------------------------------------------------------------------------
@@ -308,10 +317,13 @@ def test_hash_noise_is_counter_based_and_standard():
 
 
 def test_perturbation_validates_magnitudes():
-    with pytest.raises(ValueError, match="wheel_slip must lie in"):
+    with pytest.raises(ValueError, match=r"wheel_slip must be a finite number in \[0, 1\), got 1.0"):
         perturb.Perturbation(wheel_slip=1.0)
-    with pytest.raises(ValueError, match="speed_noise must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"speed_noise must be a finite number in \[0, inf\), got -0.1"):
         perturb.Perturbation(speed_noise=-0.1)
+    text = r"actuator_lag must be a real number in \[0, inf\), got '0.05' \(str\)"
+    with pytest.raises(TypeError, match=text):
+        perturb.Perturbation(actuator_lag="0.05")
     assert perturb.NOMINAL.odometry_exact and not perturb.PERTURBED.odometry_exact
 
 

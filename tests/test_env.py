@@ -1,4 +1,8 @@
-"""The Gymnasium envs over every registered id: API checkers, determinism, pickling, docs, errors."""
+"""The Gymnasium envs over every registered id: registration, determinism, pickling, docs, episodes.
+
+The API checkers and render_mode="human" run headless in tests/test_headless.py; every class of
+bad argument, option and action is in tests/test_env_validation.py.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +12,11 @@ import pickle
 import re
 import subprocess
 import sys
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.error import ResetNeeded
-from gymnasium.utils.env_checker import check_env
 
 import youbot_env
 from youbot_env.core.cases import INITIAL_CONFIG
@@ -27,22 +29,6 @@ from youbot_env.sim.config import FIELD_NAMES, EngineConfig, EnvConfig
 from youbot_env.sim.engine import OBS_DIM, OBS_INDEX
 
 ENV_IDS = youbot_env.ENV_IDS
-ALLOWED_WARNINGS = (
-    # Positions, errors and integrals have no physical bound: their Box limits are +-inf, which
-    # Gymnasium's checker flags as "probably too low/high".
-    r"A Box observation space minimum value is -infinity",
-    r"A Box observation space maximum value is infinity",
-)
-
-
-@pytest.fixture
-def headless_window(monkeypatch):
-    """Let render_mode="human" open SDL's invisible window (HumanWindow refuses it otherwise)."""
-    monkeypatch.setenv("SDL_VIDEODRIVER", "offscreen")
-
-
-def _unexpected(caught: list[warnings.WarningMessage]) -> list[str]:
-    return [str(w.message) for w in caught if not any(re.search(p, str(w.message)) for p in ALLOWED_WARNINGS)]
 
 
 def _rollout(env: gym.Env, seed: int, n: int, options=None) -> list:
@@ -70,7 +56,7 @@ def _assert_same(a, b) -> None:
         assert type(a) is type(b) and a == b
 
 
-# --- registration and the API checkers --------------------------------------------------------
+# --- registration (the API checkers: test_headless.py) --------------------------------------
 
 
 def test_every_id_is_registered_with_a_string_entry_point():
@@ -91,26 +77,6 @@ def test_gym_make_works_in_a_fresh_process():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     )
     assert out.stdout.split() == [f"({OBS_DIM},)", "YoubotPickAndPlace-v0"]
-
-
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_gymnasium_check_env(env_id, headless_window):
-    env = gym.make(env_id)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(env.unwrapped)
-    assert _unexpected(caught) == []
-    env.close()
-
-
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_sb3_check_env(env_id):
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make(env_id)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        sb3_checker.check_env(env.unwrapped, warn=True)
-    assert [str(w.message) for w in caught] == []
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
@@ -167,20 +133,6 @@ def test_documented_arguments_are_the_constructor_and_the_config_fields():
     assert '"sparse"``\n            (the default here)' in YoubotPickAndPlaceGoalEnv.__doc__
 
 
-def test_unknown_arguments_raise_listing_the_allowed_names():
-    allowed = r"unknown env argument\(s\) \['kd'\]; allowed: \['control_mode', 'reward_type'"
-    with pytest.raises(TypeError, match=allowed):
-        YoubotPickAndPlaceEnv(kd=1.0)
-    with pytest.raises(TypeError, match=allowed):
-        gym.make("YoubotPickAndPlace-v0", kd=1.0)
-    with pytest.raises(TypeError, match=allowed):
-        EnvConfig.from_mapping({"kp": 1.0, "kd": 1.0})
-    with pytest.raises(ValueError, match="config must be an EnvConfig or None, got dict"):
-        YoubotPickAndPlaceEnv(config={"kp": 1.0})
-    with pytest.raises(ValueError, match="env arguments must be a mapping of names to values, got list"):
-        EnvConfig.from_mapping([("kp", 1.0)])
-
-
 def test_config_normalises_round_trips_and_derives_the_engine_settings():
     c = EnvConfig(kp=np.float64(3), ki=[0.1] * 6, speed_limit=np.full(9, 8.0), cube_yaw_error=np.float32(0.5))
     assert type(c.kp) is float and c.kp == 3.0 and c.ki == (0.1,) * 6 and c.speed_limit == (8.0,) * 9
@@ -205,39 +157,6 @@ def test_config_normalises_round_trips_and_derives_the_engine_settings():
     np.testing.assert_array_equal(env.config.controller.Kp, 3.0 * np.eye(6))
     np.testing.assert_array_equal(env.config.controller.speed_limit, np.full(9, 8.0))
     assert env.config.perturbation.cube_yaw_error == 0.5 and env.config.ranges == settings.EpisodeRanges()
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"control_mode": "torque"}, r"control_mode must be one of \('speeds', 'twist'\), got 'torque'"),
-        ({"reward_type": "shaped"}, r"reward_type must be one of \('dense', 'sparse'\), got 'shaped'"),
-        ({"joint_limit_method": "clip"}, "joint_limit_method must be one of"),
-        ({"obs_dtype": "float16"}, r"obs_dtype must be one of \('float32', 'float64'\), got 'float16'"),
-        ({"kp": (1.0, 2.0)}, r"kp must be a scalar, 6 values or a 6x6 matrix, got shape \(2,\)"),
-        ({"ki": -1.0}, "ki diagonal entries must be >= 0"),
-        ({"speed_limit": 0.0}, r"speed_limit must be a finite number in \(0, inf\), got 0.0"),
-        ({"max_linear_speed": -1}, "max_linear_speed must be a finite number in"),
-        ({"reward_weights": {"speed": 1.0}}, r"unknown reward weights \['speed'\]"),
-        ({"cube_goal_range": ((0, 0, 0), (1, 1))}, "cube_goal_range"),
-        ({"initial_error_angle": (1.0, 0.5)}, "initial_error_angle must be"),
-        ({"wheel_slip": 1.5}, r"wheel_slip must lie in \[0, 1\), got 1.5"),
-        ({"speed_noise": -0.1}, "speed_noise must be a finite number >= 0, got -0.1"),
-        ({"max_episode_steps": 0}, "max_episode_steps must be an int >= 1, got 0"),
-        ({"episode_margin": 2.5}, "episode_margin must be an int >= 0, got 2.5"),
-        ({"render_width": 8}, "render_width must be an int >= 16, got 8"),
-    ],
-)
-def test_bad_settings_raise_naming_the_field(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        EnvConfig(**kwargs)
-    with pytest.raises(ValueError, match=match):
-        YoubotPickAndPlaceEnv(**kwargs)
-
-
-def test_constructor_rejects_a_bad_render_mode():
-    with pytest.raises(ValueError, match="render_mode must be None or one of"):
-        YoubotPickAndPlaceEnv(render_mode="ascii")
 
 
 def test_docstring_has_gymnasium_sections_in_order():
@@ -323,43 +242,6 @@ def test_reset_options_set_the_episode():
     obs, info = env.reset(seed=0, options=opts)
     assert info["cube_initial"] == CUBE_INITIAL and info["cube_goal"] == CUBE_GOAL
     np.testing.assert_array_equal(obs[OBS_INDEX["arm"]], INITIAL_CONFIG[3:8].astype(np.float32))
-
-
-@pytest.mark.parametrize(
-    ("options", "match"),
-    [
-        ({"cube": (1, 0, 0)}, "unknown reset option"),
-        ({"cube_initial": (1, 0)}, r"cube_initial must have shape \(3,\)"),
-        ({"cube_initial": "here"}, "cube_initial must be numeric"),
-        ({"cube_goal": (np.inf, 0, 0)}, "cube_goal must be finite"),
-        ({"cube_goal": (0, 7.0, 0)}, "out of reach"),
-        ({"cube_initial": (1, 0, 0), "cube_goal": (1.02, 0.0, 0)}, "overlap"),
-        ({"initial_config": np.zeros(8)}, r"initial_config must have shape \(12,\)"),
-        ({"initial_config": np.r_[np.zeros(3), 0, 0, 0.5, -1, 0, np.zeros(4)]}, "J3 = 0.5000 rad is outside"),
-        ("cube_initial", "options must be a dict"),
-    ],
-)
-def test_bad_reset_options_raise(options, match):
-    env = gym.make("YoubotPickAndPlace-v0")
-    with pytest.raises(ValueError, match=match):
-        env.reset(seed=0, options=options)
-
-
-@pytest.mark.parametrize(
-    ("action", "match"),
-    [
-        (np.full(9, np.nan), "action must be finite, got nan at index 0"),
-        (np.r_[np.zeros(8), np.inf], "action must be finite, got inf at index 8"),
-        (np.zeros(6), r"action must have shape \(9,\), got \(6,\)"),
-        (np.zeros((1, 9)), r"action must have shape \(9,\), got \(1, 9\)"),
-        ("fast", "action must be a numeric array"),
-    ],
-)
-def test_bad_actions_raise(action, match):
-    env = gym.make("YoubotPickAndPlace-v0").unwrapped
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match=match):
-        env.step(action)
 
 
 def test_out_of_range_actions_are_clipped():
@@ -492,15 +374,6 @@ def test_rgb_array_frames_show_the_scene():
         env.step(np.ones(9, dtype=np.float32))
     assert not np.array_equal(env.render(), first)  # the robot moved
     assert env.metadata["render_fps"] == RENDER_FPS == 100  # one 0.01 s step per frame
-
-
-def test_human_mode_shows_frames(headless_window):
-    pytest.importorskip("pygame")
-    env = gym.make("YoubotPickAndPlace-v0", render_mode="human", render_width=64, render_height=64)
-    env.reset(seed=0)
-    env.step(np.zeros(9, dtype=np.float32))
-    assert env.render() is None
-    env.close()
 
 
 def test_render_without_mode_warns_and_before_reset_raises():

@@ -162,10 +162,14 @@ def test_frame_rejects_bad_shapes(renderer, bad):
 
 
 def test_bad_constructor_and_view_arguments():
-    with pytest.raises(ValueError, match="width and height"):
+    with pytest.raises(ValueError, match=r"width must be an integer in \[16, 4096\], got 8"):
         Renderer(8, 480)
-    with pytest.raises(ValueError, match="view_span"):
+    with pytest.raises(TypeError, match=r"height must be an integer in \[16, 4096\], got 48.5 \(float\)"):
+        Renderer(64, 48.5)
+    with pytest.raises(ValueError, match=r"view_span must be a finite number in \(0, inf\), got 0.0"):
         Renderer(view_span=0.0)
+    with pytest.raises(ValueError, match=r"view_center must be finite, got nan"):
+        Renderer(view_center=(np.nan, 0.0))
     with pytest.raises(ValueError, match="points_xy"):
         Renderer().set_view(np.zeros((3, 3)))
 
@@ -192,29 +196,51 @@ def test_importing_the_module_does_not_import_pygame():
     assert out.stdout.strip() == "False"
 
 
-HUMAN_WINDOW_FAILS = """
-    from youbot_env.envs.render import HumanWindow
-    try:
-        HumanWindow(64, 48, 30)
-    except RuntimeError as exc:
-        print("RuntimeError:", exc)
-    else:
-        print("opened")
+HUMAN_WINDOW_HEADLESS = """
+    import warnings
+    import numpy as np
+    from youbot_env.envs.render import HumanWindow, Renderer
+    from youbot_env.core.task import cube_pose
+    frame = Renderer(64, 48).frame(np.zeros(12), 0.0, cube_pose(1, 0, 0), (0, -1, 0))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        window = HumanWindow(64, 48, fps=1000)
+        window.show(frame)
+        window.show(frame[::2, ::2])
+        window.close()
+    print(window.on_display)
+    for w in caught:
+        print(w.category.__name__, w.message)
 """
+
+NO_DISPLAY = (
+    'UserWarning \x1b[33mWARN: render_mode="human": no display is available ({where}; {sdl}), so the '
+    'frames are drawn off-screen and not shown; use render_mode="rgb_array" to get them\x1b[0m'
+)
 
 
 @pytest.mark.parametrize(
-    "driver",
+    ("driver", "on_display", "where", "sdl"),
     [
-        pytest.param(None, marks=pytest.mark.skipif(sys.platform != "linux", reason="Linux needs DISPLAY")),
-        "youbot_no_such_driver",
+        pytest.param(
+            None,
+            "True",
+            "DISPLAY and WAYLAND_DISPLAY are not set",
+            "SDL video driver 'offscreen'",
+            marks=pytest.mark.skipif(sys.platform != "linux", reason="Linux needs DISPLAY"),
+        ),
+        (
+            "youbot_no_such_driver",
+            "False",
+            "SDL_VIDEODRIVER='youbot_no_such_driver'",
+            "SDL says: youbot_no_such_driver not available",
+        ),
     ],
 )
-def test_human_window_without_display_raises_runtime_error(driver):
-    out = run_python(HUMAN_WINDOW_FAILS, SDL_VIDEODRIVER=driver)
+def test_human_window_without_display_draws_off_screen_with_one_warning(driver, on_display, where, sdl):
+    out = run_python(HUMAN_WINDOW_HEADLESS, SDL_VIDEODRIVER=driver)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.startswith("RuntimeError:"), out.stdout
-    assert "display" in out.stdout and 'render_mode="rgb_array"' in out.stdout
+    assert out.stdout.splitlines() == [on_display, NO_DISPLAY.format(where=where, sdl=sdl)]
 
 
 def test_human_window_runs_on_the_dummy_driver():
@@ -238,5 +264,7 @@ def test_human_window_runs_on_the_dummy_driver():
 
 
 def test_human_window_rejects_bad_arguments():
-    with pytest.raises(ValueError, match="fps"):
+    with pytest.raises(ValueError, match=r"fps must be an integer in \[1, inf\), got 0"):
         HumanWindow(64, 48, fps=0)
+    with pytest.raises(TypeError, match=r"width must be an integer in \[1, inf\), got '64' \(str\)"):
+        HumanWindow("64", 48, fps=30)

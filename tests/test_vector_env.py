@@ -214,7 +214,6 @@ def test_twist_mode_has_six_dimensional_actions():
         (np.zeros(9), r"shape \(3, 9\)"),
         (np.where(np.eye(3, 9) > 0, np.nan, 0.0), "finite.*env 0 at index 0"),
         (np.full((3, 9), np.inf), "finite"),
-        ("fast", "numeric"),
     ],
 )
 def test_bad_actions_raise(actions, match):
@@ -228,7 +227,7 @@ def test_misuse_raises():
     envs = _make_vec("YoubotPickAndPlace-v0", 2)
     with pytest.raises(ResetNeeded):
         envs.step(np.zeros((2, 9)))
-    with pytest.raises(ValueError, match="list of 2 seeds"):
+    with pytest.raises(ValueError, match="a list of 2 of them, got 3"):
         envs.reset(seed=[1, 2, 3])
     with pytest.raises(ValueError, match="unknown reset option"):
         envs.reset(seed=0, options={"cube": 1})
@@ -238,7 +237,7 @@ def test_misuse_raises():
         YoubotPickAndPlaceVectorEnv(2, render_mode="rgb_array")
     with pytest.raises(TypeError):
         YoubotPickAndPlaceVectorEnv(2, no_such_argument=1)
-    with pytest.raises(ValueError, match="num_lanes"):
+    with pytest.raises(ValueError, match=r"num_envs must be an integer in \[1, inf\), got 0"):
         YoubotPickAndPlaceVectorEnv(0)
     with pytest.raises(ValueError, match="autoreset_mode"):
         YoubotPickAndPlaceVectorEnv(2, autoreset_mode="disabled")

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core.params import CONTROL_COLUMNS, DT
 from youbot_env.core.trajectory import SEGMENT_NAMES
 from youbot_env.sim import config as settings
@@ -105,18 +106,48 @@ def arguments_table() -> str:
 # --- helpers ------------------------------------------------------------------------------
 
 
-def _as_action(action: Any, shape: tuple[int, ...]) -> Array:
-    """Validate an action: numeric, of the space's shape, finite; returned as float64 (not rounded)."""
+def as_actions(actions: Any, shape: tuple[int, ...], name: str = "actions") -> Array:
+    """Validate an action (``shape`` (d,)) or a batch of them ((N, d)); returned as float64 (not rounded).
+
+    A few whole-array numpy calls, whatever the batch: a step's only check.
+
+    Args:
+        actions: array-like of real numbers (float or int dtype).
+        shape: the required shape.
+        name: the argument's name in the messages (``"action"`` for the single env).
+
+    Raises:
+        TypeError: not real numbers (strings, bools, complex numbers, objects, None entries).
+        ValueError: the wrong shape (ragged lists included), or a NaN / inf entry (its env and
+            index named).
+    """
     try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action must be a numeric array of shape {shape}, got {action!r}") from exc
+        a = actions if type(actions) is np.ndarray else np.asarray(actions)
+    except ValueError as exc:  # a ragged nesting
+        raise ValueError(f"{name} must have shape {shape}, got a ragged {type(actions).__name__}") from exc
+    if a.dtype.kind not in "fiu":
+        raise TypeError(
+            f"{name} must be a real (float or int) array of shape {shape}, "
+            f"got dtype {a.dtype} ({type(actions).__name__})"
+        )
     if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    a = np.asarray(a, dtype=np.float64)
     if not np.isfinite(a).all():
-        bad = int(np.flatnonzero(~np.isfinite(a))[0])
-        raise ValueError(f"action must be finite, got {a[bad]} at index {bad}")
+        bad = tuple(int(v[0]) for v in np.nonzero(~np.isfinite(a)))
+        where = f"at index {bad[-1]}" if len(bad) == 1 else f"in env {bad[0]} at index {bad[-1]}"
+        raise ValueError(f"{name} must be finite, got {a[bad]} {where}")
     return a
+
+
+def check_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as a Python int for ``gymnasium.utils.seeding.np_random``, or None.
+
+    Raises:
+        TypeError: not None and not an integer (a float, a string, a bool...).
+        ValueError: a negative integer.
+    """
+    return None if seed is None else checks.integer(seed, name, low=0)
 
 
 def _py(value: NDArray[Any]) -> Any:
@@ -149,8 +180,9 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     ## Action Space
 
     ``Box(-1, 1, (9,), float32)``, scaled inside the env (values beyond +-1 are clipped; NaN,
-    inf or a wrong shape raise ``ValueError``). Whatever the action, an arm joint that reaches
-    a bound stops there (``control.clamp_to_limits``) and the contact is counted.
+    inf or a wrong shape raise ``ValueError``, anything but real numbers ``TypeError``).
+    Whatever the action, an arm joint that reaches a bound stops there
+    (``control.clamp_to_limits``) and the contact is counted.
 
     <<ACTION_TABLE>>
 
@@ -247,10 +279,8 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     def __init__(
         self, render_mode: str | None = None, *, config: EnvConfig | None = None, **kwargs: Any
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
-            )
+        if render_mode is not None:
+            checks.choice(render_mode, "render_mode", self.metadata["render_modes"])
         self.env_config = EnvConfig.from_mapping(kwargs, base=config)
         self.render_mode = render_mode
         self.config = self._engine_config()
@@ -284,10 +314,12 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         """Start an episode; ``options`` may set ``cube_initial``, ``cube_goal``, ``initial_config``.
 
         Raises:
-            ValueError: unknown options, wrong shapes, non-finite values, overlapping cubes, a cube
-                out of reach or joints outside their limits.
+            TypeError: a seed that is not None or an int, options that are not a dict, or option
+                values that are not numbers.
+            ValueError: a negative seed, unknown options, wrong shapes, non-finite values,
+                overlapping cubes, a cube or the chassis out of reach, or joints outside their limits.
         """
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         obs, info = self.engine.reset_lanes([0], [self.np_random], [options])
         self._needs_reset = False
         self._started = True
@@ -305,11 +337,12 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
         Raises:
             gymnasium.error.ResetNeeded: before ``reset`` or after the episode ended.
+            TypeError: an action that is not real numbers (strings, objects, bools, complex).
             ValueError: an action of the wrong shape, or with NaN / inf entries.
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step(): no episode is running (not started, or ended)")
-        a = _as_action(action, self._action_shape)
+        a = as_actions(action, self._action_shape, "action")
         res = self.engine.step(a[None], reuse_outputs=True)  # converted to new Python values here
         terminated, truncated = bool(res.terminated.item(0)), bool(res.truncated.item(0))
         self._needs_reset = terminated or truncated
@@ -490,5 +523,7 @@ __all__ = [
     "YoubotPickAndPlaceGoalEnv",
     "action_table",
     "arguments_table",
+    "as_actions",
+    "check_seed",
     "observation_table",
 ]

@@ -3,7 +3,8 @@
 ``Renderer`` draws one frame per call onto an off-screen ``pygame.Surface`` (no display, no
 ``pygame.init()``, no global SDL settings) and returns it as an ``(height, width, 3)`` uint8
 array, the ``render_mode="rgb_array"`` contract. ``HumanWindow`` shows such frames in a real
-window. pygame is imported only when one of the two classes is built, so importing this module
+window (on a machine without a display: off-screen, with one warning, as Gymnasium's pygame
+envs run there). pygame is imported only when one of the two classes is built, so importing this module
 costs nothing and the rest of the package works without pygame.
 
 The camera is a fixed oblique orthographic 3/4 view (``AZIMUTH_DEG``, ``ELEVATION_DEG``): a
@@ -22,12 +23,14 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
+from gymnasium import logger as gym_logger
 from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core.kinematics import arm_points, base_pose, ee_pose
 from youbot_env.core.params import CUBE_SIDE, GEOMETRY, N_CONFIG, WHEELS, YoubotGeometry
-from youbot_env.sim.config import MIN_RENDER_SIZE
+from youbot_env.sim.config import MAX_RENDER_SIZE, MIN_RENDER_SIZE
 
 Array = NDArray[np.float64]
 Color = tuple[int, int, int]
@@ -83,6 +86,12 @@ AXIS_COLORS: tuple[Color, Color, Color] = ((222, 40, 40), (30, 170, 60), (40, 80
 
 _HEADLESS_DRIVERS = ("offscreen", "dummy")
 """SDL video drivers that open no visible window."""
+_DISPLAY_VARIABLES = ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")
+NO_DISPLAY_WARNING = (
+    'render_mode="human": no display is available ({where}; {sdl}), so the frames are drawn '
+    'off-screen and not shown; use render_mode="rgb_array" to get them'
+)
+"""The one warning of a ``HumanWindow`` that cannot show its frames (``{where}``, ``{sdl}`` filled in)."""
 _LIGHT = np.array([0.35, -0.55, 1.0]) / np.linalg.norm([0.35, -0.55, 1.0])
 _BOX_FACES = (  # corner indices (counter-clockwise seen from outside) and outward normal, in the box frame
     ((1, 3, 7, 5), (1.0, 0.0, 0.0)),
@@ -156,15 +165,16 @@ class Renderer:
     """Off-screen renderer of the youBot scene with a fixed oblique orthographic camera.
 
     Args:
-        width: image width, px (>= ``sim.config.MIN_RENDER_SIZE``, 16).
-        height: image height, px (>= 16).
+        width: image width, px, in [``sim.config.MIN_RENDER_SIZE``, ``MAX_RENDER_SIZE``] (16-4096).
+        height: image height, px, in [16, 4096].
         view_center: (x, y) floor point in {s} shown at the image centre, m; None for the origin.
         view_span: floor distance shown across the smaller image side, m (> 0).
         geometry: robot constants (wheel positions, heights, arm).
 
     Raises:
         PygameNotInstalled: pygame is missing (an ``ImportError``).
-        ValueError: bad sizes or view.
+        TypeError: a size that is not an integer, a span that is not a number.
+        ValueError: a size out of range, a span <= 0, a view centre that is not 2 finite numbers.
 
     Example:
         >>> import pytest; _ = pytest.importorskip("pygame")
@@ -184,12 +194,12 @@ class Renderer:
         view_span: float = 3.0,
         geometry: YoubotGeometry = GEOMETRY,
     ) -> None:
-        if int(width) < MIN_RENDER_SIZE or int(height) < MIN_RENDER_SIZE:
-            raise ValueError(f"width and height must be >= {MIN_RENDER_SIZE} px, got {width} x {height}")
-        if not np.isfinite(view_span) or view_span <= 0:
-            raise ValueError(f"view_span must be a finite number of metres > 0, got {view_span!r}")
+        self.width = checks.integer(width, "width", low=MIN_RENDER_SIZE, high=MAX_RENDER_SIZE)
+        self.height = checks.integer(height, "height", low=MIN_RENDER_SIZE, high=MAX_RENDER_SIZE)
+        view_span = checks.number(view_span, "view_span", low=0.0, open_low=True)
+        center = (0.0, 0.0) if view_center is None else view_center
+        center = checks.as_array(center, "view_center", (2,), batch=False)
         self._pg = _import_pygame()
-        self.width, self.height = int(width), int(height)
         self._geometry = geometry
         self._right, self._up, self._toward = _view_axes(AZIMUTH_DEG, ELEVATION_DEG)
         self._box, self._rims, self._hubs = _chassis_model(geometry)
@@ -199,7 +209,6 @@ class Renderer:
         self._font: Any = None
         self._font_tried = False
         self._text_cache: tuple[str, Any] | None = None
-        center = (0.0, 0.0) if view_center is None else view_center
         self._set_camera(min(self.width, self.height) / float(view_span), np.array([*center, 0.0]))
 
     # ---- camera -------------------------------------------------------------------------
@@ -558,49 +567,52 @@ class Renderer:
 class HumanWindow:
     """A pygame window that shows rendered frames, for ``render_mode="human"``.
 
+    Without a display (a headless server: no ``DISPLAY``, no Wayland), it degrades as
+    Gymnasium's pygame envs do: pygame falls back to SDL's invisible "offscreen" driver, the
+    frames are drawn there and paced as usual, and one warning (``NO_DISPLAY_WARNING``) says
+    nobody can see them. If SDL cannot start any video driver (e.g. ``SDL_VIDEODRIVER`` names
+    one that does not exist), the frames go to a plain off-screen surface, with the same warning.
+    No warning when ``SDL_VIDEODRIVER`` asks for a headless driver ("offscreen", "dummy").
+
     Args:
-        width: window width, px.
-        height: window height, px.
-        fps: frame rate that ``show`` holds to, frames/s (> 0).
+        width: window width, px (>= 1).
+        height: window height, px (>= 1).
+        fps: frame rate that ``show`` holds to, frames/s (>= 1).
 
     Raises:
         PygameNotInstalled: pygame is missing.
-        RuntimeError: no display is available (e.g. ``DISPLAY`` unset on a headless machine).
+        TypeError: a size or ``fps`` that is not an integer.
+        ValueError: a size or ``fps`` < 1.
     """
 
     def __init__(self, width: int, height: int, fps: int) -> None:
-        if int(fps) <= 0:
-            raise ValueError(f"fps must be a positive integer, got {fps!r}")
+        self.width = checks.integer(width, "width", low=1)
+        self.height = checks.integer(height, "height", low=1)
+        self.fps = checks.integer(fps, "fps", low=1)
         self._pg = pg = _import_pygame()
-        self.width, self.height, self.fps = int(width), int(height), int(fps)
+        self.on_display = False
         self._screen = self._open_window()
-        pg.display.set_caption("youbot_env")
+        if self.on_display:
+            pg.display.set_caption("youbot_env")
         self._clock = pg.time.Clock()
         self._open = True
 
     def _open_window(self) -> Any:
-        """Open the display window, or raise RuntimeError if only a headless SDL driver is left.
-
-        pygame falls back to SDL's invisible "offscreen" driver when no display can be opened; a
-        window nobody can see is refused unless that driver was asked for in ``SDL_VIDEODRIVER``.
-        """
+        """The surface ``show`` draws on: a display window, or an off-screen one with one warning."""
         pg = self._pg
         requested = [d.strip().lower() for d in os.environ.get("SDL_VIDEODRIVER", "").split(",")]
         try:
             pg.display.init()
-            driver = pg.display.get_driver()
-            if driver in _HEADLESS_DRIVERS and driver not in requested:
-                raise pg.error(f"only the headless {driver!r} video driver is available")
-            return pg.display.set_mode((self.width, self.height))
+            screen = pg.display.set_mode((self.width, self.height))
         except pg.error as exc:
             pg.display.quit()
-            display = os.environ.get("DISPLAY")
-            where = "DISPLAY is not set" if not display else f"DISPLAY={display!r}"
-            raise RuntimeError(
-                f'render_mode="human" needs a display, but SDL could not open a window ({where}; '
-                f'SDL says: {exc}). On a headless machine use render_mode="rgb_array" and save the '
-                "frames instead."
-            ) from exc
+            gym_logger.warn(NO_DISPLAY_WARNING.format(where=_where(), sdl=f"SDL says: {exc}"))
+            return pg.Surface((self.width, self.height), 0, 32)
+        self.on_display = True
+        driver = pg.display.get_driver()
+        if driver in _HEADLESS_DRIVERS and driver not in requested:
+            gym_logger.warn(NO_DISPLAY_WARNING.format(where=_where(), sdl=f"SDL video driver {driver!r}"))
+        return screen
 
     def show(self, frame: NDArray[np.uint8]) -> None:
         """Blit a (height, width, 3) uint8 frame, pump window events and wait to hold ``fps``.
@@ -617,12 +629,20 @@ class HumanWindow:
         if image.get_size() != (self.width, self.height):
             image = pg.transform.smoothscale(image, (self.width, self.height))
         self._screen.blit(image, (0, 0))
-        pg.event.pump()
-        pg.display.flip()
+        if self.on_display:
+            pg.event.pump()
+            pg.display.flip()
         self._clock.tick(self.fps)
 
     def close(self) -> None:
         """Close the window (shut pygame's display module down). Idempotent."""
         if self._open:
             self._open = False
-            self._pg.display.quit()
+            if self.on_display:
+                self._pg.display.quit()
+
+
+def _where() -> str:
+    """Which display variables are set, for the no-display warning."""
+    shown = [f"{k}={os.environ[k]!r}" for k in _DISPLAY_VARIABLES if os.environ.get(k)]
+    return ", ".join(shown) if shown else "DISPLAY and WAYLAND_DISPLAY are not set"

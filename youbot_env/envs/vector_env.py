@@ -34,6 +34,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
+from youbot_env.envs.env import as_actions, check_seed
 from youbot_env.sim.config import EnvConfig
 from youbot_env.sim.engine import OBS_DIM, OBS_HIGH, OBS_LOW, Engine, PolicySettings
 
@@ -44,44 +46,34 @@ _AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
 def _autoreset_mode(value: str | AutoresetMode) -> AutoresetMode:
     """NEXT_STEP or SAME_STEP, from the enum, its value ("NextStep") or its name ("next_step")."""
+    if isinstance(value, AutoresetMode):
+        if value not in _AUTORESET_MODES:
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {value!r}")
+        return value
     by_name = {m.name.lower(): m for m in _AUTORESET_MODES} | {m.value: m for m in _AUTORESET_MODES}
-    mode = value if isinstance(value, AutoresetMode) else by_name.get(str(value))
-    if mode not in _AUTORESET_MODES:
-        raise ValueError(f'autoreset_mode must be "next_step" or "same_step", got {value!r}')
-    return mode  # type: ignore[return-value]
-
-
-def as_actions(actions: Any, shape: tuple[int, ...]) -> Array:
-    """Validate a batch of actions: numeric, of ``shape`` (N, d), finite; returned as float64.
-
-    Raises:
-        ValueError: not numeric, the wrong shape, or a NaN / inf entry (its env and index named).
-    """
-    try:
-        a = np.asarray(actions, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"actions must be a numeric array of shape {shape}, got {actions!r}") from exc
-    if a.shape != shape:
-        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {a.shape}")
-    if not np.isfinite(a).all():
-        env, idx = (int(v[0]) for v in np.nonzero(~np.isfinite(a)))
-        raise ValueError(f"actions must be finite, got {a[env, idx]} in env {env} at index {idx}")
-    return a
+    return by_name[checks.choice(value, "autoreset_mode", by_name)]
 
 
 def lane_seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
     """The per-lane seeds of ``reset(seed=...)``: s + i for an int s, a list as given, or None.
 
     Raises:
-        ValueError: a list whose length is not ``n``.
+        TypeError: not None, an int or a sequence of ints / None (a float, a string...).
+        ValueError: a negative seed, or a list whose length is not ``n``.
     """
     if seed is None:
         return [None] * n
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + i for i in range(n)]
-    seeds = list(seed)
+        first = check_seed(seed)
+        return [first + i for i in range(n)]  # type: ignore[operator]
+    if isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)):
+        raise TypeError(
+            f"seed must be None, an integer >= 0 or a list of {n} of them, "
+            f"got {seed!r} ({type(seed).__name__})"
+        )
+    seeds = [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
     if len(seeds) != n:
-        raise ValueError(f"seed must be an int, None or a list of {n} seeds, got {len(seeds)} seeds")
+        raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} of them, got {len(seeds)}")
     return seeds
 
 
@@ -123,8 +115,10 @@ class YoubotPickAndPlaceVectorEnv(
             registered id's kwargs and its own).
 
     Raises:
-        TypeError: a name that is not an ``EnvConfig`` field.
-        ValueError: a bad argument value (as the single env raises), or a render mode.
+        TypeError: a name that is not an ``EnvConfig`` field, a ``num_envs`` that is not an int,
+            or a value of the wrong kind (as the single env raises).
+        ValueError: ``num_envs`` < 1, a bad argument value (as the single env raises), a render
+            mode, or an unknown autoreset mode.
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
@@ -142,6 +136,7 @@ class YoubotPickAndPlaceVectorEnv(
             raise ValueError(
                 f"YoubotPickAndPlaceVectorEnv does not render: render_mode must be None, got {render_mode!r}"
             )
+        checks.integer(num_envs, "num_envs", low=1)
         mode = _autoreset_mode(autoreset_mode)
         self.env_config = EnvConfig.from_mapping(kwargs, base=config)
         self.config = self.env_config.engine_config()
@@ -183,12 +178,19 @@ class YoubotPickAndPlaceVectorEnv(
             (obs (N, OBS_DIM), info in the vector format).
 
         Raises:
-            ValueError: a bad seed list, mask or options (as the single env raises).
+            TypeError: a seed that is not None, an int or a list of them; options not a dict.
+            ValueError: a negative seed, a seed list of the wrong length, a bad mask or bad
+                options (as the single env raises).
         """
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"options must be a dict or None, got {options!r} ({type(options).__name__})")
         opts = dict(options) if options is not None else {}
         mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=bool)))
         if mask.dtype != bool or mask.shape != (self.num_envs,):
-            raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask!r}")
+            raise ValueError(
+                f"reset_mask must be a bool array of shape ({self.num_envs},), "
+                f"got dtype {mask.dtype} shape {mask.shape}"
+            )
         if not self._started and not mask.all():
             raise ResetNeeded("the first reset() must reset every env (no reset_mask)")
         if not mask.any():
@@ -223,6 +225,7 @@ class YoubotPickAndPlaceVectorEnv(
 
         Raises:
             gymnasium.error.ResetNeeded: before the first ``reset``.
+            TypeError: actions that are not real numbers (strings, objects, bools, complex).
             ValueError: actions of the wrong shape, or with NaN / inf entries.
         """
         if not self._started:

@@ -39,18 +39,41 @@ DEFAULT_KI: float = CASES["best"].ki
 # --- configuration ------------------------------------------------------------------------
 
 
+def _real(value: Any, name: str, allowed: str) -> Any:
+    """``value`` after checking it is a real number or an array-like of real numbers.
+
+    Raises:
+        TypeError: a string, a bool, None, or an array-like of anything but ints and floats
+            (a ragged nesting passes: the shape check that follows names it).
+    """
+    try:
+        kind = np.asarray(value).dtype.kind
+    except (TypeError, ValueError):  # a ragged nesting: the caller's shape check says so
+        return value
+    if isinstance(value, (str, bytes, bool)) or kind not in "fiu":
+        raise TypeError(f"{name} must be {allowed} of real numbers, got {value!r} ({type(value).__name__})")
+    return value
+
+
 def _pair(value: Any, name: str, *, lo: float = -_INF) -> tuple[float, float]:
-    a = checks.as_array(value, name, (2,), batch=False)
+    a = checks.as_array(_real(value, name, "(min, max)"), name, (2,), batch=False)
     if a[0] > a[1] or a[0] < lo:
-        raise ValueError(f"{name} must be (min, max) with {lo:g} <= min <= max, got {tuple(a)}")
+        raise ValueError(f"{name} must be (min, max) with {lo:g} <= min <= max, got {tuple(a.tolist())}")
     return float(a[0]), float(a[1])
 
 
 def _box(value: Any, name: str) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    a = checks.as_array(value, name, (2, 3), batch=False)
+    a = _real(value, name, "((x, y, theta) low, (x, y, theta) high)")
+    a = checks.as_array(a, name, (2, 3), batch=False)
     if np.any(a[0] > a[1]):
         raise ValueError(
             f"{name} must be ((x, y, theta) low, (x, y, theta) high) with low <= high, got {a.tolist()}"
+        )
+    far = float(np.hypot(np.abs(a[:, 0]).max(), np.abs(a[:, 1]).max()))
+    if far > WORKSPACE_RADIUS:
+        raise ValueError(
+            f"{name} must keep the cube within |(x, y)| <= {WORKSPACE_RADIUS} m of the origin (the "
+            f"workspace), but its (x, y) box reaches {far:.2f} m, got {a.tolist()}"
         )
     return (float(a[0, 0]), float(a[0, 1]), float(a[0, 2])), (float(a[1, 0]), float(a[1, 1]), float(a[1, 2]))
 
@@ -134,16 +157,10 @@ class EngineConfig:
     place_tolerance: PlaceTolerance = field(default_factory=PlaceTolerance)
 
     def __post_init__(self) -> None:
-        if self.control_mode not in CONTROL_MODES:
-            raise ValueError(f"control_mode must be one of {CONTROL_MODES}, got {self.control_mode!r}")
-        if self.reward_type not in rewards.REWARD_TYPES:
-            raise ValueError(f"reward_type must be one of {rewards.REWARD_TYPES}, got {self.reward_type!r}")
-        object.__setattr__(
-            self, "max_angular_speed", checks.positive(self.max_angular_speed, "max_angular_speed")
-        )
-        object.__setattr__(
-            self, "max_linear_speed", checks.positive(self.max_linear_speed, "max_linear_speed")
-        )
+        checks.choice(self.control_mode, "control_mode", CONTROL_MODES)
+        checks.choice(self.reward_type, "reward_type", rewards.REWARD_TYPES)
+        object.__setattr__(self, "max_angular_speed", _speed(self.max_angular_speed, "max_angular_speed"))
+        object.__setattr__(self, "max_linear_speed", _speed(self.max_linear_speed, "max_linear_speed"))
         if self.max_episode_steps is not None:
             object.__setattr__(
                 self, "max_episode_steps", _count(self.max_episode_steps, "max_episode_steps", 1)
@@ -190,10 +207,18 @@ class EngineConfig:
         return self.speed_vector if self.control_mode == "speeds" else self.twist_scale
 
 
-def _count(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-    return int(value)
+MAX_STEPS: int = 10**9
+"""Largest ``max_episode_steps`` and ``episode_margin`` (115 simulated days; int64 arithmetic stays exact)."""
+
+
+def _count(value: Any, name: str, minimum: int, maximum: int = MAX_STEPS) -> int:
+    """``value`` as an int in [minimum, maximum] (TypeError for a non-integer, ValueError out of range)."""
+    return checks.integer(value, name, low=minimum, high=maximum)
+
+
+def _speed(value: Any, name: str) -> float:
+    """A speed scale as a float: a finite real number > 0 (TypeError for a non-number)."""
+    return checks.number(value, name, low=0.0, open_low=True)
 
 
 OPTION_KEYS: tuple[str, ...] = ("cube_initial", "cube_goal", "initial_config")
@@ -211,20 +236,21 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
         {key: validated value}.
 
     Raises:
-        ValueError: not a mapping, an unknown key, a wrong shape, a non-finite value, a cube out
-            of the workspace or arm joints outside ``JOINT_LIMITS``.
+        TypeError: not a mapping, or a value that is not numbers (a string, None, ...).
+        ValueError: an unknown key, a wrong shape, a non-finite value, a cube or the chassis
+            out of the workspace, overlapping cubes or arm joints outside ``JOINT_LIMITS``.
     """
     if options is None:
         return {}
     if not isinstance(options, Mapping):
-        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(OPTION_KEYS))
+        raise TypeError(f"options must be a dict or None, got {options!r} ({type(options).__name__})")
+    unknown = sorted(str(k) for k in set(options) - set(OPTION_KEYS))
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(OPTION_KEYS)}")
     out: dict[str, Any] = {}
     for key in ("cube_initial", "cube_goal"):
         if key in options:
-            a = checks.as_array(options[key], key, (3,), batch=False)
+            a = checks.as_array(_real(options[key], key, "(x, y, theta)"), key, (3,), batch=False)
             r = float(np.hypot(a[0], a[1]))
             if r > WORKSPACE_RADIUS:
                 raise ValueError(
@@ -235,7 +261,14 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     if "cube_initial" in out and "cube_goal" in out:
         Task(cube_initial=out["cube_initial"], cube_goal=out["cube_goal"])  # overlap check
     if "initial_config" in options:
-        q = checks.as_array(options["initial_config"], "initial_config", (N_CONFIG,), batch=False).copy()
+        q = _real(options["initial_config"], "initial_config", "(12,) (phi, x, y, J1..J5, W1..W4)")
+        q = checks.as_array(q, "initial_config", (N_CONFIG,), batch=False).copy()
+        r = float(np.hypot(q[1], q[2]))
+        if r > WORKSPACE_RADIUS:
+            raise ValueError(
+                f"initial_config puts the chassis out of the workspace: (x, y) is {r:.2f} m from the "
+                f"origin; allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
+            )
         theta = q[ARM]
         bad = (theta < JOINT_LIMITS.lower) | (theta > JOINT_LIMITS.upper)
         if np.any(bad):
@@ -254,6 +287,8 @@ OBS_DTYPES: tuple[str, ...] = ("float32", "float64")
 """Observation dtypes the envs offer."""
 MIN_RENDER_SIZE: int = 16
 """Smallest frame width and height, px."""
+MAX_RENDER_SIZE: int = 4096
+"""Largest frame width and height, px (a 4096 x 4096 frame is 50 MB)."""
 _RANGES = EpisodeRanges()
 _PERTURBATION_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(perturb.Perturbation))
 
@@ -263,14 +298,8 @@ def _setting(default: Any, unit: str, doc: str) -> Any:
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
-def _choice(value: Any, name: str, allowed: Sequence[str]) -> str:
-    if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
-    return value
-
-
 def _gain(value: Any, name: str) -> Any:
-    gain_matrix(value, name)  # the controller's own check, under the argument's name
+    gain_matrix(_real(value, name, "a scalar, 6 values or a 6x6 matrix"), name)  # the controller's check
     return _plain(value)
 
 
@@ -298,7 +327,9 @@ class EnvConfig:
     {'kp': (4.0, 4.0, 4.0, 4.0, 4.0, 4.0)}
 
     Raises:
-        ValueError: a bad value, naming the field, what came and what is allowed.
+        TypeError: a value of the wrong kind (a string for a number, a float for an int, ...).
+        ValueError: a bad value (NaN, inf, out of range, a wrong shape, an unknown name);
+            every message names the field, what came and what is allowed.
     """
 
     control_mode: str = _setting(
@@ -358,15 +389,16 @@ class EnvConfig:
         def put(name: str, value: Any) -> None:
             object.__setattr__(self, name, value)
 
-        _choice(self.control_mode, "control_mode", CONTROL_MODES)
-        _choice(self.reward_type, "reward_type", rewards.REWARD_TYPES)
-        _choice(self.joint_limit_method, "joint_limit_method", JOINT_LIMIT_METHODS)
-        put("obs_dtype", _choice(self.obs_dtype, "obs_dtype", OBS_DTYPES))
+        checks.choice(self.control_mode, "control_mode", CONTROL_MODES)
+        checks.choice(self.reward_type, "reward_type", rewards.REWARD_TYPES)
+        checks.choice(self.joint_limit_method, "joint_limit_method", JOINT_LIMIT_METHODS)
+        checks.choice(self.obs_dtype, "obs_dtype", OBS_DTYPES)
         put("kp", _gain(self.kp, "kp"))
         put("ki", _gain(self.ki, "ki"))
-        put("speed_limit", _plain(checks.speed_bound(self.speed_limit, "speed_limit")))
-        put("max_angular_speed", checks.positive(self.max_angular_speed, "max_angular_speed"))
-        put("max_linear_speed", checks.positive(self.max_linear_speed, "max_linear_speed"))
+        limit = _real(self.speed_limit, "speed_limit", "a scalar or 9 values")
+        put("speed_limit", _plain(checks.speed_bound(limit, "speed_limit")))
+        put("max_angular_speed", _speed(self.max_angular_speed, "max_angular_speed"))
+        put("max_linear_speed", _speed(self.max_linear_speed, "max_linear_speed"))
         r = EpisodeRanges(
             self.cube_initial_range,
             self.cube_goal_range,
@@ -385,8 +417,8 @@ class EnvConfig:
         if self.max_episode_steps is not None:
             put("max_episode_steps", _count(self.max_episode_steps, "max_episode_steps", 1))
         put("episode_margin", _count(self.episode_margin, "episode_margin", 0))
-        put("render_width", _count(self.render_width, "render_width", MIN_RENDER_SIZE))
-        put("render_height", _count(self.render_height, "render_height", MIN_RENDER_SIZE))
+        put("render_width", _count(self.render_width, "render_width", MIN_RENDER_SIZE, MAX_RENDER_SIZE))
+        put("render_height", _count(self.render_height, "render_height", MIN_RENDER_SIZE, MAX_RENDER_SIZE))
 
     @classmethod
     def from_mapping(
@@ -399,16 +431,18 @@ class EnvConfig:
             base: the config the values override; None: the defaults.
 
         Raises:
-            TypeError: a name that is not a field (the allowed names are listed).
-            ValueError: ``values`` is not a mapping, ``base`` not an ``EnvConfig``, or a bad value.
+            TypeError: a name that is not a field (the allowed names are listed), ``values`` not a
+                mapping, ``base`` not an ``EnvConfig``, or a value of the wrong kind.
+            ValueError: a bad value.
         """
         if base is not None and not isinstance(base, EnvConfig):
-            raise ValueError(f"config must be an EnvConfig or None, got {type(base).__name__}")
+            raise TypeError(f"config must be an EnvConfig or None, got {base!r} ({type(base).__name__})")
         if values is None:
             values = {}
         if not isinstance(values, Mapping):
-            raise ValueError(
-                f"env arguments must be a mapping of names to values, got {type(values).__name__}"
+            raise TypeError(
+                "env arguments must be a mapping of names to values, "
+                f"got {values!r} ({type(values).__name__})"
             )
         unknown = sorted(str(k) for k in set(values) - set(FIELD_NAMES))
         if unknown:
@@ -499,6 +533,8 @@ __all__ = [
     "DEFAULT_KI",
     "DEFAULT_KP",
     "FIELD_NAMES",
+    "MAX_RENDER_SIZE",
+    "MAX_STEPS",
     "MIN_RENDER_SIZE",
     "NOMINAL",
     "OBS_DTYPES",

@@ -57,6 +57,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from youbot_env.core import _kernels as K
+from youbot_env.core import validate as checks
 from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.control import MAX_PASSES, Controller, _settings
 from youbot_env.core.cube import CubeState, rest_yaw
@@ -92,7 +93,6 @@ from youbot_env.sim.config import (
     ControlMode,
     EngineConfig,
     EpisodeRanges,
-    _count,
     validate_options,
 )
 
@@ -571,7 +571,7 @@ class Engine(PolicySettings):
         config: EngineConfig | None = None,
         obs_dtype: npt.DTypeLike = np.float64,
     ) -> None:
-        self.n = _count(num_lanes, "num_lanes", 1)
+        self.n = checks.integer(num_lanes, "num_lanes", low=1)
         self.config = config if config is not None else EngineConfig()
         self.obs_dtype = np.dtype(obs_dtype)
         if self.obs_dtype not in (np.dtype(np.float64), np.dtype(np.float32)):

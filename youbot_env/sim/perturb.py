@@ -68,6 +68,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core.params import DT, GEOMETRY, N_CONTROLS, N_WHEELS, YoubotGeometry
 
 Array = NDArray[np.float64]
@@ -99,16 +100,9 @@ class Perturbation:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            try:
-                v = float(v)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{f.name} must be a number >= 0, got {v!r}") from exc
-            if not np.isfinite(v) or v < 0.0:
-                raise ValueError(f"{f.name} must be a finite number >= 0, got {v!r}")
-            object.__setattr__(self, f.name, v)
+            object.__setattr__(self, f.name, checks.number(getattr(self, f.name), f.name, low=0.0))
         if self.wheel_slip >= 1.0:
-            raise ValueError(f"wheel_slip must lie in [0, 1), got {self.wheel_slip}")
+            raise ValueError(f"wheel_slip must be a finite number in [0, 1), got {self.wheel_slip!r}")
 
     @property
     def odometry_exact(self) -> bool:

@@ -20,12 +20,14 @@ cube poses only, so that hindsight relabelling (HER) can recompute it for any go
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core.cube import PlaceTolerance
 from youbot_env.core.params import CUBE_SIDE
 
@@ -60,30 +62,30 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ValueError(f"reward weight {f.name} must be a number >= 0, got {v!r}")
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"reward weight {f.name} must be a finite number >= 0, got {v!r}")
-            object.__setattr__(self, f.name, float(v))
+            weight = checks.number(getattr(self, f.name), f"reward_weights[{f.name!r}]", low=0.0)
+            object.__setattr__(self, f.name, weight)
 
     @classmethod
     def from_mapping(cls, weights: Any) -> RewardWeights:
         """Build from None (the defaults), a ``RewardWeights`` or a mapping of some field names.
 
         Raises:
-            ValueError: unknown names or bad values.
+            TypeError: not a mapping, or a weight that is not a real number.
+            ValueError: unknown names, or a weight that is NaN, inf or negative.
         """
         if weights is None:
             return cls()
         if isinstance(weights, cls):
             return weights
-        if not hasattr(weights, "keys"):
-            raise ValueError(f"reward_weights must be a mapping of term names to weights, got {weights!r}")
+        if not isinstance(weights, Mapping):
+            raise TypeError(
+                f"reward_weights must be a mapping of term names to weights, got {weights!r} "
+                f"({type(weights).__name__})"
+            )
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(weights) - known)
+        unknown = sorted(str(k) for k in set(weights) - known)
         if unknown:
-            raise ValueError(f"unknown reward weights {unknown}; known: {sorted(known)}")
+            raise ValueError(f"unknown reward weight(s) {unknown}; allowed: {sorted(known)}")
         return cls(**dict(weights))
 
 
@@ -166,9 +168,20 @@ def goal_vector(T_sc: Array, yaw: Array) -> Array:
 
 
 def goal_errors(achieved: Array, desired: Array) -> tuple[Array, Array]:
-    """Position (m) and yaw modulo 90 deg (rad, in [0, pi/4]) between goal vectors (..., 5)."""
-    a = np.asarray(achieved, dtype=np.float64)
-    d = np.asarray(desired, dtype=np.float64)
+    """Position (m) and yaw modulo 90 deg (rad, in [0, pi/4]) between goal vectors (..., 5).
+
+    Raises:
+        ValueError: goals that are not finite (..., 5) arrays, or batches that do not broadcast.
+    """
+    a = checks.as_array(achieved, "achieved_goal", (GOAL_DIM,))
+    d = checks.as_array(desired, "desired_goal", (GOAL_DIM,))
+    try:
+        np.broadcast_shapes(a.shape, d.shape)
+    except ValueError:
+        raise ValueError(
+            f"achieved_goal and desired_goal must have broadcastable shapes (..., {GOAL_DIM}), "
+            f"got {a.shape} and {d.shape}"
+        ) from None
     pos = np.linalg.norm(a[..., :3] - d[..., :3], axis=-1)
     # 4 * (yaw_a - yaw_d) from the two unit vectors (cos 4 yaw, sin 4 yaw).
     cross = a[..., 4] * d[..., 3] - a[..., 3] * d[..., 4]
@@ -199,6 +212,7 @@ def goal_reward(achieved: Array, desired: Array, reward_type: RewardType, tol: P
         >>> float(goal_reward(g, g, "sparse", tol)), float(goal_reward(g + 0.1, g, "sparse", tol))
         (0.0, -1.0)
     """
+    checks.choice(reward_type, "reward_type", REWARD_TYPES)
     pos, yaw = goal_errors(achieved, desired)
     if reward_type == "sparse":
         return np.where((pos > tol.position) | (yaw > tol.yaw), -1.0, 0.0)
