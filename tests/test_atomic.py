@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from youbot_env.core.atomic import atomic_path, atomic_write_text
+from youbot_env.core.atomic import atomic_path, atomic_write_text, remove_temporaries
 
 
 def test_a_failed_write_leaves_the_previous_file_and_no_temporary(tmp_path):
@@ -64,3 +64,14 @@ def test_the_data_is_synced_before_the_rename_and_the_folder_after(tmp_path, mon
 def _write_through_path(path: Path, data: bytes) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # written by a library, never synced by it
         fh.write(data)
+
+
+def test_remove_temporaries_removes_what_a_killed_writer_left_and_nothing_else(tmp_path):
+    atomic_write_text(tmp_path / "kept.json", "{}\n")
+    (tmp_path / ".hidden").write_text("not ours")
+    with pytest.raises(KeyboardInterrupt), atomic_path(tmp_path / "a.csv") as tmp:
+        left = tmp.with_name(tmp.name.replace("a.csv", "b.csv"))  # a second writer, killed: its file stays
+        left.write_text("half")
+        raise KeyboardInterrupt
+    assert remove_temporaries(tmp_path) == [left]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".hidden", "kept.json"]

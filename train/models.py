@@ -15,7 +15,7 @@ from typing import Any
 from .config import ALGOS, positive_int
 
 SIDECAR = "model.json"
-"""File name of the sidecar, next to the model zip (or one folder up, for checkpoints)."""
+"""File name of the sidecar, next to the model zip (or in the run's folder, for checkpoints)."""
 
 
 def require_rl(torch_threads: int | None = None) -> None:
@@ -43,14 +43,17 @@ def algo_class(algo: str) -> Any:
 
 
 def read_sidecar(model_path: Path) -> dict[str, Any]:
-    """The ``model.json`` of a saved model: next to the zip, or one folder up (checkpoints).
+    """The ``model.json`` of a saved model: next to the zip, or one or two folders up (checkpoints).
+
+    A checkpoint's model is ``out/checkpoint/model.zip`` or ``out/checkpoints/<steps>/model.zip``
+    and its sidecar ``out/model.json``.
 
     Raises:
         FileNotFoundError: no model file, or no sidecar.
     """
     if not model_path.is_file():
         raise FileNotFoundError(f"no such model file: {model_path}")
-    for folder in (model_path.parent, model_path.parent.parent):
+    for folder in (model_path.parent, model_path.parent.parent, model_path.parent.parent.parent):
         if (folder / SIDECAR).is_file():
             return dict(json.loads((folder / SIDECAR).read_text()))
     raise FileNotFoundError(f"no {SIDECAR} next to {model_path} (written by youbot train)")

@@ -26,6 +26,8 @@ def _umask() -> int:
 
 _FILE_MODE = 0o666 & ~_umask()
 """The mode ``open(path, "w")`` gives a new file under this process's umask (read once at import)."""
+_SUFFIX = ".tmp"
+"""The end of ``atomic_path``'s temporary names: ``.<name>.<random>.tmp``."""
 
 
 def fsync_file(path: PathLike) -> None:
@@ -69,7 +71,7 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=_SUFFIX)
     os.close(fd)
     tmp = Path(name)
     try:
@@ -83,6 +85,20 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     fsync_dir(target.parent)
 
 
+def remove_temporaries(folder: PathLike) -> list[Path]:
+    """Remove the temporary files ``atomic_path`` left in ``folder`` when its process was killed.
+
+    Only for a folder no other process is writing into. They are named ``.<name>.<random>.tmp``.
+
+    Returns:
+        The files removed.
+    """
+    found = sorted(Path(folder).glob(f".*{_SUFFIX}"))
+    for path in found:
+        path.unlink(missing_ok=True)
+    return found
+
+
 def atomic_write_text(path: PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8, newlines as given) to ``path`` atomically and durably (``atomic_path``).
 
@@ -94,4 +110,4 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
     return Path(path)
 
 
-__all__ = ["atomic_path", "atomic_write_text", "fsync_dir", "fsync_file"]
+__all__ = ["atomic_path", "atomic_write_text", "fsync_dir", "fsync_file", "remove_temporaries"]

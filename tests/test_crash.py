@@ -1,0 +1,285 @@
+"""Crash safety: ``kill -9`` of ``youbot train``, ``youbot eval --json`` and ``youbot run`` at random moments.
+
+Each command runs as a real subprocess and gets a real SIGKILL, at seeded random delays and right
+while a file is being written (polling for a half-written checkpoint folder or a temporary file).
+After every kill, every file in the output folder must be complete and readable (zips open and
+load with SB3, JSON and JSONL parse, pickles load, TensorBoard logs read), a checkpoint's model
+and replay buffer must be of the same step, and ``--resume`` must continue from the newest
+complete checkpoint to the full budget, leaving no temporary file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import re
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import SAC
+
+CLI = [sys.executable, "-m", "youbot_env.capstone.cli"]
+PERTURBED = "YoubotPickAndPlacePerturbed-v0"
+TINY_SAC = "learning_starts: 50\nbatch_size: 32\nbuffer_size: 2000\npolicy_kwargs: {net_arch: [16]}\n"
+BUDGET, CHECKPOINT_FREQ, EVAL_FREQ = 400, 50, 100
+"""SAC env steps in all, between checkpoints and between evaluations (of one 100-step episode)."""
+
+
+def _train_argv(out: Path, config: Path, *extra: str) -> list[str]:
+    argv = [*CLI, "train", "--algo", "sac", "--env", PERTURBED, "--seed", "0", "--out", str(out)]
+    argv += ["--timesteps", str(BUDGET), "--config", str(config), "--n-envs", "1"]
+    argv += ["--checkpoint-freq", str(CHECKPOINT_FREQ), "--eval-freq", str(EVAL_FREQ), "--eval-episodes", "1"]
+    return [*argv, "--max-episode-steps", "100", "--no-progress-bar", *extra]
+
+
+def _start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with log.open("wb") as f:
+        return subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT)
+
+
+def _kill_when(proc: subprocess.Popen[bytes], ready, deadline: float, log: Path) -> bool:
+    """SIGKILL ``proc`` as soon as ``ready()`` holds, or after ``deadline`` s (polled every ~1 ms).
+
+    Returns:
+        Whether it was killed (False: it had finished, successfully, before).
+    """
+    start = time.monotonic()
+    while not ready() and time.monotonic() - start < deadline:
+        if proc.poll() is not None:
+            assert proc.returncode == 0, log.read_text()
+            return False
+        time.sleep(0.001)
+    proc.kill()
+    return proc.wait() == -9
+
+
+def _folders(out: Path) -> list[Path]:
+    root = out / "checkpoints"
+    return sorted(root.iterdir()) if root.is_dir() else []
+
+
+def _half_written(out: Path) -> bool:
+    """A new checkpoint folder is being written while a complete one exists."""
+    complete = [(f / "state.json").is_file() for f in _folders(out)]
+    return any(complete) and not all(complete)
+
+
+def _temporaries(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.startswith(".") and p.name.endswith(".tmp")]
+
+
+def _check_readable(folder: Path) -> None:
+    """Every file but the temporaries in ``folder`` (recursively) is complete and readable."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+
+    for path in folder.rglob("*"):
+        if path.is_dir() or path in _temporaries(folder):
+            continue
+        if path.suffix == ".zip":
+            with zipfile.ZipFile(path) as z:
+                assert z.testzip() is None, path
+            SAC.load(path, device="cpu")
+        elif path.suffix == ".json":
+            json.loads(path.read_text())
+        elif path.suffix == ".jsonl":
+            assert path.read_text().endswith("\n"), path
+            [json.loads(line) for line in path.read_text().splitlines()]
+        elif path.suffix == ".pkl":
+            with path.open("rb") as f:
+                pickle.load(f)
+        elif path.name.startswith("events.out.tfevents"):
+            list(EventFileLoader(str(path)).Load())
+        else:
+            raise AssertionError(f"unexpected file {path}")
+
+
+def _newest_complete(out: Path) -> int:
+    """Check the checkpoints after a kill; the step count of the newest complete one.
+
+    Complete: its ``state.json`` is there. Its model and replay buffer are of that step, and
+    ``out/checkpoint`` points at a complete checkpoint.
+    """
+    _check_readable(out)
+    complete = [f for f in _folders(out) if (f / "state.json").is_file()]
+    assert complete, "no complete checkpoint"
+    newest = complete[-1]
+    steps = json.loads((newest / "state.json").read_text())["num_timesteps"]
+    assert newest.name == f"{steps:09d}"
+    model = SAC.load(newest / "model.zip", device="cpu")
+    model.load_replay_buffer(newest / "replay_buffer.pkl")
+    assert model.num_timesteps == model.replay_buffer.size() == steps
+    assert (out / "checkpoint" / "state.json").is_file()  # the link names a complete checkpoint
+    return steps
+
+
+def test_train_killed_mid_checkpoint_and_at_random_resumes_from_the_last_complete_one(tmp_path: Path) -> None:
+    rng = np.random.default_rng(11)
+    out, config = tmp_path / "run", tmp_path / "sac.yml"
+    config.write_text(TINY_SAC)
+
+    # 1. killed while a checkpoint is being written: the previous one is complete, one interval back
+    log = tmp_path / "1.log"
+    proc = _start(_train_argv(out, config), log)
+    assert _kill_when(proc, lambda: _half_written(out), 120.0, log)
+    half = [f for f in _folders(out) if not (f / "state.json").is_file()]
+    assert len(half) == 1, "the kill did not land while a checkpoint was being written"
+    steps = _newest_complete(out)
+    assert steps == int(half[0].name) - CHECKPOINT_FREQ
+
+    # 2. resumed, killed at a random moment (loading, rewinding, training or checkpointing)
+    log = tmp_path / "2.log"
+    proc = _start(_train_argv(out, config, "--resume"), log)
+    _kill_when(proc, lambda: False, float(rng.uniform(3.0, 8.0)), log)
+    steps, before = _newest_complete(out), steps
+    assert steps >= before
+
+    # 3. resumed to the end: from the last complete checkpoint to the full budget
+    result = subprocess.run(_train_argv(out, config, "--resume"), capture_output=True, text=True, check=True)
+    total, this_run = map(int, re.search(r"(\d+) steps \((\d+) this run", result.stdout).groups())
+    assert (total, total - this_run) == (BUDGET, steps)
+    assert _newest_complete(out) == BUDGET
+    assert _temporaries(out) == [] and [f.name for f in _folders(out)] == [f"{BUDGET:09d}"]
+    assert os.readlink(out / "checkpoint") == f"checkpoints/{BUDGET:09d}"
+    assert SAC.load(out / "model.zip", device="cpu").num_timesteps == BUDGET
+    # the evaluations of the steps a kill lost were dropped and redone: one per eval_freq
+    evaluations = [json.loads(line) for line in (out / "evaluations.jsonl").read_text().splitlines()]
+    assert [doc["num_timesteps"] for doc in evaluations] == list(range(EVAL_FREQ, BUDGET + 1, EVAL_FREQ))
+
+
+def _kill_writer_repeatedly(argv_of, folder: Path, kills: int, seed: int, check) -> None:
+    """Run ``argv_of(k)`` ``kills`` times, each SIGKILLed when a temporary file shows in ``folder``
+    (odd k) or at a random delay (even k); ``check(k)`` after each kill."""
+    rng = np.random.default_rng(seed)
+    for k in range(kills):
+        log = folder.parent / f"writer-{k}.log"
+        proc = _start(argv_of(k), log)
+        delay = float(rng.uniform(0.3, 1.2))
+        writing = (lambda: bool(_temporaries(folder))) if k % 2 else (lambda: False)
+        killed = _kill_when(proc, writing, delay if k % 2 == 0 else 30.0, log)
+        assert killed or k % 2 == 0, f"kill {k}: no temporary file seen while {argv_of(k)} wrote"
+        check(k)
+
+
+def test_eval_json_killed_leaves_the_previous_file_or_none(tmp_path: Path) -> None:
+    base = [
+        *CLI,
+        "eval",
+        "--policy",
+        "pi",
+        "--env",
+        PERTURBED,
+        "--episodes",
+        "2",
+        "--max-episode-steps",
+        "50",
+    ]
+    complete = {}
+    for seed in (0, 1):  # what a finished run writes, per seed
+        subprocess.run([*base, "--seed", str(seed), "--json", str(tmp_path / f"ref{seed}.json")], check=True)
+        complete[seed] = (tmp_path / f"ref{seed}.json").read_bytes()
+    folder = tmp_path / "eval"
+    folder.mkdir()
+    target, previous = folder / "out.json", [None]
+
+    def check(k: int) -> None:
+        now = target.read_bytes() if target.exists() else None
+        assert now in (previous[0], complete[k % 2]), f"kill {k}: a truncated or foreign {target}"
+        previous[0] = now
+
+    _kill_writer_repeatedly(
+        lambda k: [*base, "--seed", str(k % 2), "--json", str(target)], folder, 4, 3, check
+    )
+
+
+def test_run_csv_export_killed_leaves_each_file_previous_or_none(tmp_path: Path) -> None:
+    argv = [*CLI, "run", "best", "--no-plot", "--out"]
+    subprocess.run([*argv, str(tmp_path / "ref")], check=True, capture_output=True)
+    reference = {p.name: p.read_bytes() for p in (tmp_path / "ref").glob("*.csv")}
+    assert len(reference) == 3
+    folder = tmp_path / "out"
+
+    def check(k: int) -> None:
+        for path in folder.glob("*") if folder.is_dir() else []:
+            if path in _temporaries(folder):
+                continue
+            if path.suffix == ".csv":
+                assert path.read_bytes() == reference[path.name], f"kill {k}: {path.name} truncated"
+            else:
+                assert path.name == "log_best.txt" and path.read_text().endswith("\n")
+
+    _kill_writer_repeatedly(lambda k: [*argv, str(folder)], folder, 4, 5, check)
+
+
+# --- the checkpoint layout, without a subprocess ----------------------------------------------
+
+
+def _tiny_sac() -> SAC:
+    return SAC("MlpPolicy", "Pendulum-v1", buffer_size=100, policy_kwargs={"net_arch": [8]}, device="cpu")
+
+
+def test_newest_checkpoint_skips_half_written_and_damaged_folders(tmp_path: Path) -> None:
+    from train.train import newest_checkpoint, save_checkpoint
+
+    model, out = _tiny_sac(), tmp_path / "run"
+    assert newest_checkpoint(out) is None
+    for steps in (50, 100):
+        model.num_timesteps = steps
+        save_checkpoint(model, out, "sac", (0.5, -0.25))
+    assert [f.name for f in _folders(out)] == ["000000100"]  # the previous one removed once published
+    assert os.readlink(out / "checkpoint") == "checkpoints/000000100"
+    expected = newest_checkpoint(out)
+    assert (expected.folder.name, expected.num_timesteps, expected.best) == ("000000100", 100, (0.5, -0.25))
+    files = ["model.zip", "replay_buffer.pkl", "state.json"]
+    assert sorted(p.name for p in expected.folder.iterdir()) == files
+
+    half = out / "checkpoints" / "000000150"  # killed before its state.json
+    half.mkdir()
+    (half / "model.zip").write_bytes((expected.folder / "model.zip").read_bytes())
+    assert newest_checkpoint(out).num_timesteps == 100
+    damaged = out / "checkpoints" / "000000200"  # complete once, then a file lost its tail
+    damaged.mkdir()
+    for path in expected.folder.iterdir():
+        (damaged / path.name).write_bytes(path.read_bytes())
+    with (damaged / "replay_buffer.pkl").open("r+b") as f:
+        f.truncate(100)
+    assert newest_checkpoint(out).num_timesteps == 100
+
+
+def test_old_layout_checkpoint_folder_still_resumes(tmp_path: Path) -> None:
+    from train.train import newest_checkpoint
+
+    old = tmp_path / "run" / "checkpoint"
+    old.mkdir(parents=True)
+    _tiny_sac().save(old / "model.zip")
+    assert newest_checkpoint(tmp_path / "run") is None  # a model without its state.json
+    (old / "state.json").write_text('{"num_timesteps": 7}\n')
+    found = newest_checkpoint(tmp_path / "run")
+    assert (found.folder, found.num_timesteps, found.best) == (old, 7, None)
+
+
+def test_resuming_rewinds_evaluations_and_best_model_to_the_checkpoint(tmp_path: Path) -> None:
+    from train.train import TrainRun, newest_checkpoint, save_checkpoint, start_checkpoints
+
+    model, out = _tiny_sac(), tmp_path / "run"
+    lines = [json.dumps({"num_timesteps": n, "success_rate": n / 1000}) + "\n" for n in (50, 100, 150)]
+    out.mkdir()
+    (out / "best_model.zip").write_bytes(b"best at 50")
+    model.num_timesteps = 100
+    save_checkpoint(model, out, "sac", (0.05, -1.0))
+    (out / "evaluations.jsonl").write_text("".join(lines) + '{"num_timest')  # a line cut by a power loss
+    (out / "best_model.zip").write_bytes(b"best at 150, after the checkpoint")
+    (out / ".model.zip.abc123.tmp").write_bytes(b"half a zip")
+    start = newest_checkpoint(out)
+    start_checkpoints(TrainRun("sac", "env", 0, out, {}, {}, {}, "name", True, start))
+    assert (out / "evaluations.jsonl").read_text() == "".join(lines[:2])
+    assert (out / "best_model.zip").read_bytes() == b"best at 50"
+    assert _temporaries(out) == []
