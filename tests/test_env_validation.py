@@ -453,6 +453,21 @@ def test_valid_actions_of_every_real_dtype_step_alike():
         np.testing.assert_array_equal(obs, steps[0][0])
 
 
+def test_the_sb3_adapter_refuses_bad_ids_and_actions():
+    sb3 = pytest.importorskip("youbot_env.envs.sb3")
+    with pytest.raises(TypeError, match=_exact("env_id must be a registered id (str), got 3 (int)")):
+        sb3.YoubotSB3VecEnv(N, env_id=3)
+    with pytest.raises(ValueError, match=_exact("env_id must be a registered id, got 'Nope-v0' (")):
+        sb3.YoubotSB3VecEnv(N, env_id="Nope-v0")
+    with pytest.raises(ValueError, match=_exact("num_envs must be an integer in [1, inf), got 0")):
+        sb3.YoubotSB3VecEnv(0)
+    venv = sb3.YoubotSB3VecEnv(N)
+    venv.reset()
+    venv.step_async(np.full((N, 9), np.nan))
+    with pytest.raises(ValueError, match=_exact("actions must be finite, got nan in env 0 at index 0")):
+        venv.step_wait()
+
+
 # --- the goal env's reward -----------------------------------------------------------------------
 
 

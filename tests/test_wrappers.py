@@ -84,7 +84,25 @@ def test_unfinished_episodes_are_not_written(tmp_path):
 
 
 def test_record_rollout_rejects_other_envs(tmp_path):
-    with pytest.raises(ValueError, match="needs a youbot_env pick-and-place env"):
+    with pytest.raises(ValueError, match="needs a youbot_env pick-and-place env, got CartPoleEnv"):
         RecordRollout(gym.make("CartPole-v1"), tmp_path)
-    with pytest.raises(ValueError, match="name_prefix"):
-        RecordRollout(gym.make("YoubotPickAndPlace-v0"), tmp_path, name_prefix="")
+    with pytest.raises(TypeError, match=r"^env must be a gymnasium.Env, got 'CartPole-v1' \(str\)$"):
+        RecordRollout("CartPole-v1", tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("directory", "prefix", "exc", "match"),
+    [
+        ("{tmp}", "", ValueError, r"^name_prefix must be a non-empty file name part, got ''$"),
+        ("{tmp}", "a/b", ValueError, r"^name_prefix must be a non-empty file name part, got 'a/b'$"),
+        ("{tmp}", 3, TypeError, r"^name_prefix must be a str, got 3 \(int\)$"),
+        (None, "ep", TypeError, r"^directory must be a folder path, got None \(NoneType\)$"),
+        ("{tmp}/file.txt", "ep", ValueError, r"^directory: cannot make the folder '.*t': File exists$"),
+        ("{tmp}/file.txt/b", "ep", ValueError, r"^directory: cannot make the folder '.*b': Not a directory$"),
+    ],
+)
+def test_record_rollout_rejects_bad_arguments(tmp_path, directory, prefix, exc, match):
+    (tmp_path / "file.txt").write_text("a file, not a folder\n")
+    folder = directory if directory is None else directory.format(tmp=tmp_path)
+    with pytest.raises(exc, match=match):
+        RecordRollout(gym.make("YoubotPickAndPlace-v0"), folder, name_prefix=prefix)

@@ -39,7 +39,8 @@ CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
         "str | None",
         None,
         "-",
-        '``None``, ``"rgb_array"`` (HxWx3 uint8 frames) or ``"human"`` (a window)',
+        '``None``, ``"rgb_array"`` (HxWx3 uint8 frames) or ``"human"`` (a window; without a display, '
+        "drawn off-screen with one warning)",
     ),
     argument_row(
         "config",

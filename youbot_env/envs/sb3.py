@@ -72,6 +72,11 @@ class YoubotSB3VecEnv(VecEnv):
         **kwargs: ``EnvConfig`` fields overriding those; ``max_episode_steps=n`` truncates as
             ``gym.make(env_id, max_episode_steps=n)`` does.
 
+    Raises:
+        TypeError: ``env_id`` is not a str, or a setting of the wrong kind (as the vector env).
+        ValueError: ``env_id`` is not registered or has no vector env, or a bad setting; at
+            ``step_wait``, actions of the wrong shape or with NaN / inf entries.
+
     Seeding follows SB3: ``seed(s)`` then ``reset()`` seeds env i with s + i, so env i matches
     ``gym.make(env_id)`` reset with seed s + i.
     """
@@ -84,7 +89,12 @@ class YoubotSB3VecEnv(VecEnv):
         config: EnvConfig | None = None,
         **kwargs: Any,
     ) -> None:
-        spec = gym.spec(env_id)
+        if not isinstance(env_id, str):
+            raise TypeError(f"env_id must be a registered id (str), got {env_id!r} ({type(env_id).__name__})")
+        try:
+            spec = gym.spec(env_id)
+        except gym.error.Error as exc:
+            raise ValueError(f"env_id must be a registered id, got {env_id!r} ({exc})") from None
         if spec.vector_entry_point is None:
             raise ValueError(f"{env_id} has no native vector env; use DummyVecEnv instead")
         base = EnvConfig.from_mapping(spec.kwargs) if config is None else config

@@ -60,21 +60,29 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
     Attributes:
         written: one (csv, xerr, json) path tuple per written episode.
+
+    Raises:
+        TypeError: ``env`` is not a Gymnasium env, ``directory`` not a path, ``name_prefix`` not a str.
+        ValueError: ``env`` is not a pick-and-place env, ``name_prefix`` is empty or holds a path
+            separator, or ``directory`` cannot be made or written to.
     """
 
     def __init__(
         self, env: gym.Env[Any, Any], directory: str | os.PathLike[str], name_prefix: str = "rollout"
     ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, directory=str(directory), name_prefix=name_prefix)
-        gym.Wrapper.__init__(self, env)
+        if not isinstance(env, gym.Env):
+            raise TypeError(f"env must be a gymnasium.Env, got {env!r} ({type(env).__name__})")
         if not hasattr(env.unwrapped, "scene6_row"):
             raise ValueError(
                 f"RecordRollout needs a youbot_env pick-and-place env, got {type(env.unwrapped).__name__}"
             )
-        if not name_prefix or os.sep in name_prefix:
+        if not isinstance(name_prefix, str):
+            raise TypeError(f"name_prefix must be a str, got {name_prefix!r} ({type(name_prefix).__name__})")
+        if not name_prefix or any(sep and sep in name_prefix for sep in (os.sep, os.altsep)):
             raise ValueError(f"name_prefix must be a non-empty file name part, got {name_prefix!r}")
-        self.directory = Path(directory)
-        self.directory.mkdir(parents=True, exist_ok=True)
+        self.directory = _writable_folder(directory)
+        gym.utils.RecordConstructorArgs.__init__(self, directory=str(directory), name_prefix=name_prefix)
+        gym.Wrapper.__init__(self, env)
         self.name_prefix = name_prefix
         self.episode = 0
         self.written: list[tuple[Path, Path, Path]] = []
@@ -118,6 +126,25 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         self.written.append((csv, xerr, sidecar))
         self.episode += 1
         self._rows, self._xerr = [], []
+
+
+def _writable_folder(directory: Any) -> Path:
+    """``directory`` as a Path, made if missing, after checking files can be written there.
+
+    Raises:
+        TypeError: not a str or os.PathLike.
+        ValueError: an existing file, or a folder that cannot be made or written to.
+    """
+    if not isinstance(directory, (str, os.PathLike)):
+        raise TypeError(f"directory must be a folder path, got {directory!r} ({type(directory).__name__})")
+    folder = Path(directory)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"directory: cannot make the folder {str(folder)!r}: {exc.strerror}") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"directory: cannot write to the folder {str(folder)!r}")
+    return folder
 
 
 __all__ = ["SIDECAR_KEYS", "RecordRollout"]
