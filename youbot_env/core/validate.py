@@ -333,7 +333,7 @@ def instance(x: Any, name: str, kind: type | tuple[type, ...]) -> Any:
     """
     if not isinstance(x, kind):
         kinds = kind if isinstance(kind, tuple) else (kind,)
-        expected = " or ".join(k.__name__ for k in kinds)
+        expected = " or ".join(dict.fromkeys(k.__name__ for k in kinds))
         raise TypeError(f"{name} must be a {expected}, got {type(x).__name__}")
     return x
 
