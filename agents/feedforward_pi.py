@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core._kernels import run_chunks
 from youbot_env.core.control import Controller
 from youbot_env.core.kinematics import _geo
@@ -65,12 +66,24 @@ def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
     Returns:
         (...) p, float64.
 
+    Raises:
+        TypeError: non-numeric inputs.
+        ValueError: NaN/inf, shapes that do not broadcast, dt <= 0.
+
     Example:
         >>> p = previous_integral(np.array([0.3]), np.array([0.1]), 0.01)
         >>> bool(p + 0.1 * 0.01 == 0.3)
         True
     """
-    i, e = np.broadcast_arrays(np.asarray(integral, dtype=np.float64), np.asarray(X_err, dtype=np.float64))
+    integral, X_err = checks.array(integral, "integral", ()), checks.array(X_err, "X_err", ())
+    dt = checks.number(dt, "dt", low=0.0, open_low=True)
+    try:
+        i, e = np.broadcast_arrays(integral, X_err)
+    except ValueError:
+        shapes = f"{integral.shape} and {X_err.shape}"
+        raise ValueError(
+            f"integral and X_err must broadcast against each other, got shapes {shapes}"
+        ) from None
     flat_i, flat_e = np.ascontiguousarray(i).reshape(-1), np.ascontiguousarray(e).reshape(-1)
     out = np.empty_like(flat_i)
     EK.previous_integral_all(flat_i, flat_e, float(dt), out)
@@ -92,7 +105,7 @@ def _settings(env: Any) -> Any:
             value = env.get_attr(name)
             setattr(view, name, value[0] if isinstance(value, (list, tuple)) else value)
         return view
-    raise ValueError(f"FeedforwardPIPolicy needs a youbot_env pick-and-place env, got {type(env).__name__}")
+    raise TypeError(f"FeedforwardPIPolicy needs a youbot_env pick-and-place env, got {type(env).__name__}")
 
 
 class FeedforwardPIPolicy:
@@ -102,6 +115,9 @@ class FeedforwardPIPolicy:
         env: a youbot_env pick-and-place env (wrapped or not, or a vector env of them); the
             gains, dt, speed limit, joint-limit method and limits and the control mode are read
             from ``env.unwrapped`` once, here.
+
+    Raises:
+        TypeError: ``env`` is not a youbot_env env, vector env or engine.
 
     Attributes:
         controller: the env's PI settings.
@@ -144,13 +160,15 @@ class FeedforwardPIPolicy:
             ``state`` unchanged.
 
         Raises:
-            ValueError: an observation of the wrong shape.
+            TypeError: observations that are not real numbers (strings, bools, objects).
+            ValueError: an observation of the wrong shape, or with NaN / inf entries.
         """
         if isinstance(observation, dict):
             observation = observation["observation"]
         obs = observation if type(observation) is np.ndarray else np.asarray(observation)
         if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2):
             raise ValueError(f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}")
+        _check_finite(obs, "observation")
         o = obs.reshape(-1, OBS_DIM)
         action = self._run(EK.PI_ACTION, o, len(self.action_scale))
         if obs.dtype != np.float64:
@@ -158,14 +176,25 @@ class FeedforwardPIPolicy:
         return (action[0] if obs.ndim == 1 else action), state
 
     def twist(self, o: Array) -> Array:
-        """(n, 6) the feedforward + PI twist V of {e} (rad/s, m/s) of observations (n, D), float64."""
-        return self._run(EK.PI_TWIST, o, 6)
+        """(n, 6) the feedforward + PI twist V of {e} (rad/s, m/s) of observations (n, D), float64.
+
+        Raises:
+            TypeError, ValueError: observations that are not (n, D) finite real numbers.
+        """
+        return self._run(EK.PI_TWIST, _batch(o, "o", OBS_DIM), 6)
 
     def speeds_of_twist(self, o: Array, V: Array) -> Array:
         """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
 
         The env's joint-limit method and solver at the observed arm joints, as for the PI twist.
+
+        Raises:
+            TypeError, ValueError: ``o`` not (n, D) or ``V`` not (n, 6) finite real numbers.
         """
+        o = _batch(o, "o", OBS_DIM)
+        V = _batch(V, "V", 6)
+        if len(V) != len(o):
+            raise ValueError(f"V must have one row per observation, got {len(V)} rows for {len(o)}")
         return self._run(EK.PI_SPEEDS, o, N_CONTROLS, V)
 
     def _run(self, mode: int, obs: Any, width: int, V: Any = None) -> Array:
@@ -178,6 +207,24 @@ class FeedforwardPIPolicy:
         out = np.empty((n, width))
         run_chunks(EK.pi_span, n, o, self._pcfg, mode, V_in, out)
         return out
+
+
+def _check_finite(a: NDArray[Any], name: str) -> None:
+    """TypeError unless ``a`` holds real numbers, ValueError unless finite: O(1) numpy calls on the batch."""
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{name} must be real numbers, got {a.dtype} entries")
+    if not np.isfinite(a).all():
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} must be finite, got {a[bad]} at index {bad}")
+
+
+def _batch(a: Any, name: str, width: int) -> NDArray[Any]:
+    """``a`` checked as an (n, width) array of finite real numbers."""
+    a = a if type(a) is np.ndarray else np.asarray(a)
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{name} must have shape (n, {width}), got {a.shape}")
+    _check_finite(a, name)
+    return a
 
 
 def _pack(controller: Controller, dt: float, control_mode: str, action_scale: Array) -> Array:
@@ -207,7 +254,17 @@ def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, lis
 
     Returns:
         (fraction of episodes that succeeded, the seeds that failed).
+
+    Raises:
+        TypeError: ``config`` is not an ``EngineConfig``, seeds that are not integers.
+        ValueError: no seeds, or a negative one.
     """
+    checks.instance(config, "config", EngineConfig)
+    s = np.asarray(seeds)
+    if s.dtype.kind not in "iu" or s.ndim != 1:
+        raise TypeError(f"seeds must be a sequence of integers, got {s.dtype} entries of shape {s.shape}")
+    if s.size == 0 or (s < 0).any():
+        raise ValueError(f"seeds must be one or more integers >= 0, got {list(seeds)}")
     n = len(seeds)
     engine = Engine(n, config)
     policy = FeedforwardPIPolicy(engine)

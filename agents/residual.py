@@ -68,11 +68,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from youbot_env.core.se3 import log6, trans_inv
+from youbot_env.core import validate as checks
+from youbot_env.core.se3 import _log6, _trans_inv
 from youbot_env.core.task import Task, cube_pose
 from youbot_env.sim.engine import OBS_DIM, OBS_INDEX
 
-from .feedforward_pi import FeedforwardPIPolicy
+from .feedforward_pi import FeedforwardPIPolicy, _batch
 
 Array = NDArray[np.float64]
 ResidualSpace = Literal["speeds", "twist"]
@@ -134,11 +135,22 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
         (n, 6) twist (omega; v) in the true gripper frame {e}, rad and m, float64.
 
     Raises:
-        ValueError: observations that are not (n, 86).
+        TypeError: inputs that are not real numbers.
+        ValueError: observations that are not (n, 86) finite numbers, frames that are not
+            (n, 4, 4) (or (4, 4)) elements of SE(3) within 1e-6.
     """
+    o = _batch(np.atleast_2d(obs), "obs", OBS_DIM)
+    T_sc_believed = checks.transform(T_sc_believed, "T_sc_believed")
+    T_sg = checks.transform(T_sg, "T_sg")
+    for name, T in (("T_sc_believed", T_sc_believed), ("T_sg", T_sg)):
+        if T.ndim > 3 or (T.ndim == 3 and len(T) not in (1, len(o))):
+            raise ValueError(f"{name} must have shape ({len(o)}, 4, 4) or (4, 4), got {T.shape}")
+    return _task_error(o, T_sc_believed, T_sg)
+
+
+def _task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
+    """``task_error`` of checked inputs (the wrappers' per-step path)."""
     o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-    if o.ndim != 2 or o.shape[1] != OBS_DIM:
-        raise ValueError(f"obs must have shape (n, {OBS_DIM}), got {np.shape(obs)}")
     n = o.shape[0]
     T_sc_believed, T_sg = np.broadcast_to(T_sc_believed, (n, 4, 4)), np.broadcast_to(T_sg, (n, 4, 4))
     err = x_err(o)  # the released lanes keep it
@@ -151,7 +163,7 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
             E[lanes] = _reanchored(o[lanes], T_sc_believed[lanes], T_sg[lanes], place)
     active = ~released
     if active.any():
-        err[active] = log6(E[active])
+        err[active] = _log6(E[active])
     return err
 
 
@@ -160,9 +172,9 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
     X_d = _pose(o, _IX["X_d_R"], _IX["X_d_p"])
     if not place:
-        return T_ec @ trans_inv(T_sc_believed) @ X_d
+        return T_ec @ _trans_inv(T_sc_believed) @ X_d
     T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
-    return T_eg @ trans_inv(T_sg) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP)
+    return T_eg @ _trans_inv(T_sg) @ X_d @ _trans_inv(T_ec @ _T_CE_GRASP)
 
 
 def observation_features(obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array) -> NDArray[np.float32]:
@@ -203,20 +215,17 @@ def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) 
     """Validate the wrapper's arguments; returns the scale as a float.
 
     Raises:
+        TypeError: a scale that is not a real number, a space or reward that is not a string.
         ValueError: a non-positive scale, an unknown space or reward, or a speeds residual on a
             twist env.
     """
-    s = float(scale)
-    if not np.isfinite(s) or s <= 0:
-        raise ValueError(f"residual_scale must be a finite number > 0, got {scale!r}")
-    if space not in ("speeds", "twist"):
-        raise ValueError(f'space must be "speeds" or "twist", got {space!r}')
+    s = checks.number(scale, "residual_scale", low=0.0, open_low=True)
+    checks.choice(space, "space", ("speeds", "twist"))
     if space == "speeds" and control_mode != "speeds":
         raise ValueError(
             f"space='speeds' needs an env with control_mode='speeds', got control_mode={control_mode!r}"
         )
-    if reward not in ("task", "env"):
-        raise ValueError(f'reward must be "task" or "env", got {reward!r}')
+    checks.choice(reward, "reward", ("task", "env"))
     return s
 
 
@@ -224,14 +233,12 @@ def task_weight_of(config: Any, task_weight: float | None) -> float:
     """The task tracking weight: ``task_weight``, or the env's tracking weight when None.
 
     Raises:
+        TypeError: a weight that is not a real number.
         ValueError: a negative or non-finite weight.
     """
     if task_weight is None:
         return float(config.reward_weights.tracking)
-    w = float(task_weight)
-    if not np.isfinite(w) or w < 0:
-        raise ValueError(f"task_weight must be a finite number >= 0, got {task_weight!r}")
-    return w
+    return checks.number(task_weight, "task_weight", low=0.0)
 
 
 def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tuple[Array, Array]:
@@ -254,11 +261,21 @@ class Mixer:
     Args:
         pi: the env's PI policy.
         scale: the residual scale, > 0.
-        space: the residual's space.
-        twist_scale: (6,) the env's twist of action 1 (``EngineConfig.twist_scale``).
+        space: the residual's space, ``"speeds"`` or ``"twist"``.
+        twist_scale: (6,) the env's twist of action 1 (``EngineConfig.twist_scale``), each > 0.
+
+    Raises:
+        TypeError: ``pi`` is not a ``FeedforwardPIPolicy``, non-numeric scales, a non-string space.
+        ValueError: a scale <= 0, an unknown space, a twist_scale that is not 6 finite values > 0.
     """
 
     def __init__(self, pi: FeedforwardPIPolicy, scale: float, space: str, twist_scale: Array) -> None:
+        checks.instance(pi, "pi", FeedforwardPIPolicy)
+        scale = checks.number(scale, "scale", low=0.0, open_low=True)
+        checks.choice(space, "space", ("speeds", "twist"))
+        twist_scale = checks.array(twist_scale, "twist_scale", (6,), batch=False)
+        if not (twist_scale > 0).all():
+            raise ValueError(f"twist_scale entries must be > 0, got {twist_scale}")
         self.pi, self.scale, self.space = pi, scale, space
         self.through_solve = space == "twist" and pi.control_mode == "speeds"
         self.twist_scale = np.asarray(twist_scale, dtype=np.float64)
@@ -325,6 +342,8 @@ class ResidualPI(
         task_error: (6,) ``task_error`` of the latest observation.
 
     Raises:
+        TypeError: ``env`` is not a Gymnasium env of this package; arguments of the wrong kind
+            (see ``check_residual_args``).
         ValueError: a non-positive scale, an unknown space or reward, a speeds residual on a
             twist env, or a Dict observation.
     """
@@ -337,6 +356,7 @@ class ResidualPI(
         reward: ResidualReward = "task",
         task_weight: float | None = None,
     ) -> None:
+        checks.instance(env, "env", gym.Env)
         gym.utils.RecordConstructorArgs.__init__(
             self, residual_scale=residual_scale, space=space, reward=reward, task_weight=task_weight
         )
@@ -346,7 +366,7 @@ class ResidualPI(
         self.space = space
         self.reward_mode = reward
         self.pi = FeedforwardPIPolicy(env)
-        config = env.unwrapped.config
+        config = env.unwrapped.config  # type: ignore[attr-defined]
         self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale)
         d_agent = 6 if space == "twist" else int(np.prod(env.action_space.shape))
         d = self.mixer.pi_dim
@@ -360,7 +380,7 @@ class ResidualPI(
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
         self.pi_action = self.mixer.observe(obs[None])[0]
-        err = task_error(obs[None], *self._frames)
+        err = _task_error(obs[None], *self._frames)
         self.task_error = err[0]
         return observation_features(obs[None], self.pi_action[None], err)[0]
 
@@ -373,8 +393,16 @@ class ResidualPI(
         return self._observe(obs), info
 
     def env_action(self, action: Any) -> NDArray[np.float64]:
-        """(d,) the action passed to the env (``Mixer.env_action``)."""
-        a = np.asarray(action, dtype=np.float64).reshape(self.action_space.shape)
+        """(d,) the action passed to the env (``Mixer.env_action``).
+
+        Raises:
+            TypeError, ValueError: an action that is not ``action_space.shape`` finite real numbers.
+        """
+        shape = self.action_space.shape
+        a = checks.array(action, "action", ())
+        if a.size != int(np.prod(shape)):
+            raise ValueError(f"action must have shape {shape}, got {a.shape}")
+        a = a.reshape(shape)
         return self.mixer.env_action(self.pi_action[None], a[None])[0]
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:

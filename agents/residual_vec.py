@@ -33,19 +33,21 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from youbot_env.core import validate as checks
 from youbot_env.envs.sb3 import YoubotSB3VecEnv
+from youbot_env.sim.engine import Engine
 
-from .feedforward_pi import FeedforwardPIPolicy
+from .feedforward_pi import FeedforwardPIPolicy, _batch
 from .residual import (
     DEFAULT_RESIDUAL_SCALE,
     Mixer,
     ResidualReward,
     ResidualSpace,
+    _task_error,
     agent_space,
     believed_frames,
     check_residual_args,
     observation_features,
-    task_error,
     task_reward,
     task_weight_of,
 )
@@ -64,7 +66,7 @@ def lane_features(
         mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
     """
     a = mixer.observe(obs)
-    err = task_error(obs, *frames)
+    err = _task_error(obs, *frames)
     return observation_features(obs, a, err), a, err
 
 
@@ -79,6 +81,10 @@ class ResidualVecEnv(VecEnvWrapper):
         reward: ``"task"`` or ``"env"`` (see ``agents.ResidualPI``).
         task_weight: see ``agents.ResidualPI``.
         **kwargs: env arguments overriding the id's (``control_mode``, ``max_episode_steps``...).
+
+    Raises:
+        TypeError: a non-int ``num_envs``, a non-string ``env_id``; see ``check_residual_args``.
+        ValueError: ``num_envs`` < 1; see ``check_residual_args``.
     """
 
     def __init__(
@@ -91,6 +97,8 @@ class ResidualVecEnv(VecEnvWrapper):
         task_weight: float | None = None,
         **kwargs: Any,
     ) -> None:
+        checks.integer(num_envs, "num_envs", low=1)
+        checks.instance(env_id, "env_id", str)
         base = YoubotSB3VecEnv(num_envs, env_id, **kwargs)
         mode = base.control_mode
         space = mode if space is None else space
@@ -119,8 +127,16 @@ class ResidualVecEnv(VecEnvWrapper):
         return out
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        """Send the env actions of the residuals (``agents.residual.Mixer``) to the engine."""
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        """Send the env actions of the residuals (``agents.residual.Mixer``) to the engine.
+
+        Raises:
+            TypeError, ValueError: actions that are not (num_envs, d_agent) finite real numbers.
+        """
+        d = int(np.prod(self.action_space.shape))
+        a = np.asarray(actions)
+        if a.size != self.num_envs * d:
+            raise ValueError(f"actions must have shape ({self.num_envs}, {d}), got {a.shape}")
+        a = _batch(a.reshape(self.num_envs, d), "actions", d).astype(np.float64, copy=False)
         self.venv.step_async(self.mixer.env_action(self.pi_action, a))
 
     def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
@@ -167,6 +183,8 @@ class ResidualAgent:
             ``control_mode``.
 
     Raises:
+        TypeError: a model without ``predict``, an engine that is not an ``Engine``; as
+            ``ResidualPI`` for arguments of the wrong kind.
         ValueError: as ``ResidualPI`` for a bad scale or space.
     """
 
@@ -177,6 +195,11 @@ class ResidualAgent:
         residual_scale: float = DEFAULT_RESIDUAL_SCALE,
         space: ResidualSpace | None = None,
     ) -> None:
+        if not callable(getattr(model, "predict", None)):
+            raise TypeError(
+                f"model must have a predict(observation, deterministic=...), got {type(model).__name__}"
+            )
+        checks.instance(engine, "engine", Engine)
         space = engine.control_mode if space is None else space
         scale = check_residual_args(residual_scale, space, engine.control_mode, "task")
         self.model, self.engine = model, engine
@@ -202,13 +225,22 @@ class ResidualAgent:
             deterministic: passed to the model's ``predict``.
 
         Raises:
-            ValueError: observations that are not (N, D) for the engine's N lanes.
+            TypeError: observations that are not real numbers, episode starts that are not bools.
+            ValueError: observations that are not (N, D) finite numbers for the engine's N lanes,
+                episode starts that are not (N,).
         """
         obs = np.asarray(observation)
         n = self.engine.n
         if obs.ndim != 2 or obs.shape[0] != n:
             raise ValueError(f"observation must have shape ({n}, D), one row per lane, got {obs.shape}")
-        start = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
+        _batch(obs, "observation", obs.shape[1])
+        start = (
+            np.ones(n, dtype=bool)
+            if episode_start is None
+            else checks.flags(episode_start, "episode_start", ())
+        )
+        if start.shape != (n,):
+            raise ValueError(f"episode_start must have shape ({n},), got {start.shape}")
         lanes = np.flatnonzero(start | ~self._planned)
         if lanes.size:
             self._frames[0][lanes], self._frames[1][lanes] = believed_frames(self.engine, lanes)

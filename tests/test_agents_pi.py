@@ -116,7 +116,7 @@ def test_policy_handles_goal_dicts_and_rejects_bad_shapes():
     np.testing.assert_array_equal(policy.predict(obs)[0], policy.predict(obs["observation"])[0])
     with pytest.raises(ValueError, match=rf"observation must have shape \({OBS_DIM},\)"):
         policy.predict(np.zeros(OBS_DIM - 1))
-    with pytest.raises(ValueError, match="needs a youbot_env pick-and-place env"):
+    with pytest.raises(TypeError, match="needs a youbot_env pick-and-place env, got TimeLimit"):
         FeedforwardPIPolicy(gym.make("CartPole-v1"))
 
 
