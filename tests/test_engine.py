@@ -291,6 +291,22 @@ def test_validate_options_rejects(options, match):
         validate_options(options)
 
 
+@pytest.mark.parametrize(
+    ("call", "exc", "match"),
+    [
+        (lambda e: e.reset_lanes([0.5], [np.random.default_rng(0)]), TypeError, r"^lanes must be integer"),
+        (lambda e: e.reset_lanes([0], [0]), TypeError, r"^rngs must be numpy Generators, got 0 \(int\)$"),
+        (lambda e: e.observe([0, 0]), ValueError, r"^lanes must be distinct indices in \[0, 2\), got \[0, 0"),
+        (lambda e: e.observe(np.array([True])), ValueError, r"^a lane mask must have shape \(2,\), got \(1"),
+        (lambda e: Engine(2, config={}), TypeError, r"^config must be an EngineConfig or None, got dict$"),
+        (lambda e: Engine(2.0), TypeError, r"^num_lanes must be an integer in \[1, inf\), got 2.0 \(float"),
+    ],
+)
+def test_engine_arguments_are_checked(call, exc, match):
+    with pytest.raises(exc, match=match):
+        call(Engine(2))
+
+
 def test_validate_options_rejects_the_wrong_kind():
     wrong = r"options must be a dict or None, got \[\('cube_goal', \(0, 0, 0\)\)\] \(list\)"
     with pytest.raises(TypeError, match=wrong):

@@ -563,6 +563,10 @@ class Engine(PolicySettings):
             ``event``, which are copies).
         cube_initial, cube_goal, cube_believed: (N, 3) floor poses of each episode.
         goal_vec: (N, 5) goal vectors (``rewards.goal_vector``) of the goals.
+
+    Raises:
+        TypeError: ``num_lanes`` not an int, ``config`` not an ``EngineConfig``.
+        ValueError: ``num_lanes`` < 1, or an ``obs_dtype`` other than float64 and float32.
     """
 
     def __init__(
@@ -572,6 +576,8 @@ class Engine(PolicySettings):
         obs_dtype: npt.DTypeLike = np.float64,
     ) -> None:
         self.n = checks.integer(num_lanes, "num_lanes", low=1)
+        if config is not None and not isinstance(config, EngineConfig):
+            raise TypeError(f"config must be an EngineConfig or None, got {type(config).__name__}")
         self.config = config if config is not None else EngineConfig()
         self.obs_dtype = np.dtype(obs_dtype)
         if self.obs_dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
@@ -709,9 +715,14 @@ class Engine(PolicySettings):
             ``max_episode_steps`` (k,), plus the step info keys at their reset values).
 
         Raises:
+            TypeError: lanes that are not integers or a bool mask, rngs that are not Generators,
+                or options of the wrong kind.
             ValueError: bad lanes, a generator count that does not match, or bad options.
         """
         idx = self._lane_indices(lanes)
+        if not all(isinstance(r, np.random.Generator) for r in rngs):
+            bad = next(r for r in rngs if not isinstance(r, np.random.Generator))
+            raise TypeError(f"rngs must be numpy Generators, got {bad!r} ({type(bad).__name__})")
         if len(rngs) != len(idx):
             raise ValueError(f"need one generator per reset lane: {len(idx)} lanes, {len(rngs)} generators")
         per_lane = (
@@ -756,6 +767,8 @@ class Engine(PolicySettings):
             if a.shape != (self.n,):
                 raise ValueError(f"a lane mask must have shape ({self.n},), got {a.shape}")
             return np.flatnonzero(a)
+        if a.size and a.dtype.kind not in "iu":
+            raise TypeError(f"lanes must be integer indices or an ({self.n},) bool mask, got dtype {a.dtype}")
         a = a.astype(np.int64).reshape(-1)
         if a.size == 0 or np.any((a < 0) | (a >= self.n)) or len(np.unique(a)) != a.size:
             raise ValueError(f"lanes must be distinct indices in [0, {self.n}), got {a.tolist()}")
@@ -900,7 +913,8 @@ class Engine(PolicySettings):
         """(k, OBS_DIM) observations of the lanes' current state (what their last step returned).
 
         Raises:
-            ValueError: bad lanes.
+            TypeError: lanes that are not integers or a bool mask.
+            ValueError: lanes out of range or repeated, or a mask of the wrong shape.
         """
         return self._observe(self._lane_indices(lanes), measure=False)[0]
 
