@@ -416,3 +416,96 @@ def test_valid_inputs_still_pass_in_every_accepted_form() -> None:
     assert _tts(speed_limit=np.inf, locked=[False] * 5, method="seed").speeds.shape == (9,)
     assert _fc(Kp=EYE6.tolist(), dt=1).V.shape == (6,)
     assert control.Controller(speed_limit=np.full(9, 10.0)).speed_limit.shape == (9,)
+
+
+# ---- agents: the PI policy and the residual agents' constructors and per-step inputs ----------
+
+
+@pytest.fixture(scope="module")
+def engine() -> Any:
+    from youbot_env.sim.engine import Engine, EngineConfig
+
+    e = Engine(2, EngineConfig())
+    e.reset_lanes(np.arange(2), [np.random.default_rng(s) for s in range(2)])
+    return e
+
+
+def test_pi_policy_refuses_bad_environments_and_observations(engine: Any) -> None:
+    from agents import FeedforwardPIPolicy
+
+    _run(
+        lambda: FeedforwardPIPolicy("env"),
+        TypeError,
+        "FeedforwardPIPolicy needs a youbot_env pick-and-place env, got str",
+    )
+    policy = FeedforwardPIPolicy(engine)
+    obs = engine.observe(np.arange(2))
+    bad = obs.copy()
+    bad[1, 3] = np.nan
+    _run(lambda: policy.predict(bad), ValueError, "observation must be finite, got nan at index (1, 3)")
+    _run(
+        lambda: policy.predict(obs.astype(str)),
+        TypeError,
+        "observation must be real numbers, got <U32 entries",
+    )
+    _run(
+        lambda: policy.predict(obs[:, :-1]),
+        ValueError,
+        "observation must have shape (86,) or (N, 86), got (2, 85)",
+    )
+    _run(lambda: policy.twist(obs[0]), ValueError, "o must have shape (n, 86), got (86,)")
+    _run(
+        lambda: policy.speeds_of_twist(obs, np.zeros((1, 6))),
+        ValueError,
+        "V must have one row per observation, got 1 rows for 2",
+    )
+
+
+def test_residual_constructors_refuse_bad_arguments(engine: Any) -> None:
+    from agents import FeedforwardPIPolicy, ResidualPI
+    from agents.residual import Mixer, check_residual_args, task_error, task_weight_of
+    from agents.residual_vec import ResidualAgent, ResidualVecEnv
+
+    _run(
+        lambda: check_residual_args("0.2", "speeds", "speeds", "task"),
+        TypeError,
+        "residual_scale must be a real number in (0, inf), got '0.2' (str)",
+    )
+    _run(
+        lambda: check_residual_args(0.2, "torque", "speeds", "task"),
+        ValueError,
+        "space must be one of ['speeds', 'twist'], got 'torque'",
+    )
+    _run(
+        lambda: check_residual_args(0.2, "speeds", "speeds", None),
+        TypeError,
+        "reward must be one of ['task', 'env'], got None (NoneType)",
+    )
+    _run(
+        lambda: task_weight_of(None, np.inf),
+        ValueError,
+        "task_weight must be a finite number in [0, inf), got inf",
+    )
+    _run(lambda: ResidualPI("YoubotPickAndPlace-v0"), TypeError, "env must be an Env, got str")
+    _run(lambda: ResidualVecEnv(num_envs=0), ValueError, "num_envs must be an integer in [1, inf), got 0")
+    _run(
+        lambda: ResidualVecEnv(num_envs=2.0),
+        TypeError,
+        "num_envs must be an integer in [1, inf), got 2.0 (float)",
+    )
+    _run(
+        lambda: ResidualAgent(object(), engine),
+        TypeError,
+        "model must have a predict(observation, deterministic=...), got object",
+    )
+    pi = FeedforwardPIPolicy(engine)
+    _run(
+        lambda: Mixer(pi, 0.2, "speeds", np.zeros(6)),
+        ValueError,
+        "twist_scale entries must be > 0, got [0. 0. 0. 0. 0. 0.]",
+    )
+    _run(
+        lambda: Mixer("pi", 0.2, "speeds", np.ones(6)), TypeError, "pi must be a FeedforwardPIPolicy, got str"
+    )
+    obs = engine.observe(np.arange(2))
+    _run(lambda: task_error(obs, SHEARED, np.eye(4)), ValueError, "T_sc_believed " + ORTHO + "1.00e-01")

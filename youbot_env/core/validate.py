@@ -334,7 +334,8 @@ def instance(x: Any, name: str, kind: type | tuple[type, ...]) -> Any:
     if not isinstance(x, kind):
         kinds = kind if isinstance(kind, tuple) else (kind,)
         expected = " or ".join(dict.fromkeys(k.__name__ for k in kinds))
-        raise TypeError(f"{name} must be a {expected}, got {type(x).__name__}")
+        article = "an" if expected[0] in "AEIOUaeiou" else "a"
+        raise TypeError(f"{name} must be {article} {expected}, got {type(x).__name__}")
     return x
 
 
