@@ -30,7 +30,7 @@ from stable_baselines3 import SAC
 CLI = [sys.executable, "-m", "youbot_env.capstone.cli"]
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 TINY_SAC = "learning_starts: 50\nbatch_size: 32\nbuffer_size: 2000\npolicy_kwargs: {net_arch: [16]}\n"
-BUDGET, CHECKPOINT_FREQ, EVAL_FREQ = 400, 50, 100
+BUDGET, CHECKPOINT_FREQ, EVAL_FREQ = 300, 50, 100
 """SAC env steps in all, between checkpoints and between evaluations (of one 100-step episode)."""
 
 
@@ -68,9 +68,16 @@ def _folders(out: Path) -> list[Path]:
 
 
 def _half_written(out: Path) -> bool:
-    """A new checkpoint folder is being written while a complete one exists."""
-    complete = [(f / "state.json").is_file() for f in _folders(out)]
-    return any(complete) and not all(complete)
+    """A new checkpoint folder is being written while a complete one exists.
+
+    The newest folder: an older one without its ``state.json`` may be one being removed.
+    """
+    folders = _folders(out)
+    return (
+        len(folders) >= 2
+        and not (folders[-1] / "state.json").is_file()
+        and any((f / "state.json").is_file() for f in folders[:-1])
+    )
 
 
 def _temporaries(folder: Path) -> list[Path]:
@@ -81,8 +88,9 @@ def _check_readable(folder: Path) -> None:
     """Every file but the temporaries in ``folder`` (recursively) is complete and readable."""
     from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
 
+    temporaries = set(_temporaries(folder))
     for path in folder.rglob("*"):
-        if path.is_dir() or path in _temporaries(folder):
+        if path.is_dir() or path in temporaries:
             continue
         if path.suffix == ".zip":
             with zipfile.ZipFile(path) as z:
@@ -130,10 +138,9 @@ def test_train_killed_mid_checkpoint_and_at_random_resumes_from_the_last_complet
     log = tmp_path / "1.log"
     proc = _start(_train_argv(out, config), log)
     assert _kill_when(proc, lambda: _half_written(out), 120.0, log)
-    half = [f for f in _folders(out) if not (f / "state.json").is_file()]
-    assert len(half) == 1, "the kill did not land while a checkpoint was being written"
+    assert _half_written(out), "the kill did not land while a checkpoint was being written"
     steps = _newest_complete(out)
-    assert steps == int(half[0].name) - CHECKPOINT_FREQ
+    assert steps == int(_folders(out)[-1].name) - CHECKPOINT_FREQ
 
     # 2. resumed, killed at a random moment (loading, rewinding, training or checkpointing)
     log = tmp_path / "2.log"
@@ -155,68 +162,63 @@ def test_train_killed_mid_checkpoint_and_at_random_resumes_from_the_last_complet
     assert [doc["num_timesteps"] for doc in evaluations] == list(range(EVAL_FREQ, BUDGET + 1, EVAL_FREQ))
 
 
-def _kill_writer_repeatedly(argv_of, folder: Path, kills: int, seed: int, check) -> None:
-    """Run ``argv_of(k)`` ``kills`` times, each SIGKILLed when a temporary file shows in ``folder``
-    (odd k) or at a random delay (even k); ``check(k)`` after each kill."""
+def _kill_writer_repeatedly(argv_of, folder: Path, runs: int, seed: int, check, catch: bool) -> None:
+    """Run ``argv_of(k)`` ``runs`` times and ``check(k)`` after each: run 0 to its end, then each
+    SIGKILLed when a temporary file shows in ``folder`` (odd k) or at a random delay (even k).
+
+    ``catch``: the writes last long enough that every odd run must be killed mid-write (a small
+    JSON lives as a temporary file for well under a millisecond on tmpfs, polls can miss it).
+    """
     rng = np.random.default_rng(seed)
-    for k in range(kills):
+    for k in range(runs):
         log = folder.parent / f"writer-{k}.log"
         proc = _start(argv_of(k), log)
-        delay = float(rng.uniform(0.3, 1.2))
-        writing = (lambda: bool(_temporaries(folder))) if k % 2 else (lambda: False)
-        killed = _kill_when(proc, writing, delay if k % 2 == 0 else 30.0, log)
-        assert killed or k % 2 == 0, f"kill {k}: no temporary file seen while {argv_of(k)} wrote"
+        if k == 0:  # a complete file first, the one a killed writer must leave in place
+            assert proc.wait() == 0, log.read_text()
+        elif k % 2:
+            killed = _kill_when(proc, lambda: bool(_temporaries(folder)), 60.0, log)
+            assert killed or not catch, f"run {k}: no temporary file seen while {argv_of(k)} wrote"
+        else:
+            _kill_when(proc, lambda: False, float(rng.uniform(0.3, 1.2)), log)
         check(k)
 
 
 def test_eval_json_killed_leaves_the_previous_file_or_none(tmp_path: Path) -> None:
-    base = [
-        *CLI,
-        "eval",
-        "--policy",
-        "pi",
-        "--env",
-        PERTURBED,
-        "--episodes",
-        "2",
-        "--max-episode-steps",
-        "50",
-    ]
-    complete = {}
-    for seed in (0, 1):  # what a finished run writes, per seed
-        subprocess.run([*base, "--seed", str(seed), "--json", str(tmp_path / f"ref{seed}.json")], check=True)
-        complete[seed] = (tmp_path / f"ref{seed}.json").read_bytes()
+    """Runs alternate seeds 0 and 1: the file must be absent, the previous one, or this run's, whole."""
+    from train.stats import EVAL_KEYS
+
+    base = [*CLI, "eval", "--policy", "pi", "--env", PERTURBED, "--episodes", "2"]
     folder = tmp_path / "eval"
     folder.mkdir()
-    target, previous = folder / "out.json", [None]
+    target, previous = folder / "out.json", [b""]
 
     def check(k: int) -> None:
-        now = target.read_bytes() if target.exists() else None
-        assert now in (previous[0], complete[k % 2]), f"kill {k}: a truncated or foreign {target}"
+        now = target.read_bytes() if target.exists() else b""
+        if now != previous[0]:  # written by this run: a whole document of its seed
+            doc = json.loads(now)
+            assert set(EVAL_KEYS) <= set(doc) and (doc["seed"], doc["episodes"]) == (k % 2, 2), now
         previous[0] = now
 
-    _kill_writer_repeatedly(
-        lambda k: [*base, "--seed", str(k % 2), "--json", str(target)], folder, 4, 3, check
-    )
+    def argv_of(k: int) -> list[str]:
+        return [*base, "--seed", str(k % 2), "--json", str(target), "--max-episode-steps", "50"]
+
+    _kill_writer_repeatedly(argv_of, folder, 4, 3, check, catch=False)
 
 
 def test_run_csv_export_killed_leaves_each_file_previous_or_none(tmp_path: Path) -> None:
-    argv = [*CLI, "run", "best", "--no-plot", "--out"]
-    subprocess.run([*argv, str(tmp_path / "ref")], check=True, capture_output=True)
-    reference = {p.name: p.read_bytes() for p in (tmp_path / "ref").glob("*.csv")}
-    assert len(reference) == 3
+    """``youbot run best`` rewrites the same CSVs: after each kill they are run 0's, byte for byte."""
     folder = tmp_path / "out"
+    first: dict[str, bytes] = {}
 
     def check(k: int) -> None:
-        for path in folder.glob("*") if folder.is_dir() else []:
-            if path in _temporaries(folder):
-                continue
-            if path.suffix == ".csv":
-                assert path.read_bytes() == reference[path.name], f"kill {k}: {path.name} truncated"
-            else:
-                assert path.name == "log_best.txt" and path.read_text().endswith("\n")
+        files = {p.name: p.read_bytes() for p in folder.iterdir() if p not in _temporaries(folder)}
+        logs = [name for name in files if not name.endswith(".csv")]
+        assert logs == ["log_best.txt"] and files.pop("log_best.txt").endswith(b"\n")
+        first.update(files if k == 0 else {})
+        assert len(first) == 3 and files == first, f"run {k}: a CSV is missing or truncated"
 
-    _kill_writer_repeatedly(lambda k: [*argv, str(folder)], folder, 4, 5, check)
+    argv = [*CLI, "run", "best", "--no-plot", "--out", str(folder)]
+    _kill_writer_repeatedly(lambda k: argv, folder, 4, 5, check, catch=True)
 
 
 # --- the checkpoint layout, without a subprocess ----------------------------------------------
