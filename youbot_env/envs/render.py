@@ -568,16 +568,21 @@ class HumanWindow:
     """A pygame window that shows rendered frames, for ``render_mode="human"``.
 
     Without a display (a headless server: no ``DISPLAY``, no Wayland), it degrades as
-    Gymnasium's pygame envs do: pygame falls back to SDL's invisible "offscreen" driver, the
-    frames are drawn there and paced as usual, and one warning (``NO_DISPLAY_WARNING``) says
-    nobody can see them. If SDL cannot start any video driver (e.g. ``SDL_VIDEODRIVER`` names
-    one that does not exist), the frames go to a plain off-screen surface, with the same warning.
-    No warning when ``SDL_VIDEODRIVER`` asks for a headless driver ("offscreen", "dummy").
+    Gymnasium's pygame envs do: pygame falls back to SDL's invisible "offscreen" driver and the
+    frames are drawn there and paced as usual; unlike them, one warning
+    (``NO_DISPLAY_WARNING``, through ``gymnasium.logger.warn``) says nobody can see them. If SDL
+    cannot start any video driver (e.g. ``SDL_VIDEODRIVER`` names one that does not exist), the
+    frames go to a plain off-screen surface, with the same warning. No warning when
+    ``SDL_VIDEODRIVER`` asks for a headless driver ("offscreen", "dummy").
 
     Args:
         width: window width, px (>= 1).
         height: window height, px (>= 1).
         fps: frame rate that ``show`` holds to, frames/s (>= 1).
+
+    Attributes:
+        on_display: True when the frames go to SDL's display surface (a window, or the
+            offscreen driver's), False when SDL started no video driver.
 
     Raises:
         PygameNotInstalled: pygame is missing.
