@@ -135,10 +135,13 @@ def test_train_killed_mid_checkpoint_and_at_random_resumes_from_the_last_complet
     config.write_text(TINY_SAC)
 
     # 1. killed while a checkpoint is being written: the previous one is complete, one interval back
-    log = tmp_path / "1.log"
-    proc = _start(_train_argv(out, config), log)
-    assert _kill_when(proc, lambda: _half_written(out), 120.0, log)
-    assert _half_written(out), "the kill did not land while a checkpoint was being written"
+    for attempt in range(3):  # again (resumed) if the write ended between the poll and the kill
+        log = tmp_path / f"1-{attempt}.log"
+        proc = _start(_train_argv(out, config, *(["--resume"] if attempt else [])), log)
+        assert _kill_when(proc, lambda: _half_written(out), 120.0, log)
+        if _half_written(out):
+            break
+    assert _half_written(out), "no kill landed while a checkpoint was being written"
     steps = _newest_complete(out)
     assert steps == int(_folders(out)[-1].name) - CHECKPOINT_FREQ
 
