@@ -288,3 +288,16 @@ def test_resuming_rewinds_evaluations_and_best_model_to_the_checkpoint(tmp_path:
     assert (out / "evaluations.jsonl").read_text() == "".join(lines[:2])
     assert (out / "best_model.zip").read_bytes() == b"best at 50"
     assert _temporaries(out) == []
+
+
+def test_an_on_policy_checkpoint_is_the_model_and_its_state(tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+
+    from train.train import newest_checkpoint, save_checkpoint
+
+    model = PPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=64, policy_kwargs={"net_arch": [8]})
+    model.num_timesteps = 64
+    folder = save_checkpoint(model, tmp_path, "ppo")
+    assert sorted(p.name for p in folder.iterdir()) == ["model.zip", "state.json"]
+    assert newest_checkpoint(tmp_path).num_timesteps == 64
+    assert PPO.load(tmp_path / "checkpoint" / "model.zip", device="cpu").num_timesteps == 64

@@ -30,13 +30,17 @@ _SUFFIX = ".tmp"
 """The end of ``atomic_path``'s temporary names: ``.<name>.<random>.tmp``."""
 
 
-def fsync_file(path: PathLike) -> None:
-    """Flush the data of the file ``path`` (written by anyone, closed or not) to disk."""
-    fd = os.open(path, os.O_RDONLY)
+def _fsync(path: PathLike, flags: int) -> None:
+    fd = os.open(path, flags)
     try:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def fsync_file(path: PathLike) -> None:
+    """Flush the data of the file ``path`` (written by anyone, closed or not) to disk."""
+    _fsync(path, os.O_RDONLY)
 
 
 def fsync_dir(path: PathLike) -> None:
@@ -44,14 +48,8 @@ def fsync_dir(path: PathLike) -> None:
 
     A no-op where folders cannot be opened (no ``os.O_DIRECTORY``: Windows).
     """
-    flag = getattr(os, "O_DIRECTORY", None)
-    if flag is None:
-        return
-    fd = os.open(path, os.O_RDONLY | flag)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    if hasattr(os, "O_DIRECTORY"):
+        _fsync(path, os.O_RDONLY | os.O_DIRECTORY)
 
 
 @contextmanager
