@@ -105,7 +105,7 @@ def test_help_explains_every_option_with_units():
         (["run", "best", "--k", "0"], "--k must be an integer >= 1"),
         (["run", "best", "--speed-limit", "-1"], "--speed-limit must be a finite number in (0, inf)"),
         (["run", "best", "--kp", "1", "2", "3"], "--kp takes 1 or 6 values"),
-        (["run", "best", "--kp", "nan"], "Kp must be finite"),
+        (["run", "best", "--ki", "-1"], "--ki must be a finite number in [0, inf), got -1.0"),
         (["run", "best", "--cube-initial", "9", "0", "0"], "cube_initial is out of reach"),
         (["run", "best", "--cube-initial", "0", "-1", "0"], "overlap"),
         (["run", "best", "--config", "/nonexistent.yml"], "no such file"),

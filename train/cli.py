@@ -23,9 +23,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .config import ALGOS, load_hyperparams, positive_int
+from youbot_env.capstone.arguments import finite_float, writable_file, writable_folder
+from youbot_env.core import validate as checks
+
+from .config import ALGOS, apply_overrides, check_keys, load_hyperparams, positive_int
 from .envs import check_env_id
-from .evaluate import evaluate, run_episodes
+from .evaluate import check_policy, evaluate, run_episodes
 from .models import load_policy, require_rl, write_json
 from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
 
@@ -47,19 +50,54 @@ step kernel takes ~18 s of it and the PI kernel ~12 s. A learned model's first e
 compiles nothing more. The engine's own notice is not repeated (one notice per process)."""
 
 
+SEED_MAX: int = 2**32 - 1
+"""The largest seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
+
+
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    return {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
+    if args.max_episode_steps is None:
+        return {}
+    return {"max_episode_steps": positive_int(args.max_episode_steps, "--max-episode-steps")}
+
+
+def _require_rl(torch_threads: int | None) -> None:
+    """``require_rl``, its ImportError (the ``rl`` extra is not installed) as a one-line ValueError."""
+    try:
+        require_rl(torch_threads)
+    except ImportError as exc:
+        raise ValueError(str(exc)) from None
+
+
+def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> None:
+    """Check every ``youbot train`` argument that needs neither SB3 nor an env (before torch loads)."""
+    check_env_id(args.env, "--env")
+    if checks.integer(args.seed, "--seed", low=0) > SEED_MAX:
+        raise ValueError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
+    positive_int(args.torch_threads, "--torch-threads")
+    for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs)):
+        if value is not None:
+            positive_int(value, flag)
+    for flag in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+        if getattr(args, flag) is not None:
+            positive_int(getattr(args, flag), "--" + flag.replace("_", "-"))
+    if args.residual_scale is not None:
+        checks.number(args.residual_scale, "--residual-scale", low=0.0, open_low=True)
+    _env_overrides(args)
+    writable_folder(args.out, "--out")
+    apply_overrides(load_hyperparams(args.algo, args.env, args.config), overrides)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """``youbot train``: plan the run, write its files, train, report."""
-    require_rl(args.torch_threads)
+    """``youbot train``: check the arguments, plan the run, write its files, train, report."""
+    overrides = {key: getattr(args, flag) for flag, key in TRAIN_FLAGS.items()}
+    _check_train_args(args, overrides)
+    _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
-    overrides = {key: getattr(args, flag) for flag, key in TRAIN_FLAGS.items()}
     run = plan_run(
         args.algo, args.env, args.seed, args.out, args.config, overrides, _env_overrides(args), args.resume
     )
+    check_keys(run.algo, run.hp)
     write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
     progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
     result = train(run, progress_bar=progress and not args.no_progress_bar)
@@ -71,16 +109,37 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_eval(args: argparse.Namespace) -> int:
-    """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``)."""
+def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
+    """(policies, episodes) of ``youbot eval`` after checking every argument (nothing runs before)."""
     episodes = positive_int(args.episodes, "--episodes")
+    checks.integer(args.seed, "--seed", low=0)
+    check_env_id(args.env, "--env")
+    _env_overrides(args)
     specs = args.compare or ([args.policy] if args.policy else [])
     if not specs:
         raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
+    for spec in specs:
+        check_policy(spec, "--compare" if args.compare else "--policy")
     if args.compare and args.out is None:
         raise ValueError("--compare needs --out FILE.png")
+    if args.compare and (args.export_csv or args.video):
+        raise ValueError("--export-csv and --video record one --policy, not --compare")
+    if args.out is not None and not args.compare:
+        raise ValueError("--out FILE.png is the plot of --compare; give --json FILE for --policy")
+    writable_file(args.json, "--json")
+    writable_file(args.out, "--out")
+    writable_folder(args.export_csv, "--export-csv")
+    writable_folder(args.video, "--video")
+    if args.video is not None and importlib.util.find_spec("moviepy") is None:
+        raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
+    return specs, episodes
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``)."""
+    specs, episodes = _check_eval_args(args)
     if any(spec != "pi" for spec in specs):
-        require_rl(torch_threads=1)  # see require_rl
+        _require_rl(torch_threads=1)  # see require_rl
     record = (None, None) if args.compare else (args.export_csv, args.video)
     results = _timed_evaluations(specs, args.env, episodes, args.seed, _env_overrides(args), *record)
     docs = [doc for doc, _ in results]
@@ -146,7 +205,7 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument("--eval-freq", type=int, help="env steps between evaluations")
     t.add_argument("--eval-episodes", type=int, help="episodes per evaluation (held-out seeds)")
     t.add_argument("--checkpoint-freq", type=int, help="env steps between checkpoints")
-    t.add_argument("--residual-scale", type=float, help="ResidualPI residual_scale")
+    t.add_argument("--residual-scale", type=finite_float, help="ResidualPI residual_scale")
     t.add_argument("--max-episode-steps", type=int, help="truncate episodes (smoke tests)")
     t.add_argument("--no-progress-bar", action="store_true", help="no SB3 progress bar")
     t.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads")
@@ -158,12 +217,13 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "eval",
         help="evaluate the PI controller or a trained residual agent",
         description="Roll out --policy (pi or a model zip from youbot train) for --episodes "
-        "episodes (episode i uses seed --seed + i); print success rate (95%% Wilson interval), "
+        "episodes (episode i uses seed --seed + i); print success rate (95 % Wilson interval), "
         "tracking error and joint-limit contacts; or --compare several policies into a PNG.",
         formatter_class=fmt,
     )
-    e.add_argument("--policy", help="pi, or PATH.zip written by youbot train")
-    e.add_argument("--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, PATH.zip...)")
+    which = e.add_mutually_exclusive_group()
+    which.add_argument("--policy", help="pi, or PATH.zip written by youbot train")
+    which.add_argument("--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, PATH.zip...)")
     e.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
     e.add_argument("--episodes", type=int, default=20, help="number of episodes")
     e.add_argument("--seed", type=int, default=0, help="seed of the first episode")

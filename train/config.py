@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from youbot_env.core import validate as checks
+
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
 """The SB3 algorithms ``youbot train`` offers; each has ``train/<algo>.yml``."""
 OFF_POLICY: frozenset[str] = frozenset({"sac", "td3"})
@@ -67,7 +69,8 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
             ``default`` and then its ``env_id`` mappings are merged in.
 
     Raises:
-        ValueError: an unknown algo, or a config file that is not a mapping.
+        ValueError: an unknown algo, or a config file that is a folder, empty, not YAML or not a
+            mapping (``capstone.arguments.read_mapping``).
         FileNotFoundError: a missing config file.
     """
     import yaml
@@ -78,22 +81,71 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
     hp = merge(dict(table.get("default", {})), table.get(env_id, {}))
     if config is None:
         return hp
-    if not config.is_file():
-        raise FileNotFoundError(f"--config: no such file: {config}")
-    extra = yaml.safe_load(config.read_text()) or {}
-    if not isinstance(extra, dict):
-        raise ValueError(f"--config {config}: expected a mapping of hyperparameters")
+    from youbot_env.capstone.arguments import read_mapping
+
+    extra = read_mapping(config, "--config")
     if is_table(extra):
         extra = merge(dict(extra.get("default") or {}), extra.get(env_id) or {})
     return merge(hp, extra)
 
 
 def apply_overrides(hp: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """``hp`` with the non-None ``overrides`` on top, and ``COUNTS`` checked (ValueError naming the key)."""
+    """``hp`` with the non-None ``overrides`` on top, ``COUNTS`` and the ``EXTRA_KEYS`` values checked.
+
+    Raises:
+        TypeError, ValueError: a value of the wrong kind or range; the message names the key.
+    """
     out = {**hp, **{k: v for k, v in overrides.items() if v is not None}}
     for key in COUNTS:
         out[key] = positive_int(out.get(key, 1), key)
+    check_extras(out)
     return out
+
+
+def check_extras(hp: Mapping[str, Any]) -> None:
+    """Check the values of the ``EXTRA_KEYS`` in ``hp`` (the residual ones with ``ResidualPI``'s check).
+
+    Raises:
+        TypeError: a value of the wrong kind (a string for a number...).
+        ValueError: a value out of range, naming the key, what came and what is allowed.
+    """
+    for key in ("actor_init_scale", "init_log_std"):
+        if key in hp:
+            checks.number(hp[key], key)
+    if "action_noise_sigma" in hp:
+        checks.number(hp["action_noise_sigma"], "action_noise_sigma", low=0.0)
+    if hp.get("task_weight") is not None:
+        checks.number(hp["task_weight"], "task_weight", low=0.0)
+    if "actor_warmup" in hp:
+        checks.integer(hp["actor_warmup"], "actor_warmup", low=0)
+    if not isinstance(hp.get("env_kwargs") or {}, dict):
+        raise TypeError(f"env_kwargs must be a mapping of env arguments, got {hp['env_kwargs']!r}")
+    from agents.residual import check_residual_args
+
+    scale = checks.number(hp.get("residual_scale", 0.2), "residual_scale", low=0.0, open_low=True)
+    space = hp.get("residual_space") or "twist"  # empty: the env's control mode, checked with the env
+    try:
+        check_residual_args(scale, space, space, hp.get("residual_reward", "task"))
+    except ValueError as exc:  # its names are ResidualPI's arguments: say which hyperparameters
+        raise ValueError(f"residual_space / residual_reward: {exc}") from None
+
+
+def check_keys(algo: str, hp: Mapping[str, Any]) -> None:
+    """ValueError unless every key of ``hp`` is an ``EXTRA_KEYS`` one or an argument of the SB3 class.
+
+    Imports Stable-Baselines3 (``models.algo_class``); call it once SB3 is known to be installed.
+    """
+    import inspect
+
+    from .models import algo_class
+
+    taken = {p for p in inspect.signature(algo_class(algo)).parameters if not p.startswith("_")} - {"env"}
+    unknown = sorted(set(hp) - taken - EXTRA_KEYS)
+    if unknown:
+        raise ValueError(
+            f"unknown {algo} hyperparameters {unknown}; allowed: the arguments of "
+            f"stable_baselines3.{algo.upper()} ({', '.join(sorted(taken))}) and {sorted(EXTRA_KEYS)}"
+        )
 
 
 def is_table(doc: Mapping[str, Any]) -> bool:
@@ -118,6 +170,8 @@ __all__ = [
     "EXTRA_KEYS",
     "OFF_POLICY",
     "apply_overrides",
+    "check_extras",
+    "check_keys",
     "is_table",
     "load_hyperparams",
     "merge",

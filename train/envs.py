@@ -12,21 +12,41 @@ from pathlib import Path
 from typing import Any
 
 
-def check_env_id(env_id: str) -> None:
-    """Raise ``ValueError`` naming ``env_id`` and the youbot ids if Gymnasium does not know it."""
+def check_env_id(env_id: str, flag: str = "env_id") -> None:
+    """Raise ``ValueError`` unless ``env_id`` is a Gymnasium id of one of this package's envs.
+
+    ``"module:id"`` imports the module first, as ``gym.make`` does; the id's entry point must be a
+    ``youbot_env`` class (the evaluation and the residual wrapper drive the youbot engine).
+
+    Args:
+        env_id: the id to check.
+        flag: the argument's name in the message (``--env`` on the command line).
+
+    Raises:
+        TypeError: ``env_id`` is not a string.
+        ValueError: Gymnasium does not know the id, or its env is not a youbot env; the message
+            lists the youbot ids.
+    """
     import gymnasium as gym
 
     import youbot_env
 
+    allowed = ", ".join(youbot_env.ENV_IDS)
+    if not isinstance(env_id, str):
+        raise TypeError(
+            f"{flag} must be a youbot env id ({allowed}), got {env_id!r} ({type(env_id).__name__})"
+        )
     module, _, name = env_id.rpartition(":")
     try:
         if module:  # gym.make's "module:id" form imports the module first
             importlib.import_module(module)
-        gym.spec(name)
+        spec = gym.spec(name)
     except (gym.error.Error, ImportError) as exc:
-        raise ValueError(
-            f"unknown env id {env_id!r} ({exc}); youbot ids: {', '.join(youbot_env.ENV_IDS)}"
-        ) from None
+        raise ValueError(f"{flag}: unknown env id {env_id!r} ({exc}); youbot ids: {allowed}") from None
+    entry = spec.entry_point
+    where = entry.split(":")[0] if isinstance(entry, str) else getattr(entry, "__module__", "")
+    if where.split(".")[0] != "youbot_env":
+        raise ValueError(f"{flag} must be a youbot env id ({allowed}), got {env_id!r} (an env of {where})")
 
 
 def is_native(env_id: str) -> bool:

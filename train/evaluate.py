@@ -21,15 +21,16 @@ Example:
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import positive_int
+from .config import ALGOS, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
-from .models import load_predictor, residual_of
+from .models import SIDECAR, load_predictor, read_sidecar, residual_of
 from .stats import EpisodeStats, summarize
 
 Array = NDArray[np.float64]
@@ -240,6 +241,74 @@ def run_episodes(
     return run_one_by_one(model, meta, env_id, env_kwargs, episodes, seed, record_dir, video_dir)
 
 
+MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
+"""Entries every SB3 model zip holds (its settings and the policy's weights)."""
+
+
+def check_policy(spec: Any, flag: str = "policy") -> None:
+    """Check that ``spec`` is ``"pi"`` or a model zip written by ``youbot train``, without loading it.
+
+    A model is an SB3 zip (``MODEL_ENTRIES``) with a readable ``model.json`` sidecar naming a
+    known algo, a mapping of env kwargs and valid ``ResidualPI`` arguments.
+
+    Args:
+        spec: ``"pi"`` or the model zip's path.
+        flag: the argument's name in the messages (``--policy`` on the command line).
+
+    Raises:
+        TypeError: ``spec`` is not a string.
+        FileNotFoundError: no such file, or no sidecar.
+        ValueError: a folder, not a zip, a zip that is not an SB3 model, or a bad sidecar.
+    """
+    if not isinstance(spec, str):
+        raise TypeError(
+            f"{flag} must be 'pi' or the path of a model zip, got {spec!r} ({type(spec).__name__})"
+        )
+    if spec == "pi":
+        return
+    path = Path(spec)
+    if path.is_dir():
+        raise ValueError(
+            f"{flag} must be 'pi' or a model zip written by youbot train, got the folder {spec!r}"
+        )
+    if path.is_file() and not _is_model_zip(path):
+        raise ValueError(
+            f"{flag} {spec}: not a model zip written by youbot train (no SB3 {sorted(MODEL_ENTRIES)})"
+        )
+    try:
+        meta = read_sidecar(path)
+    except (ValueError, TypeError) as exc:  # not JSON, or not a mapping
+        raise ValueError(f"{flag} {spec}: its {SIDECAR} is not a JSON mapping ({exc})") from None
+    _check_sidecar(meta, f"{flag} {spec}: {SIDECAR}")
+
+
+def _is_model_zip(path: Path) -> bool:
+    """True when ``path`` is a zip file holding the ``MODEL_ENTRIES`` of an SB3 model."""
+    if not zipfile.is_zipfile(path):
+        return False
+    with zipfile.ZipFile(path) as z:
+        return set(z.namelist()) >= MODEL_ENTRIES
+
+
+def _check_sidecar(meta: dict[str, Any], where: str) -> None:
+    """ValueError naming ``where`` unless the sidecar's algo, env kwargs and residual arguments are valid."""
+    from agents.residual import check_residual_args
+
+    if meta.get("algo") not in ALGOS:
+        raise ValueError(f"{where} names algo {meta.get('algo')!r}, expected one of {ALGOS}")
+    if not isinstance(meta.get("env_kwargs", {}), dict):
+        raise ValueError(f"{where}: env_kwargs must be a mapping, got {meta['env_kwargs']!r}")
+    try:
+        r = residual_of(meta)
+    except (KeyError, TypeError, ValueError) as exc:
+        what = f"{exc.args[0]!r} is missing" if isinstance(exc, KeyError) else str(exc)
+        raise ValueError(f"{where} must give residual_scale (a number) and space: {what}") from None
+    try:  # the space's own check: the env's control mode is checked when the env is built
+        check_residual_args(r["residual_scale"], r["space"], r["space"], r["reward"])
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
 def evaluate(
     spec: str,
     env_id: str,
@@ -264,11 +333,13 @@ def evaluate(
         batched: False runs one by one even without recording (the same episodes).
 
     Raises:
-        ValueError: fewer than one episode, an unknown env id, or a bad policy file.
+        ValueError: fewer than one episode, an env id that is not a youbot env's, or a policy
+            file that is not a model of ``youbot train`` (``check_policy``).
         FileNotFoundError: a missing model zip or sidecar.
     """
     positive_int(episodes, "episodes")
     check_env_id(env_id)
+    check_policy(spec)
     model, meta = load_predictor(spec)
     kwargs = {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
@@ -276,7 +347,9 @@ def evaluate(
 
 
 __all__ = [
+    "MODEL_ENTRIES",
     "agent_of",
+    "check_policy",
     "evaluate",
     "grasp_error",
     "run_batched",

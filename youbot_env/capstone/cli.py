@@ -1,7 +1,8 @@
 """The ``youbot`` command: ``run`` the capstone cases, ``check`` a Scene 6 CSV.
 
 ``eval`` and ``train`` (residual RL) are added by ``agents``/``train`` when installed.
-Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line.
+Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line, found
+before anything is simulated or compiled (``capstone.arguments``).
 
 The first ``run`` / ``check`` after an install compiles the numba kernels (numba's cache keeps
 them); each says so on stderr before it starts (``core.first_run``), and ``run`` reports the
@@ -25,11 +26,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env import __version__
+from youbot_env.capstone import arguments
+from youbot_env.capstone.arguments import EXPECTED_ERRORS, OneLineParser, finite_float
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import CASES, INITIAL_CONFIG, Case, get_case
 from youbot_env.core.control import JOINT_LIMIT_METHODS, Controller
 from youbot_env.core.params import DT, GRASP_PITCH, JOINT_LIMITS, SPEED_LIMIT, STANDOFF_HEIGHT, JointLimits
 from youbot_env.core.task import Task, grasp_frames
+from youbot_env.core.trajectory import METHODS, MIN_GRIPPER_TIME, TIME_SCALING_PEAK_RATE
 
 if TYPE_CHECKING:
     from youbot_env.capstone.simulate import Rollout
@@ -52,14 +56,8 @@ CONFIG_KEYS = {
 """Keys accepted by ``youbot run --config FILE`` (YAML or JSON), beside the command-line ones."""
 
 
-def _triplet(name: str) -> Callable[[str], float]:
-    def parse(s: str) -> float:
-        try:
-            return float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} takes numbers, got {s!r}") from None
-
-    return parse
+_XYT = ("X", "Y", "THETA")
+"""Metavars of a cube pose on the command line."""
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -79,7 +77,7 @@ def build_parser(*, plugins: bool = True) -> argparse.ArgumentParser:
             out when the command line starts with ``run`` or ``check``, which cannot reach them).
     """
     fmt = _HelpFormatter
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="youbot",
         description="KUKA youBot mobile-manipulation capstone: run the cases, check CSVs, "
         "evaluate and train policies.",
@@ -106,14 +104,14 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     )
     r.add_argument("case", help=f"one of: {', '.join(CASES)}")
     r.add_argument("--out", type=Path, default=Path("runs"), help="output directory")
-    r.add_argument("--cube-initial", nargs=3, type=_triplet("--cube-initial"), metavar=("X", "Y", "THETA"),
+    r.add_argument("--cube-initial", nargs=3, type=finite_float, metavar=_XYT,
                    help="cube start pose: x (m), y (m), yaw (rad); default from the case")  # fmt: skip
-    r.add_argument("--cube-goal", nargs=3, type=_triplet("--cube-goal"), metavar=("X", "Y", "THETA"),
+    r.add_argument("--cube-goal", nargs=3, type=finite_float, metavar=_XYT,
                    help="cube goal pose: x (m), y (m), yaw (rad); default from the case")  # fmt: skip
-    r.add_argument("--kp", nargs="+", type=float, metavar="KP",
+    r.add_argument("--kp", nargs="+", type=finite_float, metavar="KP",
                    help="proportional gain, 1/s: one value for all six twist components or six "
                    "values (omega_x, omega_y, omega_z, v_x, v_y, v_z); default from the case")  # fmt: skip
-    r.add_argument("--ki", nargs="+", type=float, metavar="KI",
+    r.add_argument("--ki", nargs="+", type=finite_float, metavar="KI",
                    help="integral gain, 1/s^2: one or six values; default from the case")  # fmt: skip
     r.add_argument("--no-joint-limits", action="store_true", help="ignore the joint-limit table")
     r.add_argument("--joint-limit-method", choices=[m for m in JOINT_LIMIT_METHODS if m != "none"],
@@ -126,7 +124,7 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
                    "speed scaling, integral clip; capstone: the report's plain pinv without them "
                    "(default: capstone with --joint-limit-method seed, improved otherwise)")  # fmt: skip
     r.add_argument("--k", type=int, default=1, help="control steps (and reference rows) per 0.01 s")
-    r.add_argument("--speed-limit", type=float, default=SPEED_LIMIT,
+    r.add_argument("--speed-limit", type=finite_float, default=SPEED_LIMIT,
                    help="elementwise wheel and joint speed bound, rad/s")  # fmt: skip
     r.add_argument("--no-plot", action="store_true", help="skip the Xerr PNG")
     r.add_argument("--config", type=Path, metavar="FILE",
@@ -149,15 +147,15 @@ def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("file", type=Path, help="Scene 6 CSV")
-    c.add_argument("--cube-initial", nargs=3, type=_triplet("--cube-initial"), metavar=("X", "Y", "THETA"),
+    c.add_argument("--cube-initial", nargs=3, type=finite_float, metavar=_XYT,
                    help="cube start pose: x (m), y (m), yaw (rad); default: the JSON sidecar, "
                    "else the capstone's (1, 0, 0)")  # fmt: skip
-    c.add_argument("--cube-goal", nargs=3, type=_triplet("--cube-goal"), metavar=("X", "Y", "THETA"),
+    c.add_argument("--cube-goal", nargs=3, type=finite_float, metavar=_XYT,
                    help="cube goal pose: x (m), y (m), yaw (rad); default: the JSON sidecar, "
                    "else the capstone's (0, -1, -pi/2)")  # fmt: skip
-    c.add_argument("--speed-limit", type=float, default=SPEED_LIMIT,
+    c.add_argument("--speed-limit", type=finite_float, default=SPEED_LIMIT,
                    help="speed bound the CSV must respect between rows, rad/s")  # fmt: skip
-    c.add_argument("--dt", type=float, default=DT, help="time between rows, s")
+    c.add_argument("--dt", type=finite_float, default=DT, help="time between rows, s")
     c.add_argument("--json", type=Path, metavar="FILE", help="also write the verdict as JSON")
     c.set_defaults(func=cmd_check)
 
@@ -171,33 +169,49 @@ def _add_plugins(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     train_cli.add_subcommands(sub, fmt)
 
 
+def _vector(n: int) -> Callable[[Any, str], Any]:
+    return lambda value, name: checks.as_array(value, name, (n,), batch=False)
+
+
+def _above(low: float, *, open_low: bool = True) -> Callable[[Any, str], Any]:
+    return lambda value, name: checks.number(value, name, low=low, open_low=open_low)
+
+
+_CONFIG_CHECKS: dict[str, Callable[[Any, str], Any]] = {
+    "initial_config": _vector(12),
+    "grasp_pitch": lambda value, name: checks.number(value, name),
+    "standoff_height": _above(0.0),
+    "trajectory_method": lambda value, name: checks.choice(value, name, METHODS),
+    "time_scaling": lambda value, name: checks.choice(value, name, TIME_SCALING_PEAK_RATE),
+    "max_linear_speed": _above(0.0),
+    "max_angular_speed": _above(0.0),
+    "min_duration": _above(0.0),
+    "gripper_time": _above(MIN_GRIPPER_TIME, open_low=False),
+    "joint_limits_lower": _vector(5),
+    "joint_limits_upper": _vector(5),
+    "rcond": _above(0.0),
+}
+"""The check of each ``CONFIG_KEYS`` value (the ranges the functions it goes to accept)."""
+
+
 def _load_config(path: Path | None) -> dict[str, Any]:
+    """The checked ``--config`` mapping (empty without ``--config``); errors name the file and key."""
     if path is None:
         return {}
-    if not path.is_file():
-        raise FileNotFoundError(f"--config: no such file: {path}")
-    text = path.read_text()
-    if path.suffix == ".json":
-        data = json.loads(text)
-    else:
-        import yaml
-
-        data = yaml.safe_load(text)
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ValueError(f"--config {path}: expected a mapping of keys to values")
+    data = arguments.read_mapping(path, "--config")
     unknown = sorted(set(data) - set(CONFIG_KEYS))
     if unknown:
         raise ValueError(f"--config {path}: unknown keys {unknown}; allowed: {sorted(CONFIG_KEYS)}")
-    return data
+    return {key: _CONFIG_CHECKS[key](value, f"--config {path}: {key}") for key, value in data.items()}
 
 
 def _gain(values: list[float] | None, default: float, name: str) -> Any:
     if values is None:
         return default
     if len(values) not in (1, 6):
-        raise ValueError(f"{name} takes 1 or 6 values, got {len(values)}")
+        raise ValueError(f"{name} takes 1 or 6 values, got {len(values)}: {values}")
+    for v in values:
+        checks.number(v, name, low=0.0)
     return values[0] if len(values) == 1 else np.array(values)
 
 
@@ -291,6 +305,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _setup_run(args: argparse.Namespace) -> RunSetup:
     """Validate the command line and ``--config`` and build the task and controller."""
     case = get_case(args.case)
+    arguments.writable_folder(args.out, "--out")
     cfg = _load_config(args.config)
     if not isinstance(args.k, int) or args.k < 1:
         raise ValueError(f"--k must be an integer >= 1, got {args.k}")
@@ -409,18 +424,18 @@ def _max_after_segment1(rollout: Rollout) -> float:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """``youbot check``: judge any Scene 6 CSV with the cube model."""
-    from youbot_env.capstone.check_csv import check_file
+    from youbot_env.capstone.check_csv import judge, read_input
     from youbot_env.core.first_run import mark_compiled, notice_compile
 
     speed_limit, dt = checks.positive(args.speed_limit, "--speed-limit"), checks.positive(args.dt, "--dt")
-    notice_compile("youbot check", COMPILE_SECONDS["youbot check"])
-    report = check_file(
+    arguments.writable_file(args.json, "--json")
+    data = read_input(
         args.file,
         cube_initial=tuple(args.cube_initial) if args.cube_initial else None,
         cube_goal=tuple(args.cube_goal) if args.cube_goal else None,
-        speed_limit=speed_limit,
-        dt=dt,
     )
+    notice_compile("youbot check", COMPILE_SECONDS["youbot check"])
+    report = judge(data, speed_limit=speed_limit, dt=dt)
     mark_compiled("youbot check")
     print(report.text())
     if args.json:
@@ -441,9 +456,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, FileNotFoundError, IsADirectoryError) as exc:
-        print(f"youbot: error: {exc}", file=sys.stderr)
-        return 2
+    except EXPECTED_ERRORS as exc:
+        return arguments.fail("youbot", exc)
 
 
 def console() -> int:

@@ -197,8 +197,9 @@ def read_rows(path: PathLike, ncols: int, name: str | None = None, *, allow_nonf
 
     Raises:
         FileNotFoundError: ``path`` does not exist (the message holds the path).
-        ValueError: the file is empty, or a row has the wrong number of columns, a token that is
-            not a number, or a nan / inf; the message names the 1-based row and column.
+        ValueError: ``path`` is a folder or not UTF-8 text (a binary file), the file is empty, or
+            a row has the wrong number of columns, a token that is not a number, or a nan / inf;
+            the message names the 1-based row and column.
     """
     p = Path(path)
     label = name if name is not None else p.name
@@ -206,6 +207,12 @@ def read_rows(path: PathLike, ncols: int, name: str | None = None, *, allow_nonf
         text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise FileNotFoundError(errno.ENOENT, f"{label}: no such file", str(p)) from None
+    except IsADirectoryError:
+        raise ValueError(f"{label}: is a folder, expected a CSV file of {ncols} columns") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{label}: not a text CSV (byte {exc.start} is not UTF-8), expected rows of {ncols} numbers"
+        ) from None
     lines = text.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()

@@ -1,0 +1,174 @@
+"""Checks of the ``youbot`` commands' arguments, shared by ``run``, ``check``, ``eval`` and ``train``.
+
+Every command checks its whole command line (numbers, names, input files, output places) before
+it simulates or compiles anything, and a bad argument ends it with exit code 2 and one line:
+
+- argparse's own errors (a non-number, an unknown choice, a wrong count of values) through
+  ``OneLineParser`` as ``youbot run: error: argument --kp: ...``;
+- the checks of ``core.validate`` and of the functions the command calls as
+  ``youbot: error: ...`` (``main`` catches ``EXPECTED_ERRORS`` and prints ``one_line(exc)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, NoReturn
+
+import yaml
+
+from youbot_env.core import validate as checks
+
+EXPECTED_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError,
+    TypeError,
+    OSError,
+    yaml.YAMLError,
+    MemoryError,
+)
+"""What bad input raises (OSError: files; MemoryError: a batch too large to allocate); other
+exceptions are programming errors and keep their traceback."""
+
+
+def one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line (YAML's errors span several), ``out of memory`` said for MemoryError."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return f"out of memory: {text}" if isinstance(exc, MemoryError) else text
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line: ``PROG: error: MESSAGE (see PROG --help)``."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print the error on one line to stderr and exit with code 2 (argparse's code)."""
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def finite_float(text: str) -> float:
+    """An argparse ``type``: ``text`` as a finite number (NaN, inf and non-numbers are refused).
+
+    Raises:
+        argparse.ArgumentTypeError: ``text`` is not a finite number (argparse names the flag).
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def _can_create_in(path: Path, flag: str) -> None:
+    """ValueError unless a file can be created in the nearest existing folder of ``path``.
+
+    A real probe (a temporary file, removed at once): permission bits say nothing to root, and
+    /proc or /sys refuse files whatever the bits say.
+    """
+    folder = next((a for a in (path, *path.parents) if a.exists()), Path("."))
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{flag}: cannot write under {str(folder)!r}: {exc.strerror or exc}") from None
+
+
+def writable_file(path: Path | None, flag: str) -> Path | None:
+    """``path`` after checking a file can be written there (``core.validate.output_path``, then a probe).
+
+    Raises:
+        ValueError: ``path`` is a folder, lies under a regular file, or its folder refuses files.
+    """
+    if path is None:
+        return None
+    p = checks.output_path(path, flag)
+    _can_create_in(p.parent, flag)
+    return p
+
+
+def writable_folder(path: Path | None, flag: str) -> Path | None:
+    """``path`` after checking it is, or can be made, a folder that takes files.
+
+    Raises:
+        ValueError: ``path`` is a regular file or lies under one, or its folder refuses files.
+    """
+    if path is None:
+        return None
+    p = Path(path)
+    above = next((a for a in (p, *p.parents) if a.exists()), Path("."))
+    if not above.is_dir():
+        what = "is a file" if above == p else f"lies under the file {str(above)!r}"
+        raise ValueError(f"{flag} must be a folder, got {str(p)!r}, which {what}")
+    _can_create_in(p, flag)
+    return p
+
+
+def input_file(path: Path, flag: str) -> Path:
+    """``path`` after checking it is an existing regular file.
+
+    Raises:
+        FileNotFoundError: nothing there.
+        ValueError: a folder (or another non-file) there.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"{flag}: no such file: {str(p)!r}")
+    if not p.is_file():
+        raise ValueError(f"{flag} must be a file, got the folder {str(p)!r}")
+    return p
+
+
+def read_mapping(path: Path, flag: str) -> dict[str, Any]:
+    """The mapping in a YAML or JSON (``.json``) file given by ``flag``.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: a folder, an empty file, bytes that are not UTF-8 text, a syntax error, or a
+            document that is not a mapping with string keys; the message names ``flag`` and the file.
+    """
+    p = input_file(path, flag)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{flag} {p}: not a text file (bytes that are not UTF-8)") from None
+    if not text.strip():
+        raise ValueError(f"{flag} {p}: file is empty, expected a mapping of keys to values")
+    try:
+        data = json.loads(text) if p.suffix == ".json" else yaml.safe_load(text)
+    except (ValueError, yaml.YAMLError) as exc:
+        kind = "JSON" if p.suffix == ".json" else "YAML"
+        raise ValueError(f"{flag} {p}: not valid {kind}: {_syntax_error(exc)}") from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) for k in data):
+        raise ValueError(f"{flag} {p}: expected a mapping of keys to values, got {type(data).__name__}")
+    return data
+
+
+def _syntax_error(exc: Exception) -> str:
+    """A JSON or YAML syntax error in short: YAML's as ``line L, column C: PROBLEM``."""
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem_mark is not None:
+        mark = exc.problem_mark
+        return f"line {mark.line + 1}, column {mark.column + 1}: {exc.problem}"
+    return one_line(exc)
+
+
+def fail(prog: str, exc: BaseException) -> int:
+    """Print ``prog: error: MESSAGE`` for a bad-input exception on stderr; return exit code 2."""
+    print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+    return 2
+
+
+__all__ = [
+    "EXPECTED_ERRORS",
+    "OneLineParser",
+    "fail",
+    "finite_float",
+    "input_file",
+    "one_line",
+    "read_mapping",
+    "writable_file",
+    "writable_folder",
+]
