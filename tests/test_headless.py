@@ -101,10 +101,11 @@ def headless() -> dict:
 
 @pytest.mark.skipif(sys.platform != "linux", reason="a Linux machine without DISPLAY has no display")
 @pytest.mark.parametrize("env_id", youbot_env.ENV_IDS)
-def test_gymnasium_check_env_passes_with_only_the_box_notice_and_one_display_warning(headless, env_id):
-    # check_env builds each render mode through the spec: the "human" one warns once, as documented.
+def test_gymnasium_check_env_passes_with_only_the_box_notice(headless, env_id):
+    # check_env builds, resets and renders each render mode through the spec; "human" warns only
+    # at a step (HumanWindow.warn_unseen), so the checker sees Gymnasium's own notices alone.
     boxes = 3 if env_id == "YoubotPickAndPlaceGoal-v0" else 1  # the Dict's observation and two goals
-    assert headless["gymnasium"][env_id] == BOX_NOTICES * boxes + [NO_DISPLAY]
+    assert headless["gymnasium"][env_id] == BOX_NOTICES * boxes
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="a Linux machine without DISPLAY has no display")

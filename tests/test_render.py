@@ -207,6 +207,9 @@ HUMAN_WINDOW_HEADLESS = """
         window = HumanWindow(64, 48, fps=1000)
         window.show(frame)
         window.show(frame[::2, ::2])
+        print(len(caught))  # nothing yet: the env warns at its first step
+        window.warn_unseen()
+        window.warn_unseen()
         window.close()
     print(window.on_display)
     for w in caught:
@@ -240,7 +243,7 @@ NO_DISPLAY = (
 def test_human_window_without_display_draws_off_screen_with_one_warning(driver, on_display, where, sdl):
     out = run_python(HUMAN_WINDOW_HEADLESS, SDL_VIDEODRIVER=driver)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.splitlines() == [on_display, NO_DISPLAY.format(where=where, sdl=sdl)]
+    assert out.stdout.splitlines() == ["0", on_display, NO_DISPLAY.format(where=where, sdl=sdl)]
 
 
 def test_human_window_runs_on_the_dummy_driver():

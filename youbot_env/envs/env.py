@@ -351,6 +351,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         reward = self._reward(res.reward.item(0), info)
         if self.render_mode == "human":
             self.render()
+            self._window.warn_unseen()  # headless: one warning, at the first step someone watches
         return self._obs(res.obs[0]), reward, terminated, truncated, info
 
     def _obs(self, o: Array) -> Any:

@@ -569,10 +569,13 @@ class HumanWindow:
 
     Without a display (a headless server: no ``DISPLAY``, no Wayland), it degrades as
     Gymnasium's pygame envs do: pygame falls back to SDL's invisible "offscreen" driver and the
-    frames are drawn there and paced as usual; unlike them, one warning
-    (``NO_DISPLAY_WARNING``, through ``gymnasium.logger.warn``) says nobody can see them. If SDL
-    cannot start any video driver (e.g. ``SDL_VIDEODRIVER`` names one that does not exist), the
-    frames go to a plain off-screen surface, with the same warning. No warning when
+    frames are drawn there and paced as usual. If SDL cannot start any video driver (e.g.
+    ``SDL_VIDEODRIVER`` names one that does not exist), the frames go to a plain off-screen
+    surface. Unlike Gymnasium's envs, it can say so: ``unseen`` holds the reason
+    (``NO_DISPLAY_WARNING``) and :meth:`warn_unseen` logs it once through
+    ``gymnasium.logger.warn``; the env calls it at its first step, when someone who asked for a
+    window expects to watch the episode (building the env, a reset and a render, as
+    Gymnasium's ``check_env`` does for each render mode, stay silent). Nothing to say when
     ``SDL_VIDEODRIVER`` asks for a headless driver ("offscreen", "dummy").
 
     Args:
@@ -583,6 +586,8 @@ class HumanWindow:
     Attributes:
         on_display: True when the frames go to SDL's display surface (a window, or the
             offscreen driver's), False when SDL started no video driver.
+        unseen: why nobody can see the frames (the warning text), or None (a real window, or
+            a headless driver that was asked for, or already warned).
 
     Raises:
         PygameNotInstalled: pygame is missing.
@@ -596,6 +601,7 @@ class HumanWindow:
         self.fps = checks.integer(fps, "fps", low=1)
         self._pg = pg = _import_pygame()
         self.on_display = False
+        self.unseen: str | None = None
         self._screen = self._open_window()
         if self.on_display:
             pg.display.set_caption("youbot_env")
@@ -603,7 +609,7 @@ class HumanWindow:
         self._open = True
 
     def _open_window(self) -> Any:
-        """The surface ``show`` draws on: a display window, or an off-screen one with one warning."""
+        """The surface ``show`` draws on: a display window, or an off-screen one (``unseen`` says why)."""
         pg = self._pg
         requested = [d.strip().lower() for d in os.environ.get("SDL_VIDEODRIVER", "").split(",")]
         try:
@@ -611,13 +617,19 @@ class HumanWindow:
             screen = pg.display.set_mode((self.width, self.height))
         except pg.error as exc:
             pg.display.quit()
-            gym_logger.warn(NO_DISPLAY_WARNING.format(where=_where(), sdl=f"SDL says: {exc}"))
+            self.unseen = NO_DISPLAY_WARNING.format(where=_where(), sdl=f"SDL says: {exc}")
             return pg.Surface((self.width, self.height), 0, 32)
         self.on_display = True
         driver = pg.display.get_driver()
         if driver in _HEADLESS_DRIVERS and driver not in requested:
-            gym_logger.warn(NO_DISPLAY_WARNING.format(where=_where(), sdl=f"SDL video driver {driver!r}"))
+            self.unseen = NO_DISPLAY_WARNING.format(where=_where(), sdl=f"SDL video driver {driver!r}")
         return screen
+
+    def warn_unseen(self) -> None:
+        """Log ``unseen`` (through ``gymnasium.logger.warn``) if the frames cannot be seen; once."""
+        if self.unseen is not None:
+            gym_logger.warn(self.unseen)
+            self.unseen = None
 
     def show(self, frame: NDArray[np.uint8]) -> None:
         """Blit a (height, width, 3) uint8 frame, pump window events and wait to hold ``fps``.
