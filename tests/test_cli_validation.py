@@ -48,6 +48,10 @@ FILES: dict[str, bytes] = {
     "notzip/model.json": b"{}",
     "garbledside/model.json": b"{garbled",
     "noscale/model.json": json.dumps({"algo": "ppo", "space": "twist"}).encode(),
+    "badenv/model.json": json.dumps(
+        {"algo": "ppo", "residual_scale": 0.2, "space": "twist", "env_kwargs": {"wheel_slip": -1}}
+    ).encode(),
+    "envkw.yml": b"env_kwargs: {foo: 1}\n",
 }
 
 
@@ -59,7 +63,7 @@ def d(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (root / name).parent.mkdir(parents=True, exist_ok=True)
         (root / name).write_bytes(data)
     (root / "folder.csv").mkdir()
-    for folder in ("plainzip", "garbledside", "noscale"):
+    for folder in ("plainzip", "garbledside", "noscale", "badenv"):
         (root / folder).mkdir(exist_ok=True)
         with zipfile.ZipFile(root / folder / "model.zip", "w") as z:  # a zip, but no SB3 model
             z.writestr("data" if folder != "plainzip" else "a.txt", "{}")
@@ -135,6 +139,16 @@ CASES: list[tuple[str, str, str]] = [  # (id, command line, what stderr says)
         "argument --compare: not allowed with argument --policy",
     ),
     ("compare no out", f"{E} --compare pi pi", "--compare needs --out FILE.png"),
+    (
+        "sidecar env",
+        f"{E} --policy {{d}}/badenv/model.zip",
+        "env_kwargs: wheel_slip must be a finite number in [0,",
+    ),
+    (
+        "train env",
+        f"{T} --config {{d}}/envkw.yml",
+        "env_kwargs: unknown env argument(s) ['foo']; allowed: ['",
+    ),
     # CSV files
     ("csv missing", "check {d}/no.csv", "youbot: error: [Errno 2] no.csv: no such file: '{d}/no.csv'"),
     ("csv folder", "check {d}/folder.csv", "folder.csv: is a folder, expected a CSV file of 13 columns"),

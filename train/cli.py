@@ -27,7 +27,7 @@ from youbot_env.capstone.arguments import finite_float, writable_file, writable_
 from youbot_env.core import validate as checks
 
 from .config import ALGOS, apply_overrides, check_keys, load_hyperparams, positive_int
-from .envs import check_env_id
+from .envs import check_env_id, check_env_kwargs
 from .evaluate import check_policy, evaluate, run_episodes
 from .models import load_policy, require_rl, write_json
 from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
@@ -82,9 +82,9 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
             positive_int(getattr(args, flag), "--" + flag.replace("_", "-"))
     if args.residual_scale is not None:
         checks.number(args.residual_scale, "--residual-scale", low=0.0, open_low=True)
-    _env_overrides(args)
     writable_folder(args.out, "--out")
-    apply_overrides(load_hyperparams(args.algo, args.env, args.config), overrides)
+    hp = apply_overrides(load_hyperparams(args.algo, args.env, args.config), overrides)
+    check_env_kwargs(args.env, {**dict(hp.get("env_kwargs") or {}), **_env_overrides(args)})
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -114,12 +114,14 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
     episodes = positive_int(args.episodes, "--episodes")
     checks.integer(args.seed, "--seed", low=0)
     check_env_id(args.env, "--env")
-    _env_overrides(args)
     specs = args.compare or ([args.policy] if args.policy else [])
     if not specs:
         raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
     for spec in specs:
-        check_policy(spec, "--compare" if args.compare else "--policy")
+        meta = check_policy(spec, "--compare" if args.compare else "--policy")
+        flag = " and --max-episode-steps" if args.max_episode_steps is not None else ""
+        where = "--max-episode-steps" if meta is None else f"{spec}: model.json env_kwargs{flag}"
+        check_env_kwargs(args.env, {**(meta or {}).get("env_kwargs", {}), **_env_overrides(args)}, where)
     if args.compare and args.out is None:
         raise ValueError("--compare needs --out FILE.png")
     if args.compare and (args.export_csv or args.video):

@@ -49,6 +49,24 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
         raise ValueError(f"{flag} must be a youbot env id ({allowed}), got {env_id!r} (an env of {where})")
 
 
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_kwargs") -> None:
+    """Check ``env_kwargs`` over the id's registered kwargs as the env will (``EnvConfig.from_mapping``).
+
+    Builds no env: a bad argument is found before anything is written or compiled.
+
+    Raises:
+        TypeError, ValueError: an unknown argument or a bad value, the message prefixed by ``where``.
+    """
+    import gymnasium as gym
+
+    from youbot_env.sim.config import EnvConfig
+
+    try:
+        EnvConfig.from_mapping({**gym.spec(env_id.rpartition(":")[2]).kwargs, **env_kwargs})
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"{where}: {exc}") from None
+
+
 def is_native(env_id: str) -> bool:
     """True when ``env_id`` has the batched engine's vector env (a ``vector_entry_point``)."""
     import gymnasium as gym
@@ -113,4 +131,4 @@ def make_sb3_vec_env(
     return venv
 
 
-__all__ = ["check_env_id", "is_native", "make_env", "make_lanes", "make_sb3_vec_env"]
+__all__ = ["check_env_id", "check_env_kwargs", "is_native", "make_env", "make_lanes", "make_sb3_vec_env"]

@@ -245,7 +245,7 @@ MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
 """Entries every SB3 model zip holds (its settings and the policy's weights)."""
 
 
-def check_policy(spec: Any, flag: str = "policy") -> None:
+def check_policy(spec: Any, flag: str = "policy") -> dict[str, Any] | None:
     """Check that ``spec`` is ``"pi"`` or a model zip written by ``youbot train``, without loading it.
 
     A model is an SB3 zip (``MODEL_ENTRIES``) with a readable ``model.json`` sidecar naming a
@@ -254,6 +254,9 @@ def check_policy(spec: Any, flag: str = "policy") -> None:
     Args:
         spec: ``"pi"`` or the model zip's path.
         flag: the argument's name in the messages (``--policy`` on the command line).
+
+    Returns:
+        The model's sidecar; None for ``"pi"``.
 
     Raises:
         TypeError: ``spec`` is not a string.
@@ -265,7 +268,7 @@ def check_policy(spec: Any, flag: str = "policy") -> None:
             f"{flag} must be 'pi' or the path of a model zip, got {spec!r} ({type(spec).__name__})"
         )
     if spec == "pi":
-        return
+        return None
     path = Path(spec)
     if path.is_dir():
         raise ValueError(
@@ -280,6 +283,7 @@ def check_policy(spec: Any, flag: str = "policy") -> None:
     except (ValueError, TypeError) as exc:  # not JSON, or not a mapping
         raise ValueError(f"{flag} {spec}: its {SIDECAR} is not a JSON mapping ({exc})") from None
     _check_sidecar(meta, f"{flag} {spec}: {SIDECAR}")
+    return meta
 
 
 def _is_model_zip(path: Path) -> bool:
