@@ -136,6 +136,10 @@ class Solver:
         posture_gain: null-space posture gain, 1/s (0: off), >= 0.
         posture: (5,) arm posture J1..J5 the null-space term pulls towards, rad.
         scale_speeds: scale the speed vector into the speed limit.
+
+    Raises:
+        TypeError: a non-numeric weight, gain or posture, a non-bool ``scale_speeds``.
+        ValueError: ``wheel_weight`` <= 0, ``posture_gain`` < 0, NaN/inf, a posture that is not 5 values.
     """
 
     wheel_weight: float = 1.0
@@ -605,6 +609,13 @@ class Controller:
         solver: ``control.IMPROVED`` (weighted pinv, posture pull, speed scaling; the default) or
             ``control.PLAIN`` (the capstone's plain pinv).
         integral_limit: anti-windup clip of each integral component (rad s, m s); inf: off.
+
+    Raises:
+        TypeError: non-numeric gains or limits, a non-string method, ``limits`` / ``solver`` of
+            other classes.
+        ValueError: gains that are not a scalar, 6 values or 6x6, NaN/inf, negative gain
+            diagonals, an unknown method, speed limits <= 0 or inf, ``rcond`` outside (0, 1),
+            ``integral_limit`` <= 0.
     """
 
     Kp: Array = field(default_factory=lambda: gain_matrix(2.0, "Kp"))
