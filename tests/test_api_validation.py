@@ -106,6 +106,18 @@ SHAPE: list[Case] = [
         "the batch shapes must broadcast against each other, got T_se (2,), T_sc (3,)",
     ),
     (
+        lambda: kinematics.next_state(np.zeros((2, 12)), np.zeros((3, 9))),
+        "the batch shapes must broadcast against each other, got config (2,), controls (3,)",
+    ),
+    (
+        lambda: _fc(X=np.stack([X, X]), integral=np.zeros((3, 6))),
+        "the batch shapes must broadcast against each other, got X (2,), X_d (), X_d_next (), integral (3,)",
+    ),
+    (
+        lambda: _tts(V=np.zeros((2, 6)), J_e=np.stack([J, J, J])),
+        "the batch shapes must broadcast against each other, got config (), V (2,), J_e (3,)",
+    ),
+    (
         lambda: cube.track_cube(np.zeros((3, 12)), np.zeros(2), (1.0, 0.0, 0.0)),
         "gripper must have shape (3,), got (2,)",
     ),

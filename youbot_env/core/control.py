@@ -311,6 +311,9 @@ def feedback_control(
     Kp, Ki = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki")
     dt = _dt(dt)
     integral_limit = checks.limit(integral_limit, "integral_limit")
+    checks.batch_shapes(
+        X=X.shape[:-2], X_d=X_d.shape[:-2], X_d_next=X_d_next.shape[:-2], integral=integral.shape[:-1]
+    )
     X_d_lanes, X_d_next_lanes = K.lanes(X_d, (4, 4), "X_d"), K.lanes(X_d_next, (4, 4), "X_d_next")
     V_d_batch = np.broadcast_shapes(X_d_lanes[1], X_d_next_lanes[1])  # V_d keeps this shape
     (X, X_d, X_d_next, integral), batch = K.broadcast_lanes(
@@ -442,6 +445,7 @@ def twist_to_speeds(
     )
     config, V = checks.array(config, "config", (N_CONFIG,)), checks.array(V, "V", (6,))
     J_e, locked = checks.array(J_e, "J_e", (6, N_CONTROLS)), _locked_arg(locked)
+    checks.batch_shapes(config=config.shape[:-1], V=V.shape[:-1], J_e=J_e.shape[:-2])
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver)
     (q, V, J), batch = K.broadcast_lanes(
         K.lanes(config, (N_CONFIG,), "config"), K.lanes(V, (6,), "V"), K.lanes(J_e, (6, N_CONTROLS), "J_e")
@@ -538,6 +542,12 @@ def pi_step(
     X_d, X_d_next = checks.transform(X_d, "X_d"), checks.transform(X_d_next, "X_d_next")
     Kp, Ki, locked = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki"), _locked_arg(locked)
     integral_limit = checks.limit(integral_limit, "integral_limit")
+    checks.batch_shapes(
+        config=config.shape[:-1],
+        integral=integral.shape[:-1],
+        X_d=X_d.shape[:-2],
+        X_d_next=X_d_next.shape[:-2],
+    )
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
     state, batch = _pi_state(config, integral, X_d, X_d_next)
     n = state.shape[0]

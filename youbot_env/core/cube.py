@@ -373,7 +373,7 @@ def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
             that do not broadcast.
     """
     T_se, T_sc = checks.transform(T_se, "T_se"), checks.transform(T_sc, "T_sc")
-    _batch_shape(T_se=T_se.shape[:-2], T_sc=T_sc.shape[:-2])
+    checks.batch_shapes(T_se=T_se.shape[:-2], T_sc=T_sc.shape[:-2])
     e = _cube_numbers(T_sc, T_se=T_se)[0]
     return GraspErrors(
         position=e[..., 0][()], centering=e[..., 1][()], tilt=e[..., 2][()], alignment=e[..., 3][()]
@@ -455,7 +455,7 @@ def place_errors(T_sc: Array, goal: Any) -> PlaceErrors:
             shapes that do not broadcast.
     """
     T_sc, goal = checks.transform(T_sc, "T_sc"), checks.array(goal, "goal", (3,))
-    _batch_shape(T_sc=T_sc.shape[:-2], goal=goal.shape[:-1])
+    checks.batch_shapes(T_sc=T_sc.shape[:-2], goal=goal.shape[:-1])
     e = _cube_numbers(T_sc, goal=goal)[1]
     return PlaceErrors(position=e[..., 0][()], yaw=e[..., 1][()])
 
@@ -496,15 +496,6 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
 def _tolerance(tol: Any, name: str, kind: type) -> Any:
     """``tol``, or ``kind()`` for None, after checking it is a ``kind``."""
     return kind() if tol is None else checks.instance(tol, name, kind)
-
-
-def _batch_shape(**shapes: tuple[int, ...]) -> tuple[int, ...]:
-    """The broadcast of the named batch shapes, or a ValueError naming them."""
-    try:
-        return np.broadcast_shapes(*shapes.values())
-    except ValueError:
-        got = ", ".join(f"{k} {v}" for k, v in shapes.items())
-        raise ValueError(f"the batch shapes must broadcast against each other, got {got}") from None
 
 
 def _identity(shape: tuple[int, ...]) -> Array:
@@ -549,7 +540,7 @@ class CubeState:
             ValueError: non-finite or non-numeric inputs.
         """
         x, y, theta = (checks.array(v, n, ()) for v, n in ((x, "x"), (y, "y"), (theta, "theta")))
-        _batch_shape(x=x.shape, y=y.shape, theta=theta.shape)
+        checks.batch_shapes(x=x.shape, y=y.shape, theta=theta.shape)
         T_sc = _floor_frame(x, y, theta)
         shape = T_sc.shape[:-2]
         return cls(
@@ -622,7 +613,7 @@ def step_cube(
     checks.transform(state.T_ec, "state.T_ec")
     T_se = checks.transform(T_se, "T_se")
     gripper_prev, gripper_now = _gripper(gripper_prev, "gripper_prev"), _gripper(gripper_now, "gripper_now")
-    batch = _batch_shape(
+    batch = checks.batch_shapes(
         state=state.grasped.shape,
         T_se=T_se.shape[:-2],
         gripper_prev=gripper_prev.shape,

@@ -114,6 +114,7 @@ def odometry(chassis: Array, wheel_increments: Array, geometry: YoubotGeometry =
     """
     chassis = checks.array(chassis, "chassis", (3,))
     wheel_increments = checks.array(wheel_increments, "wheel_increments", (4,))
+    checks.batch_shapes(chassis=chassis.shape[:-1], wheel_increments=wheel_increments.shape[:-1])
     geo = _checked_geo(geometry)
     c, inc, batch = K.broadcast_pair(
         K.lanes(chassis, (3,), "chassis"), K.lanes(wheel_increments, (4,), "wheel_increments")
@@ -159,6 +160,7 @@ def next_state(
     """
     config = checks.array(config, "config", (N_CONFIG,))
     controls = checks.array(controls, "controls", (N_CONTROLS,))
+    checks.batch_shapes(config=config.shape[:-1], controls=controls.shape[:-1])
     dt = checks.number(dt, "dt", low=0.0, open_low=True)
     limit = checks.speed_bound(checks.limits(speed_limit, "speed_limit", N_CONTROLS))
     checks.instance(geometry, "geometry", YoubotGeometry)

@@ -356,3 +356,16 @@ def flags(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.bool_]:
     if a.dtype.kind != "b" and np.any((a != 0) & (a != 1)):
         raise ValueError(f"{name} must be {what} (or 0/1), got {np.unique(a)}")
     return a.astype(np.bool_, copy=False)
+
+
+def batch_shapes(**shapes: tuple[int, ...]) -> tuple[int, ...]:
+    """The broadcast of the named batch shapes (leading dimensions), or a ValueError naming them all.
+
+    Raises:
+        ValueError: the shapes do not broadcast against each other.
+    """
+    try:
+        return np.broadcast_shapes(*shapes.values())
+    except ValueError:
+        got = ", ".join(f"{k} {v}" for k, v in shapes.items())
+        raise ValueError(f"the batch shapes must broadcast against each other, got {got}") from None
