@@ -188,7 +188,7 @@ TYPE: list[Case] = [
         "t_over_T must be real numbers with shape (...), got a list of <U1 entries",
     ),
     (lambda: _ref(k=1.5), "k must be an integer in [1, inf), got 1.5 (float)"),
-    (lambda: _ref(method=1), "method must be one of ('screw', 'cartesian'), got 1 (int)"),
+    (lambda: _ref(method=1), "method must be one of ['screw', 'cartesian'], got 1 (int)"),
     (lambda: _ref(gripper_time="1"), "gripper_time must be a real number in (0, inf), got '1' (str)"),
     (lambda: cube.CubeState.at_rest("1", 0.0, 0.0), "x must be real numbers with shape (...), got '1' (str)"),
     (
@@ -385,15 +385,15 @@ NAMES: list[Case] = [
         lambda: control.Controller(method="clip"),
         "method must be one of ['directional', 'seed', 'none'], got 'clip'",
     ),
-    (lambda: _ref(method="linear"), "method must be one of ('screw', 'cartesian'), got 'linear'"),
-    (lambda: _ref(time_scaling="quartic"), "time_scaling must be one of ('cubic', 'quintic'), got 'quartic'"),
+    (lambda: _ref(method="linear"), "method must be one of ['screw', 'cartesian'], got 'linear'"),
+    (lambda: _ref(time_scaling="quartic"), "time_scaling must be one of ['cubic', 'quintic'], got 'quartic'"),
     (
         lambda: trajectory.time_scaling(0.5, "linear"),
-        "time_scaling must be one of ('cubic', 'quintic'), got 'linear'",
+        "time_scaling must be one of ['cubic', 'quintic'], got 'linear'",
     ),
     (
         lambda: trajectory.plan_twists(W, "spline"),
-        "method must be one of ('screw', 'cartesian'), got 'spline'",
+        "method must be one of ['screw', 'cartesian'], got 'spline'",
     ),
     (lambda: cases.get_case("worst"), "unknown case 'worst'; choose one of best, overshoot, newTask"),
 ]

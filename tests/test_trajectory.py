@@ -388,7 +388,7 @@ BAD_POSE = np.diag([1.0, 1.0, -1.0, 1.0])  # a reflection
     ("kwargs", "match"),
     [
         ({"k": 0}, r"k must be an integer in \[1, inf\), got 0"),
-        ({"method": "linear"}, r"method must be one of \('screw', 'cartesian'\), got 'linear'"),
+        ({"method": "linear"}, r"method must be one of \['screw', 'cartesian'\], got 'linear'"),
         ({"time_scaling": "linear"}, r"time_scaling must be one of"),
         ({"max_linear_speed": 0.0}, r"max_linear_speed must be a finite number in \(0, inf\)"),
         ({"max_angular_speed": -1.0}, r"max_angular_speed"),
@@ -408,7 +408,7 @@ def test_bad_options_raise(kwargs, match):
     [
         ({"k": 1.5}, r"k must be an integer in \[1, inf\), got 1.5 \(float\)"),
         ({"k": True}, r"k must be an integer in \[1, inf\), got True \(bool\)"),
-        ({"time_scaling": 5}, r"time_scaling must be one of \('cubic', 'quintic'\), got 5 \(int\)"),
+        ({"time_scaling": 5}, r"time_scaling must be one of \['cubic', 'quintic'\], got 5 \(int\)"),
         ({"max_linear_speed": "fast"}, r"max_linear_speed must be a real number in \(0, inf\), got 'fast'"),
     ],
 )

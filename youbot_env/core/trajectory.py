@@ -177,7 +177,7 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
         >>> time_scaling(np.array([0.0, 0.25, 0.5, 1.0]), "cubic")
         array([0.     , 0.15625, 0.5    , 1.     ])
     """
-    _check_choice(kind, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
+    checks.choice(kind, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
     u = checks.array(t_over_T, "t_over_T", ())
     flat = np.array(u.reshape(-1), order="C")
     out = np.empty_like(flat)
@@ -216,13 +216,6 @@ def segment_waypoints(
     chain = [T_se0, start_standoff, start_grasp, start_grasp, start_standoff]
     chain += [goal_standoff, goal_grasp, goal_grasp, goal_standoff]
     return np.stack(np.broadcast_arrays(*chain), axis=-3)
-
-
-def _check_choice(value: Any, name: str, allowed: tuple[str, ...]) -> None:
-    if not isinstance(value, str):
-        raise TypeError(f"{name} must be one of {allowed}, got {value!r} ({type(value).__name__})")
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
 
 
 def _check_k(k: Any) -> int:
@@ -297,8 +290,8 @@ def plan_references(
             ``time_scaling`` is not one of the allowed values.
     """
     k = _check_k(k)
-    _check_choice(method, "method", METHODS)
-    _check_choice(time_scaling, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
+    checks.choice(method, "method", METHODS)
+    checks.choice(time_scaling, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
     v_max = checks.number(max_linear_speed, "max_linear_speed", low=0.0, open_low=True)
     w_max = checks.number(max_angular_speed, "max_angular_speed", low=0.0, open_low=True)
     t_min = checks.number(min_duration, "min_duration", low=0.0, open_low=True)
@@ -415,7 +408,7 @@ def plan_twists(waypoints: Array, method: str) -> Array:
         TypeError: non-numeric waypoints, a non-string method.
         ValueError: wrong shape, NaN/inf, a waypoint not in SE(3), an unknown method.
     """
-    _check_choice(method, "method", METHODS)
+    checks.choice(method, "method", METHODS)
     return _plan_twists(_check_chain(waypoints), method)
 
 
