@@ -47,6 +47,12 @@ The reward (``reward="task"``, the default) is the env's dense reward with its t
 is what wins the grasp and the place.
 ``reward="env"`` passes the env's reward through. Sparse envs' rewards are passed through.
 
+Validation. The constructors (``ResidualPI``, ``make_residual_env``, ``Mixer``, and
+``residual_vec``'s ``ResidualVecEnv`` / ``ResidualAgent``), ``task_error``, the actions and the
+observations of ``predict`` check kinds, shapes, finiteness, ranges and names (TypeError /
+ValueError naming the argument). ``x_err``, ``observation_features``, ``error_norm`` and
+``task_reward`` are the per-step building blocks of the wrappers and take what those checked.
+
 ``ResidualVecEnv`` is the same wrapper for SB3's ``VecEnv`` over the native batched engine
 (``youbot_env.envs.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
 steps N lanes in one call.
@@ -198,7 +204,14 @@ def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: fl
 
 
 def agent_space(base: spaces.Space[Any], d: int, d_agent: int) -> tuple[spaces.Box, spaces.Box]:
-    """(observation space, action space) of the agent: env obs + d PI entries + features; d_agent actions."""
+    """(observation space, action space) of the agent: env obs + d PI entries + features; d_agent actions.
+
+    Raises:
+        TypeError: non-int ``d`` or ``d_agent``.
+        ValueError: ``base`` is not a flat (86,) Box, ``d`` or ``d_agent`` < 1.
+    """
+    checks.integer(d, "d", low=1)
+    checks.integer(d_agent, "d_agent", low=1)
     if not isinstance(base, spaces.Box) or base.shape != (OBS_DIM,):
         kind = type(base).__name__
         raise ValueError(

@@ -326,7 +326,8 @@ class GraspErrors:
     alignment: Array
 
     def within(self, tol: GraspTolerance) -> BoolArray:
-        """(...,) True where every error is within ``tol``."""
+        """(...,) True where every error is within ``tol`` (TypeError unless a ``GraspTolerance``)."""
+        checks.instance(tol, "tol", GraspTolerance)
         return (
             (self.position <= tol.position)
             & (self.centering <= tol.centering)
@@ -336,6 +337,7 @@ class GraspErrors:
 
     def failures(self, tol: GraspTolerance) -> list[str]:
         """Describe, with numbers, each error that exceeds ``tol``. Only for a single pose pair."""
+        checks.instance(tol, "tol", GraspTolerance)
         out = []
         if self.position > tol.position:
             out.append(f"cube centre {float(self.position):.3f} m from the gripper (max {tol.position:g})")
@@ -423,11 +425,13 @@ class PlaceErrors:
     yaw: Array
 
     def within(self, tol: PlaceTolerance) -> BoolArray:
-        """(...,) True where both errors are within ``tol``."""
+        """(...,) True where both errors are within ``tol`` (TypeError unless a ``PlaceTolerance``)."""
+        checks.instance(tol, "tol", PlaceTolerance)
         return (self.position <= tol.position) & (self.yaw <= tol.yaw)
 
     def failures(self, tol: PlaceTolerance) -> list[str]:
         """Describe, with numbers, each error that exceeds ``tol``. Only for a single cube."""
+        checks.instance(tol, "tol", PlaceTolerance)
         out = []
         if self.position > tol.position:
             out.append(f"cube rests {float(self.position):.3f} m from the goal (max {tol.position:g})")
