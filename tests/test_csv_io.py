@@ -1,5 +1,6 @@
 import io
 import os
+import re
 
 import numpy as np
 import pytest
@@ -279,3 +280,24 @@ def test_text_equals_np_savetxt(tmp_path, rng, fmt, shape):
     expected = io.StringIO()
     np.savetxt(expected, rows, fmt=fmt, delimiter=",")
     assert path.read_text() == expected.getvalue()
+
+
+def test_folder_and_binary_file_are_named(tmp_path):
+    (tmp_path / "d.csv").mkdir()
+    with pytest.raises(ValueError, match=r"^d\.csv: is a folder, expected a CSV file of 13 columns$"):
+        read_rows(tmp_path / "d.csv", 13)
+    (tmp_path / "b.csv").write_bytes(b"0,1\n\xff\xfe,2\n")
+    with pytest.raises(
+        ValueError, match=r"^b\.csv: not a text CSV \(byte 4 is not UTF-8\), expected rows of 2"
+    ):
+        read_rows(tmp_path / "b.csv", 2)
+    with pytest.raises(ValueError, match=r"ncols must be an integer in \[1, inf\), got 0"):
+        read_rows(tmp_path / "b.csv", 0)
+
+
+@pytest.mark.parametrize("fmt", ["abc", "%d,%d", "%s\n", ""])
+def test_writer_refuses_a_format_that_is_not_one_number(tmp_path, fmt):
+    message = f"fmt must be a % format of one number such as '%.17g', got {fmt!r}"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        write_rows(tmp_path / "x.csv", np.ones((1, 2)), fmt=fmt)
+    assert os.listdir(tmp_path) == []

@@ -266,3 +266,39 @@ def test_docstring_examples(module: str) -> None:
 
     result = doctest.testmod(importlib.import_module(module))
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_statistics_refuse_bad_input_naming_the_argument() -> None:
+    with pytest.raises(ValueError, match=r"successes must be an integer in \[0, 2\], got 3"):
+        wilson_interval(3, 2)
+    with pytest.raises(ValueError, match=r"n must be an integer in \[1, inf\), got 0"):
+        wilson_interval(0, 0)
+    with pytest.raises(TypeError, match=r"n must be an integer in \[1, inf\), got 2.0 \(float\)"):
+        wilson_interval(1, 2.0)
+    fields = dict(success=[True, False], length=[1, 2], mean_xerr=[0.1, 0.2], max_xerr=[0.3, 0.4],
+                  grasp_error=[0.01], joint_limit_contacts=[0, 1], ret=[-1.0, -2.0])  # fmt: skip
+    with pytest.raises(
+        ValueError, match=r"length must be a 1-D array of the 2 episodes' values, got shape \(3,\)"
+    ):
+        EpisodeStats.of(**{**fields, "length": [1, 2, 3]})
+    with pytest.raises(ValueError, match="mean_xerr must be finite, got nan"):
+        EpisodeStats.of(**{**fields, "mean_xerr": [0.1, np.nan]})
+    with pytest.raises(TypeError, match=r"EpisodeStats\.of needs the fields"):
+        EpisodeStats.of(success=[True])
+
+
+def test_policy_and_env_checks_name_what_is_wrong(tmp_path: Path) -> None:
+    from train.envs import check_env_id
+    from train.evaluate import check_policy
+
+    assert check_policy("pi") is None
+    assert check_policy(str(MODELS / "ppo_perturbed" / "model.zip"))["algo"] == "ppo"
+    (tmp_path / "model.zip").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match=r"model\.zip: not a model zip written by youbot train"):
+        check_policy(str(tmp_path / "model.zip"))
+    with pytest.raises(TypeError, match="policy must be 'pi' or the path of a model zip, got 3 "):
+        check_policy(3)
+    with pytest.raises(ValueError, match=r"env_id must be a youbot env id \(YoubotPickAndPlace-v0, "):
+        check_env_id("CartPole-v1")
+    with pytest.raises(ValueError, match="env_id: unknown env id 'Nope-v0'"):
+        check_env_id("Nope-v0")

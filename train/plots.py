@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from youbot_env.core import validate as checks
+from youbot_env.core.atomic import atomic_path
 
 from .stats import EpisodeStats, policy_label
 
@@ -15,13 +17,21 @@ def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStat
     """Write a PNG: success rates with Wilson 95 % intervals, and per-episode mean |X_err| boxes.
 
     Args:
-        path: the PNG to write (atomically: a temporary file renamed over it).
+        path: the PNG to write (atomically, ``core.atomic``: a killed writer leaves the old file or none).
         docs: one ``summarize`` document per policy.
         stats: the ``EpisodeStats`` of each document, same order.
 
     Returns:
         ``path``.
+
+    Raises:
+        TypeError: ``path`` is not a path.
+        ValueError: no documents, not one ``stats`` per document, or ``path`` is a folder or
+            lies under a file.
     """
+    path = checks.output_path(path, "path")
+    if not docs or len(docs) != len(stats):
+        raise ValueError(f"plot_compare needs one stats per document, >= 1, got {len(docs)} and {len(stats)}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -39,11 +49,11 @@ def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStat
     ax2.set_xticks(x + 1, labels)
     ax2.set(ylabel="episode mean |X_err|", title="tracking error")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix or '.png'}")
-    fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=100, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from youbot_env.core import validate as checks
+
 EVAL_KEYS: tuple[str, ...] = (
     "policy",
     "env_id",
@@ -70,9 +72,25 @@ class EpisodeStats:
 
     @classmethod
     def of(cls, **fields: ArrayLike) -> EpisodeStats:
-        """Build from array-likes, each converted to its field's dtype."""
+        """Build from array-likes, each converted to its field's dtype.
+
+        Raises:
+            TypeError: a field missing or unknown.
+            ValueError: a field that is not 1-D, not finite, or whose length is not the number
+                of episodes (``grasp_error``: at most that many).
+        """
         kinds = {"success": bool, "length": np.int64, "joint_limit_contacts": np.int64}
-        return cls(**{k: np.asarray(v, dtype=kinds.get(k, np.float64)) for k, v in fields.items()})
+        names = set(cls.__dataclass_fields__)
+        if set(fields) != names:
+            raise TypeError(f"EpisodeStats.of needs the fields {sorted(names)}, got {sorted(fields)}")
+        arrays = {k: np.asarray(v, dtype=kinds.get(k, np.float64)) for k, v in fields.items()}
+        n = arrays["success"].shape[0] if arrays["success"].ndim == 1 else -1
+        for k, a in arrays.items():
+            if a.ndim != 1 or (a.shape[0] > n if k == "grasp_error" else a.shape[0] != n):
+                raise ValueError(f"{k} must be a 1-D array of the {n} episodes' values, got shape {a.shape}")
+            if a.dtype == np.float64 and not np.isfinite(a).all():
+                raise ValueError(f"{k} must be finite, got {a[~np.isfinite(a)][0]}")
+        return cls(**arrays)
 
     @classmethod
     def concatenate(cls, parts: list[EpisodeStats]) -> EpisodeStats:
@@ -95,14 +113,16 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
         (low, high) in [0, 1].
 
     Raises:
-        ValueError: n <= 0 or successes outside [0, n].
+        TypeError: ``successes`` or ``n`` is not an integer, or ``z`` not a number.
+        ValueError: n < 1, successes outside [0, n], or z not a finite number > 0.
 
     Example:
         >>> tuple(round(v, 4) for v in wilson_interval(45, 50))
         (0.7864, 0.9565)
     """
-    if n <= 0 or not 0 <= successes <= n:
-        raise ValueError(f"need 0 <= successes <= n and n > 0, got successes={successes}, n={n}")
+    n = checks.integer(n, "n", low=1)
+    successes = checks.integer(successes, "successes", low=0, high=n)
+    z = checks.number(z, "z", low=0.0, open_low=True)
     p = successes / n
     z2 = z * z
     denom = 1.0 + z2 / n

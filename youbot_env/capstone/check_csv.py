@@ -229,7 +229,12 @@ def _jumps(
 
 
 def judge(data: CheckInput, *, speed_limit: float = SPEED_LIMIT, dt: float = DT) -> CheckReport:
-    """Check the speeds of a read CSV and replay it through the cube model (see ``check_file``)."""
+    """Check the speeds of a read CSV and replay it through the cube model (see ``check_file``).
+
+    Raises:
+        ValueError: ``speed_limit`` or ``dt`` is not a finite number > 0.
+    """
+    speed_limit, dt = checks.positive(speed_limit, "speed_limit"), checks.positive(dt, "dt")
     rows = data.rows
     finite = np.isfinite(rows).all(axis=1)
     nonfinite = tuple(int(i) + 1 for i in np.flatnonzero(~finite))
@@ -289,6 +294,5 @@ def check_file(
         ValueError: malformed CSV (the message names row and column), bad cube poses, a speed
             limit or ``dt`` that is not a finite number > 0.
     """
-    speed_limit, dt = checks.positive(speed_limit, "speed_limit"), checks.positive(dt, "dt")
     data = read_input(path, cube_initial=cube_initial, cube_goal=cube_goal)
     return judge(data, speed_limit=speed_limit, dt=dt)

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
 from youbot_env.core.atomic import atomic_path
 
 XERR_LABELS: tuple[str, ...] = (
@@ -29,13 +30,22 @@ def plot_xerr(path: str | os.PathLike[str], X_err: NDArray[np.float64], dt: floa
 
     Returns:
         The written path.
+
+    Raises:
+        TypeError: ``path`` is not a path.
+        ValueError: ``X_err`` is not a finite (M, 6) array with M >= 1, ``dt`` is not a finite
+            number > 0, or ``path`` is a folder or lies under a file.
     """
+    path = checks.output_path(path, "path")
+    X_err = checks.as_array(X_err, "X_err", (6,))
+    if X_err.ndim != 2 or len(X_err) == 0:
+        raise ValueError(f"X_err must have shape (M, 6) with M >= 1, got {X_err.shape}")
+    dt = checks.positive(dt, "dt")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    path = Path(path)
     t = np.arange(len(X_err)) * dt
     fig, (ax_w, ax_v) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for i in range(3):

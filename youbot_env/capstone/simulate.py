@@ -70,7 +70,15 @@ def run_capstone(
 
     Returns:
         The Rollout, sampled every 0.01 s.
+
+    Raises:
+        TypeError: ``task`` is not a Task or ``controller`` not a Controller.
+        ValueError: ``config0`` is not 12 finite numbers, or a bad ``k`` or trajectory option.
     """
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be a Task, got {task!r} ({type(task).__name__})")
+    if not isinstance(controller, Controller):
+        raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
     config0 = checks.as_array(config0, "config0", (N_CONFIG,), batch=False)
     traj = reference_from_task(task, k=k, **trajectory_kwargs)
     n = len(traj)
@@ -92,8 +100,17 @@ def run_capstone(
 
 
 def pose_offset(config: Array, T_ref: Array) -> tuple[float, float]:
-    """Rotation angle (rad) and distance (m) between ee_pose(config) and a reference pose."""
-    T = ee_pose(config)
+    """Rotation angle (rad) and distance (m) between ee_pose(config) and a reference pose.
+
+    Args:
+        config: (12,) robot configuration.
+        T_ref: (4, 4) reference pose of {e} in {s}, in SE(3).
+
+    Raises:
+        ValueError: ``config`` is not 12 finite numbers or ``T_ref`` is not in SE(3).
+    """
+    T_ref = checks.pose(T_ref, "T_ref", batch=False)
+    T = ee_pose(checks.as_array(config, "config", (N_CONFIG,), batch=False))
     err = np.linalg.inv(T) @ T_ref
     return float(np.linalg.norm(log6(err)[:3])), float(np.linalg.norm(T[:3, 3] - T_ref[:3, 3]))
 

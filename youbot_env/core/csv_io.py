@@ -85,6 +85,18 @@ def _formatted(a: Array, fmt: str) -> Iterator[str]:
         yield (row * chunk.shape[0]) % tuple(chunk.ravel().tolist())
 
 
+def _check_fmt(fmt: Any) -> None:
+    """TypeError / ValueError unless ``fmt`` is a ``%`` format of exactly one number."""
+    if not isinstance(fmt, str):
+        raise TypeError(f"fmt must be a % format of one number such as '%.17g', got {fmt!r}")
+    try:
+        text = fmt % 0.5
+    except (TypeError, ValueError):
+        text = ""
+    if not text or "," in text or "\n" in text:
+        raise ValueError(f"fmt must be a % format of one number such as '%.17g', got {fmt!r}")
+
+
 def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
     """Write rows of numbers as a header-less CSV, atomically.
 
@@ -101,12 +113,18 @@ def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
         The path written.
 
     Raises:
-        ValueError: ``rows`` is not a non-empty 2-D array of finite numbers.
+        TypeError: ``fmt`` is not a string.
+        ValueError: ``rows`` is not a non-empty 2-D array of finite numbers, or ``fmt`` does not
+            format one number (without commas or line ends).
     """
-    a = np.asarray(rows, dtype=np.float64)
-    if a.ndim != 2 or a.shape[0] == 0:
-        raise ValueError(f"rows must have shape (N, C) with N >= 1, got {a.shape}")
+    try:
+        a = np.asarray(rows, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"rows must have shape (N, C) of numbers, got a {type(rows).__name__}") from None
+    if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
+        raise ValueError(f"rows must have shape (N, C) with N, C >= 1, got {a.shape}")
     a = _matrix(a, a.shape[1], "rows")
+    _check_fmt(fmt)
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
         for text in _formatted(a, fmt):
             f.write(text)
@@ -201,6 +219,7 @@ def read_rows(path: PathLike, ncols: int, name: str | None = None, *, allow_nonf
             a row has the wrong number of columns, a token that is not a number, or a nan / inf;
             the message names the 1-based row and column.
     """
+    checks.integer(ncols, "ncols", low=1)
     p = Path(path)
     label = name if name is not None else p.name
     try:
@@ -276,6 +295,7 @@ def read_reference(path: PathLike, name: str | None = None, *, tol: float = 1e-6
         ValueError: as ``read_rows`` with 13 columns, a gripper value other than 0 or 1, or a
             row whose rotation is not in SO(3) within ``tol``.
     """
+    tol = checks.positive(tol, "tol")
     label = name if name is not None else Path(path).name
     rows = read_rows(path, N_ROW_COLUMNS, label)
     n = len(rows)
