@@ -316,3 +316,12 @@ def test_the_console_script_runs_console_and_passes_the_exit_code(tmp_path: Path
     out = subprocess.run([sys.executable, "-c", code, "check", str(missing)], capture_output=True, text=True)
     assert out.returncode == 2
     assert out.stderr == f"youbot: error: [Errno 2] missing.csv: no such file: '{missing}'\n"
+
+
+def test_a_diverging_run_says_so_and_writes_nothing(tmp_path, capsys):
+    assert main(["run", "best", "--no-plot", "--kp", "1e308", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == (
+        "youbot: error: the control loop diverged: configuration 1 of 2595 is not finite "
+        "(Kp or Ki too large?)\n"
+    )
+    assert not (tmp_path / "o").exists()

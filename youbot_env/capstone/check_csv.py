@@ -241,7 +241,8 @@ def judge(data: CheckInput, *, speed_limit: float = SPEED_LIMIT, dt: float = DT)
     zero = np.all(rows == 0.0, axis=1)
     zero[0] = False  # row 1 may be the zero configuration
     change = _changes(rows)
-    per_row = np.abs(change).max(axis=1, initial=0.0) / dt
+    with np.errstate(over="ignore"):  # a tiny dt: an infinite rate, which breaks the limit
+        per_row = np.abs(change).max(axis=1, initial=0.0) / dt
     broken = per_row > speed_limit * (1.0 + SPEED_TOLERANCE)
     worst_i = int(np.argmax(per_row)) if len(per_row) else 0
     worst = (float(per_row[worst_i]) if len(per_row) else 0.0, worst_i + 2)

@@ -73,7 +73,8 @@ def run_capstone(
 
     Raises:
         TypeError: ``task`` is not a Task or ``controller`` not a Controller.
-        ValueError: ``config0`` is not 12 finite numbers, or a bad ``k`` or trajectory option.
+        ValueError: ``config0`` is not 12 finite numbers, a bad ``k`` or trajectory option, or the
+            loop diverged (a configuration became inf or NaN: gains far too large).
     """
     if not isinstance(task, Task):
         raise TypeError(f"task must be a Task, got {task!r} ({type(task).__name__})")
@@ -94,6 +95,12 @@ def run_capstone(
     start = time.perf_counter()
     K.pi_rollout(q0, poses, Kp, Ki, settings, geo, configs, X_err, blocked)
     wall = time.perf_counter() - start
+    bad = np.flatnonzero(~np.isfinite(configs).all(axis=1))
+    if bad.size:
+        raise ValueError(
+            f"the control loop diverged: configuration {int(bad[0])} of {n} is not finite "
+            "(Kp or Ki too large?)"
+        )
     configs, gripper = configs[::k], traj.gripper[::k]
     verdict = replay(configs, gripper, task.cube_initial, task.cube_goal)
     return Rollout(configs, gripper, X_err[::k], blocked[::k], traj.segment[::k], traj, verdict, wall)
