@@ -52,6 +52,7 @@ FILES: dict[str, bytes] = {
         {"algo": "ppo", "residual_scale": 0.2, "space": "twist", "env_kwargs": {"wheel_slip": -1}}
     ).encode(),
     "envkw.yml": b"env_kwargs: {foo: 1}\n",
+    "intkey.yml": b"1: 2\n",
 }
 
 
@@ -149,6 +150,11 @@ CASES: list[tuple[str, str, str]] = [  # (id, command line, what stderr says)
         f"{T} --config {{d}}/envkw.yml",
         "env_kwargs: unknown env argument(s) ['foo']; allowed: ['",
     ),
+    (
+        "train goal env",
+        f"{T} --env YoubotPickAndPlaceGoal-v0",
+        "a residual agent acts on the flat observations of",
+    ),
     # CSV files
     ("csv missing", "check {d}/no.csv", "youbot: error: [Errno 2] no.csv: no such file: '{d}/no.csv'"),
     ("csv folder", "check {d}/folder.csv", "folder.csv: is a folder, expected a CSV file of 13 columns"),
@@ -185,6 +191,7 @@ CASES: list[tuple[str, str, str]] = [  # (id, command line, what stderr says)
         "min_duration must be a finite number in (0, inf), got nan",
     ),
     ("config name", f"{T} --config {{d}}/reward.yml", "residual_space / residual_reward: reward must be"),
+    ("config keys", f"{R} --config {{d}}/intkey.yml", "intkey.yml: keys must be names, got 1 (int)"),
     # unwritable output places (root writes anywhere chmod allows: a file's path, /proc)
     ("out file", "run best --out {d}/regular/o", "--out must be a folder, got '{d}/regular/o', which lies"),
     ("out proc", "run best --out /proc/youbot-out", "--out: cannot write under '/proc'"),
@@ -233,6 +240,15 @@ def test_unknown_sb3_hyperparameter_is_named_before_anything_is_written(
     assert err.startswith("youbot: error: unknown sac hyperparameters ['wheel_size']; allowed: the arguments")
     assert len(err.splitlines()) == 1
     assert not (d / "run").exists()
+
+
+def test_a_model_on_the_goal_env_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    model = Path(__file__).parents[1] / "agents" / "models" / "ppo_perturbed" / "model.zip"
+    assert main(["eval", "--policy", str(model), "--env", "YoubotPickAndPlaceGoal-v0"]) == 2
+    assert capsys.readouterr().err == (
+        "youbot: error: --env YoubotPickAndPlaceGoal-v0: a residual agent acts on the flat observations of "
+        "['YoubotPickAndPlace-v0', 'YoubotPickAndPlacePerturbed-v0']\n"
+    )
 
 
 def test_no_help_has_a_doubled_percent() -> None:

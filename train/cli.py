@@ -23,11 +23,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import youbot_env
 from youbot_env.capstone.arguments import finite_float, writable_file, writable_folder
 from youbot_env.core import validate as checks
 
 from .config import ALGOS, apply_overrides, check_keys, load_hyperparams, positive_int
-from .envs import check_env_id, check_env_kwargs
+from .envs import check_env_id, check_env_kwargs, is_native
 from .evaluate import check_policy, evaluate, run_episodes
 from .models import load_policy, require_rl, write_json
 from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
@@ -68,9 +69,21 @@ def _require_rl(torch_threads: int | None) -> None:
         raise ValueError(str(exc)) from None
 
 
+def _check_flat(env_id: str) -> None:
+    """ValueError unless ``env_id`` has flat observations, which a residual agent acts on.
+
+    The ids with flat observations are those with the batched engine's vector env (the goal env,
+    whose observations are dicts, has none).
+    """
+    if not is_native(env_id):
+        flat = [i for i in youbot_env.ENV_IDS if is_native(i)]
+        raise ValueError(f"--env {env_id}: a residual agent acts on the flat observations of {flat}")
+
+
 def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> None:
     """Check every ``youbot train`` argument that needs neither SB3 nor an env (before torch loads)."""
     check_env_id(args.env, "--env")
+    _check_flat(args.env)
     if checks.integer(args.seed, "--seed", low=0) > SEED_MAX:
         raise ValueError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
     positive_int(args.torch_threads, "--torch-threads")
@@ -119,6 +132,8 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
         raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
     for spec in specs:
         meta = check_policy(spec, "--compare" if args.compare else "--policy")
+        if meta is not None:
+            _check_flat(args.env)
         flag = " and --max-episode-steps" if args.max_episode_steps is not None else ""
         where = "--max-episode-steps" if meta is None else f"{spec}: model.json env_kwargs{flag}"
         check_env_kwargs(args.env, {**(meta or {}).get("env_kwargs", {}), **_env_overrides(args)}, where)

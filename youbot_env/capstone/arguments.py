@@ -142,8 +142,11 @@ def read_mapping(path: Path, flag: str) -> dict[str, Any]:
     except (ValueError, yaml.YAMLError) as exc:
         kind = "JSON" if p.suffix == ".json" else "YAML"
         raise ValueError(f"{flag} {p}: not valid {kind}: {_syntax_error(exc)}") from None
-    if not isinstance(data, dict) or not all(isinstance(k, str) for k in data):
+    if not isinstance(data, dict):
         raise ValueError(f"{flag} {p}: expected a mapping of keys to values, got {type(data).__name__}")
+    names = [k for k in data if not isinstance(k, str)]
+    if names:
+        raise ValueError(f"{flag} {p}: keys must be names, got {names[0]!r} ({type(names[0]).__name__})")
     return data
 
 

@@ -189,7 +189,7 @@ _CONFIG_CHECKS: dict[str, Callable[[Any, str], Any]] = {
     "gripper_time": _above(MIN_GRIPPER_TIME, open_low=False),
     "joint_limits_lower": _vector(5),
     "joint_limits_upper": _vector(5),
-    "rcond": _above(0.0),
+    "rcond": lambda value, name: checks.number(value, name, low=0.0, high=1.0, open_low=True),
 }
 """The check of each ``CONFIG_KEYS`` value (the ranges the functions it goes to accept)."""
 
