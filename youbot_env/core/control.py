@@ -306,7 +306,7 @@ def feedback_control(
     Example (Milestone 3, Kp = Ki = 0): V_d = (0, 0, 0, 20, 0, 10) and
     V = [Ad(X^-1 X_d)] V_d = (0, 0, 0, 21.409, 0, 6.455).
     """
-    X, X_d, X_d_next = (checks.transform(T, n) for T, n in ((X, "X"), (X_d, "X_d"), (X_d_next, "X_d_next")))
+    X, X_d, X_d_next = checks.transforms(X=X, X_d=X_d, X_d_next=X_d_next)
     integral = checks.array(integral, "integral", (6,))
     Kp, Ki = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki")
     dt = _dt(dt)
@@ -539,7 +539,7 @@ def pi_step(
         dt, limits, method, speed_limit, rcond, max_passes, solver
     )
     config, integral = checks.array(config, "config", (N_CONFIG,)), checks.array(integral, "integral", (6,))
-    X_d, X_d_next = checks.transform(X_d, "X_d"), checks.transform(X_d_next, "X_d_next")
+    X_d, X_d_next = checks.transforms(X_d=X_d, X_d_next=X_d_next)
     Kp, Ki, locked = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki"), _locked_arg(locked)
     integral_limit = checks.limit(integral_limit, "integral_limit")
     checks.batch_shapes(

@@ -374,7 +374,7 @@ def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
         ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6, batch shapes
             that do not broadcast.
     """
-    T_se, T_sc = checks.transform(T_se, "T_se"), checks.transform(T_sc, "T_sc")
+    T_se, T_sc = checks.transforms(T_se=T_se, T_sc=T_sc)
     checks.batch_shapes(T_se=T_se.shape[:-2], T_sc=T_sc.shape[:-2])
     e = _cube_numbers(T_sc, T_se=T_se)[0]
     return GraspErrors(

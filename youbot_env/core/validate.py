@@ -270,6 +270,26 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
     return a
 
 
+def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float64], ...]:
+    """``transform`` of several named (..., 4, 4) poses, with one SE(3) test for all of them.
+
+    The poses' rotations are tested together (one matmul, one det); only when that test fails is
+    each pose tested alone, in argument order, so the message names the first bad one.
+
+    Returns:
+        The checked float64 arrays, in argument order.
+
+    Raises:
+        TypeError, ValueError: as ``transform``.
+    """
+    arrays = tuple(array(T, name, (4, 4)) for name, T in poses.items())
+    stacked = np.concatenate([a.reshape(-1, 4, 4) for a in arrays])
+    if _se3_problem(stacked, tol)[0]:
+        for (name, _), a in zip(poses.items(), arrays, strict=True):
+            transform(a, name, tol=tol)
+    return arrays
+
+
 def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
     """Check that ``R`` is a (..., 3, 3) rotation: max |R^T R - I| <= ``tol`` (default 1e-6), det R = +1.
 
