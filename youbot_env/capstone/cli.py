@@ -39,20 +39,41 @@ if TYPE_CHECKING:
     from youbot_env.capstone.simulate import Rollout
     from youbot_env.core.cube import RolloutVerdict
 
-CONFIG_KEYS = {
-    "initial_config": "12 numbers (phi, x, y, J1..J5, W1..W4), rad / m",
-    "grasp_pitch": "rotation of {e} about the cube's y axis at the grasp, rad",
-    "standoff_height": "standoff above the grasp, m",
-    "trajectory_method": "screw | cartesian",
-    "time_scaling": "cubic | quintic",
-    "max_linear_speed": "reference speed bound used to size segment durations, m/s",
-    "max_angular_speed": "reference rotation-rate bound used to size segment durations, rad/s",
-    "min_duration": "shortest motion segment, s",
-    "gripper_time": "gripper open/close hold, s (>= 0.625)",
-    "joint_limits_lower": "5 lower joint bounds, rad",
-    "joint_limits_upper": "5 upper joint bounds, rad",
-    "rcond": "relative pseudo-inverse cut-off",
-}
+Check = Callable[[Any, str], Any]
+"""A ``--config`` value's check: (value, name for the message) -> the checked value."""
+
+
+def _vector(n: int) -> Check:
+    return lambda value, name: checks.as_array(value, name, (n,), batch=False)
+
+
+def _above(low: float, *, open_low: bool = True, high: float | None = None) -> Check:
+    return lambda value, name: checks.number(value, name, low=low, high=high, open_low=open_low)
+
+
+def _one_of(allowed: Any) -> Check:
+    return lambda value, name: checks.choice(value, name, allowed)
+
+
+_CONFIG: dict[str, tuple[str, Check]] = {
+    "initial_config": ("12 numbers (phi, x, y, J1..J5, W1..W4), rad / m", _vector(12)),
+    "grasp_pitch": ("rotation of {e} about the cube's y axis at the grasp, rad",
+                    lambda value, name: checks.number(value, name)),
+    "standoff_height": ("standoff above the grasp, m", _above(0.0)),
+    "trajectory_method": (" | ".join(METHODS), _one_of(METHODS)),
+    "time_scaling": (" | ".join(TIME_SCALING_PEAK_RATE), _one_of(TIME_SCALING_PEAK_RATE)),
+    "max_linear_speed": ("reference speed bound used to size segment durations, m/s", _above(0.0)),
+    "max_angular_speed": ("reference rotation-rate bound used to size segment durations, rad/s", _above(0.0)),
+    "min_duration": ("shortest motion segment, s", _above(0.0)),
+    "gripper_time": (f"gripper open/close hold, s (>= {MIN_GRIPPER_TIME})",
+                     _above(MIN_GRIPPER_TIME, open_low=False)),
+    "joint_limits_lower": ("5 lower joint bounds, rad", _vector(5)),
+    "joint_limits_upper": ("5 upper joint bounds, rad", _vector(5)),
+    "rcond": ("relative pseudo-inverse cut-off", _above(0.0, high=1.0)),
+}  # fmt: skip
+"""Each ``--config`` key: its description and the check of its value (the range the function it
+goes to accepts; ``Controller`` refuses rcond = 1 itself)."""
+CONFIG_KEYS: dict[str, str] = {key: text for key, (text, _) in _CONFIG.items()}
 """Keys accepted by ``youbot run --config FILE`` (YAML or JSON), beside the command-line ones."""
 
 
@@ -169,31 +190,6 @@ def _add_plugins(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     train_cli.add_subcommands(sub, fmt)
 
 
-def _vector(n: int) -> Callable[[Any, str], Any]:
-    return lambda value, name: checks.as_array(value, name, (n,), batch=False)
-
-
-def _above(low: float, *, open_low: bool = True) -> Callable[[Any, str], Any]:
-    return lambda value, name: checks.number(value, name, low=low, open_low=open_low)
-
-
-_CONFIG_CHECKS: dict[str, Callable[[Any, str], Any]] = {
-    "initial_config": _vector(12),
-    "grasp_pitch": lambda value, name: checks.number(value, name),
-    "standoff_height": _above(0.0),
-    "trajectory_method": lambda value, name: checks.choice(value, name, METHODS),
-    "time_scaling": lambda value, name: checks.choice(value, name, TIME_SCALING_PEAK_RATE),
-    "max_linear_speed": _above(0.0),
-    "max_angular_speed": _above(0.0),
-    "min_duration": _above(0.0),
-    "gripper_time": _above(MIN_GRIPPER_TIME, open_low=False),
-    "joint_limits_lower": _vector(5),
-    "joint_limits_upper": _vector(5),
-    "rcond": lambda value, name: checks.number(value, name, low=0.0, high=1.0, open_low=True),
-}
-"""The check of each ``CONFIG_KEYS`` value (the ranges the functions it goes to accept)."""
-
-
 def _load_config(path: Path | None) -> dict[str, Any]:
     """The checked ``--config`` mapping (empty without ``--config``); errors name the file and key."""
     if path is None:
@@ -202,7 +198,7 @@ def _load_config(path: Path | None) -> dict[str, Any]:
     unknown = sorted(set(data) - set(CONFIG_KEYS))
     if unknown:
         raise ValueError(f"--config {path}: unknown keys {unknown}; allowed: {sorted(CONFIG_KEYS)}")
-    return {key: _CONFIG_CHECKS[key](value, f"--config {path}: {key}") for key, value in data.items()}
+    return {key: _CONFIG[key][1](value, f"--config {path}: {key}") for key, value in data.items()}
 
 
 def _gain(values: list[float] | None, default: float, name: str) -> Any:
