@@ -169,8 +169,11 @@ def _cube_poses(
         start, source = cube_initial, "command line"
     if cube_goal is not None:
         goal, source = cube_goal, "command line"
-    a = checks.as_array(start, "cube_initial", (3,), batch=False)
-    b = checks.as_array(goal, "cube_goal", (3,), batch=False)
+    prefix = f"{sidecar}: " if source != "defaults" else ""  # a pose not from the command line: the sidecar's
+    a = checks.as_array(
+        start, ("" if cube_initial is not None else prefix) + "cube_initial", (3,), batch=False
+    )
+    b = checks.as_array(goal, ("" if cube_goal is not None else prefix) + "cube_goal", (3,), batch=False)
     return (float(a[0]), float(a[1]), float(a[2])), (float(b[0]), float(b[1]), float(b[2])), source
 
 
