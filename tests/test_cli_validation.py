@@ -53,6 +53,8 @@ FILES: dict[str, bytes] = {
     ).encode(),
     "envkw.yml": b"env_kwargs: {foo: 1}\n",
     "intkey.yml": b"1: 2\n",
+    "pose.csv": f"{ROW}\n{ROW}\n".encode(),
+    "pose.json": b'{"cube_initial": [1, 2], "cube_goal": [0, -1, 0]}',
 }
 
 
@@ -166,6 +168,7 @@ CASES: list[tuple[str, str, str]] = [  # (id, command line, what stderr says)
     ("csv binary", "check {d}/binary.csv", "binary.csv: not a text CSV (byte 0 is not UTF-8), expected rows"),
     ("csv gripper", "check {d}/grip.csv", "grip.csv: row 2, column 13 (gripper) is 0.5, expected 0 or 1"),
     ("csv sidecar", "check {d}/ok.csv", "ok.json: expected JSON with 'cube_initial' and 'cube_goal'"),
+    ("csv sidecar pose", "check {d}/pose.csv", "pose.json: cube_initial must have shape (3,), got (2,)"),
     # YAML / JSON config files
     ("config folder", f"{R} --config {{d}}/folder.csv", "--config must be a file, got the folder"),
     ("config empty", f"{R} --config {{d}}/empty.yml", "empty.yml: file is empty, expected a mapping"),
