@@ -12,7 +12,10 @@ parser when this package imports.
   (``train.stats.EVAL_KEYS``); ``youbot eval --compare pi A.zip B.zip --out FILE.png`` plots
   them side by side (:mod:`train.plots`).
 
-Nothing here imports Stable-Baselines3 or torch until a command needs them.
+Both check their whole command line first (numbers, the env id and its arguments, the policy
+files, the config file, the output places; ``youbot_env.capstone.arguments``), before torch is
+imported or anything is written, simulated or compiled. Nothing here imports Stable-Baselines3 or
+torch until a command needs them.
 """
 
 from __future__ import annotations
