@@ -271,10 +271,11 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
 
 
 def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float64], ...]:
-    """``transform`` of several named (..., 4, 4) poses, with one SE(3) test for all of them.
+    """``transform`` of several named (..., 4, 4) poses, with one finiteness and SE(3) test for all.
 
-    The poses' rotations are tested together (one matmul, one det); only when that test fails is
-    each pose tested alone, in argument order, so the message names the first bad one.
+    Each pose's kind and shape are checked alone; their values are tested together (one isfinite,
+    one matmul, one det); only when that fails is each pose tested alone, in argument order, so
+    the message names the first bad one.
 
     Returns:
         The checked float64 arrays, in argument order.
@@ -282,12 +283,22 @@ def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float
     Raises:
         TypeError, ValueError: as ``transform``.
     """
-    arrays = tuple(array(T, name, (4, 4)) for name, T in poses.items())
-    stacked = np.concatenate([a.reshape(-1, 4, 4) for a in arrays])
-    if _se3_problem(stacked, tol)[0]:
+    arrays = tuple(_shaped(T, name, (4, 4)) for name, T in poses.items())
+    stacked = np.concatenate([a.reshape(-1, 16) for a in arrays])
+    if not np.isfinite(stacked).all() or _se3_problem(stacked.reshape(-1, 4, 4), tol)[0]:
         for (name, _), a in zip(poses.items(), arrays, strict=True):
             transform(a, name, tol=tol)
     return arrays
+
+
+def _shaped(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.float64]:
+    """``x`` as a float64 array of real numbers with trailing dims ``last_dims`` (finiteness unchecked)."""
+    what = f"real numbers with shape {_shape_text(last_dims, True)}"
+    a = x if type(x) is np.ndarray and x.dtype == np.float64 else _real(x, name, what).astype(np.float64)
+    nd = len(last_dims)
+    if a.ndim < nd or a.shape[a.ndim - nd :] != last_dims:
+        raise ValueError(f"{name} must have shape {_shape_text(last_dims, True)}, got {a.shape}")
+    return a
 
 
 def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
