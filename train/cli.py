@@ -203,8 +203,8 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         help="train a residual RL agent (SB3) on top of the PI controller",
         description="Residual RL: the agent's action, times residual_scale, is added to the PI "
         "action (agents.ResidualPI). Hyperparameters from train/<algo>.yml, then --config, "
-        "then the flags. Writes args.json, model.json, TensorBoard logs, checkpoint/, "
-        "best_model.zip and model.zip into --out.",
+        "then the flags. Writes args.json, model.json, TensorBoard logs, checkpoints/ "
+        "(checkpoint -> the newest), best_model.zip and model.zip into --out.",
         formatter_class=fmt,
     )
     t.add_argument("--algo", choices=ALGOS, required=True, help="SB3 algorithm")
@@ -218,7 +218,11 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         metavar="FILE.yml",
         help="hyperparameter overrides: a mapping, or a table like train/<algo>.yml",
     )
-    t.add_argument("--resume", action="store_true", help="continue from --out/checkpoint")
+    t.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from the newest complete checkpoint in --out/checkpoints",
+    )
     t.add_argument(
         "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"
     )

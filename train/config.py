@@ -126,7 +126,7 @@ def check_extras(hp: Mapping[str, Any]) -> None:
     space = hp.get("residual_space") or "twist"  # empty: the env's control mode, checked with the env
     try:
         check_residual_args(scale, space, space, hp.get("residual_reward", "task"))
-    except ValueError as exc:  # its names are ResidualPI's arguments: say which hyperparameters
+    except (TypeError, ValueError) as exc:  # its names are ResidualPI's arguments: say which hyperparameters
         raise ValueError(f"residual_space / residual_reward: {exc}") from None
 
 

@@ -309,7 +309,7 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where} must give residual_scale (a number) and space: {what}") from None
     try:  # the space's own check: the env's control mode is checked when the env is built
         check_residual_args(r["residual_scale"], r["space"], r["space"], r["reward"])
-    except ValueError as exc:
+    except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
 
 

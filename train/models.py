@@ -50,12 +50,19 @@ def read_sidecar(model_path: Path) -> dict[str, Any]:
 
     Raises:
         FileNotFoundError: no model file, or no sidecar.
+        ValueError: the sidecar is not a JSON mapping.
     """
     if not model_path.is_file():
         raise FileNotFoundError(f"no such model file: {model_path}")
     for folder in (model_path.parent, model_path.parent.parent, model_path.parent.parent.parent):
         if (folder / SIDECAR).is_file():
-            return dict(json.loads((folder / SIDECAR).read_text()))
+            try:
+                doc = json.loads((folder / SIDECAR).read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+                raise ValueError(f"{folder / SIDECAR}: not a JSON mapping ({exc})") from None
+            if not isinstance(doc, dict):
+                raise ValueError(f"{folder / SIDECAR}: not a JSON mapping (a {type(doc).__name__})")
+            return doc
     raise FileNotFoundError(f"no {SIDECAR} next to {model_path} (written by youbot train)")
 
 

@@ -208,7 +208,7 @@ def build_model(run: TrainRun, vec_env: Any) -> Any:
             tensorboard_log=str(run.out),
             **sb3_kwargs,
         )
-    except TypeError as exc:
+    except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks some of its arguments with assert
         raise ValueError(f"bad {run.algo} hyperparameters: {exc}") from None
     shrink_actor(model, run.algo, float(run.hp.get("actor_init_scale", 1.0)), run.hp.get("init_log_std"))
     return model
