@@ -308,7 +308,7 @@ RANGE: list[Case] = [
     ),
     (
         lambda: task.Task(cube_initial=(9.0, 0.0, 0.0)),
-        "cube_initial is out of reach: its centre is 9.00 m from the origin; allowed |(x, y)| <= 5.0 m",
+        "cube_initial is out of reach: its centre is 9 m from the origin; allowed |(x, y)| <= 5.0 m",
     ),
     (
         lambda: cases.Case("c", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), -1.0, 0.0, ""),

@@ -105,7 +105,7 @@ def test_unknown_names(kwargs, match):
         ),
         (
             {"max_episode_steps": 2.5},
-            _exact("max_episode_steps must be an integer in [1, 1e+09], got 2.5 (float)"),
+            _exact("max_episode_steps must be an integer in [1, 1000000000], got 2.5 (float)"),
         ),
         ({"render_width": 64.0}, _exact("render_width must be an integer in [16, 4096], got 64.0 (float)")),
         ({"obs_dtype": np.float32}, r"^obs_dtype must be one of \['float32', 'float64'\], got <class"),
@@ -153,9 +153,9 @@ def test_settings_not_finite(kwargs, match):
         ({"max_linear_speed": -1}, _exact("max_linear_speed must be a finite number in (0, inf), got -1")),
         ({"speed_noise": -0.1}, _exact("speed_noise must be a finite number in [0, inf), got -0.1")),
         ({"wheel_slip": 1.5}, _exact("wheel_slip must be a finite number in [0, 1), got 1.5")),
-        ({"max_episode_steps": 0}, _exact("max_episode_steps must be an integer in [1, 1e+09], got 0")),
-        ({"max_episode_steps": 10**20}, r"^max_episode_steps must be an integer in \[1, 1e\+09\], got 1000"),
-        ({"episode_margin": -1}, _exact("episode_margin must be an integer in [0, 1e+09], got -1")),
+        ({"max_episode_steps": 0}, _exact("max_episode_steps must be an integer in [1, 1000000000], got 0")),
+        ({"max_episode_steps": 10**20}, r"^max_episode_steps must be an integer in \[1, 1000000000\], got 1000"),
+        ({"episode_margin": -1}, _exact("episode_margin must be an integer in [0, 1000000000], got -1")),
         ({"render_width": 8}, _exact("render_width must be an integer in [16, 4096], got 8")),
         ({"render_height": 10_000}, _exact("render_height must be an integer in [16, 4096], got 10000")),
         (
@@ -331,7 +331,7 @@ BAD_OPTIONS = [
     (
         {"cube_goal": (0, 7.0, 0)},
         ValueError,
-        r"^cube_goal is out of reach: its centre is 7.00 m from the origin",
+        r"^cube_goal is out of reach: its centre is 7 m from the origin",
     ),
     (
         {"initial_config": np.r_[0.0, 9.0, 0.0, INITIAL_CONFIG[3:]]},

@@ -15,7 +15,6 @@ import argparse
 import json
 import math
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -63,31 +62,15 @@ def finite_float(text: str) -> float:
     return value
 
 
-def _can_create_in(path: Path, flag: str) -> None:
-    """ValueError unless a file can be created in the nearest existing folder of ``path``.
-
-    A real probe (a temporary file, removed at once): permission bits say nothing to root, and
-    /proc or /sys refuse files whatever the bits say.
-    """
-    folder = next((a for a in (path, *path.parents) if a.exists()), Path("."))
-    try:
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as exc:
-        raise ValueError(f"{flag}: cannot write under {str(folder)!r}: {exc.strerror or exc}") from None
-
-
 def writable_file(path: Path | None, flag: str) -> Path | None:
-    """``path`` after checking a file can be written there (``core.validate.output_path``, then a probe).
+    """``path`` after checking a file can be written there (``core.validate.output_path`` probes its folder).
 
     Raises:
         ValueError: ``path`` is a folder, lies under a regular file, or its folder refuses files.
     """
     if path is None:
         return None
-    p = checks.output_path(path, flag)
-    _can_create_in(p.parent, flag)
-    return p
+    return checks.output_path(path, flag)
 
 
 def writable_folder(path: Path | None, flag: str) -> Path | None:
@@ -103,7 +86,7 @@ def writable_folder(path: Path | None, flag: str) -> Path | None:
     if not above.is_dir():
         what = "is a file" if above == p else f"lies under the file {str(above)!r}"
         raise ValueError(f"{flag} must be a folder, got {str(p)!r}, which {what}")
-    _can_create_in(p, flag)
+    checks.can_create_in(above, flag)
     return p
 
 

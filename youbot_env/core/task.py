@@ -90,6 +90,20 @@ def _cube_triplet(value: object, name: str) -> tuple[float, float, float]:
     return float(a[0]), float(a[1]), float(a[2])
 
 
+def check_reach(name: str, xyt: NDArray[np.float64]) -> None:
+    """Check that the cube centre (x, y, theta) ``xyt`` (3,) lies within WORKSPACE_RADIUS of the origin.
+
+    Raises:
+        ValueError: out of reach (the message names ``name`` and the distance).
+    """
+    r = float(np.hypot(xyt[0], xyt[1]))
+    if r > WORKSPACE_RADIUS:
+        raise ValueError(
+            f"{name} is out of reach: its centre is {r:.3g} m from the origin; "
+            f"allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
+        )
+
+
 def check_tasks(starts: Array, goals: Array) -> None:
     """The workspace rule of a task, for k (start, goal) pairs at once (``Task`` runs it for one).
 
@@ -118,12 +132,8 @@ def check_tasks(starts: Array, goals: Array) -> None:
     if not bad.size:
         return
     i = bad[0]
-    for name, r in (("cube_initial", reach_s[i]), ("cube_goal", reach_g[i])):
-        if r > WORKSPACE_RADIUS:
-            raise ValueError(
-                f"{name} is out of reach: its centre is {r:.2f} m from the origin; "
-                f"allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
-            )
+    check_reach("cube_initial", s[i])
+    check_reach("cube_goal", g[i])
     raise ValueError(
         f"cube_initial and cube_goal overlap: centres {gap[i]:.3f} m apart, need >= {MIN_CUBE_SEPARATION} m"
     )
@@ -168,4 +178,4 @@ class Task:
         return cube_pose(*self.cube_goal)
 
 
-__all__ = ["MIN_CUBE_SEPARATION", "Task", "check_tasks", "cube_pose", "grasp_frames"]
+__all__ = ["MIN_CUBE_SEPARATION", "Task", "check_reach", "check_tasks", "cube_pose", "grasp_frames"]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numbers
 import os
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,8 @@ def as_array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = Tru
     try:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric with shape {_shape_text(last_dims, batch)}") from exc
+        shape = _shape_text(last_dims, batch)
+        raise ValueError(f"{name} must be numeric with shape {shape}, got {x!r}") from exc
     nd = len(last_dims)
     ok = a.shape[a.ndim - nd :] == last_dims and (a.ndim == nd or (batch and a.ndim > nd))
     if not ok:
@@ -161,8 +163,8 @@ def integer(x: Any, name: str, *, low: int | None = None, high: int | None = Non
 
 
 def _range_text(low: float | None, high: float | None, open_low: bool) -> str:
-    lo = "-inf" if low is None else f"{low:g}"
-    hi = "inf" if high is None else f"{high:g}"
+    lo = "-inf" if low is None else str(low) if isinstance(low, int) else f"{low:g}"
+    hi = "inf" if high is None else str(high) if isinstance(high, int) else f"{high:g}"
     return f"{'(' if open_low or low is None else '['}{lo}, {hi}{')' if high is None else ']'}"
 
 
@@ -194,9 +196,26 @@ def output_path(path: Any, name: str) -> Path:
     if p.is_dir():
         raise ValueError(f"{name} must be a file path, got the folder {str(p)!r}")
     folder = next((a for a in (p.parent, *p.parent.parents) if a.exists()), Path("."))
-    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+    if not folder.is_dir():
         raise ValueError(f"{name}: cannot write {str(p)!r}: {str(folder)!r} is not a writable folder")
+    can_create_in(folder, name)
     return p
+
+
+def can_create_in(folder: Path, name: str) -> None:
+    """Check that a file can be created in the existing ``folder``, by creating one (removed at once).
+
+    A real probe: permission bits say nothing to root, and /proc or /sys refuse files whatever
+    the bits say.
+
+    Raises:
+        ValueError: the folder refuses a new file (the message names ``name`` and the reason).
+    """
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{name}: cannot write under {str(folder)!r}: {exc.strerror or exc}") from None
 
 
 POSE_TOL: float = 1e-6

@@ -22,7 +22,7 @@ from youbot_env.core.cases import CASES
 from youbot_env.core.control import JOINT_LIMIT_METHODS, Controller, gain_matrix
 from youbot_env.core.cube import GraspTolerance, PlaceTolerance
 from youbot_env.core.params import ARM, JOINT_LIMITS, N_CONFIG, N_CONTROLS, SPEED_LIMIT, WORKSPACE_RADIUS
-from youbot_env.core.task import MIN_CUBE_SEPARATION, Task
+from youbot_env.core.task import MIN_CUBE_SEPARATION, Task, check_reach
 from youbot_env.sim import perturb, rewards
 
 Array = NDArray[np.float64]
@@ -251,12 +251,7 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     for key in ("cube_initial", "cube_goal"):
         if key in options:
             a = checks.as_array(_real(options[key], key, "(x, y, theta)"), key, (3,), batch=False)
-            r = float(np.hypot(a[0], a[1]))
-            if r > WORKSPACE_RADIUS:
-                raise ValueError(
-                    f"{key} is out of reach: its centre is {r:.2f} m from the origin; "
-                    f"allowed |(x, y)| <= {WORKSPACE_RADIUS} m"
-                )
+            check_reach(key, a)
             out[key] = (float(a[0]), float(a[1]), float(a[2]))
     if "cube_initial" in out and "cube_goal" in out:
         Task(cube_initial=out["cube_initial"], cube_goal=out["cube_goal"])  # overlap check
