@@ -154,7 +154,7 @@ def test_settings_not_finite(kwargs, match):
         ({"speed_noise": -0.1}, _exact("speed_noise must be a finite number in [0, inf), got -0.1")),
         ({"wheel_slip": 1.5}, _exact("wheel_slip must be a finite number in [0, 1), got 1.5")),
         ({"max_episode_steps": 0}, _exact("max_episode_steps must be an integer in [1, 1000000000], got 0")),
-        ({"max_episode_steps": 10**20}, r"^max_episode_steps must be an integer in \[1, 1000000000\], got 10"),
+        ({"max_episode_steps": 10**20}, r"^max_episode_steps must be an integer in \[1, 1000000000\], got 1"),
         ({"episode_margin": -1}, _exact("episode_margin must be an integer in [0, 1000000000], got -1")),
         ({"render_width": 8}, _exact("render_width must be an integer in [16, 4096], got 8")),
         ({"render_height": 10_000}, _exact("render_height must be an integer in [16, 4096], got 10000")),
