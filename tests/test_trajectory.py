@@ -461,8 +461,8 @@ def test_segment_durations_validates_waypoints():
 @pytest.mark.parametrize(
     ("start", "goal", "match"),
     [
-        ((9.0, 0.0, 0.0), (0.0, -1.0, 0.0), "cube_initial is out of reach: its centre is 9.00 m"),
-        ((1.0, 0.0, 0.0), (0.0, 7.0, 0.0), "cube_goal is out of reach: its centre is 7.00 m"),
+        ((9.0, 0.0, 0.0), (0.0, -1.0, 0.0), "cube_initial is out of reach: its centre is 9 m"),
+        ((1.0, 0.0, 0.0), (0.0, 7.0, 0.0), "cube_goal is out of reach: its centre is 7 m"),
         ((1.0, 0.0, 0.0), (1.02, 0.0, 0.0), "overlap: centres 0.020 m apart, need >= 0.1 m"),
     ],
 )
