@@ -4,6 +4,17 @@ Each case fixes the cube poses, the gains and the robot's initial configuration.
 configuration puts the gripper about 46 deg and 0.27 m away from the reference's first pose, so
 the controller visibly removes the error in segment 1 (the capstone asks for >= 30 deg and
 >= 0.2 m; ``tests/test_cases.py`` checks it).
+
+``best`` tracks the Cartesian reference (straight line, rotation decoupled), the others the
+screw reference. From T_se_initial (0.5 m high, gripper horizontal) to the standoff above the
+default cube the screw motion is a circular arc that first rises to 0.535 m while the gripper is
+still nearly horizontal. With the gripper pitched p below horizontal, {e} cannot get higher than
+0.534 - 0.2176 sin(p) m (arm stretched upright, J3 at its -0.2 bound; 0.536 with no bound at all),
+so that reference is out of reach from t = 1.77 s to 5.36 s, by up to 0.082 m at t = 3.77 s.
+The arm stretches until J3 and J4 sit at their bounds and the error, below 1 cm / 1 deg at
+t = 0.96 s, climbs back to 0.082 m and 4.3 deg, whatever the gains or the limit handling. The
+Cartesian path descends from the start and stays in reach: the error stays below 0.005 m and
+1 deg after t = 0.96 s, with no joint at a bound (``tests/test_best.py``).
 """
 
 from __future__ import annotations
@@ -15,6 +26,7 @@ from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
 from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
+from youbot_env.core.trajectory import METHODS, Method
 
 INITIAL_CONFIG: NDArray[np.float64] = np.array(
     [-0.6, -0.2, 0.25, 0.0, -0.2, -0.7, -1.2, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -33,6 +45,8 @@ class Case:
         kp: proportional gain, the same on all six twist components, 1/s.
         ki: integral gain, 1/s^2.
         description: one line for ``--help`` and the log.
+        trajectory_method: the reference's ``method``, ``"screw"`` or ``"cartesian"`` (see the
+            module docstring).
     """
 
     name: str
@@ -41,11 +55,13 @@ class Case:
     kp: float
     ki: float
     description: str
+    trajectory_method: Method = "screw"
 
     def __post_init__(self) -> None:
-        """Check the fields: strings, (3,) finite poses, gains >= 0; TypeError or ValueError."""
+        """Check the fields: strings, (3,) finite poses, gains >= 0, a method; TypeError or ValueError."""
         checks.instance(self.name, "name", str)
         checks.instance(self.description, "description", str)
+        checks.choice(self.trajectory_method, "trajectory_method", METHODS)
         for field in ("cube_initial", "cube_goal"):
             pose = checks.array(getattr(self, field), field, (3,), batch=False)
             object.__setattr__(self, field, tuple(float(v) for v in pose))
@@ -62,7 +78,8 @@ CASES: dict[str, Case] = {
             CUBE_GOAL,
             4.0,
             0.2,
-            "well tuned FF+PI: no overshoot, error gone early in segment 1",
+            "well tuned FF+PI on the Cartesian reference: no overshoot, error gone early in segment 1",
+            "cartesian",
         ),
         Case(
             "overshoot",
