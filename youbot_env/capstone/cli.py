@@ -4,6 +4,9 @@
 Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line, found
 before anything is simulated or compiled (``capstone.arguments``).
 
+``--video`` (``run`` and ``check``) also writes an MP4 of the rollout (``capstone.video``); without
+imageio-ffmpeg it is refused up front, in one line that says how to install it.
+
 The first ``run`` / ``check`` after an install compiles the numba kernels (numba's cache keeps
 them); each says so on stderr before it starts (``core.first_run``), and ``run`` reports the
 compile seconds apart from the control loop's.
@@ -26,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env import __version__
-from youbot_env.capstone import arguments
+from youbot_env.capstone import arguments, video
 from youbot_env.capstone.arguments import EXPECTED_ERRORS, OneLineParser, finite_float
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import CASES, INITIAL_CONFIG, Case, get_case
@@ -148,6 +151,9 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     r.add_argument("--speed-limit", type=finite_float, default=SPEED_LIMIT,
                    help="elementwise wheel and joint speed bound, rad/s")  # fmt: skip
     r.add_argument("--no-plot", action="store_true", help="skip the Xerr PNG")
+    r.add_argument("--video", action="store_true",
+                   help="also write video_CASE.mp4: the run in real time at 25 fps, caption time, "
+                   "segment and cube state (needs pip install 'youbot-env[video]')")  # fmt: skip
     r.add_argument("--config", type=Path, metavar="FILE",
                    help="YAML/JSON file with any of: "
                    + "; ".join(f"{k}: {v}" for k, v in CONFIG_KEYS.items())
@@ -178,6 +184,9 @@ def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
                    help="speed bound the CSV must respect between rows, rad/s")  # fmt: skip
     c.add_argument("--dt", type=finite_float, default=DT, help="time between rows, s")
     c.add_argument("--json", type=Path, metavar="FILE", help="also write the verdict as JSON")
+    c.add_argument("--video", type=Path, metavar="OUT.mp4",
+                   help="also render the CSV with the cube model's replay into OUT.mp4, real time, "
+                   "the verdict in the caption (needs pip install 'youbot-env[video]')")  # fmt: skip
     c.set_defaults(func=cmd_check)
 
 
@@ -282,6 +291,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
     setup = _setup_run(args)
+    if args.video:
+        video.require_writer()
     notice_compile("youbot run", COMPILE_SECONDS["youbot run"])
     start = time.perf_counter()
     with compile_timer() as compiled:
@@ -295,7 +306,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     log = format_log(command, _parameters(args, setup, rollout), results)
     atomic_write_text(args.out / f"log_{setup.case.name}.txt", log)
     print(_summary(setup.case.name, results, rollout.verdict, timing, args.out))
+    if args.video:
+        _write_video(
+            args.out / f"video_{setup.case.name}.mp4", video.run_clip(rollout, setup.task, setup.case.name)
+        )
     return 0 if rollout.verdict.success else 1
+
+
+def _write_video(path: Path, clip: video.Clip) -> None:
+    """Write ``clip`` to ``path`` and print one line: the file, its frames and the seconds it took."""
+    start = time.perf_counter()
+    frames = video.write_video(path, clip)
+    fps = video.video_fps(clip.dt)
+    print(f"{path}: {frames} frames at {fps:g} fps, rendered in {time.perf_counter() - start:.2f} s")
 
 
 def _setup_run(args: argparse.Namespace) -> RunSetup:
@@ -425,11 +448,15 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     speed_limit, dt = checks.positive(args.speed_limit, "--speed-limit"), checks.positive(args.dt, "--dt")
     arguments.writable_file(args.json, "--json")
+    if args.video is not None:
+        _check_video_path(args.video)
     data = read_input(
         args.file,
         cube_initial=tuple(args.cube_initial) if args.cube_initial else None,
         cube_goal=tuple(args.cube_goal) if args.cube_goal else None,
     )
+    if args.video is not None:
+        video.require_finite(data)
     notice_compile("youbot check", COMPILE_SECONDS["youbot check"])
     report = judge(data, speed_limit=speed_limit, dt=dt)
     mark_compiled("youbot check")
@@ -438,7 +465,17 @@ def cmd_check(args: argparse.Namespace) -> int:
         from youbot_env.core.atomic import atomic_write_text
 
         atomic_write_text(args.json, json.dumps(report.as_dict(), indent=2) + "\n")
+    if args.video is not None:
+        _write_video(args.video, video.check_clip(data, report))
     return 0 if report.success else 1
+
+
+def _check_video_path(path: Path) -> None:
+    """``youbot check --video``: the writer is installed and ``path`` is a writable ``.mp4`` file."""
+    video.require_writer()
+    if path.suffix.lower() != ".mp4":
+        raise ValueError(f"--video must name an .mp4 file, got {str(path)!r}")
+    arguments.writable_file(path, "--video")
 
 
 _CORE_COMMANDS: tuple[str, ...] = ("run", "check")

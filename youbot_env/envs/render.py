@@ -208,7 +208,7 @@ class Renderer:
         self._channels = self._channel_bytes()
         self._font: Any = None
         self._font_tried = False
-        self._text_cache: tuple[str, Any] | None = None
+        self._text_cache: tuple[str, list[Any]] | None = None
         self._set_camera(min(self.width, self.height) / float(view_span), np.array([*center, 0.0]))
 
     # ---- camera -------------------------------------------------------------------------
@@ -306,7 +306,8 @@ class Renderer:
             T_sc: (4, 4) cube pose, {c} in {s} (centre of the 5 cm cube).
             goal: (x, y, theta) of the cube's goal on the floor, m, m, rad; None draws no goal.
             T_se_ref: (4, 4) reference end-effector pose in {s}, drawn as an RGB triad; optional.
-            text: a line drawn at the top-left (skipped silently if pygame has no font support).
+            text: lines (split at line breaks) drawn at the top-left (skipped silently if pygame
+                has no font support).
 
         Returns:
             (height, width, 3) uint8 RGB image, a fresh array owned by the caller.
@@ -515,13 +516,14 @@ class Renderer:
         pg.draw.circle(surf, (30, 30, 30), origin, width * 0.8)
 
     def _draw_text(self, text: str) -> None:
-        """Blit ``text`` at the top-left if a font is available; otherwise do nothing."""
+        """Blit ``text``'s lines at the top-left if a font is available; otherwise do nothing."""
         font = self._get_font()
         if font is None:
             return
         if self._text_cache is None or self._text_cache[0] != text:
-            self._text_cache = (text, font.render(text, True, TEXT))
-        self._surface.blit(self._text_cache[1], (6, 4))
+            self._text_cache = (text, [font.render(line, True, TEXT) for line in text.split("\n")])
+        for i, image in enumerate(self._text_cache[1]):
+            self._surface.blit(image, (6, 4 + i * font.get_linesize()))
 
     def _get_font(self) -> Any:
         """Return pygame's default font, initialising ``pygame.font`` once; None if it cannot be used."""
