@@ -59,7 +59,9 @@ def test_initial_error_is_at_least_30_degrees_and_20_cm():
 
 def _xerr_and_segment1_end(d: Path, name: str) -> tuple[np.ndarray, np.ndarray, int]:
     case = CASES[name]
-    traj = reference_from_task(Task(cube_initial=case.cube_initial, cube_goal=case.cube_goal))
+    traj = reference_from_task(
+        Task(cube_initial=case.cube_initial, cube_goal=case.cube_goal), method=case.trajectory_method
+    )
     seg1_end = int(np.flatnonzero(traj.segment == 0)[-1])
     xerr = read_rows(d / f"xerr_{name}.csv", 6)
     return xerr, np.linalg.norm(xerr, axis=1), seg1_end
@@ -321,7 +323,7 @@ def test_the_console_script_runs_console_and_passes_the_exit_code(tmp_path: Path
 def test_a_diverging_run_says_so_and_writes_nothing(tmp_path, capsys):
     assert main(["run", "best", "--no-plot", "--kp", "1e308", "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == (
-        "youbot: error: the control loop diverged: configuration 1 of 2595 is not finite "
+        "youbot: error: the control loop diverged: configuration 1 of 2429 is not finite "
         "(Kp or Ki too large?)\n"
     )
     assert not (tmp_path / "o").exists()

@@ -17,6 +17,10 @@ ALLOWED: dict[str, set[str]] = {
 }
 """Layer -> the youbot_env layers its modules may import (the README's table)."""
 
+ALSO_ALLOWED: dict[str, tuple[str, ...]] = {"capstone": ("youbot_env.envs.render",)}
+"""Layer -> single modules of other layers it may import: ``capstone/video.py`` draws its frames
+with the env's off-screen ``Renderer`` (pygame), lazily, when ``--video`` asks for them."""
+
 THIRD_PARTY_BANNED: dict[str, set[str]] = {
     "core": {"gymnasium", "stable_baselines3", "torch", "agents", "train"},
     "sim": {"gymnasium", "stable_baselines3", "torch", "agents", "train"},
@@ -52,7 +56,8 @@ def test_each_layer_imports_only_the_layers_below_it(layer: str) -> None:
         for name in every:
             parts = name.split(".")
             if parts[0] == "youbot_env" and len(parts) > 1 and parts[1] in ALLOWED:
-                if parts[1] not in ALLOWED[layer]:
+                extra = ALSO_ALLOWED.get(layer, ())
+                if parts[1] not in ALLOWED[layer] and not any(name.startswith(m) for m in extra):
                     wrong.append(f"{path.name} imports {name}")
             elif parts[0] in THIRD_PARTY_BANNED[layer]:
                 wrong.append(f"{path.name} imports {name}")

@@ -23,7 +23,7 @@ from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
 from youbot_env.envs.render import Renderer
 
 SHORT_RUN = "max_linear_speed: 0.8\nmax_angular_speed: 2.0\nmin_duration: 0.5\ngripper_time: 0.63\n"
-"""A faster reference for ``best``: 958 rows (9.6 s) that still grasp and place the cube."""
+"""A faster reference for ``best``: 906 rows (9.1 s, its Cartesian reference; 958 on the screw one) that still grasp and place the cube."""
 CAPTION_ROWS = slice(0, 50)
 """Image rows that hold the two caption lines (the scene below them)."""
 
@@ -70,10 +70,10 @@ def assert_real_time_video(meta: dict, frames: np.ndarray, rows: int) -> None:
 
 def test_run_video_is_real_time_and_shows_the_robot_moving(run_dir, run_video):
     configs, _ = read_configs(run_dir / "robot_config_best.csv")
-    assert len(configs) == 958
+    assert len(configs) == 906
     meta, frames = run_video
     assert_real_time_video(meta, frames, len(configs))
-    assert len(frames) == 240
+    assert len(frames) == 227
     assert not list(run_dir.glob(".*.tmp"))  # the temporary file was renamed
 
 

@@ -356,7 +356,8 @@ def _setup_run(args: argparse.Namespace) -> RunSetup:
         speed_limit=speed_limit,
         rcond=cfg.get("rcond", 1e-3),
     )
-    trajectory = {key: cfg[name] for key, name in _TRAJECTORY_KEYS if name in cfg}
+    trajectory = {"method": case.trajectory_method}  # the case's reference, then --config's keys
+    trajectory.update({key: cfg[name] for key, name in _TRAJECTORY_KEYS if name in cfg})
     return RunSetup(case, task, config0, controller, method, kind, limits, speed_limit, trajectory)
 
 
