@@ -23,7 +23,8 @@ from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
 from youbot_env.envs.render import Renderer
 
 SHORT_RUN = "max_linear_speed: 0.8\nmax_angular_speed: 2.0\nmin_duration: 0.5\ngripper_time: 0.63\n"
-"""A faster reference for ``best``: 906 rows (9.1 s, its Cartesian reference; 958 on the screw one) that still grasp and place the cube."""
+"""A faster reference for ``best``: 906 rows (9.1 s) on its Cartesian reference, 958 on the screw
+one, that still grasp and place the cube."""
 CAPTION_ROWS = slice(0, 50)
 """Image rows that hold the two caption lines (the scene below them)."""
 
