@@ -1,6 +1,6 @@
-"""``youbot train`` and ``youbot eval``: the argparse wiring of :mod:`train.train` and :mod:`train.evaluate`.
+"""``youbot train``, ``eval`` and ``collect``: the argparse wiring of the ``train`` package's modules.
 
-``youbot_env.capstone.cli`` calls ``add_subcommands`` to add both commands to the ``youbot``
+``youbot_env.capstone.cli`` calls ``add_subcommands`` to add the three commands to the ``youbot``
 parser when this package imports.
 
 - ``youbot train --algo sac --env YoubotPickAndPlacePerturbed-v0 --seed 0 --out DIR``: residual
@@ -11,8 +11,10 @@ parser when this package imports.
   (episode i uses seed S + i; :mod:`train.evaluate`) and prints and writes the statistics
   (``train.stats.EVAL_KEYS``); ``youbot eval --compare pi A.zip B.zip --out FILE.png`` plots
   them side by side (:mod:`train.plots`).
+- ``youbot collect --policy {pi,PATH.zip} --dataset-id NAMESPACE/NAME-v0 [--out DIR]`` writes
+  the episodes as a Minari dataset (:mod:`train.collect`).
 
-Both check their whole command line first (numbers, the env id and its arguments, the policy
+Each checks its whole command line first (numbers, the env id and its arguments, the policy
 files, the config file, the output places; ``youbot_env.capstone.arguments``), before torch is
 imported or anything is written, simulated or compiled. Nothing here imports Stable-Baselines3 or
 torch until a command needs them.
@@ -259,10 +261,54 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     e.set_defaults(func=cmd_eval)
 
 
+def cmd_collect(args: argparse.Namespace) -> int:
+    """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
+    from .collect import check_collect, collect
+
+    check_collect(
+        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
+    )
+    if args.policy != "pi":
+        _require_rl(torch_threads=1)  # see require_rl
+    start = time.perf_counter()
+    ds = collect(
+        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
+    )
+    where = Path(ds.storage.data_path).parent
+    print(
+        f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps in {where} "
+        f"(wall {time.perf_counter() - start:.1f} s)"
+    )
+    return 0
+
+
+def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
+    c = sub.add_parser(
+        "collect",
+        help="collect episodes of the PI controller or a residual agent into a Minari dataset",
+        description="Run --episodes episodes of --policy on the lanes of the batched engine (episode "
+        "i uses seed --seed + i) and write them as the Minari dataset --dataset-id: observations, "
+        "the env's normalised actions, rewards, terminations, truncations, infos is_success, Xerr "
+        "and cube_event, the env spec and each episode's seed (train.collect).",
+        formatter_class=fmt,
+    )
+    c.add_argument("--policy", required=True, help="pi, or PATH.zip written by youbot train")
+    c.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    c.add_argument("--episodes", type=int, default=100, help="number of episodes")
+    c.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    c.add_argument("--dataset-id", required=True, metavar="NAMESPACE/NAME-vN", help="Minari dataset id")
+    c.add_argument(
+        "--out", type=Path, metavar="DIR", help="datasets folder (default: Minari's, MINARI_DATASETS_PATH)"
+    )
+    c.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    c.set_defaults(func=cmd_collect)
+
+
 def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
-    """Add ``train`` and ``eval`` to the ``youbot`` parser's subparsers ``sub``."""
+    """Add ``train``, ``eval`` and ``collect`` to the ``youbot`` parser's subparsers ``sub``."""
     _add_train(sub, fmt)
     _add_eval(sub, fmt)
+    _add_collect(sub, fmt)
 
 
 __all__ = [
@@ -270,6 +316,7 @@ __all__ = [
     "EVAL_KEYS",
     "add_subcommands",
     "check_env_id",
+    "cmd_collect",
     "cmd_eval",
     "cmd_train",
     "evaluate",

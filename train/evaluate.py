@@ -22,8 +22,9 @@ Example:
 from __future__ import annotations
 
 import zipfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,13 +99,51 @@ def _flat(obs: Any) -> NDArray[Any]:
     return obs["observation"] if isinstance(obs, dict) else obs
 
 
+class LaneStep(NamedTuple):
+    """One step of every lane (``lane_steps``); the arrays are valid until the next step."""
+
+    live: NDArray[np.bool_]
+    """(N,) the lanes in their episode on this step (a lane's step that ends it is live)."""
+    action: NDArray[Any]
+    """(N, d) the actions sent (zero for finished lanes with ``live_only``)."""
+    obs: Any
+    reward: Array
+    terminated: NDArray[np.bool_]
+    truncated: NDArray[np.bool_]
+    info: dict[str, Any]
+
+
+def lane_steps(
+    envs: Any, policy: Any, obs: Any, deterministic: bool = True, live_only: bool = False
+) -> Iterator[LaneStep]:
+    """Step ``envs`` from its reset observations ``obs`` until every lane has ended one episode.
+
+    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP``
+    autoreset) and keep stepping until every lane has finished; those steps have ``live`` False.
+    Arguments as ``run_lanes``.
+    """
+    live = np.ones(envs.num_envs, dtype=bool)
+    start, ended = live.copy(), ~live
+    action = np.zeros(envs.action_space.shape) if live_only else None
+    while live.any():
+        if live_only:
+            rows = np.flatnonzero(live)
+            action[rows] = policy.predict(_rows(obs, rows), None, start[rows], deterministic)[0]
+        else:
+            action, _ = policy.predict(obs, None, start, deterministic)
+        obs, reward, terminated, truncated, info = envs.step(action)
+        start = ended  # the lanes that ended on the previous step were reset by this one
+        ended = terminated | truncated
+        yield LaneStep(live.copy(), action, obs, reward, terminated, truncated, info)
+        live &= ~ended
+
+
 def run_lanes(
     envs: Any, policy: Any, seed: int, deterministic: bool = True, live_only: bool = False
 ) -> EpisodeStats:
     """One episode in every lane of ``envs``, lane i reset with seed ``seed + i``.
 
-    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP``
-    autoreset) and keep stepping until every lane has finished; those steps are not counted.
+    The steps are those of ``lane_steps``; the steps after a lane's episode are not counted.
     The |X_err| of a step is the 2-norm of ``info["Xerr"]``; an episode's mean counts its reset
     state and every step. The grasp error is that of the observation of the step where the
     gripper closed (``cube_event`` captured or closed on nothing).
@@ -125,21 +164,9 @@ def run_lanes(
     """
     obs, info = envs.reset(seed=seed)
     tally = _Tally(np.asarray(info["Xerr"], dtype=np.float64))
-    live = np.ones(envs.num_envs, dtype=bool)
-    start, ended = live.copy(), ~live
-    action = np.zeros(envs.action_space.shape) if live_only else None
-    while live.any():
-        if live_only:
-            rows = np.flatnonzero(live)
-            action[rows] = policy.predict(_rows(obs, rows), None, start[rows], deterministic)[0]
-        else:
-            action, _ = policy.predict(obs, None, start, deterministic)
-        obs, reward, terminated, truncated, info = envs.step(action)
-        start = ended  # the lanes that ended on the previous step were reset by this one
-        ended = terminated | truncated
-        tally.step(live, obs, reward, info)
-        tally.end(ended & live, info)
-        live &= ~ended
+    for step in lane_steps(envs, policy, obs, deterministic, live_only):
+        tally.step(step.live, step.obs, step.reward, step.info)
+        tally.end(step.live & (step.terminated | step.truncated), step.info)
     return tally.stats()
 
 
@@ -161,13 +188,23 @@ def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
 
 
 def run_batched(
-    model: Any, meta: dict[str, Any] | None, env_id: str, env_kwargs: dict[str, Any], episodes: int, seed: int
-) -> EpisodeStats:
-    """``episodes`` episodes as the lanes of one batched engine (see the module docstring)."""
+    model: Any,
+    meta: dict[str, Any] | None,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    seed: int,
+    run: Callable[..., Any] = run_lanes,
+) -> Any:
+    """``run(envs, policy, seed, live_only=...)`` on ``episodes`` lanes of one batched engine.
+
+    ``run`` is ``run_lanes`` (the ``EpisodeStats``; see the module docstring) or another
+    function with its arguments (``train.collect.record_lanes``).
+    """
     envs = make_lanes(env_id, env_kwargs, episodes)
     try:
         policy = agent_of(model, meta, envs.unwrapped.engine)
-        return run_lanes(envs, policy, seed, live_only=model is None)  # PI acts row by row
+        return run(envs, policy, seed, live_only=model is None)  # PI acts row by row
     finally:
         envs.close()
 
@@ -313,6 +350,23 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where}: {exc}") from None
 
 
+def load_for_lanes(
+    spec: str, env_id: str, episodes: int, env_kwargs: dict[str, Any] | None = None
+) -> tuple[Any, dict[str, Any] | None, dict[str, Any]]:
+    """Check the arguments and load the policy: (model or None for PI, sidecar, the env's kwargs).
+
+    The env's kwargs are the model's (its sidecar's ``env_kwargs``) under ``env_kwargs``.
+
+    Raises:
+        ValueError, FileNotFoundError: as ``evaluate``.
+    """
+    positive_int(episodes, "episodes")
+    check_env_id(env_id)
+    check_policy(spec)
+    model, meta = load_predictor(spec)
+    return model, meta, {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
+
+
 def evaluate(
     spec: str,
     env_id: str,
@@ -341,21 +395,20 @@ def evaluate(
             file that is not a model of ``youbot train`` (``check_policy``).
         FileNotFoundError: a missing model zip or sidecar.
     """
-    positive_int(episodes, "episodes")
-    check_env_id(env_id)
-    check_policy(spec)
-    model, meta = load_predictor(spec)
-    kwargs = {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
+    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
     return summarize(stats, spec, env_id, seed), stats
 
 
 __all__ = [
     "MODEL_ENTRIES",
+    "LaneStep",
     "agent_of",
     "check_policy",
     "evaluate",
     "grasp_error",
+    "lane_steps",
+    "load_for_lanes",
     "run_batched",
     "run_episodes",
     "run_lanes",

@@ -1,0 +1,207 @@
+"""``youbot collect``: Minari datasets from the batched engine's lanes, re-run from seeds and actions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("minari")
+import minari
+
+from train.collect import INFO_KEYS, check_dataset_id, collect
+from youbot_env.capstone.cli import main
+
+PERTURBED = "YoubotPickAndPlacePerturbed-v0"
+MODELS = Path(__file__).parents[1] / "agents" / "models"
+STEPS = 1100
+"""Truncation of the test episodes: seed 2's PI episode on the perturbed id terminates at step
+1008, so its lane ends first and is reset by the env while seeds 0 and 1 run on to STEPS."""
+
+
+@pytest.fixture(scope="module")
+def pi_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    """Three PI episodes of the perturbed id (seeds 0, 1, 2) written by ``youbot collect``."""
+    out = tmp_path_factory.mktemp("datasets")
+    argv = ["collect", "--policy", "pi", "--env", PERTURBED, "--episodes", "3", "--seed", "0"]
+    argv += ["--dataset-id", "youbot/pi-test-v0", "--out", str(out), "--max-episode-steps", str(STEPS)]
+    assert main(argv) == 0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(out))
+        return out, minari.load_dataset("youbot/pi-test-v0")
+
+
+def replay(env_id: str, max_steps: int, seed: int, actions: np.ndarray) -> dict[str, Any]:
+    """Re-run an episode in a fresh single env from its seed and stored actions."""
+    env = gym.make(env_id, max_episode_steps=max_steps)
+    obs, info = env.reset(seed=seed)
+    run: dict[str, list[Any]] = {"obs": [obs], "reward": [], "terminated": [], "truncated": []}
+    run.update({k: [info[k]] for k in INFO_KEYS})
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a)
+        for key, value in zip(run, (obs, reward, terminated, truncated), strict=False):
+            run[key].append(value)
+        for key in INFO_KEYS:
+            run[key].append(info[key])
+    env.close()
+    return {k: np.array(v) for k, v in run.items()}
+
+
+def test_dataset_loads_with_the_episodes_seeds_spec_and_infos(pi_dataset: tuple[Path, Any]) -> None:
+    out, ds = pi_dataset
+    assert (out / "youbot" / "pi-test-v0").is_dir()
+    assert ds.total_episodes == 3
+    seeds = [m["seed"] for m in ds.storage.get_episode_metadata(range(3))]
+    assert seeds == [0, 1, 2]
+    spec = ds.env_spec
+    assert (spec.id, spec.max_episode_steps) == (PERTURBED, STEPS)
+    assert spec.kwargs == gym.spec(PERTURBED).kwargs
+    lengths = [len(ep) for ep in ds.iterate_episodes()]
+    assert lengths == [STEPS, STEPS, 1008]  # lane 2 ended first: its autoreset steps are not there
+    assert ds.total_steps == sum(lengths)
+    for ep in ds.iterate_episodes():
+        n = len(ep)
+        assert ep.observations.shape == (n + 1, 86) and ep.observations.dtype == np.float32
+        assert ep.actions.shape == (n, 9) and ep.actions.dtype == np.float32
+        assert ds.action_space.contains(ep.actions[0])
+        assert sorted(ep.infos) == sorted(INFO_KEYS)
+        assert ep.infos["Xerr"].shape == (n + 1, 6) and ep.infos["cube_event"].shape == (n + 1,)
+        done = ep.terminations | ep.truncations
+        assert done[-1] and not done[:-1].any()  # one episode, ended by its last step
+    assert ds[2].terminations[-1] and ds[0].truncations[-1]
+
+
+def test_stored_episodes_rerun_exactly_from_their_seeds_and_actions(pi_dataset: tuple[Path, Any]) -> None:
+    """Exact equality (not to float32 rounding): a lane is the single env, step for step."""
+    _, ds = pi_dataset
+    for ep, meta in zip(ds.iterate_episodes(), ds.storage.get_episode_metadata(range(3)), strict=True):
+        run = replay(PERTURBED, STEPS, meta["seed"], ep.actions)
+        np.testing.assert_array_equal(run["obs"], ep.observations)
+        np.testing.assert_array_equal(run["reward"], ep.rewards)
+        np.testing.assert_array_equal(run["terminated"], ep.terminations)
+        np.testing.assert_array_equal(run["truncated"], ep.truncations)
+        for key in INFO_KEYS:
+            np.testing.assert_array_equal(run[key], ep.infos[key])
+
+
+def test_a_wrong_seed_does_not_rerun_the_episode(pi_dataset: tuple[Path, Any]) -> None:
+    """The re-run test can fail: another seed's start differs from the stored one."""
+    _, ds = pi_dataset
+    run = replay(PERTURBED, STEPS, 1, ds[0].actions[:5])
+    assert not np.array_equal(run["obs"], ds[0].observations[:6])
+
+
+def test_behaviour_cloning_fits_the_pi_actions(pi_dataset: tuple[Path, Any]) -> None:
+    """A linear policy fitted by gradient descent: its loss falls and beats the mean action."""
+    _, ds = pi_dataset
+    x = np.concatenate([ep.observations[:-1] for ep in ds.iterate_episodes()]).astype(np.float64)
+    y = np.concatenate([ep.actions for ep in ds.iterate_episodes()]).astype(np.float64)
+    scale = x.std(axis=0)
+    x = (x - x.mean(axis=0)) / np.where(scale > 0, scale, 1.0)
+    x = np.hstack([x, np.ones((x.shape[0], 1))])
+    w = np.zeros((x.shape[1], y.shape[1]))
+    rate = x.shape[0] / np.linalg.norm(x, 2) ** 2  # 1 / the largest curvature of the mean squared error
+    losses = []
+    for _ in range(300):
+        err = x @ w - y
+        losses.append(float(np.mean(err**2)))
+        w -= rate * x.T @ err / x.shape[0]
+    baseline = float(np.mean((y - y.mean(axis=0)) ** 2))
+    assert np.all(np.diff(losses) <= 0) and losses[-1] < 0.5 * losses[0]  # 0.057 -> 0.020
+    assert losses[-1] < 0.6 * baseline  # the mean action's 0.049
+
+
+def test_a_residual_model_stores_the_actions_the_env_received(tmp_path: Path) -> None:
+    """A residual model's episode re-runs in the bare env from the stored (env) actions."""
+    pytest.importorskip("stable_baselines3")
+    model = MODELS / "sac_perturbed" / "model.zip"
+    ds = collect(str(model), PERTURBED, 2, 5, "youbot/sac-test-v0", tmp_path, {"max_episode_steps": 40})
+    assert ds.total_episodes == 2 and ds.total_steps == 80
+    assert "ResidualPI sac" in ds.storage.metadata["algorithm_name"]
+    pi = collect("pi", PERTURBED, 1, 5, "youbot/pi5-test-v0", tmp_path, {"max_episode_steps": 40})
+    assert not np.array_equal(ds[0].actions, pi[0].actions)  # the residual is in the stored actions
+    for i, ep in enumerate(ds.iterate_episodes()):
+        np.testing.assert_array_equal(replay(PERTURBED, 40, 5 + i, ep.actions)["obs"], ep.observations)
+
+
+def test_more_episodes_than_one_engine_batch_continue_the_seeds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Episodes past ``BATCH_EPISODES`` go to the next engine and are appended, seeds continuing."""
+    monkeypatch.setattr("train.collect.BATCH_EPISODES", 2)
+    ds = collect(
+        "pi", "YoubotPickAndPlace-v0", 3, 10, "youbot/batches-v0", tmp_path, {"max_episode_steps": 5}
+    )
+    assert [m["seed"] for m in ds.storage.get_episode_metadata(range(3))] == [10, 11, 12]
+    for i, ep in enumerate(ds.iterate_episodes()):
+        run = replay("YoubotPickAndPlace-v0", 5, 10 + i, ep.actions)
+        np.testing.assert_array_equal(run["obs"], ep.observations)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--dataset-id", "no-namespace-v0"], "--dataset-id must be NAMESPACE/NAME-vN"),
+        (["--dataset-id", "youbot/pi"], "--dataset-id must be NAMESPACE/NAME-vN"),
+        (["--env", "YoubotPickAndPlaceGoal-v0"], "collect runs on the lanes of the batched engine"),
+        (["--episodes", "0"], "--episodes must be an integer >= 1, got 0"),
+        (["--seed", "-1"], "--seed"),
+        (["--max-episode-steps", "0"], "--max-episode-steps must be an integer >= 1"),
+        (["--policy", "missing.zip"], "no such model file: missing.zip"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    out = tmp_path / "datasets"
+    argv = ["collect", "--policy", "pi", "--dataset-id", "youbot/x-v0", "--out", str(out), *args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not out.exists()  # nothing written
+
+
+def test_an_existing_dataset_is_refused_before_collecting(
+    pi_dataset: tuple[Path, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _ = pi_dataset
+    argv = ["collect", "--policy", "pi", "--dataset-id", "youbot/pi-test-v0", "--out", str(out)]
+    assert main(argv) == 2
+    assert "youbot/pi-test-v0: a dataset of that id is already there" in capsys.readouterr().err
+
+
+def test_check_dataset_id() -> None:
+    assert check_dataset_id("youbot/pi-perturbed-v0") == "youbot/pi-perturbed-v0"
+    assert check_dataset_id("a/b/c_d-v12") == "a/b/c_d-v12"
+    for bad in ("pi-v0", "youbot/pi-v", "youbot/pi v0-v0", "/pi-v0", 3):
+        with pytest.raises(ValueError, match="NAMESPACE/NAME-vN"):
+            check_dataset_id(bad)
+
+
+class _Float64Policy:
+    """The PI controller's actions plus a float64 offset that float32 cannot hold (as a speeds residual)."""
+
+    def __init__(self, engine: Any) -> None:
+        from agents import FeedforwardPIPolicy
+
+        self.pi = FeedforwardPIPolicy(engine)
+
+    def predict(self, obs: Any, state: Any, start: Any, deterministic: bool) -> tuple[Any, Any]:
+        action, state = self.pi.predict(obs, state, start, deterministic)
+        return np.clip(action.astype(np.float64) * (1.0 + 1e-3 * np.pi), -1.0, 1.0), state
+
+
+def test_actions_are_stored_as_sent_in_the_env_action_space() -> None:
+    """float64 actions are rounded to the action space's float32 before the step that stores them."""
+    from train.collect import record_lanes
+    from train.envs import make_lanes
+
+    envs = make_lanes(PERTURBED, {"max_episode_steps": 300}, 2)
+    buffers = record_lanes(envs, _Float64Policy(envs.unwrapped.engine), 3)
+    envs.close()
+    for i, buf in enumerate(buffers):
+        assert buf.seed == 3 + i and buf.actions.dtype == np.float32
+        np.testing.assert_array_equal(replay(PERTURBED, 300, 3 + i, buf.actions)["obs"], buf.observations)

@@ -1,0 +1,284 @@
+"""``youbot collect``: a Minari dataset of a policy's episodes, collected on the lanes of the batched engine.
+
+Episode i runs in a lane of one batched engine reset with seed S + i (``train.evaluate``'s lane
+loop, ``lane_steps``; up to ``BATCH_EPISODES`` lanes per engine). Minari's ``DataCollector``
+records one env at a time, so the lanes' step arrays are cut into one ``EpisodeBuffer`` per
+episode and written with Minari's dataset-creation API (``minari.create_dataset_from_buffers``,
+then ``MinariDataset.update_dataset_from_buffer`` for the next batch of lanes). An episode holds:
+
+- ``observations``: its T + 1 observations, the reset's first;
+- ``actions``: the T normalised actions the env received, in the env's action space (float32;
+  for a residual model, the PI action plus its residual, rounded to float32 before the step);
+- ``rewards``, ``terminations``, ``truncations``: the T steps';
+- ``infos``: ``INFO_KEYS`` of the reset and of each step (T + 1 rows);
+- its seed (``dataset.storage.get_episode_metadata([i])``'s ``"seed"``).
+
+The step after a lane's episode ends is its autoreset (Gymnasium's ``NEXT_STEP``) and is not
+recorded. The dataset's env spec is the id's with the env kwargs used (``max_episode_steps`` as
+the spec's), so ``gym.make(dataset.env_spec)`` (or ``dataset.recover_environment()``) reset with
+an episode's seed and stepped with its actions makes its observations again
+(tests/test_collect.py).
+
+Example:
+    >>> import tempfile
+    >>> out = Path(tempfile.mkdtemp())
+    >>> ds = collect("pi", "YoubotPickAndPlace-v0", 2, 0, "youbot/pi-v0", out, {"max_episode_steps": 50})
+    >>> ds.total_episodes, ds.total_steps, ds[1].observations.shape
+    (2, 100, (51, 86))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import os
+import re
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import youbot_env
+from youbot_env.capstone.arguments import writable_folder
+from youbot_env.core import validate as checks
+
+from .config import positive_int
+from .envs import check_env_id, check_env_kwargs, is_native
+from .evaluate import LaneStep, check_policy, lane_steps, load_for_lanes, run_batched
+
+INFO_KEYS: tuple[str, ...] = ("is_success", "Xerr", "cube_event")
+"""The per-step infos a dataset keeps: the episode's success, the task-space error (6,) and the
+cube's event (``youbot_env.core.cube.CubeEvent``)."""
+BATCH_EPISODES: int = 1000
+"""Episodes per batched engine: a batch's steps are held in memory (~0.8 GB for 1,000 PI
+episodes of ~2,040 steps) before they are written."""
+BLOCK_LANES: int = 64
+"""Lanes cut into episodes at a time (bounds the lane-major copy of a batch's steps)."""
+DATASET_ID = re.compile(r"[-\w]+(?:/[-\w]+)*/[-\w]+-v\d+")
+"""``NAMESPACE/NAME-vN``: a Minari dataset id with a namespace and a version."""
+DATASETS_PATH = "MINARI_DATASETS_PATH"
+"""The environment variable naming Minari's datasets folder (``--out``)."""
+_MINARI_NONE_WARNINGS = r"`(author|author_email|code_permalink)` is set to None"
+
+
+def check_dataset_id(dataset_id: Any) -> str:
+    """``dataset_id`` after checking it is ``NAMESPACE/NAME-vN`` (``DATASET_ID``).
+
+    Raises:
+        ValueError: another form.
+    """
+    if not isinstance(dataset_id, str) or DATASET_ID.fullmatch(dataset_id) is None:
+        raise ValueError(
+            f"--dataset-id must be NAMESPACE/NAME-vN (letters, digits, '_' and '-'), got {dataset_id!r}"
+        )
+    return dataset_id
+
+
+class _InSpace:
+    """A policy whose actions are cast to the action space's dtype (what the dataset stores)."""
+
+    def __init__(self, policy: Any, dtype: np.dtype[Any]) -> None:
+        self.policy, self.dtype = policy, dtype
+
+    def predict(self, obs: Any, state: Any, episode_start: Any, deterministic: bool) -> tuple[Any, Any]:
+        """The policy's ``predict``, its action cast to ``dtype``."""
+        action, state = self.policy.predict(obs, state, episode_start, deterministic)
+        return np.asarray(action).astype(self.dtype), state
+
+
+class _Recorder:
+    """The step arrays of every lane, cut into one Minari ``EpisodeBuffer`` per lane's episode."""
+
+    def __init__(self, obs: NDArray[Any], info: dict[str, Any], action_dtype: np.dtype[Any]) -> None:
+        self.length = np.zeros(obs.shape[0], dtype=np.int64)
+        self.action_dtype = action_dtype
+        self.series: dict[str, list[NDArray[Any]]] = {"observations": [np.array(obs)]}
+        self.series.update({k: [np.array(info[k])] for k in INFO_KEYS})
+        self.series.update({k: [] for k in ("actions", "rewards", "terminations", "truncations")})
+
+    def add(self, step: LaneStep) -> None:
+        """Keep a step's arrays (copies) and count it for the lanes still in their episode."""
+        self.length += step.live
+        s = self.series
+        s["observations"].append(np.array(step.obs))
+        s["actions"].append(np.array(step.action, dtype=self.action_dtype))
+        s["rewards"].append(np.array(step.reward))
+        s["terminations"].append(np.array(step.terminated))
+        s["truncations"].append(np.array(step.truncated))
+        for key in INFO_KEYS:
+            s[key].append(np.array(step.info[key]))
+
+    def buffers(self, seed: int) -> list[Any]:
+        """One ``EpisodeBuffer`` per lane (lane i with seed ``seed + i``), its T steps and T + 1 states."""
+        from minari.data_collector import EpisodeBuffer
+
+        out = []
+        for lo in range(0, self.length.shape[0], BLOCK_LANES):
+            rows = slice(lo, lo + BLOCK_LANES)
+            block = {k: np.stack([a[rows] for a in v], axis=1) for k, v in self.series.items()}
+            for j, steps in enumerate(self.length[rows]):
+                per_step = {k: v[j, :steps] for k, v in block.items()}
+                per_state = {k: v[j, : steps + 1] for k, v in block.items()}
+                out.append(
+                    EpisodeBuffer(
+                        seed=seed + lo + j,
+                        observations=per_state["observations"],
+                        actions=per_step["actions"],
+                        rewards=per_step["rewards"],
+                        terminations=per_step["terminations"],
+                        truncations=per_step["truncations"],
+                        infos={k: per_state[k] for k in INFO_KEYS},
+                    )
+                )
+        return out
+
+
+def record_lanes(
+    envs: Any, policy: Any, seed: int, deterministic: bool = True, live_only: bool = False
+) -> list[Any]:
+    """One episode in every lane of ``envs`` (lane i reset with seed ``seed + i``), as Minari episode buffers.
+
+    Arguments as ``train.evaluate.run_lanes``; the policy's actions are cast to the env's action
+    dtype before they are sent (and stored).
+    """
+    dtype = envs.single_action_space.dtype
+    obs, info = envs.reset(seed=seed)
+    recorder = _Recorder(obs, info, dtype)
+    for step in lane_steps(envs, _InSpace(policy, dtype), obs, deterministic, live_only):
+        recorder.add(step)
+    return recorder.buffers(seed)
+
+
+def dataset_env_spec(env_id: str, env_kwargs: dict[str, Any]) -> Any:
+    """The id's ``EnvSpec`` with ``env_kwargs``: ``gym.make`` of it makes the env the lanes ran."""
+    import gymnasium as gym
+
+    spec = gym.spec(env_id.rpartition(":")[2])
+    kwargs = {**spec.kwargs, **env_kwargs}
+    steps = kwargs.pop("max_episode_steps", spec.max_episode_steps)  # as gym.make(id, max_episode_steps=n)
+    return dataclasses.replace(spec, kwargs=kwargs, max_episode_steps=steps)
+
+
+@contextmanager
+def _datasets_path(out: Path | None) -> Iterator[None]:
+    """Minari's ``MINARI_DATASETS_PATH`` set to ``out`` within the block (unchanged for None)."""
+    if out is None:
+        yield
+        return
+    old = os.environ.get(DATASETS_PATH)
+    os.environ[DATASETS_PATH] = str(Path(out).resolve())
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(DATASETS_PATH, None)
+        else:
+            os.environ[DATASETS_PATH] = old
+
+
+def check_collect(
+    spec: str,
+    env_id: str,
+    episodes: int,
+    seed: int,
+    dataset_id: str,
+    out: Path | None,
+    env_kwargs: dict[str, Any],
+) -> None:
+    """Check every argument of ``collect`` (the messages name ``youbot collect``'s flags); nothing is written.
+
+    Raises:
+        ValueError, TypeError, FileNotFoundError: a bad argument, Minari not installed, or a
+            dataset ``dataset_id`` already there.
+    """
+    positive_int(episodes, "--episodes")
+    checks.integer(seed, "--seed", low=0)
+    check_env_id(env_id, "--env")
+    if not is_native(env_id):
+        flat = [i for i in youbot_env.ENV_IDS if is_native(i)]
+        raise ValueError(f"--env {env_id}: collect runs on the lanes of the batched engine of {flat}")
+    meta = check_policy(spec, "--policy")
+    where = "--max-episode-steps" if meta is None else f"{spec}: model.json env_kwargs or --max-episode-steps"
+    check_env_kwargs(env_id, {**(meta or {}).get("env_kwargs", {}), **env_kwargs}, where)
+    check_dataset_id(dataset_id)
+    writable_folder(out, "--out")
+    if importlib.util.find_spec("minari") is None or importlib.util.find_spec("h5py") is None:
+        raise ValueError("youbot collect needs minari: pip install 'youbot-env[minari]'")
+    import minari
+
+    if out is None or Path(out).is_dir():
+        with _datasets_path(out):
+            if dataset_id in minari.list_local_datasets():
+                raise ValueError(f"--dataset-id {dataset_id}: a dataset of that id is already there")
+
+
+def collect(
+    spec: str,
+    env_id: str,
+    episodes: int,
+    seed: int,
+    dataset_id: str,
+    out: Path | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> Any:
+    """Collect ``episodes`` episodes of ``"pi"`` or a model zip into the Minari dataset ``dataset_id``.
+
+    Args:
+        spec: ``"pi"`` or the path of a model zip written by ``youbot train``.
+        env_id: a youbot id with the batched engine's vector env.
+        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
+        seed: seed of episode 0.
+        dataset_id: ``NAMESPACE/NAME-vN``.
+        out: the datasets folder (Minari's ``MINARI_DATASETS_PATH``); None: Minari's.
+        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
+
+    Returns:
+        The ``minari.MinariDataset``.
+
+    Raises:
+        As ``check_collect``.
+    """
+    import minari
+
+    env_kwargs = dict(env_kwargs or {})
+    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs)
+    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
+    env_spec = dataset_env_spec(env_id, kwargs)
+    name = "FeedforwardPIPolicy" if model is None else f"ResidualPI {meta['algo']} ({spec})"  # type: ignore[index]
+    about = (
+        f"youbot collect: {episodes} episodes of {name} on {env_id}; episode i was reset with seed "
+        f"{seed} + i (its seed); actions are the env's normalised actions; infos: {', '.join(INFO_KEYS)}"
+    )
+    dataset = None
+    with _datasets_path(out), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_MINARI_NONE_WARNINGS, category=UserWarning)
+        for lo in range(0, episodes, BATCH_EPISODES):
+            n = min(BATCH_EPISODES, episodes - lo)
+            buffers = run_batched(model, meta, env_id, kwargs, n, seed + lo, run=record_lanes)
+            if dataset is None:
+                dataset = minari.create_dataset_from_buffers(
+                    dataset_id,
+                    buffers,
+                    env=env_spec,
+                    eval_env=env_spec,
+                    algorithm_name=name,
+                    description=about,
+                )
+            else:
+                dataset.update_dataset_from_buffer(buffers)
+    return dataset
+
+
+__all__ = [
+    "BATCH_EPISODES",
+    "INFO_KEYS",
+    "check_collect",
+    "check_dataset_id",
+    "collect",
+    "dataset_env_spec",
+    "record_lanes",
+]
