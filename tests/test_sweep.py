@@ -67,6 +67,8 @@ def test_bad_spec_names_the_key_before_ray_starts(tmp_path: Path) -> None:
     path.write_text("algo: sac\nseeds: [0]\ntimestep: 5\n")
     with pytest.raises(ValueError, match=r"spec\.yml: unknown keys \['timestep'\]"):
         sw.load_spec(path)
+    with pytest.raises(FileNotFoundError, match="no sweep to resume"):
+        sw.check_out(tmp_path / "none", resume=True)
     assert not ray.is_initialized()
 
 
@@ -132,13 +134,18 @@ def test_two_optuna_trials_on_two_nodes(two_nodes: Any, tmp_path: Path) -> None:
     spec = sw.parse_spec({**TINY, "seeds": [3, 7], "optuna": {"samples": 1, "space": space}})
     rows = sw.sweep(spec, out, address=two_nodes.address)
     table = _read_csv(out / "trials.csv")
-    assert list(table[0])[:4] == ["hp.residual_scale", "trial_id", "status", "seed"]
+    assert list(table[0]) == ["hp.residual_scale", *sw.CSV_COLUMNS]
     assert len(table) == len(rows) == 2 and sorted(int(r["seed"]) for r in table) == [3, 7]
     scales = {float(r["hp.residual_scale"]) for r in table}  # Optuna's one configuration, on both seeds
     assert len(scales) == 1 and 0.1 <= scales.pop() <= 0.3
     assert {r["node_id"] for r in table} == nodes  # one trial on each node
     for r in table:
-        assert r["status"] == "done" and int(r["env_steps"]) == 100 and int(r["heldout_episodes"]) == 2
+        assert (
+            r["status"] == "done"
+            and r["error"] == ""
+            and int(r["env_steps"]) == 100
+            and int(r["heldout_episodes"]) == 2
+        )
         rate, low, high = (float(r[k]) for k in ("heldout_success", "heldout_ci95_low", "heldout_ci95_high"))
         assert low <= rate <= high and rate == int(r["heldout_successes"]) / 2
         assert (
@@ -203,6 +210,8 @@ def test_resume_after_the_driver_is_killed(two_nodes: Any, tmp_path: Path) -> No
     second = tmp_path / "second.log"
     resumed = _sweep_process(spec, out, second, "--address", two_nodes.address, "--resume")
     assert resumed.wait(timeout=240) == 0, second.read_text()[-3000:]
+    with pytest.raises(ValueError, match="holds a sweep already"):
+        sw.check_out(out, resume=False)
     table = _read_csv(out / "trials.csv")
     assert sorted(int(r["seed"]) for r in table) == [0, 1, 2] and {r["status"] for r in table} == {"done"}
     for folder, mtime in finished.items():  # not re-run: held-out result untouched, no second train run

@@ -78,6 +78,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "node_ip",
     "host",
     "trial_dir",
+    "error",
 )
 """The columns of ``trials.csv`` after the hyperparameter ones (``hp.<key>``, one per searched key)."""
 SEED_INDEX = "__trial_index__"
@@ -405,19 +406,13 @@ def _progress_callback() -> Any:
 
 
 def build_tuner(spec: SweepSpec, out: Path, resume: bool) -> Any:
-    """The ``tune.Tuner`` of ``spec`` stored in ``out`` (``tune.Tuner.restore`` of it when ``resume``).
-
-    Raises:
-        FileNotFoundError: ``resume`` and no experiment in ``out``.
-    """
+    """The ``tune.Tuner`` of ``spec`` stored in ``out`` (``tune.Tuner.restore`` of it when ``resume``)."""
     from ray import tune
 
     trainable = tune.with_resources(
         tune.with_parameters(run_trial, spec=spec, experiment=str(out)), {"cpu": spec.cpus}
     )
     if resume:
-        if not tune.Tuner.can_restore(str(out)):
-            raise FileNotFoundError(f"--resume: no sweep to resume in {out}")
         return tune.Tuner.restore(str(out), trainable, resume_unfinished=True, resume_errored=True)
     space, tune_config = tune_setup(spec)
     run_config = tune.RunConfig(
@@ -443,8 +438,7 @@ def sweep(
     import ray
 
     out = Path(out).resolve()
-    if not resume:
-        _check_fresh(out)
+    check_out(out, resume)
     started = not ray.is_initialized()
     if started:
         ray.init(address=address)
@@ -459,11 +453,20 @@ def sweep(
     return rows
 
 
-def _check_fresh(out: Path) -> None:
-    """ValueError when ``out`` already holds a sweep (resume it, or choose another folder)."""
+def check_out(out: Path, resume: bool) -> None:
+    """Check ``--out`` before Ray starts: a sweep to resume, or no sweep yet.
+
+    Raises:
+        ValueError: ``out`` is a file, or holds a sweep and ``resume`` is off.
+        FileNotFoundError: ``resume`` and no sweep in ``out``.
+    """
+    from ray import tune
+
     if out.is_file():
         raise ValueError(f"--out {out} is a file")
-    if out.is_dir() and any(out.glob("experiment_state*.json")):
+    if resume and not tune.Tuner.can_restore(str(out)):
+        raise FileNotFoundError(f"--resume: no sweep to resume in {out}")
+    if not resume and out.is_dir() and any(out.glob("experiment_state*.json")):
         raise ValueError(f"--out {out} holds a sweep already: --resume it, or choose another folder")
 
 
@@ -477,9 +480,10 @@ def trial_row(
     row.update({"trial_id": metrics.get("trial_id", path.name.split("_seed")[0]), "status": status})
     row.update({"seed": trial_seed(spec, config), "trial_dir": path.name})
     row["heldout_success"] = metrics.get(METRIC) if final else ""
-    for key in CSV_COLUMNS[4:-1]:
-        row.setdefault(key, metrics.get(key, ""))
+    row["error"] = " ".join(str(error).split())[:300] if error else ""
     row["env_steps"] = metrics.get(TIME_ATTR, "")
+    for key in CSV_COLUMNS:  # the others: the trial's last report
+        row.setdefault(key, metrics.get(key, ""))
     return row
 
 
@@ -701,6 +705,7 @@ __all__ = [
     "SPEC_KEYS",
     "SweepSpec",
     "add_sweep_parser",
+    "check_out",
     "cmd_sweep",
     "load_spec",
     "parse_spec",
