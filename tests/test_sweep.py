@@ -110,6 +110,34 @@ def test_seed_interval_and_summary() -> None:
     assert "| residual_scale=0.2 | - | - | - | - | - | - | seed 0 stopped |" in text
 
 
+def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
+    spec = sw.parse_spec({**TINY, "seeds": [0], "grid": {"residual_scale": [0.123456]}})
+    config = {"seed": 0, "residual_scale": 0.123456}
+    done = {"trial_id": "a_00000", "success_rate": 0.5, "heldout_episodes": 2, "env_steps": 100}
+    done["contacts_per_1k_steps"] = 1.5
+    row = sw.trial_row(spec, config, done, tmp_path / "a_00000_seed0", None)
+    assert (row["status"], row["heldout_success"], row["env_steps"], row["error"]) == ("done", 0.5, 100, "")
+    assert row["hp.residual_scale"] == "0.123456" and row["trial_dir"] == "a_00000_seed0"
+    stopped = sw.trial_row(
+        spec, config, {"success_rate": 0.0, "env_steps": 50}, tmp_path / "b_00001_seed0", None
+    )
+    assert (stopped["status"], stopped["heldout_success"], stopped["trial_id"]) == ("stopped", "", "b_00001")
+    failed = sw.trial_row(spec, config, {}, tmp_path / "c_00002_seed0", RuntimeError("out of\nmemory"))
+    assert (failed["status"], failed["error"]) == ("error", "out of memory")
+    text = sw.summary_markdown(spec, [row, stopped, failed])
+    cells = "| 0 | 0.500 | 0.500 | 0.500 | - (one seed) | 1.500 | seed 0 stopped, seed 0 error |"
+    assert f"| residual_scale=0.1235 {cells}" in text
+
+
+def test_command_line_bad_spec_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "spec.yml"
+    path.write_text("algo: sac\nseeds: [0]\ngrid: {residual_scale: [0.1, bad]}\n")
+    assert sw.main([str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("youbot: error: SPEC ") and "residual_scale" in err and "\n" not in err
+    assert not (tmp_path / "out").exists() and not ray.is_initialized()
+
+
 @pytest.fixture(scope="module")
 def two_nodes() -> Any:
     """A real local Ray cluster of two nodes, one CPU each; this process is connected to it."""

@@ -506,7 +506,7 @@ def _groups(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, list[dict[
     """The rows per configuration (its searched hyperparameters), in first-seen order."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
-        label = ", ".join(f"{k}={row[f'hp.{k}']}" for k in spec.searched()) or "defaults"
+        label = ", ".join(f"{k}={_short(row[f'hp.{k}'])}" for k in spec.searched()) or "defaults"
         groups.setdefault(label, []).append(row)
     return groups
 
@@ -527,6 +527,12 @@ def t975(dof: int) -> float:
         return T975[dof - 1]
     z = Z95
     return z + (z**3 + z) / (4 * dof) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * dof**2)
+
+
+def _short(value: str) -> str:
+    """A ``trials.csv`` hyperparameter value (JSON) for a label: a float to 4 significant digits."""
+    parsed = json.loads(value) if value else value
+    return f"{parsed:.4g}" if isinstance(parsed, float) else value
 
 
 def seed_interval(values: list[float]) -> tuple[float, float] | None:
