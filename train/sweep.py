@@ -634,7 +634,8 @@ def add_sweep_parser(sub: Any, fmt: type[argparse.HelpFormatter] = argparse.Help
     s.set_defaults(func=cmd_sweep)
 
 
-def _require_ray() -> None:
+def require_ray() -> None:
+    """ValueError saying what to install unless Ray (Tune) and Optuna are installed."""
     import importlib.util
 
     for mod in ("ray", "optuna"):
@@ -644,7 +645,7 @@ def _require_ray() -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``youbot sweep``: check the spec (one line naming a bad key), then run it on Ray."""
-    _require_ray()
+    require_ray()
     spec = load_spec(args.spec)
     rows = sweep(spec, args.out, args.address, args.resume)
     done = sum(r["status"] == "done" for r in rows)
@@ -715,6 +716,7 @@ __all__ = [
     "cmd_sweep",
     "load_spec",
     "parse_spec",
+    "require_ray",
     "run_trial",
     "seeds_spec",
     "summary_markdown",
