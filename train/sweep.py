@@ -1,13 +1,15 @@
 """``youbot sweep SPEC.yml --out DIR``: many ``youbot train`` runs as the trials of one Ray Tune experiment.
 
 A trial is one ``youbot train`` run (``train.plan_run``, ``write_run_files``, ``train.train``: the
-same code path and the same files, in the trial's folder ``DIR/<trial id>_seed<seed>/``), then the
-held-out evaluation of its ``best_model.zip`` (``train.evaluate.evaluate``: ``eval.episodes``
-episodes from seed ``eval.seed``), written to ``heldout.json``. Each trial declares
+same code path and the same files, in the trial's folder ``DIR/<trial id>_seed<seed>/``, or
+``..._idx<i>`` for the i-th seed under Optuna), then the held-out evaluation of its
+``best_model.zip`` (``train.evaluate.evaluate``: ``eval.episodes`` episodes from seed
+``eval.seed``), written to ``heldout.json``. Each trial declares
 ``cpus_per_trial`` CPUs (``tune.with_resources``) and sets torch's threads to that number. While
 it trains, the trial reports each training evaluation (``evaluations.jsonl``: held-out seeds
 ``EVAL_SEED_BASE + k``) through ``tune.report`` as ``success_rate`` at ``env_steps``, which the
-optional ASHA scheduler stops trials on; its last report is the held-out evaluation.
+optional ASHA scheduler stops trials on; its last report is the held-out evaluation (a trial ASHA
+stopped has none: ``trials.csv`` says ``stopped``).
 
 The spec (YAML; every key is checked before Ray starts, a bad one is a ``ValueError`` naming it)::
 
