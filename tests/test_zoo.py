@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -10,7 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-pytest.importorskip("rl_zoo3")
+if importlib.util.find_spec("rl_zoo3") is None:  # found, not imported: importing rl_zoo3 patches
+    pytest.skip("rl_zoo3 is not installed", allow_module_level=True)  # gymnasium's TimeLimit for all
 
 from agents.residual import N_FEATURES
 from train import zoo
