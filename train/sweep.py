@@ -450,7 +450,7 @@ def sweep(
         if started:
             ray.shutdown()
     rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
-    rows.sort(key=lambda row: row["trial_id"])
+    rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
     write_results(spec, out, rows)
     return rows
 
