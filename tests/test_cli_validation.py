@@ -261,7 +261,8 @@ def test_no_help_has_a_doubled_percent() -> None:
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(sub.choices) == {"run", "check", "eval", "train", "collect"}  # every command's help is read
+    # every command's help is read
+    assert set(sub.choices) == {"run", "check", "eval", "train", "collect", "sweep"}
     for p in (parser, *sub.choices.values()):
         assert "%%" not in p.format_help(), p.prog
     assert "95 % Wilson interval" in " ".join(sub.choices["eval"].format_help().split())

@@ -109,6 +109,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     """``youbot train``: check the arguments, plan the run, write its files, train, report."""
     overrides = {key: getattr(args, flag) for flag, key in TRAIN_FLAGS.items()}
     _check_train_args(args, overrides)
+    if args.seeds is not None:
+        return _train_seeds(args)
     _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
@@ -124,6 +126,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"{run.run_name}: {result.steps} steps ({result.new_steps} this run, {rate:.1f} steps/s); "
         f"model in {run.out / 'model.zip'}"
     )
+    return 0
+
+
+def _train_seeds(args: argparse.Namespace) -> int:
+    """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
+    from .sweep import require_ray, sweep_seeds
+
+    require_ray()
+    rows = sweep_seeds(args, args.seeds, args.out)
+    done = sum(r["status"] == "done" for r in rows)
+    print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
     return 0
 
 
@@ -235,6 +248,13 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument("--max-episode-steps", type=int, help="truncate episodes (smoke tests)")
     t.add_argument("--no-progress-bar", action="store_true", help="no SB3 progress bar")
     t.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads")
+    t.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        metavar="SEED",
+        help="one run per seed, as a Ray Tune sweep into --out (youbot sweep; the sweep extra)",
+    )
     t.set_defaults(func=cmd_train)
 
 
@@ -305,10 +325,13 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 
 
 def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
-    """Add ``train``, ``eval`` and ``collect`` to the ``youbot`` parser's subparsers ``sub``."""
+    """Add ``train``, ``eval``, ``collect`` and ``sweep`` to the ``youbot`` parser's subparsers ``sub``."""
+    from .sweep import add_sweep_parser
+
     _add_train(sub, fmt)
     _add_eval(sub, fmt)
     _add_collect(sub, fmt)
+    add_sweep_parser(sub, fmt)
 
 
 __all__ = [
