@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from youbot_env.capstone.report import save_png
 from youbot_env.core import validate as checks
-from youbot_env.core.atomic import atomic_path
 
 from .stats import EpisodeStats, policy_label
 
@@ -49,12 +49,7 @@ def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStat
     ax2.set_xticks(x + 1, labels)
     ax2.set(ylabel="episode mean |X_err|", title="tracking error")
     fig.tight_layout()
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=100, format="png")
-    finally:
-        plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 __all__ = ["plot_compare"]

@@ -51,8 +51,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from youbot_env.capstone.report import save_png
 from youbot_env.core import validate as checks
-from youbot_env.core.atomic import atomic_path, atomic_write_text
+from youbot_env.core.atomic import atomic_write_text
 
 from .config import ALGOS, apply_overrides, check_keys, load_hyperparams, positive_int
 
@@ -608,12 +609,7 @@ def plot_curves(path: Path, spec: SweepSpec, rows: list[dict[str, Any]], out: Pa
     ax.set_title(f"{spec.algo} on {spec.env_id}: mean and min-max over seeds")
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=100, format="png")
-    finally:
-        plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 # --- the command line -------------------------------------------------------------------------

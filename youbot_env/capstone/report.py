@@ -59,9 +59,20 @@ def plot_xerr(path: str | os.PathLike[str], X_err: NDArray[np.float64], dt: floa
         ax.legend(loc="upper right", fontsize=8)
     ax_w.set_title(title)
     fig.tight_layout()
+    return save_png(fig, path, dpi=110)
+
+
+def save_png(fig: Any, path: Path, dpi: int = 100) -> Path:
+    """Write the matplotlib figure ``fig`` to ``path`` as a PNG, atomically, and close it.
+
+    Returns:
+        ``path``.
+    """
+    import matplotlib.pyplot as plt
+
     try:
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
+            fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
     return path
