@@ -62,7 +62,7 @@ def plot_xerr(path: str | os.PathLike[str], X_err: NDArray[np.float64], dt: floa
     return save_png(fig, path, dpi=110)
 
 
-def save_png(fig: Any, path: Path, dpi: int = 100) -> Path:
+def save_png(fig: Any, path: str | os.PathLike[str], dpi: int = 100) -> str | os.PathLike[str]:
     """Write the matplotlib figure ``fig`` to ``path`` as a PNG, atomically, and close it.
 
     Returns:
