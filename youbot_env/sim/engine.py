@@ -57,6 +57,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from youbot_env.core import _kernels as K
+from youbot_env.core import se3
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.control import MAX_PASSES, Controller, _settings
@@ -71,7 +72,6 @@ from youbot_env.core.params import (
     N_CONTROLS,
     T_SE_INITIAL_REFERENCE,
 )
-from youbot_env.core.se3 import log6, trans_inv
 from youbot_env.core.task import Task, check_tasks, grasp_frames
 from youbot_env.core.trajectory import (
     SEGMENT_GRIPPER,
@@ -322,7 +322,8 @@ def initial_errors(configs: Array, T_ref: Array = T_SE_INITIAL_REFERENCE) -> tup
         ((n,) angles, (n,) distances).
     """
     T = ee_pose(configs)
-    angle = np.linalg.norm(log6(trans_inv(T) @ T_ref)[:, :3], axis=1)
+    # the unchecked twins: T comes from ee_pose and T_ref from the planner, both in SE(3) already
+    angle = np.linalg.norm(se3._log6(se3._trans_inv(T) @ T_ref)[:, :3], axis=1)
     return angle, np.linalg.norm(T[:, :3, 3] - T_ref[:3, 3], axis=1)
 
 
