@@ -95,6 +95,7 @@ def test_seed_interval_and_summary() -> None:
             "status": "done",
             "heldout_success": 0.9,
             "contacts_per_1k_steps": 1.0,
+            "nominal_success": 1.0,
         },
         {
             "hp.residual_scale": "0.1",
@@ -102,12 +103,19 @@ def test_seed_interval_and_summary() -> None:
             "status": "done",
             "heldout_success": 1.0,
             "contacts_per_1k_steps": 3.0,
+            "nominal_success": 0.99,
         },
         {"hp.residual_scale": "0.2", "seed": 0, "status": "stopped", "heldout_success": ""},
     ]
-    text = sw.summary_markdown(spec, rows)
-    assert "| residual_scale=0.1 | 0 1 | 0.950 | 0.900 | 1.000 | [0.315, 1.585] | 2.000 | - |" in text
-    assert "| residual_scale=0.2 | - | - | - | - | - | - | seed 0 stopped |" in text
+    pi = {
+        "YoubotPickAndPlacePerturbed-v0": {"success_rate": 0.48, "joint_limit_contacts_per_1k_steps": 1.0},
+        "YoubotPickAndPlace-v0": {"success_rate": 1.0, "joint_limit_contacts_per_1k_steps": 0.0},
+    }
+    text = sw.summary_markdown(spec, rows, pi)
+    cells = "| 0 1 | 0.950 | 0.900 | 1.000 | [0.315, 1.585] | 2.000 | 0.995 | 0.990 | - |"
+    assert f"| residual_scale=0.1 {cells}" in text
+    assert "| residual_scale=0.2 | - | - | - | - | - | - | - | - | seed 0 stopped |" in text
+    assert "| PI (no residual) | - | 0.480 | 0.480 | 0.480 | - | 1.000 | 1.000 | 1.000 | - |" in text
 
 
 def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
@@ -125,7 +133,7 @@ def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
     failed = sw.trial_row(spec, config, {}, tmp_path / "c_00002_seed0", RuntimeError("out of\nmemory"))
     assert (failed["status"], failed["error"]) == ("error", "out of memory")
     text = sw.summary_markdown(spec, [row, stopped, failed])
-    cells = "| 0 | 0.500 | 0.500 | 0.500 | - (one seed) | 1.500 | seed 0 stopped, seed 0 error |"
+    cells = "| 0 | 0.500 | 0.500 | 0.500 | - (one seed) | 1.500 | - | - | seed 0 stopped, seed 0 error |"
     assert f"| residual_scale=0.1235 {cells}" in text
 
 
@@ -186,12 +194,14 @@ def test_two_optuna_trials_on_two_nodes(two_nodes: Any, tmp_path: Path) -> None:
             "model.zip",
             "best_model.zip",
             "heldout.json",
+            "nominal.json",
             "evaluations.jsonl",
         ):
             assert (folder / name).is_file(), name
         assert (folder / "checkpoint").is_symlink() and (folder / "checkpoint" / "state.json").is_file()
     summary = (out / "summary.md").read_text()
     assert "| residual_scale=" in summary and "| 3 7 | " in summary
+    assert "| PI (no residual) | - |" in summary and (out / "pi.json").is_file()
     assert (out / "success_curves.png").stat().st_size > 1000
 
 

@@ -4,7 +4,9 @@ A trial is one ``youbot train`` run (``train.plan_run``, ``write_run_files``, ``
 same code path and the same files, in the trial's folder ``DIR/<trial id>_seed<seed>/``, or
 ``..._idx<i>`` for the i-th seed under Optuna), then the held-out evaluation of its
 ``best_model.zip`` (``train.evaluate.evaluate``: ``eval.episodes`` episodes from seed
-``eval.seed``), written to ``heldout.json``. Each trial declares
+``eval.seed``), written to ``heldout.json``, and, for a trial on another id than the nominal
+``YoubotPickAndPlace-v0``, the same episodes on the nominal id (``nominal.json``: does the
+residual cost anything where PI already succeeds?). Each trial declares
 ``cpus_per_trial`` CPUs (``tune.with_resources``) and sets torch's threads to that number. While
 it trains, the trial reports each training evaluation (``evaluations.jsonl``: held-out seeds
 ``EVAL_SEED_BASE + k``) through ``tune.report`` as ``success_rate`` at ``env_steps``, which the
@@ -32,7 +34,8 @@ Ray is ``ray.init(address)``: no address starts Ray in this process; ``auto`` or
 path every node shares. ``--resume`` is ``tune.Tuner.restore``: finished trials are kept, the
 others start again (a trial whose folder holds a ``youbot train`` checkpoint resumes from it, as
 ``youbot train --resume``). At the end ``DIR`` gets ``trials.csv`` (one row per trial),
-``summary.md`` (per configuration over seeds) and ``success_curves.png``.
+``summary.md`` (per configuration over seeds, beside PI on the same episodes: ``pi.json``) and
+``success_curves.png``.
 
 Needs the ``sweep`` extra (``ray[tune]``, ``optuna``) and the ``rl`` extra.
 """
@@ -75,6 +78,8 @@ CSV_COLUMNS: tuple[str, ...] = (
     "heldout_ci95_low",
     "heldout_ci95_high",
     "contacts_per_1k_steps",
+    "nominal_success",
+    "nominal_contacts_per_1k_steps",
     "env_steps",
     "wall_s",
     "node_id",
@@ -291,20 +296,45 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     result = _train_reporting(run, where)
     doc, _ = evaluate(str(out / "best_model.zip"), spec.env_id, spec.eval_episodes, spec.eval_seed)
     write_json(out / "heldout.json", doc)
-    low, high = doc["success_ci95"]
     tune.report(
         {
-            METRIC: doc["success_rate"],
-            TIME_ATTR: result.steps,
-            "heldout_successes": doc["successes"],
-            "heldout_episodes": doc["episodes"],
-            "heldout_ci95_low": low,
-            "heldout_ci95_high": high,
-            "contacts_per_1k_steps": doc["joint_limit_contacts_per_1k_steps"],
-            "wall_s": time.perf_counter() - start,
+            **heldout_metrics(doc, result.steps, time.perf_counter() - start),
             **where,
+            **nominal_metrics(spec, out),
         }
     )
+
+
+def heldout_metrics(doc: dict[str, Any], steps: int, wall_s: float) -> dict[str, Any]:
+    """The last report of a trial: its held-out evaluation ``doc`` (``train.stats.summarize``)."""
+    low, high = doc["success_ci95"]
+    return {
+        METRIC: doc["success_rate"],
+        TIME_ATTR: steps,
+        "heldout_successes": doc["successes"],
+        "heldout_episodes": doc["episodes"],
+        "heldout_ci95_low": low,
+        "heldout_ci95_high": high,
+        "contacts_per_1k_steps": doc["joint_limit_contacts_per_1k_steps"],
+        "wall_s": wall_s,
+    }
+
+
+def nominal_metrics(spec: SweepSpec, out: Path) -> dict[str, Any]:
+    """The trial's model on the nominal id, the held-out episodes (``out/nominal.json``); {} on it."""
+    from youbot_env.envs.registration import NOMINAL_ID
+
+    from .evaluate import evaluate
+    from .models import write_json
+
+    if spec.env_id == NOMINAL_ID:
+        return {}
+    doc, _ = evaluate(str(out / "best_model.zip"), NOMINAL_ID, spec.eval_episodes, spec.eval_seed)
+    write_json(out / "nominal.json", doc)
+    return {
+        "nominal_success": doc["success_rate"],
+        "nominal_contacts_per_1k_steps": doc["joint_limit_contacts_per_1k_steps"],
+    }
 
 
 def _train_reporting(run: Any, where: dict[str, str]) -> Any:
@@ -452,7 +482,7 @@ def sweep(
             ray.shutdown()
     rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
     rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
-    write_results(spec, out, rows)
+    write_results(spec, out, rows, pi_baseline(spec, out))
     return rows
 
 
@@ -490,7 +520,9 @@ def trial_row(
     return row
 
 
-def write_results(spec: SweepSpec, out: Path, rows: list[dict[str, Any]]) -> None:
+def write_results(
+    spec: SweepSpec, out: Path, rows: list[dict[str, Any]], pi: dict[str, Any] | None = None
+) -> None:
     """``trials.csv``, ``summary.md`` and ``success_curves.png`` in ``out``, each written atomically."""
     columns = [f"hp.{k}" for k in spec.searched()] + list(CSV_COLUMNS)
     buf = io.StringIO()
@@ -498,7 +530,7 @@ def write_results(spec: SweepSpec, out: Path, rows: list[dict[str, Any]]) -> Non
     writer.writeheader()
     writer.writerows({k: row.get(k, "") for k in columns} for row in rows)
     atomic_write_text(out / "trials.csv", buf.getvalue())
-    atomic_write_text(out / "summary.md", summary_markdown(spec, rows))
+    atomic_write_text(out / "summary.md", summary_markdown(spec, rows, pi))
     plot_curves(out / "success_curves.png", spec, rows, out)
 
 
@@ -552,34 +584,91 @@ def seed_interval(values: list[float]) -> tuple[float, float] | None:
     return mean - half, mean + half
 
 
-def summary_markdown(spec: SweepSpec, rows: list[dict[str, Any]]) -> str:
-    """``summary.md``: per configuration, the held-out success over seeds (mean, min, max, 95 % interval)."""
+def summary_markdown(spec: SweepSpec, rows: list[dict[str, Any]], pi: dict[str, Any] | None = None) -> str:
+    """``summary.md``: per configuration, the held-out success over seeds, then PI's on the same episodes.
+
+    Args:
+        spec: the sweep's spec.
+        rows: the rows of ``trials.csv``.
+        pi: ``pi_baseline``'s documents (env id -> ``summarize`` document); None: no PI row.
+    """
     lines = [
         f"# Sweep: {spec.algo} on {spec.env_id}",
         "",
         f"Held-out evaluation: {spec.eval_episodes} episodes from seed {spec.eval_seed}; the interval is "
-        "the 95 % Student-t interval of the mean over seeds.",
+        "the 95 % Student-t interval of the mean over seeds; nominal: the same episodes on the "
+        "nominal id (mean and min over seeds).",
         "",
-        "| configuration | seeds done | mean | min | max | 95 % interval | contacts / 1k steps | not done |",
-        "|---|---|---|---|---|---|---|---|",
+        "| configuration | seeds done | mean | min | max | 95 % interval | contacts / 1k steps "
+        "| nominal mean | nominal min | not done |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for label, group in _groups(spec, rows).items():
-        done = [r for r in group if r["status"] == "done"]
-        rates = [float(r["heldout_success"]) for r in done]
-        ci = seed_interval(rates)
-        contacts = [float(r["contacts_per_1k_steps"]) for r in done]
-        cells = (
-            ["-"] * 4
-            if not rates
-            else [f"{sum(rates) / len(rates):.3f}", f"{min(rates):.3f}", f"{max(rates):.3f}"]
-        )
-        if rates:
-            cells.append(f"[{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "- (one seed)")
-        mean_contacts = f"{sum(contacts) / len(contacts):.3f}" if contacts else "-"
-        missing = ", ".join(f"seed {r['seed']} {r['status']}" for r in group if r["status"] != "done") or "-"
-        seeds = " ".join(str(r["seed"]) for r in done) or "-"
-        lines.append(f"| {label} | {seeds} | {' | '.join(cells)} | {mean_contacts} | {missing} |")
+    lines += [_summary_line(label, group) for label, group in _groups(spec, rows).items()]
+    if pi:
+        lines.append(_pi_line(spec, pi))
     return "\n".join(lines) + "\n"
+
+
+def _mean(values: list[float]) -> str:
+    return f"{sum(values) / len(values):.3f}" if values else "-"
+
+
+def _floats(rows: list[dict[str, Any]], key: str) -> list[float]:
+    return [float(r[key]) for r in rows if r.get(key, "") != ""]
+
+
+def _summary_line(label: str, group: list[dict[str, Any]]) -> str:
+    """One configuration's row of ``summary.md``."""
+    done = [r for r in group if r["status"] == "done"]
+    rates, nominal = _floats(done, "heldout_success"), _floats(done, "nominal_success")
+    cells = ["-"] * 4
+    if rates:
+        ci = seed_interval(rates)
+        cells = [_mean(rates), f"{min(rates):.3f}", f"{max(rates):.3f}"]
+        cells.append(f"[{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "- (one seed)")
+    cells += [_mean(_floats(done, "contacts_per_1k_steps")), _mean(nominal)]
+    cells.append(f"{min(nominal):.3f}" if nominal else "-")
+    missing = ", ".join(f"seed {r['seed']} {r['status']}" for r in group if r["status"] != "done") or "-"
+    seeds = " ".join(str(r["seed"]) for r in done) or "-"
+    return f"| {label} | {seeds} | {' | '.join(cells)} | {missing} |"
+
+
+def _pi_line(spec: SweepSpec, pi: dict[str, Any]) -> str:
+    """The PI row of ``summary.md`` (no training seeds: PI has none)."""
+    from youbot_env.envs.registration import NOMINAL_ID
+
+    doc, nominal = pi[spec.env_id], pi.get(NOMINAL_ID)
+    rate = f"{doc['success_rate']:.3f}"
+    nom = f"{nominal['success_rate']:.3f}" if nominal else "-"
+    contacts = f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"
+    return f"| PI (no residual) | - | {rate} | {rate} | {rate} | - | {contacts} | {nom} | {nom} | - |"
+
+
+def pi_baseline(spec: SweepSpec, out: Path) -> dict[str, Any]:
+    """PI on the held-out episodes of the trained id and the nominal one: env id -> ``summarize`` document.
+
+    With the trials' env kwargs (``train/<algo>.yml`` and the spec's ``hyperparams``), evaluated
+    once by the driver and kept in ``out/pi.json`` (a resumed sweep reads it back).
+    """
+    from youbot_env.envs.registration import NOMINAL_ID
+
+    from .evaluate import evaluate
+
+    path = out / "pi.json"
+    key = {"episodes": spec.eval_episodes, "seed": spec.eval_seed}
+    if path.is_file():
+        kept = json.loads(path.read_text(encoding="utf-8"))
+        if kept.get("eval") == key:
+            return kept["docs"]
+    kwargs = apply_overrides(load_hyperparams(spec.algo, spec.env_id, None), spec.hyperparams).get(
+        "env_kwargs"
+    )
+    docs = {
+        env: evaluate("pi", env, spec.eval_episodes, spec.eval_seed, kwargs)[0]
+        for env in dict.fromkeys((spec.env_id, NOMINAL_ID))
+    }
+    atomic_write_text(path, json.dumps({"eval": key, "docs": docs}, indent=2) + "\n")
+    return docs
 
 
 def plot_curves(path: Path, spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> Path:
@@ -714,6 +803,7 @@ __all__ = [
     "cmd_sweep",
     "load_spec",
     "parse_spec",
+    "pi_baseline",
     "require_ray",
     "run_trial",
     "seeds_spec",

@@ -10,8 +10,11 @@ ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceEnv"
 GOAL_ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceGoalEnv"
 VECTOR_ENTRY_POINT = "youbot_env.envs.vector_env:YoubotPickAndPlaceVectorEnv"
 
+NOMINAL_ID = "YoubotPickAndPlace-v0"
+"""The nominal task (the capstone's robot and cube, unperturbed)."""
+
 SPECS: dict[str, dict[str, object]] = {
-    "YoubotPickAndPlace-v0": {"entry_point": ENTRY_POINT, "kwargs": {}, "vector": True},
+    NOMINAL_ID: {"entry_point": ENTRY_POINT, "kwargs": {}, "vector": True},
     "YoubotPickAndPlacePerturbed-v0": {
         "entry_point": ENTRY_POINT,
         "kwargs": PERTURBED.overrides(),
