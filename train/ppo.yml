@@ -25,9 +25,11 @@ default:
 # before the PI's own J_e solve and joint-limit handling; there the camera's task error
 # (agents.residual.task_error) maps to a correction linearly. The reward's tracking term is that
 # task error, weighted 10 (residual_reward task, task_weight); joint-limit contacts cost 1 each.
-# 256 lanes of the batched engine x 64 steps = 16384 samples per update.
+# 256 lanes of the batched engine x 64 steps = 16384 samples per update. The budget: seed 0's
+# training evaluations reached 0.98 at 4.5 M env steps and stayed there to 6 M (18.6 min on 2
+# cores, over the 15 min a seed issue 12 allows), so 4.5 M.
 YoubotPickAndPlacePerturbed-v0:
-  n_timesteps: 6000000
+  n_timesteps: 4500000
   n_envs: 256
   n_steps: 64
   batch_size: 1024
