@@ -266,6 +266,7 @@ def test_no_help_has_a_doubled_percent() -> None:
     for p in (parser, *sub.choices.values()):
         assert "%%" not in p.format_help(), p.prog
     assert "95 % Wilson interval" in " ".join(sub.choices["eval"].format_help().split())
+    assert parser.parse_args(["train", "--out", "r"]).algo == "ppo"  # the default residual agent
 
 
 # --- youbot check names the cause of a broken speed limit: rows never filled, and jumps ------------

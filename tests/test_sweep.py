@@ -74,8 +74,11 @@ def test_bad_spec_names_the_key_before_ray_starts(tmp_path: Path) -> None:
 
 def test_shipped_specs_parse() -> None:
     root = Path(sw.__file__).with_name("sweeps")
-    seeds = sw.load_spec(root / "seeds.yml")
-    assert seeds.seeds == (0, 1, 2, 3, 4) and (seeds.eval_episodes, seeds.eval_seed) == (200, 1000)
+    for name, algo in (("ppo_seeds.yml", "ppo"), ("sac_seeds.yml", "sac")):
+        seeds = sw.load_spec(root / name)
+        assert seeds.algo == algo and seeds.seeds == (0, 1, 2, 3, 4)
+        assert (seeds.eval_episodes, seeds.eval_seed) == (200, 1000)
+    assert sw.parse_spec({"seeds": [0]}).algo == "ppo"  # the default residual agent
     search = sw.load_spec(root / "search.yml")
     assert search.grid and search.asha
     optuna = sw.load_spec(root / "optuna.yml")

@@ -32,7 +32,7 @@ import youbot_env
 from youbot_env.capstone.arguments import finite_float, writable_file, writable_folder
 from youbot_env.core import validate as checks
 
-from .config import ALGOS, apply_overrides, check_keys, load_hyperparams, positive_int
+from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
 from .envs import check_env_id, check_env_kwargs, is_native
 from .evaluate import check_policy, evaluate, run_episodes
 from .models import load_policy, require_rl, write_json
@@ -222,7 +222,12 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "(checkpoint -> the newest), best_model.zip and model.zip into --out.",
         formatter_class=fmt,
     )
-    t.add_argument("--algo", choices=ALGOS, required=True, help="SB3 algorithm")
+    t.add_argument(
+        "--algo",
+        choices=ALGOS,
+        default=DEFAULT_ALGO,
+        help="SB3 algorithm (the default residual agent: %(default)s)",
+    )
     t.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")

@@ -26,6 +26,9 @@ from youbot_env.core import validate as checks
 
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
 """The SB3 algorithms ``youbot train`` offers; each has ``train/<algo>.yml``."""
+DEFAULT_ALGO = "ppo"
+"""The default residual agent: the algorithm whose defaults meet issue 12's targets over five
+training seeds (README Results; ``train/sweeps/ppo_seeds.yml``)."""
 OFF_POLICY: frozenset[str] = frozenset({"sac", "td3"})
 """The algorithms with a replay buffer (saved beside their checkpoints)."""
 EXTRA_KEYS: frozenset[str] = frozenset(

@@ -15,7 +15,7 @@ stopped has none: ``trials.csv`` says ``stopped``).
 
 The spec (YAML; every key is checked before Ray starts, a bad one is a ``ValueError`` naming it)::
 
-    algo: sac                              # required: sac, ppo or td3
+    algo: ppo                              # sac, ppo or td3; default ppo (config.DEFAULT_ALGO)
     env: YoubotPickAndPlacePerturbed-v0    # default
     seeds: [0, 1, 2]                       # required: the training seeds
     timesteps: 2000000                     # default: train/<algo>.yml's n_timesteps
@@ -58,7 +58,7 @@ from youbot_env.capstone.report import save_png
 from youbot_env.core import validate as checks
 from youbot_env.core.atomic import atomic_write_text
 
-from .config import ALGOS, apply_overrides, check_keys, load_hyperparams, positive_int
+from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
 
 SPEC_KEYS: frozenset[str] = frozenset(
     {"algo", "env", "seeds", "timesteps", "eval", "cpus_per_trial", "hyperparams", "grid", "optuna", "asha"}
@@ -163,7 +163,7 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     unknown = sorted(set(doc) - SPEC_KEYS)
     if unknown:
         raise ValueError(f"unknown keys {unknown}; allowed: {sorted(SPEC_KEYS)}")
-    if doc.get("algo") not in ALGOS:
+    if doc.get("algo", DEFAULT_ALGO) not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {doc.get('algo')!r}")
     seeds = doc.get("seeds")
     if not isinstance(seeds, list) or not seeds:
@@ -178,7 +178,7 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
         )
     timesteps = doc.get("timesteps")
     spec = SweepSpec(
-        algo=doc["algo"],
+        algo=doc.get("algo", DEFAULT_ALGO),
         env_id=str(doc.get("env", "YoubotPickAndPlacePerturbed-v0")),
         seeds=tuple(seeds),
         timesteps=None if timesteps is None else positive_int(timesteps, "timesteps"),

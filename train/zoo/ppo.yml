@@ -21,7 +21,7 @@ YoubotPickAndPlace-v0:
   callback:
   - train.zoo.ActorStart: {algo: ppo, actor_init_scale: 0.1}
 YoubotPickAndPlacePerturbed-v0:
-  n_timesteps: 6000000
+  n_timesteps: 4500000
   n_envs: 256
   policy: MlpPolicy
   learning_rate: 0.0003

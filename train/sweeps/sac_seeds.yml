@@ -1,4 +1,4 @@
-# youbot sweep train/sweeps/seeds.yml --out runs/sac_seeds
+# youbot sweep train/sweeps/sac_seeds.yml --out runs/sac_seeds
 # The default residual SAC agent (train/sac.yml) on the perturbed id, five training seeds, each
 # evaluated on the same 200 held-out episodes (seeds 1000-1199, as in the README's table).
 algo: sac
