@@ -29,7 +29,9 @@ the split.
 Structure, and what it buys (measured at N = 4096 on one thread, CPU time per lane and step, a
 PI rollout 300 steps from reset, on the shared 2-core machine at load 2.6-3.9, so +-10-20 %). All
 kernels are plain ``njit`` functions: numba's runtime on, no private flags, no IR-level
-inlining. The previous kernels, compiled without the runtime and with ``inline="always"``, took
+inlining (``inline="always"`` on only the single-caller helpers, measured 2026-12-17 on fresh
+caches: the first ``youbot eval`` 36.0 -> 33.7 s, the first ``youbot run`` 20.6 -> 25.3 s; not
+kept). The previous kernels, compiled without the runtime and with ``inline="always"``, took
 785 ns a lane and step, plus a numpy refill of a 64-row reference window every 64th step (~370 ns
 a lane and step on average); deleting only the two flags made a whole ``Engine.step`` 1.7x slower
 (3.5 -> 6.0 ms at N = 4096). What wins part of it back:
