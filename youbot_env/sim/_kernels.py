@@ -704,12 +704,8 @@ def step_span(
     """
     # the chunk's working arrays, made once: a lane's state row is copied in and out (_load_lane)
     fs, s, m44 = np.zeros(F_SIZE), np.zeros(I_SIZE, dtype=np.int64), np.zeros((5, 4, 4))
-    mats, pts, vecs, stopped = (
-        np.zeros((6, 4, 4)),
-        np.zeros((3, 3)),
-        np.zeros((12, 12)),
-        np.zeros(5, dtype=np.bool_),
-    )
+    mats, pts = np.zeros((6, 4, 4)), np.zeros((3, 3))
+    vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
     ob, W, V = np.zeros(OBS_SIZE), np.zeros((9, 4, 4)), np.zeros((8, 6))
     q_true, q_bel = fs[F_Q_TRUE : F_Q_TRUE + 12], fs[F_Q_BEL : F_Q_BEL + 12]
     q = (q_true, q_bel, fs[F_U : F_U + 9], fs[F_SLIP : F_SLIP + 4])  # _move's views
