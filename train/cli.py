@@ -131,10 +131,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def _train_seeds(args: argparse.Namespace) -> int:
     """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, sweep_seeds
+    from .sweep import require_ray, seeds_spec, sweep
 
     require_ray()
-    rows = sweep_seeds(args, args.seeds, args.out)
+    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume)
     done = sum(r["status"] == "done" for r in rows)
     print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
     return 0

@@ -409,10 +409,14 @@ def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
     return space, tune.TuneConfig(search_alg=search, num_samples=spec.optuna["samples"] * n, **common)
 
 
+def resolved_hyperparams(spec: SweepSpec) -> dict[str, Any]:
+    """``train/<algo>.yml``'s mapping for the spec's id with the spec's fixed ``hyperparams`` on top."""
+    return apply_overrides(load_hyperparams(spec.algo, spec.env_id, None), spec.hyperparams)
+
+
 def _budget(spec: SweepSpec) -> int:
     """A trial's env steps: the spec's ``timesteps`` or the yml's ``n_timesteps``."""
-    hp = apply_overrides(load_hyperparams(spec.algo, spec.env_id, None), spec.hyperparams)
-    return spec.timesteps or hp["n_timesteps"]
+    return spec.timesteps or resolved_hyperparams(spec)["n_timesteps"]
 
 
 def trial_dirname(trial: Any) -> str:
@@ -653,6 +657,7 @@ def pi_baseline(spec: SweepSpec, out: Path) -> dict[str, Any]:
     from youbot_env.envs.registration import NOMINAL_ID
 
     from .evaluate import evaluate
+    from .models import write_json
 
     path = out / "pi.json"
     key = {"episodes": spec.eval_episodes, "seed": spec.eval_seed}
@@ -660,14 +665,12 @@ def pi_baseline(spec: SweepSpec, out: Path) -> dict[str, Any]:
         kept = json.loads(path.read_text(encoding="utf-8"))
         if kept.get("eval") == key:
             return kept["docs"]
-    kwargs = apply_overrides(load_hyperparams(spec.algo, spec.env_id, None), spec.hyperparams).get(
-        "env_kwargs"
-    )
+    kwargs = resolved_hyperparams(spec).get("env_kwargs")
     docs = {
         env: evaluate("pi", env, spec.eval_episodes, spec.eval_seed, kwargs)[0]
         for env in dict.fromkeys((spec.env_id, NOMINAL_ID))
     }
-    atomic_write_text(path, json.dumps({"eval": key, "docs": docs}, indent=2) + "\n")
+    write_json(path, {"eval": key, "docs": docs})
     return docs
 
 
@@ -772,14 +775,6 @@ def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
     return parse_spec({k: v for k, v in doc.items() if v is not None})
 
 
-def sweep_seeds(train_args: argparse.Namespace, seeds: list[int], out: Path) -> list[dict[str, Any]]:
-    """``youbot train --seeds S [S ...] --out DIR``: ``seeds_spec`` run by ``sweep`` in ``DIR``.
-
-    ``--resume`` resumes the sweep; Ray starts in this process.
-    """
-    return sweep(seeds_spec(train_args, seeds), out, None, bool(getattr(train_args, "resume", False)))
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.sweep SPEC.yml --out DIR``: ``youbot sweep`` without the ``youbot`` parser."""
     import sys
@@ -809,7 +804,6 @@ __all__ = [
     "seeds_spec",
     "summary_markdown",
     "sweep",
-    "sweep_seeds",
     "trial_row",
     "write_results",
 ]
