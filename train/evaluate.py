@@ -317,7 +317,7 @@ def check_policy(spec: Any, flag: str = "policy") -> dict[str, Any] | None:
         )
     try:
         meta = read_sidecar(path)
-    except (ValueError, TypeError) as exc:  # not JSON, or not a mapping
+    except ValueError as exc:  # read_sidecar's "not JSON, or not a mapping"
         raise ValueError(f"{flag} {spec}: its {SIDECAR} is not a JSON mapping ({exc})") from None
     _check_sidecar(meta, f"{flag} {spec}: {SIDECAR}")
     return meta

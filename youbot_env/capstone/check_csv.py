@@ -22,11 +22,11 @@ from numpy.typing import NDArray
 from youbot_env.core import validate as checks
 from youbot_env.core.csv_io import N_ROW_COLUMNS, gripper_column, read_rows
 from youbot_env.core.cube import RolloutVerdict, replay
-from youbot_env.core.params import ARM, CUBE_GOAL, CUBE_INITIAL, DT, SPEED_LIMIT, WHEELS
+from youbot_env.core.params import ARM, CONFIG_COLUMNS, CUBE_GOAL, CUBE_INITIAL, DT, SPEED_LIMIT, WHEELS
 
 SPEED_TOLERANCE: float = 1e-6
 """Relative slack on the speed limit, for the rounding of angles written to text."""
-RATE_COLUMNS: tuple[str, ...] = ("J1", "J2", "J3", "J4", "J5", "W1", "W2", "W3", "W4")
+RATE_COLUMNS: tuple[str, ...] = CONFIG_COLUMNS[ARM] + CONFIG_COLUMNS[WHEELS]
 """The angles whose rates are checked, in the order of ``_changes``' columns."""
 SHOWN: int = 5
 """Rows a finding lists before it says how many more there are."""
