@@ -274,11 +274,16 @@ def test_no_help_has_a_doubled_percent() -> None:
 
 @pytest.fixture(scope="module")
 def best_rows(tmp_path_factory: pytest.TempPathFactory) -> np.ndarray:
-    """The Scene 6 rows a real ``youbot run best`` writes."""
+    """The Scene 6 rows a real ``youbot run best`` writes (and ``youbot check``'s kernels compiled).
+
+    The one ``youbot check`` of them here compiles check's kernels on a cold numba cache, so the
+    tests' own checks run warm and their stderr holds no first-run notice, in any test order.
+    """
     out = tmp_path_factory.mktemp("best")
     subprocess.run(
         [*CLI, "run", "best", "--no-plot", "--out", str(out)], check=True, capture_output=True, timeout=900
     )
+    subprocess.run([*CLI, "check", str(out / "robot_config_best.csv")], capture_output=True, timeout=900)
     return read_rows(out / "robot_config_best.csv", 13)
 
 
