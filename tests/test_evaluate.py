@@ -291,12 +291,12 @@ def test_policy_and_env_checks_name_what_is_wrong(tmp_path: Path) -> None:
     from train.envs import check_env_id
     from train.evaluate import check_policy
 
-    assert check_policy("pi") is None
+    assert check_policy("pi") is None and check_policy("camera") is None
     assert check_policy(str(MODELS / "ppo_perturbed" / "model.zip"))["algo"] == "ppo"
     (tmp_path / "model.zip").write_bytes(b"not a zip")
     with pytest.raises(ValueError, match=r"model\.zip: not a model zip written by youbot train"):
         check_policy(str(tmp_path / "model.zip"))
-    with pytest.raises(TypeError, match="policy must be 'pi' or the path of a model zip, got 3 "):
+    with pytest.raises(TypeError, match="policy must be 'pi', 'camera' or the path of a model zip, got 3 "):
         check_policy(3)
     with pytest.raises(ValueError, match=r"env_id must be a youbot env id \(YoubotPickAndPlace-v0, "):
         check_env_id("CartPole-v1")

@@ -7,11 +7,12 @@ parser when this package imports.
   RL on the PI controller; hyperparameters from ``train/<algo>.yml``, then ``--config``, then
   the flags (:mod:`train.config`); the files it writes into DIR and ``--resume`` are described
   in :mod:`train.train`.
-- ``youbot eval --policy {pi,PATH.zip}`` scores the PI controller or a learned residual agent
+- ``youbot eval --policy {pi,camera,PATH.zip}`` scores the PI controller, the camera baseline
+  (``agents.CameraPIPolicy``) or a learned residual agent
   (episode i uses seed S + i; :mod:`train.evaluate`) and prints and writes the statistics
   (``train.stats.EVAL_KEYS``); ``youbot eval --compare pi A.zip B.zip --out FILE.png`` plots
   them side by side (:mod:`train.plots`).
-- ``youbot collect --policy {pi,PATH.zip} --dataset-id NAMESPACE/NAME-v0 [--out DIR]`` writes
+- ``youbot collect --policy {pi,camera,PATH.zip} --dataset-id NAMESPACE/NAME-v0 [--out DIR]`` writes
   the episodes as a Minari dataset (:mod:`train.collect`).
 
 Each checks its whole command line first (numbers, the env id and its arguments, the policy
@@ -147,7 +148,7 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
     check_env_id(args.env, "--env")
     specs = args.compare or ([args.policy] if args.policy else [])
     if not specs:
-        raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
+        raise ValueError("give --policy {pi,camera,PATH.zip} or --compare POLICY [POLICY ...]")
     for spec in specs:
         meta = check_policy(spec, "--compare" if args.compare else "--policy")
         if meta is not None:
@@ -172,8 +173,10 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``)."""
+    from agents import HAND_POLICIES
+
     specs, episodes = _check_eval_args(args)
-    if any(spec != "pi" for spec in specs):
+    if any(spec not in HAND_POLICIES for spec in specs):
         _require_rl(torch_threads=1)  # see require_rl
     record = (None, None) if args.compare else (args.export_csv, args.video)
     results = _timed_evaluations(specs, args.env, episodes, args.seed, _env_overrides(args), *record)
@@ -266,15 +269,17 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     e = sub.add_parser(
         "eval",
-        help="evaluate the PI controller or a trained residual agent",
-        description="Roll out --policy (pi or a model zip from youbot train) for --episodes "
+        help="evaluate the PI controller, the camera baseline or a trained residual agent",
+        description="Roll out --policy (pi, camera or a model zip from youbot train) for --episodes "
         "episodes (episode i uses seed --seed + i); print success rate (95 % Wilson interval), "
         "tracking error and joint-limit contacts; or --compare several policies into a PNG.",
         formatter_class=fmt,
     )
     which = e.add_mutually_exclusive_group()
-    which.add_argument("--policy", help="pi, or PATH.zip written by youbot train")
-    which.add_argument("--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, PATH.zip...)")
+    which.add_argument("--policy", help="pi, camera, or PATH.zip written by youbot train")
+    which.add_argument(
+        "--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, camera, PATH.zip...)"
+    )
     e.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
     e.add_argument("--episodes", type=int, default=20, help="number of episodes")
     e.add_argument("--seed", type=int, default=0, help="seed of the first episode")
@@ -288,12 +293,14 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 
 def cmd_collect(args: argparse.Namespace) -> int:
     """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
+    from agents import HAND_POLICIES
+
     from .collect import check_collect, collect
 
     check_collect(
         args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
     )
-    if args.policy != "pi":
+    if args.policy not in HAND_POLICIES:
         _require_rl(torch_threads=1)  # see require_rl
     start = time.perf_counter()
     ds = collect(
@@ -310,14 +317,14 @@ def cmd_collect(args: argparse.Namespace) -> int:
 def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     c = sub.add_parser(
         "collect",
-        help="collect episodes of the PI controller or a residual agent into a Minari dataset",
+        help="collect episodes of PI, the camera baseline or a residual agent into a Minari dataset",
         description="Run --episodes episodes of --policy on the lanes of the batched engine (episode "
         "i uses seed --seed + i) and write them as the Minari dataset --dataset-id: observations, "
         "the env's normalised actions, rewards, terminations, truncations, infos is_success, Xerr "
         "and cube_event, the env spec and each episode's seed (train.collect).",
         formatter_class=fmt,
     )
-    c.add_argument("--policy", required=True, help="pi, or PATH.zip written by youbot train")
+    c.add_argument("--policy", required=True, help="pi, camera, or PATH.zip written by youbot train")
     c.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
     c.add_argument("--episodes", type=int, default=100, help="number of episodes")
     c.add_argument("--seed", type=int, default=0, help="seed of the first episode")

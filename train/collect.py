@@ -225,10 +225,11 @@ def collect(
     out: Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
 ) -> Any:
-    """Collect ``episodes`` episodes of ``"pi"`` or a model zip into the Minari dataset ``dataset_id``.
+    """Collect ``episodes`` episodes of a hand policy or a model zip into the Minari dataset ``dataset_id``.
 
     Args:
-        spec: ``"pi"`` or the path of a model zip written by ``youbot train``.
+        spec: ``"pi"``, ``"camera"`` (``agents.HAND_POLICIES``) or the path of a model zip written by
+            ``youbot train``.
         env_id: a youbot id with the batched engine's vector env.
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.
@@ -248,7 +249,7 @@ def collect(
     check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs)
     model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
     env_spec = dataset_env_spec(env_id, kwargs)
-    name = "FeedforwardPIPolicy" if model is None else f"ResidualPI {meta['algo']} ({spec})"  # type: ignore[index]
+    name = model.__name__ if meta is None else f"ResidualPI {meta['algo']} ({spec})"
     about = (
         f"youbot collect: {episodes} episodes of {name} on {env_id}; episode i was reset with seed "
         f"{seed} + i (its seed); actions are the env's normalised actions; infos: {', '.join(INFO_KEYS)}"

@@ -4,8 +4,8 @@
 S + i) and reads what it scores from the step's arrays: ``info["is_success"]``,
 ``info["joint_limit_contacts_total"]``, ``info["Xerr"]`` (N, 6) and ``info["cube_event"]``.
 The policy is anything with SB3's ``predict(observation, state, episode_start, deterministic)``
-on (N, D) batches, one forward pass for all lanes: ``agents.FeedforwardPIPolicy``, or a trained
-residual model as ``agents.residual_vec.ResidualAgent``.
+on (N, D) batches, one forward pass for all lanes: a hand policy (``agents.HAND_POLICIES``: PI,
+the camera baseline), or a trained residual model as ``agents.residual_vec.ResidualAgent``.
 
 ``evaluate`` runs the episodes as the N lanes of one batched engine
 (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``). Lane i of that
@@ -176,11 +176,9 @@ def _rows(obs: Any, rows: NDArray[np.int64]) -> Any:
 
 
 def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
-    """The policy of the engine's lanes: PI for no model, else the residual model's ``ResidualAgent``."""
-    from agents import FeedforwardPIPolicy
-
-    if model is None:
-        return FeedforwardPIPolicy(engine)
+    """The policy of the engine's lanes: a hand policy's class built on it, or a model's ``ResidualAgent``."""
+    if meta is None:
+        return model(engine)
     from agents.residual_vec import ResidualAgent
 
     residual = residual_of(meta or {})
@@ -203,8 +201,10 @@ def run_batched(
     """
     envs = make_lanes(env_id, env_kwargs, episodes)
     try:
+        from agents import FeedforwardPIPolicy
+
         policy = agent_of(model, meta, envs.unwrapped.engine)
-        return run(envs, policy, seed, live_only=model is None)  # PI acts row by row
+        return run(envs, policy, seed, live_only=model is FeedforwardPIPolicy)  # PI acts row by row
     finally:
         envs.close()
 
@@ -263,8 +263,8 @@ def run_episodes(
     """``run_batched`` when the id has a vector entry point and nothing is recorded, else ``run_one_by_one``.
 
     Args:
-        model: an SB3 model, or None for the PI controller.
-        meta: the model's sidecar (``residual_scale``, ``space``); None for PI.
+        model: an SB3 model, or a hand policy's class (``agents.HAND_POLICIES``).
+        meta: the model's sidecar (``residual_scale``, ``space``); None for a hand policy.
         env_id: the env's Gymnasium id.
         env_kwargs: env arguments over the id's.
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
@@ -283,33 +283,36 @@ MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
 
 
 def check_policy(spec: Any, flag: str = "policy") -> dict[str, Any] | None:
-    """Check that ``spec`` is ``"pi"`` or a model zip written by ``youbot train``, without loading it.
+    """Check that ``spec`` names a hand policy or is a model zip of ``youbot train``, without loading it.
 
     A model is an SB3 zip (``MODEL_ENTRIES``) with a readable ``model.json`` sidecar naming a
     known algo, a mapping of env kwargs and valid ``ResidualPI`` arguments.
 
     Args:
-        spec: ``"pi"`` or the model zip's path.
+        spec: a name of ``agents.HAND_POLICIES`` (``"pi"``, ``"camera"``) or the model zip's path.
         flag: the argument's name in the messages (``--policy`` on the command line).
 
     Returns:
-        The model's sidecar; None for ``"pi"``.
+        The model's sidecar; None for a hand policy.
 
     Raises:
         TypeError: ``spec`` is not a string.
         FileNotFoundError: no such file, or no sidecar.
         ValueError: a folder, not a zip, a zip that is not an SB3 model, or a bad sidecar.
     """
+    from agents import HAND_POLICIES
+
+    names = ", ".join(map(repr, HAND_POLICIES))
     if not isinstance(spec, str):
         raise TypeError(
-            f"{flag} must be 'pi' or the path of a model zip, got {spec!r} ({type(spec).__name__})"
+            f"{flag} must be {names} or the path of a model zip, got {spec!r} ({type(spec).__name__})"
         )
-    if spec == "pi":
+    if spec in HAND_POLICIES:
         return None
     path = Path(spec)
     if path.is_dir():
         raise ValueError(
-            f"{flag} must be 'pi' or a model zip written by youbot train, got the folder {spec!r}"
+            f"{flag} must be {names} or a model zip written by youbot train, got the folder {spec!r}"
         )
     if path.is_file() and not _is_model_zip(path):
         raise ValueError(
@@ -353,7 +356,7 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
 def load_for_lanes(
     spec: str, env_id: str, episodes: int, env_kwargs: dict[str, Any] | None = None
 ) -> tuple[Any, dict[str, Any] | None, dict[str, Any]]:
-    """Check the arguments and load the policy: (model or None for PI, sidecar, the env's kwargs).
+    """Check the arguments and load the policy: (model or hand policy class, sidecar, the env's kwargs).
 
     The env's kwargs are the model's (its sidecar's ``env_kwargs``) under ``env_kwargs``.
 
@@ -362,8 +365,10 @@ def load_for_lanes(
     """
     positive_int(episodes, "episodes")
     check_env_id(env_id)
+    from agents import HAND_POLICIES
+
     check_policy(spec)
-    model, meta = load_predictor(spec)
+    model, meta = (HAND_POLICIES[spec], None) if spec in HAND_POLICIES else load_predictor(spec)
     return model, meta, {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
 
 
@@ -377,11 +382,11 @@ def evaluate(
     video_dir: Path | None = None,
     batched: bool = True,
 ) -> tuple[dict[str, Any], EpisodeStats]:
-    """Evaluate ``"pi"`` or a model zip on ``env_id``: (``summarize`` document, per-episode stats).
+    """Evaluate a hand policy or a model zip on ``env_id``: (``summarize`` document, per-episode stats).
 
     Args:
-        spec: ``"pi"`` or the path of a model zip written by ``youbot train`` (its ``model.json``
-            names the env kwargs and residual settings).
+        spec: ``"pi"``, ``"camera"`` or the path of a model zip written by ``youbot train`` (its
+            ``model.json`` names the env kwargs and residual settings).
         env_id: a Gymnasium id of this package (or ``"module:id"``).
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.

@@ -1,0 +1,157 @@
+"""The hand baseline: the feedforward + PI twist plus a fixed correction from the wrist camera.
+
+``CameraPIPolicy`` commands the twist of {e} (rad/s, m/s)
+
+    V = V_PI + K (task_error - X_err),    K = diag(gain_w, gain_w, gain_w, gain_v, gain_v, gain_v)
+
+where ``V_PI`` is ``FeedforwardPIPolicy``'s twist, ``X_err`` the observation's error against the
+reference planned for the believed cube (odometry), and ``task_error`` (``agents.residual``) the
+error against that reference re-anchored on the cube and goal the wrist camera sees. The
+difference is the reference's offset that odometry cannot see (a perturbed cube start, drift,
+where the cube sits in the fingers); the PI tracks the believed reference, the correction moves
+it onto the seen one. It is what a residual agent would have to learn, written by hand with one
+gain for rotation and one for translation (1/s), so every learned result has a classical
+baseline that uses the same camera.
+
+On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
+(``FeedforwardPIPolicy.speeds_of_twist``); on a ``"twist"`` env the correction over the twist
+scale is added to the PI action (the ``agents.residual.Mixer`` of a twist residual with scale 1).
+With both gains 0 the action is the PI action bit for bit (tests/test_camera_pi.py).
+
+The defaults ``DEFAULT_GAINS`` were chosen by ``python benchmarks/camera_gains.py --markdown``
+on the training seeds 0-199 of ``YoubotPickAndPlacePerturbed-v0`` (never the held-out seeds
+1000+ that ``youbot eval`` and the sweeps score), its table in docs/benchmarks.md.
+
+Unlike PI, the policy needs the believed cube start and the goal of each lane's episode, which
+the observation does not carry: it reads them from the env's engine, re-computing a lane's frame
+when the engine's believed cube of that lane changes (a reset), so ``predict`` takes the
+observations of all the engine's lanes, in lane order.
+
+Example:
+    >>> import gymnasium as gym
+    >>> env = gym.make("youbot_env:YoubotPickAndPlacePerturbed-v0")
+    >>> obs, _ = env.reset(seed=0)
+    >>> action, _ = CameraPIPolicy(env).predict(obs)
+    >>> action.shape, action.dtype
+    ((9,), dtype('float32'))
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from youbot_env.core import validate as checks
+from youbot_env.core.task import cube_pose
+from youbot_env.sim.engine import OBS_DIM, Engine
+
+from .feedforward_pi import FeedforwardPIPolicy
+from .residual import Mixer, task_error, x_err
+
+Array = NDArray[np.float64]
+
+DEFAULT_GAINS: tuple[float, float] = (4.0, 4.0)
+"""(gain_w, gain_v), 1/s: the correction gains of rotation and translation (module docstring)."""
+
+
+def engines_of(env: Any) -> list[Engine]:
+    """The engines whose lanes make ``env``'s observations, in lane order.
+
+    Args:
+        env: an ``Engine``; a youbot env or native vector env (wrapped or not, ``.unwrapped.engine``);
+            or a vector env of youbot envs (``get_attr("engine")``, SB3's or Gymnasium's).
+
+    Raises:
+        TypeError: none of these.
+    """
+    if isinstance(env, Engine):
+        return [env]
+    engine = getattr(getattr(env, "unwrapped", env), "engine", None)
+    if isinstance(engine, Engine):
+        return [engine]
+    if hasattr(env, "get_attr"):
+        engines = list({id(e): e for e in env.get_attr("engine")}.values())  # SB3's lanes share one
+        if engines and all(isinstance(e, Engine) for e in engines):
+            return engines
+    raise TypeError(f"CameraPIPolicy needs a youbot_env env, vector env or engine, got {type(env).__name__}")
+
+
+class CameraPIPolicy:
+    """The PI twist plus ``K (task_error - X_err)`` (see the module docstring), an SB3-style policy.
+
+    Args:
+        env: as ``engines_of``; its PI settings are read as ``FeedforwardPIPolicy`` reads them.
+        gain_w: rotation gain, 1/s, >= 0.
+        gain_v: translation gain, 1/s, >= 0.
+
+    Raises:
+        TypeError: ``env`` is not a youbot_env env, vector env or engine; gains that are not numbers.
+        ValueError: a negative or non-finite gain.
+
+    Attributes:
+        pi: the env's ``FeedforwardPIPolicy``.
+        gain: (6,) the diagonal of K, 1/s.
+    """
+
+    def __init__(self, env: Any, gain_w: float = DEFAULT_GAINS[0], gain_v: float = DEFAULT_GAINS[1]) -> None:
+        self.engines = engines_of(env)
+        gains = [checks.number(g, name, low=0.0) for g, name in ((gain_w, "gain_w"), (gain_v, "gain_v"))]
+        self.gain = np.repeat(gains, 3)
+        self.pi = FeedforwardPIPolicy(env)
+        self.mixer = Mixer(self.pi, 1.0, "twist", self.engines[0].config.twist_scale)
+        self.n = sum(e.n for e in self.engines)
+        self._believed = np.full((self.n, 3), np.nan)
+        self._T_sc = np.tile(np.eye(4), (self.n, 1, 1))
+
+    def frames(self) -> tuple[Array, Array]:
+        """((n, 4, 4) believed cube starts, (n, 4, 4) goals) of the lanes' current episodes, {s}."""
+        believed = np.concatenate([np.asarray(e.cube_believed, dtype=np.float64) for e in self.engines])
+        for i in np.flatnonzero((believed != self._believed).any(axis=1)):
+            self._T_sc[i] = cube_pose(*believed[i])
+        self._believed = believed
+        return self._T_sc, np.concatenate([np.asarray(e.T_sg, dtype=np.float64) for e in self.engines])
+
+    def correction(self, obs: NDArray[Any]) -> Array:
+        """(n, 6) ``K (task_error - X_err)`` of the lanes' (n, D) observations, rad/s and m/s."""
+        o = np.asarray(obs, dtype=np.float64)
+        return self.gain * (task_error(o, *self.frames()) - x_err(o))
+
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
+        """The action of every lane: one observation (D,) of a one-lane env, or (n, D) of n lanes.
+
+        Args:
+            observation: the lanes' flat observations in lane order, or the goal env's dict.
+            state: unused (the policy is memoryless: a reset shows in the engine's believed cube).
+            episode_start: unused, for the same reason.
+            deterministic: unused (the policy is deterministic).
+
+        Returns:
+            (action, state): normalised action(s) in [-1, 1], shape (d,) or (n, d), float32 for
+            float32 observations and float64 for float64 ones; ``state`` unchanged.
+
+        Raises:
+            TypeError: observations that are not real numbers.
+            ValueError: observations not (D,) or (n, D) for the engine's n lanes, or not finite.
+        """
+        if isinstance(observation, dict):
+            observation = observation["observation"]
+        obs = np.asarray(observation)
+        if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2) or obs.size != self.n * OBS_DIM:
+            want = f"({OBS_DIM},)" if self.n == 1 else f"({self.n}, {OBS_DIM})"
+            raise ValueError(f"observation must have shape {want}, one row per lane, got {obs.shape}")
+        o = obs.reshape(-1, OBS_DIM)
+        command = self.mixer.observe(o)  # checks the observations (the PI's predict or twist)
+        action = self.mixer.env_action(command, self.correction(o) / self.mixer.twist_scale)
+        action = action if obs.dtype == np.float64 else action.astype(np.float32)
+        return (action[0] if obs.ndim == 1 else action), state
+
+
+__all__ = ["DEFAULT_GAINS", "CameraPIPolicy", "engines_of"]
