@@ -3,6 +3,14 @@
 ``summarize`` turns ``EpisodeStats`` into the ``EVAL_KEYS`` document that ``youbot eval --json``
 writes; ``format_table`` prints documents one row per policy.
 
+Over training seeds, results are reported the way Agarwal et al. (2021, "Deep RL at the Edge of
+the Statistical Precipice", the ``rliable`` library) recommend: ``seed_statistics`` gives the
+mean, the interquartile mean (``iqm``), min and max and the stratified-bootstrap 95 % interval
+(``stratified_bootstrap_ci``, rliable's method written here in numpy with a seeded generator:
+a dozen lines, instead of a dependency that pulls in ``arch`` and ``scipy`` for one resampling
+loop); ``paired_difference`` compares two policies on the same episodes (a paired bootstrap of
+the difference in success, and McNemar's exact test on the discordant episodes).
+
 Example:
     >>> stats = EpisodeStats.of(
     ...     success=[True, False], length=[100, 50], mean_xerr=[0.01, 0.03], max_xerr=[0.1, 0.2],
@@ -134,6 +142,148 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return low, high
 
 
+def iqm(scores: ArrayLike, axis: int | None = None) -> Any:
+    """Interquartile mean: the mean of the scores left after cutting ``floor(n / 4)`` from each end.
+
+    rliable's ``IQM`` (``scipy.stats.trim_mean(scores, 0.25)``): robust to one outlying seed, yet
+    uses half the runs, where the median uses one.
+
+    Args:
+        scores: the scores; ``axis`` None: all of them (rliable flattens runs x tasks).
+        axis: the axis of the runs.
+
+    Raises:
+        ValueError: no scores.
+
+    Example:
+        >>> float(iqm([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 100.0]))  # the mean of 2, 3, 4, 5
+        3.5
+    """
+    a = np.asarray(scores, dtype=np.float64)
+    a, axis = (a.ravel(), 0) if axis is None else (a, axis)
+    n = a.shape[axis]
+    if n == 0:
+        raise ValueError("iqm needs at least one score, got none")
+    cut = n // 4
+    return np.mean(np.sort(a, axis=axis).take(np.arange(cut, n - cut), axis=axis), axis=axis)
+
+
+def stratified_bootstrap_ci(
+    scores: ArrayLike, statistic: Any = iqm, reps: int = 10_000, confidence: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile interval of ``statistic`` under the stratified bootstrap (rliable's method).
+
+    Each of ``reps`` resamples draws, for every task (column) separately, as many runs as it has
+    with replacement, and evaluates ``statistic(resample, axis=1)`` on the flattened runs x tasks;
+    the interval is the ``(1 -+ confidence) / 2`` quantiles of those values. One task (1-D scores):
+    the plain bootstrap over seeds.
+
+    Args:
+        scores: (runs,) or (runs, tasks), e.g. each training seed's held-out success rate.
+        statistic: f(x, axis) of (reps, k) arrays, e.g. ``iqm`` or ``np.mean``.
+        reps: bootstrap resamples, >= 1.
+        confidence: in (0, 1] (1: the range of the resampled values).
+        seed: seed of the resampling generator (the interval is reproducible).
+
+    Returns:
+        (low, high).
+
+    Raises:
+        TypeError: a non-integer ``reps`` or ``seed``.
+        ValueError: no runs, ``reps`` < 1, ``confidence`` outside (0, 1].
+
+    Example:
+        >>> lo, hi = stratified_bootstrap_ci([0.98, 0.97, 0.97, 0.975, 0.975])
+        >>> bool(lo <= 0.974 <= hi)
+        True
+    """
+    checks.integer(reps, "reps", low=1)
+    checks.integer(seed, "seed")
+    confidence = checks.number(confidence, "confidence", low=0.0, high=1.0, open_low=True)
+    a = np.asarray(scores, dtype=np.float64)
+    a = a[:, None] if a.ndim == 1 else a
+    if a.ndim != 2 or a.shape[0] == 0:
+        raise ValueError(f"scores must be (runs,) or (runs, tasks) with runs >= 1, got shape {a.shape}")
+    runs, tasks = a.shape
+    rows = np.random.default_rng(seed).integers(0, runs, (reps, runs, tasks))
+    values = statistic(a[rows, np.arange(tasks)].reshape(reps, -1), axis=1)
+    low, high = np.quantile(values, [(1 - confidence) / 2, (1 + confidence) / 2])
+    return float(low), float(high)
+
+
+def seed_statistics(scores: ArrayLike, **bootstrap: Any) -> dict[str, Any]:
+    """A configuration's scores over seeds, as reported: n, mean, IQM, its 95 % interval, min, max.
+
+    Args:
+        scores: (runs,) one score per seed (or (runs, tasks)).
+        **bootstrap: ``stratified_bootstrap_ci`` arguments (``reps``, ``confidence``, ``seed``).
+
+    Returns:
+        ``{"n", "mean", "iqm", "iqm_ci95", "mean_ci95", "min", "max"}``, plain floats.
+
+    Example:
+        >>> d = seed_statistics([0.98, 0.97, 0.97, 0.975, 0.975])
+        >>> d["mean"], d["iqm"], d["min"], d["max"]
+        (0.974, 0.9733333333333333, 0.97, 0.98)
+    """
+    a = np.asarray(scores, dtype=np.float64)
+    return {
+        "n": int(a.shape[0]),
+        "mean": float(np.mean(a)),
+        "iqm": float(iqm(a)),
+        "iqm_ci95": stratified_bootstrap_ci(a, iqm, **bootstrap),
+        "mean_ci95": stratified_bootstrap_ci(a, np.mean, **bootstrap),
+        "min": float(np.min(a)),
+        "max": float(np.max(a)),
+    }
+
+
+def paired_difference(
+    a: ArrayLike, b: ArrayLike, reps: int = 10_000, confidence: float = 0.95, seed: int = 0
+) -> dict[str, Any]:
+    """Success of policy A minus policy B on the same episodes, with a paired interval and test.
+
+    Args:
+        a: (n,) bool, A's success on episode i.
+        b: (n,) bool, B's success on the same episode i (same seed).
+        reps: bootstrap resamples of the episode pairs (``stratified_bootstrap_ci``): episodes
+            are resampled as pairs, so what both policies share cancels out.
+        confidence: of the interval, in (0, 1].
+        seed: seed of the resampling generator.
+
+    Returns:
+        ``{"n", "difference", "ci95", "a_only", "b_only", "mcnemar_p"}``: the difference in
+        success rate; its paired-bootstrap interval; the episodes only A / only B won; McNemar's
+        exact two-sided p-value, ``min(1, 2 P(X <= min(a_only, b_only)))`` for X ~ Bin(a_only +
+        b_only, 1/2) (1.0 with no discordant episode).
+
+    Raises:
+        ValueError: arrays that are not 1-D of the same length >= 1.
+
+    Example:
+        >>> d = paired_difference([True] * 10, [True] * 4 + [False] * 6)
+        >>> d["difference"], d["a_only"], d["b_only"], round(d["mcnemar_p"], 4)
+        (0.6, 6, 0, 0.0312)
+    """
+    x, y = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    if x.ndim != 1 or x.shape != y.shape or x.size == 0:
+        raise ValueError(
+            f"a and b must be 1-D success arrays of the same episodes, got shapes {x.shape}, {y.shape}"
+        )
+    a_only, b_only = int((x & ~y).sum()), int((~x & y).sum())
+    k, m = min(a_only, b_only), a_only + b_only
+    p = min(1.0, 2 * sum(math.comb(m, i) for i in range(k + 1)) / 2**m) if m else 1.0
+    diff = x.astype(np.float64) - y
+    return {
+        "n": int(x.size),
+        "difference": float(diff.mean()),
+        "ci95": stratified_bootstrap_ci(diff, np.mean, reps, confidence, seed),
+        "a_only": a_only,
+        "b_only": b_only,
+        "mcnemar_p": p,
+    }
+
+
 def summarize(stats: EpisodeStats, policy: str, env_id: str, seed: int) -> dict[str, Any]:
     """The ``EVAL_KEYS`` document of an evaluation (plain Python numbers, JSON-ready)."""
     n = len(stats.success)
@@ -190,4 +340,16 @@ def format_table(docs: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["EVAL_KEYS", "Z95", "EpisodeStats", "format_table", "policy_label", "summarize", "wilson_interval"]
+__all__ = [
+    "EVAL_KEYS",
+    "Z95",
+    "EpisodeStats",
+    "format_table",
+    "iqm",
+    "paired_difference",
+    "policy_label",
+    "seed_statistics",
+    "stratified_bootstrap_ci",
+    "summarize",
+    "wilson_interval",
+]
