@@ -85,11 +85,7 @@ def test_shipped_specs_parse() -> None:
     assert optuna.optuna and optuna.optuna["samples"] >= 2
 
 
-def test_seed_interval_and_summary() -> None:
-    assert sw.t975(1) == 12.706 and abs(sw.t975(30) - 2.0423) < 1e-3 and abs(sw.t975(100) - 1.9840) < 1e-3
-    low, high = sw.seed_interval([0.9, 1.0])
-    assert abs(low - (0.95 - 12.706 * 0.05)) < 1e-9 and abs(high - (0.95 + 12.706 * 0.05)) < 1e-9
-    assert sw.seed_interval([0.5]) is None
+def test_summary_over_seeds_beside_the_hand_baselines() -> None:
     spec = sw.parse_spec({**TINY, "seeds": [0, 1, 2], "grid": {"residual_scale": [0.1, 0.2]}})
     rows = [
         {
@@ -110,15 +106,27 @@ def test_seed_interval_and_summary() -> None:
         },
         {"hp.residual_scale": "0.2", "seed": 0, "status": "stopped", "heldout_success": ""},
     ]
-    pi = {
-        "YoubotPickAndPlacePerturbed-v0": {"success_rate": 0.48, "joint_limit_contacts_per_1k_steps": 1.0},
-        "YoubotPickAndPlace-v0": {"success_rate": 1.0, "joint_limit_contacts_per_1k_steps": 0.0},
+
+    def doc(rate: float, contacts: float) -> dict:
+        return {"success_rate": rate, "joint_limit_contacts_per_1k_steps": contacts}
+
+    nominal, perturbed = "YoubotPickAndPlace-v0", "YoubotPickAndPlacePerturbed-v0"
+    baselines = {
+        "pi": {perturbed: doc(0.48, 1.0), nominal: doc(1.0, 0.0)},
+        "camera": {perturbed: doc(0.99, 0.5), nominal: doc(1.0, 0.0)},
     }
-    text = sw.summary_markdown(spec, rows, pi)
-    cells = "| 0 1 | 0.950 | 0.900 | 1.000 | [0.315, 1.585] | 2.000 | 0.995 | 0.990 | - |"
-    assert f"| residual_scale=0.1 {cells}" in text
-    assert "| residual_scale=0.2 | - | - | - | - | - | - | - | - | seed 0 stopped |" in text
-    assert "| PI (no residual) | - | 0.480 | 0.480 | 0.480 | - | 1.000 | 1.000 | 1.000 | - |" in text
+    text = sw.summary_markdown(spec, rows, baselines)
+    # Two seeds: IQM = mean; the bootstrap's resampled means are 0.9, 0.95 or 1.0.
+    cells = (
+        "| 0 1 | 0.950 | 0.950 | [0.900, 1.000] | 0.900 | 1.000 | -0.040 [-0.090, +0.010] | 2.000 | 0.995 "
+    )
+    assert f"| residual_scale=0.1 {cells}| 0.990 | - |" in text
+    assert "| residual_scale=0.2 | - | - | - | - | - | - | - | - | - | - | seed 0 stopped |" in text
+    assert (
+        "| PI (no residual) | - | 0.480 | 0.480 | - | 0.480 | 0.480 | -0.510 | 1.000 | 1.000 | 1.000 | - |"
+        in text
+    )
+    assert "| camera (PI + camera correction) | - | 0.990 | 0.990 | - | 0.990 | 0.990 | - | 0.500 |" in text
 
 
 def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
@@ -136,7 +144,8 @@ def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
     failed = sw.trial_row(spec, config, {}, tmp_path / "c_00002_seed0", RuntimeError("out of\nmemory"))
     assert (failed["status"], failed["error"]) == ("error", "out of memory")
     text = sw.summary_markdown(spec, [row, stopped, failed])
-    cells = "| 0 | 0.500 | 0.500 | 0.500 | - (one seed) | 1.500 | - | - | seed 0 stopped, seed 0 error |"
+    cells = "| 0 | 0.500 | 0.500 | - (one seed) | 0.500 | 0.500 | - | 1.500 | - | - "
+    cells += "| seed 0 stopped, seed 0 error |"
     assert f"| residual_scale=0.1235 {cells}" in text
 
 
@@ -205,6 +214,7 @@ def test_two_optuna_trials_on_two_nodes(two_nodes: Any, tmp_path: Path) -> None:
     summary = (out / "summary.md").read_text()
     assert "| residual_scale=" in summary and "| 3 7 | " in summary
     assert "| PI (no residual) | - |" in summary and (out / "pi.json").is_file()
+    assert "| camera (PI + camera correction) | - |" in summary and (out / "camera.json").is_file()
     assert (out / "success_curves.png").stat().st_size > 1000
 
 

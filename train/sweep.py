@@ -34,7 +34,8 @@ Ray is ``ray.init(address)``: no address starts Ray in this process; ``auto`` or
 path every node shares. ``--resume`` is ``tune.Tuner.restore``: finished trials are kept, the
 others start again (a trial whose folder holds a ``youbot train`` checkpoint resumes from it, as
 ``youbot train --resume``). At the end ``DIR`` gets ``trials.csv`` (one row per trial),
-``summary.md`` (per configuration over seeds, beside PI on the same episodes: ``pi.json``) and
+``summary.md`` (per configuration over seeds, beside the hand baselines on the same episodes:
+``pi.json``, ``camera.json``; ``train.baselines``) and
 ``success_curves.png``.
 
 Needs the ``sweep`` extra (``ray[tune]``, ``optuna``) and the ``rl`` extra.
@@ -46,7 +47,6 @@ import argparse
 import csv
 import io
 import json
-import math
 import socket
 import threading
 import time
@@ -58,6 +58,7 @@ from youbot_env.capstone.report import save_png
 from youbot_env.core import validate as checks
 from youbot_env.core.atomic import atomic_write_text
 
+from .baselines import SEED_COLUMNS, baseline_lines, hand_baselines, seed_cells, versus_cell
 from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
 
 SPEC_KEYS: frozenset[str] = frozenset(
@@ -486,7 +487,7 @@ def sweep(
             ray.shutdown()
     rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
     rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
-    write_results(spec, out, rows, pi_baseline(spec, out))
+    write_results(spec, out, rows, baselines_of(spec, out))
     return rows
 
 
@@ -525,7 +526,7 @@ def trial_row(
 
 
 def write_results(
-    spec: SweepSpec, out: Path, rows: list[dict[str, Any]], pi: dict[str, Any] | None = None
+    spec: SweepSpec, out: Path, rows: list[dict[str, Any]], baselines: dict[str, Any] | None = None
 ) -> None:
     """``trials.csv``, ``summary.md`` and ``success_curves.png`` in ``out``, each written atomically."""
     columns = [f"hp.{k}" for k in spec.searched()] + list(CSV_COLUMNS)
@@ -534,7 +535,7 @@ def write_results(
     writer.writeheader()
     writer.writerows({k: row.get(k, "") for k in columns} for row in rows)
     atomic_write_text(out / "trials.csv", buf.getvalue())
-    atomic_write_text(out / "summary.md", summary_markdown(spec, rows, pi))
+    atomic_write_text(out / "summary.md", summary_markdown(spec, rows, baselines))
     plot_curves(out / "success_curves.png", spec, rows, out)
 
 
@@ -550,66 +551,39 @@ def _groups(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, list[dict[
     return groups
 
 
-T975: tuple[float, ...] = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
-"""The 97.5 % quantiles of Student's t with 1-10 degrees of freedom (beyond: ``t975``'s expansion)."""
-
-
-def t975(dof: int) -> float:
-    """The 97.5 % quantile of Student's t with ``dof`` >= 1 degrees of freedom.
-
-    ``T975`` up to 10; beyond, the Cornish-Fisher expansion ``z + (z^3 + z) / 4v + (5z^5 + 16z^3 + 3z)
-    / 96v^2`` (z = ``stats.Z95``), within 0.1 % of the exact quantile there.
-    """
-    from .stats import Z95
-
-    if dof <= len(T975):
-        return T975[dof - 1]
-    z = Z95
-    return z + (z**3 + z) / (4 * dof) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * dof**2)
-
-
 def _short(value: str) -> str:
     """A ``trials.csv`` hyperparameter value (JSON) for a label: a float to 4 significant digits."""
     parsed = json.loads(value) if value else value
     return f"{parsed:.4g}" if isinstance(parsed, float) else value
 
 
-def seed_interval(values: list[float]) -> tuple[float, float] | None:
-    """95 % Student-t interval of the mean of ``values`` (one per seed); None for fewer than 2.
-
-    ``mean -+ t975(n - 1) s / sqrt(n)``, s the sample standard deviation.
-    """
-    n = len(values)
-    if n < 2:
-        return None
-    mean = sum(values) / n
-    s = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
-    half = t975(n - 1) * s / math.sqrt(n)
-    return mean - half, mean + half
-
-
-def summary_markdown(spec: SweepSpec, rows: list[dict[str, Any]], pi: dict[str, Any] | None = None) -> str:
-    """``summary.md``: per configuration, the held-out success over seeds, then PI's on the same episodes.
+def summary_markdown(
+    spec: SweepSpec, rows: list[dict[str, Any]], baselines: dict[str, Any] | None = None
+) -> str:
+    """``summary.md``: per configuration, the held-out success over seeds, then the hand baselines'.
 
     Args:
         spec: the sweep's spec.
         rows: the rows of ``trials.csv``.
-        pi: ``pi_baseline``'s documents (env id -> ``summarize`` document); None: no PI row.
+        baselines: ``baselines_of``'s documents (policy -> env id -> ``summarize`` document); None: no rows.
     """
+    from youbot_env.envs.registration import NOMINAL_ID
+
     lines = [
         f"# Sweep: {spec.algo} on {spec.env_id}",
         "",
-        f"Held-out evaluation: {spec.eval_episodes} episodes from seed {spec.eval_seed}; the interval is "
-        "the 95 % Student-t interval of the mean over seeds; nominal: the same episodes on the "
-        "nominal id (mean and min over seeds).",
+        f"Held-out evaluation: {spec.eval_episodes} episodes from seed {spec.eval_seed}. Over seeds: "
+        "the interquartile mean and its stratified-bootstrap 95 % interval (train.stats); minus "
+        "camera: the mean over seeds of the success minus the camera baseline's on the same "
+        "episodes; nominal: the same episodes on the nominal id (mean and min over seeds).",
         "",
-        "| configuration | seeds done | mean | min | max | 95 % interval | contacts / 1k steps "
+        f"| configuration | seeds done | {' | '.join(SEED_COLUMNS)} | contacts / 1k steps "
         "| nominal mean | nominal min | not done |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---" * (len(SEED_COLUMNS) + 6) + "|",
     ]
-    lines += [_summary_line(label, group) for label, group in _groups(spec, rows).items()]
-    if pi:
-        lines.append(_pi_line(spec, pi))
+    groups = _groups(spec, rows).items()
+    lines += [_summary_line(label, group, baselines, spec.env_id) for label, group in groups]
+    lines += baseline_lines(baselines, spec.env_id, NOMINAL_ID)
     return "\n".join(lines) + "\n"
 
 
@@ -621,15 +595,11 @@ def _floats(rows: list[dict[str, Any]], key: str) -> list[float]:
     return [float(r[key]) for r in rows if r.get(key, "") != ""]
 
 
-def _summary_line(label: str, group: list[dict[str, Any]]) -> str:
+def _summary_line(label: str, group: list[dict[str, Any]], baselines: Any, env_id: str) -> str:
     """One configuration's row of ``summary.md``."""
     done = [r for r in group if r["status"] == "done"]
     rates, nominal = _floats(done, "heldout_success"), _floats(done, "nominal_success")
-    cells = ["-"] * 4
-    if rates:
-        ci = seed_interval(rates)
-        cells = [_mean(rates), f"{min(rates):.3f}", f"{max(rates):.3f}"]
-        cells.append(f"[{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "- (one seed)")
+    cells = [*seed_cells(rates), versus_cell(rates, baselines, env_id)]
     cells += [_mean(_floats(done, "contacts_per_1k_steps")), _mean(nominal)]
     cells.append(f"{min(nominal):.3f}" if nominal else "-")
     missing = ", ".join(f"seed {r['seed']} {r['status']}" for r in group if r["status"] != "done") or "-"
@@ -637,41 +607,12 @@ def _summary_line(label: str, group: list[dict[str, Any]]) -> str:
     return f"| {label} | {seeds} | {' | '.join(cells)} | {missing} |"
 
 
-def _pi_line(spec: SweepSpec, pi: dict[str, Any]) -> str:
-    """The PI row of ``summary.md`` (no training seeds: PI has none)."""
+def baselines_of(spec: SweepSpec, out: Path) -> dict[str, Any]:
+    """The hand baselines on the held-out episodes of the trained and nominal ids (``train.baselines``)."""
     from youbot_env.envs.registration import NOMINAL_ID
 
-    doc, nominal = pi[spec.env_id], pi.get(NOMINAL_ID)
-    rate = f"{doc['success_rate']:.3f}"
-    nom = f"{nominal['success_rate']:.3f}" if nominal else "-"
-    contacts = f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"
-    return f"| PI (no residual) | - | {rate} | {rate} | {rate} | - | {contacts} | {nom} | {nom} | - |"
-
-
-def pi_baseline(spec: SweepSpec, out: Path) -> dict[str, Any]:
-    """PI on the held-out episodes of the trained id and the nominal one: env id -> ``summarize`` document.
-
-    With the trials' env kwargs (``train/<algo>.yml`` and the spec's ``hyperparams``), evaluated
-    once by the driver and kept in ``out/pi.json`` (a resumed sweep reads it back).
-    """
-    from youbot_env.envs.registration import NOMINAL_ID
-
-    from .evaluate import evaluate
-    from .models import write_json
-
-    path = out / "pi.json"
-    key = {"episodes": spec.eval_episodes, "seed": spec.eval_seed}
-    if path.is_file():
-        kept = json.loads(path.read_text(encoding="utf-8"))
-        if kept.get("eval") == key:
-            return kept["docs"]
     kwargs = resolved_hyperparams(spec).get("env_kwargs")
-    docs = {
-        env: evaluate("pi", env, spec.eval_episodes, spec.eval_seed, kwargs)[0]
-        for env in dict.fromkeys((spec.env_id, NOMINAL_ID))
-    }
-    write_json(path, {"eval": key, "docs": docs})
-    return docs
+    return hand_baselines(out, (spec.env_id, NOMINAL_ID), spec.eval_episodes, spec.eval_seed, kwargs)
 
 
 def plot_curves(path: Path, spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> Path:
@@ -794,11 +735,11 @@ __all__ = [
     "SPEC_KEYS",
     "SweepSpec",
     "add_sweep_parser",
+    "baselines_of",
     "check_out",
     "cmd_sweep",
     "load_spec",
     "parse_spec",
-    "pi_baseline",
     "require_ray",
     "run_trial",
     "seeds_spec",
