@@ -11,7 +11,10 @@ difference is the reference's offset that odometry cannot see (a perturbed cube 
 where the cube sits in the fingers); the PI tracks the believed reference, the correction moves
 it onto the seen one. It is what a residual agent would have to learn, written by hand with one
 gain for rotation and one for translation (1/s), so every learned result has a classical
-baseline that uses the same camera.
+baseline that uses the same camera. With ``V_PI = [Ad] V_d + Kp X_err + Ki integral`` the sum is
+``[Ad] V_d + (Kp - K) X_err + K task_error + Ki integral``: at K = Kp (the env's 4) the
+proportional term acts on the camera's error alone, so the gripper settles where the task error
+is zero; another K leaves part of the believed error in the command.
 
 On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
 (``FeedforwardPIPolicy.speeds_of_twist``); on a ``"twist"`` env the correction over the twist
@@ -20,7 +23,10 @@ With both gains 0 the action is the PI action bit for bit (tests/test_camera_pi.
 
 The defaults ``DEFAULT_GAINS`` were chosen by ``python benchmarks/camera_gains.py --markdown``
 on the training seeds 0-199 of ``YoubotPickAndPlacePerturbed-v0`` (never the held-out seeds
-1000+ that ``youbot eval`` and the sweeps score), its table in docs/benchmarks.md.
+1000+ that ``youbot eval`` and the sweeps score; its table is in docs/benchmarks.md): gain_v = 4
+(= Kp) places all 200 cubes with the smallest grasp error (4.9 mm; 3 and 6 place 196 and 189,
+0 and 8 place 95 and 107), and every gain_w from 0 to 8 ties with it, so the rule (then the
+smaller gains) corrects translation only.
 
 Unlike PI, the policy needs the believed cube start and the goal of each lane's episode, which
 the observation does not carry: it reads them from the env's engine, re-computing a lane's frame
@@ -52,8 +58,8 @@ from .residual import Mixer, task_error, x_err
 
 Array = NDArray[np.float64]
 
-DEFAULT_GAINS: tuple[float, float] = (4.0, 4.0)
-"""(gain_w, gain_v), 1/s: the correction gains of rotation and translation (module docstring)."""
+DEFAULT_GAINS: tuple[float, float] = (0.0, 4.0)
+"""(gain_w, gain_v), 1/s, of rotation and translation: ``python benchmarks/camera_gains.py --markdown``."""
 
 
 def engines_of(env: Any) -> list[Engine]:

@@ -77,11 +77,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seed", type=int, default=0, help="first training seed (default 0)")
     p.add_argument("--episodes", type=int, default=200, help="episodes per gain pair (default 200)")
+    p.add_argument("--gains-w", type=float, nargs="+", default=[0.0, 4.0, 8.0], help="rotation gains")
     p.add_argument(
-        "--gains-w", type=float, nargs="+", default=[0.0, 1.0, 2.0, 4.0, 8.0], help="rotation gains"
-    )
-    p.add_argument(
-        "--gains-v", type=float, nargs="+", default=[0.0, 1.0, 2.0, 4.0, 8.0], help="translation gains"
+        "--gains-v",
+        type=float,
+        nargs="+",
+        default=[0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0],
+        help="translation gains",
     )
     p.add_argument("--markdown", action="store_true", help="write the section of docs/benchmarks.md")
     a = p.parse_args()
