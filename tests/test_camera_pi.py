@@ -97,3 +97,19 @@ def test_bad_arguments_name_themselves() -> None:
         ValueError, match=r"observation must have shape \(86,\), one row per lane, got \(2, 86\)"
     ):
         CameraPIPolicy(env).predict(np.zeros((2, 86)))
+
+
+def test_youbot_collect_records_the_camera_policy(tmp_path: Path) -> None:
+    pytest.importorskip("minari")
+    from train.collect import collect
+
+    ds = collect("camera", PERTURBED, 2, 1000, "youbot/camera-test-v0", tmp_path, {"max_episode_steps": 40})
+    assert ds.storage.metadata["algorithm_name"] == "CameraPIPolicy" and ds.total_steps == 80
+    for i, ep in enumerate(ds.iterate_episodes()):  # the single env under the policy takes the same actions
+        env = gym.make(PERTURBED, max_episode_steps=40)
+        obs, _ = env.reset(seed=1000 + i)
+        policy = CameraPIPolicy(env)
+        for stored in ep.actions:
+            a = policy.predict(obs)[0]
+            np.testing.assert_array_equal(a, stored)
+            obs = env.step(a)[0]
