@@ -29,11 +29,11 @@ reference re-anchored on what the camera sees, a twist in {e} (rad, m):
 ``task_error = log(E)``. On the nominal env (exact odometry and cube) it equals ``X_err``
 until the grasp; while the cube is held it also corrects for where the cube sits in the
 fingers (PI grasps it ~4 mm off centre).
-Driving it to zero is the task: a fixed hand-written correction ``4 (task_error - X_err)``
-added to the PI twist succeeds on 197 of the perturbed seeds 1000-1199 where PI alone succeeds
-on 96 (95 in the env's twist mode). ``tests/test_residual.py`` checks the formula against the
-engine's ground truth, and the correction on 12 seeds PI fails. The agent is not given that
-gain: it learns what to add, and when, from the reward.
+Driving it to zero is the task: the hand baseline ``agents.CameraPIPolicy`` adds the fixed
+correction ``K (task_error - X_err)`` to the PI twist and places all 200 cubes of the perturbed
+seeds 1000-1199, where PI alone places 96. ``tests/test_residual.py`` checks the formula against
+the engine's ground truth, and that the agent's features carry that correction. The agent is
+not given that gain: it learns what to add, and when, from the reward.
 
 The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
 D = 86), the PI command (``Mixer.observe``: the PI action ``a_PI``, d entries, or for a twist
