@@ -18,6 +18,7 @@ import time
 from report import machine, update_section
 
 from train.evaluate import evaluate
+from train.models import require_rl
 from train.stats import paired_difference, policy_label
 
 MODELS = ["agents/models/ppo_perturbed/model.zip", "agents/models/sac_perturbed/model.zip"]
@@ -33,6 +34,8 @@ def main() -> None:
     p.add_argument("--env", nargs="+", default=ENVS, help="env ids (default: perturbed, nominal)")
     p.add_argument("--markdown", action="store_true", help="write the section of docs/benchmarks.md")
     a = p.parse_args()
+    if a.models:
+        require_rl(torch_threads=1)  # as youbot eval: torch's second thread only spin-waits here
     start = time.perf_counter()
     lines = [
         "| env | policy | successes | 95 % Wilson | contacts / 1k steps | minus camera (paired 95 %) "
