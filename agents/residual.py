@@ -121,6 +121,13 @@ def _pose(obs: Array, rot: slice, pos: slice) -> Array:
     return T
 
 
+def frame_of(obs: Array, block: str) -> Array:
+    """(n, 4, 4) a frame of (n, D) float64 observations: ``"X"`` (believed T_se), ``"cube"``, ``"goal"``."""
+    if block == "X":
+        return _pose(obs, _IX["X_R"], _IX["X_p"])
+    return _frame(obs, _IX[f"{block}_p"], _IX[f"{block}_R"])
+
+
 def x_err(obs: NDArray[Any]) -> Array:
     """(n, 6) the observation's X_err = log(X^-1 X_d) (omega; v), rad and m, float64."""
     o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
@@ -472,6 +479,7 @@ __all__ = [
     "ResidualSpace",
     "agent_space",
     "believed_frames",
+    "frame_of",
     "make_residual_env",
     "observation_features",
     "task_error",

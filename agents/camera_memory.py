@@ -1,0 +1,134 @@
+"""The camera baseline with a memory of the last frame, and its privileged oracle.
+
+``CameraMemoryPIPolicy`` is ``CameraPIPolicy`` (the PI twist plus ``K (task_error - X_err)``)
+where a camera frame that did not arrive (entries all zero: dropped, out of view, the cube
+hidden in the fingers) is replaced by the last one that did, carried forward by odometry:
+
+- the goal, and the cube while the gripper is open, rest on the floor, so their last frame
+  ``T_e,c`` seen from the believed gripper pose ``X_cap`` of its capture becomes the believed
+  pose ``S = X_cap T_e,c`` in {s}, and is seen at step t as ``X_t^-1 S``;
+- while the gripper is closed the cube moves with {e}: its last frame in {e} is kept as is.
+  When the gripper closes the carried floor estimate becomes that frame (``X_t^-1 S``); when
+  it opens, the held frame becomes the floor estimate again (``S = X_t T_e,c``).
+
+``latency`` (steps) compensates a camera delay: a frame delivered at t is taken as captured at
+t - latency, so ``X_cap`` is the believed pose of that step (from the policy's own history
+of the observations' X), and arrived floor frames are replaced by their carried estimate too.
+With ``latency=0`` arrived frames pass bit for bit: while every frame arrives the policy is
+``CameraPIPolicy`` bit for bit (tests/test_camera_memory.py). Before any frame of an episode
+the estimates are the believed ones, as ``CameraPIPolicy`` fills them (no correction).
+
+The memory is per lane and per episode: a lane whose engine counts 0 steps has just been reset
+and starts empty, so ``predict`` must be called once per step with the observations of all the
+engine's lanes (as ``youbot eval`` and ``youbot collect`` do).
+
+``OraclePIPolicy`` is the same hand policy given the true current frames,
+``Engine.camera_truth()`` (no latency, no dropout, no occlusion): PRIVILEGED information that
+no deployable policy has, to show what the hand policy does when nothing is hidden from it.
+
+Gains and latency: ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
+--memory`` on training seeds 0-199 (never the held-out 1000+).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from youbot_env.core import validate as checks
+from youbot_env.core.se3 import trans_inv
+from youbot_env.sim.engine import OBS_INDEX
+
+from .camera_pi import DEFAULT_GAINS, IX, T_EC_GRASP, CameraPIPolicy, missing, put_frame
+from .residual import frame_of
+
+Array = NDArray[np.float64]
+
+MEMORY_GAINS: tuple[float, float] = DEFAULT_GAINS
+"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``: ``benchmarks/camera_gains.py --memory``."""
+MEMORY_LATENCY: int = 0
+"""The latency compensation of ``CameraMemoryPIPolicy``, steps: ``benchmarks/camera_gains.py --memory``."""
+CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
+"""The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
+
+
+class CameraMemoryPIPolicy(CameraPIPolicy):
+    """``CameraPIPolicy`` with the last camera frame carried forward by odometry (module docstring).
+
+    Args:
+        env: as ``CameraPIPolicy``.
+        gain_w: rotation gain, 1/s, >= 0.
+        gain_v: translation gain, 1/s, >= 0.
+        latency: the camera delay compensated, steps of 0.01 s, int >= 0.
+
+    Raises:
+        TypeError, ValueError: as ``CameraPIPolicy``; a latency that is not an int >= 0.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        gain_w: float = MEMORY_GAINS[0],
+        gain_v: float = MEMORY_GAINS[1],
+        latency: int = MEMORY_LATENCY,
+    ) -> None:
+        super().__init__(env, gain_w, gain_v)
+        self.latency = checks.integer(latency, "latency", low=0)
+        self._history = np.tile(np.eye(4), (self.n, latency + 1, 1, 1))  # believed X, newest last
+        self._floor = {"cube": np.tile(np.eye(4), (self.n, 1, 1)), "goal": np.tile(np.eye(4), (self.n, 1, 1))}
+        self._held_cube = np.tile(T_EC_GRASP, (self.n, 1, 1))
+        self._held = np.zeros(self.n, dtype=bool)
+
+    def seen(self, obs: NDArray[Any], T_sc: Array, T_sg: Array) -> Array:
+        """(n, D) float64 observations with each missing frame replaced by its carried estimate.
+
+        Updates the memory (call once per step). Args as ``CameraPIPolicy.seen``.
+        """
+        o = np.array(obs, dtype=np.float64)
+        X = frame_of(o, "X")
+        start = np.concatenate([np.asarray(e.steps) for e in self.engines]) == 0
+        held = o[:, IX["gripper"]][:, 0] > 0.5
+        h = self._history
+        h[:, :-1] = h[:, 1:]
+        h[:, -1] = X
+        if start.any():  # a new episode: the believed frames, a history at rest
+            h[start] = X[start, None]
+            self._floor["cube"][start], self._floor["goal"][start] = T_sc[start], T_sg[start]
+            self._held_cube[start], self._held[start] = T_EC_GRASP, False
+        X_inv = trans_inv(X)
+        closed, opened = held & ~self._held, ~held & self._held
+        self._held_cube[closed] = X_inv[closed] @ self._floor["cube"][closed]
+        self._floor["cube"][opened] = X[opened] @ self._held_cube[opened]
+        self._held = held
+        X_cap = h[:, 0]
+        for block in ("cube", "goal"):
+            arrived = ~missing(o, block)
+            T = frame_of(o, block)
+            on_floor = arrived & ~held if block == "cube" else arrived
+            self._floor[block][on_floor] = X_cap[on_floor] @ T[on_floor]
+            estimate = X_inv @ self._floor[block]
+            if block == "cube":
+                in_hand = arrived & held
+                self._held_cube[in_hand] = T[in_hand]
+                estimate[held] = self._held_cube[held]
+            replace = ~arrived | (on_floor if self.latency else False)
+            put_frame(o, block, estimate, replace)
+        return o
+
+
+class OraclePIPolicy(CameraPIPolicy):
+    """PRIVILEGED: the camera hand policy on the true current frames (``Engine.camera_truth``).
+
+    Args and raises as ``CameraPIPolicy``; the engines must have ``camera_truth``.
+    """
+
+    def seen(self, obs: NDArray[Any], T_sc: Array, T_sg: Array) -> Array:
+        """(n, D) float64 observations whose 18 camera entries are the engines' true current ones."""
+        o = np.array(obs, dtype=np.float64)
+        o[:, CAMERA] = np.concatenate([np.asarray(e.camera_truth(), dtype=np.float64) for e in self.engines])
+        return o
+
+
+__all__ = ["CAMERA", "MEMORY_GAINS", "MEMORY_LATENCY", "CameraMemoryPIPolicy", "OraclePIPolicy"]
