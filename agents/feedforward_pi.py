@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
-from youbot_env.core._kernels import run_chunks
+from youbot_env.core._kernels import pack, run_chunks
 from youbot_env.core.control import Controller
 from youbot_env.core.kinematics import _geo
 from youbot_env.core.params import GEOMETRY, N_CONTROLS
@@ -228,17 +228,16 @@ def _batch(a: Any, name: str, width: int) -> NDArray[Any]:
 
 
 def _pack(controller: Controller, dt: float, control_mode: str, action_scale: Array) -> Array:
-    """The (``_engine_kernels.P_SIZE``,) settings vector of the batched policy kernel."""
-    p = np.zeros(EK.P_SIZE)
-    settings = controller_settings(controller, dt)
-    p[EK.P_SET : EK.P_SET + len(settings)] = settings
-    p[EK.P_KP : EK.P_KP + 36] = controller.Kp.ravel()
-    p[EK.P_KI : EK.P_KI + 36] = controller.Ki.ravel()
-    geo = _geo(GEOMETRY)
-    p[EK.P_GEO : EK.P_GEO + len(geo)] = geo
-    p[EK.P_SCALE : EK.P_SCALE + len(action_scale)] = action_scale
-    p[EK.P_TWIST] = float(control_mode == "twist")
-    return p
+    """The (``sim._kernels.POL.size``,) settings vector of the batched policy kernel."""
+    return pack(
+        EK.POLICY_SETTINGS,
+        settings=controller_settings(controller, dt),
+        Kp=controller.Kp,
+        Ki=controller.Ki,
+        geo=_geo(GEOMETRY),
+        scale=np.pad(action_scale, (0, N_CONTROLS - len(action_scale))),
+        twist=float(control_mode == "twist"),
+    )
 
 
 def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, list[int]]:

@@ -147,7 +147,7 @@ def test_the_kernel_reference_rows_are_reference_from_task_bit_for_bit():
         EK.reference_rows(e._wp, e._twists, e._i, e._cfg, lanes, at, rows)
         np.testing.assert_array_equal(rows[:L], ref.poses)
         np.testing.assert_array_equal(rows[L:], ref.poses[[-1, -1]])
-    ends = e._i[:, EK.I_ENDS : EK.I_ENDS + 8]  # cumulative segment ends: the segment and gripper of every row
+    ends = e._is["ends"]  # cumulative segment ends: the segment and gripper of every row
     ref = e.reference(5)
     seg = (np.arange(len(ref))[:, None] > ends[5]).sum(axis=1)
     np.testing.assert_array_equal(seg, ref.segment)
@@ -197,20 +197,6 @@ def test_a_long_episode_observes_every_reference_row():
         np.testing.assert_array_equal(obs[0, ix["X_d_next_R"]], nxt[:3, :3].ravel())
         assert obs[0, ix["gripper"]] == ref.gripper[row] and obs[0, ix["segment"]][ref.segment[row]] == 1.0
     np.testing.assert_array_equal(e.reference_now()[0], ref.poses[-1])
-
-
-def test_the_kernels_observation_offsets_are_obs_index():
-    from youbot_env.sim import _kernels as EK
-
-    for name, off in [
-        ("cos_phi", EK.O_COS), ("sin_phi", EK.O_SIN), ("chassis_xy", EK.O_XY), ("arm", EK.O_ARM),
-        ("gripper", EK.O_GRIP), ("gripper_next", EK.O_GRIP_NEXT), ("X_R", EK.O_X), ("X_d_R", EK.O_X_D),
-        ("X_d_next_R", EK.O_X_D_NEXT), ("X_err_w", EK.O_X_ERR), ("integral_w", EK.O_INTEGRAL),
-        ("cube_p", EK.O_CUBE), ("goal_p", EK.O_CUBE + 9), ("progress", EK.O_PROGRESS),
-        ("segment", EK.O_SEGMENT),
-    ]:  # fmt: skip
-        assert OBS_INDEX[name].start == off, name
-    assert OBS_DIM == EK.OBS_SIZE
 
 
 # --- episodes -----------------------------------------------------------------------------------

@@ -284,7 +284,7 @@ def test_a_million_random_lane_steps_stay_finite_and_in_se3():
         np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
         np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
         np.testing.assert_array_equal(T[:, 3], np.broadcast_to([0.0, 0.0, 0.0, 1.0], (n, 4)))
-    state = np.delete(e._f, EK.F_DROP, axis=1)  # drop heights are NaN until a first release
+    state = np.delete(e._f, EK.FS.drop, axis=1)  # drop heights are NaN until a first release
     assert np.isfinite(state).all()  # the whole packed state: speeds, integrals, cube frames, ...
 
 

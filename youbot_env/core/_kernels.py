@@ -25,6 +25,7 @@ grows with the number of functions and specialisations, so the lanes keep one ar
 from __future__ import annotations
 
 import os
+from collections import namedtuple
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
@@ -48,46 +49,71 @@ N_THREADS: int = int(numba.config.NUMBA_NUM_THREADS)
 _SMALL = 1e-6
 """Angles below this use Taylor series instead of the closed-form ratios (as before in se3)."""
 
-# Offsets into the packed geometry vector.
-G_F = 0  # (3, 4) F = pinv(H(0)), row-major
-G_HEIGHT = 12  # chassis height of {b} above the floor
-G_TB0 = 13  # (4, 4) T_b0, row-major
-G_BASE = 29  # (2,) x, y of the J1 axis in {0}
-G_DX = 31  # (4,) planar x of the links J2<-J1, J3<-J2, J4<-J3, e<-J4 at the zero configuration
-G_DZ = 35  # (4,) their z
-G_SIZE = 39
 
-# Layout of the packed settings of twist_to_speeds / pi_step (one argument instead of seven).
-S_LOWER = 0  # (5,) joint lower bounds
-S_UPPER = 5  # (5,) joint upper bounds
-S_SPEED = 10  # (9,) speed limit per control
-S_DT = 19
-S_RCOND = 20
-S_METHOD = 21
-S_PASSES = 22
-S_WEIGHT = 23  # wheel-column weight of the weighted pseudo-inverse (1: plain pinv)
-S_POSTURE_GAIN = 24  # null-space posture gain, 1/s (0: none)
-S_POSTURE = 25  # (5,) the posture the null-space term pulls the arm towards, rad
-S_SCALE = 30  # 1: scale the whole speed vector into the speed limit (keeps the twist's direction)
-S_ILIMIT = 31  # bound on each component of the X_err integral (inf: none)
-S_SIZE = 32
+def offsets(name: str, layout: np.dtype) -> Any:
+    """Where each field of a packed layout starts, as a namedtuple ``name`` of ints, plus ``size``.
+
+    A layout is a structured dtype whose fields are all float64 (or all int64); a packed vector
+    holds the fields back to back, so ``v[offsets(...).field + k]`` is entry k of ``field``
+    (row-major for a matrix field). numba reads a global namedtuple as constants: these compile
+    to the same loads as literal offsets.
+    """
+    item = layout.fields[layout.names[0]][0].base.itemsize
+    cls = namedtuple(name, (*layout.names, "size"))  # type: ignore[misc]
+    return cls(*(layout.fields[f][1] // item for f in layout.names), layout.itemsize // item)
 
 
-# pi_step's packed per-lane input, a row of an (N, I_SIZE) array.
-I_CONFIG = 0  # (12,) configuration
-I_INTEGRAL = 12  # (6,) integral of X_err
-I_X_D = 18  # (16,) X_d, row-major
-I_X_D_NEXT = 34  # (16,) X_d_next, row-major
-I_SIZE = 50
+def pack(layout: np.dtype, **values: Any) -> np.ndarray:
+    """A new packed vector of ``layout`` (float64 or int64) with the given fields set, the rest 0."""
+    record = np.zeros(1, layout)
+    for name, value in values.items():
+        record[name] = value
+    return record.view(layout.fields[layout.names[0]][0].base)
 
-# pi_step's packed float output, a flat (O_SIZE * N,) buffer: field k is the contiguous
-# (N, width) block starting at O_k * N.
-O_SPEEDS = 0  # (N, 9)
-O_X_ERR = 9  # (N, 6)
-O_INTEGRAL = 15  # (N, 6)
-O_V = 21  # (N, 6)
-O_V_D = 27  # (N, 6)
-O_SIZE = 33
+
+_F8 = np.float64
+GEOMETRY_LAYOUT = np.dtype(
+    [
+        ("F", _F8, (3, 4)),  # F = pinv(H(0)): wheel speeds -> planar twist (omega_bz, v_bx, v_by)
+        ("height", _F8),  # chassis height of {b} above the floor, m
+        ("T_b0", _F8, (4, 4)),  # arm base {0} in {b}
+        ("base", _F8, 2),  # x, y of the J1 axis in {0}, m
+        ("dx", _F8, 4),  # planar x of the links J2<-J1, J3<-J2, J4<-J3, e<-J4 at zero, m
+        ("dz", _F8, 4),  # their z, m
+    ]
+)
+"""The robot constants the kernels read, one float64 vector (``pack_geometry``)."""
+GEO = offsets("GeometryOffsets", GEOMETRY_LAYOUT)
+
+SETTINGS_LAYOUT = np.dtype(
+    [
+        ("lower", _F8, 5),  # joint lower bounds, rad
+        ("upper", _F8, 5),  # joint upper bounds, rad
+        ("speed", _F8, 9),  # speed limit per control, rad/s
+        ("dt", _F8),  # control period, s
+        ("rcond", _F8),  # pseudo-inverse cut-off
+        ("method", _F8),  # METHOD_* joint-limit method
+        ("passes", _F8),  # most solves per step
+        ("weight", _F8),  # wheel-column weight of the weighted pseudo-inverse (1: plain pinv)
+        ("posture_gain", _F8),  # null-space posture gain, 1/s (0: none)
+        ("posture", _F8, 5),  # the posture the null-space term pulls the arm towards, rad
+        ("scale", _F8),  # 1: scale the whole speed vector into the limit (keeps the twist's direction)
+        ("ilimit", _F8),  # bound on each component of the X_err integral (inf: none)
+    ]
+)
+"""The settings of twist_to_speeds / pi_step, one float64 vector (``pack_settings``)."""
+SET = offsets("SettingsOffsets", SETTINGS_LAYOUT)
+
+PI_INPUT = np.dtype(
+    [("config", _F8, 12), ("integral", _F8, 6), ("X_d", _F8, (4, 4)), ("X_d_next", _F8, (4, 4))]
+)
+"""pi_step's inputs of one lane, a row of an (N, PI_IN.size) array."""
+PI_IN = offsets("PiInputOffsets", PI_INPUT)
+PI_OUTPUT = np.dtype(
+    [("speeds", _F8, 9), ("X_err", _F8, 6), ("integral", _F8, 6), ("V", _F8, 6), ("V_d", _F8, 6)]
+)
+"""pi_step's outputs, a flat (PI_OUT.size * N,) buffer: field f is the (N, width) block at PI_OUT.f * N."""
+PI_OUT = offsets("PiOutputOffsets", PI_OUTPUT)
 
 
 METHOD_DIRECTIONAL = 0
@@ -106,7 +132,7 @@ _JACOBI_TOL = 1e-15
 def pack_geometry(
     F: np.ndarray, chassis_height: float, T_b0: np.ndarray, base_axis: np.ndarray, links: np.ndarray
 ) -> np.ndarray:
-    """Pack the robot constants into the (G_SIZE,) vector the kernels read.
+    """Pack the robot constants into the (GEO.size,) vector the kernels read.
 
     Args:
         F: (3, 4) wheel speeds -> planar body twist (omega_bz, v_bx, v_by).
@@ -116,16 +142,18 @@ def pack_geometry(
         links: (4, 3) link vectors J2<-J1, J3<-J2, J4<-J3, e<-J4 at the zero configuration, in {0}.
 
     Returns:
-        (G_SIZE,) float64, C-contiguous and writable.
+        (GEO.size,) float64, C-contiguous and writable.
     """
-    g = np.zeros(G_SIZE)
-    g[G_F : G_F + 12] = np.asarray(F, dtype=np.float64).reshape(12)
-    g[G_HEIGHT] = chassis_height
-    g[G_TB0 : G_TB0 + 16] = np.asarray(T_b0, dtype=np.float64).reshape(16)
-    g[G_BASE : G_BASE + 2] = base_axis[:2]
-    g[G_DX : G_DX + 4] = links[:, 0]
-    g[G_DZ : G_DZ + 4] = links[:, 2]
-    return g
+    F, T_b0 = np.asarray(F, dtype=np.float64), np.asarray(T_b0, dtype=np.float64)
+    return pack(
+        GEOMETRY_LAYOUT,
+        F=F,
+        height=chassis_height,
+        T_b0=T_b0,
+        base=base_axis[:2],
+        dx=links[:, 0],
+        dz=links[:, 2],
+    )
 
 
 # --- small dense helpers ---------------------------------------------------------------------------
@@ -289,7 +317,7 @@ def log6_lane(T, out):  # pragma: no cover - numba
 @_jit
 def _planar_twist(geo, u0, u1, u2, u3):  # pragma: no cover - numba
     """(omega_bz, v_bx, v_by) = F u; pairwise sums, so symmetric wheel patterns cancel exactly."""
-    f = G_F
+    f = GEO.F
     wz = (geo[f] * u0 + geo[f + 1] * u1) + (geo[f + 2] * u2 + geo[f + 3] * u3)
     vx = (geo[f + 4] * u0 + geo[f + 5] * u1) + (geo[f + 6] * u2 + geo[f + 7] * u3)
     vy = (geo[f + 8] * u0 + geo[f + 9] * u1) + (geo[f + 10] * u2 + geo[f + 11] * u3)
@@ -359,7 +387,7 @@ def base_pose_lane(q, geo, out):  # pragma: no cover - numba
     out[2, 0] = 0.0
     out[2, 1] = 0.0
     out[2, 2] = 1.0
-    out[2, 3] = geo[G_HEIGHT]
+    out[2, 3] = geo[GEO.height]
     out[3, 0] = 0.0
     out[3, 1] = 0.0
     out[3, 2] = 0.0
@@ -378,12 +406,12 @@ def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
     a3 = a2 + th[3]  # pitch after J2, J3, J4 (rotations about -y)
     ca = (1.0, np.cos(a1), np.cos(a2), np.cos(a3))
     sa = (0.0, np.sin(a1), np.sin(a2), np.sin(a3))
-    bx, by = geo[G_BASE], geo[G_BASE + 1]
+    bx, by = geo[GEO.base], geo[GEO.base + 1]
     # A link (dx, 0, dz) pitched by a about -y is (dx cos a - dz sin a, 0, dx sin a + dz cos a).
     px = 0.0
     pz = 0.0
     for k in range(4):
-        dx, dz = geo[G_DX + k], geo[G_DZ + k]
+        dx, dz = geo[GEO.dx + k], geo[GEO.dz + k]
         px += dx * ca[k] - dz * sa[k]
         pz += dx * sa[k] + dz * ca[k]
         if k < 3:
@@ -415,7 +443,7 @@ def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
 def _ee_from_arm(q, geo, T0e, X, A, B):  # pragma: no cover - numba
     """X = T_sb T_b0 T_0e for a T0e already computed; A, B are scratch."""
     base_pose_lane(q, geo, A)
-    _load44(geo, G_TB0, X)
+    _load44(geo, GEO.T_b0, X)
     _mul44(A, X, B)  # T_s0
     _mul44(B, T0e, X)
 
@@ -438,7 +466,7 @@ def arm_jacobian_lane(th, T0e, pts, geo, J, col):  # pragma: no cover - numba
     for i in range(4):
         if i == 0:
             wx, wy, wz = 0.0, 0.0, 1.0
-            qx, qy, qz = geo[G_BASE], geo[G_BASE + 1], 0.0
+            qx, qy, qz = geo[GEO.base], geo[GEO.base + 1], 0.0
         else:
             wx, wy, wz = s1, -c1, 0.0  # Rz(t1) (0, -1, 0)
             qx, qy, qz = pts[i - 1, 0], pts[i - 1, 1], pts[i - 1, 2]
@@ -457,13 +485,13 @@ def arm_jacobian_lane(th, T0e, pts, geo, J, col):  # pragma: no cover - numba
 @_jit
 def base_jacobian_lane(T0e, geo, J, A, B, Ad):  # pragma: no cover - numba
     """J_base = [Ad(T_0e^-1 T_b0^-1)] F6 into J[:, :4]; A, B (4, 4) and Ad (6, 6) are scratch."""
-    _load44(geo, G_TB0, A)
+    _load44(geo, GEO.T_b0, A)
     _mul44(A, T0e, B)  # T_be
     trans_inv_lane(B, A)  # T_eb
     adjoint_lane(A, Ad)
     # F6 column j is (0, 0, F[0, j], F[1, j], F[2, j], 0).
     for j in range(4):
-        f0, f1, f2 = geo[G_F + j], geo[G_F + 4 + j], geo[G_F + 8 + j]
+        f0, f1, f2 = geo[GEO.F + j], geo[GEO.F + 4 + j], geo[GEO.F + 8 + j]
         for r in range(6):
             J[r, j] = Ad[r, 2] * f0 + Ad[r, 3] * f1 + Ad[r, 4] * f2
 
@@ -486,7 +514,7 @@ def arm_points_lane(q, geo, out, T0e, pts, A, B):  # pragma: no cover - numba
         for j in range(4):
             s = 0.0
             for k in range(4):
-                s += A[i, k] * geo[G_TB0 + 4 * k + j]
+                s += A[i, k] * geo[GEO.T_b0 + 4 * k + j]
             B[i, j] = s  # T_s0
     for m in range(5):
         if m == 0:
@@ -744,8 +772,8 @@ def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma:
     any_new = False
     for j in range(5):
         th = q[3 + j]
-        lo, hi = bounds[S_LOWER + j], bounds[S_UPPER + j]
-        lim = bounds[S_SPEED + 4 + j]
+        lo, hi = bounds[SET.lower + j], bounds[SET.upper + j]
+        lim = bounds[SET.speed + 4 + j]
         td = speeds[4 + j]
         pred = th + min(max(td, -lim), lim) * dt  # as next_state will clip and integrate
         if method == METHOD_SEED:
@@ -790,11 +818,11 @@ def _posture_step(q, bounds, blocked, Jf, P, post):  # pragma: no cover - numba
     solve's weighted variables (the caller multiplies the wheel entries by the weight);
     post[9:15] is scratch.
     """
-    gain = bounds[S_POSTURE_GAIN]
+    gain = bounds[SET.posture_gain]
     for c in range(4):
         post[c] = 0.0
     for j in range(5):
-        post[4 + j] = 0.0 if blocked[j] else -gain * (q[3 + j] - bounds[S_POSTURE + j])
+        post[4 + j] = 0.0 if blocked[j] else -gain * (q[3 + j] - bounds[SET.posture + j])
     for r in range(6):
         s = 0.0
         for c in range(9):
@@ -818,7 +846,7 @@ def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover
     """
     worst = 0.0
     for c in range(9):
-        worst = max(worst, abs(speeds[c]) / bounds[S_SPEED + c])
+        worst = max(worst, abs(speeds[c]) / bounds[SET.speed + c])
     if worst > 1.0:
         for c in range(9):
             speeds[c] /= worst
@@ -827,14 +855,14 @@ def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover
         return
     alpha = 1.0
     for c in range(9):
-        lim, a, b = bounds[S_SPEED + c], speeds[c], post[c]
+        lim, a, b = bounds[SET.speed + c], speeds[c], post[c]
         if b > 0.0:
             alpha = min(alpha, (lim - a) / b)
         elif b < 0.0:
             alpha = min(alpha, (-lim - a) / b)
     for j in range(5):
         a, b = speeds[4 + j], post[4 + j]
-        lo, hi = bounds[S_LOWER + j], bounds[S_UPPER + j]
+        lo, hi = bounds[SET.lower + j], bounds[SET.upper + j]
         end = q[3 + j] + a * dt
         if b > 0.0 and end <= hi:
             alpha = min(alpha, (hi - end) / (b * dt))
@@ -852,13 +880,13 @@ def twist_to_speeds_lane(
     """Solve J speeds = V with joint limits (control.twist_to_speeds for one lane); returns passes.
 
     bounds: the packed settings (S_* offsets). Each solve is pinv of J with its wheel columns
-    times S_WEIGHT (a weighted pseudo-inverse: the chassis takes a larger share of the motion);
-    then come the S_POSTURE_GAIN null-space term and S_SCALE's uniform speed scaling. For
+    times SET.weight (a weighted pseudo-inverse: the chassis takes a larger share of the motion);
+    then come the SET.posture_gain null-space term and SET.scale's uniform speed scaling. For
     METHOD_SEED, ``blocked`` comes in holding the joints locked at earlier steps (the seed never
     frees a zeroed column). Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), A (6, 9), QGW (3, 6, 6)
     and w (_TTS_SCRATCH,) are scratch.
     """
-    weight = bounds[S_WEIGHT]
+    weight = bounds[SET.weight]
     for j in range(5):
         fixed[j] = 0.0
         if method != METHOD_SEED:
@@ -889,20 +917,20 @@ def twist_to_speeds_lane(
 
 @_jit
 def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no cover - numba
-    """Wheel weight back in, then S_POSTURE_GAIN's null-space term and S_SCALE's speed scaling.
+    """Wheel weight back in, then SET.posture_gain's null-space term and SET.scale's speed scaling.
 
     speeds (9,) come from the last weighted solve (Jf (6, 9), P = pinv(Jf) (9, 6)); post (15,)
     is scratch for ``_posture_step``.
     """
-    weight = bounds[S_WEIGHT]
-    use_post = bounds[S_POSTURE_GAIN] > 0.0
+    weight = bounds[SET.weight]
+    use_post = bounds[SET.posture_gain] > 0.0
     if use_post:
         _posture_step(q, bounds, blocked, Jf, P, post)
         for c in range(4):
             post[c] *= weight
     for c in range(4):
         speeds[c] *= weight
-    if bounds[S_SCALE] > 0.0:
+    if bounds[SET.scale] > 0.0:
         _fit_speed_limit(q, dt, bounds, speeds, post, use_post)
     elif use_post:
         for c in range(9):
@@ -939,7 +967,7 @@ def pi_step_lane(
     arm_fk_lane(th, geo, T0e, pts)
     _ee_from_arm(q, geo, T0e, X, A, B)
     feedback_control_lane(
-        X, Xd, Xdn, Kp, Ki, integral, dt, bounds[S_ILIMIT], V, X_err, int_out, V_d, A, B, C, Ad
+        X, Xd, Xdn, Kp, Ki, integral, dt, bounds[SET.ilimit], V, X_err, int_out, V_d, A, B, C, Ad
     )
     base_jacobian_lane(T0e, geo, J, A, B, Ad)
     arm_jacobian_lane(th, T0e, pts, geo, J, 4)
@@ -1396,8 +1424,8 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
     """Returns the largest number of passes over the lanes (the batched loop's count)."""
     Jf, Vr, fixed, P = np.empty((6, 9)), np.empty(6), np.empty(5), np.empty((9, 6))
     A, QGW, w = np.empty((6, 9)), np.empty((3, 6, 6)), np.empty(_TTS_SCRATCH)
-    dt, rcond = settings[S_DT], settings[S_RCOND]
-    method, max_passes = int(settings[S_METHOD]), int(settings[S_PASSES])
+    dt, rcond = settings[SET.dt], settings[SET.rcond]
+    method, max_passes = int(settings[SET.method]), int(settings[SET.passes])
     most = 1
     for i in range(q.shape[0]):
         p = twist_to_speeds_lane(
@@ -1427,11 +1455,11 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
 def pi_views(buf, n):  # pragma: no cover - numba
     """Speeds (n, 9), X_err, integral, V, V_d (n, 6): the fields of the flat output buffer."""
     return (
-        buf[O_SPEEDS * n : O_X_ERR * n].reshape((n, 9)),
-        buf[O_X_ERR * n : O_INTEGRAL * n].reshape((n, 6)),
-        buf[O_INTEGRAL * n : O_V * n].reshape((n, 6)),
-        buf[O_V * n : O_V_D * n].reshape((n, 6)),
-        buf[O_V_D * n : O_SIZE * n].reshape((n, 6)),
+        buf[PI_OUT.speeds * n : PI_OUT.X_err * n].reshape((n, 9)),
+        buf[PI_OUT.X_err * n : PI_OUT.integral * n].reshape((n, 6)),
+        buf[PI_OUT.integral * n : PI_OUT.V * n].reshape((n, 6)),
+        buf[PI_OUT.V * n : PI_OUT.V_d * n].reshape((n, 6)),
+        buf[PI_OUT.V_d * n : PI_OUT.size * n].reshape((n, 6)),
     )
 
 
@@ -1439,14 +1467,15 @@ def pi_views(buf, n):  # pragma: no cover - numba
 def pi_step_span(state, Kp, Ki, settings, geo, buf, blocked, i0, i1):  # pragma: no cover - numba
     speeds, X_err, int_out, V, V_d = pi_views(buf, state.shape[0])
     scratch = np.empty(_PI_SCRATCH)
-    dt, rcond = settings[S_DT], settings[S_RCOND]
-    method, max_passes = int(settings[S_METHOD]), int(settings[S_PASSES])
+    dt, rcond = settings[SET.dt], settings[SET.rcond]
+    method, max_passes = int(settings[SET.method]), int(settings[SET.passes])
     most = 1
     for i in range(i0, i1):
         row = state[i]
         p = pi_step_lane(
-            row[I_CONFIG:I_INTEGRAL], row[I_INTEGRAL:I_X_D], row[I_X_D:I_X_D_NEXT].reshape((4, 4)),
-            row[I_X_D_NEXT:I_SIZE].reshape((4, 4)), dt, Kp, Ki, settings, method, rcond, max_passes, geo,
+            row[PI_IN.config : PI_IN.integral], row[PI_IN.integral : PI_IN.X_d],
+            row[PI_IN.X_d : PI_IN.X_d_next].reshape((4, 4)), row[PI_IN.X_d_next : PI_IN.size].reshape((4, 4)),
+            dt, Kp, Ki, settings, method, rcond, max_passes, geo,
             speeds[i], X_err[i], int_out[i], V[i], V_d[i], blocked[i], scratch,
         )  # fmt: skip
         most = max(most, p)
@@ -1464,11 +1493,11 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
 
     Args:
         config0: (12,) initial configuration.
-        poses: (N, 4, 4) reference T_se, one row per settings[S_DT] seconds.
+        poses: (N, 4, 4) reference T_se, one row per settings[SET.dt] seconds.
         Kp: (6, 6) proportional gain, 1/s.
         Ki: (6, 6) integral gain, 1/s^2.
-        settings: (S_SIZE,) packed settings (``pack_settings``); NextState clips to its S_SPEED.
-        geo: (G_SIZE,) packed geometry.
+        settings: (SET.size,) packed settings (``pack_settings``); NextState clips to its SET.speed.
+        geo: (GEO.size,) packed geometry.
         configs: (N, 12) output, configs[0] = config0.
         X_err: (N - 1, 6) output, the error twist of each step.
         blocked: (N - 1, 5) bool output, the joints blocked at each step.
@@ -1480,9 +1509,9 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
     scratch = np.empty(_PI_SCRATCH)
     speeds, V, V_d = np.empty(9), np.empty(6), np.empty(6)
     integral, int_next = np.zeros(6), np.empty(6)
-    dt, rcond = settings[S_DT], settings[S_RCOND]
-    method, max_passes = int(settings[S_METHOD]), int(settings[S_PASSES])
-    speed = settings[S_SPEED : S_SPEED + 9]
+    dt, rcond = settings[SET.dt], settings[SET.rcond]
+    method, max_passes = int(settings[SET.method]), int(settings[SET.passes])
+    speed = settings[SET.speed : SET.speed + 9]
     for c in range(12):
         configs[0, c] = config0[c]
     most = 1
@@ -1565,7 +1594,7 @@ def _thread_pool(workers: int) -> ThreadPoolExecutor:
 def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
     """``pi_step_span`` over all lanes, split over threads (``run_chunks``).
 
-    state: (N, I_SIZE) packed inputs; buf: (O_SIZE * N,) flat output (``pi_views``); blocked
+    state: (N, PI_IN.size) packed inputs; buf: (PI_OUT.size * N,) flat output (``pi_views``); blocked
     (N, 5) bool. Returns the largest number of twist_to_speeds passes over the lanes.
     """
     return int(max(run_chunks(pi_step_span, state.shape[0], state, Kp, Ki, settings, geo, buf, blocked)))
@@ -1677,16 +1706,22 @@ def pack_settings(
     scale_speeds: bool = False,
     integral_limit: float = np.inf,
 ) -> np.ndarray:
-    """(S_SIZE,) settings of ``twist_to_speeds_all`` / ``pi_step_*``."""
-    s = np.empty(S_SIZE)
-    s[S_WEIGHT], s[S_POSTURE_GAIN] = wheel_weight, posture_gain
-    s[S_POSTURE : S_POSTURE + 5] = posture
-    s[S_SCALE], s[S_ILIMIT] = float(scale_speeds), integral_limit
-    s[S_LOWER : S_LOWER + 5] = lower
-    s[S_UPPER : S_UPPER + 5] = upper
-    s[S_SPEED : S_SPEED + 9] = speed_vector(speed_limit)
-    s[S_DT], s[S_RCOND], s[S_METHOD], s[S_PASSES] = dt, rcond, method, max_passes
-    return s
+    """(SET.size,) settings of ``twist_to_speeds_all`` / ``pi_step_*``."""
+    return pack(
+        SETTINGS_LAYOUT,
+        lower=lower,
+        upper=upper,
+        speed=speed_vector(speed_limit),
+        dt=dt,
+        rcond=rcond,
+        method=method,
+        passes=max_passes,
+        weight=wheel_weight,
+        posture_gain=posture_gain,
+        posture=posture,
+        scale=float(scale_speeds),
+        ilimit=integral_limit,
+    )
 
 
 def shaped(out: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:

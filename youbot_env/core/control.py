@@ -263,7 +263,7 @@ def _settings(
     solver: Solver | None = None,
     integral_limit: float = np.inf,
 ) -> Array:
-    """The packed (``_kernels.S_SIZE``,) settings; cached unless the speed limit is an array."""
+    """The packed (``_kernels.S.size``,) settings; cached unless the speed limit is an array."""
     solver = PLAIN if solver is None else solver
     args = (limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
     try:
@@ -468,10 +468,14 @@ def _locked_lanes(locked: NDArray[np.bool_] | None, n: int, method: str) -> NDAr
 
 
 _ONE_LANE = ((N_CONFIG,), (6,), (4, 4), (4, 4))
+_PI_FIELDS = tuple(
+    (K.PI_OUTPUT.fields[f][1] // 8, K.PI_OUTPUT.fields[f][0].shape[0]) for f in K.PI_OUTPUT.names
+)
+"""(offset, width) of pi_step's outputs in its flat buffer, ``PIStep`` order."""
 
 
 def _pi_state(config: Array, integral: Array, X_d: Array, X_d_next: Array) -> tuple[Array, tuple[int, ...]]:
-    """Pack pi_step's per-lane inputs into one (N, ``_kernels.I_SIZE``) array, plus the batch shape."""
+    """Pack pi_step's per-lane inputs into one (N, ``_kernels.PI_IN.size``) array, plus the batch shape."""
     try:
         one = (config.shape, integral.shape, X_d.shape, X_d_next.shape) == _ONE_LANE  # type: ignore[attr-defined]
     except AttributeError:
@@ -551,22 +555,12 @@ def pi_step(
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
     state, batch = _pi_state(config, integral, X_d, X_d_next)
     n = state.shape[0]
-    buf = np.empty(K.O_SIZE * n)
+    buf = np.empty(K.PI_OUT.size * n)
     blocked = _locked_lanes(locked, n, method)
     K.run_pi_step(state, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
     if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
-        return PIStep(
-            buf[K.O_SPEEDS : K.O_X_ERR],
-            buf[K.O_X_ERR : K.O_INTEGRAL],
-            buf[K.O_INTEGRAL : K.O_V],
-            buf[K.O_V : K.O_V_D],
-            buf[K.O_V_D : K.O_SIZE],
-            blocked[0],
-        )
-    fields = (
-        buf[K.O_SPEEDS * n : K.O_X_ERR * n].reshape((*batch, N_CONTROLS)),
-        *(buf[k * n : (k + 6) * n].reshape((*batch, 6)) for k in (K.O_X_ERR, K.O_INTEGRAL, K.O_V, K.O_V_D)),
-    )
+        return PIStep(*(buf[o : o + w] for o, w in _PI_FIELDS), blocked[0])
+    fields = (buf[o * n : (o + w) * n].reshape((*batch, w)) for o, w in _PI_FIELDS)
     return PIStep(*fields, blocked.reshape((*batch, N_ARM)))
 
 
@@ -666,7 +660,7 @@ class Controller:
         return cls.from_gains(kp, ki, method=method, **kwargs)
 
     def settings(self, dt: float) -> Array:
-        """(``_kernels.S_SIZE``,) the kernels' packed settings for control period ``dt`` (s, > 0)."""
+        """(``_kernels.S.size``,) the kernels' packed settings for control period ``dt`` (s, > 0)."""
         return _settings(
             self.limits,
             self.speed_limit,

@@ -69,9 +69,9 @@ here keep the old core code compiled into them until this file changes too (or t
 ``__pycache__`` folders are removed). An install writes every file anew, so users never see it;
 a developer who edits only the core lanes must clear the cache.
 
-State layout. The engine keeps each lane's float state in one row of an ``(N, F_SIZE)`` array
+State layout. The engine keeps each lane's float state in one row of an ``(N, FS.size)`` array
 (``F_*`` offsets: configurations, speeds, integral, cube frames, the reference poses of the last
-observation...), its integers in an ``(N, I_SIZE)`` int64 array (``I_*``: step counters, segment
+observation...), its integers in an ``(N, IS.size)`` int64 array (``I_*``: step counters, segment
 ends, flags), its noise key in an ``(N,)`` uint64 array and its reference plan in ``(N, 9, 4, 4)``
 waypoints and ``(N, 8, 6)`` segment twists. The settings shared by all lanes are one float vector
 (``C_*`` offsets). Row ``r`` of a reference is in segment ``s`` = the number of segment ends
@@ -79,6 +79,8 @@ waypoints and ``(N, 8, 6)`` segment twists. The settings shared by all lanes are
 """
 
 from __future__ import annotations
+
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -90,16 +92,8 @@ from youbot_env.core._kernels import (
     EV_DROPPED,
     EV_NONE,
     EV_RELEASED,
-    G_SIZE,
-    S_DT,
-    S_ILIMIT,
-    S_LOWER,
-    S_METHOD,
-    S_PASSES,
-    S_RCOND,
-    S_SIZE,
-    S_SPEED,
-    S_UPPER,
+    GEO,
+    SET,
     _ee_from_arm,
     arm_fk_lane,
     cube_step,
@@ -108,6 +102,7 @@ from youbot_env.core._kernels import (
     log6_lane,
     next_state_lane,
     odometry_lane,
+    offsets,
     place_within,
     reference_pose_lane,
     trans_inv_lane,
@@ -115,91 +110,101 @@ from youbot_env.core._kernels import (
 )
 from youbot_env.core._kernels import _mul44 as mul44
 from youbot_env.core.trajectory import SEGMENT_GRIPPER
+from youbot_env.sim.observation import OBS_DIM, OBS_INDEX
 
 _jit = njit(**K.JIT_OPTIONS)
 
-# --- shared settings vector (one per engine) --------------------------------------------------
-C_GEO = 0  # (G_SIZE,) packed geometry (_kernels.pack_geometry)
-C_SET = C_GEO + G_SIZE  # (S_SIZE,) packed twist_to_speeds / PI settings, integral limit included
-C_KP = C_SET + S_SIZE  # (36,) Kp, row-major
-C_KI = C_KP + 36  # (36,) Ki, row-major
-C_TWIST = C_KI + 36  # (6,) twist-mode scale of a normalised action, rad/s x 3, m/s x 3
-C_H0 = C_TWIST + 6  # (12,) H(0) (4, 3), row-major: planar twist -> wheel speeds
-C_INV_LW = C_H0 + 12  # 1 / (l + w), 1/m
-C_SPEED_NOISE = C_INV_LW + 1  # std of the multiplicative speed noise
-C_CHASSIS_NOISE = C_SPEED_NOISE + 1  # std of the chassis twist noise, m/s
-C_EXACT = C_CHASSIS_NOISE + 1  # 1: odometry is exact (believed == true configuration)
-C_NOISE = C_EXACT + 1  # 1: per-step noise is drawn
-C_TWIST_MODE = C_NOISE + 1  # 1: actions are twists, 0: speeds
-C_DENSE = C_TWIST_MODE + 1  # 1: dense reward, 0: sparse
-C_WEIGHTS = C_DENSE + 1  # (6,) reward weights, rewards.TERM_NAMES order
-C_GRASP = C_WEIGHTS + 6  # (4,) GraspTolerance: position, centering, approach_angle, alignment
-C_PLACE = C_GRASP + 4  # (3,) PlaceTolerance: position, yaw, max_drop_height
-C_CONTACT_TOL = C_PLACE + 3  # engine.JOINT_CONTACT_TOL, rad
-C_CARTESIAN = C_CONTACT_TOL + 1  # 1: the references are Cartesian motions, 0: screw motions
-C_QUINTIC = C_CARTESIAN + 1  # 1: quintic time scaling, 0: cubic
-C_SIZE = C_QUINTIC + 1
+_F8, _I8 = np.float64, np.int64
+SETTINGS = np.dtype(
+    [
+        ("geo", _F8, GEO.size),  # the packed geometry (core._kernels.GEOMETRY_LAYOUT)
+        (
+            "settings",
+            _F8,
+            SET.size,
+        ),  # J_e solve and integral clip (core._kernels.SETTINGS_LAYOUT)
+        ("Kp", _F8, (6, 6)),  # PI gains, 1/s
+        ("Ki", _F8, (6, 6)),  # 1/s^2
+        ("twist", _F8, 6),  # twist-mode scale of a normalised action, rad/s x 3, m/s x 3
+        ("H0", _F8, (4, 3)),  # H(0): planar twist -> wheel speeds
+        ("inv_lw", _F8),  # 1 / (l + w), 1/m
+        ("speed_noise", _F8),  # std of the multiplicative speed noise
+        ("chassis_noise", _F8),  # std of the chassis twist noise, m/s
+        ("exact", _F8),  # 1: odometry is exact (believed == true configuration)
+        ("noise", _F8),  # 1: per-step noise is drawn
+        ("twist_mode", _F8),  # 1: actions are twists, 0: speeds
+        ("dense", _F8),  # 1: dense reward, 0: sparse
+        ("weights", _F8, 6),  # reward weights, rewards.TERM_NAMES order
+        ("grasp", _F8, 4),  # GraspTolerance: position, centering, approach_angle, alignment
+        ("place", _F8, 3),  # PlaceTolerance: position, yaw, max_drop_height
+        ("contact_tol", _F8),  # engine.JOINT_CONTACT_TOL, rad
+        ("cartesian", _F8),  # 1: the references are Cartesian motions, 0: screw motions
+        ("quintic", _F8),  # 1: quintic time scaling, 0: cubic
+    ]
+)
+"""The settings shared by all lanes of an engine, one float64 vector."""
+CFG = offsets("EngineSettingsOffsets", SETTINGS)
 
-# --- one lane's float state, a row of (N, F_SIZE) ----------------------------------------------
-F_Q_TRUE = 0  # (12,) true configuration
-F_Q_BEL = 12  # (12,) believed configuration (odometry chassis)
-F_U = 24  # (9,) actual speeds of the last step, rad/s
-F_INTEGRAL = 33  # (6,) PI integral of the last observation
-F_X_ERR = 39  # (6,) X_err of the last observation
-F_T_SC = 45  # (16,) cube frame in {s}, row-major
-F_T_EC = 61  # (16,) cube frame in {e} while grasped
-F_T_SG = 77  # (16,) goal frame in {s}
-F_GOAL = 93  # (3,) goal (x, y, theta)
-F_DROP = 96  # height of the latest release above rest, m (NaN before any)
-F_SLIP = 97  # (4,) wheel slip fractions
-F_BETA = 101  # exp(-dt / tau) of the actuator lag
-F_X_D = 102  # (16,) reference pose of the last observation's row, row-major
-F_X_D_NEXT = 118  # (16,) reference pose of the row after it
-F_SIZE = 134
-if (F_T_EC, F_T_SG, F_X_D_NEXT, F_SIZE) != (F_T_SC + 16, F_T_EC + 16, F_X_D + 16, F_X_D + 32):
+FLOAT_STATE = np.dtype(
+    [
+        ("q_true", _F8, 12),  # true configuration
+        ("q_bel", _F8, 12),  # believed configuration (odometry chassis)
+        ("u", _F8, 9),  # actual speeds of the last step, rad/s
+        ("integral", _F8, 6),  # PI integral of the last observation
+        ("X_err", _F8, 6),  # X_err of the last observation
+        ("T_sc", _F8, (4, 4)),  # cube frame in {s}
+        ("T_ec", _F8, (4, 4)),  # cube frame in {e} while grasped
+        ("T_sg", _F8, (4, 4)),  # goal frame in {s}
+        ("goal", _F8, 3),  # goal (x, y, theta)
+        ("drop", _F8),  # height of the latest release above rest, m (NaN before any)
+        ("slip", _F8, 4),  # wheel slip fractions
+        ("beta", _F8),  # exp(-dt / tau) of the actuator lag
+        ("X_d", _F8, (4, 4)),  # reference pose of the last observation's row
+        ("X_d_next", _F8, (4, 4)),  # reference pose of the row after it
+    ]
+)
+"""One lane's float state, a row of the engine's (N, FS.size) array."""
+FS = offsets("FloatStateOffsets", FLOAT_STATE)
+if (FS.T_ec, FS.T_sg, FS.X_d_next, FS.size) != (FS.T_sc + 16, FS.T_ec + 16, FS.X_d + 16, FS.X_d + 32):
     raise RuntimeError("_load_lane copies the frames as blocks T_sc, T_ec, T_sg and X_d, X_d,next (last)")
 
-# --- one lane's integer state, a row of (N, I_SIZE) int64 --------------------------------------
-I_STEPS = 0  # steps taken in the episode
-I_LEN = 1  # reference rows L
-I_MAX = 2  # step limit of the episode
-I_GRASPED = 3  # 1: the cube is held
-I_RELEASED = 4  # 1: the cube was let go properly since its last capture
-I_CONTACTS = 5  # joint-limit contacts so far
-I_EVENT = 6  # cube.CubeEvent of the last step
-I_ENDS = 7  # (8,) last row of each segment (cumulative row counts)
-I_SIZE = 15
+INT_STATE = np.dtype(
+    [
+        ("steps", _I8),  # steps taken in the episode
+        ("rows", _I8),  # reference rows L
+        ("max_steps", _I8),  # step limit of the episode
+        ("grasped", _I8),  # 1: the cube is held
+        ("released", _I8),  # 1: the cube was let go properly since its last capture
+        ("contacts", _I8),  # joint-limit contacts so far
+        ("event", _I8),  # cube.CubeEvent of the last step
+        ("ends", _I8, 8),  # last row of each segment (cumulative row counts)
+    ]
+)
+"""One lane's integer state, a row of the engine's (N, IS.size) int64 array."""
+IS = offsets("IntStateOffsets", INT_STATE)
 
 # --- outputs of step_span ----------------------------------------------------------------------
 T_REWARD = 0  # terms (7, N): the reward, then the six dense terms (rewards.TERM_NAMES order)
 B_TERMINATED, B_TRUNCATED, B_SUCCESS, B_FAILURE, B_GRASPED = range(5)  # flags (5, N)
 B_SIZE = 5
 
-# --- the observation layout (engine.OBS_FIELDS; tests/test_engine.py holds them equal) ----------
-O_COS = 0
-O_SIN = 1
-O_XY = 2
-O_ARM = 4
-O_GRIP = 9
-O_GRIP_NEXT = 10
-O_X = 11  # X rotation (9) then position (3)
-O_X_D = 23
-O_X_D_NEXT = 35
-O_X_ERR = 47
-O_INTEGRAL = 53
-O_CUBE = 59  # cube p (3), x axis (3), y axis (3); then the goal's from O_CUBE + 9
-O_PROGRESS = 77
-O_SEGMENT = 78
-OBS_SIZE = 86
+OBS = namedtuple("ObservationOffsets", (*OBS_INDEX, "size"))(*(s.start for s in OBS_INDEX.values()), OBS_DIM)
+"""Where each ``observation.OBS_FIELDS`` block starts in the flat observation, plus its ``size``."""
+_POSE_BLOCKS = ((OBS.X_R, OBS.X_p), (OBS.X_d_R, OBS.X_d_p), (OBS.X_d_next_R, OBS.X_d_next_p))
+_SEEN_BLOCKS = ((OBS.cube_p, OBS.cube_R), (OBS.goal_p, OBS.goal_R))
 
-# --- batched PI policy settings vector ----------------------------------------------------------
-P_SET = 0  # (S_SIZE,) packed settings (speed limit, joint limits, method, rcond, dt, ilim, solver)
-P_KP = S_SIZE
-P_KI = P_KP + 36
-P_GEO = P_KI + 36
-P_SCALE = P_GEO + G_SIZE  # (9,) action scale (twist mode: the first 6 entries)
-P_TWIST = P_SCALE + 9  # 1: the policy outputs twists
-P_SIZE = P_TWIST + 1
+POLICY_SETTINGS = np.dtype(
+    [
+        ("settings", _F8, SET.size),  # the J_e solve's, as SETTINGS' ``settings``
+        ("Kp", _F8, (6, 6)),
+        ("Ki", _F8, (6, 6)),
+        ("geo", _F8, GEO.size),
+        ("scale", _F8, 9),  # action scale (twist mode: the first 6 entries)
+        ("twist", _F8),  # 1: the policy outputs twists
+    ]
+)
+"""The batched PI policy's settings, one float64 vector."""
+POL = offsets("PolicyOffsets", POLICY_SETTINGS)
 
 _SEG_GRIPPER = tuple(float(g) for g in SEGMENT_GRIPPER)
 _N_SEG = len(SEGMENT_GRIPPER)
@@ -295,39 +300,39 @@ def dense_terms_lane(X_err_true, captured, success, failure, contacts, a, d, w, 
 # and passes views of them to the named steps.
 
 
-_M44 = (F_T_SC, F_T_EC, F_T_SG, F_X_D, F_X_D_NEXT)
+_M44 = (FS.T_sc, FS.T_ec, FS.T_sg, FS.X_d, FS.X_d_next)
 """Offsets of the five 4x4 frames of the float state that the chunk keeps as (5, 4, 4) ``m44``."""
 
 
 @_jit
 def _load_lane(f, it, n, fs, s, m44):  # pragma: no cover - numba
     """Lane n's state row into fs, s; its five frames into m44 (their entries of fs stay unused)."""
-    for k in range(F_T_SC):
+    for k in range(FS.T_sc):
         fs[k] = f[n, k]
-    for k in range(F_T_SG + 16, F_X_D):
+    for k in range(FS.T_sg + 16, FS.X_d):
         fs[k] = f[n, k]
     for g in range(5):
         off = _M44[g]
         for i in range(4):
             for j in range(4):
                 m44[g, i, j] = f[n, off + 4 * i + j]
-    for k in range(I_SIZE):
+    for k in range(IS.size):
         s[k] = it[n, k]
 
 
 @_jit
 def _store_lane(fs, s, m44, f, it, n):  # pragma: no cover - numba
     """Fs, s and the frames m44 back into lane n's state row (``_load_lane`` reversed)."""
-    for k in range(F_T_SC):
+    for k in range(FS.T_sc):
         f[n, k] = fs[k]
-    for k in range(F_T_SG + 16, F_X_D):
+    for k in range(FS.T_sg + 16, FS.X_d):
         f[n, k] = fs[k]
     for g in range(5):
         off = _M44[g]
         for i in range(4):
             for j in range(4):
                 f[n, off + 4 * i + j] = m44[g, i, j]
-    for k in range(I_SIZE):
+    for k in range(IS.size):
         it[n, k] = s[k]
 
 
@@ -336,7 +341,7 @@ def _segment(row, s):  # pragma: no cover - numba
     """0-based reference segment of a row: the number of segment ends below it (s: int state)."""
     seg = 0
     for k in range(_N_SEG):
-        if s[I_ENDS + k] < row:
+        if s[IS.ends + k] < row:
             seg += 1
     return min(seg, _N_SEG - 1)
 
@@ -344,76 +349,76 @@ def _segment(row, s):  # pragma: no cover - numba
 @_jit
 def _rows(s):  # pragma: no cover - numba
     """(row, next row) of a lane's observation: min(t, L - 1), min(t + 1, L - 1)."""
-    L = s[I_LEN]
-    row = min(s[I_STEPS], L - 1)
+    L = s[IS.rows]
+    row = min(s[IS.steps], L - 1)
     return row, min(row + 1, L - 1)
 
 
 @_jit
 def _put_poses(X, Xd, Xdn, ob):  # pragma: no cover - numba
-    """Rotation row-major then position of X, X_d, X_d,next into ob[O_X:O_X + 36], 12 each.
+    """Rotation (row-major) and position of X, X_d, X_d,next into their observation blocks.
 
     One function for the three (not one called with three offsets: numba compiles a call with a
     literal integer argument once per value).
     """
     for p, T in enumerate((X, Xd, Xdn)):
-        off = O_X + 12 * p
+        at_R, at_p = _POSE_BLOCKS[p]
         for i in range(3):
             for j in range(3):
-                ob[off + 3 * i + j] = T[i, j]
-            ob[off + 9 + i] = T[i, 3]
+                ob[at_R + 3 * i + j] = T[i, j]
+            ob[at_p + i] = T[i, 3]
 
 
 @_jit
 def _put_seen(Tinv, T_sc, T_sg, ob):  # pragma: no cover - numba
-    """The cube and the goal seen from Tinv (= T_se^-1): position, x and y axis into ob[O_CUBE:+18].
+    """The cube and the goal seen from Tinv (= T_se^-1): position, then x and y axes, into their blocks.
 
     The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits).
     """
     for p, T in enumerate((T_sc, T_sg)):
-        off = O_CUBE + 9 * p
+        at_p, at_R = _SEEN_BLOCKS[p]
         for i in range(3):
-            for j, o in ((3, 0), (0, 3), (1, 6)):
+            for j, at in ((3, at_p), (0, at_R), (1, at_R + 3)):
                 acc = 0.0
                 for k in range(4):
                     acc += Tinv[i, k] * T[k, j]
-                ob[off + o + i] = acc
+                ob[at + i] = acc
 
 
 @_jit
 def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cover - numba
-    """Ob (OBS_SIZE,) = the observation of the lane whose state is in fs, s (X_err, integral included).
+    """Ob (OBS.size,) = the observation of the lane whose state is in fs, s (X_err, integral included).
 
     Into a chunk-local row the caller copies to the shared output (``_put_row``): a shared array
     handed to a call would have its reference count changed by both threads, lane after lane.
     """
     row, nrow = _rows(s)
-    for k in range(O_SEGMENT, OBS_SIZE):
+    for k in range(OBS.segment, OBS.size):
         ob[k] = 0.0  # every other entry is written below
-    phi = fs[F_Q_BEL]
-    ob[O_COS] = np.cos(phi)
-    ob[O_SIN] = np.sin(phi)
-    ob[O_XY] = fs[F_Q_BEL + 1]
-    ob[O_XY + 1] = fs[F_Q_BEL + 2]
+    phi = fs[FS.q_bel]
+    ob[OBS.cos_phi] = np.cos(phi)
+    ob[OBS.sin_phi] = np.sin(phi)
+    ob[OBS.chassis_xy] = fs[FS.q_bel + 1]
+    ob[OBS.chassis_xy + 1] = fs[FS.q_bel + 2]
     for j in range(5):
-        ob[O_ARM + j] = fs[F_Q_BEL + 3 + j]
+        ob[OBS.arm + j] = fs[FS.q_bel + 3 + j]
     seg = _segment(row, s)
-    ob[O_GRIP] = _SEG_GRIPPER[seg]
-    ob[O_GRIP_NEXT] = _SEG_GRIPPER[_segment(nrow, s)]
+    ob[OBS.gripper] = _SEG_GRIPPER[seg]
+    ob[OBS.gripper_next] = _SEG_GRIPPER[_segment(nrow, s)]
     _put_poses(X, Xd, Xdn, ob)
     for k in range(6):
-        ob[O_X_ERR + k] = fs[F_X_ERR + k]
-        ob[O_INTEGRAL + k] = fs[F_INTEGRAL + k]
+        ob[OBS.X_err_w + k] = fs[FS.X_err + k]
+        ob[OBS.integral_w + k] = fs[FS.integral + k]
     trans_inv_lane(T_se, A)
     _put_seen(A, T_sc, T_sg, ob)
-    ob[O_PROGRESS] = min(np.float64(s[I_STEPS]) / np.float64(s[I_LEN] - 1), 1.0)
-    ob[O_SEGMENT + seg] = 1.0
+    ob[OBS.progress] = min(np.float64(s[IS.steps]) / np.float64(s[IS.rows] - 1), 1.0)
+    ob[OBS.segment + seg] = 1.0
 
 
 @_jit
 def _put_row(ob, obs, n):  # pragma: no cover - numba
     """Obs[n] = ob, rounded to obs's dtype as ``astype`` rounds."""
-    for k in range(OBS_SIZE):
+    for k in range(OBS.size):
         obs[n, k] = ob[k]
 
 
@@ -433,13 +438,13 @@ def _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B):  # pragma: no cover - nu
     engine needs neither V nor V_d: the policy computes those): X_err = log6(X^-1 X_d) and
     ``min(max(integral + X_err dt, -ilim), ilim)``. X is the believed pose, T_se the true one.
     """
-    dt, ilim = st[S_DT], st[S_ILIMIT]
+    dt, ilim = st[SET.dt], st[SET.ilimit]
     trans_inv_lane(X, A)
     mul44(A, Xd, B)  # X^-1 X_d
     log6_lane(B, xe)
     for k in range(6):
-        fs[F_X_ERR + k] = xe[k]
-        fs[F_INTEGRAL + k] = min(max(fs[F_INTEGRAL + k] + xe[k] * dt, -ilim), ilim)
+        fs[FS.X_err + k] = xe[k]
+        fs[FS.integral + k] = min(max(fs[FS.integral + k] + xe[k] * dt, -ilim), ilim)
     if exact:
         for k in range(6):
             xt[k] = xe[k]
@@ -485,7 +490,7 @@ def _speeds_at(
     for j in range(5):
         blocked[j] = False  # control._locked_lanes: no locked joints
     twist_to_speeds_lane(
-        q, V, J, st[S_DT], st, int(st[S_METHOD]), st[S_RCOND], int(st[S_PASSES]), speeds, blocked,
+        q, V, J, st[SET.dt], st, int(st[SET.method]), st[SET.rcond], int(st[SET.passes]), speeds, blocked,
         Jf, Vr, fixed, P, wt[0], wt[1], wt[2],
     )  # fmt: skip
 
@@ -499,16 +504,16 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
     """
     J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked = _solver_arrays()
     q, Vt, sp = np.zeros(12), np.zeros(6), np.zeros(9)
-    st = cfg[C_SET : C_SET + S_SIZE]
-    geo = cfg[C_GEO : C_GEO + G_SIZE]
+    st = cfg[CFG.settings : CFG.settings + SET.size]
+    geo = cfg[CFG.geo : CFG.geo + GEO.size]
     for n in range(i0, i1):
         for k in range(12):
-            q[k] = f[n, F_Q_BEL + k]
+            q[k] = f[n, FS.q_bel + k]
         for c in range(6):
-            Vt[c] = min(max(a[n, c], -1.0), 1.0) * cfg[C_TWIST + c]
+            Vt[c] = min(max(a[n, c], -1.0), 1.0) * cfg[CFG.twist + c]
         _speeds_at(q, Vt, st, geo, sp, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked)
         for c in range(9):
-            ucmd[n, c] = min(max(sp[c], -st[S_SPEED + c]), st[S_SPEED + c])
+            ucmd[n, c] = min(max(sp[c], -st[SET.speed + c]), st[SET.speed + c])
 
 
 # --- the engine step, named steps --------------------------------------------------------------
@@ -527,17 +532,17 @@ def _command(a, ucmd_in, n, twist, limit, ac, ucmd):  # pragma: no cover - numba
 def _clamp(qf, qb, st, cfg, stopped):  # pragma: no cover - numba
     """Qb = qf with the arm joints stopped at their bounds (control.clamp_to_limits); returns contacts.
 
-    A contact is a joint whose command overshot its bound by more than C_CONTACT_TOL.
+    A contact is a joint whose command overshot its bound by more than CFG.contact_tol.
     """
     contacts = 0
     for k in range(12):
         qb[k] = qf[k]
     for j in range(5):
         th = qf[3 + j]
-        clipped = min(max(th, st[S_LOWER + j]), st[S_UPPER + j])
+        clipped = min(max(th, st[SET.lower + j]), st[SET.upper + j])
         stopped[j] = clipped != th
         qb[3 + j] = clipped
-        if stopped[j] and abs(th - clipped) > cfg[C_CONTACT_TOL]:
+        if stopped[j] and abs(th - clipped) > cfg[CFG.contact_tol]:
             contacts += 1
     return contacts
 
@@ -551,21 +556,23 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
     """
     q_true, q_bel, u_act, slip = q
     normals, uniforms, u, qf, qb, inc = w
-    dt = st[S_DT]
-    noisy = cfg[C_NOISE] > 0.0
+    dt = st[SET.dt]
+    noisy = cfg[CFG.noise] > 0.0
     if noisy:
-        hash_normal_lane(key, s[I_STEPS], N_NOISE, uniforms, normals)
-    actuate_lane(u_act, ucmd, fs[F_BETA], cfg[C_SPEED_NOISE], normals, noisy and cfg[C_SPEED_NOISE] > 0.0, u)
+        hash_normal_lane(key, s[IS.steps], N_NOISE, uniforms, normals)
+    actuate_lane(
+        u_act, ucmd, fs[FS.beta], cfg[CFG.speed_noise], normals, noisy and cfg[CFG.speed_noise] > 0.0, u
+    )
     for c in range(9):
         u[c] = min(max(u[c], -limit[c]), limit[c])
     next_state_lane(q_bel, u, dt, limit, geo, qf)
     contacts = _clamp(qf, qb, st, cfg, stopped)
-    if cfg[C_EXACT] > 0.0:
+    if cfg[CFG.exact] > 0.0:
         for k in range(3):
             qf[k] = qb[k]
     else:  # the floor sees slipped, noisy wheels; the odometry integrates the encoders
-        noisy = noisy and cfg[C_CHASSIS_NOISE] > 0.0
-        ground_lane(u, slip, dt, cfg[C_CHASSIS_NOISE], normals, noisy, H0, cfg[C_INV_LW], inc)
+        noisy = noisy and cfg[CFG.chassis_noise] > 0.0
+        ground_lane(u, slip, dt, cfg[CFG.chassis_noise], normals, noisy, H0, cfg[CFG.inv_lw], inc)
         odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):
         q_true[k] = qf[k] if k < 3 else qb[k]
@@ -575,7 +582,7 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
             u[4 + j] = 0.0  # a joint stopped at its bound has stopped
     for c in range(9):
         u_act[c] = u[c]
-    s[I_STEPS] += 1
+    s[IS.steps] += 1
     return contacts
 
 
@@ -588,12 +595,12 @@ def _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A):  # pragma: no cover - num
     row = _rows(s)[0]
     g_prev = _SEG_GRIPPER[_segment(max(row - 1, 0), s)]
     g_now = _SEG_GRIPPER[_segment(row, s)]
-    held = s[I_GRASPED] != 0
-    ev, height, now_held = cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, cfg[C_PLACE + 2], A)
-    s[I_GRASPED] = 1 if now_held else 0
+    held = s[IS.grasped] != 0
+    ev, height, now_held = cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, cfg[CFG.place + 2], A)
+    s[IS.grasped] = 1 if now_held else 0
     if ev in (EV_RELEASED, EV_DROPPED):
-        fs[F_DROP] = height
-    s[I_EVENT] = ev
+        fs[FS.drop] = height
+    s[IS.event] = ev
     return ev
 
 
@@ -628,7 +635,7 @@ def _reference(wp, tw, n, s, ends, kind, fresh, Xd, Xdn, W, V, E, v):  # pragma:
 def _reward(cfg, w6, xt, captured, success, failure, contacts, ac, d, t7):  # pragma: no cover - numba
     """T7 = (reward, the six dense terms): their sum (``rewards``), or the sparse reward (terms 0)."""
     t6 = t7[1:7]
-    if cfg[C_DENSE] > 0.0:
+    if cfg[CFG.dense] > 0.0:
         dense_terms_lane(xt, captured, success, failure, contacts, ac, d, w6, t6)
         r = 0.0
         for k in range(6):
@@ -646,23 +653,23 @@ def _outcome(s, ev, contacts, placed, n, flags, counts, event):  # pragma: no co
 
     placed: the cube lies within the place tolerance of the goal.
     """
-    t = s[I_STEPS]
+    t = s[IS.steps]
     failure = ev in (EV_CLOSED_ON_NOTHING, EV_DROPPED)
     if ev == EV_CAPTURED:
-        s[I_RELEASED] = 0
+        s[IS.released] = 0
     elif ev == EV_RELEASED:
-        s[I_RELEASED] = 1
-    grasped = s[I_GRASPED] != 0
-    success = t >= s[I_LEN] - 1 and not grasped and s[I_RELEASED] != 0 and placed
+        s[IS.released] = 1
+    grasped = s[IS.grasped] != 0
+    success = t >= s[IS.rows] - 1 and not grasped and s[IS.released] != 0 and placed
     terminated = success or failure
-    s[I_CONTACTS] += contacts
+    s[IS.contacts] += contacts
     flags[B_TERMINATED, n] = terminated
-    flags[B_TRUNCATED, n] = (not terminated) and t >= s[I_MAX]
+    flags[B_TRUNCATED, n] = (not terminated) and t >= s[IS.max_steps]
     flags[B_SUCCESS, n] = success
     flags[B_FAILURE, n] = failure
     flags[B_GRASPED, n] = grasped
     counts[0, n] = contacts
-    counts[1, n] = s[I_CONTACTS]
+    counts[1, n] = s[IS.contacts]
     event[n] = ev
     return success, failure
 
@@ -687,13 +694,13 @@ def step_span(
         mode: STEP, RESET or OBSERVE.
         a: (N, d) actions (finite; clipped to [-1, 1] here).
         ucmd_in: (N, 9) ``"twist"`` mode: the commanded speeds from ``twist_span``; else unused.
-        f: (N, F_SIZE) the lanes' float state (updated).
-        it: (N, I_SIZE) their int state (updated).
+        f: (N, FS.size) the lanes' float state (updated).
+        it: (N, IS.size) their int state (updated).
         key: (N,) uint64 noise keys.
         wp: (N, 9, 4, 4) reference waypoints.
         tw: (N, 8, 6) reference segment twists.
-        cfg: (C_SIZE,) settings.
-        obs: (k, OBS_SIZE) observations out, float64 or float32 (rounded as astype rounds).
+        cfg: (CFG.size,) settings.
+        obs: (k, OBS.size) observations out, float64 or float32 (rounded as astype rounds).
         xerr: (2, k, 6) believed and true X_err out.
         terms: (7, N) reward, then the six dense terms, out.
         flags: (5, N) bool terminated, truncated, success, failure, grasped out.
@@ -703,23 +710,31 @@ def step_span(
         i1: one past the last row.
     """
     # the chunk's working arrays, made once: a lane's state row is copied in and out (_load_lane)
-    fs, s, m44 = np.zeros(F_SIZE), np.zeros(I_SIZE, dtype=np.int64), np.zeros((5, 4, 4))
+    fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
     mats, pts = np.zeros((6, 4, 4)), np.zeros((3, 3))
     vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
-    ob, W, V = np.zeros(OBS_SIZE), np.zeros((9, 4, 4)), np.zeros((8, 6))
-    q_true, q_bel = fs[F_Q_TRUE : F_Q_TRUE + 12], fs[F_Q_BEL : F_Q_BEL + 12]
-    q = (q_true, q_bel, fs[F_U : F_U + 9], fs[F_SLIP : F_SLIP + 4])  # _move's views
-    th_true, th_bel = fs[F_Q_TRUE + 3 : F_Q_TRUE + 8], fs[F_Q_BEL + 3 : F_Q_BEL + 8]
-    goal = fs[F_GOAL : F_GOAL + 3]
+    ob, W, V = np.zeros(OBS.size), np.zeros((9, 4, 4)), np.zeros((8, 6))
+    q_true, q_bel = fs[FS.q_true : FS.q_true + 12], fs[FS.q_bel : FS.q_bel + 12]
+    q = (q_true, q_bel, fs[FS.u : FS.u + 9], fs[FS.slip : FS.slip + 4])  # _move's views
+    th_true, th_bel = fs[FS.q_true + 3 : FS.q_true + 8], fs[FS.q_bel + 3 : FS.q_bel + 8]
+    goal = fs[FS.goal : FS.goal + 3]
     T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
     X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
-    geo, st, ends = cfg[C_GEO : C_GEO + G_SIZE], cfg[C_SET : C_SET + S_SIZE], s[I_ENDS : I_ENDS + _N_SEG]
-    limit, H0, w6 = st[S_SPEED : S_SPEED + 9], cfg[C_H0 : C_H0 + 12], cfg[C_WEIGHTS : C_WEIGHTS + 6]
-    grasp_tol, place_tol = cfg[C_GRASP : C_GRASP + 4], cfg[C_PLACE : C_PLACE + 2]
-    exact, twist, d = cfg[C_EXACT] > 0.0, cfg[C_TWIST_MODE] > 0.0, a.shape[1]
-    kind = (int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC]))  # reference_pose_lane's plan kind
+    geo, st, ends = (
+        cfg[CFG.geo : CFG.geo + GEO.size],
+        cfg[CFG.settings : CFG.settings + SET.size],
+        s[IS.ends : IS.ends + _N_SEG],
+    )
+    limit, H0, w6 = (
+        st[SET.speed : SET.speed + 9],
+        cfg[CFG.H0 : CFG.H0 + 12],
+        cfg[CFG.weights : CFG.weights + 6],
+    )
+    grasp_tol, place_tol = cfg[CFG.grasp : CFG.grasp + 4], cfg[CFG.place : CFG.place + 2]
+    exact, twist, d = cfg[CFG.exact] > 0.0, cfg[CFG.twist_mode] > 0.0, a.shape[1]
+    kind = (int(cfg[CFG.cartesian]), int(cfg[CFG.quintic]))  # reference_pose_lane's plan kind
     ev, contacts = EV_NONE, 0
     for p in range(i0, i1):
         n = lanes[p]
@@ -739,7 +754,7 @@ def step_span(
             _ee_from_arm(q_bel, geo, T0e, X, A, B)
         if mode == OBSERVE:  # the stored X_err; the true one from the stored X_d
             for k in range(6):
-                xe[k] = fs[F_X_ERR + k]
+                xe[k] = fs[FS.X_err + k]
                 xt[k] = xe[k]
             if not exact:
                 _true_error(T_se, Xd, xt, A, B)
@@ -747,7 +762,7 @@ def step_span(
             _reference(wp, tw, n, s, ends, kind, mode == RESET, Xd, Xdn, W, V, E, v6)
             if mode == RESET:
                 for k in range(6):
-                    fs[F_INTEGRAL + k] = 0.0
+                    fs[FS.integral + k] = 0.0
             _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
         _put_errors(xerr, p, xe, xt)
         if mode == STEP:
@@ -766,11 +781,11 @@ def reference_rows(wp, tw, it, cfg, lanes, rows, out):  # pragma: no cover - num
     """Out (k, 4, 4) = the reference pose of lanes[a] at rows[a] (clamped to its last row)."""
     E, v = np.zeros((4, 4)), np.zeros(6)
     ends = np.zeros(_N_SEG, dtype=np.int64)
-    cartesian, quintic = int(cfg[C_CARTESIAN]), int(cfg[C_QUINTIC])
+    cartesian, quintic = int(cfg[CFG.cartesian]), int(cfg[CFG.quintic])
     for a in range(lanes.shape[0]):
         n = lanes[a]
         for k in range(_N_SEG):
-            ends[k] = it[n, I_ENDS + k]
+            ends[k] = it[n, IS.ends + k]
         reference_pose_lane(wp[n], tw[n], ends, cartesian, quintic, rows[a], out[a], E, v)
 
 
@@ -807,37 +822,33 @@ PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 
 @_jit
 def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
-    """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n].
-
-    Each pose from a rotation (row-major) and position block o[n, off:off + 12], off = O_X,
-    O_X_D, O_X_D_NEXT (12 apart).
-    """
+    """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n] (``_put_poses`` reversed)."""
     for p, T in enumerate((X, Xd, Xdn)):
-        off = O_X + 12 * p
+        at_R, at_p = _POSE_BLOCKS[p]
         for i in range(3):
             for j in range(3):
-                T[i, j] = o[n, off + 3 * i + j]
-            T[i, 3] = o[n, off + 9 + i]
+                T[i, j] = o[n, at_R + 3 * i + j]
+            T[i, 3] = o[n, at_p + i]
         T[3, 0] = 0.0
         T[3, 1] = 0.0
         T[3, 2] = 0.0
         T[3, 3] = 1.0
     for k in range(6):
-        integ[k] = o[n, O_INTEGRAL + k]
-        xe[k] = o[n, O_X_ERR + k]
+        integ[k] = o[n, OBS.integral_w + k]
+        xe[k] = o[n, OBS.X_err_w + k]
 
 
 @_jit
 def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
-    """The FF+PI command of observations o[i0:i1] (N, OBS_SIZE) float64 into out.
+    """The FF+PI command of observations o[i0:i1] (N, OBS.size) float64 into out.
 
     ``feedback_control`` on the observed X, X_d, X_d,next and the recovered previous integral
     gives the twist V; (speeds mode) ``twist_to_speeds`` on J_e at the observed arm joints gives
     the speeds; the action is the command divided by the action scale, clipped to [-1, 1].
 
     Args:
-        o: (N, OBS_SIZE) observations.
-        pcfg: (P_SIZE,) settings.
+        o: (N, OBS.size) observations.
+        pcfg: (POL.size,) settings.
         mode: PI_ACTION (out (N, d) actions), PI_TWIST (out (N, 6) the twists V) or PI_SPEEDS
             (out (N, 9) the speeds of the twists V_in, rad/s, unclipped).
         V_in: (N, 6) twists for PI_SPEEDS (else unused).
@@ -854,15 +865,15 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
         np.zeros((6, 6)),
     )
     q, speeds = np.zeros(12), np.zeros(9)  # chassis and wheels enter neither J_e nor the joint limits
-    st, geo = pcfg[P_SET : P_SET + S_SIZE], pcfg[P_GEO : P_GEO + G_SIZE]
+    st, geo = pcfg[POL.settings : POL.settings + SET.size], pcfg[POL.geo : POL.geo + GEO.size]
     Kp, Ki = np.zeros((6, 6)), np.zeros((6, 6))  # copies, not reshaped views (step_span)
     for k in range(36):
-        Kp[k // 6, k % 6] = pcfg[P_KP + k]
-        Ki[k // 6, k % 6] = pcfg[P_KI + k]
+        Kp[k // 6, k % 6] = pcfg[POL.Kp + k]
+        Ki[k // 6, k % 6] = pcfg[POL.Ki + k]
     integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
-    dt, ilim = st[S_DT], st[S_ILIMIT]
-    method, rcond, passes = int(st[S_METHOD]), st[S_RCOND], int(st[S_PASSES])
-    speeds_out = mode == PI_SPEEDS or pcfg[P_TWIST] == 0.0
+    dt, ilim = st[SET.dt], st[SET.ilimit]
+    method, rcond, passes = int(st[SET.method]), st[SET.rcond], int(st[SET.passes])
+    speeds_out = mode == PI_SPEEDS or pcfg[POL.twist] == 0.0
     d = out.shape[1]
     for n in range(i0, i1):
         if mode == PI_SPEEDS:
@@ -879,7 +890,7 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
         cmd = V
         if speeds_out:  # _speeds_at's calls, made here: one call level less per lane
             for j in range(5):
-                q[3 + j] = o[n, O_ARM + j]
+                q[3 + j] = o[n, OBS.arm + j]
                 blocked[j] = False  # control._locked_lanes: no locked joints
             jacobian_lane(q, geo, J, T0e, pts, A, B, Ad)
             twist_to_speeds_lane(
@@ -887,7 +898,7 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
             )
             cmd = speeds
         for c in range(d):
-            out[n, c] = cmd[c] if mode == PI_SPEEDS else min(max(cmd[c] / pcfg[P_SCALE + c], -1.0), 1.0)
+            out[n, c] = cmd[c] if mode == PI_SPEEDS else min(max(cmd[c] / pcfg[POL.scale + c], -1.0), 1.0)
 
 
 # --- drivers for perturb.py and rewards.py -----------------------------------------------------
@@ -935,13 +946,17 @@ def dense_terms_all(X_err_true, captured, success, failure, contacts, a, w, out)
 
 
 __all__ = [
-    "C_SIZE",
-    "F_SIZE",
-    "I_SIZE",
+    "CFG",
+    "FLOAT_STATE",
+    "FS",
+    "INT_STATE",
+    "IS",
+    "OBS",
     "OBSERVE",
-    "OBS_SIZE",
-    "P_SIZE",
+    "POL",
+    "POLICY_SETTINGS",
     "RESET",
+    "SETTINGS",
     "STEP",
     "actuate_all",
     "dense_terms_all",

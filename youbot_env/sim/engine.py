@@ -67,7 +67,6 @@ from youbot_env.core.kinematics import _geo, ee_pose
 from youbot_env.core.params import (
     DT,
     GEOMETRY,
-    JOINT_LIMITS,
     N_CONFIG,
     N_CONTROLS,
     T_SE_INITIAL_REFERENCE,
@@ -75,7 +74,6 @@ from youbot_env.core.params import (
 from youbot_env.core.task import Task, check_tasks, grasp_frames
 from youbot_env.core.trajectory import (
     SEGMENT_GRIPPER,
-    SEGMENT_NAMES,
     ReferencePlan,
     Trajectory,
     plan_references,
@@ -95,6 +93,7 @@ from youbot_env.sim.config import (
     EpisodeRanges,
     validate_options,
 )
+from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW, ObsField
 
 Array = NDArray[np.float64]
 
@@ -119,124 +118,6 @@ _MAX_TRIES = 200
 """Batches of candidates before the initial-configuration sampler gives up with a ValueError."""
 _CANDIDATE_STAGES = ((0, 8), (8, _CANDIDATES))
 """Candidates whose errors are computed first, then the rest of the batch if none of those fit."""
-
-
-# --- the observation layout ---------------------------------------------------------------
-
-
-class ObsField(NamedTuple):
-    """One block of the flat observation.
-
-    Attributes:
-        name: key in ``OBS_INDEX``.
-        labels: one label per entry, as the docstring table shows it.
-        frame: frame the entries are expressed in ("-" when none applies).
-        unit: unit of the entries.
-        low: lower bound of each entry (a float, or one per entry).
-        high: upper bound of each entry.
-        description: what the block holds.
-    """
-
-    name: str
-    labels: tuple[str, ...]
-    frame: str
-    unit: str
-    low: float | tuple[float, ...]
-    high: float | tuple[float, ...]
-    description: str
-
-
-def _labels(prefix: str, names: Sequence[str]) -> tuple[str, ...]:
-    return tuple(f"{prefix}{n}" for n in names)
-
-
-_R9 = ("r11", "r12", "r13", "r21", "r22", "r23", "r31", "r32", "r33")
-_XYZ = ("x", "y", "z")
-_AXES = ("x_x", "x_y", "x_z", "y_x", "y_y", "y_z")
-_INF = float("inf")
-_PI = float(np.pi)
-
-OBS_FIELDS: tuple[ObsField, ...] = (
-    ObsField(
-        "cos_phi", ("cos phi",), "{s}", "-", -1.0, 1.0, "cos of the believed (odometry) chassis heading"
-    ),
-    ObsField("sin_phi", ("sin phi",), "{s}", "-", -1.0, 1.0, "sin of the believed chassis heading"),
-    ObsField("chassis_xy", ("x", "y"), "{s}", "m", -_INF, _INF, "believed (odometry) chassis position"),
-    ObsField(
-        "arm",
-        _labels("J", "12345"),
-        "-",
-        "rad",
-        tuple(float(v) for v in JOINT_LIMITS.lower),
-        tuple(float(v) for v in JOINT_LIMITS.upper),
-        "arm joint angles (encoders: exact), within the joint limits",
-    ),
-    ObsField("gripper", ("gripper",), "-", "-", 0.0, 1.0, "gripper state at t, 0 open / 1 closed"),
-    ObsField("gripper_next", ("gripper next",), "-", "-", 0.0, 1.0, "reference gripper flag at t + 1"),
-    ObsField("X_R", _labels("X ", _R9), "{s}", "-", -1.0, 1.0, "believed T_se rotation, row-major"),
-    ObsField("X_p", _labels("X p", _XYZ), "{s}", "m", -_INF, _INF, "believed T_se position"),
-    ObsField("X_d_R", _labels("X_d ", _R9), "{s}", "-", -1.0, 1.0, "reference pose at t, rotation"),
-    ObsField("X_d_p", _labels("X_d p", _XYZ), "{s}", "m", -_INF, _INF, "reference pose at t, position"),
-    ObsField(
-        "X_d_next_R", _labels("X_d,next ", _R9), "{s}", "-", -1.0, 1.0, "reference pose at t + 1, rotation"
-    ),
-    ObsField(
-        "X_d_next_p", _labels("X_d,next p", _XYZ), "{s}", "m", -_INF, _INF, "reference at t + 1, position"
-    ),
-    ObsField("X_err_w", _labels("X_err w", _XYZ), "{e}", "rad", -_PI, _PI, "log(X^-1 X_d), angular part"),
-    ObsField("X_err_v", _labels("X_err v", _XYZ), "{e}", "m", -_INF, _INF, "log(X^-1 X_d), linear part"),
-    ObsField(
-        "integral_w", _labels("int w", _XYZ), "{e}", "rad s", -_INF, _INF, "sum of X_err dt up to t, angular"
-    ),
-    ObsField(
-        "integral_v", _labels("int v", _XYZ), "{e}", "m s", -_INF, _INF, "sum of X_err dt up to t, linear"
-    ),
-    ObsField(
-        "cube_p", _labels("cube p", _XYZ), "{e}", "m", -_INF, _INF, "TRUE cube centre in {e} (wrist camera)"
-    ),
-    ObsField("cube_R", _labels("cube R ", _AXES), "{e}", "-", -1.0, 1.0, "TRUE cube x and y axes in {e}"),
-    ObsField(
-        "goal_p", _labels("goal p", _XYZ), "{e}", "m", -_INF, _INF, "TRUE goal centre in {e} (wrist camera)"
-    ),
-    ObsField("goal_R", _labels("goal R ", _AXES), "{e}", "-", -1.0, 1.0, "TRUE goal x and y axes in {e}"),
-    ObsField("progress", ("t / T",), "-", "-", 0.0, 1.0, "time over the reference's duration, capped at 1"),
-    ObsField(
-        "segment",
-        tuple(f"segment {i + 1} ({n})" for i, n in enumerate(SEGMENT_NAMES)),
-        "-",
-        "-",
-        0.0,
-        1.0,
-        "one-hot reference segment of row t",
-    ),
-)
-"""The observation layout, block by block; the space, ``OBS_INDEX`` and the docs are built from it."""
-
-
-def _obs_index(fields_: Sequence[ObsField]) -> dict[str, slice]:
-    out, start = {}, 0
-    for f in fields_:
-        out[f.name] = slice(start, start + len(f.labels))
-        start += len(f.labels)
-    return out
-
-
-OBS_INDEX: dict[str, slice] = _obs_index(OBS_FIELDS)
-"""Slice of each ``OBS_FIELDS`` block in the flat observation."""
-OBS_DIM: int = sum(len(f.labels) for f in OBS_FIELDS)
-"""Length of the flat observation."""
-
-
-def _bounds(which: str) -> Array:
-    return np.concatenate(
-        [np.broadcast_to(np.asarray(getattr(f, which), dtype=np.float64), len(f.labels)) for f in OBS_FIELDS]
-    )
-
-
-OBS_LOW: Array = _bounds("low")
-"""(OBS_DIM,) lower bounds of the observation."""
-OBS_HIGH: Array = _bounds("high")
-"""(OBS_DIM,) upper bounds of the observation."""
 
 
 # --- episodes -----------------------------------------------------------------------------
@@ -510,7 +391,7 @@ class PolicySettings:
 
 
 def controller_settings(controller: Controller, dt: float = DT) -> Array:
-    """The packed (``_kernels.S_SIZE``,) settings of a controller's J_e solve and integral clip.
+    """The packed (``core._kernels.SET.size``,) settings of a controller's J_e solve and integral clip.
 
     What ``control.pi_step`` builds from the same controller (read-only: it is cached).
     """
@@ -521,25 +402,29 @@ def controller_settings(controller: Controller, dt: float = DT) -> Array:
 def _pack_config(cfg: EngineConfig) -> Array:
     """The (``sim._kernels.C_SIZE``,) settings vector of the step kernel."""
     c, p, g = cfg.controller, cfg.perturbation, GEOMETRY
-    v = np.zeros(EK.C_SIZE)
-    v[EK.C_GEO : EK.C_GEO + len(_geo(g))] = _geo(g)
-    v[EK.C_SET : EK.C_SET + len(controller_settings(c))] = controller_settings(c)
-    v[EK.C_KP : EK.C_KP + 36] = c.Kp.ravel()
-    v[EK.C_KI : EK.C_KI + 36] = c.Ki.ravel()
-    v[EK.C_TWIST : EK.C_TWIST + 6] = cfg.twist_scale
-    v[EK.C_H0 : EK.C_H0 + 12] = g.H0.ravel()
-    v[EK.C_INV_LW] = 1.0 / (g.half_length + g.half_width)
-    v[EK.C_SPEED_NOISE], v[EK.C_CHASSIS_NOISE] = p.speed_noise, p.chassis_noise
-    v[EK.C_EXACT], v[EK.C_NOISE] = float(p.odometry_exact), float(p.per_step_noise)
-    v[EK.C_TWIST_MODE], v[EK.C_DENSE] = float(cfg.control_mode == "twist"), float(cfg.reward_type == "dense")
-    v[EK.C_WEIGHTS : EK.C_WEIGHTS + 6] = [getattr(cfg.reward_weights, t) for t in rewards.TERM_NAMES]
     gt, pt = cfg.grasp_tolerance, cfg.place_tolerance
-    v[EK.C_GRASP : EK.C_GRASP + 4] = gt.position, gt.centering, gt.approach_angle, gt.alignment
-    v[EK.C_PLACE : EK.C_PLACE + 3] = pt.position, pt.yaw, pt.max_drop_height
-    v[EK.C_CONTACT_TOL] = JOINT_CONTACT_TOL
-    v[EK.C_CARTESIAN] = float(_TRAJECTORY["method"] == "cartesian")
-    v[EK.C_QUINTIC] = float(_TRAJECTORY["time_scaling"] == "quintic")
-    return v
+    return K.pack(
+        EK.SETTINGS,
+        geo=_geo(g),
+        settings=controller_settings(c),
+        Kp=c.Kp,
+        Ki=c.Ki,
+        twist=cfg.twist_scale,
+        H0=g.H0,
+        inv_lw=1.0 / (g.half_length + g.half_width),
+        speed_noise=p.speed_noise,
+        chassis_noise=p.chassis_noise,
+        exact=float(p.odometry_exact),
+        noise=float(p.per_step_noise),
+        twist_mode=float(cfg.control_mode == "twist"),
+        dense=float(cfg.reward_type == "dense"),
+        weights=[getattr(cfg.reward_weights, t) for t in rewards.TERM_NAMES],
+        grasp=(gt.position, gt.centering, gt.approach_angle, gt.alignment),
+        place=(pt.position, pt.yaw, pt.max_drop_height),
+        contact_tol=JOINT_CONTACT_TOL,
+        cartesian=float(_TRAJECTORY["method"] == "cartesian"),
+        quintic=float(_TRAJECTORY["time_scaling"] == "quintic"),
+    )
 
 
 class Engine(PolicySettings):
@@ -585,8 +470,8 @@ class Engine(PolicySettings):
             raise ValueError(f"obs_dtype must be float64 or float32, got {self.obs_dtype}")
         n = self.n
         self._cfg = _pack_config(self.config)
-        self._f = np.zeros((n, EK.F_SIZE))
-        self._i = np.zeros((n, EK.I_SIZE), dtype=np.int64)
+        self._f = np.zeros((n, EK.FS.size))
+        self._i = np.zeros((n, EK.IS.size), dtype=np.int64)
         self._key = np.zeros(n, dtype=np.uint64)
         self._wp = np.broadcast_to(np.eye(4), (n, 9, 4, 4)).copy()  # plan: waypoints
         self._twists = np.zeros((n, 8, 6))  # plan: segment twists
@@ -626,73 +511,80 @@ class Engine(PolicySettings):
 
     # ---- views of the packed state ------------------------------------------------------
 
-    def _fv(self, start: int, width: int) -> Array:
-        return self._f[:, start : start + width]
+    @property
+    def _fs(self) -> NDArray[np.void]:
+        """(N,) the float state as ``sim._kernels.FLOAT_STATE`` records (``_fs["u"]``: an (N, 9) view)."""
+        return self._f.view(EK.FLOAT_STATE)[:, 0]
+
+    @property
+    def _is(self) -> NDArray[np.void]:
+        """(N,) the int state as ``sim._kernels.INT_STATE`` records (views)."""
+        return self._i.view(EK.INT_STATE)[:, 0]
 
     @property
     def q_true(self) -> Array:
         """(N, 12) true configurations (a view)."""
-        return self._fv(EK.F_Q_TRUE, N_CONFIG)
+        return self._fs["q_true"]
 
     @property
     def q_bel(self) -> Array:
         """(N, 12) believed configurations (a view)."""
-        return self._fv(EK.F_Q_BEL, N_CONFIG)
+        return self._fs["q_bel"]
 
     @property
     def u_act(self) -> Array:
         """(N, 9) actual speeds of the last step, rad/s (a view)."""
-        return self._fv(EK.F_U, N_CONTROLS)
+        return self._fs["u"]
 
     @property
     def integral(self) -> Array:
         """(N, 6) PI integral of the last observation (a view)."""
-        return self._fv(EK.F_INTEGRAL, 6)
+        return self._fs["integral"]
 
     @property
     def X_err(self) -> Array:
         """(N, 6) error twist of the last observation (a view)."""
-        return self._fv(EK.F_X_ERR, 6)
+        return self._fs["X_err"]
 
     @property
     def T_sg(self) -> Array:
         """(N, 4, 4) goal frames (a view)."""
-        return self._fv(EK.F_T_SG, 16).reshape(self.n, 4, 4)
+        return self._fs["T_sg"]
 
     @property
     def steps(self) -> NDArray[np.int64]:
         """(N,) steps taken in the current episode (a view)."""
-        return self._i[:, EK.I_STEPS]
+        return self._is["steps"]
 
     @property
     def ref_len(self) -> NDArray[np.int64]:
         """(N,) reference rows (a view)."""
-        return self._i[:, EK.I_LEN]
+        return self._is["rows"]
 
     @property
     def max_steps(self) -> NDArray[np.int64]:
         """(N,) step limit of each episode (a view)."""
-        return self._i[:, EK.I_MAX]
+        return self._is["max_steps"]
 
     @property
     def contacts_total(self) -> NDArray[np.int64]:
         """(N,) joint-limit contacts in the current episode (a view)."""
-        return self._i[:, EK.I_CONTACTS]
+        return self._is["contacts"]
 
     @property
     def released(self) -> NDArray[np.bool_]:
         """(N,) the cube was let go properly since its last capture (a copy)."""
-        return self._i[:, EK.I_RELEASED] != 0
+        return self._is["released"] != 0
 
     @property
     def cube(self) -> CubeState:
         """The cubes as a batched ``CubeState`` (T_sc, T_ec, drop_height views; grasped, event copies)."""
         return CubeState(
-            T_sc=self._fv(EK.F_T_SC, 16).reshape(self.n, 4, 4),
-            grasped=self._i[:, EK.I_GRASPED] != 0,
-            T_ec=self._fv(EK.F_T_EC, 16).reshape(self.n, 4, 4),
-            event=self._i[:, EK.I_EVENT].astype(np.int8),
-            drop_height=self._f[:, EK.F_DROP],
+            T_sc=self._fs["T_sc"],
+            grasped=self._is["grasped"] != 0,
+            T_ec=self._fs["T_ec"],
+            event=self._is["event"].astype(np.int8),
+            drop_height=self._fs["drop"],
         )
 
     # ---- reset ------------------------------------------------------------------------
@@ -748,9 +640,9 @@ class Engine(PolicySettings):
             "cube_initial": self.cube_initial[idx],
             "cube_goal": self.cube_goal[idx],
             "cube_initial_believed": self.cube_believed[idx],
-            "initial_config": self._f[idx, EK.F_Q_TRUE : EK.F_Q_TRUE + N_CONFIG],
-            "reference_length": self._i[idx, EK.I_LEN],
-            "max_episode_steps": self._i[idx, EK.I_MAX],
+            "initial_config": self._fs["q_true"][idx],
+            "reference_length": self._is["rows"][idx],
+            "max_episode_steps": self._is["max_steps"][idx],
             "is_success": zeros,
             "Xerr": xerr[0],
             "Xerr_true": xerr[1],
@@ -777,22 +669,20 @@ class Engine(PolicySettings):
 
     def _load(self, idx: NDArray[np.int64], p: _Plans) -> None:
         """Write k lanes' episodes into the state (``_observe(..., measure=True)`` completes it)."""
-        f, it = self._f, self._i
-        f[idx] = 0.0
-        f[idx, EK.F_Q_TRUE : EK.F_Q_TRUE + N_CONFIG] = p.config0
-        f[idx, EK.F_Q_BEL : EK.F_Q_BEL + N_CONFIG] = p.config0
-        f[idx, EK.F_T_SC : EK.F_T_SC + 16] = _cube_frames(p.cube_initial).reshape(-1, 16)
-        f[idx, EK.F_T_EC : EK.F_T_EC + 16] = np.eye(4).ravel()
+        self._f[idx], self._i[idx] = 0.0, 0
+        f, it = self._fs, self._is
+        f["q_true"][idx] = f["q_bel"][idx] = p.config0
+        f["T_sc"][idx] = _cube_frames(p.cube_initial)
+        f["T_ec"][idx] = np.eye(4)
         T_sg = _cube_frames(p.cube_goal)
-        f[idx, EK.F_T_SG : EK.F_T_SG + 16] = T_sg.reshape(-1, 16)
-        f[idx, EK.F_GOAL : EK.F_GOAL + 3] = p.cube_goal
-        f[idx, EK.F_DROP] = np.nan
-        f[idx, EK.F_SLIP : EK.F_SLIP + 4] = [d.slip for d in p.draws]
-        f[idx, EK.F_BETA] = [d.lag_beta for d in p.draws]
-        it[idx] = 0
-        it[idx, EK.I_LEN] = 1 + p.plan.ends[:, -1]
-        it[idx, EK.I_MAX] = p.max_steps
-        it[idx, EK.I_ENDS : EK.I_ENDS + 8] = p.plan.ends
+        f["T_sg"][idx] = T_sg
+        f["goal"][idx] = p.cube_goal
+        f["drop"][idx] = np.nan
+        f["slip"][idx] = [d.slip for d in p.draws]
+        f["beta"][idx] = [d.lag_beta for d in p.draws]
+        it["rows"][idx] = 1 + p.plan.ends[:, -1]
+        it["max_steps"][idx] = p.max_steps
+        it["ends"][idx] = p.plan.ends
         self._key[idx] = np.array([d.noise_key for d in p.draws], dtype=np.uint64)
         self._wp[idx], self._twists[idx] = p.plan.waypoints, p.plan.twists
         self.cube_initial[idx], self.cube_goal[idx], self.cube_believed[idx] = (
@@ -824,7 +714,7 @@ class Engine(PolicySettings):
     def segment_now(self) -> NDArray[np.int64]:
         """(N,) the 0-based reference segment of each lane's current row."""
         rows = self._current_rows()
-        ends = self._i[:, EK.I_ENDS : EK.I_ENDS + 8]
+        ends = self._is["ends"]
         return np.minimum((rows[:, None] > ends).sum(axis=1), 7)
 
     def gripper_now(self) -> Array:
@@ -923,7 +813,7 @@ class Engine(PolicySettings):
 
     def achieved_goal(self) -> Array:
         """(N, 5) goal vectors of the true cube poses (``rewards.goal_vector``)."""
-        T_sc = self._fv(EK.F_T_SC, 16).reshape(self.n, 4, 4)
+        T_sc = self._fs["T_sc"]
         yaw = np.asarray(rest_yaw(T_sc), dtype=np.float64).reshape(self.n)
         return rewards.goal_vector(T_sc, yaw)
 
