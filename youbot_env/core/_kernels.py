@@ -532,21 +532,29 @@ def arm_points_lane(q, geo, out, T0e, pts, A, B):  # pragma: no cover - numba
 
 @_jit
 def feedback_control_lane(
-    X, Xd, Xdn, Kp, Ki, integral, dt, ilim, V, X_err, int_out, V_d, A, B, C, Ad
+    X, Xd, Xdn, Kp, Ki, integral, dt, ilim, V, X_err, int_out, V_d, ws, feedforward
 ):  # pragma: no cover
-    """V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral (MR eq. 11.16); A, B, C (4, 4), Ad (6, 6) scratch.
+    """V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral (MR eq. 11.16), X_err = log(X^-1 X_d).
 
-    The updated integral is clipped to +-ilim per component (anti-windup; inf: none).
+    X, Xd, Xdn (4, 4) X, X_d, X_d,next; Kp, Ki (6, 6); integral (6,) before the step; dt s;
+    out: V, X_err, int_out (the integral + X_err dt, clipped to +-ilim per component: anti-windup,
+    inf for none; may alias integral) and V_d = log(X_d^-1 X_d,next) / dt, (6,) each. ws: a
+    ``FeedbackWork``. Without ``feedforward`` only X_err and int_out are computed (the engine's
+    observation needs no twist).
     """
+    A, B, C, Ad = ws.A, ws.B, ws.C, ws.Ad
     trans_inv_lane(X, A)
     _mul44(A, Xd, B)  # X^-1 X_d
     log6_lane(B, X_err)
+    for i in range(6):
+        int_out[i] = min(max(integral[i] + X_err[i] * dt, -ilim), ilim)
+    if not feedforward:
+        return
     trans_inv_lane(Xd, A)
     _mul44(A, Xdn, C)  # X_d^-1 X_d,next
     log6_lane(C, V_d)
     for i in range(6):
         V_d[i] = V_d[i] / dt
-        int_out[i] = min(max(integral[i] + X_err[i] * dt, -ilim), ilim)
     adjoint_lane(B, Ad)
     for i in range(6):
         ff = 0.0
@@ -874,29 +882,32 @@ def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover
 
 
 @_jit
-def twist_to_speeds_lane(
-    q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, A, QGW, w
-):  # pragma: no cover - numba
+def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no cover - numba
     """Solve J speeds = V with joint limits (control.twist_to_speeds for one lane); returns passes.
 
-    bounds: the packed settings (S_* offsets). Each solve is pinv of J with its wheel columns
-    times SET.weight (a weighted pseudo-inverse: the chassis takes a larger share of the motion);
-    then come the SET.posture_gain null-space term and SET.scale's uniform speed scaling. For
-    METHOD_SEED, ``blocked`` comes in holding the joints locked at earlier steps (the seed never
-    frees a zeroed column). Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), A (6, 9), QGW (3, 6, 6)
-    and w (_TTS_SCRATCH,) are scratch.
+    q (>= 8,) the configuration, V (6,) the twist, J (6, 9) J_e at q; speeds (9,) out. bounds:
+    the packed settings (``SET``): method, rcond, dt, most passes. Each solve is pinv of J with its
+    wheel columns times ``SET.weight`` (a weighted pseudo-inverse: the chassis takes a larger
+    share of the motion); then come the ``SET.posture_gain`` null-space term and ``SET.scale``'s
+    uniform speed scaling. For METHOD_SEED, ``blocked`` (5,) comes in holding the joints locked
+    at earlier steps (the seed never frees a zeroed column). ws: a ``SolveWork``.
     """
+    Jf, Vr, fixed, P = ws.Jf, ws.Vr, ws.fixed, ws.P
+    dt, rcond, method, max_passes = (
+        bounds[SET.dt],
+        bounds[SET.rcond],
+        int(bounds[SET.method]),
+        int(bounds[SET.passes]),
+    )
     weight = bounds[SET.weight]
     for j in range(5):
         fixed[j] = 0.0
         if method != METHOD_SEED:
             blocked[j] = False
-    norms = w[0:6]
-    post = w[6:21]
     passes = 0
     while True:  # solve; block the joints it drives past a limit; solve again with them fixed
         _free_columns(J, V, blocked, fixed, weight, Jf, Vr)
-        _pinv_body(Jf, rcond, P, A, QGW, norms, 6, 9)
+        _pinv_body(Jf, rcond, P, ws.A, ws.QGW, ws.norms, 6, 9)
         for a in range(9):
             s = 0.0
             for b in range(6):
@@ -911,7 +922,7 @@ def twist_to_speeds_lane(
             break
         if not _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):
             break
-    _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post)
+    _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, ws.post)
     return passes
 
 
@@ -937,43 +948,99 @@ def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no c
             speeds[c] += post[c]
 
 
-_TTS_SCRATCH = 6 + 15
-"""Floats of twist_to_speeds_lane's vector scratch w: the pinv's row norms (6,), _posture_step's (15,)."""
-_PI_SCRATCH = 16 * 5 + 9 + 36 + 54 * 2 + 54 + 6 + 5 + 54 + 108 + _TTS_SCRATCH
-"""pi_step scratch, floats: X, T0e, A, B, C (4, 4); pts (3, 3); Ad (6, 6); J, Jf (6, 9); P (9, 6);
-Vr (6,); fixed (5,); the pinv scratch."""
+SolveWork = namedtuple("SolveWork", ("Jf", "Vr", "fixed", "P", "A", "QGW", "norms", "post"))
+"""Scratch of ``twist_to_speeds_lane``: the system of a pass Jf (6, 9), Vr (6,), the imposed joint
+speeds fixed (5,), its pinv P (9, 6); the pinv's A (6, 9), QGW (3, 6, 6), norms (6,); the
+posture term's post (15,)."""
+FeedbackWork = namedtuple("FeedbackWork", ("A", "B", "C", "Ad"))
+"""Scratch of ``feedback_control_lane`` and of the frames around it: A, B, C (4, 4), Ad (6, 6)."""
+PIWork = namedtuple(
+    "PIWork",
+    "Kp Ki q X X_d X_d_next integral V X_err integral_next V_d speeds blocked T0e pts J fb solve",
+)
+"""One lane of ``pi_lane``: its inputs, outputs and scratch, made once per chunk (``pi_work``).
+
+Kp (6, 6) proportional gain, 1/s; Ki (6, 6) integral gain, 1/s^2; q (12,) configuration; X,
+X_d, X_d_next (4, 4) poses of {e} in {s}; integral (6,) of X_err before the step; V (6,) the
+commanded twist of {e}, rad/s and m/s; X_err, integral_next, V_d (6,); speeds (9,) rad/s,
+wheels then joints; blocked (5,) bool; T0e (4, 4), pts (3, 3), J (6, 9) J_e; fb a
+``FeedbackWork``, solve a ``SolveWork``.
+"""
 
 
 @_jit
-def pi_step_lane(
-    q, integral, Xd, Xdn, dt, Kp, Ki, bounds, method, rcond, max_passes, geo,
-    speeds, X_err, int_out, V, V_d, blocked, w,
-):  # pragma: no cover - numba  # fmt: skip
-    """One FF+PI control step: X = ee_pose(q), feedback_control, J_e, twist_to_speeds; returns passes.
+def feedback_work():  # pragma: no cover - numba
+    """A new ``FeedbackWork``."""
+    return FeedbackWork(np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((6, 6)))
 
-    w is a (_PI_SCRATCH,) scratch buffer. The arm's forward kinematics is computed once and shared
-    by X and J_e (the same lane functions ee_pose_lane and jacobian_lane use).
+
+@_jit
+def solve_work():  # pragma: no cover - numba
+    """A new ``SolveWork``."""
+    return SolveWork(
+        np.zeros((6, 9)), np.zeros(6), np.zeros(5), np.zeros((9, 6)),
+        np.zeros((6, 9)), np.zeros((3, 6, 6)), np.zeros(6), np.zeros(15),
+    )  # fmt: skip
+
+
+@_jit
+def pi_work():  # pragma: no cover - numba
+    """A new ``PIWork`` (blocked all False)."""
+    v, m = np.zeros((5, 6)), np.zeros((3, 4, 4))
+    return PIWork(
+        np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(12), m[0], m[1], m[2], v[0], v[1], v[2], v[3], v[4],
+        np.zeros(9), np.zeros(5, dtype=np.bool_), np.zeros((4, 4)), np.zeros((3, 3)), np.zeros((6, 9)),
+        feedback_work(), solve_work(),
+    )  # fmt: skip
+
+
+@_jit
+def _gains_in(w, Kp, Ki):  # pragma: no cover - numba
+    """W with Kp, Ki (6, 6) copied into its gains."""
+    for k in range(36):
+        w.Kp[k // 6, k % 6] = Kp[k // 6, k % 6]
+        w.Ki[k // 6, k % 6] = Ki[k // 6, k % 6]
+    return w
+
+
+PI_FK, PI_FEEDBACK, PI_SOLVE = 0, 1, 2
+"""The stages of ``pi_lane``: X = ee_pose(q); V = feedback_control; speeds = twist_to_speeds."""
+
+
+@_jit
+def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
+    """The FF+PI chain of one lane, stages ``first`` to ``last``; returns the solve's passes (0 if none).
+
+    ``PI_FK``: X = T_se(q) (MR's FKinBody in closed form); ``PI_FEEDBACK``: V = [Ad(X^-1 X_d)] V_d
+    + Kp X_err + Ki integral (MR eq. 11.16, ``feedback_control``); ``PI_SOLVE``: speeds =
+    ``twist_to_speeds(q, V, J_e(q))``. A chain that starts later takes X (an observed pose) or V
+    from w. The arm's forward kinematics is computed once, for X and J_e.
+
+    Args:
+        bounds: (SET.size,) packed settings (dt, integral clip, joint limits, solver).
+        geo: (GEO.size,) packed geometry.
+        first: the first stage.
+        last: the last stage.
+        w: the lane's ``PIWork``, inputs in, outputs out.
     """
-    m4 = w[0:80].reshape((5, 4, 4))
-    X, T0e, A, B, C = m4[0], m4[1], m4[2], m4[3], m4[4]
-    pts = w[80:89].reshape((3, 3))
-    Ad = w[89:125].reshape((6, 6))
-    JJ = w[125:233].reshape((2, 6, 9))
-    J, Jf = JJ[0], JJ[1]
-    P = w[233:287].reshape((9, 6))
-    Vr, fixed = w[287:293], w[293:298]
-    JA, QGW, wt = w[298:352].reshape((6, 9)), w[352:460].reshape((3, 6, 6)), w[460 : 460 + _TTS_SCRATCH]
-    th = q[3:8]
-    arm_fk_lane(th, geo, T0e, pts)
-    _ee_from_arm(q, geo, T0e, X, A, B)
-    feedback_control_lane(
-        X, Xd, Xdn, Kp, Ki, integral, dt, bounds[SET.ilimit], V, X_err, int_out, V_d, A, B, C, Ad
-    )
-    base_jacobian_lane(T0e, geo, J, A, B, Ad)
-    arm_jacobian_lane(th, T0e, pts, geo, J, 4)
-    return twist_to_speeds_lane(
-        q, V, J, dt, bounds, method, rcond, max_passes, speeds, blocked, Jf, Vr, fixed, P, JA, QGW, wt
-    )
+    th = w.q[3:8]
+    fb = w.fb
+    if first == PI_FK or last == PI_SOLVE:
+        arm_fk_lane(th, geo, w.T0e, w.pts)
+    if first == PI_FK:
+        _ee_from_arm(w.q, geo, w.T0e, w.X, fb.A, fb.B)
+    if first <= PI_FEEDBACK <= last:
+        dt, ilim = bounds[SET.dt], bounds[SET.ilimit]
+        X, X_d, X_d_next, integral, Kp, Ki = w.X, w.X_d, w.X_d_next, w.integral, w.Kp, w.Ki
+        V, X_err, integral_next, V_d = w.V, w.X_err, w.integral_next, w.V_d
+        feedback_control_lane(
+            X, X_d, X_d_next, Kp, Ki, integral, dt, ilim, V, X_err, integral_next, V_d, fb, True
+        )
+    if last < PI_SOLVE:
+        return 0
+    base_jacobian_lane(w.T0e, geo, w.J, fb.A, fb.B, fb.Ad)
+    arm_jacobian_lane(th, w.T0e, w.pts, geo, w.J, 4)
+    return twist_to_speeds_lane(w.q, w.V, w.J, bounds, w.speeds, w.blocked, w.solve)
 
 
 # --- the cube (the model of youbot_env.core.cube, one lane) ----------------------------------------
@@ -1388,25 +1455,11 @@ def arm_points_all(q, geo, out):  # pragma: no cover - numba
 @_jit
 def feedback_control_all(X, Xd, Xdn, Kp, Ki, integral, dt, ilim, out):  # pragma: no cover - numba
     """out: (4, N, 6) V, X_err, updated integral, V_d."""
-    w, Ad = np.empty((3, 4, 4)), np.empty((6, 6))
+    ws = feedback_work()
     for i in range(X.shape[0]):
+        V, X_err, int_out, V_d = out[0, i], out[1, i], out[2, i], out[3, i]
         feedback_control_lane(
-            X[i],
-            Xd[i],
-            Xdn[i],
-            Kp,
-            Ki,
-            integral[i],
-            dt,
-            ilim,
-            out[0, i],
-            out[1, i],
-            out[2, i],
-            out[3, i],
-            w[0],
-            w[1],
-            w[2],
-            Ad,
+            X[i], Xd[i], Xdn[i], Kp, Ki, integral[i], dt, ilim, V, X_err, int_out, V_d, ws, True
         )
 
 
@@ -1422,69 +1475,50 @@ def pinv_all(J, rcond, out):  # pragma: no cover - numba
 @_jit
 def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover - numba
     """Returns the largest number of passes over the lanes (the batched loop's count)."""
-    Jf, Vr, fixed, P = np.empty((6, 9)), np.empty(6), np.empty(5), np.empty((9, 6))
-    A, QGW, w = np.empty((6, 9)), np.empty((3, 6, 6)), np.empty(_TTS_SCRATCH)
-    dt, rcond = settings[SET.dt], settings[SET.rcond]
-    method, max_passes = int(settings[SET.method]), int(settings[SET.passes])
+    ws = solve_work()
     most = 1
     for i in range(q.shape[0]):
-        p = twist_to_speeds_lane(
-            q[i],
-            V[i],
-            J[i],
-            dt,
-            settings,
-            method,
-            rcond,
-            max_passes,
-            speeds[i],
-            blocked[i],
-            Jf,
-            Vr,
-            fixed,
-            P,
-            A,
-            QGW,
-            w,
-        )
-        most = max(most, p)
+        most = max(most, twist_to_speeds_lane(q[i], V[i], J[i], settings, speeds[i], blocked[i], ws))
     return most
 
 
 @_jit
-def pi_views(buf, n):  # pragma: no cover - numba
-    """Speeds (n, 9), X_err, integral, V, V_d (n, 6): the fields of the flat output buffer."""
-    return (
-        buf[PI_OUT.speeds * n : PI_OUT.X_err * n].reshape((n, 9)),
-        buf[PI_OUT.X_err * n : PI_OUT.integral * n].reshape((n, 6)),
-        buf[PI_OUT.integral * n : PI_OUT.V * n].reshape((n, 6)),
-        buf[PI_OUT.V * n : PI_OUT.V_d * n].reshape((n, 6)),
-        buf[PI_OUT.V_d * n : PI_OUT.size * n].reshape((n, 6)),
-    )
+def pi_step_span(state, Kp, Ki, settings, geo, out, blocked, i0, i1):  # pragma: no cover - numba
+    """``pi_lane`` (every stage) of lanes i0 <= i < i1.
 
-
-@_jit
-def pi_step_span(state, Kp, Ki, settings, geo, buf, blocked, i0, i1):  # pragma: no cover - numba
-    speeds, X_err, int_out, V, V_d = pi_views(buf, state.shape[0])
-    scratch = np.empty(_PI_SCRATCH)
-    dt, rcond = settings[SET.dt], settings[SET.rcond]
-    method, max_passes = int(settings[SET.method]), int(settings[SET.passes])
+    state: (N, PI_IN.size) packed inputs; out: (PI_OUT.size * N,) flat output, field f the
+    (N, width) block at PI_OUT.f * N; blocked: (N, 5) bool, in (METHOD_SEED: the locked joints)
+    and out. Returns the largest number of twist_to_speeds passes.
+    """
+    n = state.shape[0]
+    w = _gains_in(pi_work(), Kp, Ki)
     most = 1
     for i in range(i0, i1):
-        row = state[i]
-        p = pi_step_lane(
-            row[PI_IN.config : PI_IN.integral], row[PI_IN.integral : PI_IN.X_d],
-            row[PI_IN.X_d : PI_IN.X_d_next].reshape((4, 4)), row[PI_IN.X_d_next : PI_IN.size].reshape((4, 4)),
-            dt, Kp, Ki, settings, method, rcond, max_passes, geo,
-            speeds[i], X_err[i], int_out[i], V[i], V_d[i], blocked[i], scratch,
-        )  # fmt: skip
-        most = max(most, p)
+        for c in range(12):
+            w.q[c] = state[i, PI_IN.config + c]
+        for c in range(6):
+            w.integral[c] = state[i, PI_IN.integral + c]
+        for k in range(16):
+            w.X_d[k // 4, k % 4] = state[i, PI_IN.X_d + k]
+            w.X_d_next[k // 4, k % 4] = state[i, PI_IN.X_d_next + k]
+        for j in range(5):
+            w.blocked[j] = blocked[i, j]
+        most = max(most, pi_lane(settings, geo, PI_FK, PI_SOLVE, w))
+        for c in range(9):
+            out[PI_OUT.speeds * n + 9 * i + c] = w.speeds[c]
+        for c in range(6):
+            out[PI_OUT.X_err * n + 6 * i + c] = w.X_err[c]
+            out[PI_OUT.integral * n + 6 * i + c] = w.integral_next[c]
+            out[PI_OUT.V * n + 6 * i + c] = w.V[c]
+            out[PI_OUT.V_d * n + 6 * i + c] = w.V_d[c]
+        for j in range(5):
+            blocked[i, j] = w.blocked[j]
     return most
 
 
 @_jit
 def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked):  # pragma: no cover - numba
-    """A whole FF+PI run in one call: N - 1 ``pi_step_lane`` steps, each followed by NextState.
+    """A whole FF+PI run in one call: N - 1 ``pi_lane`` steps, each followed by NextState.
 
     The same numbers as calling ``pi_step`` then ``next_state`` once per step from Python (the
     same lane functions, in the same order). Step i tracks poses[i] -> poses[i + 1] from
@@ -1505,27 +1539,28 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
     Returns:
         The largest number of twist_to_speeds passes over the steps.
     """
-    n = poses.shape[0]
-    scratch = np.empty(_PI_SCRATCH)
-    speeds, V, V_d = np.empty(9), np.empty(6), np.empty(6)
-    integral, int_next = np.zeros(6), np.empty(6)
-    dt, rcond = settings[SET.dt], settings[SET.rcond]
-    method, max_passes = int(settings[SET.method]), int(settings[SET.passes])
-    speed = settings[SET.speed : SET.speed + 9]
+    w = _gains_in(pi_work(), Kp, Ki)
+    seed = int(settings[SET.method]) == METHOD_SEED
+    dt, speed = settings[SET.dt], settings[SET.speed : SET.speed + 9]
     for c in range(12):
         configs[0, c] = config0[c]
     most = 1
-    for i in range(n - 1):
-        for j in range(5):
-            blocked[i, j] = blocked[i - 1, j] if method == METHOD_SEED and i > 0 else False
-        p = pi_step_lane(
-            configs[i], integral, poses[i], poses[i + 1], dt, Kp, Ki, settings, method, rcond, max_passes,
-            geo, speeds, X_err[i], int_next, V, V_d, blocked[i], scratch,
-        )  # fmt: skip
-        most = max(most, p)
+    for i in range(poses.shape[0] - 1):
+        for c in range(12):
+            w.q[c] = configs[i, c]
+        for k in range(16):
+            w.X_d[k // 4, k % 4] = poses[i, k // 4, k % 4]
+            w.X_d_next[k // 4, k % 4] = poses[i + 1, k // 4, k % 4]
+        if not seed:
+            for j in range(5):
+                w.blocked[j] = False
+        most = max(most, pi_lane(settings, geo, PI_FK, PI_SOLVE, w))
         for c in range(6):
-            integral[c] = int_next[c]
-        next_state_lane(configs[i], speeds, dt, speed, geo, configs[i + 1])
+            X_err[i, c] = w.X_err[c]
+            w.integral[c] = w.integral_next[c]
+        for j in range(5):
+            blocked[i, j] = w.blocked[j]
+        next_state_lane(configs[i], w.speeds, dt, speed, geo, configs[i + 1])
     return most
 
 
@@ -1594,7 +1629,7 @@ def _thread_pool(workers: int) -> ThreadPoolExecutor:
 def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
     """``pi_step_span`` over all lanes, split over threads (``run_chunks``).
 
-    state: (N, PI_IN.size) packed inputs; buf: (PI_OUT.size * N,) flat output (``pi_views``); blocked
+    state: (N, PI_IN.size) packed inputs; buf: (PI_OUT.size * N,) flat output (``pi_step_span``); blocked
     (N, 5) bool. Returns the largest number of twist_to_speeds passes over the lanes.
     """
     return int(max(run_chunks(pi_step_span, state.shape[0], state, Kp, Ki, settings, geo, buf, blocked)))

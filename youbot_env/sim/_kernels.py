@@ -93,20 +93,23 @@ from youbot_env.core._kernels import (
     EV_NONE,
     EV_RELEASED,
     GEO,
+    PI_FEEDBACK,
+    PI_SOLVE,
     SET,
     _ee_from_arm,
     arm_fk_lane,
     cube_step,
     feedback_control_lane,
-    jacobian_lane,
+    feedback_work,
     log6_lane,
     next_state_lane,
     odometry_lane,
     offsets,
+    pi_lane,
+    pi_work,
     place_within,
     reference_pose_lane,
     trans_inv_lane,
-    twist_to_speeds_lane,
 )
 from youbot_env.core._kernels import _mul44 as mul44
 from youbot_env.core.trajectory import SEGMENT_GRIPPER
@@ -431,27 +434,20 @@ def _true_error(T_se, Xd, out, A, B):  # pragma: no cover - numba
 
 
 @_jit
-def _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B):  # pragma: no cover - numba
-    """X_err (into fs and xe) and the integral (in fs, in place); xt = the true error.
+def _measure(X, Xd, T_se, integral, xe, xt, st, exact, fb, v6):  # pragma: no cover - numba
+    """Xe = X_err = log6(X^-1 X_d) and the integral + X_err dt (in place); xt = the true error.
 
-    The first and the integral lines of ``feedback_control_lane``, the same operations (the
-    engine needs neither V nor V_d: the policy computes those): X_err = log6(X^-1 X_d) and
-    ``min(max(integral + X_err dt, -ilim), ilim)``. X is the believed pose, T_se the true one.
+    ``feedback_control_lane`` without its twist (the engine's observation needs neither V nor
+    V_d: the policy computes those). X is the believed pose, T_se the true one; v6 (6,) scratch.
     """
-    dt, ilim = st[SET.dt], st[SET.ilimit]
-    trans_inv_lane(X, A)
-    mul44(A, Xd, B)  # X^-1 X_d
-    log6_lane(B, xe)
-    for k in range(6):
-        fs[FS.X_err + k] = xe[k]
-        fs[FS.integral + k] = min(max(fs[FS.integral + k] + xe[k] * dt, -ilim), ilim)
+    feedback_control_lane(
+        X, Xd, Xd, fb.Ad, fb.Ad, integral, st[SET.dt], st[SET.ilimit], v6, xe, integral, v6, fb, False
+    )
     if exact:
         for k in range(6):
             xt[k] = xe[k]
-    else:  # log6(T_se^-1 X_d), the error of the true end effector
-        trans_inv_lane(T_se, A)
-        mul44(A, Xd, B)
-        log6_lane(B, xt)
+    else:
+        _true_error(T_se, Xd, xt, fb.A, fb.B)
 
 
 @_jit
@@ -461,59 +457,25 @@ def _put_errors(xerr, n, xe, xt):  # pragma: no cover - numba
         xerr[1, n, k] = xt[k]
 
 
-# --- the J_e solve shared by the twist mode and the PI policy ------------------------------------
-
-
-@_jit
-def _solver_arrays():  # pragma: no cover - numba
-    """Chunk-local scratch of ``_speeds_at``.
-
-    J, Jf (6, 9), Vr (6,), fixed (5,), P (9, 6), T0e, A, B (4, 4), pts (3, 3), Ad (6, 6), wt
-    (the pinv's A (6, 9) and QGW (3, 6, 6), and a (_TTS_SCRATCH,) vector), blocked (5,) bool.
-    """
-    return (
-        np.zeros((6, 9)), np.zeros((6, 9)), np.zeros(6), np.zeros(5), np.zeros((9, 6)),
-        np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((3, 3)), np.zeros((6, 6)),
-        (np.zeros((6, 9)), np.zeros((3, 6, 6)), np.zeros(K._TTS_SCRATCH)), np.zeros(5, dtype=np.bool_),
-    )  # fmt: skip
-
-
-@_jit
-def _speeds_at(
-    q, V, st, geo, speeds, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked
-):  # pragma: no cover
-    """Speeds (9,) = control.twist_to_speeds(q, V, jacobian(q)) with the settings st.
-
-    The other arguments are ``_solver_arrays``' scratch.
-    """
-    jacobian_lane(q, geo, J, T0e, pts, A, B, Ad)
-    for j in range(5):
-        blocked[j] = False  # control._locked_lanes: no locked joints
-    twist_to_speeds_lane(
-        q, V, J, st[SET.dt], st, int(st[SET.method]), st[SET.rcond], int(st[SET.passes]), speeds, blocked,
-        Jf, Vr, fixed, P, wt[0], wt[1], wt[2],
-    )  # fmt: skip
-
-
 @_jit
 def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
     """``"twist"`` mode: ucmd[n] (9,) = the J_e solve of the clipped, scaled twist action a[n] (6,).
 
-    ``control.twist_to_speeds`` at the believed configuration, clipped to the speed limit. A pass
-    of its own, so the speeds mode's step kernel carries no solver.
+    ``control.twist_to_speeds`` at the believed configuration (``pi_lane``'s last stage), clipped
+    to the speed limit. A pass of its own, so the speeds mode's step kernel carries no solver.
     """
-    J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked = _solver_arrays()
-    q, Vt, sp = np.zeros(12), np.zeros(6), np.zeros(9)
-    st = cfg[CFG.settings : CFG.settings + SET.size]
-    geo = cfg[CFG.geo : CFG.geo + GEO.size]
+    w = pi_work()
+    st, geo = cfg[CFG.settings : CFG.settings + SET.size], cfg[CFG.geo : CFG.geo + GEO.size]
     for n in range(i0, i1):
         for k in range(12):
-            q[k] = f[n, FS.q_bel + k]
+            w.q[k] = f[n, FS.q_bel + k]
         for c in range(6):
-            Vt[c] = min(max(a[n, c], -1.0), 1.0) * cfg[CFG.twist + c]
-        _speeds_at(q, Vt, st, geo, sp, J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked)
+            w.V[c] = min(max(a[n, c], -1.0), 1.0) * cfg[CFG.twist + c]
+        for j in range(5):
+            w.blocked[j] = False  # control._locked_lanes: no locked joints
+        pi_lane(st, geo, PI_SOLVE, PI_SOLVE, w)
         for c in range(9):
-            ucmd[n, c] = min(max(sp[c], -st[SET.speed + c]), st[SET.speed + c])
+            ucmd[n, c] = min(max(w.speeds[c], -st[SET.speed + c]), st[SET.speed + c])
 
 
 # --- the engine step, named steps --------------------------------------------------------------
@@ -711,7 +673,7 @@ def step_span(
     """
     # the chunk's working arrays, made once: a lane's state row is copied in and out (_load_lane)
     fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
-    mats, pts = np.zeros((6, 4, 4)), np.zeros((3, 3))
+    mats, pts = np.zeros((4, 4, 4)), np.zeros((3, 3))
     vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
     ob, W, V = np.zeros(OBS.size), np.zeros((9, 4, 4)), np.zeros((8, 6))
     q_true, q_bel = fs[FS.q_true : FS.q_true + 12], fs[FS.q_bel : FS.q_bel + 12]
@@ -719,7 +681,9 @@ def step_span(
     th_true, th_bel = fs[FS.q_true + 3 : FS.q_true + 8], fs[FS.q_bel + 3 : FS.q_bel + 8]
     goal = fs[FS.goal : FS.goal + 3]
     T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
-    X, T_se, T0e, A, B, E = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
+    X, T_se, T0e, E = mats[0], mats[1], mats[2], mats[3]
+    fb = feedback_work()
+    A, B, integral = fb.A, fb.B, fs[FS.integral : FS.integral + 6]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
     geo, st, ends = (
@@ -763,7 +727,9 @@ def step_span(
             if mode == RESET:
                 for k in range(6):
                     fs[FS.integral + k] = 0.0
-            _measure(fs, X, Xd, T_se, xe, xt, st, exact, A, B)
+            _measure(X, Xd, T_se, integral, xe, xt, st, exact, fb, v6)
+            for k in range(6):
+                fs[FS.X_err + k] = xe[k]
         _put_errors(xerr, p, xe, xt)
         if mode == STEP:
             placed = place_within(T_sc, goal, place_tol)
@@ -842,9 +808,10 @@ def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
 def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     """The FF+PI command of observations o[i0:i1] (N, OBS.size) float64 into out.
 
-    ``feedback_control`` on the observed X, X_d, X_d,next and the recovered previous integral
-    gives the twist V; (speeds mode) ``twist_to_speeds`` on J_e at the observed arm joints gives
-    the speeds; the action is the command divided by the action scale, clipped to [-1, 1].
+    ``pi_lane`` from its feedback stage: ``feedback_control`` on the observed X, X_d, X_d,next and
+    the recovered previous integral gives the twist V; (speeds) ``twist_to_speeds`` on J_e at the
+    observed arm joints gives the speeds; the action is the command divided by the action scale,
+    clipped to [-1, 1].
 
     Args:
         o: (N, OBS.size) observations.
@@ -856,49 +823,30 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
         i0: first lane.
         i1: one past the last lane.
     """
-    J, Jf, Vr, fixed, P, T0e, A, B, pts, Ad, wt, blocked = _solver_arrays()
-    X, Xd, Xdn, C, vec = (
-        np.zeros((4, 4)),
-        np.zeros((4, 4)),
-        np.zeros((4, 4)),
-        np.zeros((4, 4)),
-        np.zeros((6, 6)),
-    )
-    q, speeds = np.zeros(12), np.zeros(9)  # chassis and wheels enter neither J_e nor the joint limits
+    w = pi_work()
+    integ, xe = np.zeros(6), np.zeros(6)
     st, geo = pcfg[POL.settings : POL.settings + SET.size], pcfg[POL.geo : POL.geo + GEO.size]
-    Kp, Ki = np.zeros((6, 6)), np.zeros((6, 6))  # copies, not reshaped views (step_span)
-    for k in range(36):
-        Kp[k // 6, k % 6] = pcfg[POL.Kp + k]
-        Ki[k // 6, k % 6] = pcfg[POL.Ki + k]
-    integ, xe, prev, V, X_err, V_d = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
-    dt, ilim = st[SET.dt], st[SET.ilimit]
-    method, rcond, passes = int(st[SET.method]), st[SET.rcond], int(st[SET.passes])
-    speeds_out = mode == PI_SPEEDS or pcfg[POL.twist] == 0.0
-    d = out.shape[1]
+    for k in range(36):  # copies, not reshaped views (step_span)
+        w.Kp[k // 6, k % 6] = pcfg[POL.Kp + k]
+        w.Ki[k // 6, k % 6] = pcfg[POL.Ki + k]
+    solve = mode == PI_SPEEDS or (mode == PI_ACTION and pcfg[POL.twist] == 0.0)
+    first = PI_SOLVE if mode == PI_SPEEDS else PI_FEEDBACK
+    last = PI_SOLVE if solve else PI_FEEDBACK
+    cmd = w.speeds if solve else w.V
     for n in range(i0, i1):
         if mode == PI_SPEEDS:
             for k in range(6):
-                V[k] = V_in[n, k]
-        else:  # feedback_control on the observed poses and the recovered previous integral
-            _read_obs(o, n, X, Xd, Xdn, integ, xe)
-            previous_integral_lane(integ, xe, dt, prev)
-            feedback_control_lane(X, Xd, Xdn, Kp, Ki, prev, dt, ilim, V, X_err, integ, V_d, A, B, C, Ad)
-        if mode == PI_TWIST:
-            for k in range(6):
-                out[n, k] = V[k]
-            continue
-        cmd = V
-        if speeds_out:  # _speeds_at's calls, made here: one call level less per lane
+                w.V[k] = V_in[n, k]
+        else:
+            _read_obs(o, n, w.X, w.X_d, w.X_d_next, integ, xe)
+            previous_integral_lane(integ, xe, st[SET.dt], w.integral)
+        if solve:  # chassis and wheels enter neither J_e nor the joint limits
             for j in range(5):
-                q[3 + j] = o[n, OBS.arm + j]
-                blocked[j] = False  # control._locked_lanes: no locked joints
-            jacobian_lane(q, geo, J, T0e, pts, A, B, Ad)
-            twist_to_speeds_lane(
-                q, V, J, dt, st, method, rcond, passes, speeds, blocked, Jf, Vr, fixed, P, wt[0], wt[1], wt[2]
-            )
-            cmd = speeds
-        for c in range(d):
-            out[n, c] = cmd[c] if mode == PI_SPEEDS else min(max(cmd[c] / pcfg[POL.scale + c], -1.0), 1.0)
+                w.q[3 + j] = o[n, OBS.arm + j]
+                w.blocked[j] = False  # control._locked_lanes: no locked joints
+        pi_lane(st, geo, first, last, w)
+        for c in range(out.shape[1]):
+            out[n, c] = cmd[c] if mode != PI_ACTION else min(max(cmd[c] / pcfg[POL.scale + c], -1.0), 1.0)
 
 
 # --- drivers for perturb.py and rewards.py -----------------------------------------------------
