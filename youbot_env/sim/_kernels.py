@@ -426,28 +426,15 @@ def _put_row(ob, obs, n):  # pragma: no cover - numba
 
 
 @_jit
-def _true_error(T_se, Xd, out, A, B):  # pragma: no cover - numba
-    """Out (6,) = log6(T_se^-1 X_d), the error of the true end effector."""
+def _true_error(T_se, Xd, xe, exact, out, A, B):  # pragma: no cover - numba
+    """Out (6,) = log6(T_se^-1 X_d), the error of the true end effector: xe itself if ``exact``."""
+    if exact:
+        for k in range(6):
+            out[k] = xe[k]
+        return
     trans_inv_lane(T_se, A)
     mul44(A, Xd, B)
     log6_lane(B, out)
-
-
-@_jit
-def _measure(X, Xd, T_se, integral, xe, xt, st, exact, fb, v6):  # pragma: no cover - numba
-    """Xe = X_err = log6(X^-1 X_d) and the integral + X_err dt (in place); xt = the true error.
-
-    ``feedback_control_lane`` without its twist (the engine's observation needs neither V nor
-    V_d: the policy computes those). X is the believed pose, T_se the true one; v6 (6,) scratch.
-    """
-    feedback_control_lane(
-        X, Xd, Xd, fb.Ad, fb.Ad, integral, st[SET.dt], st[SET.ilimit], v6, xe, integral, v6, fb, False
-    )
-    if exact:
-        for k in range(6):
-            xt[k] = xe[k]
-    else:
-        _true_error(T_se, Xd, xt, fb.A, fb.B)
 
 
 @_jit
@@ -699,6 +686,7 @@ def step_span(
     grasp_tol, place_tol = cfg[CFG.grasp : CFG.grasp + 4], cfg[CFG.place : CFG.place + 2]
     exact, twist, d = cfg[CFG.exact] > 0.0, cfg[CFG.twist_mode] > 0.0, a.shape[1]
     kind = (int(cfg[CFG.cartesian]), int(cfg[CFG.quintic]))  # reference_pose_lane's plan kind
+    dt, ilim, no_gain = st[SET.dt], st[SET.ilimit], fb.Ad  # no_gain: Kp, Ki unused without feedforward
     ev, contacts = EV_NONE, 0
     for p in range(i0, i1):
         n = lanes[p]
@@ -716,20 +704,21 @@ def step_span(
         else:
             arm_fk_lane(th_bel, geo, T0e, pts)
             _ee_from_arm(q_bel, geo, T0e, X, A, B)
-        if mode == OBSERVE:  # the stored X_err; the true one from the stored X_d
+        if mode == OBSERVE:  # the stored X_err
             for k in range(6):
                 xe[k] = fs[FS.X_err + k]
-                xt[k] = xe[k]
-            if not exact:
-                _true_error(T_se, Xd, xt, A, B)
         else:
             _reference(wp, tw, n, s, ends, kind, mode == RESET, Xd, Xdn, W, V, E, v6)
             if mode == RESET:
                 for k in range(6):
-                    fs[FS.integral + k] = 0.0
-            _measure(X, Xd, T_se, integral, xe, xt, st, exact, fb, v6)
+                    integral[k] = 0.0
+            # X_err and integral + X_err dt; the policy computes the twist, so feedforward is off
+            feedback_control_lane(
+                X, Xd, Xd, no_gain, no_gain, integral, dt, ilim, v6, xe, integral, v6, fb, False
+            )
             for k in range(6):
                 fs[FS.X_err + k] = xe[k]
+        _true_error(T_se, Xd, xe, exact, xt, A, B)
         _put_errors(xerr, p, xe, xt)
         if mode == STEP:
             placed = place_within(T_sc, goal, place_tol)
