@@ -11,9 +11,9 @@ observed X; J_e and the joint-limit handling need only the arm joints.
 
 ``predict`` follows Stable-Baselines3's ``PolicyPredictor``, so ``evaluate_policy`` scores it
 like a learned agent, and takes one observation or a batch (N, D): the whole batch is one call
-of the fused kernel ``youbot_env.sim._kernels.pi_span`` (observation -> X, X_d, X_d,next ->
-the lane functions of ``feedback_control`` -> J_e -> ``twist_to_speeds`` -> normalised action),
-split over two threads for large batches.
+of ``youbot_env.sim.policy.pi_commands`` (observation -> X, X_d, X_d,next -> the lane
+functions of ``feedback_control`` -> J_e -> ``twist_to_speeds`` -> normalised action), split
+over two threads for large batches.
 With ``obs_dtype="float64"`` the env's rollout under this policy is the rollout of
 ``simulate.run_capstone`` from the same start (bit for bit when the speed limit is a power of
 two, see ``tests/test_agents_pi.py``).
@@ -38,56 +38,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
-from youbot_env.core._kernels import pack, run_chunks
 from youbot_env.core.control import Controller
-from youbot_env.core.kinematics import _geo
-from youbot_env.core.params import GEOMETRY, N_CONTROLS
-from youbot_env.sim import _kernels as EK
-from youbot_env.sim.engine import OBS_DIM, Engine, EngineConfig, controller_settings
+from youbot_env.core.params import N_CONTROLS
+from youbot_env.sim.engine import OBS_DIM, Engine, EngineConfig
+from youbot_env.sim.policy import pi_commands, policy_settings, previous_integral
 
 Array = NDArray[np.float64]
-
-
-def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
-    """The integral p before this step, such that ``p + X_err * dt == integral`` in floating point.
-
-    The observation holds ``integral_t = integral_{t-1} + X_err_t dt``; ``feedback_control``
-    takes ``integral_{t-1}`` and forms that sum itself. ``integral - X_err * dt`` may miss the
-    sum by an ulp, so p is nudged an ulp at a time (at most 8 times) until the sum reproduces
-    ``integral`` exactly (such a p exists: ``integral_{t-1}`` itself). Any p that does gives the
-    same twist. The arithmetic is ``_engine_kernels.previous_integral_lane``, which the batched
-    policy kernel runs.
-
-    Args:
-        integral: (...) integral_t (any shape, broadcast against ``X_err``).
-        X_err: (...) X_err_t.
-        dt: time step, s.
-
-    Returns:
-        (...) p, float64.
-
-    Raises:
-        TypeError: non-numeric inputs.
-        ValueError: NaN/inf, shapes that do not broadcast, dt <= 0.
-
-    Example:
-        >>> p = previous_integral(np.array([0.3]), np.array([0.1]), 0.01)
-        >>> bool(p + 0.1 * 0.01 == 0.3)
-        True
-    """
-    integral, X_err = checks.array(integral, "integral", ()), checks.array(X_err, "X_err", ())
-    dt = checks.number(dt, "dt", low=0.0, open_low=True)
-    try:
-        i, e = np.broadcast_arrays(integral, X_err)
-    except ValueError:
-        shapes = f"{integral.shape} and {X_err.shape}"
-        raise ValueError(
-            f"integral and X_err must broadcast against each other, got shapes {shapes}"
-        ) from None
-    flat_i, flat_e = np.ascontiguousarray(i).reshape(-1), np.ascontiguousarray(e).reshape(-1)
-    out = np.empty_like(flat_i)
-    EK.previous_integral_all(flat_i, flat_e, float(dt), out)
-    return out.reshape(i.shape)
 
 
 def _settings(env: Any) -> Any:
@@ -132,8 +88,7 @@ class FeedforwardPIPolicy:
         self.dt = float(s.dt)
         self.control_mode = str(s.control_mode)
         self.action_scale = np.asarray(s.action_scale, dtype=np.float64)
-        self._pcfg = _pack(self.controller, self.dt, self.control_mode, self.action_scale)
-        self._no_twist = np.zeros((1, 6))
+        self._pcfg = policy_settings(self.controller, self.dt, self.control_mode, self.action_scale)
 
     def predict(
         self,
@@ -144,7 +99,7 @@ class FeedforwardPIPolicy:
     ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
         """The PI action of one observation (D,) or a batch (N, D).
 
-        One fused kernel call for the whole batch (``_engine_kernels.pi_span``, on two threads
+        One fused kernel call for the whole batch (``sim.policy.pi_commands``, on two threads
         for large batches): the arithmetic of ``control.feedback_control`` then
         ``control.twist_to_speeds``, lane by lane.
 
@@ -170,7 +125,7 @@ class FeedforwardPIPolicy:
             raise ValueError(f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}")
         _check_finite(obs, "observation")
         o = obs.reshape(-1, OBS_DIM)
-        action = self._run(EK.PI_ACTION, o, len(self.action_scale))
+        action = pi_commands(o, self._pcfg, "action", len(self.action_scale))
         if obs.dtype != np.float64:
             action = action.astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state
@@ -181,7 +136,7 @@ class FeedforwardPIPolicy:
         Raises:
             TypeError, ValueError: observations that are not (n, D) finite real numbers.
         """
-        return self._run(EK.PI_TWIST, _batch(o, "o", OBS_DIM), 6)
+        return pi_commands(_batch(o, "o", OBS_DIM), self._pcfg, "twist", 6)
 
     def speeds_of_twist(self, o: Array, V: Array) -> Array:
         """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
@@ -195,18 +150,7 @@ class FeedforwardPIPolicy:
         V = _batch(V, "V", 6)
         if len(V) != len(o):
             raise ValueError(f"V must have one row per observation, got {len(V)} rows for {len(o)}")
-        return self._run(EK.PI_SPEEDS, o, N_CONTROLS, V)
-
-    def _run(self, mode: int, obs: Any, width: int, V: Any = None) -> Array:
-        """(n, width) output of the policy kernel in ``mode`` for observations (n, D)."""
-        o = obs if type(obs) is np.ndarray else np.asarray(obs)
-        if not (o.dtype == np.float64 and o.flags.c_contiguous):
-            o = np.ascontiguousarray(o, dtype=np.float64)
-        n = o.shape[0]
-        V_in = self._no_twist if V is None else np.ascontiguousarray(V, dtype=np.float64).reshape(n, 6)
-        out = np.empty((n, width))
-        run_chunks(EK.pi_span, n, o, self._pcfg, mode, V_in, out)
-        return out
+        return pi_commands(o, self._pcfg, "speeds", N_CONTROLS, V)
 
 
 def _check_finite(a: NDArray[Any], name: str) -> None:
@@ -225,19 +169,6 @@ def _batch(a: Any, name: str, width: int) -> NDArray[Any]:
         raise ValueError(f"{name} must have shape (n, {width}), got {a.shape}")
     _check_finite(a, name)
     return a
-
-
-def _pack(controller: Controller, dt: float, control_mode: str, action_scale: Array) -> Array:
-    """The (``sim._kernels.POL.size``,) settings vector of the batched policy kernel."""
-    return pack(
-        EK.POLICY_SETTINGS,
-        settings=controller_settings(controller, dt),
-        Kp=controller.Kp,
-        Ki=controller.Ki,
-        geo=_geo(GEOMETRY),
-        scale=np.pad(action_scale, (0, N_CONTROLS - len(action_scale))),
-        twist=float(control_mode == "twist"),
-    )
 
 
 def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, list[int]]:

@@ -9,12 +9,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
-from youbot_env.core.control import Controller, _gain
+from youbot_env.core.control import Controller, pi_rollout
 from youbot_env.core.cube import RolloutVerdict, replay
-from youbot_env.core.kinematics import _geo, ee_pose
-from youbot_env.core.params import DT, GEOMETRY, N_CONFIG
+from youbot_env.core.kinematics import ee_pose
+from youbot_env.core.params import DT, N_CONFIG
 from youbot_env.core.se3 import log6
 from youbot_env.core.task import Task
 from youbot_env.core.trajectory import Trajectory, reference_from_task
@@ -57,9 +56,9 @@ def run_capstone(
 ) -> Rollout:
     """Track the 8-segment reference for ``task`` from ``config0`` and judge the result.
 
-    The whole control loop is one kernel call (``_kernels.pi_rollout``): per step the same
-    ``pi_step`` lane function ``control_step`` runs, then NextState, so the numbers equal a
-    Python loop of ``control_step`` and ``next_state`` bit for bit (``tests/test_kernels.py``).
+    The whole control loop is one kernel call (``control.pi_rollout``): per step the same lane
+    function ``control_step`` runs, then NextState, so the numbers equal a Python loop of
+    ``control_step`` and ``next_state`` bit for bit (``tests/test_kernels.py``).
 
     Args:
         task: cube poses and grasp frames.
@@ -83,17 +82,10 @@ def run_capstone(
     config0 = checks.as_array(config0, "config0", (N_CONFIG,), batch=False)
     traj = reference_from_task(task, k=k, **trajectory_kwargs)
     n = len(traj)
-    configs = np.empty((n, N_CONFIG))
-    X_err = np.empty((n - 1, 6))
-    blocked = np.zeros((n - 1, 5), dtype=bool)
-    settings = controller.settings(traj.dt)
-    poses = np.ascontiguousarray(traj.poses)
-    q0 = np.array(config0, dtype=np.float64)
-    Kp, Ki, geo = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), _geo(GEOMETRY)
     # One step first, so the timed call below neither compiles nor loads the kernel (first call).
-    K.pi_rollout(q0, poses[:2], Kp, Ki, settings, geo, configs[:2], X_err[:1], blocked[:1])
+    pi_rollout(config0, traj.poses[:2], controller, traj.dt)
     start = time.perf_counter()
-    K.pi_rollout(q0, poses, Kp, Ki, settings, geo, configs, X_err, blocked)
+    configs, X_err, blocked, _ = pi_rollout(config0, traj.poses, controller, traj.dt)
     wall = time.perf_counter() - start
     bad = np.flatnonzero(~np.isfinite(configs).all(axis=1))
     if bad.size:

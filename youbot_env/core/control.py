@@ -564,6 +564,57 @@ def pi_step(
     return PIStep(*fields, blocked.reshape((*batch, N_ARM)))
 
 
+class PIRun(NamedTuple):
+    """A whole FF+PI run (``pi_rollout``).
+
+    Attributes:
+        configs: (N, 12) configurations; configs[0] is the initial one.
+        X_err: (N - 1, 6) error twist of each step.
+        blocked: (N - 1, 5) bool, the joints whose J_e column was zeroed at each step.
+        passes: the largest number of twist_to_speeds solves in a step.
+    """
+
+    configs: Array
+    X_err: Array
+    blocked: NDArray[np.bool_]
+    passes: int
+
+
+def pi_rollout(config0: Array, poses: Array, controller: Controller, dt: float) -> PIRun:
+    """Track reference poses from config0: per step ``control_step``, then ``next_state``, in one call.
+
+    Step i tracks poses[i] -> poses[i + 1] from configs[i] with the running integral (zero at
+    the start; the seed method keeps the joints it locked) and writes configs[i + 1] by NextState
+    with the controller's speed limit: the numbers of a Python loop of ``control_step`` and
+    ``kinematics.next_state`` (the same lane functions, ``_kernels.pi_lane``), bit for bit.
+
+    Args:
+        config0: (12,) initial configuration.
+        poses: (N, 4, 4) reference poses of {e} in {s}, one every ``dt``, N >= 2 (not re-checked
+            for SE(3): a reference from ``trajectory`` is).
+        controller: gains and joint-limit settings.
+        dt: control period, s.
+
+    Raises:
+        TypeError: ``controller`` is not a Controller, or non-numeric inputs.
+        ValueError: ``config0`` not 12 finite numbers, poses not (N >= 2, 4, 4), dt <= 0.
+    """
+    checks.instance(controller, "controller", Controller)
+    q0 = np.array(checks.as_array(config0, "config0", (N_CONFIG,), batch=False), dtype=np.float64)
+    T = np.ascontiguousarray(poses, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or len(T) < 2:
+        raise ValueError(f"poses must have shape (N >= 2, 4, 4), got {T.shape}")
+    n = len(T)
+    configs, X_err, blocked = (
+        np.empty((n, N_CONFIG)),
+        np.empty((n - 1, 6)),
+        np.zeros((n - 1, N_ARM), dtype=bool),
+    )
+    Kp, Ki, settings = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), controller.settings(dt)
+    passes = K.pi_rollout(q0, T, Kp, Ki, settings, _geo(GEOMETRY), configs, X_err, blocked)
+    return PIRun(configs, X_err, blocked, int(passes))
+
+
 def clamp_to_limits(config: Array, limits: JointLimits = JOINT_LIMITS) -> tuple[Array, NDArray[np.bool_]]:
     """Stop arm joints at their bounds (the env's hard limit, whatever the policy commands).
 
@@ -748,6 +799,7 @@ __all__ = [
     "ControlStep",
     "Controller",
     "JointLimitMethod",
+    "PIRun",
     "PIStep",
     "Solver",
     "SpeedsResult",
@@ -755,6 +807,7 @@ __all__ = [
     "control_step",
     "feedback_control",
     "gain_matrix",
+    "pi_rollout",
     "pi_step",
     "pinv",
     "twist_to_speeds",

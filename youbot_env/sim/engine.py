@@ -60,7 +60,7 @@ from youbot_env.core import _kernels as K
 from youbot_env.core import se3
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import INITIAL_CONFIG
-from youbot_env.core.control import MAX_PASSES, Controller, _settings
+from youbot_env.core.control import Controller
 from youbot_env.core.cube import CubeState, rest_yaw
 from youbot_env.core.first_run import mark_compiled, notice_compile
 from youbot_env.core.kinematics import _geo, ee_pose
@@ -390,15 +390,6 @@ class PolicySettings:
         return dict(OBS_INDEX)
 
 
-def controller_settings(controller: Controller, dt: float = DT) -> Array:
-    """The packed (``core._kernels.SET.size``,) settings of a controller's J_e solve and integral clip.
-
-    What ``control.pi_step`` builds from the same controller (read-only: it is cached).
-    """
-    c = controller
-    return _settings(c.limits, c.speed_limit, dt, c.method, c.rcond, MAX_PASSES, c.solver, c.integral_limit)
-
-
 def _pack_config(cfg: EngineConfig) -> Array:
     """The (``sim._kernels.C_SIZE``,) settings vector of the step kernel."""
     c, p, g = cfg.controller, cfg.perturbation, GEOMETRY
@@ -406,7 +397,7 @@ def _pack_config(cfg: EngineConfig) -> Array:
     return K.pack(
         EK.SETTINGS,
         geo=_geo(g),
-        settings=controller_settings(c),
+        settings=c.settings(DT),
         Kp=c.Kp,
         Ki=c.Ki,
         twist=cfg.twist_scale,
@@ -836,7 +827,6 @@ __all__ = [
     "ObsField",
     "PolicySettings",
     "StepResult",
-    "controller_settings",
     "initial_errors",
     "sample_episode",
     "sample_initial_config",
