@@ -178,7 +178,7 @@ def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, lis
     what ``gym.make(id)`` + ``FeedforwardPIPolicy`` scores, in one vectorised run.
 
     Args:
-        config: the engine configuration (``EngineConfig(perturbation=perturb.PERTURBED)`` for
+        config: the engine configuration (``sim.config.PERTURBED.engine_config()`` for
             the perturbed id).
         seeds: one episode per seed.
 

@@ -12,7 +12,7 @@ import argparse
 import time
 
 from agents.feedforward_pi import success_rate
-from youbot_env.sim import perturb
+from youbot_env.sim.config import PERTURBED
 from youbot_env.sim.engine import EngineConfig
 
 
@@ -25,7 +25,7 @@ def main() -> None:
     print(f"{'env':34s} {'success':>9s} {'seconds':>8s}  seeds {a.first}..{a.first + a.episodes - 1}")
     for name, cfg in (
         ("YoubotPickAndPlace-v0", EngineConfig()),
-        ("YoubotPickAndPlacePerturbed-v0", EngineConfig(perturbation=perturb.PERTURBED)),
+        ("YoubotPickAndPlacePerturbed-v0", PERTURBED.engine_config()),
     ):
         t = time.perf_counter()
         rate, _ = success_rate(cfg, seeds)

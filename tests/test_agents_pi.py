@@ -15,7 +15,7 @@ from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.control import Controller
 from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL
 from youbot_env.core.task import Task
-from youbot_env.sim import perturb
+from youbot_env.sim.config import PERTURBED
 from youbot_env.sim.engine import DEFAULT_KI, DEFAULT_KP, OBS_DIM, EngineConfig
 
 CAPSTONE = {"cube_initial": CUBE_INITIAL, "cube_goal": CUBE_GOAL, "initial_config": INITIAL_CONFIG}
@@ -160,5 +160,5 @@ def test_pi_success_rate_on_the_nominal_env():
 
 @pytest.mark.slow
 def test_pi_success_rate_on_the_perturbed_env_is_between_40_and_70_percent():
-    rate, _ = success_rate(EngineConfig(perturbation=perturb.PERTURBED), range(100))
+    rate, _ = success_rate(PERTURBED.engine_config(), range(100))
     assert 0.4 <= rate <= 0.7

@@ -13,6 +13,7 @@ from youbot_env.core.params import CUBE_GOAL, CUBE_INITIAL, JOINT_LIMITS
 from youbot_env.core.se3 import trans_inv
 from youbot_env.core.task import cube_pose
 from youbot_env.sim import perturb
+from youbot_env.sim.config import PERTURBED, EnvConfig
 from youbot_env.sim.engine import (
     OBS_DIM,
     OBS_FIELDS,
@@ -31,13 +32,13 @@ SEED = 20240613  # tests/conftest.py SEED: no randomness without a seed
 
 
 def _engine(n: int, seeds: list[int], **cfg_kwargs) -> tuple[Engine, np.ndarray]:
-    e = Engine(n, EngineConfig(**cfg_kwargs))
+    e = Engine(n, EnvConfig(**cfg_kwargs).engine_config())
     obs, _ = e.reset_lanes(np.arange(n), [np.random.default_rng(s) for s in seeds])
     return e, obs
 
 
 def _perturbed() -> dict:
-    return {"perturbation": perturb.PERTURBED}
+    return PERTURBED.overrides()
 
 
 # --- observation layout ---------------------------------------------------------------------
@@ -137,7 +138,7 @@ def test_the_kernel_reference_rows_are_reference_from_task_bit_for_bit():
     # must be the row of trajectory.reference_from_task, for any believed cube.
     from youbot_env.sim import _kernels as EK
 
-    e, _ = _engine(64, list(range(64)), perturbation=perturb.PERTURBED)
+    e, _ = _engine(64, list(range(64)), **_perturbed())
     for i in range(64):
         ref = e.reference(i)
         L = len(ref)
@@ -234,7 +235,7 @@ def test_the_fast_uniform_draws_are_generator_uniform():
 
 
 def test_options_override_draws_without_shifting_the_others():
-    cfg = EngineConfig(perturbation=perturb.PERTURBED)
+    cfg = PERTURBED.engine_config()
     free = sample_episode(cfg, np.random.default_rng(4))
     fixed = sample_episode(
         cfg, np.random.default_rng(4), {"cube_initial": CUBE_INITIAL, "cube_goal": CUBE_GOAL}
@@ -254,7 +255,7 @@ def test_overlapping_cube_ranges_are_refused():
 
 
 def test_tight_initial_error_ranges_fail_clearly():
-    cfg = EngineConfig(ranges=EpisodeRanges(initial_error_angle=(3.0, 3.1)))
+    cfg = EnvConfig(initial_error_angle=(3.0, 3.1)).engine_config()
     with pytest.raises(ValueError, match="widen the ranges"):
         sample_episode(cfg, np.random.default_rng(0))
 
@@ -348,7 +349,7 @@ def test_nominal_odometry_is_the_true_pose():
 def test_wheel_slip_makes_the_chassis_fall_short_of_its_odometry():
     forward = np.r_[0.5, 0.5, 0.5, 0.5, 0, 0, 0, 0, 0]
     start = _drive(EngineConfig(), forward, 0).q_true[0, 1:3]
-    e = _drive(EngineConfig(perturbation=perturb.Perturbation(wheel_slip=0.2)), forward, 100)
+    e = _drive(EnvConfig(wheel_slip=0.2).engine_config(), forward, 100)
     moved_true = np.linalg.norm(e.q_true[0, 1:3] - start)
     moved_bel = np.linalg.norm(e.q_bel[0, 1:3] - start)
     assert moved_bel == pytest.approx(0.5 * 12.3 * 0.0475, rel=1e-9)  # odometry: r u t, no slip
@@ -378,7 +379,7 @@ def test_actuator_lag_is_first_order():
 
 
 def test_believed_cube_error_offsets_the_reference():
-    cfg = EngineConfig(perturbation=perturb.Perturbation(cube_position_error=0.05))
+    cfg = EnvConfig(cube_position_error=0.05).engine_config()
     e = Engine(1, cfg)
     _, info = e.reset_lanes([0], [np.random.default_rng(SEED)], [{"cube_initial": CUBE_INITIAL}])
     believed = info["cube_initial_believed"][0]
@@ -405,7 +406,7 @@ def test_joints_stop_at_their_bounds_and_contacts_are_counted():
 
 
 def test_twist_mode_solves_the_commanded_twist():
-    e = Engine(1, EngineConfig(control_mode="twist"))
+    e = Engine(1, EnvConfig(control_mode="twist").engine_config())
     q0 = np.zeros(12)
     q0[3:8] = [0.0, -0.3, -0.8, -1.0, 0.0]
     e.reset_lanes([0], [np.random.default_rng(0)], [{"initial_config": q0}])

@@ -271,10 +271,13 @@ def test_episode_end_truncates_and_then_needs_reset():
 
 def test_episode_limit_is_the_reference_plus_the_margin_capped_by_max_episode_steps():
     rows = np.array([2393, 2903])
-    np.testing.assert_array_equal(EngineConfig().episode_limit(rows), [2492, 3002])
-    np.testing.assert_array_equal(EngineConfig(episode_margin=0).episode_limit(rows), [2392, 2902])
-    np.testing.assert_array_equal(EngineConfig(max_episode_steps=2500).episode_limit(rows), [2492, 2500])
-    np.testing.assert_array_equal(EngineConfig(max_episode_steps=10**6).episode_limit(rows), [2492, 3002])
+    for kwargs, limits in [
+        ({}, [2492, 3002]),
+        ({"episode_margin": 0}, [2392, 2902]),
+        ({"max_episode_steps": 2500}, [2492, 2500]),
+        ({"max_episode_steps": 10**6}, [2492, 3002]),
+    ]:
+        np.testing.assert_array_equal(EnvConfig(**kwargs).engine_config().episode_limit(rows), limits)
 
 
 def _end_step(step, horizon: int = 4000) -> tuple[int, bool, bool]:

@@ -2,8 +2,8 @@
 
 :class:`EnvConfig` is every keyword argument of the envs (type, default, unit, description and
 validation of each, and the docstring's Arguments table built from them); ``NOMINAL`` and
-``PERTURBED`` are the registered ids' settings. :meth:`EnvConfig.engine_config` derives
-:class:`EngineConfig`, what is fixed for the life of an engine; :class:`EpisodeRanges` says where
+``PERTURBED`` are the registered ids' settings. :class:`EngineConfig` is what an engine runs on,
+derived from one ``EnvConfig`` (nothing retyped); :class:`EpisodeRanges` says where
 random episodes start, :func:`validate_options` checks ``reset(options=...)``.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -120,91 +121,6 @@ class EpisodeRanges:
             "initial_error_distance",
             _pair(self.initial_error_distance, "initial_error_distance", lo=0.0),
         )
-
-
-@dataclass(frozen=True)
-class EngineConfig:
-    """Everything fixed for the life of an engine (one value for all lanes).
-
-    Attributes:
-        controller: the PI settings: gains, joint-limit method and limits, speed limit, rcond.
-            The env does not run it; the PI policy and the ``"twist"`` mode read it.
-        control_mode: ``"speeds"`` (9 normalised wheel and joint speeds) or ``"twist"`` (a
-            normalised body twist of {e}).
-        max_angular_speed: twist-mode scale of the angular part, rad/s.
-        max_linear_speed: twist-mode scale of the linear part, m/s.
-        perturbation: the perturbation magnitudes.
-        ranges: where random episodes start.
-        reward_type: ``"dense"`` or ``"sparse"``.
-        reward_weights: weights of the dense terms.
-        max_episode_steps: cap on every episode's step limit, or None (see ``episode_limit``).
-        episode_margin: steps allowed after the reference ends (see ``episode_limit``).
-        grasp_tolerance: the cube model's capture tolerances.
-        place_tolerance: the cube model's place tolerances.
-    """
-
-    controller: Controller = field(default_factory=lambda: Controller.from_gains(DEFAULT_KP, DEFAULT_KI))
-    control_mode: ControlMode = "speeds"
-    max_angular_speed: float = 1.0
-    max_linear_speed: float = 0.5
-    perturbation: perturb.Perturbation = perturb.NOMINAL
-    ranges: EpisodeRanges = field(default_factory=EpisodeRanges)
-    reward_type: rewards.RewardType = "dense"
-    reward_weights: rewards.RewardWeights = field(default_factory=rewards.RewardWeights)
-    max_episode_steps: int | None = None
-    episode_margin: int = 100
-    grasp_tolerance: GraspTolerance = field(default_factory=GraspTolerance)
-    place_tolerance: PlaceTolerance = field(default_factory=PlaceTolerance)
-
-    def __post_init__(self) -> None:
-        checks.choice(self.control_mode, "control_mode", CONTROL_MODES)
-        checks.choice(self.reward_type, "reward_type", rewards.REWARD_TYPES)
-        object.__setattr__(self, "max_angular_speed", _speed(self.max_angular_speed, "max_angular_speed"))
-        object.__setattr__(self, "max_linear_speed", _speed(self.max_linear_speed, "max_linear_speed"))
-        if self.max_episode_steps is not None:
-            object.__setattr__(
-                self, "max_episode_steps", _count(self.max_episode_steps, "max_episode_steps", 1)
-            )
-        object.__setattr__(self, "episode_margin", _count(self.episode_margin, "episode_margin", 0))
-
-    def episode_limit(self, reference_rows: npt.ArrayLike) -> NDArray[np.int64]:
-        """Step limit of episodes whose references have ``reference_rows`` rows.
-
-        The env's own limit is the step after which the reference has run ``episode_margin``
-        steps past its last row: rows - 1 + ``episode_margin``. ``max_episode_steps`` caps it, so
-        the episode is truncated at the step Gymnasium's ``TimeLimit(max_episode_steps)`` over
-        the uncapped env would truncate it.
-
-        Args:
-            reference_rows: (k,) row counts of the episodes' references.
-
-        Returns:
-            (k,) int64 step limits.
-        """
-        own = np.asarray(reference_rows, dtype=np.int64) - 1 + self.episode_margin
-        return own if self.max_episode_steps is None else np.minimum(own, self.max_episode_steps)
-
-    @property
-    def action_dim(self) -> int:
-        """9 in ``"speeds"`` mode, 6 in ``"twist"`` mode."""
-        return N_CONTROLS if self.control_mode == "speeds" else 6
-
-    @property
-    def speed_vector(self) -> Array:
-        """(9,) the speed limit of each wheel and joint, rad/s."""
-        return np.array(
-            np.broadcast_to(np.asarray(self.controller.speed_limit, dtype=np.float64), (N_CONTROLS,))
-        )
-
-    @property
-    def twist_scale(self) -> Array:
-        """(6,) twist-mode scale (rad/s x 3, m/s x 3): action 1 means this twist component."""
-        return np.repeat([self.max_angular_speed, self.max_linear_speed], 3)
-
-    @property
-    def action_scale(self) -> Array:
-        """(action_dim,) physical value of action +1 in each component."""
-        return self.speed_vector if self.control_mode == "speeds" else self.twist_scale
 
 
 MAX_STEPS: int = 10**9
@@ -473,18 +389,104 @@ class EnvConfig:
         )
 
     def engine_config(self) -> EngineConfig:
-        """The engine's settings: the one place env arguments become ``EngineConfig`` fields."""
-        return EngineConfig(
-            controller=self.controller,
-            control_mode=self.control_mode,  # type: ignore[arg-type]
-            max_angular_speed=self.max_angular_speed,
-            max_linear_speed=self.max_linear_speed,
-            perturbation=self.perturbation,
-            ranges=self.ranges,
-            reward_type=self.reward_type,  # type: ignore[arg-type]
-            reward_weights=rewards.RewardWeights.from_mapping(self.reward_weights),
-            max_episode_steps=self.max_episode_steps,
-            episode_margin=self.episode_margin,
+        """The engine's settings: the objects derived from these fields."""
+        return EngineConfig(self)
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """The settings of an engine, derived from the env's: one ``EnvConfig`` and what follows from it.
+
+    Nothing here is a setting of its own. ``env`` holds every value (validated there); the
+    attributes are the objects the engine and the PI policy use, built from it.
+
+    >>> EngineConfig(EnvConfig(control_mode="twist")).action_scale.tolist()
+    [1.0, 1.0, 1.0, 0.5, 0.5, 0.5]
+
+    Attributes:
+        env: the env settings (default: the nominal id's).
+    """
+
+    env: EnvConfig = field(default_factory=lambda: NOMINAL)
+
+    def __post_init__(self) -> None:
+        checks.instance(self.env, "env", EnvConfig)
+
+    @cached_property
+    def controller(self) -> Controller:
+        """The PI settings (``EnvConfig.controller``), read by the PI policy and the twist mode."""
+        return self.env.controller
+
+    @property
+    def control_mode(self) -> str:
+        """``"speeds"`` (9 normalised wheel and joint speeds) or ``"twist"`` (a body twist of {e})."""
+        return self.env.control_mode
+
+    @cached_property
+    def perturbation(self) -> perturb.Perturbation:
+        """The perturbation magnitudes."""
+        return self.env.perturbation
+
+    @cached_property
+    def ranges(self) -> EpisodeRanges:
+        """Where random episodes start."""
+        return self.env.ranges
+
+    @property
+    def reward_type(self) -> str:
+        """``"dense"`` or ``"sparse"``."""
+        return self.env.reward_type
+
+    @cached_property
+    def reward_weights(self) -> rewards.RewardWeights:
+        """The weights of the dense terms."""
+        return rewards.RewardWeights.from_mapping(self.env.reward_weights)
+
+    @property
+    def grasp_tolerance(self) -> GraspTolerance:
+        """The cube model's capture tolerances (the capstone's; not an env argument)."""
+        return GraspTolerance()
+
+    @property
+    def place_tolerance(self) -> PlaceTolerance:
+        """The cube model's place tolerances (the capstone's; not an env argument)."""
+        return PlaceTolerance()
+
+    def episode_limit(self, reference_rows: npt.ArrayLike) -> NDArray[np.int64]:
+        """Step limit of episodes whose references have ``reference_rows`` rows.
+
+        The env's own limit is the step after which the reference has run ``episode_margin``
+        steps past its last row: rows - 1 + ``episode_margin``. ``max_episode_steps`` caps it, so
+        the episode is truncated at the step Gymnasium's ``TimeLimit(max_episode_steps)`` over
+        the uncapped env would truncate it.
+
+        Args:
+            reference_rows: (k,) row counts of the episodes' references.
+
+        Returns:
+            (k,) int64 step limits.
+        """
+        own = np.asarray(reference_rows, dtype=np.int64) - 1 + self.env.episode_margin
+        cap = self.env.max_episode_steps
+        return own if cap is None else np.minimum(own, cap)
+
+    @property
+    def action_dim(self) -> int:
+        """9 in ``"speeds"`` mode, 6 in ``"twist"`` mode."""
+        return N_CONTROLS if self.control_mode == "speeds" else 6
+
+    @property
+    def twist_scale(self) -> Array:
+        """(6,) twist-mode scale (rad/s x 3, m/s x 3): action 1 means this twist component."""
+        return np.repeat([self.env.max_angular_speed, self.env.max_linear_speed], 3)
+
+    @property
+    def action_scale(self) -> Array:
+        """(action_dim,) physical value of action +1 in each component (rad/s, or the twist scale)."""
+        if self.control_mode == "twist":
+            return self.twist_scale
+        return np.array(
+            np.broadcast_to(np.asarray(self.controller.speed_limit, dtype=np.float64), (N_CONTROLS,))
         )
 
 
