@@ -20,6 +20,7 @@ Usage::
 
     python benchmarks/bench_vector.py            # the full run (about 2-4 minutes on 2 cores)
     python benchmarks/bench_vector.py --quick    # 300 vector steps, 2000 single steps: a smoke test
+    python benchmarks/bench_vector.py --markdown # also write its section of docs/benchmarks.md
 """
 
 from __future__ import annotations
@@ -110,12 +111,22 @@ def warm_up() -> None:
     bench_mr(2)
 
 
+NOTES = """\
+One env-step is one env advanced by 0.01 s. Each rate is the wall time of a whole loop after the
+first call of every kernel (no compilation in it); the PI rates include the policy's time. The
+engine step is one fused kernel over the lanes (``sim._kernels.step_span``), the PI policy
+another (``pi_span``), both split over the threads for large N; the PI rate is bound by the J_e
+solve of every lane and step (``core._kernels.pi_lane``). Other processes on a shared machine
+slow every rate: the load average before and after is given."""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="300 vector steps and 2000 single steps")
+    parser.add_argument("--markdown", action="store_true", help="also write the table to docs/benchmarks.md")
     args = parser.parse_args()
     vec_steps, single_steps, mr_steps = (300, 2000, 200) if args.quick else (3000, 20000, 1000)
-    print(f"before: {load()}")
+    before = load()
     t_start = time.perf_counter()
     warm_up()
     mr = bench_mr(mr_steps)
@@ -131,40 +142,42 @@ def main() -> None:
             (f"vector env, {policy}", N_VECTOR, vec_steps, rate, ended, _target(f"vector {policy}", rate))
         )
     head = ("runner", "N", "steps", "env-steps/s", "x MR", "episodes ended", "target")
-    widths = (30, 5, 6, 12, 9, 14, 20)
-
-    def line(cells: tuple[str, ...]) -> str:
-        return (
-            "| "
-            + " | ".join(
-                f"{c:<{w}}" if i == 0 else f"{c:>{w}}"
-                for i, (c, w) in enumerate(zip(cells, widths, strict=True))
-            )
-            + " |"
-        )
-
-    print(line(head))
-    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    for name, n, steps, rate, ended, target in rows:
-        print(
-            line(
-                (
-                    name,
-                    str(n),
-                    str(steps),
-                    f"{rate:,.0f}",
-                    f"{rate / mr:,.0f}x",
-                    "-" if ended is None else str(ended),
-                    target,
-                )
-            )
-        )
+    cells = [
+        (name, str(n), str(steps), f"{rate:,.0f}", f"{rate / mr:,.0f}x", "-" if e is None else str(e), target)
+        for name, n, steps, rate, e, target in rows
+    ]
+    widths = [max(len(c[i]) for c in (head, *cells)) for i in range(len(head))]
+    table = [_line(head, widths), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    table += [_line(c, widths) for c in cells]
     pi_ratio = rows[-1][3] / mr
-    print(
-        f"\nvector PI / modern_robotics = {pi_ratio:,.0f}x "
-        f"(target >= 1000x: {'met' if pi_ratio >= 1000 else 'NOT met'})"
+    met = "met" if pi_ratio >= 1000 else "NOT met"
+    summary = f"vector PI / modern_robotics = {pi_ratio:,.0f}x (target >= 1000x: {met})"
+    after = f"{load()}; total {time.perf_counter() - t_start:.0f} s"
+    print(f"before: {before}", *table, "", summary, f"after: {after}", sep="\n")
+    if args.markdown:
+        from report import machine, update_section
+
+        command = "python benchmarks/bench_vector.py" + (" --quick" if args.quick else "")
+        body = "\n".join(
+            [
+                f"`{command}`, {machine()}; before: {before}, after: {after}.",
+                "",
+                *table,
+                "",
+                summary,
+                "",
+                NOTES,
+            ]
+        )
+        print(f"wrote {update_section('Whole episodes: bench_vector.py', body)}")
+
+
+def _line(cells: tuple[str, ...], widths: list[int]) -> str:
+    """One Markdown table row, the first column left-aligned and the others right-aligned."""
+    padded = (
+        f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(zip(cells, widths, strict=True))
     )
-    print(f"after: {load()}; total {time.perf_counter() - t_start:.0f} s")
+    return "| " + " | ".join(padded) + " |"
 
 
 def _target(key: str, rate: float) -> str:

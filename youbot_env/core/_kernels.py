@@ -47,7 +47,7 @@ N_THREADS: int = int(numba.config.NUMBA_NUM_THREADS)
 """The threads ``run_chunks`` splits a large batch over (NUMBA_NUM_THREADS)."""
 
 _SMALL = 1e-6
-"""Angles below this use Taylor series instead of the closed-form ratios (as before in se3)."""
+"""Angles below this use Taylor series instead of the closed-form ratios."""
 
 
 def offsets(name: str, layout: np.dtype) -> Any:
@@ -737,15 +737,11 @@ def _pinv_body(J, rcond, P, A, QGW, norms, m, n):  # pragma: no cover - numba
     J = Q^T diag(sigma) U^T and ``_jacobi_pinv`` sums the kept terms. Rows that fall below
     _JACOBI_TOL * |J|_F are rounding noise of a rank deficiency and are not rotated further.
     A (m, n), QGW (3, m, m) (Q, G, W) and norms (m,) are scratch (arrays of their own, not
-    reshaped views of one buffer: numba's reshape compiles an error path of ~5 s); called with
-    literal m, n (6, 9 from ``twist_to_speeds_lane``), LLVM unrolls the loops.
+    reshaped views of one buffer: numba's reshape compiles an error path); called with literal
+    m, n (6, 9 from ``twist_to_speeds_lane``), LLVM unrolls the loops.
 
-    Why two algorithms (measured on the 17.9 k unblocked and 8.1 k blocked J_e solves of the three
-    capstone cases, 2-core machine, load ~2): the Gram route takes 0.81 us per J_e, Jacobi 2.6 us
-    on the same matrices, and Gram is what ~70 % of the solves of a run take. A third route,
-    Householder QR with pivoting for exactly rank-deficient J_e (2.2 us, Jacobi 2.6 us on those),
-    did not pay and was deleted; those solves now go through Jacobi, which moves their results by
-    up to 3e-12 (both are within 4e-12 of numpy.linalg.pinv).
+    Two algorithms because the Gram route costs about a third of Jacobi's time and takes most of
+    the solves of a run; both are within 4e-12 of numpy.linalg.pinv.
     """
     Q, G, W = QGW[0], QGW[1], QGW[2]
     # With A = J J^T = L L^T: lambda_max <= tr(A), lambda_min >= 1 / tr(A^-1) = 1 / |L^-1|_F^2,
@@ -1339,7 +1335,7 @@ def floor_frames_all(xyt, out):  # pragma: no cover - numba
 # ``*_all`` (called from Python) runs every lane. ``pi_step_span`` runs lanes i0 <= i < i1 and
 # releases the GIL, so ``run_pi_step`` can split a large batch over threads; both call the same
 # lane function, so they give identical numbers. Python-facing drivers take few arguments: the
-# dispatcher costs ~0.2 us per argument.
+# dispatcher's cost grows with each one.
 
 
 @_jit
@@ -1569,11 +1565,9 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
 PARALLEL_MIN_LANES: int = 256
 """Batches at least this large are split over N_THREADS threads (``run_chunks``).
 
-Measured on the 2-core development machine (benchmarks/bench_kernels.py): two threads run a
-4096-lane pi_step ~1.6x faster, and cost more than they save below ~100 lanes (a hand-off costs
-~30 us). The cheap kernels (next_state, ee_pose, log6, ...) stay serial: at ~50-200 ns per lane,
-a thread hand-off or numba's ``parallel=True`` (slower at N = 4096 with the default OpenMP layer,
-no faster with the workqueue layer) does not pay.
+A thread hand-off costs more than it saves on small batches (``benchmarks/bench_kernels.py``
+measures where). The cheap kernels (next_state, ee_pose, log6, ...) stay serial: at a fraction
+of a microsecond per lane, neither a hand-off nor numba's ``parallel=True`` pays.
 """
 
 _pool: ThreadPoolExecutor | None = None

@@ -2,80 +2,39 @@
 
 The kinematics, SE(3), control, cube and reference math are the lane functions of
 :mod:`youbot_env.core._kernels` (the one implementation); this module strings them together so
-that a whole engine step, or a whole PI prediction, is one compiled pass over a chunk of lanes
-with no Python in between. Every kernel takes its lane range ``i0 <= n < i1`` last, so
-``core._kernels.run_chunks`` can split a large batch over its thread pool (the GIL is released);
-every lane is computed by the same code on its own data, so results depend neither on N nor on
-the split.
+that a whole engine step, or a whole PI prediction, is one compiled pass over a chunk of lanes.
+Every kernel takes its lane range ``i0 <= n < i1`` last, so ``core._kernels.run_chunks`` can
+split a batch over threads (the GIL is released); every lane is computed by the same code on its
+own data, so results depend neither on N nor on the split.
 
-- ``step_span``: one engine step, as named steps per lane: ``_command`` (actions -> commanded
+- ``step_span``: one engine step per lane, as named steps: ``_command`` (actions -> commanded
   speeds) -> ``_move`` (lag and noise, :mod:`youbot_env.sim.perturb`'s models; NextState with
-  joint stops; the true chassis) -> ``_cube`` (``core._kernels.cube_step`` on the true gripper)
-  -> ``_reference`` (X_d, X_d,next from the lane's plan, ``core._kernels.reference_pose_lane``)
-  -> ``_measure`` (X_err and the integral, as ``feedback_control_lane``) -> ``_outcome``
-  (success, failure, reward) -> ``_observe_lane``. ``twist_span`` first solves a ``"twist"``
-  action for speeds (``twist_to_speeds``). The same kernel gives the observation of given lanes
-  (mode ``RESET``: the reference rows and X_err measured from a zero integral, stored;
-  ``OBSERVE``: of the stored state, which changes nothing), so the engine is one kernel to
-  compile, not two (a separate observation kernel compiled the shared call tree a second time:
-  1-3 s more on the first gym.make).
-- ``pi_span``: observation -> X, X_d, X_d,next -> ``feedback_control_lane`` -> J_e ->
-  ``twist_to_speeds_lane`` -> normalised action: the floating-point operations of
-  ``control.feedback_control`` followed by ``control.twist_to_speeds``.
-- small drivers (``hash_normal_all``, ``actuate_all``, ``ground_all``, ``dense_terms_all``,
-  ``previous_integral_all``) through which :mod:`youbot_env.sim.perturb`,
-  :mod:`youbot_env.sim.rewards` and the PI policy run the very lane functions the step kernel calls.
+  joint stops; the true chassis) -> ``_cube`` (``cube_step`` on the true gripper) ->
+  ``_reference`` (X_d, X_d,next from the lane's plan) -> X_err and the integral
+  (``feedback_control_lane`` without its twist) -> ``_outcome`` (success, failure, reward) ->
+  ``_observe_lane``. Mode ``RESET`` gives the observation after a reset, ``OBSERVE`` that of the
+  stored state, so the engine compiles one kernel, not two.
+- ``twist_span`` solves a ``"twist"`` action for speeds, and ``pi_span`` computes the PI policy
+  of observations: both run ``core._kernels.pi_lane``, the FF+PI chain ``control.pi_step`` runs.
+- small ``*_all`` drivers through which :mod:`~youbot_env.sim.perturb`, :mod:`~youbot_env.sim.rewards`
+  and :mod:`~youbot_env.sim.policy` run the very lane functions the step kernel calls.
 
-Structure, and what it buys (measured at N = 4096 on one thread, CPU time per lane and step, a
-PI rollout 300 steps from reset, on the shared 2-core machine at load 2.6-3.9, so +-10-20 %). All
-kernels are plain ``njit`` functions: numba's runtime on, no private flags, no IR-level
-inlining (``inline="always"`` on only the single-caller helpers, measured 2026-12-17 on fresh
-caches: the first ``youbot eval`` 36.0 -> 33.7 s, the first ``youbot run`` 20.6 -> 25.3 s; not
-kept). The previous kernels, compiled without the runtime and with ``inline="always"``, took
-785 ns a lane and step, plus a numpy refill of a 64-row reference window every 64th step (~370 ns
-a lane and step on average); deleting only the two flags made a whole ``Engine.step`` 1.7x slower
-(3.5 -> 6.0 ms at N = 4096). What wins part of it back:
+Layouts. Each packed vector is declared once as a structured dtype of names and sizes
+(``SETTINGS``, ``FLOAT_STATE``, ``INT_STATE``, ``POLICY_SETTINGS``; the observation's from
+``observation.OBS_FIELDS``); the kernels index them through namedtuples of derived offsets
+(``CFG``, ``FS``, ``IS``, ``OBS``, ``POL``), which numba folds to constants. A lane's reference
+plan is ``(N, 9, 4, 4)`` waypoints and ``(N, 8, 6)`` segment twists; row ``r`` lies in segment
+``s`` = the number of segment ends below ``r``, with gripper flag ``trajectory.SEGMENT_GRIPPER[s]``.
 
-- No window: the step computes one reference pose (``reference_pose_lane``, ~350 ns; the other
-  pose is the previous step's X_d,next, the same row), so no step is 6x slower than the others.
-- Working arrays once per chunk: a kernel makes its arrays at the start of its chunk
-  (at the top of ``step_span``), copies a lane's state row into them (``_load_lane``) and back
-  (``_store_lane``) and hands views made once per chunk to the named steps; the shared (N, ...)
-  arrays are indexed with the lane number and never sliced or passed to a call per lane (the
-  observation row, the reward terms and the lane's plan go through chunk-local copies): a view
-  shares its parent's reference count, which both threads would change lane after lane. (On the
-  loaded 2-core machine this made no measurable difference; it costs nothing on one thread.)
-- Few call levels in the hot path: every numba call with array arguments that can fail keeps
-  an incref/decref pair per argument that numba's refcount pruning cannot remove (~5 ns each),
-  so the step and the PI kernel call the core lane functions directly, not through wrappers
-  (about -10 % for the step).
+Habits that keep the kernels fast and their compile short: a chunk makes its working arrays
+once and copies a lane's state row in and out (``_load_lane``, ``_store_lane``), since a view of
+a shared array shares its reference count with the other thread; no ``reshape`` and no array
+assignment (either compiles numba's shape-error path); no helper called with a literal integer
+(numba compiles one copy per value).
 
-This layout: 1.3-1.9 us a lane and step, every step (about 1.3x the old average with its
-refills); ``pi_span`` 4.7-5.5 us (the J_e solve), as before. The rest of the gap is numba's
-reference counting of the array arguments of the core lane functions.
-
-Compile time (a fresh numba cache, 2-core machine, load 1-1.5). Each kernel compiles its whole
-call tree; three habits keep it short: no ``reshape`` and no array assignment (``X[:, :] = T``)
-in any kernel (either compiles numba's shape-error path with its string formatting, ~5 s once a
-process; the 4x4 frames of a lane are chunk-local (5, 4, 4) copies, ``_load_lane``), and no
-helper called with a literal integer argument (``_put_pose(X, ob, O_X)``: numba compiles one
-copy per value). The first gym.make + reset + step went 41.8 -> 26.4 s with these habits and
-to 19.5-22.6 s with the observation folded into ``step_span`` (A/B on fresh caches, same
-minute: 22.6-27.6 s before); pi_span takes 9-11 s more.
-
-numba's cache (``cache=True``) keys each kernel on the source file it is defined in, not on the
-files of the functions it calls: after an edit of :mod:`youbot_env.core._kernels`, the kernels
-here keep the old core code compiled into them until this file changes too (or the
-``__pycache__`` folders are removed). An install writes every file anew, so users never see it;
-a developer who edits only the core lanes must clear the cache.
-
-State layout. The engine keeps each lane's float state in one row of an ``(N, FS.size)`` array
-(``F_*`` offsets: configurations, speeds, integral, cube frames, the reference poses of the last
-observation...), its integers in an ``(N, IS.size)`` int64 array (``I_*``: step counters, segment
-ends, flags), its noise key in an ``(N,)`` uint64 array and its reference plan in ``(N, 9, 4, 4)``
-waypoints and ``(N, 8, 6)`` segment twists. The settings shared by all lanes are one float vector
-(``C_*`` offsets). Row ``r`` of a reference is in segment ``s`` = the number of segment ends
-(cumulative row counts) below ``r``; its gripper flag is ``trajectory.SEGMENT_GRIPPER[s]``.
+numba's cache keys each kernel on the file it is defined in, not on the files of the functions
+it calls: after editing :mod:`youbot_env.core._kernels` alone, clear the ``__pycache__``
+folders (or set a fresh ``NUMBA_CACHE_DIR``), else these kernels keep the old core code.
 """
 
 from __future__ import annotations
@@ -698,7 +657,7 @@ def step_span(
         _ee_from_arm(q_true, geo, T0e, T_se, A, B)
         if mode == STEP:
             ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
-        if exact:  # entry by entry: an array assignment compiles numba's shape-error path (~5 s)
+        if exact:  # entry by entry: an array assignment compiles numba's shape-error path
             for k in range(16):
                 X[k // 4, k % 4] = T_se[k // 4, k % 4]
         else:

@@ -131,9 +131,8 @@ _TERM_KEYS = tuple(f"reward_{name}" for name in rewards.TERM_NAMES)
 COMPILE_JOB = "the youbot env"
 """The name of the engine's compile notice and stamp (``core.first_run``)."""
 COMPILE_SECONDS = 23.0
-"""What the notice quotes: the first gym.make, reset, step of the perturbed id on a fresh numba
-cache took 19.5, 21.5, 22.6, 24.4 s as a whole process (2-core machine, load 0.7-1.0; step_span
-~18 s of it); a first PI prediction (``pi_span``) adds ~12 s."""
+"""What the notice quotes, s: a first gym.make, reset and step on a fresh numba cache, as a whole
+process on a 2-core machine (a first PI prediction compiles ``pi_span`` on top)."""
 _RESET_CHUNK = 2048
 """Lanes planned per batch in ``reset_lanes`` (the initial-configuration candidates take 6 kB a lane)."""
 
