@@ -57,6 +57,8 @@ step kernel takes ~18 s of it and the PI kernel ~12 s. A learned model's first e
 compiles nothing more. The engine's own notice is not repeated (one notice per process)."""
 
 
+HAND_NAMES: str = "pi, camera, camera_memory, oracle (privileged)"
+"""The ``agents.HAND_POLICIES`` names the help texts list (agents is imported only when a command runs)."""
 SEED_MAX: int = 2**32 - 1
 """The largest seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
 
@@ -270,15 +272,15 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     e = sub.add_parser(
         "eval",
         help="evaluate the PI controller, the camera baseline or a trained residual agent",
-        description="Roll out --policy (pi, camera or a model zip from youbot train) for --episodes "
+        description=f"Roll out --policy ({HAND_NAMES} or a model zip from youbot train) for --episodes "
         "episodes (episode i uses seed --seed + i); print success rate (95 % Wilson interval), "
         "tracking error and joint-limit contacts; or --compare several policies into a PNG.",
         formatter_class=fmt,
     )
     which = e.add_mutually_exclusive_group()
-    which.add_argument("--policy", help="pi, camera, or PATH.zip written by youbot train")
+    which.add_argument("--policy", help=f"{HAND_NAMES}, or PATH.zip written by youbot train")
     which.add_argument(
-        "--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, camera, PATH.zip...)"
+        "--compare", nargs="+", metavar="POLICY", help=f"policies to compare ({HAND_NAMES}, PATH.zip...)"
     )
     e.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
     e.add_argument("--episodes", type=int, default=20, help="number of episodes")
@@ -324,7 +326,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "and cube_event, the env spec and each episode's seed (train.collect).",
         formatter_class=fmt,
     )
-    c.add_argument("--policy", required=True, help="pi, camera, or PATH.zip written by youbot train")
+    c.add_argument("--policy", required=True, help=f"{HAND_NAMES}, or PATH.zip written by youbot train")
     c.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
     c.add_argument("--episodes", type=int, default=100, help="number of episodes")
     c.add_argument("--seed", type=int, default=0, help="seed of the first episode")
