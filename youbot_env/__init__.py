@@ -18,6 +18,9 @@ imported only by ``gym.make``):
 - ``YoubotPickAndPlace-v0``: nominal kinematics, random cube poses and initial error.
 - ``YoubotPickAndPlacePerturbed-v0``: the same with ``sim.perturb.PERTURBED`` (wheel slip,
   actuator lag, speed noise, a wrong believed cube pose).
+- ``YoubotPickAndPlaceHard-v0``: the perturbed task with ``sim.perturb.HARD``: a wrist camera
+  with a field of view, a range, latency, dropout and the cube hidden in the fingers, and hidden
+  state-dependent dynamics (wheel slip growing with speed, a grasp that slips).
 - ``YoubotPickAndPlaceGoal-v0``: the nominal task with a goal-conditioned Dict observation
   and a batched ``compute_reward``, for HER.
 

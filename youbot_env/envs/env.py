@@ -178,6 +178,25 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     gripper (a wrist camera's view), so a learner can correct what odometry cannot see.
     See ``youbot_env.sim.perturb`` for the models and their magnitudes.
 
+    ``YoubotPickAndPlaceHard-v0`` adds what a real wrist camera and a real youBot have, so that
+    no fixed correction of the camera's view removes the error:
+
+    - the camera sees an object only within ``camera_half_angle`` (rad) of the approach axis
+      z_e and within ``camera_range`` (m) of {e}'s origin; with ``camera_occlusion`` it does not
+      see the cube while it is grasped;
+    - its frames arrive ``camera_latency`` steps late (U{0..max} per episode) and are dropped
+      with a probability drawn U(0, ``camera_dropout``) per episode (counter-based hash noise);
+    - hidden per-episode dynamics: the wheel slip grows with the wheel speed,
+      s_i + k abs(u_i) / u_max with k ~ U(0, ``slip_gain``), and the grasp slips: the cube
+      slides in the fingers (Coulomb friction, reserve U(1, 2) x ``grasp_friction`` m/s^2)
+      when the gripper accelerates harder, so the cube sits elsewhere in the hand at the place.
+
+    The observation keeps its layout: ``cube_p``, ``cube_R`` (and ``goal_p``, ``goal_R``) hold
+    the camera frame delivered at t (captured at t - latency: the object relative to {e} then),
+    and are all zero when that frame was dropped or the object was not seen at its capture.
+    ``env.unwrapped.engine.camera_truth()`` returns the unmasked entries of now (no latency,
+    occlusion, dropout or field of view), for a privileged oracle.
+
     ## Action Space
 
     ``Box(-1, 1, (9,), float32)``, scaled inside the env (values beyond +-1 are clipped; NaN,
@@ -263,7 +282,8 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     derived from them (``EnvConfig.engine_config``) as ``env.config``.
 
     The registered ids: ``YoubotPickAndPlace-v0`` (these defaults, ``config.NOMINAL``),
-    ``YoubotPickAndPlacePerturbed-v0`` (``config.PERTURBED``: <<PERTURBED>>) and
+    ``YoubotPickAndPlacePerturbed-v0`` (``config.PERTURBED``: <<PERTURBED>>),
+    ``YoubotPickAndPlaceHard-v0`` (``config.HARD``: <<HARD>>) and
     ``YoubotPickAndPlaceGoal-v0`` (``YoubotPickAndPlaceGoalEnv``: these defaults, a Dict
     observation, a sparse reward).
 
@@ -273,6 +293,8 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
       dynamics and rewards unchanged: the settings became one ``EnvConfig`` (``config=``), and
       ``max_episode_steps`` given to the env itself caps its own limit as ``TimeLimit`` does
       (it used to replace it, so a limit above the own one truncated later than ``gym.make``'s).
+      ``YoubotPickAndPlaceHard-v0`` added (the camera and hidden-dynamics fields, all off by
+      default: the other ids' observations, rewards and episode ends are unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}  # noqa: RUF012
@@ -512,6 +534,8 @@ def _fill_docs() -> None:
     doc = doc.replace(
         "<<PERTURBED>>", ", ".join(f"``{k}={v!r}``" for k, v in settings.PERTURBED.overrides().items())
     )
+    doc = doc.replace("<<HARD>>", ", ".join(f"``{k}={v!r}``" for k, v in settings.HARD.overrides().items()
+                                            if k not in settings.PERTURBED.overrides()))  # fmt: skip
     YoubotPickAndPlaceEnv.__doc__ = doc
 
 

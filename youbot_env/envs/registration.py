@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from youbot_env.sim.config import PERTURBED
+from youbot_env.sim.config import HARD, PERTURBED
 
 ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceEnv"
 GOAL_ENTRY_POINT = "youbot_env.envs.env:YoubotPickAndPlaceGoalEnv"
@@ -12,6 +12,8 @@ VECTOR_ENTRY_POINT = "youbot_env.envs.vector_env:YoubotPickAndPlaceVectorEnv"
 
 NOMINAL_ID = "YoubotPickAndPlace-v0"
 """The nominal task (the capstone's robot and cube, unperturbed)."""
+HARD_ID = "YoubotPickAndPlaceHard-v0"
+"""The perturbed task plus a limited wrist camera and hidden state-dependent dynamics (``perturb.HARD``)."""
 
 SPECS: dict[str, dict[str, object]] = {
     NOMINAL_ID: {"entry_point": ENTRY_POINT, "kwargs": {}, "vector": True},
@@ -20,6 +22,7 @@ SPECS: dict[str, dict[str, object]] = {
         "kwargs": PERTURBED.overrides(),
         "vector": True,
     },
+    HARD_ID: {"entry_point": ENTRY_POINT, "kwargs": HARD.overrides(), "vector": True},
     "YoubotPickAndPlaceGoal-v0": {"entry_point": GOAL_ENTRY_POINT, "kwargs": {}, "vector": False},
 }
 """id -> entry point, kwargs and whether it has a native vector env (the Dict goal id has none)."""

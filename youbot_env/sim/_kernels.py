@@ -102,6 +102,13 @@ SETTINGS = np.dtype(
         ("contact_tol", _F8),  # engine.JOINT_CONTACT_TOL, rad
         ("cartesian", _F8),  # 1: the references are Cartesian motions, 0: screw motions
         ("quintic", _F8),  # 1: quintic time scaling, 0: cubic
+        ("camera", _F8),  # 1: the wrist camera is limited (_camera runs)
+        ("cam_cos", _F8),  # cos of the view cone's half-angle
+        ("cam_range", _F8, 2),  # min, max distance seen, m
+        ("occlusion", _F8),  # 1: the grasped cube is hidden
+        ("speed_slip", _F8),  # 1: the wheel slip grows with speed
+        ("grasp_slip", _F8),  # 1: the grasp slips
+        ("grasp_alpha", _F8),  # 1 - exp(-dt / perturb.GRASP_FILTER) of the velocity filter
     ]
 )
 """The settings shared by all lanes of an engine, one float64 vector."""
@@ -121,6 +128,12 @@ FLOAT_STATE = np.dtype(
         ("drop", _F8),  # height of the latest release above rest, m (NaN before any)
         ("slip", _F8, 4),  # wheel slip fractions
         ("beta", _F8),  # exp(-dt / tau) of the actuator lag
+        ("dropout", _F8),  # the episode's frame-drop probability
+        ("slip_gain", _F8),  # the episode's k of the speed-dependent slip
+        ("friction", _F8),  # the episode's grasp friction reserve, m/s^2
+        ("p_prev", _F8, 3),  # true gripper position of the last step, m ({s})
+        ("v_f", _F8, 3),  # its filtered velocity, m/s ({s})
+        ("v_rel", _F8, 3),  # the grasped cube's sliding velocity in the fingers, m/s ({e})
         ("X_d", _F8, (4, 4)),  # reference pose of the last observation's row
         ("X_d_next", _F8, (4, 4)),  # reference pose of the row after it
     ]
@@ -139,6 +152,7 @@ INT_STATE = np.dtype(
         ("released", _I8),  # 1: the cube was let go properly since its last capture
         ("contacts", _I8),  # joint-limit contacts so far
         ("event", _I8),  # cube.CubeEvent of the last step
+        ("latency", _I8),  # the episode's camera latency, steps
         ("ends", _I8, 8),  # last row of each segment (cumulative row counts)
     ]
 )
@@ -176,6 +190,7 @@ _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 _TO_UNIT = 2.0**-53
 N_NOISE = 12  # perturb.N_NOISE: 9 speed factors, then 3 chassis twist components
+DROP_COMPONENT = 32  # perturb.DROP_COMPONENT: the frame-drop uniform's hash component
 _ULP_STEPS = 8  # agents.feedforward_pi: most one-ulp corrections of the recovered integral
 
 
@@ -191,12 +206,17 @@ def _splitmix64(x):  # pragma: no cover - numba
 
 
 @_jit
+def _hash_unit(key, step, c):  # pragma: no cover - numba
+    """The uniform in (0, 1) of (key, step, component c): splitmix64, 53 bits."""
+    h = _splitmix64(key ^ _splitmix64((np.uint64(step) << np.uint64(16)) | np.uint64(c)))
+    return (np.float64(h >> np.uint64(11)) + 0.5) * _TO_UNIT
+
+
+@_jit
 def hash_uniform_lane(key, step, n, out):  # pragma: no cover - numba
-    """Out[:n] = uniforms in (0, 1) of (key, step, component c): splitmix64, 53 bits each."""
-    hi = np.uint64(step) << np.uint64(16)
+    """Out[:n] = uniforms in (0, 1) of (key, step, component c), c < n."""
     for c in range(n):
-        h = _splitmix64(key ^ _splitmix64(hi | np.uint64(c)))
-        out[c] = (np.float64(h >> np.uint64(11)) + 0.5) * _TO_UNIT
+        out[c] = _hash_unit(key, step, c)
 
 
 @_jit
@@ -378,6 +398,79 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cov
 
 
 @_jit
+def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
+    """The camera frame delivered now into ob's cube and goal blocks (``perturb``'s camera model).
+
+    The frame captured now (each object's 9 entries as ``_put_seen`` wrote them, or zeros when it
+    lies outside the view cone or the range, or is the grasped cube with occlusion on) goes into
+    slot t mod C of the lane's ring cam[n] (C, 18); the frame delivered is the one captured
+    ``latency`` steps ago (zeros before the episode has one), zeros when dropped. Nothing
+    without camera limits.
+    """
+    if cfg[CFG.camera] == 0.0:
+        return
+    t = s[IS.steps]
+    C = cam.shape[1]
+    slot = t % C
+    for o in range(2):
+        at_p, at_R = _SEEN_BLOCKS[o]
+        x, y, z = ob[at_p], ob[at_p + 1], ob[at_p + 2]
+        d = np.sqrt(x * x + y * y + z * z)
+        seen = z >= d * cfg[CFG.cam_cos] and cfg[CFG.cam_range] <= d <= cfg[CFG.cam_range + 1]
+        if o == 0 and cfg[CFG.occlusion] > 0.0 and s[IS.grasped] != 0:
+            seen = False
+        for k in range(9):
+            cam[n, slot, 9 * o + k] = (ob[at_p + k] if k < 3 else ob[at_R + k - 3]) if seen else 0.0
+    lag = s[IS.latency]
+    late = t < lag or (fs[FS.dropout] > 0.0 and _hash_unit(key, t, DROP_COMPONENT) < fs[FS.dropout])
+    src = (t - lag) % C
+    for o in range(2):
+        at_p, at_R = _SEEN_BLOCKS[o]
+        for k in range(9):
+            v = 0.0 if late else cam[n, src, 9 * o + k]
+            if k < 3:
+                ob[at_p + k] = v
+            else:
+                ob[at_R + k - 3] = v
+
+
+@_jit
+def _grasp_slip(fs, s, cfg, dt, T_se, T_ec, fresh):  # pragma: no cover - numba
+    """The grasped cube slides in the fingers when the gripper accelerates beyond the friction reserve.
+
+    a = the rate of the gripper's filtered true velocity ({s}, ``perturb.GRASP_FILTER``), taken
+    into {e} with its y entry (the closing axis, where the fingers push) removed. Coulomb friction
+    with reserve mu = fs[FS.friction]: the sliding velocity w = v_rel - a dt stops (stiction) if
+    |w| <= mu dt, else keeps w (1 - mu dt / |w|); the cube's centre in {e} (T_ec) moves by v_rel dt.
+    ``fresh`` (a reset) starts the filter from rest. Nothing with a rigid grasp.
+    """
+    if cfg[CFG.grasp_slip] == 0.0:
+        return
+    v_f, v_rel = fs[FS.v_f : FS.v_f + 3], fs[FS.v_rel : FS.v_rel + 3]
+    alpha = cfg[CFG.grasp_alpha]
+    a0 = a2 = 0.0
+    for i in range(3):
+        v = 0.0 if fresh else (T_se[i, 3] - fs[FS.p_prev + i]) / dt
+        dv = alpha * (v - v_f[i])
+        v_f[i] = v_f[i] + dv
+        fs[FS.p_prev + i] = T_se[i, 3]
+        a = dv / dt
+        a0 += T_se[i, 0] * a  # R^T a: the rate in {e}
+        a2 += T_se[i, 2] * a
+    if s[IS.grasped] == 0 or fresh:
+        for i in range(3):
+            v_rel[i] = 0.0
+        return
+    w0, w2 = v_rel[0] - a0 * dt, v_rel[2] - a2 * dt
+    w = np.sqrt(w0 * w0 + w2 * w2)
+    mu = fs[FS.friction] * dt
+    keep = 0.0 if w <= mu else 1.0 - mu / w
+    v_rel[0], v_rel[2] = w0 * keep, w2 * keep
+    T_ec[0, 3] += v_rel[0] * dt
+    T_ec[2, 3] += v_rel[2] * dt
+
+
+@_jit
 def _put_row(ob, obs, n):  # pragma: no cover - numba
     """Obs[n] = ob, rounded to obs's dtype as ``astype`` rounds."""
     for k in range(OBS.size):
@@ -462,7 +555,7 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
     Updates the configurations, the actual speeds and the step counter in fs, s. q: the chunk's
     views (q_true, q_bel, u_act, slip) of fs; w: scratch vectors (normals, uniforms, u, qf, qb, inc).
     """
-    q_true, q_bel, u_act, slip = q
+    q_true, q_bel, u_act, slip, eff = q
     normals, uniforms, u, qf, qb, inc = w
     dt = st[SET.dt]
     noisy = cfg[CFG.noise] > 0.0
@@ -480,7 +573,11 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
             qf[k] = qb[k]
     else:  # the floor sees slipped, noisy wheels; the odometry integrates the encoders
         noisy = noisy and cfg[CFG.chassis_noise] > 0.0
-        ground_lane(u, slip, dt, cfg[CFG.chassis_noise], normals, noisy, H0, cfg[CFG.inv_lw], inc)
+        for c in range(4):  # slip grows with speed: s_i + k |u_i| / u_max (k = 0 without it)
+            eff[c] = (
+                slip[c] + fs[FS.slip_gain] * abs(u[c]) / limit[c] if cfg[CFG.speed_slip] > 0.0 else slip[c]
+            )
+        ground_lane(u, eff, dt, cfg[CFG.chassis_noise], normals, noisy, H0, cfg[CFG.inv_lw], inc)
         odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):
         q_true[k] = qf[k] if k < 3 else qb[k]
@@ -589,7 +686,7 @@ from a zero integral, stored); the observation of the stored state (nothing chan
 
 @_jit
 def step_span(
-    lanes, mode, a, ucmd_in, f, it, key, wp, tw, cfg, obs, xerr, terms, flags, counts, event, i0, i1
+    lanes, mode, a, ucmd_in, f, it, key, wp, tw, cfg, cam, obs, xerr, terms, flags, counts, event, i0, i1
 ):  # pragma: no cover
     """Advance (``STEP``) or observe (``RESET``, ``OBSERVE``) lanes[p], i0 <= p < i1, as named steps.
 
@@ -608,6 +705,7 @@ def step_span(
         wp: (N, 9, 4, 4) reference waypoints.
         tw: (N, 8, 6) reference segment twists.
         cfg: (CFG.size,) settings.
+        cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``; unused without it).
         obs: (k, OBS.size) observations out, float64 or float32 (rounded as astype rounds).
         xerr: (2, k, 6) believed and true X_err out.
         terms: (7, N) reward, then the six dense terms, out.
@@ -623,7 +721,7 @@ def step_span(
     vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
     ob, W, V = np.zeros(OBS.size), np.zeros((9, 4, 4)), np.zeros((8, 6))
     q_true, q_bel = fs[FS.q_true : FS.q_true + 12], fs[FS.q_bel : FS.q_bel + 12]
-    q = (q_true, q_bel, fs[FS.u : FS.u + 9], fs[FS.slip : FS.slip + 4])  # _move's views
+    q = (q_true, q_bel, fs[FS.u : FS.u + 9], fs[FS.slip : FS.slip + 4], np.zeros(4))  # _move's views
     th_true, th_bel = fs[FS.q_true + 3 : FS.q_true + 8], fs[FS.q_bel + 3 : FS.q_bel + 8]
     goal = fs[FS.goal : FS.goal + 3]
     T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
@@ -655,6 +753,8 @@ def step_span(
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
         arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
         _ee_from_arm(q_true, geo, T0e, T_se, A, B)
+        if mode != OBSERVE:
+            _grasp_slip(fs, s, cfg, dt, T_se, T_ec, mode == RESET)
         if mode == STEP:
             ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
         if exact:  # entry by entry: an array assignment compiles numba's shape-error path
@@ -686,6 +786,7 @@ def step_span(
             for k in range(7):
                 terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
+        _camera(fs, s, key[n], cfg, ob, cam, n)
         _put_row(ob, obs, p)
         _store_lane(fs, s, m44, f, it, n)
 

@@ -284,6 +284,25 @@ class EnvConfig:
     speed_noise: float = _setting(0.0, "-", "std of the per-step multiplicative speed noise")
     cube_position_error: float = _setting(0.0, "m", "std of the believed-vs-true cube start x and y")
     cube_yaw_error: float = _setting(0.0, "rad", "std of the believed-vs-true cube start yaw")
+    slip_gain: float = _setting(
+        0.0, "-", "largest k of the wheel slip that grows with speed, s_i + k abs(u_i) / u_max (``perturb``)"
+    )
+    grasp_friction: float = _setting(
+        0.0, "m/s^2", "grasp friction reserve, drawn U(1, 2) x this; the cube slides beyond it; 0: rigid"
+    )
+    camera_half_angle: float = _setting(
+        _PI, "rad", "half-angle of the wrist camera's view cone about z_e, in (0, pi]; pi: no limit"
+    )
+    camera_range: tuple[float, float] = _setting(
+        (0.0, _INF), "m", "(min, max) distance from {e} at which the camera sees an object"
+    )
+    camera_occlusion: bool = _setting(False, "-", "the camera does not see the cube while it is grasped")
+    camera_latency: int = _setting(
+        0, "steps", "largest camera latency, drawn U{0..this} per episode; <= ``perturb.CAMERA_LATENCY_CAP``"
+    )
+    camera_dropout: float = _setting(
+        0.0, "-", "largest frame-drop probability, drawn U(0, this) per episode, in [0, 1]"
+    )
     max_episode_steps: int | None = _setting(
         None, "steps", "cap on the step limit, as Gymnasium's ``TimeLimit`` (see Episode End); None: none"
     )
@@ -375,7 +394,7 @@ class EnvConfig:
 
     @property
     def perturbation(self) -> perturb.Perturbation:
-        """The perturbation magnitudes of the six perturbation fields."""
+        """The perturbation magnitudes: the fields of ``perturb.Perturbation``."""
         return perturb.Perturbation(**{name: getattr(self, name) for name in _PERTURBATION_FIELDS})
 
     @property
@@ -496,6 +515,8 @@ NOMINAL = EnvConfig()
 """The settings of ``YoubotPickAndPlace-v0``: the defaults."""
 PERTURBED = EnvConfig(**asdict(perturb.PERTURBED))
 """The settings of ``YoubotPickAndPlacePerturbed-v0``: the defaults with ``perturb.PERTURBED``."""
+HARD = EnvConfig(**asdict(perturb.HARD))
+"""The settings of ``YoubotPickAndPlaceHard-v0``: the defaults with ``perturb.HARD``."""
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]], indent: str = "    ") -> str:
@@ -530,6 +551,7 @@ __all__ = [
     "DEFAULT_KI",
     "DEFAULT_KP",
     "FIELD_NAMES",
+    "HARD",
     "MAX_RENDER_SIZE",
     "MAX_STEPS",
     "MIN_RENDER_SIZE",

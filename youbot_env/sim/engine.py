@@ -414,6 +414,13 @@ def _pack_config(cfg: EngineConfig) -> Array:
         contact_tol=JOINT_CONTACT_TOL,
         cartesian=float(_TRAJECTORY["method"] == "cartesian"),
         quintic=float(_TRAJECTORY["time_scaling"] == "quintic"),
+        camera=float(p.camera),
+        cam_cos=np.cos(p.camera_half_angle),
+        cam_range=p.camera_range,
+        occlusion=float(p.camera_occlusion),
+        speed_slip=float(p.slip_gain > 0.0),
+        grasp_slip=float(p.grasp_friction > 0.0),
+        grasp_alpha=-np.expm1(-DT / perturb.GRASP_FILTER),
     )
 
 
@@ -465,6 +472,8 @@ class Engine(PolicySettings):
         self._key = np.zeros(n, dtype=np.uint64)
         self._wp = np.broadcast_to(np.eye(4), (n, 9, 4, 4)).copy()  # plan: waypoints
         self._twists = np.zeros((n, 8, 6))  # plan: segment twists
+        # each lane's ring of its last latency + 1 camera frames (cube, goal: 9 entries each)
+        self._cam = np.zeros((n, self.config.perturbation.camera_latency + 1, 18))
         self._out: tuple[Any, ...] | None = None  # the buffers of step(reuse_outputs=True), made on first use
         self._action_dim = self.config.action_dim
         self._twist = self.config.control_mode == "twist"
@@ -670,6 +679,10 @@ class Engine(PolicySettings):
         f["drop"][idx] = np.nan
         f["slip"][idx] = [d.slip for d in p.draws]
         f["beta"][idx] = [d.lag_beta for d in p.draws]
+        f["dropout"][idx] = [d.dropout for d in p.draws]
+        f["slip_gain"][idx] = [d.slip_gain for d in p.draws]
+        f["friction"][idx] = [d.friction for d in p.draws]
+        it["latency"][idx] = [d.latency for d in p.draws]
         it["rows"][idx] = 1 + p.plan.ends[:, -1]
         it["max_steps"][idx] = p.max_steps
         it["ends"][idx] = p.plan.ends
@@ -740,7 +753,7 @@ class Engine(PolicySettings):
         ucmd = self._ucmd
         if self._twist:
             K.run_chunks(EK.twist_span, n, a, self._f, self._cfg, ucmd)
-        state = (self._f, self._i, self._key, self._wp, self._twists, self._cfg)
+        state = (self._f, self._i, self._key, self._wp, self._twists, self._cfg, self._cam)
         K.run_chunks(EK.step_span, n, self._every_lane, EK.STEP, a, ucmd, *state, *out)
         if self._unmarked:
             self._unmarked = False
@@ -785,7 +798,7 @@ class Engine(PolicySettings):
         obs = np.empty((k, OBS_DIM), dtype=self.obs_dtype)
         xerr = np.empty((2, k, 6))
         lanes = np.ascontiguousarray(idx, dtype=np.int64)
-        state = (self._f, self._i, self._key, self._wp, self._twists, self._cfg)
+        state = (self._f, self._i, self._key, self._wp, self._twists, self._cfg, self._cam)
         mode = EK.RESET if measure else EK.OBSERVE
         K.run_chunks(EK.step_span, k, lanes, mode, *self._no_step, *state, obs, xerr, *self._no_step_out)
         return obs, xerr
@@ -800,6 +813,32 @@ class Engine(PolicySettings):
         return self._observe(self._lane_indices(lanes), measure=False)[0]
 
     # ---- views for wrappers -----------------------------------------------------------
+
+    def camera_truth(
+        self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_] | None = None
+    ) -> Array:
+        """(k, 18) what an ideal wrist camera sees now: the ``cube_p`` to ``goal_R`` entries.
+
+        The true cube and goal relative to the TRUE gripper {e} at the current state, with no
+        field of view, range, occlusion, latency or dropout: the observation's entries of an env
+        without camera limits (equal to rounding), for a privileged oracle policy. Positions in m,
+        then the x and y axes, all in {e}; the order of ``OBS_INDEX`` from ``cube_p`` on.
+
+        Args:
+            lanes: lane indices or an (N,) bool mask; None: every lane.
+
+        Returns:
+            (k, 18): ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` (m, then unit axes), lane by lane.
+
+        Raises:
+            TypeError, ValueError: as ``observe``.
+        """
+        idx = np.arange(self.n) if lanes is None else self._lane_indices(lanes)
+        T_es = se3.trans_inv(ee_pose(self._fs["q_true"][idx]))
+        out = []
+        for T in (T_es @ self._fs["T_sc"][idx], T_es @ self._fs["T_sg"][idx]):
+            out += [T[:, :3, 3], T[:, :3, 0], T[:, :3, 1]]
+        return np.concatenate(out, axis=1)
 
     def achieved_goal(self) -> Array:
         """(N, 5) goal vectors of the true cube poses (``rewards.goal_vector``)."""

@@ -49,6 +49,31 @@ cube_yaw_error     The same for the start yaw, N(0, cube_yaw_error) rad (3 deg).
 (0.05)
 ================== =========================================================================
 
+``HARD`` (``YoubotPickAndPlaceHard-v0``) adds a limited wrist camera and hidden dynamics that
+depend on the state. Their per-episode parameters come from the hash at step ``EPISODE_STEP``
+(:func:`episode_difficulty`), not from the lane's generator, so the other ids draw what they did.
+
+================== =========================================================================
+Difficulty         Model
+================== =========================================================================
+slip_gain          The wheel slip grows with speed: s_i + k abs(u_i) / u_max_i, k ~ U(0,
+                   slip_gain) per episode, so odometry drifts most on the fast carry.
+grasp_friction     The cube slides in the fingers when the gripper accelerates beyond what
+                   friction holds: a Coulomb law in {e}'s x-z plane (the pads' plane) on the
+                   rate of the low-pass filtered (``GRASP_FILTER``) true gripper velocity,
+                   reserve ~ U(1, 2) x grasp_friction m/s^2 per episode (0: a rigid grasp).
+camera_half_angle  An object is seen only within this angle of the approach axis z_e (rad)
+camera_range       and at a distance from {e}'s origin within (min, max) m (a lens's
+                   minimum focus distance: the cube in the last centimetres of the descent).
+camera_occlusion   The grasped cube is hidden by the fingers.
+camera_latency     Frames arrive L ~ U{0, ..., camera_latency} steps late (per episode).
+camera_dropout     A frame is dropped with probability p ~ U(0, camera_dropout) (per
+                   episode), by the hash uniform of component ``DROP_COMPONENT``.
+================== =========================================================================
+
+A frame not seen or dropped reads as all zeros in the observation's ``cube_*`` / ``goal_*``
+entries (``Engine.camera_truth`` gives the unmasked ones).
+
 Together these leave the PI baseline, which trusts odometry and the believed cube, a success
 rate of about 57 % (170 of seeds 0-299; most failures close on nothing, a few place the cube
 out of tolerance), while every error stays within what the observation's wrist-camera entries
@@ -76,6 +101,19 @@ U64 = NDArray[np.uint64]
 
 N_NOISE: int = N_CONTROLS + 3
 """Normal draws per lane and step: 9 speed-noise factors, then 3 chassis-twist components."""
+CAMERA_LATENCY_CAP: int = 50
+"""Largest ``camera_latency``, steps (0.5 s): the engine keeps this many past camera frames at most."""
+DROP_COMPONENT: int = 32
+"""Hash component of the per-step frame-drop uniform (the noise normals use components 0-11)."""
+EPISODE_STEP: int = -1
+"""Hash step index of the per-episode difficulty draws (:func:`episode_difficulty`): no step uses it."""
+GRASP_FILTER: float = 0.1
+"""Time constant of the low-pass filter on the gripper velocity whose rate drives the grasp slip, s.
+
+The finger pads' compliance: it keeps the step-to-step chassis noise (a velocity jitter of
+``chassis_noise`` m/s, ~0.7 m/s^2 as a raw difference) from reading as acceleration.
+"""
+_PI, _INF = float(np.pi), float("inf")
 
 
 @dataclass(frozen=True)
@@ -97,23 +135,69 @@ class Perturbation:
     speed_noise: float = 0.0
     cube_position_error: float = 0.0
     cube_yaw_error: float = 0.0
+    slip_gain: float = 0.0
+    grasp_friction: float = 0.0
+    camera_half_angle: float = _PI
+    camera_range: tuple[float, float] = (0.0, _INF)
+    camera_occlusion: bool = False
+    camera_latency: int = 0
+    camera_dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, checks.number(getattr(self, f.name), f.name, low=0.0))
-        if self.wheel_slip >= 1.0:
-            raise ValueError(f"wheel_slip must be a finite number in [0, 1), got {self.wheel_slip!r}")
+        put = object.__setattr__
+        for name in _MAGNITUDES:
+            put(self, name, checks.number(getattr(self, name), name, low=0.0))
+        if self.wheel_slip + self.slip_gain >= 1.0:
+            raise ValueError(
+                f"wheel_slip + slip_gain must be < 1 (a wheel slipping fully), got {self.wheel_slip!r} "
+                f"+ {self.slip_gain!r}"
+            )
+        put(self, "camera_half_angle", checks.number(self.camera_half_angle, "camera_half_angle", low=0.0,
+                                                     high=_PI, open_low=True))  # fmt: skip
+        lo, hi = (float(v) for v in np.asarray(self.camera_range, dtype=np.float64).reshape(2))
+        if not (0.0 <= lo <= hi) or np.isnan(hi):
+            raise ValueError(f"camera_range must be (min, max) m with 0 <= min <= max (max may be inf), "
+                             f"got {self.camera_range!r}")  # fmt: skip
+        put(self, "camera_range", (lo, hi))
+        if not isinstance(self.camera_occlusion, (bool, np.bool_)):
+            raise TypeError(f"camera_occlusion must be a bool, got {self.camera_occlusion!r}")
+        put(self, "camera_occlusion", bool(self.camera_occlusion))
+        put(self, "camera_latency", checks.integer(self.camera_latency, "camera_latency", low=0,
+                                                   high=CAMERA_LATENCY_CAP))  # fmt: skip
+        put(self, "camera_dropout", checks.number(self.camera_dropout, "camera_dropout", low=0.0, high=1.0))
+
+    @property
+    def camera(self) -> bool:
+        """True when the wrist camera is limited (field of view, range, occlusion, latency or dropout)."""
+        return (
+            self.camera_half_angle < _PI
+            or self.camera_range != (0.0, _INF)
+            or self.camera_occlusion
+            or self.camera_latency > 0
+            or self.camera_dropout > 0.0
+        )
 
     @property
     def odometry_exact(self) -> bool:
         """True when the odometry equals the true chassis pose (no slip, no chassis noise)."""
-        return self.wheel_slip == 0.0 and self.chassis_noise == 0.0
+        return self.wheel_slip == 0.0 and self.chassis_noise == 0.0 and self.slip_gain == 0.0
 
     @property
     def per_step_noise(self) -> bool:
         """True when any per-step noise is drawn."""
         return self.chassis_noise > 0.0 or self.speed_noise > 0.0
 
+
+_MAGNITUDES = (
+    "wheel_slip",
+    "chassis_noise",
+    "actuator_lag",
+    "speed_noise",
+    "cube_position_error",
+    "cube_yaw_error",
+    "slip_gain",
+    "grasp_friction",
+)
 
 NOMINAL = Perturbation()
 """No perturbation: the capstone's ideal kinematic youBot."""
@@ -128,6 +212,19 @@ PERTURBED = Perturbation(
 )
 """The magnitudes of ``YoubotPickAndPlacePerturbed-v0`` (see the module table for why)."""
 
+HARD = Perturbation(
+    **{f.name: getattr(PERTURBED, f.name) for f in fields(PERTURBED) if f.name in _MAGNITUDES[:6]},
+    slip_gain=0.1,
+    grasp_friction=0.3,
+    camera_half_angle=float(np.radians(35.0)),
+    camera_range=(0.1, 1.0),
+    camera_occlusion=True,
+    camera_latency=20,
+    camera_dropout=0.5,
+)
+"""The magnitudes of ``YoubotPickAndPlaceHard-v0``: ``PERTURBED`` plus the camera's limits and the
+hidden state-dependent dynamics (see the module table); the one place to tune them."""
+
 
 @dataclass(frozen=True)
 class EpisodeDraw:
@@ -138,12 +235,20 @@ class EpisodeDraw:
         lag_beta: exp(-dt / tau) of the first-order speed lag, 0 without lag.
         cube_offset: (3,) true minus believed cube start (x, y, theta), m, m, rad.
         noise_key: the integer key of the lane's per-step noise.
+        latency: the camera's latency, steps (:func:`episode_difficulty`).
+        dropout: the camera's frame-drop probability.
+        slip_gain: k of the speed-dependent wheel slip.
+        friction: the grasp's friction reserve, m/s^2 (0: a rigid grasp).
     """
 
     slip: Array
     lag_beta: float
     cube_offset: Array
     noise_key: int
+    latency: int = 0
+    dropout: float = 0.0
+    slip_gain: float = 0.0
+    friction: float = 0.0
 
 
 def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) -> EpisodeDraw:
@@ -166,9 +271,29 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
         [p.cube_position_error, p.cube_position_error, p.cube_yaw_error]
     )
     key = int(rng.integers(0, 2**63, dtype=np.int64))
-    return EpisodeDraw(
-        slip=slip, lag_beta=float(np.exp(-dt / tau)) if tau > 0.0 else 0.0, cube_offset=offset, noise_key=key
-    )
+    beta = float(np.exp(-dt / tau)) if tau > 0.0 else 0.0
+    hard = episode_difficulty(p, key) if p.camera or p.slip_gain or p.grasp_friction else {}
+    return EpisodeDraw(slip=slip, lag_beta=beta, cube_offset=offset, noise_key=key, **hard)
+
+
+def episode_difficulty(p: Perturbation, key: int) -> dict[str, Any]:
+    """The per-episode camera and hidden-dynamics parameters of the episode whose noise key is ``key``.
+
+    Drawn from the counter-based hash at step ``EPISODE_STEP`` (components 0-3), not from the
+    lane's generator, so that the ids without these difficulties draw exactly what they drew
+    before them: latency ~ U{0, ..., camera_latency} steps, dropout ~ U(0, camera_dropout),
+    slip_gain ~ U(0, slip_gain), friction ~ U(grasp_friction, 2 grasp_friction) m/s^2.
+
+    Returns:
+        {"latency", "dropout", "slip_gain", "friction"}, ``EpisodeDraw``'s fields.
+    """
+    u = hash_uniform(np.array([key], dtype=np.uint64), np.array([EPISODE_STEP]), 4)[0]
+    return {
+        "latency": min(int(u[0] * (p.camera_latency + 1)), p.camera_latency),
+        "dropout": float(u[1] * p.camera_dropout),
+        "slip_gain": float(u[2] * p.slip_gain),
+        "friction": float(p.grasp_friction * (1.0 + u[3])),
+    }
 
 
 def _kernels() -> Any:
@@ -301,12 +426,18 @@ def ground_increments(
 
 
 __all__ = [
+    "CAMERA_LATENCY_CAP",
+    "DROP_COMPONENT",
+    "EPISODE_STEP",
+    "GRASP_FILTER",
+    "HARD",
     "NOMINAL",
     "N_NOISE",
     "PERTURBED",
     "EpisodeDraw",
     "Perturbation",
     "actuate",
+    "episode_difficulty",
     "ground_increments",
     "hash_normal",
     "hash_uniform",
