@@ -16,15 +16,16 @@ from youbot_env.sim.engine import OBS_INDEX as IX
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 
 
-@pytest.mark.parametrize("other", [CameraMemoryPIPolicy, OraclePIPolicy])
-def test_equals_the_camera_policy_while_every_frame_arrives(other: type) -> None:
-    # The perturbed id's camera is the truth, every frame: memory (latency 0) and oracle add nothing.
+@pytest.mark.parametrize("other, atol", [(CameraMemoryPIPolicy, 0.0), (OraclePIPolicy, 1e-12)])
+def test_equals_the_camera_policy_while_every_frame_arrives(other: type, atol: float) -> None:
+    # The perturbed id's camera is the truth, every frame: memory (latency 0) adds nothing, bit for
+    # bit; the oracle's camera_truth is the same frames computed apart (equal to rounding).
     envs = make_lanes(PERTURBED, {"max_episode_steps": 80, "obs_dtype": "float64"}, 3)
     camera, policy = CameraPIPolicy(envs), other(envs)
     obs, _ = envs.reset(seed=1000)
     for _ in range(200):  # over resets (80-step episodes)
         want = camera.predict(obs)[0]
-        np.testing.assert_array_equal(policy.predict(obs)[0], want)
+        np.testing.assert_allclose(policy.predict(obs)[0], want, rtol=0.0, atol=atol)
         obs = envs.step(want)[0]
     envs.close()
 
