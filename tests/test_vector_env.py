@@ -15,7 +15,7 @@ from youbot_env.sim import _kernels as EK
 from youbot_env.sim.engine import OBS_DIM
 
 SEED = 20240613  # tests/conftest.py SEED
-IDS = ("YoubotPickAndPlace-v0", "YoubotPickAndPlacePerturbed-v0")
+IDS = ("YoubotPickAndPlace-v0", "YoubotPickAndPlacePerturbed-v0", "YoubotPickAndPlaceHard-v0")
 
 
 def _make_vec(env_id: str, n: int, **kwargs) -> YoubotPickAndPlaceVectorEnv:
