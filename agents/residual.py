@@ -75,11 +75,11 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
-from youbot_env.core.se3 import _log6, _trans_inv
+from youbot_env.core.se3 import log6, trans_inv
 from youbot_env.core.task import Task, cube_pose
 from youbot_env.sim.engine import OBS_DIM, OBS_INDEX
 
-from .feedforward_pi import FeedforwardPIPolicy, _batch
+from .feedforward_pi import FeedforwardPIPolicy
 
 Array = NDArray[np.float64]
 ResidualSpace = Literal["speeds", "twist"]
@@ -127,7 +127,7 @@ def x_err(obs: NDArray[Any]) -> Array:
     return np.concatenate([o[:, _IX["X_err_w"]], o[:, _IX["X_err_v"]]], axis=1)
 
 
-def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
+def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: bool = True) -> Array:
     """The gripper's error twist against the reference re-anchored on the camera's view.
 
     See the module docstring for the three phases.
@@ -136,6 +136,8 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
         obs: (n, 86) flat observations (``engine.OBS_FIELDS``).
         T_sc_believed: (n, 4, 4) the believed cube start the reference was planned for, {s}.
         T_sg: (n, 4, 4) the cube goal, {s}.
+        check: validate the inputs; False on the wrappers' per-step path, whose observations
+            come from the engine and frames from ``believed_frames``.
 
     Returns:
         (n, 6) twist (omega; v) in the true gripper frame {e}, rad and m, float64.
@@ -145,17 +147,13 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
         ValueError: observations that are not (n, 86) finite numbers, frames that are not
             (n, 4, 4) (or (4, 4)) elements of SE(3) within 1e-6.
     """
-    o = _batch(np.atleast_2d(obs), "obs", OBS_DIM)
-    T_sc_believed = checks.transform(T_sc_believed, "T_sc_believed")
-    T_sg = checks.transform(T_sg, "T_sg")
-    for name, T in (("T_sc_believed", T_sc_believed), ("T_sg", T_sg)):
-        if T.ndim > 3 or (T.ndim == 3 and len(T) not in (1, len(o))):
-            raise ValueError(f"{name} must have shape ({len(o)}, 4, 4) or (4, 4), got {T.shape}")
-    return _task_error(o, T_sc_believed, T_sg)
-
-
-def _task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
-    """``task_error`` of checked inputs (the wrappers' per-step path)."""
+    if check:
+        o = checks.rows(np.atleast_2d(obs), "obs", OBS_DIM)
+        T_sc_believed = checks.transform(T_sc_believed, "T_sc_believed")
+        T_sg = checks.transform(T_sg, "T_sg")
+        for name, T in (("T_sc_believed", T_sc_believed), ("T_sg", T_sg)):
+            if T.ndim > 3 or (T.ndim == 3 and len(T) not in (1, len(o))):
+                raise ValueError(f"{name} must have shape ({len(o)}, 4, 4) or (4, 4), got {T.shape}")
     o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
     n = o.shape[0]
     T_sc_believed, T_sg = np.broadcast_to(T_sc_believed, (n, 4, 4)), np.broadcast_to(T_sg, (n, 4, 4))
@@ -169,7 +167,7 @@ def _task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array) -> Array:
             E[lanes] = _reanchored(o[lanes], T_sc_believed[lanes], T_sg[lanes], place)
     active = ~released
     if active.any():
-        err[active] = _log6(E[active])
+        err[active] = log6(E[active], check=False)
     return err
 
 
@@ -178,9 +176,9 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
     X_d = _pose(o, _IX["X_d_R"], _IX["X_d_p"])
     if not place:
-        return T_ec @ _trans_inv(T_sc_believed) @ X_d
+        return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
     T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
-    return T_eg @ _trans_inv(T_sg) @ X_d @ _trans_inv(T_ec @ _T_CE_GRASP)
+    return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
 def observation_features(obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array) -> NDArray[np.float32]:
@@ -393,7 +391,7 @@ class ResidualPI(
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
         self.pi_action = self.mixer.observe(obs[None])[0]
-        err = _task_error(obs[None], *self._frames)
+        err = task_error(obs[None], *self._frames, check=False)
         self.task_error = err[0]
         return observation_features(obs[None], self.pi_action[None], err)[0]
 

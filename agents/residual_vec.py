@@ -34,20 +34,21 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from youbot_env.core import validate as checks
+from youbot_env.envs.registration import DEFAULT_ID
 from youbot_env.envs.sb3 import YoubotSB3VecEnv
 from youbot_env.sim.engine import Engine
 
-from .feedforward_pi import FeedforwardPIPolicy, _batch
+from .feedforward_pi import FeedforwardPIPolicy
 from .residual import (
     DEFAULT_RESIDUAL_SCALE,
     Mixer,
     ResidualReward,
     ResidualSpace,
-    _task_error,
     agent_space,
     believed_frames,
     check_residual_args,
     observation_features,
+    task_error,
     task_reward,
     task_weight_of,
 )
@@ -66,7 +67,7 @@ def lane_features(
         mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
     """
     a = mixer.observe(obs)
-    err = _task_error(obs, *frames)
+    err = task_error(obs, *frames, check=False)
     return observation_features(obs, a, err), a, err
 
 
@@ -75,7 +76,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     Args:
         num_envs: N >= 1.
-        env_id: ``YoubotPickAndPlace-v0`` or ``YoubotPickAndPlacePerturbed-v0``.
+        env_id: a flat-observation id with a vector env; default ``registration.DEFAULT_ID``.
         residual_scale: see ``agents.ResidualPI``.
         space: ``"speeds"`` or ``"twist"``; None: the env's ``control_mode``.
         reward: ``"task"`` or ``"env"`` (see ``agents.ResidualPI``).
@@ -90,7 +91,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def __init__(
         self,
         num_envs: int = 1,
-        env_id: str = "YoubotPickAndPlacePerturbed-v0",
+        env_id: str = DEFAULT_ID,
         residual_scale: float = DEFAULT_RESIDUAL_SCALE,
         space: ResidualSpace | None = None,
         reward: ResidualReward = "task",
@@ -136,7 +137,7 @@ class ResidualVecEnv(VecEnvWrapper):
         a = np.asarray(actions)
         if a.size != self.num_envs * d:
             raise ValueError(f"actions must have shape ({self.num_envs}, {d}), got {a.shape}")
-        a = _batch(a.reshape(self.num_envs, d), "actions", d).astype(np.float64, copy=False)
+        a = checks.rows(a.reshape(self.num_envs, d), "actions", d).astype(np.float64, copy=False)
         self.venv.step_async(self.mixer.env_action(self.pi_action, a))
 
     def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
@@ -233,7 +234,7 @@ class ResidualAgent:
         n = self.engine.n
         if obs.ndim != 2 or obs.shape[0] != n:
             raise ValueError(f"observation must have shape ({n}, D), one row per lane, got {obs.shape}")
-        _batch(obs, "observation", obs.shape[1])
+        checks.rows(obs, "observation", obs.shape[1])
         start = (
             np.ones(n, dtype=bool)
             if episode_start is None

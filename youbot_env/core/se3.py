@@ -7,7 +7,8 @@ hot loop; the tests hold them to ``modern_robotics`` over random inputs. The mat
 kernels of :mod:`youbot_env.core._kernels` (``*_lane``); these wrappers validate their input once
 for the whole batch (real finite numbers of the right shape; poses in SE(3) and rotations in SO(3)
 within ``validate.POSE_TOL`` = 1e-6, see ``validate.transform``) and reshape to ``(N, ...)`` lanes.
-The ``_``-prefixed twins skip the checks, for callers whose inputs are already checked.
+``trans_inv``, ``log3`` and ``log6`` take ``check=False`` to skip the checks, for callers whose
+inputs are already checked (the SE(3) check costs several times the math it guards).
 
 Raises (every function):
     TypeError: an input that is not real numbers (None, strings, bools, objects).
@@ -40,21 +41,17 @@ def hat3(w: Array) -> Array:
     return K.shaped(out, batch)
 
 
-def trans_inv(T: Array) -> Array:
+def trans_inv(T: Array, *, check: bool = True) -> Array:
     """Inverse of a rigid transform: (R, p)^-1 = (R^T, -R^T p).
 
     Args:
         T: (..., 4, 4) pose in SE(3) (within 1e-6).
+        check: validate ``T``; False for a float64 ``T`` already known to be a pose.
 
     Returns:
         (..., 4, 4) inverse pose.
     """
-    return _trans_inv(checks.transform(T, "T"))
-
-
-def _trans_inv(T: Array) -> Array:
-    """``trans_inv`` without the checks."""
-    a, batch = K.lanes(T, (4, 4), "T")
+    a, batch = K.lanes(checks.transform(T, "T") if check else T, (4, 4), "T")
     out = np.empty(a.shape)
     K.trans_inv_all(a, out)
     return K.shaped(out, batch)
@@ -91,7 +88,7 @@ def exp6(V: Array) -> Array:
     return K.shaped(out, batch)
 
 
-def log3(R: Array) -> Array:
+def log3(R: Array, *, check: bool = True) -> Array:
     """Exponential coordinates of a rotation, omega_hat * theta with theta in [0, pi] (MR 3.2.3.3).
 
     Near theta = pi (sin theta < 1e-4) the axis comes from the largest diagonal of
@@ -99,40 +96,39 @@ def log3(R: Array) -> Array:
 
     Args:
         R: (..., 3, 3) rotation matrix in SO(3) (within 1e-6).
+        check: validate ``R``; False for a float64 ``R`` already known to be a rotation.
 
     Returns:
         (..., 3) rotation vector.
     """
-    return _log3(checks.rotation(R, "R"))
-
-
-def _log3(R: Array) -> Array:
-    """``log3`` without the checks."""
-    a, batch = K.lanes(R, (3, 3), "R")
+    a, batch = K.lanes(checks.rotation(R, "R") if check else R, (3, 3), "R")
     out = np.empty((a.shape[0], 3))
     K.log3_all(a, out)
     return K.shaped(out, batch)
 
 
-def log6(T: Array) -> Array:
+def log6(T: Array, *, check: bool = True) -> Array:
     """Exponential coordinates of a pose, the twist V with e^[V] = T (MR eq. 3.91-3.92).
 
     Args:
         T: (..., 4, 4) pose in SE(3) (within 1e-6).
+        check: validate ``T``; False for a float64 ``T`` already known to be a pose.
 
     Returns:
         (..., 6) twist (omega; v), rotation angle in [0, pi].
     """
-    return _log6(checks.transform(T, "T"))
-
-
-def _log6(T: Array) -> Array:
-    """``log6`` without the checks."""
-    a, batch = K.lanes(T, (4, 4), "T")
-    n = a.shape[0]
-    out = np.empty((n, 6))
+    a, batch = K.lanes(checks.transform(T, "T") if check else T, (4, 4), "T")
+    out = np.empty((a.shape[0], 6))
     K.log6_all(a, out)
     return K.shaped(out, batch)
+
+
+def _trans_inv(T: Array) -> Array:  # sim/engine.py's name until it calls trans_inv(T, check=False)
+    return trans_inv(T, check=False)
+
+
+def _log6(T: Array) -> Array:  # sim/engine.py's name until it calls log6(T, check=False)
+    return log6(T, check=False)
 
 
 __all__ = ["adjoint", "exp6", "hat3", "log3", "log6", "trans_inv"]

@@ -66,7 +66,7 @@ from numpy.typing import NDArray
 from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.params import DT
-from youbot_env.core.se3 import _log3
+from youbot_env.core.se3 import log3
 from youbot_env.core.task import Task
 
 Array = NDArray[np.float64]
@@ -421,7 +421,7 @@ def _plan_twists(waypoints: Array, method: str) -> Array:
     out = np.zeros((len(chains), W.shape[-3] - 1, 6))
     for c, w in enumerate(chains):
         for i in range(len(w) - 1):
-            out[c, i, :3] = _log3(w[i, :3, :3].T @ w[i + 1, :3, :3])
+            out[c, i, :3] = log3(w[i, :3, :3].T @ w[i + 1, :3, :3], check=False)
     return out.reshape((*W.shape[:-3], W.shape[-3] - 1, 6))
 
 

@@ -264,6 +264,26 @@ def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) 
     return as_array(_real(x, name, what), name, last_dims, batch=batch)
 
 
+def rows(x: Any, name: str, width: int) -> NDArray[Any]:
+    """``x`` checked as an (n, width) array of finite real numbers, its dtype kept (no copy of an array).
+
+    The per-step check of batched observations and actions: a few numpy calls on the whole batch.
+
+    Raises:
+        TypeError: entries that are not real numbers (bools, strings, objects).
+        ValueError: a shape other than (n, width), NaN or inf.
+    """
+    a = x if type(x) is np.ndarray else np.asarray(x)
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{name} must have shape (n, {width}), got {a.shape}")
+    if a.dtype.kind not in _REAL_KINDS:
+        raise TypeError(f"{name} must be real numbers, got {a.dtype} entries")
+    if not np.isfinite(a).all():
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} must be finite, got {a[bad]} at index {bad}")
+    return a
+
+
 def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
     """Check that ``T`` is a (..., 4, 4) element of SE(3) within ``tol``, with the tolerance in the message.
 
@@ -415,7 +435,7 @@ def batch_shapes(**shapes: tuple[int, ...]) -> tuple[int, ...]:
         ValueError: the shapes do not broadcast against each other.
     """
     first, *rest = shapes.values()
-    if all(shape == first for shape in rest):  # the usual call: 1.0 us against 2.3 us (timeit)
+    if all(shape == first for shape in rest):  # the usual call, without np.broadcast_shapes' overhead
         return tuple(first)
     try:
         return np.broadcast_shapes(*shapes.values())
