@@ -70,15 +70,25 @@ def _config(config: object, name: str, lengths: tuple[int, ...]) -> Array:
 
 
 def _checked_geo(geometry: object) -> Array:
-    """``_geo`` of ``geometry`` after checking it is a ``YoubotGeometry``."""
-    return _geo(checks.instance(geometry, "geometry", YoubotGeometry))
+    """``geometry_vector`` of ``geometry`` after checking it is a ``YoubotGeometry``."""
+    return geometry_vector(checks.instance(geometry, "geometry", YoubotGeometry))
 
 
 @lru_cache(maxsize=8)
-def _geo(geometry: YoubotGeometry) -> Array:
-    """The geometry packed for the kernels (``_kernels.pack_geometry``), built once per geometry."""
+def geometry_vector(geometry: YoubotGeometry = GEOMETRY) -> Array:
+    """(G_SIZE,) float64: the robot constants as the kernels' ``geo`` argument reads them.
+
+    F, the chassis height, T_b0 and the arm as a planar chain, packed once per geometry (cached;
+    do not write to it).
+
+    Raises:
+        ValueError: a geometry whose arm is not the youBot's z, -y, -y, -y, z joint layout.
+    """
     lay = _layout(geometry)
     return K.pack_geometry(geometry.F, geometry.chassis_height, geometry.T_b0, lay.base_axis, lay.links)
+
+
+_geo = geometry_vector  # the name engine.py, control.py, simulate.py, feedforward_pi.py still import
 
 
 def chassis_twist(wheel_speeds: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -176,7 +186,7 @@ def next_state_unchecked(
     )
     n = q.shape[0]
     out = np.empty((n, N_CONFIG))
-    K.next_state_all(q, u, K.speed_dt(speed_limit, dt), _geo(geometry), out)
+    K.next_state_all(q, u, K.speed_dt(speed_limit, dt), geometry_vector(geometry), out)
     return out[0] if not batch else K.shaped(out, batch)
 
 
@@ -308,6 +318,7 @@ __all__ = [
     "base_pose",
     "chassis_twist",
     "ee_pose",
+    "geometry_vector",
     "jacobian",
     "next_state",
     "next_state_unchecked",
