@@ -22,14 +22,16 @@ imported only by ``gym.make``):
   and a batched ``compute_reward``, for HER.
 
 ``gym.make("youbot_env:YoubotPickAndPlace-v0")`` imports the package in a fresh process.
+``DEFAULT_ID`` (the perturbed id) is the id training, evaluation and the residual agents use
+when none is given.
 """
 
 from __future__ import annotations
 
-from youbot_env.envs.registration import ENV_IDS, register_envs
+from youbot_env.envs.registration import DEFAULT_ID, ENV_IDS, register_envs
 
 __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["ENV_IDS", "__version__"]
+__all__ = ["DEFAULT_ID", "ENV_IDS", "__version__"]

@@ -139,7 +139,7 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
                    help="integral gain, 1/s^2: one or six values; default from the case")  # fmt: skip
     r.add_argument("--no-joint-limits", action="store_true", help="ignore the joint-limit table")
     r.add_argument("--joint-limit-method", choices=[m for m in JOINT_LIMIT_METHODS if m != "none"],
-                   default="directional",
+                   default=Controller.method,
                    help="directional: block a joint only while the command pushes it past a bound "
                    "(never locks); seed: the original capstone-report method (zero the column "
                    "of any joint predicted outside its bounds, re-solve up to 10 times)")  # fmt: skip

@@ -12,15 +12,18 @@ VECTOR_ENTRY_POINT = "youbot_env.envs.vector_env:YoubotPickAndPlaceVectorEnv"
 
 NOMINAL_ID = "YoubotPickAndPlace-v0"
 """The nominal task (the capstone's robot and cube, unperturbed)."""
+PERTURBED_ID = "YoubotPickAndPlacePerturbed-v0"
+"""The task with ``perturb.PERTURBED``: wheel slip, noise, actuator lag, a misplaced cube."""
+GOAL_ID = "YoubotPickAndPlaceGoal-v0"
+"""The nominal task with a Dict goal observation (``GoalEnv``)."""
+DEFAULT_ID = PERTURBED_ID
+"""The id of training, evaluation, sweeps and the residual agents when none is given: the task
+the residual agent learns to correct the PI controller on."""
 
 SPECS: dict[str, dict[str, object]] = {
     NOMINAL_ID: {"entry_point": ENTRY_POINT, "kwargs": {}, "vector": True},
-    "YoubotPickAndPlacePerturbed-v0": {
-        "entry_point": ENTRY_POINT,
-        "kwargs": PERTURBED.overrides(),
-        "vector": True,
-    },
-    "YoubotPickAndPlaceGoal-v0": {"entry_point": GOAL_ENTRY_POINT, "kwargs": {}, "vector": False},
+    PERTURBED_ID: {"entry_point": ENTRY_POINT, "kwargs": PERTURBED.overrides(), "vector": True},
+    GOAL_ID: {"entry_point": GOAL_ENTRY_POINT, "kwargs": {}, "vector": False},
 }
 """id -> entry point, kwargs and whether it has a native vector env (the Dict goal id has none)."""
 

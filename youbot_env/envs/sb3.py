@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core.control import Controller
+from youbot_env.envs.registration import NOMINAL_ID
 from youbot_env.envs.vector_env import YoubotPickAndPlaceVectorEnv
 from youbot_env.sim.config import EnvConfig
 
@@ -84,7 +85,7 @@ class YoubotSB3VecEnv(VecEnv):
     def __init__(
         self,
         num_envs: int = 1,
-        env_id: str = "YoubotPickAndPlace-v0",
+        env_id: str = NOMINAL_ID,
         *,
         config: EnvConfig | None = None,
         **kwargs: Any,

@@ -344,7 +344,9 @@ class EnvConfig:
         SPEED_LIMIT, "rad/s", "wheel and joint speed bound, scalar or (9,); action 1 in speeds mode"
     )
     joint_limit_method: str = _setting(
-        "directional", "-", "J_e solve of the twist mode and the PI policy: " + ", ".join(JOINT_LIMIT_METHODS)
+        Controller.method,
+        "-",
+        "J_e solve of the twist mode and the PI policy: " + ", ".join(JOINT_LIMIT_METHODS),
     )
     max_angular_speed: float = _setting(1.0, "rad/s", "twist mode: angular speed of action 1")
     max_linear_speed: float = _setting(0.5, "m/s", "twist mode: linear speed of action 1")
