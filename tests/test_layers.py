@@ -64,3 +64,133 @@ def test_each_layer_imports_only_the_layers_below_it(layer: str) -> None:
         if layer == "capstone":  # train is a plugin: found when a command needs it, never at import
             wrong += [f"{path.name} imports {n} at import" for n in at_import if n.split(".")[0] == "train"]
     assert wrong == []
+
+
+# --- public seams: no private name crosses a module boundary ------------------------------
+
+ROOT = PACKAGE.parent
+LIBRARY = ("youbot_env", "agents", "train")
+"""Top-level packages whose modules must import only public names of other modules."""
+
+KERNEL_LAYERS = ("youbot_env/sim/", "youbot_env/core/")
+"""The only folders whose modules may import a ``_kernels`` module (the engine's use of core's
+lane functions is the one planned seam between them)."""
+
+KNOWN_PRIVATE: frozenset[str] = frozenset(
+    {
+        "agents/feedforward_pi.py: youbot_env.core._kernels",
+        "agents/feedforward_pi.py: youbot_env.core.kinematics._geo",
+        "agents/feedforward_pi.py: youbot_env.sim._kernels",
+        "youbot_env/capstone/simulate.py: youbot_env.core._kernels",
+        "youbot_env/capstone/simulate.py: youbot_env.core.control._gain",
+        "youbot_env/capstone/simulate.py: youbot_env.core.kinematics._geo",
+        "youbot_env/core/control.py: youbot_env.core.kinematics._geo",
+        "youbot_env/sim/_kernels.py: K._TTS_SCRATCH",
+        "youbot_env/sim/_kernels.py: youbot_env.core._kernels._ee_from_arm",
+        "youbot_env/sim/_kernels.py: youbot_env.core._kernels._mul44",
+        "youbot_env/sim/engine.py: se3._log6",
+        "youbot_env/sim/engine.py: se3._trans_inv",
+        "youbot_env/sim/engine.py: youbot_env.core.control._settings",
+        "youbot_env/sim/engine.py: youbot_env.core.kinematics._geo",
+    }
+)
+"""``path: name`` uses still to be made public; the test fails on any other, and on an entry here
+that no longer occurs, so the list only shrinks (empty, the aliases ``kinematics._geo``,
+``se3._log6`` and ``se3._trans_inv`` go too)."""
+
+
+def _module_of(rel: str) -> str:
+    """``youbot_env/core/se3.py`` -> ``youbot_env.core.se3`` (a package's ``__init__`` -> the package)."""
+    parts = rel.removesuffix(".py").split("/")
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _absolute(node: ast.ImportFrom, module: str, is_package: bool) -> str:
+    """The absolute module name an ``ImportFrom`` reads from (relative imports resolved)."""
+    if not node.level:
+        return node.module or ""
+    base = module.split(".")
+    base = base[: len(base) - node.level + (1 if is_package else 0)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _private(name: str) -> bool:
+    """A ``_name`` (not a dunder such as ``__version__``)."""
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _private_uses(rel: str, source: str) -> list[str]:
+    """``rel: name`` for each private name the module at ``rel`` (its source) takes from another.
+
+    Covers ``from m import _x``, ``import m._x`` / ``from p import _m`` (a private module), and
+    ``m._x`` on a name bound to an imported module. A ``_kernels`` module counts as public inside
+    ``youbot_env/sim`` and ``youbot_env/core``; its own ``_x`` names do not.
+    """
+    kernels_ok = rel.startswith(KERNEL_LAYERS)
+    module, tree = _module_of(rel), ast.parse(source)
+    is_package = rel.endswith("/__init__.py")
+    modules: set[str] = set()  # local names bound to imported modules
+    found: list[str] = []
+
+    def private_path(dotted: str) -> str | None:
+        parts = dotted.split(".")
+        bad = [p for p in parts if _private(p) and not (p == "_kernels" and kernels_ok)]
+        return dotted if bad else None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if (bad := private_path(a.name)) is not None:
+                    found.append(f"{rel}: {bad}")
+                modules.add(a.asname or a.name.split(".")[0])
+        elif isinstance(node, ast.ImportFrom):
+            source = _absolute(node, module, is_package)
+            if source == module or source.split(".")[0] == "__future__":
+                continue
+            if (bad := private_path(source)) is not None:
+                found.append(f"{rel}: {bad}")
+            for a in node.names:
+                if _private(a.name) and not (a.name == "_kernels" and kernels_ok):
+                    found.append(f"{rel}: {source}.{a.name}")
+                modules.add(a.asname or a.name)  # a module or not: attribute checks below decide
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in modules
+            and _private(node.attr)
+        ):
+            found.append(f"{rel}: {node.value.id}.{node.attr}")
+    return sorted(set(found))
+
+
+def _library_files() -> list[Path]:
+    return sorted(p for top in LIBRARY for p in (ROOT / top).rglob("*.py"))
+
+
+def test_no_module_takes_a_private_name_of_another() -> None:
+    uses = set()
+    for path in _library_files():
+        uses.update(_private_uses(path.relative_to(ROOT).as_posix(), path.read_text()))
+    assert sorted(uses - KNOWN_PRIVATE) == []
+    assert sorted(KNOWN_PRIVATE - uses) == []
+
+
+def test_the_private_name_check_can_fail() -> None:
+    """Each kind of private use is reported; public names, dunders and the module's own are not."""
+    source = (
+        "from youbot_env.core.se3 import log6, _log6\n"
+        "from youbot_env.core import _kernels\n"
+        "from .feedforward_pi import _batch\n"
+        "from youbot_env import __version__\n"
+        "from youbot_env.core import kinematics\n"
+        "x = kinematics._geo(None) + kinematics.ee_pose + _own()\n"
+    )
+    assert _private_uses("agents/probe.py", source) == [
+        "agents/probe.py: agents.feedforward_pi._batch",
+        "agents/probe.py: kinematics._geo",
+        "agents/probe.py: youbot_env.core._kernels",
+        "agents/probe.py: youbot_env.core.se3._log6",
+    ]
+    inside = "from youbot_env.core import _kernels as K\ny = K.lanes + K._mul44\n"
+    assert _private_uses("youbot_env/sim/probe.py", inside) == ["youbot_env/sim/probe.py: K._mul44"]
