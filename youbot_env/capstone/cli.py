@@ -265,11 +265,9 @@ class RunTiming:
 COMPILE_SECONDS: dict[str, float] = {"youbot run": 26.0, "youbot check": 7.0}
 """How long each command's first run after an install compiles its numba kernels, s.
 
-The figure its compile notice quotes (``core.first_run``); the command names its stamp. Measured on
-the 2-core development machine (shared, load 1-2) with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot run best --no-plot`` took 25.1 and 26.9 s as a whole process (load 0.9-1.0, today's
-kernels; 25.4-32.7 s at load 1-2 before); ``youbot check``: the process time less a warm
-run's, 7.6 - 1.7 and 9.2 - 1.4 s.
+The figure its compile notice quotes (``core.first_run``); the command names its stamp. It is the
+whole first process on an empty numba cache on a 2-core machine
+(``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot``; for ``check``, less a warm run's time).
 """
 
 _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
@@ -498,10 +496,9 @@ def console() -> int:
     """The ``youbot`` command: :func:`main`, then an exit that skips the last garbage collection.
 
     ``gc.freeze()`` (Python's documented API) moves every live object to the permanent
-    generation, so the interpreter's final collection does not walk the ~110,000 objects numba
-    and LLVM leave behind. A warm ``youbot run best --no-plot`` spent 0.27-0.38 s between the end
-    of ``main`` and the end of the process, and spends 0.03 s with it (7 runs each, 2-core
-    machine). Only the command does this: code that calls :func:`main` keeps its collector.
+    generation, so the interpreter's final collection does not walk the some 10^5 objects numba
+    and LLVM leave behind, which would otherwise be most of a warm run's exit time. Only the
+    command does this: code that calls :func:`main` keeps its collector.
     """
     code = main()
     gc.freeze()

@@ -57,9 +57,8 @@ CODEC: str = "libx264"
 """The H.264 encoder of imageio-ffmpeg's ffmpeg (MP4 files every player opens)."""
 FFMPEG_OUTPUT: tuple[str, ...] = ("-f", "mp4", "-preset", "veryfast")
 """ffmpeg output options: the MP4 container (the temporary name ends in ``.tmp``) and x264's
-``veryfast`` preset. The 649 frames of ``youbot run best`` took 6.5 s to encode with the default
-``medium`` preset and 3.2 s with ``veryfast``, into a smaller file (303 kB against 337 kB:
-flat-shaded drawings compress well either way); 2-core machine at load 3-4."""
+``veryfast`` preset, which encodes these flat-shaded frames in about half the time of the default
+``medium`` into a file no larger."""
 CUBE_STATES: tuple[str, ...] = ("resting", "grasped", "placed", "dropped")
 """What a caption says of the cube: on the floor off its goal (before the grasp, or released
 elsewhere), held by the gripper, released on its goal (within ``PlaceTolerance``), fallen from
