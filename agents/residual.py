@@ -86,7 +86,7 @@ ResidualSpace = Literal["speeds", "twist"]
 ResidualReward = Literal["task", "env"]
 
 DEFAULT_RESIDUAL_SCALE: float = 0.2
-"""Largest residual, as a fraction of the action range: |a_env - a_PI| <= 0.2 per entry."""
+"""Largest residual, as a fraction of the action range: |a_env - a_PI| is at most this per entry."""
 TASK_ERROR_SCALE: float = 0.01
 """Unit of the task-error features: 1.0 means 0.01 rad or 0.01 m."""
 N_FEATURES: int = 12
@@ -98,27 +98,26 @@ _T_CE_GRASP = Task().T_ce_grasp
 _IX = OBS_INDEX
 
 
+def _pose(R: Array, p: Array) -> Array:
+    """(n, 4, 4) poses of (n, 3, 3) rotations and (n, 3) positions."""
+    T = np.zeros((len(p), 4, 4))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = p
+    T[:, 3, 3] = 1.0
+    return T
+
+
 def _frame(obs: Array, p: slice, axes: slice) -> Array:
     """(n, 4, 4) the frame of an observation's position and x, y axes (z = x cross y)."""
-    T = np.zeros((obs.shape[0], 4, 4))
     xy = obs[:, axes].reshape(-1, 2, 3)
     x, y = xy[:, 0], xy[:, 1]
-    T[:, :3, 0], T[:, :3, 1] = x, y
+    R = np.empty((len(obs), 3, 3))
+    R[:, :, 0], R[:, :, 1] = x, y
     # x cross y, written out: the products and differences of np.cross, without its overhead.
-    T[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
-    T[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
-    T[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
-    T[:, :3, 3] = obs[:, p]
-    T[:, 3, 3] = 1.0
-    return T
-
-
-def _pose(obs: Array, rot: slice, pos: slice) -> Array:
-    T = np.zeros((obs.shape[0], 4, 4))
-    T[:, :3, :3] = obs[:, rot].reshape(-1, 3, 3)
-    T[:, :3, 3] = obs[:, pos]
-    T[:, 3, 3] = 1.0
-    return T
+    R[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+    R[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+    R[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
+    return _pose(R, obs[:, p])
 
 
 def x_err(obs: NDArray[Any]) -> Array:
@@ -174,7 +173,7 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
 def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Array:
     """(n, 4, 4) E of the module docstring: the pick's (gripper open) or the place's (cube held)."""
     T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
-    X_d = _pose(o, _IX["X_d_R"], _IX["X_d_p"])
+    X_d = _pose(o[:, _IX["X_d_R"]].reshape(-1, 3, 3), o[:, _IX["X_d_p"]])
     if not place:
         return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
     T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
@@ -423,14 +422,8 @@ class ResidualPI(
         out = self._observe(obs)
         info["task_error"] = self.task_error.copy()
         if self.reward_mode == "task" and "reward_tracking" in info:
-            reward = float(
-                task_reward(
-                    np.array([float(reward)]),
-                    np.array([float(info["reward_tracking"])]),
-                    self.task_error[None],
-                    self._tracking_weight,
-                )[0]
-            )
+            r, tracking = np.array([float(reward)]), np.array([float(info["reward_tracking"])])
+            reward = float(task_reward(r, tracking, self.task_error[None], self._tracking_weight)[0])
         return out, reward, terminated, truncated, info
 
 

@@ -410,30 +410,30 @@ def test_next_state_rejects_non_numeric() -> None:
         kinematics.next_state(np.zeros(12), np.zeros(9), "fast")
 
 
-def test_pose_check_rejects_bad_matrices() -> None:
+def test_transform_check_rejects_bad_matrices() -> None:
     with pytest.raises(ValueError, match=r"X.*shape"):
-        checks.pose(np.eye(3), "X")
+        checks.transform(np.eye(3), "X")
     reflection = np.diag([1.0, 1.0, -1.0, 1.0])
     with pytest.raises(ValueError, match=r"X.*det"):
-        checks.pose(reflection, "X")
+        checks.transform(reflection, "X")
     sheared = np.eye(4)
     sheared[0, 1] = 0.1
     with pytest.raises(ValueError, match=r"X.*orthonormal"):
-        checks.pose(sheared, "X")
+        checks.transform(sheared, "X")
     bad_row = np.eye(4)
     bad_row[3, 0] = 1.0
     with pytest.raises(ValueError, match=r"X.*last row"):
-        checks.pose(bad_row, "X")
+        checks.transform(bad_row, "X")
     with pytest.raises(ValueError, match=r"X.*finite"):
-        checks.pose(np.full((4, 4), np.nan), "X")
+        checks.transform(np.full((4, 4), np.nan), "X")
 
 
-def test_pose_check_accepts_poses(rng: np.random.Generator) -> None:
+def test_transform_check_accepts_poses(rng: np.random.Generator) -> None:
     X = kinematics.ee_pose(random_configs(rng, 10))
-    np.testing.assert_array_equal(checks.pose(X, "X"), X)
+    np.testing.assert_array_equal(checks.transform(X, "X"), X)
     with pytest.raises(ValueError, match="X"):
-        checks.pose(X, "X", batch=False)
-    checks.pose(X[0], "X", batch=False)
+        checks.transform(X, "X", batch=False)
+    checks.transform(X[0], "X", batch=False)
 
 
 def test_oracle_uses_package_geometry() -> None:

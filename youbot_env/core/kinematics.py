@@ -16,6 +16,7 @@ exactly 8 where the wheels are not needed), ``geometry`` is a ``YoubotGeometry``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -27,6 +28,8 @@ from youbot_env.core import validate as checks
 from youbot_env.core.params import GEOMETRY, N_ARM, N_CONFIG, N_CONTROLS, YoubotGeometry
 
 Array = NDArray[np.float64]
+Lanes = tuple[Array, tuple[int, ...]]
+"""(N, ...) lanes of a batched input and its batch shape (``_kernels.lanes``)."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,24 @@ def _checked_geo(geometry: object) -> Array:
     return geometry_vector(checks.instance(geometry, "geometry", YoubotGeometry))
 
 
+def _run(kernel: Callable[..., None], lanes: Lanes, geometry: object, dims: tuple[int, ...]) -> Array:
+    """``kernel(lanes, geo, out)`` over the (N, ...) lanes of a checked input; (..., *dims) out."""
+    a, batch = lanes
+    out = np.empty((a.shape[0], *dims))
+    kernel(a, _checked_geo(geometry), out)
+    return K.shaped(out, batch)
+
+
+def _theta(theta: object) -> Lanes:
+    """(N, 5) lanes and the batch shape of checked (..., 5) arm joint angles."""
+    return K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
+
+
+def _config_lanes(config: object, lengths: tuple[int, ...], width: int) -> Lanes:
+    """(N, width) lanes and the batch shape of a checked configuration (last dim one of ``lengths``)."""
+    return K.config_lanes(_config(config, "config", lengths), width, "config")
+
+
 @lru_cache(maxsize=8)
 def geometry_vector(geometry: YoubotGeometry = GEOMETRY) -> Array:
     """(G_SIZE,) float64: the robot constants as the kernels' ``geo`` argument reads them.
@@ -105,10 +126,8 @@ def chassis_twist(wheel_speeds: Array, geometry: YoubotGeometry = GEOMETRY) -> A
         >>> chassis_twist(np.array([10.0, 10.0, 10.0, 10.0]))  # doctest: +NORMALIZE_WHITESPACE
         array([0.   , 0.475, 0.   ])
     """
-    u, batch = K.lanes(checks.array(wheel_speeds, "wheel_speeds", (4,)), (4,), "wheel_speeds")
-    out = np.empty((u.shape[0], 3))
-    K.chassis_twist_all(u, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    u = K.lanes(checks.array(wheel_speeds, "wheel_speeds", (4,)), (4,), "wheel_speeds")
+    return _run(K.chassis_twist_all, u, geometry, (3,))
 
 
 def odometry(chassis: Array, wheel_increments: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -200,10 +219,7 @@ def base_pose(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 4, 4) T_sb, {b} in {s}; {b} sits ``chassis_height`` above the floor.
     """
-    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8, 3)), 3, "config")
-    out = np.empty((q.shape[0], 4, 4))
-    K.base_pose_all(q, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.base_pose_all, _config_lanes(config, (N_CONFIG, 8, 3), 3), geometry, (4, 4))
 
 
 def arm_pose(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -216,10 +232,7 @@ def arm_pose(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 4, 4) T_0e, {e} in {0}.
     """
-    th, batch = K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
-    out = np.empty((th.shape[0], 4, 4))
-    K.arm_pose_all(th, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.arm_pose_all, _theta(theta), geometry, (4, 4))
 
 
 def ee_pose(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -236,11 +249,7 @@ def ee_pose(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
         >>> np.round(ee_pose(np.zeros(12))[:3, 3], 4)  # zero config: T_sb T_b0 M_0e
         array([0.1992, 0.    , 0.7535])
     """
-    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8)), 8, "config")
-    n = q.shape[0]
-    out = np.empty((n, 4, 4))
-    K.ee_pose_all(q, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.ee_pose_all, _config_lanes(config, (N_CONFIG, 8), 8), geometry, (4, 4))
 
 
 def arm_jacobian(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -255,10 +264,7 @@ def arm_jacobian(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 6, 5) J_arm; twist (omega; v) in {e} per unit joint speed.
     """
-    th, batch = K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
-    out = np.empty((th.shape[0], 6, N_ARM))
-    K.arm_jacobian_all(th, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.arm_jacobian_all, _theta(theta), geometry, (6, N_ARM))
 
 
 def base_jacobian(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -271,10 +277,7 @@ def base_jacobian(theta: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 6, 4) twist in {e} per unit wheel speed.
     """
-    th, batch = K.lanes(checks.array(theta, "theta", (N_ARM,)), (N_ARM,), "theta")
-    out = np.empty((th.shape[0], 6, 4))
-    K.base_jacobian_all(th, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.base_jacobian_all, _theta(theta), geometry, (6, 4))
 
 
 def jacobian(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -287,11 +290,7 @@ def jacobian(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 6, 9) J_e: body twist of {e} (omega; v) per unit control, columns u1..u4, J1..J5.
     """
-    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8)), 8, "config")
-    n = q.shape[0]
-    out = np.empty((n, 6, N_CONTROLS))
-    K.jacobian_all(q, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.jacobian_all, _config_lanes(config, (N_CONFIG, 8), 8), geometry, (6, N_CONTROLS))
 
 
 def arm_points(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -304,10 +303,7 @@ def arm_points(config: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     Returns:
         (..., 5, 3) points in {s}, m: arm base {0}, J2, J3, J4 axes, and {e}'s origin.
     """
-    q, batch = K.config_lanes(_config(config, "config", (N_CONFIG, 8)), 8, "config")
-    out = np.empty((q.shape[0], 5, 3))
-    K.arm_points_all(q, _checked_geo(geometry), out)
-    return K.shaped(out, batch)
+    return _run(K.arm_points_all, _config_lanes(config, (N_CONFIG, 8), 8), geometry, (5, 3))
 
 
 __all__ = [

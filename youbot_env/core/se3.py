@@ -17,6 +17,8 @@ Raises (every function):
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -24,6 +26,15 @@ from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 
 Array = NDArray[np.float64]
+Shape = tuple[int, ...]
+
+
+def _run(kernel: Callable[[Array, Array], None], x: Array, dims: Shape, name: str, out_dims: Shape) -> Array:
+    """``kernel(lanes, out)`` over the (N, *dims) lanes of ``x``; the (..., *out_dims) result."""
+    a, batch = K.lanes(x, dims, name)
+    out = np.empty((a.shape[0], *out_dims))
+    kernel(a, out)
+    return K.shaped(out, batch)
 
 
 def hat3(w: Array) -> Array:
@@ -35,10 +46,7 @@ def hat3(w: Array) -> Array:
     Returns:
         (..., 3, 3) [w] with [w] @ v == cross(w, v).
     """
-    a, batch = K.lanes(checks.array(w, "w", (3,)), (3,), "w")
-    out = np.empty((a.shape[0], 3, 3))
-    K.hat3_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.hat3_all, checks.array(w, "w", (3,)), (3,), "w", (3, 3))
 
 
 def trans_inv(T: Array, *, check: bool = True) -> Array:
@@ -51,10 +59,7 @@ def trans_inv(T: Array, *, check: bool = True) -> Array:
     Returns:
         (..., 4, 4) inverse pose.
     """
-    a, batch = K.lanes(checks.transform(T, "T") if check else T, (4, 4), "T")
-    out = np.empty(a.shape)
-    K.trans_inv_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.trans_inv_all, checks.transform(T, "T") if check else T, (4, 4), "T", (4, 4))
 
 
 def adjoint(T: Array) -> Array:
@@ -66,10 +71,7 @@ def adjoint(T: Array) -> Array:
     Returns:
         (..., 6, 6) matrix mapping a twist in {b} to the same twist in {a}.
     """
-    a, batch = K.lanes(checks.transform(T, "T"), (4, 4), "T")
-    out = np.empty((a.shape[0], 6, 6))
-    K.adjoint_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.adjoint_all, checks.transform(T, "T"), (4, 4), "T", (6, 6))
 
 
 def exp6(V: Array) -> Array:
@@ -81,11 +83,7 @@ def exp6(V: Array) -> Array:
     Returns:
         (..., 4, 4) pose.
     """
-    a, batch = K.lanes(checks.array(V, "V", (6,)), (6,), "V")
-    n = a.shape[0]
-    out = np.empty((n, 4, 4))
-    K.exp6_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.exp6_all, checks.array(V, "V", (6,)), (6,), "V", (4, 4))
 
 
 def log3(R: Array, *, check: bool = True) -> Array:
@@ -101,10 +99,7 @@ def log3(R: Array, *, check: bool = True) -> Array:
     Returns:
         (..., 3) rotation vector.
     """
-    a, batch = K.lanes(checks.rotation(R, "R") if check else R, (3, 3), "R")
-    out = np.empty((a.shape[0], 3))
-    K.log3_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.log3_all, checks.rotation(R, "R") if check else R, (3, 3), "R", (3,))
 
 
 def log6(T: Array, *, check: bool = True) -> Array:
@@ -117,10 +112,7 @@ def log6(T: Array, *, check: bool = True) -> Array:
     Returns:
         (..., 6) twist (omega; v), rotation angle in [0, pi].
     """
-    a, batch = K.lanes(checks.transform(T, "T") if check else T, (4, 4), "T")
-    out = np.empty((a.shape[0], 6))
-    K.log6_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.log6_all, checks.transform(T, "T") if check else T, (4, 4), "T", (6,))
 
 
 def _trans_inv(T: Array) -> Array:  # sim/engine.py's name until it calls trans_inv(T, check=False)

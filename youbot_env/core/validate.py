@@ -40,9 +40,14 @@ def as_array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = Tru
     ok = a.shape[a.ndim - nd :] == last_dims and (a.ndim == nd or (batch and a.ndim > nd))
     if not ok:
         raise ValueError(f"{name} must have shape {_shape_text(last_dims, batch)}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"{name} must be finite, got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+    return _finite(a, name)
+
+
+def _finite(a: NDArray[Any], name: str) -> NDArray[Any]:
+    """``a`` itself, or a ValueError naming the first NaN / inf and its index."""
+    if not np.isfinite(a).all():
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} must be finite, got {a[bad]} at index {bad}")
     return a
 
 
@@ -80,23 +85,6 @@ def speed_bound(x: Any, name: str = "speed_limit", n: int = 9) -> NDArray[np.flo
     a = as_array(a, name, (n,), batch=False)
     if np.any(a <= 0):
         raise ValueError(f"{name} entries must lie in (0, inf), got {a}")
-    return a
-
-
-def pose(T: Any, name: str, *, batch: bool = True, tol: float = 1e-6) -> NDArray[np.float64]:
-    """Check that ``T`` is a (..., 4, 4) element of SE(3) within ``tol``.
-
-    Raises:
-        ValueError: wrong shape, non-finite, non-orthonormal rotation, det != 1, bad last row.
-    """
-    a = as_array(T, name, (4, 4), batch=batch)
-    problem, err = _se3_problem(a, tol)
-    if problem == "orthonormal":
-        raise ValueError(f"{name} must be in SE(3): its rotation is not orthonormal (R^T R - I = {err:.2e})")
-    if problem == "det":
-        raise ValueError(f"{name} must be in SE(3): its rotation has det -1 (a reflection)")
-    if problem == "row":
-        raise ValueError(f"{name} must be in SE(3): last row must be (0, 0, 0, 1)")
     return a
 
 
@@ -265,7 +253,7 @@ def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) 
 
 
 def rows(x: Any, name: str, width: int) -> NDArray[Any]:
-    """``x`` checked as an (n, width) array of finite real numbers, its dtype kept (no copy of an array).
+    """``x`` checked as an (n, width) array of finite real numbers, its dtype kept (an array is not copied).
 
     The per-step check of batched observations and actions: a few numpy calls on the whole batch.
 
@@ -273,15 +261,10 @@ def rows(x: Any, name: str, width: int) -> NDArray[Any]:
         TypeError: entries that are not real numbers (bools, strings, objects).
         ValueError: a shape other than (n, width), NaN or inf.
     """
-    a = x if type(x) is np.ndarray else np.asarray(x)
+    a = _real(x, name, f"real numbers with shape (n, {width})")
     if a.ndim != 2 or a.shape[1] != width:
         raise ValueError(f"{name} must have shape (n, {width}), got {a.shape}")
-    if a.dtype.kind not in _REAL_KINDS:
-        raise TypeError(f"{name} must be real numbers, got {a.dtype} entries")
-    if not np.isfinite(a).all():
-        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-        raise ValueError(f"{name} must be finite, got {a[bad]} at index {bad}")
-    return a
+    return _finite(a, name)
 
 
 def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
@@ -307,6 +290,9 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
             f"{name} must be in SE(3) (last row (0, 0, 0, 1) within {tol:g}), got {err:.2e} away from it"
         )
     return a
+
+
+pose = transform  # capstone/simulate.py's name until it calls transform
 
 
 def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float64], ...]:
