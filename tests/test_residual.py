@@ -213,6 +213,26 @@ def test_bad_wrapper_arguments() -> None:
 # --- the CLI --------------------------------------------------------------------------------
 
 
+def test_defaults_are_read_from_where_they_are_defined() -> None:
+    """The default id, residual scale and joint-limit method: one value each, wherever they default."""
+    from inspect import signature
+
+    from agents.residual import DEFAULT_RESIDUAL_SCALE
+    from agents.residual_vec import ResidualAgent
+    from youbot_env.capstone.cli import build_parser
+    from youbot_env.core.control import Controller
+    from youbot_env.envs import registration, sb3
+    from youbot_env.sim.config import EnvConfig
+
+    assert registration.DEFAULT_ID == PERTURBED
+    assert signature(ResidualVecEnv).parameters["env_id"].default == registration.DEFAULT_ID
+    assert signature(sb3.YoubotSB3VecEnv).parameters["env_id"].default == registration.NOMINAL_ID
+    for f in (ResidualPI, make_residual_env, ResidualVecEnv, ResidualAgent):
+        assert signature(f).parameters["residual_scale"].default == DEFAULT_RESIDUAL_SCALE == 0.2
+    run = build_parser(plugins=False).parse_args(["run", "best"])
+    assert EnvConfig().joint_limit_method == run.joint_limit_method == Controller.method == "directional"
+
+
 def test_config_file_flat_or_per_env_id(tmp_path: Path) -> None:
     base = load_hyperparams("sac", "YoubotPickAndPlacePerturbed-v0", None)
     flat = tmp_path / "flat.yml"
