@@ -95,8 +95,8 @@ KNOWN_PRIVATE: frozenset[str] = frozenset(
     }
 )
 """``path: name`` uses still to be made public; the test fails on any other, and on an entry here
-that no longer occurs, so the list only shrinks (empty, the aliases ``kinematics._geo``,
-``se3._log6`` and ``se3._trans_inv`` go too)."""
+that no longer occurs, so the list only shrinks. Once it is empty, the aliases kept for these
+callers go too: ``kinematics._geo``, ``se3._log6``, ``se3._trans_inv`` and ``validate.pose``."""
 
 
 def _module_of(rel: str) -> str:
@@ -172,8 +172,8 @@ def test_no_module_takes_a_private_name_of_another() -> None:
     uses = set()
     for path in _library_files():
         uses.update(_private_uses(path.relative_to(ROOT).as_posix(), path.read_text()))
-    assert sorted(uses - KNOWN_PRIVATE) == []
-    assert sorted(KNOWN_PRIVATE - uses) == []
+    assert sorted(uses - KNOWN_PRIVATE) == [], "make these public in their own module"
+    assert sorted(KNOWN_PRIVATE - uses) == [], "fixed: remove them from KNOWN_PRIVATE"
 
 
 def test_the_private_name_check_can_fail() -> None:
