@@ -190,6 +190,7 @@ def _python(code: str, *args: str, **env: str) -> str:
     return out.stdout
 
 
+@pytest.mark.slow
 def test_public_import_paths_of_the_readme_keep_working():
     code = (
         "from youbot_env.kinematics import next_state, ee_pose, jacobian\n"
@@ -220,6 +221,7 @@ def test_envs_are_registered_whichever_of_gymnasium_and_youbot_env_is_imported_f
 _NOTICE = "compiles its numba kernels once"
 
 
+@pytest.mark.slow
 def test_compile_notice_shows_in_a_fresh_cache_dir_then_not_after_the_stamp(tmp_path):
     code = (
         "import sys\n"
@@ -248,6 +250,7 @@ def test_compile_notice_shows_in_a_fresh_cache_dir_then_not_after_the_stamp(tmp_
     assert (second.stdout.split(), second.stderr) == (["False"], "")
 
 
+@pytest.mark.slow
 def test_youbot_run_says_it_compiles_on_its_first_run_only(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # numba's own default cache
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache")  # where the stamp goes without NUMBA_CACHE_DIR

@@ -211,6 +211,7 @@ REAL_PROCESS: frozenset[str] = frozenset(
 cases run through ``main`` in this process too."""
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("line", "message"), [c[1:] for c in CASES if c[0] in REAL_PROCESS],
                          ids=[c[0] for c in CASES if c[0] in REAL_PROCESS])  # fmt: skip
 def test_bad_input_in_a_real_process_is_one_line_exit_2_and_no_traceback(

@@ -94,6 +94,7 @@ def test_a_wrong_seed_does_not_rerun_the_episode(pi_dataset: tuple[Path, Any]) -
     assert not np.array_equal(run["obs"], ds[0].observations[:6])
 
 
+@pytest.mark.slow
 def test_behaviour_cloning_fits_the_pi_actions(pi_dataset: tuple[Path, Any]) -> None:
     """A linear policy fitted by gradient descent: its loss falls and beats the mean action."""
     _, ds = pi_dataset

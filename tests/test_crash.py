@@ -129,6 +129,7 @@ def _newest_complete(out: Path) -> int:
     return steps
 
 
+@pytest.mark.slow
 def test_train_killed_mid_checkpoint_and_at_random_resumes_from_the_last_complete_one(tmp_path: Path) -> None:
     rng = np.random.default_rng(11)
     out, config = tmp_path / "run", tmp_path / "sac.yml"
@@ -186,6 +187,7 @@ def _kill_writer_repeatedly(argv_of, folder: Path, runs: int, seed: int, check, 
         check(k)
 
 
+@pytest.mark.slow
 def test_eval_json_killed_leaves_the_previous_file_or_none(tmp_path: Path) -> None:
     """Runs alternate seeds 0 and 1: the file must be absent, the previous one, or this run's, whole."""
     from train.stats import EVAL_KEYS
@@ -208,6 +210,7 @@ def test_eval_json_killed_leaves_the_previous_file_or_none(tmp_path: Path) -> No
     _kill_writer_repeatedly(argv_of, folder, 4, 3, check, catch=False)
 
 
+@pytest.mark.slow
 def test_run_csv_export_killed_leaves_each_file_previous_or_none(tmp_path: Path) -> None:
     """``youbot run best`` rewrites the same CSVs: after each kill they are run 0's, byte for byte."""
     folder = tmp_path / "out"

@@ -219,6 +219,7 @@ def test_residual_agent_lanes_equal_single_residual_envs(kw: dict) -> None:
         start, ended = ended, term | trunc
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "success"), [("ppo_perturbed", [1] * 12), ("sac_perturbed", SAC_SUCCESS)])
 def test_shipped_residual_models_known_episodes(name: str, success: list[int]) -> None:
     # The README's models on seeds 1000-1011 (PI succeeds on 6 of them), episode by episode.

@@ -19,6 +19,7 @@ import pytest
 import youbot_env
 
 pytest.importorskip("pygame")
+pytestmark = pytest.mark.slow  # one real subprocess that checks every id
 
 CHILD = """
     import json, warnings

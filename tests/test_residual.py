@@ -146,6 +146,7 @@ def test_task_error_against_the_ground_truth_on_the_perturbed_env() -> None:
     assert checked[False] > 100 and checked[True] > 100, checked
 
 
+@pytest.mark.slow
 def test_camera_correction_oracle_beats_pi_on_the_perturbed_env() -> None:
     # The fixed correction 4 (task_error - X_err) on the twist, on 12 seeds PI fails (of
     # 1000-1029): task_error carries what the residual needs (module docstring).

@@ -165,6 +165,7 @@ def two_nodes() -> Any:
         cluster.shutdown()
 
 
+@pytest.mark.slow
 def test_two_optuna_trials_on_two_nodes(two_nodes: Any, tmp_path: Path) -> None:
     nodes = {n["NodeID"] for n in ray.nodes() if n["Alive"]}
     assert len(nodes) == 2
@@ -227,6 +228,7 @@ def _wait_group_gone(pgid: int, timeout: float) -> None:
     os.killpg(pgid, signal.SIGKILL)  # only the processes this test started (its own session)
 
 
+@pytest.mark.slow
 def test_resume_after_the_driver_is_killed(two_nodes: Any, tmp_path: Path) -> None:
     import yaml
 

@@ -265,6 +265,7 @@ def test_reset_options_and_mask():
     np.testing.assert_array_equal(obs[1], single.reset(seed=6)[0])
 
 
+@pytest.mark.slow
 def test_a_million_random_lane_steps_stay_finite_and_in_se3():
     # 4096 lanes x 245 steps = 1.0e6 lane-steps of random (clipped) actions with every
     # perturbation, episodes of 150 steps so that every lane also resets and starts over.

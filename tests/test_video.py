@@ -115,6 +115,7 @@ def test_run_caption_names_time_segment_and_cube_state(run_dir):
     np.testing.assert_allclose(clip.references[-1], rollout.reference.poses[-1])
 
 
+@pytest.mark.slow
 def test_check_video_of_a_run_csv_has_the_verdict_and_the_same_frames(run_dir, run_video, tmp_path):
     out = tmp_path / "check.mp4"
     csv = run_dir / "robot_config_best.csv"

@@ -73,6 +73,7 @@ def _zoo(module: str, *args: str) -> str:
     return done.stdout
 
 
+@pytest.mark.slow
 def test_rl_zoo_trains_evaluates_and_enjoys_the_residual_agent(tmp_path: Path) -> None:
     from stable_baselines3 import PPO
 
