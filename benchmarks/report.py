@@ -16,7 +16,7 @@ from pathlib import Path
 from youbot_env.core.atomic import atomic_write_text
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
-HEADER = "# Benchmarks\n\nWritten by the scripts in `benchmarks/` (`--markdown`); rerun one to refresh its section.\n"
+HEADER = "# Benchmarks\n\nWritten by the `benchmarks/` scripts (`--markdown`); a rerun refreshes a section.\n"
 
 
 def machine() -> str:
