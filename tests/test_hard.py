@@ -189,8 +189,8 @@ def _digest(env_id: str) -> str:
 
 
 STORED = {
-    "YoubotPickAndPlace-v0": "",
-    "YoubotPickAndPlacePerturbed-v0": "",
+    "YoubotPickAndPlace-v0": "205de719444607bd9f93c08ec0c8fe787cb9ac494bc67d31b95f56d83ee177d0",
+    "YoubotPickAndPlacePerturbed-v0": "7e788f8e75b708df580760f521527fdb0b3debfa669f83dca23c968469a703b7",
 }
 """sha256 of 400 PI steps of 3 lanes seeded 11, before the hard id's fields existed."""
 

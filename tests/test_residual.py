@@ -48,7 +48,12 @@ def _train(tmp_path: Path, algo: str, out: Path, timesteps: int, *extra: str) ->
 
 @pytest.mark.parametrize(
     ("env_id", "space"),
-    [("YoubotPickAndPlace-v0", None), (PERTURBED, None), (PERTURBED, "twist"), ("YoubotPickAndPlaceHard-v0", None)],
+    [
+        ("YoubotPickAndPlace-v0", None),
+        (PERTURBED, None),
+        (PERTURBED, "twist"),
+        ("YoubotPickAndPlaceHard-v0", None),
+    ],
 )
 def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str, space: str | None) -> None:
     plain = gym.make(env_id)

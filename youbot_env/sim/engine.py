@@ -834,7 +834,7 @@ class Engine(PolicySettings):
             TypeError, ValueError: as ``observe``.
         """
         idx = np.arange(self.n) if lanes is None else self._lane_indices(lanes)
-        T_es = se3.trans_inv(ee_pose(self._fs["q_true"][idx]))
+        T_es = se3.trans_inv(ee_pose(self._fs["q_true"][idx]), check=False)  # ee_pose is SE(3)
         out = []
         for T in (T_es @ self._fs["T_sc"][idx], T_es @ self._fs["T_sg"][idx]):
             out += [T[:, :3, 3], T[:, :3, 0], T[:, :3, 1]]
