@@ -153,6 +153,17 @@ def test_settings_not_finite(kwargs, match):
         ({"max_linear_speed": -1}, _exact("max_linear_speed must be a finite number in (0, inf), got -1")),
         ({"speed_noise": -0.1}, _exact("speed_noise must be a finite number in [0, inf), got -0.1")),
         ({"wheel_slip": 1.5}, _exact("wheel_slip must be a finite number in [0, 1), got 1.5")),
+        (
+            {"wheel_slip": 0.5, "slip_gain": 0.5},
+            _exact("wheel_slip + slip_gain must be < 1 (a wheel slipping fully), got 0.5 + 0.5"),
+        ),
+        (
+            {"camera_half_angle": 0.0},
+            _exact("camera_half_angle must be a finite number in (0, 3.14159], got 0.0"),
+        ),
+        ({"camera_range": (0.5, 0.1)}, r"^camera_range must be \(min, max\) m with 0 <= min <= max"),
+        ({"camera_latency": 51}, _exact("camera_latency must be an integer in [0, 50], got 51")),
+        ({"camera_dropout": 1.5}, _exact("camera_dropout must be a finite number in [0, 1], got 1.5")),
         ({"max_episode_steps": 0}, _exact("max_episode_steps must be an integer in [1, 1000000000], got 0")),
         ({"max_episode_steps": 10**20}, r"^max_episode_steps must be an integer in \[1, 1000000000\], got 1"),
         ({"episode_margin": -1}, _exact("episode_margin must be an integer in [0, 1000000000], got -1")),

@@ -139,11 +139,11 @@ def test_grasp_slip_is_coulomb_friction_on_the_filtered_acceleration() -> None:
     dt = 0.01
     alpha = -np.expm1(-dt / perturb.GRASP_FILTER)
     a_e = T1[:3, :3].T @ (alpha * (T1[:3, 3] - T0[:3, 3]) / dt / dt)  # the filter's rate from rest
-    w = -a_e[[0, 2]] * dt
-    assert np.linalg.norm(w) > mu * dt  # beyond the reserve: it slides
-    v_rel = w * (1.0 - mu * dt / np.linalg.norm(w))
-    np.testing.assert_allclose(engine.cube.T_ec[0, [0, 2], 3] - T_ec0[[0, 2], 3], v_rel * dt, atol=1e-15)
-    assert engine.cube.T_ec[0, 1, 3] == T_ec0[1, 3]  # not along the closing axis
+    w = -a_e[0] * dt
+    assert abs(w) > mu * dt  # beyond the reserve: it slides
+    v_rel = w - mu * dt * np.sign(w)
+    assert engine.cube.T_ec[0, 0, 3] - T_ec0[0, 3] == pytest.approx(v_rel * dt, abs=1e-15)
+    np.testing.assert_array_equal(engine.cube.T_ec[0, 1:, 3], T_ec0[1:, 3])  # only along x_e
     for _ in range(100):  # the chassis stops: the filtered velocity decays (tau 0.1 s) below mu's rate
         engine.step(np.zeros((1, 9)))
     T_ec1 = engine.cube.T_ec[0].copy()

@@ -133,7 +133,7 @@ FLOAT_STATE = np.dtype(
         ("friction", _F8),  # the episode's grasp friction reserve, m/s^2
         ("p_prev", _F8, 3),  # true gripper position of the last step, m ({s})
         ("v_f", _F8, 3),  # its filtered velocity, m/s ({s})
-        ("v_rel", _F8, 3),  # the grasped cube's sliding velocity in the fingers, m/s ({e})
+        ("v_rel", _F8),  # the grasped cube's sliding speed along x_e in the fingers, m/s
         ("X_d", _F8, (4, 4)),  # reference pose of the last observation's row
         ("X_d_next", _F8, (4, 4)),  # reference pose of the row after it
     ]
@@ -436,38 +436,32 @@ def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
 
 @_jit
 def _grasp_slip(fs, s, cfg, dt, T_se, T_ec, fresh):  # pragma: no cover - numba
-    """The grasped cube slides in the fingers when the gripper accelerates beyond the friction reserve.
+    """The grasped cube slides along the finger pads when the gripper accelerates beyond the friction.
 
-    a = the rate of the gripper's filtered true velocity ({s}, ``perturb.GRASP_FILTER``), taken
-    into {e} with its y entry (the closing axis, where the fingers push) removed. Coulomb friction
-    with reserve mu = fs[FS.friction]: the sliding velocity w = v_rel - a dt stops (stiction) if
-    |w| <= mu dt, else keeps w (1 - mu dt / |w|); the cube's centre in {e} (T_ec) moves by v_rel dt.
-    ``fresh`` (a reset) starts the filter from rest. Nothing with a rigid grasp.
+    a = the x_e entry of the rate of the gripper's filtered true velocity ({s},
+    ``perturb.GRASP_FILTER``, taken into {e}): x_e runs along the pads (the fingers close along
+    y_e and the palm stops the cube along z_e). Coulomb friction with reserve mu = fs[FS.friction]:
+    the sliding speed w = v_rel - a dt stops (stiction) if |w| <= mu dt, else keeps w - mu dt sign(w);
+    the cube's centre in {e} (T_ec) moves by v_rel dt. ``fresh`` (a reset) starts the filter from
+    rest. Nothing with a rigid grasp.
     """
     if cfg[CFG.grasp_slip] == 0.0:
         return
-    v_f, v_rel = fs[FS.v_f : FS.v_f + 3], fs[FS.v_rel : FS.v_rel + 3]
-    alpha = cfg[CFG.grasp_alpha]
-    a0 = a2 = 0.0
+    v_f = fs[FS.v_f : FS.v_f + 3]
+    a_x = 0.0
     for i in range(3):
         v = 0.0 if fresh else (T_se[i, 3] - fs[FS.p_prev + i]) / dt
-        dv = alpha * (v - v_f[i])
+        dv = cfg[CFG.grasp_alpha] * (v - v_f[i])
         v_f[i] = v_f[i] + dv
         fs[FS.p_prev + i] = T_se[i, 3]
-        a = dv / dt
-        a0 += T_se[i, 0] * a  # R^T a: the rate in {e}
-        a2 += T_se[i, 2] * a
+        a_x += T_se[i, 0] * (dv / dt)  # R^T a, its x entry
     if s[IS.grasped] == 0 or fresh:
-        for i in range(3):
-            v_rel[i] = 0.0
+        fs[FS.v_rel] = 0.0
         return
-    w0, w2 = v_rel[0] - a0 * dt, v_rel[2] - a2 * dt
-    w = np.sqrt(w0 * w0 + w2 * w2)
+    w = fs[FS.v_rel] - a_x * dt
     mu = fs[FS.friction] * dt
-    keep = 0.0 if w <= mu else 1.0 - mu / w
-    v_rel[0], v_rel[2] = w0 * keep, w2 * keep
-    T_ec[0, 3] += v_rel[0] * dt
-    T_ec[2, 3] += v_rel[2] * dt
+    fs[FS.v_rel] = 0.0 if abs(w) <= mu else w - mu * np.sign(w)
+    T_ec[0, 3] += fs[FS.v_rel] * dt
 
 
 @_jit

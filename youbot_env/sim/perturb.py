@@ -58,10 +58,11 @@ Difficulty         Model
 ================== =========================================================================
 slip_gain          The wheel slip grows with speed: s_i + k abs(u_i) / u_max_i, k ~ U(0,
                    slip_gain) per episode, so odometry drifts most on the fast carry.
-grasp_friction     The cube slides in the fingers when the gripper accelerates beyond what
-                   friction holds: a Coulomb law in {e}'s x-z plane (the pads' plane) on the
-                   rate of the low-pass filtered (``GRASP_FILTER``) true gripper velocity,
-                   reserve ~ U(1, 2) x grasp_friction m/s^2 per episode (0: a rigid grasp).
+grasp_friction     The cube slides along the finger pads (x_e; the fingers close along y_e,
+                   the palm stops it along z_e) when the gripper accelerates beyond what
+                   friction holds: a Coulomb law on the x_e rate of the low-pass filtered
+                   (``GRASP_FILTER``) true gripper velocity, with a reserve ~ U(1, 2) x
+                   grasp_friction m/s^2 per episode (0: a rigid grasp).
 camera_half_angle  An object is seen only within this angle of the approach axis z_e (rad)
 camera_range       and at a distance from {e}'s origin within (min, max) m (a lens's
                    minimum focus distance: the cube in the last centimetres of the descent).
@@ -147,6 +148,8 @@ class Perturbation:
         put = object.__setattr__
         for name in _MAGNITUDES:
             put(self, name, checks.number(getattr(self, name), name, low=0.0))
+        if self.wheel_slip >= 1.0:
+            raise ValueError(f"wheel_slip must be a finite number in [0, 1), got {self.wheel_slip!r}")
         if self.wheel_slip + self.slip_gain >= 1.0:
             raise ValueError(
                 f"wheel_slip + slip_gain must be < 1 (a wheel slipping fully), got {self.wheel_slip!r} "
