@@ -47,7 +47,13 @@ def _train(tmp_path: Path, algo: str, out: Path, timesteps: int, *extra: str) ->
 
 
 @pytest.mark.parametrize(
-    ("env_id", "space"), [("YoubotPickAndPlace-v0", None), (PERTURBED, None), (PERTURBED, "twist")]
+    ("env_id", "space"),
+    [
+        ("YoubotPickAndPlace-v0", None),
+        (PERTURBED, None),
+        (PERTURBED, "twist"),
+        ("YoubotPickAndPlaceHard-v0", None),
+    ],
 )
 def test_zero_residual_is_the_pi_rollout_bit_for_bit(env_id: str, space: str | None) -> None:
     plain = gym.make(env_id)
@@ -146,6 +152,7 @@ def test_task_error_against_the_ground_truth_on_the_perturbed_env() -> None:
     assert checked[False] > 100 and checked[True] > 100, checked
 
 
+@pytest.mark.slow
 def test_camera_correction_oracle_beats_pi_on_the_perturbed_env() -> None:
     # The fixed correction 4 (task_error - X_err) on the twist, on 12 seeds PI fails (of
     # 1000-1029): task_error carries what the residual needs (module docstring).
@@ -211,6 +218,26 @@ def test_bad_wrapper_arguments() -> None:
 
 
 # --- the CLI --------------------------------------------------------------------------------
+
+
+def test_defaults_are_read_from_where_they_are_defined() -> None:
+    """The default id, residual scale and joint-limit method: one value each, wherever they default."""
+    from inspect import signature
+
+    from agents.residual import DEFAULT_RESIDUAL_SCALE
+    from agents.residual_vec import ResidualAgent
+    from youbot_env.capstone.cli import build_parser
+    from youbot_env.core.control import Controller
+    from youbot_env.envs import registration, sb3
+    from youbot_env.sim.config import EnvConfig
+
+    assert registration.DEFAULT_ID == PERTURBED
+    assert signature(ResidualVecEnv).parameters["env_id"].default == registration.DEFAULT_ID
+    assert signature(sb3.YoubotSB3VecEnv).parameters["env_id"].default == registration.NOMINAL_ID
+    for f in (ResidualPI, make_residual_env, ResidualVecEnv, ResidualAgent):
+        assert signature(f).parameters["residual_scale"].default == DEFAULT_RESIDUAL_SCALE == 0.2
+    run = build_parser(plugins=False).parse_args(["run", "best"])
+    assert EnvConfig().joint_limit_method == run.joint_limit_method == Controller.method == "directional"
 
 
 def test_config_file_flat_or_per_env_id(tmp_path: Path) -> None:

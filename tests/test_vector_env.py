@@ -15,7 +15,7 @@ from youbot_env.sim import _kernels as EK
 from youbot_env.sim.engine import OBS_DIM
 
 SEED = 20240613  # tests/conftest.py SEED
-IDS = ("YoubotPickAndPlace-v0", "YoubotPickAndPlacePerturbed-v0")
+IDS = ("YoubotPickAndPlace-v0", "YoubotPickAndPlacePerturbed-v0", "YoubotPickAndPlaceHard-v0")
 
 
 def _make_vec(env_id: str, n: int, **kwargs) -> YoubotPickAndPlaceVectorEnv:
@@ -265,6 +265,7 @@ def test_reset_options_and_mask():
     np.testing.assert_array_equal(obs[1], single.reset(seed=6)[0])
 
 
+@pytest.mark.slow
 def test_a_million_random_lane_steps_stay_finite_and_in_se3():
     # 4096 lanes x 245 steps = 1.0e6 lane-steps of random (clipped) actions with every
     # perturbation, episodes of 150 steps so that every lane also resets and starts over.

@@ -7,7 +7,8 @@ hot loop; the tests hold them to ``modern_robotics`` over random inputs. The mat
 kernels of :mod:`youbot_env.core._kernels` (``*_lane``); these wrappers validate their input once
 for the whole batch (real finite numbers of the right shape; poses in SE(3) and rotations in SO(3)
 within ``validate.POSE_TOL`` = 1e-6, see ``validate.transform``) and reshape to ``(N, ...)`` lanes.
-The ``_``-prefixed twins skip the checks, for callers whose inputs are already checked.
+``trans_inv``, ``log3`` and ``log6`` take ``check=False`` to skip the checks, for callers whose
+inputs are already checked (the SE(3) check costs several times the math it guards).
 
 Raises (every function):
     TypeError: an input that is not real numbers (None, strings, bools, objects).
@@ -16,6 +17,9 @@ Raises (every function):
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -23,6 +27,15 @@ from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 
 Array = NDArray[np.float64]
+Shape = tuple[int, ...]
+
+
+def _run(kernel: Callable[[Array, Array], None], x: Array, dims: Shape, name: str, out_dims: Shape) -> Array:
+    """``kernel(lanes, out)`` over the (N, *dims) lanes of ``x``; the (..., *out_dims) result."""
+    a, batch = K.lanes(x, dims, name)
+    out = np.empty((a.shape[0], *out_dims))
+    kernel(a, out)
+    return K.shaped(out, batch)
 
 
 def hat3(w: Array) -> Array:
@@ -34,30 +47,20 @@ def hat3(w: Array) -> Array:
     Returns:
         (..., 3, 3) [w] with [w] @ v == cross(w, v).
     """
-    a, batch = K.lanes(checks.array(w, "w", (3,)), (3,), "w")
-    out = np.empty((a.shape[0], 3, 3))
-    K.hat3_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.hat3_all, checks.array(w, "w", (3,)), (3,), "w", (3, 3))
 
 
-def trans_inv(T: Array) -> Array:
+def trans_inv(T: Array, *, check: bool = True) -> Array:
     """Inverse of a rigid transform: (R, p)^-1 = (R^T, -R^T p).
 
     Args:
         T: (..., 4, 4) pose in SE(3) (within 1e-6).
+        check: validate ``T``; False for a float64 ``T`` already known to be a pose.
 
     Returns:
         (..., 4, 4) inverse pose.
     """
-    return _trans_inv(checks.transform(T, "T"))
-
-
-def _trans_inv(T: Array) -> Array:
-    """``trans_inv`` without the checks."""
-    a, batch = K.lanes(T, (4, 4), "T")
-    out = np.empty(a.shape)
-    K.trans_inv_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.trans_inv_all, checks.transform(T, "T") if check else T, (4, 4), "T", (4, 4))
 
 
 def adjoint(T: Array) -> Array:
@@ -69,10 +72,7 @@ def adjoint(T: Array) -> Array:
     Returns:
         (..., 6, 6) matrix mapping a twist in {b} to the same twist in {a}.
     """
-    a, batch = K.lanes(checks.transform(T, "T"), (4, 4), "T")
-    out = np.empty((a.shape[0], 6, 6))
-    K.adjoint_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.adjoint_all, checks.transform(T, "T"), (4, 4), "T", (6, 6))
 
 
 def exp6(V: Array) -> Array:
@@ -84,14 +84,10 @@ def exp6(V: Array) -> Array:
     Returns:
         (..., 4, 4) pose.
     """
-    a, batch = K.lanes(checks.array(V, "V", (6,)), (6,), "V")
-    n = a.shape[0]
-    out = np.empty((n, 4, 4))
-    K.exp6_all(a, out)
-    return K.shaped(out, batch)
+    return _run(K.exp6_all, checks.array(V, "V", (6,)), (6,), "V", (4, 4))
 
 
-def log3(R: Array) -> Array:
+def log3(R: Array, *, check: bool = True) -> Array:
     """Exponential coordinates of a rotation, omega_hat * theta with theta in [0, pi] (MR 3.2.3.3).
 
     Near theta = pi (sin theta < 1e-4) the axis comes from the largest diagonal of
@@ -99,40 +95,29 @@ def log3(R: Array) -> Array:
 
     Args:
         R: (..., 3, 3) rotation matrix in SO(3) (within 1e-6).
+        check: validate ``R``; False for a float64 ``R`` already known to be a rotation.
 
     Returns:
         (..., 3) rotation vector.
     """
-    return _log3(checks.rotation(R, "R"))
+    return _run(K.log3_all, checks.rotation(R, "R") if check else R, (3, 3), "R", (3,))
 
 
-def _log3(R: Array) -> Array:
-    """``log3`` without the checks."""
-    a, batch = K.lanes(R, (3, 3), "R")
-    out = np.empty((a.shape[0], 3))
-    K.log3_all(a, out)
-    return K.shaped(out, batch)
-
-
-def log6(T: Array) -> Array:
+def log6(T: Array, *, check: bool = True) -> Array:
     """Exponential coordinates of a pose, the twist V with e^[V] = T (MR eq. 3.91-3.92).
 
     Args:
         T: (..., 4, 4) pose in SE(3) (within 1e-6).
+        check: validate ``T``; False for a float64 ``T`` already known to be a pose.
 
     Returns:
         (..., 6) twist (omega; v), rotation angle in [0, pi].
     """
-    return _log6(checks.transform(T, "T"))
+    return _run(K.log6_all, checks.transform(T, "T") if check else T, (4, 4), "T", (6,))
 
 
-def _log6(T: Array) -> Array:
-    """``log6`` without the checks."""
-    a, batch = K.lanes(T, (4, 4), "T")
-    n = a.shape[0]
-    out = np.empty((n, 6))
-    K.log6_all(a, out)
-    return K.shaped(out, batch)
-
+# sim/engine.py's names until it calls trans_inv and log6 with check=False.
+_trans_inv = partial(trans_inv, check=False)
+_log6 = partial(log6, check=False)
 
 __all__ = ["adjoint", "exp6", "hat3", "log3", "log6", "trans_inv"]
