@@ -123,7 +123,7 @@ def _frame(obs: Array, p: slice, axes: slice) -> Array:
 def frame_of(obs: Array, block: str) -> Array:
     """(n, 4, 4) a frame of (n, D) float64 observations: ``"X"`` (believed T_se), ``"cube"``, ``"goal"``."""
     if block == "X":
-        return _pose(obs, _IX["X_R"], _IX["X_p"])
+        return _pose(obs[:, _IX["X_R"]].reshape(-1, 3, 3), obs[:, _IX["X_p"]])
     return _frame(obs, _IX[f"{block}_p"], _IX[f"{block}_R"])
 
 
