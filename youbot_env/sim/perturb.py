@@ -222,7 +222,7 @@ HARD = Perturbation(
     camera_half_angle=float(np.radians(35.0)),
     camera_range=(0.1, 1.0),
     camera_occlusion=True,
-    camera_latency=20,
+    camera_latency=25,
     camera_dropout=0.5,
 )
 """The magnitudes of ``YoubotPickAndPlaceHard-v0``: ``PERTURBED`` plus the camera's limits and the
