@@ -16,6 +16,11 @@ baseline that uses the same camera. With ``V_PI = [Ad] V_d + Kp X_err + Ki integ
 proportional term acts on the camera's error alone, so the gripper settles where the task error
 is zero; another K leaves part of the believed error in the command.
 
+A frame that did not arrive (entries all zero: the hard id's dropped frames, objects out of view,
+the cube hidden in the fingers) is replaced by the believed one (``CameraPIPolicy.seen``), so a
+lane that sees nothing gets no correction; ``agents.CameraMemoryPIPolicy`` carries the last
+arrived frame forward instead.
+
 On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
 (``FeedforwardPIPolicy.speeds_of_twist``); on a ``"twist"`` env the correction over the twist
 scale is added to the PI action (the ``agents.residual.Mixer`` of a twist residual with scale 1).

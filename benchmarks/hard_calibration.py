@@ -78,9 +78,10 @@ def main() -> None:
     body = "\n\n".join(
         [
             f"`{command}` ({machine()}; {time.perf_counter() - start:.0f} s).",
-            f"{a.env}, seeds {a.seed}-{a.seed + a.episodes - 1} (held out). The hand policies of "
-            "`agents.HAND_POLICIES` with their default gains (chosen on training seeds by "
-            "`benchmarks/camera_gains.py`); the oracle is the camera policy on "
+            f"{a.env}, seeds {a.seed}-{a.seed + a.episodes - 1} "
+            f"({'held out' if a.seed >= 1000 else 'TRAINING seeds, not the held-out 1000+'}). "
+            "The hand policies of `agents.HAND_POLICIES` with their default gains (chosen on "
+            "training seeds by `benchmarks/camera_gains.py`); the oracle is the camera policy on "
             "`Engine.camera_truth()` (no latency, dropout or occlusion), privileged.",
             "\n".join(lines),
         ]
