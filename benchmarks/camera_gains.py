@@ -125,7 +125,9 @@ def main() -> None:
         [
             f"`{command}` ({machine()}; {time.perf_counter() - start:.0f} s).",
             f"`{name}` on {a.env}, {seeds} (training seeds; the held-out ones are "
-            f"{HELD_OUT}+). Chosen: the most successes, then the smallest mean grasp error.",
+            f"{HELD_OUT}+). Chosen: the most successes, then the smallest mean grasp error (read from "
+            "the observation's cube entries when the gripper closes: 0 where the camera does not see "
+            "the cube then, as on the hard id, whose camera has a minimum range).",
             table(rows, chosen),
             f"Chosen {chosen} on {NOMINAL}, the same seeds: {nominal['successes']}/{nominal['episodes']}.",
         ]
