@@ -104,11 +104,6 @@ SETTINGS_LAYOUT = np.dtype(
 """The settings of twist_to_speeds / pi_step, one float64 vector (``pack_settings``)."""
 SET = offsets("SettingsOffsets", SETTINGS_LAYOUT)
 
-PI_INPUT = np.dtype(
-    [("config", _F8, 12), ("integral", _F8, 6), ("X_d", _F8, (4, 4)), ("X_d_next", _F8, (4, 4))]
-)
-"""pi_step's inputs of one lane, a row of an (N, PI_IN.size) array."""
-PI_IN = offsets("PiInputOffsets", PI_INPUT)
 PI_OUTPUT = np.dtype(
     [("speeds", _F8, 9), ("X_err", _F8, 6), ("integral", _F8, 6), ("V", _F8, 6), ("V_d", _F8, 6)]
 )
@@ -888,7 +883,7 @@ def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no co
     uniform speed scaling. For METHOD_SEED, ``blocked`` (5,) comes in holding the joints locked
     at earlier steps (the seed never frees a zeroed column). ws: a ``SolveWork``.
     """
-    Jf, Vr, fixed, P = ws.Jf, ws.Vr, ws.fixed, ws.P
+    Jf, Vr, fixed, P, A, QGW, norms = ws.Jf, ws.Vr, ws.fixed, ws.P, ws.A, ws.QGW, ws.norms
     dt, rcond, method, max_passes = (
         bounds[SET.dt],
         bounds[SET.rcond],
@@ -903,7 +898,7 @@ def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no co
     passes = 0
     while True:  # solve; block the joints it drives past a limit; solve again with them fixed
         _free_columns(J, V, blocked, fixed, weight, Jf, Vr)
-        _pinv_body(Jf, rcond, P, ws.A, ws.QGW, ws.norms, 6, 9)
+        _pinv_body(Jf, rcond, P, A, QGW, norms, 6, 9)
         for a in range(9):
             s = 0.0
             for b in range(6):
@@ -964,13 +959,13 @@ wheels then joints; blocked (5,) bool; T0e (4, 4), pts (3, 3), J (6, 9) J_e; fb 
 """
 
 
-@_jit
+@numba.njit(inline="always", **JIT_OPTIONS)
 def feedback_work():  # pragma: no cover - numba
     """A new ``FeedbackWork``."""
     return FeedbackWork(np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((6, 6)))
 
 
-@_jit
+@numba.njit(inline="always", **JIT_OPTIONS)
 def solve_work():  # pragma: no cover - numba
     """A new ``SolveWork``."""
     return SolveWork(
@@ -979,7 +974,7 @@ def solve_work():  # pragma: no cover - numba
     )  # fmt: skip
 
 
-@_jit
+@numba.njit(inline="always", **JIT_OPTIONS)
 def pi_work():  # pragma: no cover - numba
     """A new ``PIWork`` (blocked all False)."""
     v, m = np.zeros((5, 6)), np.zeros((3, 4, 4))
@@ -1003,7 +998,7 @@ PI_FK, PI_FEEDBACK, PI_SOLVE = 0, 1, 2
 """The stages of ``pi_lane``: X = ee_pose(q); V = feedback_control; speeds = twist_to_speeds."""
 
 
-@_jit
+@numba.njit(inline="always", **JIT_OPTIONS)
 def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
     """The FF+PI chain of one lane, stages ``first`` to ``last``; returns the solve's passes (0 if none).
 
@@ -1019,24 +1014,25 @@ def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
         last: the last stage.
         w: the lane's ``PIWork``, inputs in, outputs out.
     """
-    th = w.q[3:8]
-    fb = w.fb
+    q, X, T0e, pts, J, V, fb = w.q, w.X, w.T0e, w.pts, w.J, w.V, w.fb
+    A, B, Ad = fb.A, fb.B, fb.Ad
+    th = q[3:8]
     if first == PI_FK or last == PI_SOLVE:
-        arm_fk_lane(th, geo, w.T0e, w.pts)
+        arm_fk_lane(th, geo, T0e, pts)
     if first == PI_FK:
-        _ee_from_arm(w.q, geo, w.T0e, w.X, fb.A, fb.B)
+        _ee_from_arm(q, geo, T0e, X, A, B)
     if first <= PI_FEEDBACK <= last:
         dt, ilim = bounds[SET.dt], bounds[SET.ilimit]
-        X, X_d, X_d_next, integral, Kp, Ki = w.X, w.X_d, w.X_d_next, w.integral, w.Kp, w.Ki
-        V, X_err, integral_next, V_d = w.V, w.X_err, w.integral_next, w.V_d
+        X_d, X_d_next, integral, Kp, Ki = w.X_d, w.X_d_next, w.integral, w.Kp, w.Ki
+        X_err, integral_next, V_d = w.X_err, w.integral_next, w.V_d
         feedback_control_lane(
             X, X_d, X_d_next, Kp, Ki, integral, dt, ilim, V, X_err, integral_next, V_d, fb, True
         )
     if last < PI_SOLVE:
         return 0
-    base_jacobian_lane(w.T0e, geo, w.J, fb.A, fb.B, fb.Ad)
-    arm_jacobian_lane(th, w.T0e, w.pts, geo, w.J, 4)
-    return twist_to_speeds_lane(w.q, w.V, w.J, bounds, w.speeds, w.blocked, w.solve)
+    base_jacobian_lane(T0e, geo, J, A, B, Ad)
+    arm_jacobian_lane(th, T0e, pts, geo, J, 4)
+    return twist_to_speeds_lane(q, V, J, bounds, w.speeds, w.blocked, w.solve)
 
 
 # --- the cube (the model of youbot_env.core.cube, one lane) ----------------------------------------
@@ -1333,7 +1329,7 @@ def floor_frames_all(xyt, out):  # pragma: no cover - numba
 
 
 # ``*_all`` (called from Python) runs every lane. ``pi_step_span`` runs lanes i0 <= i < i1 and
-# releases the GIL, so ``run_pi_step`` can split a large batch over threads; both call the same
+# releases the GIL, so ``run_chunks`` can split a large batch over threads; both call the same
 # lane function, so they give identical numbers. Python-facing drivers take few arguments: the
 # dispatcher's cost grows with each one.
 
@@ -1479,24 +1475,24 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
 
 
 @_jit
-def pi_step_span(state, Kp, Ki, settings, geo, out, blocked, i0, i1):  # pragma: no cover - numba
+def pi_step_span(q, integral, Xd, Xdn, Kp, Ki, settings, geo, out, blocked, i0, i1):  # pragma: no cover
     """``pi_lane`` (every stage) of lanes i0 <= i < i1.
 
-    state: (N, PI_IN.size) packed inputs; out: (PI_OUT.size * N,) flat output, field f the
-    (N, width) block at PI_OUT.f * N; blocked: (N, 5) bool, in (METHOD_SEED: the locked joints)
-    and out. Returns the largest number of twist_to_speeds passes.
+    q (N, 12), integral (N, 6), Xd, Xdn (N, 4, 4): the inputs (``control.pi_step``); out:
+    (PI_OUT.size * N,) flat output, field f the (N, width) block at PI_OUT.f * N; blocked: (N, 5)
+    bool, in (METHOD_SEED: the locked joints) and out. Returns the largest number of twist_to_speeds passes.
     """
-    n = state.shape[0]
+    n = q.shape[0]
     w = _gains_in(pi_work(), Kp, Ki)
     most = 1
     for i in range(i0, i1):
         for c in range(12):
-            w.q[c] = state[i, PI_IN.config + c]
+            w.q[c] = q[i, c]
         for c in range(6):
-            w.integral[c] = state[i, PI_IN.integral + c]
+            w.integral[c] = integral[i, c]
         for k in range(16):
-            w.X_d[k // 4, k % 4] = state[i, PI_IN.X_d + k]
-            w.X_d_next[k // 4, k % 4] = state[i, PI_IN.X_d_next + k]
+            w.X_d[k // 4, k % 4] = Xd[i, k // 4, k % 4]
+            w.X_d_next[k // 4, k % 4] = Xdn[i, k // 4, k % 4]
         for j in range(5):
             w.blocked[j] = blocked[i, j]
         most = max(most, pi_lane(settings, geo, PI_FK, PI_SOLVE, w))
@@ -1618,15 +1614,6 @@ def _thread_pool(workers: int) -> ThreadPoolExecutor:
         _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="youbot-kernels")
         _pool_pid = os.getpid()
     return _pool
-
-
-def run_pi_step(state, Kp, Ki, settings, geo, buf, blocked) -> int:  # type: ignore[no-untyped-def]
-    """``pi_step_span`` over all lanes, split over threads (``run_chunks``).
-
-    state: (N, PI_IN.size) packed inputs; buf: (PI_OUT.size * N,) flat output (``pi_step_span``); blocked
-    (N, 5) bool. Returns the largest number of twist_to_speeds passes over the lanes.
-    """
-    return int(max(run_chunks(pi_step_span, state.shape[0], state, Kp, Ki, settings, geo, buf, blocked)))
 
 
 _F64 = np.dtype(np.float64)

@@ -467,30 +467,8 @@ def _locked_lanes(locked: NDArray[np.bool_] | None, n: int, method: str) -> NDAr
     return np.array(np.broadcast_to(a.reshape(-1, N_ARM), (n, N_ARM)), order="C")
 
 
-_ONE_LANE = ((N_CONFIG,), (6,), (4, 4), (4, 4))
-_PI_FIELDS = tuple(
-    (K.PI_OUTPUT.fields[f][1] // 8, K.PI_OUTPUT.fields[f][0].shape[0]) for f in K.PI_OUTPUT.names
-)
+_PI_FIELDS = tuple((getattr(K.PI_OUT, f), K.PI_OUTPUT[f].shape[0]) for f in K.PI_OUTPUT.names)
 """(offset, width) of pi_step's outputs in its flat buffer, ``PIStep`` order."""
-
-
-def _pi_state(config: Array, integral: Array, X_d: Array, X_d_next: Array) -> tuple[Array, tuple[int, ...]]:
-    """Pack pi_step's per-lane inputs into one (N, ``_kernels.PI_IN.size``) array, plus the batch shape."""
-    try:
-        one = (config.shape, integral.shape, X_d.shape, X_d_next.shape) == _ONE_LANE  # type: ignore[attr-defined]
-    except AttributeError:
-        one = False
-    if one:
-        state = np.concatenate((config, integral, X_d.ravel(), X_d_next.ravel()))  # type: ignore[union-attr]
-        return (state if state.dtype == np.float64 else state.astype(np.float64))[None], ()
-    (q, integral, X_d, X_d_next), batch = K.broadcast_lanes(
-        K.lanes(config, (N_CONFIG,), "config"),
-        K.lanes(integral, (6,), "integral"),
-        K.lanes(X_d, (4, 4), "X_d"),
-        K.lanes(X_d_next, (4, 4), "X_d_next"),
-    )
-    n = q.shape[0]
-    return np.concatenate((q, integral, X_d.reshape(n, 16), X_d_next.reshape(n, 16)), axis=1), batch
 
 
 def pi_step(
@@ -553,11 +531,16 @@ def pi_step(
         X_d_next=X_d_next.shape[:-2],
     )
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
-    state, batch = _pi_state(config, integral, X_d, X_d_next)
-    n = state.shape[0]
+    inputs, batch = K.broadcast_lanes(
+        K.lanes(config, (N_CONFIG,), "config"),
+        K.lanes(integral, (6,), "integral"),
+        K.lanes(X_d, (4, 4), "X_d"),
+        K.lanes(X_d_next, (4, 4), "X_d_next"),
+    )
+    n = inputs[0].shape[0]
     buf = np.empty(K.PI_OUT.size * n)
     blocked = _locked_lanes(locked, n, method)
-    K.run_pi_step(state, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
+    K.run_chunks(K.pi_step_span, n, *inputs, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
     if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
         return PIStep(*(buf[o : o + w] for o, w in _PI_FIELDS), blocked[0])
     fields = (buf[o * n : (o + w) * n].reshape((*batch, w)) for o, w in _PI_FIELDS)

@@ -27,7 +27,7 @@ plan is ``(N, 9, 4, 4)`` waypoints and ``(N, 8, 6)`` segment twists; row ``r`` l
 ``s`` = the number of segment ends below ``r``, with gripper flag ``trajectory.SEGMENT_GRIPPER[s]``.
 
 Habits that keep the kernels fast and their compile short: a chunk makes its working arrays
-once and copies a lane's state row in and out (``_load_lane``, ``_store_lane``), since a view of
+once and copies a lane's state row in and out (``_copy_lane``), since a view of
 a shared array shares its reference count with the other thread; no ``reshape`` and no array
 assignment (either compiles numba's shape-error path); no helper called with a literal integer
 (numba compiles one copy per value).
@@ -128,7 +128,7 @@ FLOAT_STATE = np.dtype(
 """One lane's float state, a row of the engine's (N, FS.size) array."""
 FS = offsets("FloatStateOffsets", FLOAT_STATE)
 if (FS.T_ec, FS.T_sg, FS.X_d_next, FS.size) != (FS.T_sc + 16, FS.T_ec + 16, FS.X_d + 16, FS.X_d + 32):
-    raise RuntimeError("_load_lane copies the frames as blocks T_sc, T_ec, T_sg and X_d, X_d,next (last)")
+    raise RuntimeError("_copy_lane copies the frames as blocks T_sc, T_ec, T_sg and X_d, X_d,next (last)")
 
 INT_STATE = np.dtype(
     [
@@ -267,35 +267,30 @@ _M44 = (FS.T_sc, FS.T_ec, FS.T_sg, FS.X_d, FS.X_d_next)
 
 
 @_jit
-def _load_lane(f, it, n, fs, s, m44):  # pragma: no cover - numba
-    """Lane n's state row into fs, s; its five frames into m44 (their entries of fs stay unused)."""
-    for k in range(FS.T_sc):
-        fs[k] = f[n, k]
-    for k in range(FS.T_sg + 16, FS.X_d):
-        fs[k] = f[n, k]
+def _copy_lane(f, it, n, fs, s, m44, load):  # pragma: no cover - numba
+    """Lane n's state row into fs, s and its five frames into m44 (``load``), or back (not ``load``).
+
+    The frames' own entries of fs stay unused.
+    """
+    for k0, k1 in ((0, FS.T_sc), (FS.T_sg + 16, FS.X_d)):  # the entries before and after the frames
+        for k in range(k0, k1):
+            if load:
+                fs[k] = f[n, k]
+            else:
+                f[n, k] = fs[k]
     for g in range(5):
         off = _M44[g]
         for i in range(4):
             for j in range(4):
-                m44[g, i, j] = f[n, off + 4 * i + j]
+                if load:
+                    m44[g, i, j] = f[n, off + 4 * i + j]
+                else:
+                    f[n, off + 4 * i + j] = m44[g, i, j]
     for k in range(IS.size):
-        s[k] = it[n, k]
-
-
-@_jit
-def _store_lane(fs, s, m44, f, it, n):  # pragma: no cover - numba
-    """Fs, s and the frames m44 back into lane n's state row (``_load_lane`` reversed)."""
-    for k in range(FS.T_sc):
-        f[n, k] = fs[k]
-    for k in range(FS.T_sg + 16, FS.X_d):
-        f[n, k] = fs[k]
-    for g in range(5):
-        off = _M44[g]
-        for i in range(4):
-            for j in range(4):
-                f[n, off + 4 * i + j] = m44[g, i, j]
-    for k in range(IS.size):
-        it[n, k] = s[k]
+        if load:
+            s[k] = it[n, k]
+        else:
+            it[n, k] = s[k]
 
 
 @_jit
@@ -617,7 +612,7 @@ def step_span(
         i0: first row.
         i1: one past the last row.
     """
-    # the chunk's working arrays, made once: a lane's state row is copied in and out (_load_lane)
+    # the chunk's working arrays, made once: a lane's state row is copied in and out (_copy_lane)
     fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
     mats, pts = np.zeros((4, 4, 4)), np.zeros((3, 3))
     vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
@@ -649,7 +644,7 @@ def step_span(
     ev, contacts = EV_NONE, 0
     for p in range(i0, i1):
         n = lanes[p]
-        _load_lane(f, it, n, fs, s, m44)
+        _copy_lane(f, it, n, fs, s, m44, True)
         if mode == STEP:
             _command(a, ucmd_in, n, twist, limit, ac, ucmd)
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
@@ -687,7 +682,7 @@ def step_span(
                 terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
         _put_row(ob, obs, p)
-        _store_lane(fs, s, m44, f, it, n)
+        _copy_lane(f, it, n, fs, s, m44, False)
 
 
 @_jit
@@ -724,12 +719,6 @@ def previous_integral_lane(integral, X_err, dt, out):  # pragma: no cover - numb
         out[k] = p
 
 
-@_jit
-def previous_integral_all(integral, X_err, dt, out):  # pragma: no cover - numba
-    """previous_integral_lane over flat (M,) arrays."""
-    previous_integral_lane(integral, X_err, dt, out)
-
-
 PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 """pi_span's outputs: the normalised action, the PI twist V, or the speeds of given twists."""
 
@@ -737,12 +726,13 @@ PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 @_jit
 def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
     """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n] (``_put_poses`` reversed)."""
-    for p, T in enumerate((X, Xd, Xdn)):
-        at_R, at_p = _POSE_BLOCKS[p]
-        for i in range(3):
-            for j in range(3):
-                T[i, j] = o[n, at_R + 3 * i + j]
-            T[i, 3] = o[n, at_p + i]
+    for i in range(3):
+        for j in range(3):
+            X[i, j] = o[n, OBS.X_R + 3 * i + j]
+            Xd[i, j] = o[n, OBS.X_d_R + 3 * i + j]
+            Xdn[i, j] = o[n, OBS.X_d_next_R + 3 * i + j]
+        X[i, 3], Xd[i, 3], Xdn[i, 3] = o[n, OBS.X_p + i], o[n, OBS.X_d_p + i], o[n, OBS.X_d_next_p + i]
+    for T in (X, Xd, Xdn):
         T[3, 0] = 0.0
         T[3, 1] = 0.0
         T[3, 2] = 0.0
@@ -781,17 +771,18 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     first = PI_SOLVE if mode == PI_SPEEDS else PI_FEEDBACK
     last = PI_SOLVE if solve else PI_FEEDBACK
     cmd = w.speeds if solve else w.V
+    V, X, X_d, X_d_next, integral, q, blocked = w.V, w.X, w.X_d, w.X_d_next, w.integral, w.q, w.blocked
     for n in range(i0, i1):
         if mode == PI_SPEEDS:
             for k in range(6):
-                w.V[k] = V_in[n, k]
+                V[k] = V_in[n, k]
         else:
-            _read_obs(o, n, w.X, w.X_d, w.X_d_next, integ, xe)
-            previous_integral_lane(integ, xe, st[SET.dt], w.integral)
+            _read_obs(o, n, X, X_d, X_d_next, integ, xe)
+            previous_integral_lane(integ, xe, st[SET.dt], integral)
         if solve:  # chassis and wheels enter neither J_e nor the joint limits
             for j in range(5):
-                w.q[3 + j] = o[n, OBS.arm + j]
-                w.blocked[j] = False  # control._locked_lanes: no locked joints
+                q[3 + j] = o[n, OBS.arm + j]
+                blocked[j] = False  # control._locked_lanes: no locked joints
         pi_lane(st, geo, first, last, w)
         for c in range(out.shape[1]):
             out[n, c] = cmd[c] if mode != PI_ACTION else min(max(cmd[c] / pcfg[POL.scale + c], -1.0), 1.0)
@@ -860,7 +851,7 @@ __all__ = [
     "hash_normal_all",
     "hash_uniform_all",
     "pi_span",
-    "previous_integral_all",
+    "previous_integral_lane",
     "reference_rows",
     "step_span",
     "twist_span",

@@ -107,7 +107,7 @@ def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
         ) from None
     flat_i, flat_e = np.ascontiguousarray(i).reshape(-1), np.ascontiguousarray(e).reshape(-1)
     out = np.empty_like(flat_i)
-    EK.previous_integral_all(flat_i, flat_e, float(dt), out)
+    EK.previous_integral_lane(flat_i, flat_e, float(dt), out)
     return out.reshape(i.shape)
 
 
