@@ -1,10 +1,16 @@
+import errno
 import os
+import resource
+import shutil
 import stat
+import subprocess
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from youbot_env.core.atomic import atomic_path, atomic_write_text, remove_temporaries
+from youbot_env.core.atomic import WriteError, atomic_path, atomic_write_text, remove_temporaries
 
 
 def test_a_failed_write_leaves_the_previous_file_and_no_temporary(tmp_path):
@@ -75,3 +81,48 @@ def test_remove_temporaries_removes_what_a_killed_writer_left_and_nothing_else(t
         raise KeyboardInterrupt
     assert remove_temporaries(tmp_path) == [left]
     assert sorted(p.name for p in tmp_path.iterdir()) == [".hidden", "kept.json"]
+
+
+def test_a_write_error_names_the_file_and_leaves_nothing(tmp_path: Path) -> None:
+    """A folder that went away while the file was written, and a file where a folder should be."""
+    target = tmp_path / "sub" / "out.csv"
+    with pytest.raises(WriteError) as err, atomic_path(target) as tmp:
+        tmp.write_text("half")
+        shutil.rmtree(target.parent)
+    assert str(err.value) == f"cannot write {target}: No such file or directory (ENOENT)"
+    assert err.value.errno == errno.ENOENT and not target.parent.exists()
+    (tmp_path / "file").write_text("x")
+    for under_file in (tmp_path / "file" / "b.json", tmp_path / "file" / "a" / "b.json"):
+        with pytest.raises(WriteError) as err:
+            atomic_write_text(under_file, "{}")
+        assert str(err.value) == f"cannot write {under_file}: Not a directory (ENOTDIR)"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def _limited(limit: int) -> Callable[[], None]:
+    def preexec() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return preexec
+
+
+@pytest.mark.parametrize(
+    ("argv", "limit", "written"),
+    [
+        (["run", "best", "--no-plot"], 400 * 1024, "robot_config_best.csv"),  # `ulimit -f 400`
+        (["eval", "--policy", "pi", "--episodes", "1", "--max-episode-steps", "20", "--json"], 100, "e.json"),
+    ],
+)
+def test_a_file_size_limit_is_one_line_naming_the_file(
+    tmp_path: Path, argv: list[str], limit: int, written: str
+) -> None:
+    """The kernel's RLIMIT_FSIZE (EFBIG on the write that crosses it): one line, no partial file."""
+    out = tmp_path / "out"
+    place = ["--out", str(out)] if argv[0] == "run" else [str(out / written)]
+    cmd = [sys.executable, "-m", "youbot_env.capstone.cli", *argv, *place]
+    proc = subprocess.run(cmd, preexec_fn=_limited(limit), capture_output=True, text=True, timeout=300)
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("youbot: error")]
+    assert proc.returncode == 2
+    assert errors == [f"youbot: error: cannot write {out / written}: File too large (EFBIG)"], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists() or list(out.iterdir()) == []  # no partial file, no temporary

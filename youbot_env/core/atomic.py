@@ -4,11 +4,15 @@ A crash, a ``kill -9`` or an exception at any moment leaves either the previous 
 one, never half of one; and once a write has returned, a power loss cannot undo it: the file's
 data is ``fsync``-ed before the ``os.replace`` and its folder after it (so the rename itself is on
 disk, and never a renamed name without its data). Every file the package writes (CSVs, plots,
-logs, JSON, stamps, training checkpoints) goes through here.
+logs, JSON, stamps, training checkpoints) goes through here, so every write error (a full disk,
+a file size limit, a folder that refuses files or went away) is a ``WriteError`` whose one-line
+message names the file and the cause: ``cannot write runs/x/model.zip: File too large (EFBIG)``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -28,6 +32,17 @@ _FILE_MODE = 0o666 & ~_umask()
 """The mode ``open(path, "w")`` gives a new file under this process's umask (read once at import)."""
 _SUFFIX = ".tmp"
 """The end of ``atomic_path``'s temporary names: ``.<name>.<random>.tmp``."""
+
+
+class WriteError(OSError):
+    """An ``OSError`` while writing a file; ``str`` is one line naming the file and the cause.
+
+    ``errno`` and ``strerror`` are the cause's; ``filename`` is the file that was being written.
+    """
+
+    def __str__(self) -> str:
+        code = errno.errorcode.get(self.errno or 0)
+        return f"cannot write {self.filename}: {self.strerror}" + (f" ({code})" if code else "")
 
 
 def _fsync(path: PathLike, flags: int) -> None:
@@ -66,21 +81,33 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     Yields:
         The temporary path to write to (it exists, empty; its name starts with a dot and ends
         with ``.tmp``).
+
+    Raises:
+        WriteError: an ``OSError`` while making the folder or the temporary file, in the block
+            (the writer's), or while syncing and renaming: the message names ``path``.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=_SUFFIX)
-    os.close(fd)
-    tmp = Path(name)
+    tmp = None
     try:
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:  # a regular file where a folder of the path should be
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR)) from None
+        fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=_SUFFIX)
+        os.close(fd)
+        tmp = Path(name)
         yield tmp
         os.chmod(tmp, _FILE_MODE)  # mkstemp makes the file 0600; the result gets open()'s mode
         fsync_file(tmp)
         os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
+        fsync_dir(target.parent)
+    except BaseException as exc:
+        if tmp is not None:
+            with contextlib.suppress(OSError):  # its folder may be gone
+                tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and not isinstance(exc, WriteError):
+            raise WriteError(exc.errno, exc.strerror or str(exc), str(target)) from exc
         raise
-    fsync_dir(target.parent)
 
 
 def remove_temporaries(folder: PathLike) -> list[Path]:
@@ -108,4 +135,4 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
     return Path(path)
 
 
-__all__ = ["atomic_path", "atomic_write_text", "fsync_dir", "fsync_file", "remove_temporaries"]
+__all__ = ["WriteError", "atomic_path", "atomic_write_text", "fsync_dir", "fsync_file", "remove_temporaries"]
