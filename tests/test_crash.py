@@ -232,7 +232,7 @@ def _tiny_sac() -> SAC:
 
 
 def test_newest_checkpoint_skips_half_written_and_damaged_folders(tmp_path: Path) -> None:
-    from train.train import newest_checkpoint, save_checkpoint
+    from train.checkpoints import newest_checkpoint, save_checkpoint
 
     model, out = _tiny_sac(), tmp_path / "run"
     assert newest_checkpoint(out) is None
@@ -260,7 +260,7 @@ def test_newest_checkpoint_skips_half_written_and_damaged_folders(tmp_path: Path
 
 
 def test_old_layout_checkpoint_folder_still_resumes(tmp_path: Path) -> None:
-    from train.train import newest_checkpoint
+    from train.checkpoints import newest_checkpoint
 
     old = tmp_path / "run" / "checkpoint"
     old.mkdir(parents=True)
@@ -272,7 +272,7 @@ def test_old_layout_checkpoint_folder_still_resumes(tmp_path: Path) -> None:
 
 
 def test_resuming_rewinds_evaluations_and_best_model_to_the_checkpoint(tmp_path: Path) -> None:
-    from train.train import TrainRun, newest_checkpoint, save_checkpoint, start_checkpoints
+    from train.checkpoints import newest_checkpoint, save_checkpoint, start_checkpoints
 
     model, out = _tiny_sac(), tmp_path / "run"
     lines = [json.dumps({"num_timesteps": n, "success_rate": n / 1000}) + "\n" for n in (50, 100, 150)]
@@ -284,7 +284,7 @@ def test_resuming_rewinds_evaluations_and_best_model_to_the_checkpoint(tmp_path:
     (out / "best_model.zip").write_bytes(b"best at 150, after the checkpoint")
     (out / ".model.zip.abc123.tmp").write_bytes(b"half a zip")
     start = newest_checkpoint(out)
-    start_checkpoints(TrainRun("sac", "env", 0, out, {}, {}, {}, "name", True, start))
+    start_checkpoints(out, start)
     assert (out / "evaluations.jsonl").read_text() == "".join(lines[:2])
     assert (out / "best_model.zip").read_bytes() == b"best at 50"
     assert _temporaries(out) == []
@@ -293,7 +293,7 @@ def test_resuming_rewinds_evaluations_and_best_model_to_the_checkpoint(tmp_path:
 def test_an_on_policy_checkpoint_is_the_model_and_its_state(tmp_path: Path) -> None:
     from stable_baselines3 import PPO
 
-    from train.train import newest_checkpoint, save_checkpoint
+    from train.checkpoints import newest_checkpoint, save_checkpoint
 
     model = PPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=64, policy_kwargs={"net_arch": [8]})
     model.num_timesteps = 64

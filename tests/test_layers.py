@@ -64,3 +64,44 @@ def test_each_layer_imports_only_the_layers_below_it(layer: str) -> None:
         if layer == "capstone":  # train is a plugin: found when a command needs it, never at import
             wrong += [f"{path.name} imports {n} at import" for n in at_import if n.split(".")[0] == "train"]
     assert wrong == []
+
+
+TRAIN = PACKAGE.parent / "train"
+TRAIN_MAX_LINES = 500
+"""No module of ``train`` is longer (issue 20: each reads top to bottom)."""
+
+
+def _train_imports(path: Path) -> set[str]:
+    """The ``train`` modules that ``path`` imports, at import or lazily inside functions."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = "train" if node.level else (node.module or "")
+            module = f"{base}.{node.module}" if node.level and node.module else base
+            found.add(module)
+            found.update(f"{module}.{a.name}" for a in node.names)  # `from train import sweep`
+    modules = {f"train.{p.stem}" for p in TRAIN.glob("*.py") if p.stem != "__init__"}
+    return {name for name in found if name in modules} - {f"train.{path.stem}"}
+
+
+def test_train_modules_import_without_cycles() -> None:
+    graph = {f"train.{p.stem}": _train_imports(p) for p in sorted(TRAIN.glob("*.py")) if p.stem != "__init__"}
+
+    def reachable(module: str) -> set[str]:
+        seen, todo = set(), list(graph[module])
+        while todo:
+            dep = todo.pop()
+            if dep not in seen:
+                seen.add(dep)
+                todo += graph[dep]
+        return seen
+
+    # an import m -> d closes a cycle when d leads back to m
+    assert sorted(f"{m} -> {d}" for m in graph for d in graph[m] if m in reachable(d) | {d}) == []
+
+
+def test_train_modules_are_short() -> None:
+    lengths = {p.name: len(p.read_text().splitlines()) for p in TRAIN.glob("*.py")}
+    assert {name: n for name, n in lengths.items() if n > TRAIN_MAX_LINES} == {}

@@ -20,7 +20,10 @@ import pytest
 pytest.importorskip("stable_baselines3")
 ray = pytest.importorskip("ray")
 
+from train import stats  # noqa: E402
 from train import sweep as sw  # noqa: E402
+from train import sweep_report as report  # noqa: E402
+from train import sweep_spec as ss  # noqa: E402
 
 TINY: dict[str, Any] = {
     "algo": "sac",
@@ -62,35 +65,36 @@ def test_bad_spec_names_the_key_before_ray_starts(tmp_path: Path) -> None:
     ]
     for extra, word in bad:
         with pytest.raises(ValueError, match=word):
-            sw.parse_spec({**TINY, **extra})
+            ss.parse_spec({**TINY, **extra})
     path = tmp_path / "spec.yml"
     path.write_text("algo: sac\nseeds: [0]\ntimestep: 5\n")
     with pytest.raises(ValueError, match=r"spec\.yml: unknown keys \['timestep'\]"):
-        sw.load_spec(path)
+        ss.load_spec(path)
     with pytest.raises(FileNotFoundError, match="no sweep to resume"):
         sw.check_out(tmp_path / "none", resume=True)
     assert not ray.is_initialized()
 
 
 def test_shipped_specs_parse() -> None:
-    root = Path(sw.__file__).with_name("sweeps")
+    root = Path(ss.__file__).with_name("sweeps")
     for name, algo in (("ppo_seeds.yml", "ppo"), ("sac_seeds.yml", "sac")):
-        seeds = sw.load_spec(root / name)
+        seeds = ss.load_spec(root / name)
         assert seeds.algo == algo and seeds.seeds == (0, 1, 2, 3, 4)
         assert (seeds.eval_episodes, seeds.eval_seed) == (200, 1000)
-    assert sw.parse_spec({"seeds": [0]}).algo == "ppo"  # the default residual agent
-    search = sw.load_spec(root / "search.yml")
+    assert ss.parse_spec({"seeds": [0]}).algo == "ppo"  # the default residual agent
+    search = ss.load_spec(root / "search.yml")
     assert search.grid and search.asha
-    optuna = sw.load_spec(root / "optuna.yml")
+    optuna = ss.load_spec(root / "optuna.yml")
     assert optuna.optuna and optuna.optuna["samples"] >= 2
 
 
 def test_seed_interval_and_summary() -> None:
-    assert sw.t975(1) == 12.706 and abs(sw.t975(30) - 2.0423) < 1e-3 and abs(sw.t975(100) - 1.9840) < 1e-3
-    low, high = sw.seed_interval([0.9, 1.0])
+    t975 = stats.t975
+    assert t975(1) == 12.706 and abs(t975(30) - 2.0423) < 1e-3 and abs(t975(100) - 1.9840) < 1e-3
+    low, high = stats.seed_interval([0.9, 1.0])
     assert abs(low - (0.95 - 12.706 * 0.05)) < 1e-9 and abs(high - (0.95 + 12.706 * 0.05)) < 1e-9
-    assert sw.seed_interval([0.5]) is None
-    spec = sw.parse_spec({**TINY, "seeds": [0, 1, 2], "grid": {"residual_scale": [0.1, 0.2]}})
+    assert stats.seed_interval([0.5]) is None
+    spec = ss.parse_spec({**TINY, "seeds": [0, 1, 2], "grid": {"residual_scale": [0.1, 0.2]}})
     rows = [
         {
             "hp.residual_scale": "0.1",
@@ -114,7 +118,7 @@ def test_seed_interval_and_summary() -> None:
         "YoubotPickAndPlacePerturbed-v0": {"success_rate": 0.48, "joint_limit_contacts_per_1k_steps": 1.0},
         "YoubotPickAndPlace-v0": {"success_rate": 1.0, "joint_limit_contacts_per_1k_steps": 0.0},
     }
-    text = sw.summary_markdown(spec, rows, pi)
+    text = report.summary_markdown(spec, rows, pi)
     cells = "| 0 1 | 0.950 | 0.900 | 1.000 | [0.315, 1.585] | 2.000 | 0.995 | 0.990 | - |"
     assert f"| residual_scale=0.1 {cells}" in text
     assert "| residual_scale=0.2 | - | - | - | - | - | - | - | - | seed 0 stopped |" in text
@@ -122,20 +126,20 @@ def test_seed_interval_and_summary() -> None:
 
 
 def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
-    spec = sw.parse_spec({**TINY, "seeds": [0], "grid": {"residual_scale": [0.123456]}})
+    spec = ss.parse_spec({**TINY, "seeds": [0], "grid": {"residual_scale": [0.123456]}})
     config = {"seed": 0, "residual_scale": 0.123456}
     done = {"trial_id": "a_00000", "success_rate": 0.5, "heldout_episodes": 2, "env_steps": 100}
     done["contacts_per_1k_steps"] = 1.5
-    row = sw.trial_row(spec, config, done, tmp_path / "a_00000_seed0", None)
+    row = report.trial_row(spec, config, done, tmp_path / "a_00000_seed0", None)
     assert (row["status"], row["heldout_success"], row["env_steps"], row["error"]) == ("done", 0.5, 100, "")
     assert row["hp.residual_scale"] == "0.123456" and row["trial_dir"] == "a_00000_seed0"
-    stopped = sw.trial_row(
+    stopped = report.trial_row(
         spec, config, {"success_rate": 0.0, "env_steps": 50}, tmp_path / "b_00001_seed0", None
     )
     assert (stopped["status"], stopped["heldout_success"], stopped["trial_id"]) == ("stopped", "", "b_00001")
-    failed = sw.trial_row(spec, config, {}, tmp_path / "c_00002_seed0", RuntimeError("out of\nmemory"))
+    failed = report.trial_row(spec, config, {}, tmp_path / "c_00002_seed0", RuntimeError("out of\nmemory"))
     assert (failed["status"], failed["error"]) == ("error", "out of memory")
-    text = sw.summary_markdown(spec, [row, stopped, failed])
+    text = report.summary_markdown(spec, [row, stopped, failed])
     cells = "| 0 | 0.500 | 0.500 | 0.500 | - (one seed) | 1.500 | - | - | seed 0 stopped, seed 0 error |"
     assert f"| residual_scale=0.1235 {cells}" in text
 
@@ -170,10 +174,10 @@ def test_two_optuna_trials_on_two_nodes(two_nodes: Any, tmp_path: Path) -> None:
     assert len(nodes) == 2
     out = tmp_path / "sweep"
     space = {"residual_scale": {"uniform": [0.1, 0.3]}}
-    spec = sw.parse_spec({**TINY, "seeds": [3, 7], "optuna": {"samples": 1, "space": space}})
+    spec = ss.parse_spec({**TINY, "seeds": [3, 7], "optuna": {"samples": 1, "space": space}})
     rows = sw.sweep(spec, out, address=two_nodes.address)
     table = _read_csv(out / "trials.csv")
-    assert list(table[0]) == ["hp.residual_scale", *sw.CSV_COLUMNS]
+    assert list(table[0]) == ["hp.residual_scale", *report.CSV_COLUMNS]
     assert len(table) == len(rows) == 2 and sorted(int(r["seed"]) for r in table) == [3, 7]
     scales = {float(r["hp.residual_scale"]) for r in table}  # Optuna's one configuration, on both seeds
     assert len(scales) == 1 and 0.1 <= scales.pop() <= 0.3
@@ -277,7 +281,7 @@ def test_train_seeds_is_a_sweep_over_seeds_of_the_train_arguments(tmp_path: Path
         resume=False,
         **flags,
     )
-    spec = sw.seeds_spec(args, [4, 5])
+    spec = ss.seeds_spec(args, [4, 5])
     assert (spec.seeds, spec.timesteps, spec.cpus, spec.grid, spec.optuna) == ((4, 5), 300, 1, {}, None)
     hp = spec.hyperparams
     assert (hp["batch_size"], hp["n_envs"], hp["eval_episodes"], hp["residual_scale"]) == (48, 2, 3, 0.3)

@@ -32,21 +32,20 @@ import youbot_env
 from youbot_env.capstone.arguments import finite_float, writable_file, writable_folder
 from youbot_env.core import validate as checks
 
-from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
-from .envs import check_env_id, check_env_kwargs, is_native
+from .config import (
+    ALGOS,
+    DEFAULT_ALGO,
+    TRAIN_FLAGS,
+    apply_overrides,
+    check_keys,
+    load_hyperparams,
+    positive_int,
+)
+from .envs import DEFAULT_ENV_ID, check_env_id, check_env_kwargs, is_native
 from .evaluate import check_policy, evaluate, run_episodes
 from .models import load_policy, require_rl, write_json
 from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
 
-TRAIN_FLAGS: dict[str, str] = {
-    "timesteps": "n_timesteps",
-    "n_envs": "n_envs",
-    "eval_freq": "eval_freq",
-    "eval_episodes": "eval_episodes",
-    "checkpoint_freq": "checkpoint_freq",
-    "residual_scale": "residual_scale",
-}
-"""``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
 EVAL_COMPILE_SECONDS: float = 33.0
 """How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
 quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
@@ -131,7 +130,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def _train_seeds(args: argparse.Namespace) -> int:
     """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, seeds_spec, sweep
+    from .sweep import require_ray, sweep
+    from .sweep_spec import seeds_spec
 
     require_ray()
     rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume)
@@ -228,7 +228,7 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         default=DEFAULT_ALGO,
         help="SB3 algorithm (the default residual agent: %(default)s)",
     )
-    t.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    t.add_argument("--env", default=DEFAULT_ENV_ID, help="Gymnasium env id")
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
@@ -275,7 +275,7 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     which = e.add_mutually_exclusive_group()
     which.add_argument("--policy", help="pi, or PATH.zip written by youbot train")
     which.add_argument("--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, PATH.zip...)")
-    e.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    e.add_argument("--env", default=DEFAULT_ENV_ID, help="Gymnasium env id")
     e.add_argument("--episodes", type=int, default=20, help="number of episodes")
     e.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     e.add_argument("--json", type=Path, metavar="FILE", help="write the statistics as JSON")
@@ -318,7 +318,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("--policy", required=True, help="pi, or PATH.zip written by youbot train")
-    c.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    c.add_argument("--env", default=DEFAULT_ENV_ID, help="Gymnasium env id")
     c.add_argument("--episodes", type=int, default=100, help="number of episodes")
     c.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     c.add_argument("--dataset-id", required=True, metavar="NAMESPACE/NAME-vN", help="Minari dataset id")

@@ -50,6 +50,15 @@ EXTRA_KEYS: frozenset[str] = frozenset(
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments (see ``train/sac.yml``)."""
+TRAIN_FLAGS: dict[str, str] = {
+    "timesteps": "n_timesteps",
+    "n_envs": "n_envs",
+    "eval_freq": "eval_freq",
+    "eval_episodes": "eval_episodes",
+    "checkpoint_freq": "checkpoint_freq",
+    "residual_scale": "residual_scale",
+}
+"""``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
 COUNTS: tuple[str, ...] = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq")
 """Hyperparameters that must be integers >= 1 (1 when a file leaves one out)."""
 
@@ -59,6 +68,13 @@ def positive_int(value: Any, name: str) -> int:
     if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     return int(value)
+
+
+def algo_class(algo: str) -> Any:
+    """The SB3 class of ``algo`` (``"sac"``, ``"ppo"`` or ``"td3"``); imports Stable-Baselines3."""
+    import stable_baselines3 as sb3
+
+    return {"sac": sb3.SAC, "ppo": sb3.PPO, "td3": sb3.TD3}[algo]
 
 
 def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, Any]:
@@ -136,11 +152,9 @@ def check_extras(hp: Mapping[str, Any]) -> None:
 def check_keys(algo: str, hp: Mapping[str, Any]) -> None:
     """ValueError unless every key of ``hp`` is an ``EXTRA_KEYS`` one or an argument of the SB3 class.
 
-    Imports Stable-Baselines3 (``models.algo_class``); call it once SB3 is known to be installed.
+    Imports Stable-Baselines3 (``algo_class``); call it once SB3 is known to be installed.
     """
     import inspect
-
-    from .models import algo_class
 
     taken = {p for p in inspect.signature(algo_class(algo)).parameters if not p.startswith("_")} - {"env"}
     unknown = sorted(set(hp) - taken - EXTRA_KEYS)
@@ -172,6 +186,8 @@ __all__ = [
     "COUNTS",
     "EXTRA_KEYS",
     "OFF_POLICY",
+    "TRAIN_FLAGS",
+    "algo_class",
     "apply_overrides",
     "check_extras",
     "check_keys",

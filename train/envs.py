@@ -11,6 +11,9 @@ import importlib
 from pathlib import Path
 from typing import Any
 
+DEFAULT_ENV_ID = "YoubotPickAndPlacePerturbed-v0"
+"""The id ``youbot train``, ``eval``, ``collect`` and a sweep spec use when none is given."""
+
 
 def check_env_id(env_id: str, flag: str = "env_id") -> None:
     """Raise ``ValueError`` unless ``env_id`` is a Gymnasium id of one of this package's envs.
@@ -131,4 +134,12 @@ def make_sb3_vec_env(
     return venv
 
 
-__all__ = ["check_env_id", "check_env_kwargs", "is_native", "make_env", "make_lanes", "make_sb3_vec_env"]
+__all__ = [
+    "DEFAULT_ENV_ID",
+    "check_env_id",
+    "check_env_kwargs",
+    "is_native",
+    "make_env",
+    "make_lanes",
+    "make_sb3_vec_env",
+]

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .config import ALGOS, positive_int
+from .config import ALGOS, algo_class, positive_int
 
 SIDECAR = "model.json"
 """File name of the sidecar, next to the model zip (or in the run's folder, for checkpoints)."""
@@ -33,13 +33,6 @@ def require_rl(torch_threads: int | None = None) -> None:
         # One intra-op thread: with small MLPs and a shared 2-core CPU, torch's second thread
         # spin-waits against the env (measured: 118 SAC steps/s with 1 thread, 8 with 2).
         torch.set_num_threads(positive_int(torch_threads, "--torch-threads"))
-
-
-def algo_class(algo: str) -> Any:
-    """The SB3 class of ``algo`` (``"sac"``, ``"ppo"`` or ``"td3"``)."""
-    import stable_baselines3 as sb3
-
-    return {"sac": sb3.SAC, "ppo": sb3.PPO, "td3": sb3.TD3}[algo]
 
 
 def read_sidecar(model_path: Path) -> dict[str, Any]:
@@ -145,7 +138,6 @@ def load_predictor(spec: str) -> tuple[Any, dict[str, Any] | None]:
 
 __all__ = [
     "SIDECAR",
-    "algo_class",
     "load_policy",
     "load_predictor",
     "read_sidecar",

@@ -1,4 +1,8 @@
-"""The ``youbot eval --compare`` plot: success rates with their intervals, and tracking errors."""
+"""The figures: the ``youbot eval --compare`` plot and the success curves of ``youbot sweep``.
+
+``plot_compare``: success rates with their Wilson intervals, and tracking errors; ``plot_curves``:
+training evaluations over env steps, per configuration, over seeds.
+"""
 
 from __future__ import annotations
 
@@ -52,4 +56,38 @@ def plot_compare(path: Path, docs: list[dict[str, Any]], stats: list[EpisodeStat
     return save_png(fig, path)
 
 
-__all__ = ["plot_compare"]
+def plot_curves(path: Path, curves: dict[str, list[dict[int, float]]], title: str) -> Path:
+    """Write a PNG of success rate against env steps: per label, the mean over its curves and a min-max band.
+
+    Args:
+        path: the PNG to write (atomically).
+        curves: label -> one curve per seed, each env steps -> success rate (a seed's missing
+            steps are left out of that step's mean and band); labels without steps are skipped.
+        title: the plot's title.
+
+    Returns:
+        ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, group in curves.items():
+        steps = sorted(set().union(*group))
+        if not steps:
+            continue
+        table = np.array([[c.get(s, np.nan) for s in steps] for c in group])
+        (line,) = ax.plot(steps, np.nanmean(table, axis=0), marker="o", label=f"{label} ({len(group)} seeds)")
+        ax.fill_between(
+            steps, np.nanmin(table, axis=0), np.nanmax(table, axis=0), color=line.get_color(), alpha=0.2
+        )
+    ax.set(xlabel="env steps", ylabel="held-out success rate (training evaluations)", ylim=(-0.02, 1.02))
+    ax.set_title(title)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+__all__ = ["plot_compare", "plot_curves"]

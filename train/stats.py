@@ -1,7 +1,8 @@
-"""Statistics of an evaluation: per-episode arrays, the Wilson interval, the summary document and its table.
+"""Statistics: per-episode arrays, the Wilson interval, the summary document and its table, seed intervals.
 
 ``summarize`` turns ``EpisodeStats`` into the ``EVAL_KEYS`` document that ``youbot eval --json``
-writes; ``format_table`` prints documents one row per policy.
+writes; ``format_table`` prints documents one row per policy; ``seed_interval`` is the Student-t
+interval of a mean over training seeds (``youbot sweep``'s summary).
 
 Example:
     >>> stats = EpisodeStats.of(
@@ -160,6 +161,36 @@ def summarize(stats: EpisodeStats, policy: str, env_id: str, seed: int) -> dict[
     }
 
 
+T975: tuple[float, ...] = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+"""The 97.5 % quantiles of Student's t with 1-10 degrees of freedom (beyond: ``t975``'s expansion)."""
+
+
+def t975(dof: int) -> float:
+    """The 97.5 % quantile of Student's t with ``dof`` >= 1 degrees of freedom.
+
+    ``T975`` up to 10; beyond, the Cornish-Fisher expansion ``z + (z^3 + z) / 4v + (5z^5 + 16z^3 + 3z)
+    / 96v^2`` (z = ``Z95``), within 0.1 % of the exact quantile there.
+    """
+    if dof <= len(T975):
+        return T975[dof - 1]
+    z = Z95
+    return z + (z**3 + z) / (4 * dof) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * dof**2)
+
+
+def seed_interval(values: list[float]) -> tuple[float, float] | None:
+    """95 % Student-t interval of the mean of ``values`` (one per seed); None for fewer than 2.
+
+    ``mean -+ t975(n - 1) s / sqrt(n)``, s the sample standard deviation.
+    """
+    n = len(values)
+    if n < 2:
+        return None
+    mean = sum(values) / n
+    s = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = t975(n - 1) * s / math.sqrt(n)
+    return mean - half, mean + half
+
+
 def policy_label(policy: str) -> str:
     """A short name of an evaluated policy: ``"pi"``, or the model zip with its folder.
 
@@ -190,4 +221,15 @@ def format_table(docs: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["EVAL_KEYS", "Z95", "EpisodeStats", "format_table", "policy_label", "summarize", "wilson_interval"]
+__all__ = [
+    "EVAL_KEYS",
+    "T975",
+    "Z95",
+    "EpisodeStats",
+    "format_table",
+    "policy_label",
+    "seed_interval",
+    "summarize",
+    "t975",
+    "wilson_interval",
+]
