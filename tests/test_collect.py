@@ -205,3 +205,75 @@ def test_actions_are_stored_as_sent_in_the_env_action_space() -> None:
     for i, buf in enumerate(buffers):
         assert buf.seed == 3 + i and buf.actions.dtype == np.float32
         np.testing.assert_array_equal(replay(PERTURBED, 300, 3 + i, buf.actions)["obs"], buf.observations)
+
+
+def _collect_argv(out: Path, dataset_id: str, episodes: int, *extra: str) -> list[str]:
+    argv = ["collect", "--policy", "pi", "--episodes", str(episodes), "--dataset-id", dataset_id]
+    return [*argv, "--out", str(out), "--max-episode-steps", "20", *extra]
+
+
+def test_an_existing_dataset_is_replaced_only_with_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(_collect_argv(tmp_path, "youbot/x-v0", 1)) == 0
+    assert main(_collect_argv(tmp_path, "youbot/x-v0", 2)) == 2
+    assert capsys.readouterr().err.endswith(
+        f"already there ({tmp_path / 'youbot' / 'x-v0'}): --overwrite replaces it\n"
+    )
+    assert main(_collect_argv(tmp_path, "youbot/x-v0", 2, "--overwrite")) == 0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+        assert minari.load_dataset("youbot/x-v0").total_episodes == 2
+    hidden = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("."))
+    assert hidden == [".youbot--x-v0.lock"]  # no staging folder left
+
+
+def test_a_second_collect_of_an_id_is_refused_while_the_first_runs(tmp_path: Path) -> None:
+    """The first, a real child collecting many episodes, holds the id's lock until SIGKILL."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cli = [sys.executable, "-m", "youbot_env.capstone.cli"]
+    argv = [*_collect_argv(tmp_path, "youbot/long-v0", 400)[:-2], "--max-episode-steps", "100000"]
+    first = subprocess.Popen([*cli, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    lock_file, deadline = tmp_path / ".youbot--long-v0.lock", time.monotonic() + 120
+    try:
+        while not (lock_file.is_file() and lock_file.read_text() == f"{first.pid}\n"):
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        second = subprocess.run(
+            [*cli, *_collect_argv(tmp_path, "youbot/long-v0", 1)], capture_output=True, text=True
+        )
+        assert second.returncode == 2
+        assert second.stderr.splitlines()[-1] == (
+            f"youbot: error: --dataset-id youbot/long-v0 in {tmp_path} is in use by another youbot process "
+            f"(pid {first.pid}): "
+            "wait for it to end, or choose another folder"
+        )
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    assert not (tmp_path / "youbot" / "long-v0").exists()
+    assert main(_collect_argv(tmp_path, "youbot/long-v0", 1)) == 0  # the lock went with the killed child
+    assert not (tmp_path / ".youbot--long-v0.staging").exists()
+
+
+def test_a_file_size_limit_leaves_no_dataset_of_the_id(tmp_path: Path) -> None:
+    """Under RLIMIT_FSIZE HDF5's write fails (h5py may even crash the process): no dataset appears."""
+    import resource
+    import subprocess
+    import sys
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    argv = [sys.executable, "-m", "youbot_env.capstone.cli", *_collect_argv(tmp_path, "youbot/big-v0", 2)]
+    proc = subprocess.run(argv, preexec_fn=limit, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    if proc.returncode == 2:  # h5py raised: one line naming the dataset
+        assert proc.stderr.splitlines()[-1].startswith(
+            f"youbot: error: cannot write {tmp_path / 'youbot' / 'big-v0'}"
+        )
+    assert not (tmp_path / "youbot" / "big-v0").exists()

@@ -44,6 +44,7 @@ from .config import (
 from .envs import DEFAULT_ENV_ID, check_env_id, check_env_kwargs, is_native
 from .evaluate import check_policy, evaluate, run_episodes
 from .models import load_policy, require_rl, write_json
+from .run_folder import claim, refuse_previous_run
 from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
 
 EVAL_COMPILE_SECONDS: float = 33.0
@@ -100,6 +101,7 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
     if args.residual_scale is not None:
         checks.number(args.residual_scale, "--residual-scale", low=0.0, open_low=True)
     writable_folder(args.out, "--out")
+    refuse_previous_run(args.out, args.resume, args.overwrite)
     hp = apply_overrides(load_hyperparams(args.algo, args.env, args.config), overrides)
     check_env_kwargs(args.env, {**dict(hp.get("env_kwargs") or {}), **_env_overrides(args)})
 
@@ -113,13 +115,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
+    env_overrides = _env_overrides(args)
     run = plan_run(
-        args.algo, args.env, args.seed, args.out, args.config, overrides, _env_overrides(args), args.resume
+        args.algo, args.env, args.seed, args.out, args.config, overrides, env_overrides, args.resume
     )
     check_keys(run.algo, run.hp)
-    write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
-    progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
-    result = train(run, progress_bar=progress and not args.no_progress_bar)
+    with claim(args.out, args.resume, args.overwrite):  # the lock; the previous run checked again under it
+        write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
+        progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
+        result = train(run, progress_bar=progress and not args.no_progress_bar)
     rate = result.new_steps / max(result.wall, 1e-9)
     print(
         f"{run.run_name}: {result.steps} steps ({result.new_steps} this run, {rate:.1f} steps/s); "
@@ -134,7 +138,7 @@ def _train_seeds(args: argparse.Namespace) -> int:
     from .sweep_spec import seeds_spec
 
     require_ray()
-    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume)
+    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite)
     done = sum(r["status"] == "done" for r in rows)
     print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
     return 0
@@ -244,6 +248,11 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         help="continue from the newest complete checkpoint in --out/checkpoints",
     )
     t.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="--out holds a run: remove its files and train anew (without it, or --resume, it is refused)",
+    )
+    t.add_argument(
         "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"
     )
     t.add_argument("--eval-freq", type=int, help="env steps between evaluations")
@@ -290,15 +299,13 @@ def cmd_collect(args: argparse.Namespace) -> int:
     """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
     from .collect import check_collect, collect
 
-    check_collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    settings = (args.policy, args.env, args.episodes, args.seed, args.dataset_id)
+    places = {"out": args.out, "env_kwargs": _env_overrides(args), "overwrite": args.overwrite}
+    check_collect(*settings, **places)
     if args.policy != "pi":
         _require_rl(torch_threads=1)  # see require_rl
     start = time.perf_counter()
-    ds = collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    ds = collect(*settings, **places)
     where = Path(ds.storage.data_path).parent
     print(
         f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps in {where} "
@@ -326,6 +333,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "--out", type=Path, metavar="DIR", help="datasets folder (default: Minari's, MINARI_DATASETS_PATH)"
     )
     c.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    c.add_argument("--overwrite", action="store_true", help="replace a dataset of that id (else refused)")
     c.set_defaults(func=cmd_collect)
 
 

@@ -33,6 +33,7 @@ import dataclasses
 import importlib.util
 import os
 import re
+import shutil
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -45,10 +46,12 @@ from numpy.typing import NDArray
 import youbot_env
 from youbot_env.capstone.arguments import writable_folder
 from youbot_env.core import validate as checks
+from youbot_env.core.atomic import WriteError, atomic_write_text, fsync_dir
 
 from .config import positive_int
 from .envs import check_env_id, check_env_kwargs, is_native
 from .evaluate import LaneStep, check_policy, lane_steps, load_for_lanes, run_batched
+from .run_folder import lock
 
 INFO_KEYS: tuple[str, ...] = ("is_success", "Xerr", "cube_event")
 """The per-step infos a dataset keeps: the episode's success, the task-space error (6,) and the
@@ -188,12 +191,13 @@ def check_collect(
     dataset_id: str,
     out: Path | None,
     env_kwargs: dict[str, Any],
+    overwrite: bool = False,
 ) -> None:
     """Check every argument of ``collect`` (the messages name ``youbot collect``'s flags); nothing is written.
 
     Raises:
         ValueError, TypeError, FileNotFoundError: a bad argument, Minari not installed, or a
-            dataset ``dataset_id`` already there.
+            dataset ``dataset_id`` already there and not ``overwrite``.
     """
     positive_int(episodes, "--episodes")
     checks.integer(seed, "--seed", low=0)
@@ -208,12 +212,25 @@ def check_collect(
     writable_folder(out, "--out")
     if importlib.util.find_spec("minari") is None or importlib.util.find_spec("h5py") is None:
         raise ValueError("youbot collect needs minari: pip install 'youbot-env[minari]'")
-    import minari
+    if not overwrite and (out is None or Path(out).is_dir()):
+        _refuse_existing(dataset_id, out)
 
-    if out is None or Path(out).is_dir():
-        with _datasets_path(out):
-            if dataset_id in minari.list_local_datasets():
-                raise ValueError(f"--dataset-id {dataset_id}: a dataset of that id is already there")
+
+def _dataset_folder(dataset_id: str, out: Path | None) -> Path:
+    """The folder of the dataset ``dataset_id`` in ``out`` (None: Minari's datasets folder)."""
+    from minari.storage import get_dataset_path
+
+    with _datasets_path(out):
+        return get_dataset_path(dataset_id)
+
+
+def _refuse_existing(dataset_id: str, out: Path | None) -> None:
+    """ValueError if the dataset's folder is there (a complete dataset, or one a killed collect left)."""
+    if _dataset_folder(dataset_id, out).exists():
+        raise ValueError(
+            f"--dataset-id {dataset_id}: a dataset of that id is already there "
+            f"({_dataset_folder(dataset_id, out)}): --overwrite replaces it"
+        )
 
 
 def collect(
@@ -224,8 +241,14 @@ def collect(
     dataset_id: str,
     out: Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    overwrite: bool = False,
 ) -> Any:
     """Collect ``episodes`` episodes of ``"pi"`` or a model zip into the Minari dataset ``dataset_id``.
+
+    The datasets folder's lock for ``dataset_id`` (``run_folder.lock``) is held while the dataset
+    is written, so a second collect of the same id is refused. The dataset is written into a
+    hidden staging folder beside it and renamed into place when complete, so a collect that fails
+    or is killed (a write error, Ctrl-C, ``kill -9``) leaves no dataset of that id half-written.
 
     Args:
         spec: ``"pi"`` or the path of a model zip written by ``youbot train``.
@@ -235,6 +258,7 @@ def collect(
         dataset_id: ``NAMESPACE/NAME-vN``.
         out: the datasets folder (Minari's ``MINARI_DATASETS_PATH``); None: Minari's.
         env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
+        overwrite: replace a dataset ``dataset_id`` that is already there (else refused).
 
     Returns:
         The ``minari.MinariDataset``.
@@ -245,7 +269,7 @@ def collect(
     import minari
 
     env_kwargs = dict(env_kwargs or {})
-    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs)
+    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs, overwrite)
     model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
     env_spec = dataset_env_spec(env_id, kwargs)
     name = "FeedforwardPIPolicy" if model is None else f"ResidualPI {meta['algo']} ({spec})"  # type: ignore[index]
@@ -253,24 +277,49 @@ def collect(
         f"youbot collect: {episodes} episodes of {name} on {env_id}; episode i was reset with seed "
         f"{seed} + i (its seed); actions are the env's normalised actions; infos: {', '.join(INFO_KEYS)}"
     )
-    dataset = None
-    with _datasets_path(out), warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=_MINARI_NONE_WARNINGS, category=UserWarning)
-        for lo in range(0, episodes, BATCH_EPISODES):
-            n = min(BATCH_EPISODES, episodes - lo)
-            buffers = run_batched(model, meta, env_id, kwargs, n, seed + lo, run=record_lanes)
-            if dataset is None:
-                dataset = minari.create_dataset_from_buffers(
-                    dataset_id,
-                    buffers,
-                    env=env_spec,
-                    eval_env=env_spec,
-                    algorithm_name=name,
-                    description=about,
-                )
-            else:
-                dataset.update_dataset_from_buffer(buffers)
-    return dataset
+    folder, root = _dataset_folder(dataset_id, out), _dataset_folder("", out)
+    stem = dataset_id.replace("/", "--")
+    staging = root / f".{stem}.staging"  # MINARI_DATASETS_PATH while writing; renamed into place
+    with lock(root, f".{stem}.lock", f"--dataset-id {dataset_id} in {root}"):
+        if overwrite:
+            shutil.rmtree(folder, ignore_errors=True)
+        _refuse_existing(dataset_id, out)  # under the lock: another collect may have written it
+        shutil.rmtree(staging, ignore_errors=True)  # what a killed collect left
+        try:
+            with _datasets_path(staging), warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=_MINARI_NONE_WARNINGS, category=UserWarning)
+                dataset = None
+                for lo in range(0, episodes, BATCH_EPISODES):
+                    n = min(BATCH_EPISODES, episodes - lo)
+                    buffers = run_batched(model, meta, env_id, kwargs, n, seed + lo, run=record_lanes)
+                    if dataset is None:
+                        dataset = minari.create_dataset_from_buffers(
+                            dataset_id,
+                            buffers,
+                            env=env_spec,
+                            eval_env=env_spec,
+                            algorithm_name=name,
+                            description=about,
+                        )
+                    else:
+                        dataset.update_dataset_from_buffer(buffers)
+            _publish(staging, root, dataset_id)
+        except OSError as exc:
+            raise WriteError(exc.errno, exc.strerror or str(exc), str(folder)) from exc
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    with _datasets_path(out):
+        return minari.load_dataset(dataset_id)
+
+
+def _publish(staging: Path, root: Path, dataset_id: str) -> None:
+    """Move the dataset written in ``staging`` into ``root`` (one rename), its namespaces' metadata first."""
+    for meta in sorted(staging.rglob("namespace_metadata.json")):
+        if not (root / meta.relative_to(staging)).exists():
+            atomic_write_text(root / meta.relative_to(staging), meta.read_text(encoding="utf-8"))
+    (root / dataset_id).parent.mkdir(parents=True, exist_ok=True)
+    os.rename(staging / dataset_id, root / dataset_id)
+    fsync_dir((root / dataset_id).parent)
 
 
 __all__ = [

@@ -41,6 +41,7 @@ from youbot_env.envs.registration import NOMINAL_ID
 from .checkpoints import newest_checkpoint, read_evaluations
 from .evaluate import evaluate
 from .models import require_rl, write_json
+from .run_folder import claim, refuse_previous_run
 from .sweep_report import METRIC, TIME_ATTR, pi_baseline, trial_row, write_results
 from .sweep_spec import SEED_INDEX, SweepSpec, budget, load_spec, trial_overrides, trial_seed
 
@@ -212,15 +213,18 @@ def build_tuner(spec: SweepSpec, out: Path, resume: bool) -> Any:
 
 
 def sweep(
-    spec: SweepSpec, out: Path, address: str | None = None, resume: bool = False
+    spec: SweepSpec, out: Path, address: str | None = None, resume: bool = False, overwrite: bool = False
 ) -> list[dict[str, Any]]:
     """Run (or resume) the sweep on Ray and write ``trials.csv``, ``summary.md``, ``success_curves.png``.
+
+    ``out``'s lock (``run_folder.claim``) is held from before Ray starts until the report is written.
 
     Args:
         spec: from ``load_spec``/``parse_spec``.
         out: the experiment's folder.
         address: ``ray.init``'s address (None: start Ray in this process).
         resume: continue the sweep stored in ``out`` (``tune.Tuner.restore``).
+        overwrite: remove the sweep (or run) stored in ``out`` first.
 
     Returns:
         The rows of ``trials.csv``.
@@ -228,26 +232,28 @@ def sweep(
     import ray
 
     out = Path(out).resolve()
-    check_out(out, resume)
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address)
-    try:
-        grid = build_tuner(spec, out, resume).fit()
-    finally:
+    check_out(out, resume, overwrite)
+    with claim(out, resume, overwrite):
+        started = not ray.is_initialized()
         if started:
-            ray.shutdown()
-    rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
-    rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
-    write_results(spec, out, rows, pi_baseline(spec, out))
+            ray.init(address=address)
+        try:
+            grid = build_tuner(spec, out, resume).fit()
+        finally:
+            if started:
+                ray.shutdown()
+        rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
+        rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
+        write_results(spec, out, rows, pi_baseline(spec, out))
     return rows
 
 
-def check_out(out: Path, resume: bool) -> None:
-    """Check ``--out`` before Ray starts: a sweep to resume, or no sweep yet.
+def check_out(out: Path, resume: bool, overwrite: bool = False) -> None:
+    """Check ``--out`` before Ray starts: a sweep to resume, or no sweep yet (or one to overwrite).
 
     Raises:
-        ValueError: ``out`` is a file, or holds a sweep and ``resume`` is off.
+        ValueError: ``out`` is a file, or holds a sweep or a run and neither ``resume`` nor
+            ``overwrite`` is given (``run_folder.refuse_previous_run``).
         FileNotFoundError: ``resume`` and no sweep in ``out``.
     """
     from ray import tune
@@ -256,8 +262,7 @@ def check_out(out: Path, resume: bool) -> None:
         raise ValueError(f"--out {out} is a file")
     if resume and not tune.Tuner.can_restore(str(out)):
         raise FileNotFoundError(f"--resume: no sweep to resume in {out}")
-    if not resume and out.is_dir() and any(out.glob("experiment_state*.json")):
-        raise ValueError(f"--out {out} holds a sweep already: --resume it, or choose another folder")
+    refuse_previous_run(out, resume, overwrite)
 
 
 def add_sweep_parser(sub: Any, fmt: type[argparse.HelpFormatter] = argparse.HelpFormatter) -> None:
@@ -267,13 +272,14 @@ def add_sweep_parser(sub: Any, fmt: type[argparse.HelpFormatter] = argparse.Help
         help="many youbot train runs (seeds, a grid or Optuna) as Ray Tune trials",
         description="Run the trials of SPEC.yml (see train/sweeps/) on Ray: in this process, or on "
         "an existing cluster with --address. Writes trials.csv, summary.md and success_curves.png "
-        "into --out; --resume continues a killed sweep.",
+        "into --out; --resume continues a killed sweep; a --out that holds a sweep is refused otherwise.",
         formatter_class=fmt,
     )
     s.add_argument("spec", type=Path, metavar="SPEC.yml", help="the sweep spec")
     s.add_argument("--out", type=Path, required=True, help="the experiment's folder")
     s.add_argument("--address", help="an existing Ray cluster: auto, or ray://host:port")
     s.add_argument("--resume", action="store_true", help="continue the sweep stored in --out")
+    s.add_argument("--overwrite", action="store_true", help="remove the sweep stored in --out and run anew")
     s.set_defaults(func=cmd_sweep)
 
 
@@ -290,7 +296,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``youbot sweep``: check the spec (one line naming a bad key), then run it on Ray."""
     require_ray()
     spec = load_spec(args.spec)
-    rows = sweep(spec, args.out, args.address, args.resume)
+    rows = sweep(spec, args.out, args.address, args.resume, args.overwrite)
     done = sum(r["status"] == "done" for r in rows)
     print(f"{done}/{len(rows)} trials done; wrote {Path(args.out) / 'trials.csv'} and summary.md")
     return 0
