@@ -44,7 +44,7 @@ CHECKPOINTS = "checkpoints"
 
 
 LATEST = "checkpoint"
-"""The symlink in ``out`` to the newest complete checkpoint (an old layout's checkpoint folder)."""
+"""The symlink in ``out`` to the newest complete checkpoint (a first-layout checkpoint folder)."""
 
 
 STATE = "state.json"
@@ -58,7 +58,7 @@ class Checkpoint:
     """A complete checkpoint on disk.
 
     Attributes:
-        folder: ``out/checkpoints/<steps>`` (or an old-layout ``out/checkpoint`` folder).
+        folder: ``out/checkpoints/<steps>`` (or an first-layout ``out/checkpoint`` folder).
         num_timesteps: the env steps its model had taken.
         best: the best evaluation key so far, (success rate, -mean tracking error), or None.
     """
@@ -113,7 +113,7 @@ def _publish(out: Path, folder: Path) -> None:
     """Point the ``out/checkpoint`` symlink at ``folder`` (one ``os.replace``); remove the others."""
     latest, tmp = out / LATEST, out / f".{LATEST}.tmp"
     if latest.is_dir() and not latest.is_symlink():
-        shutil.rmtree(latest)  # an old-layout folder; the complete new checkpoint supersedes it
+        shutil.rmtree(latest)  # an first-layout folder; the complete new checkpoint supersedes it
     tmp.unlink(missing_ok=True)
     os.symlink(Path(CHECKPOINTS) / folder.name, tmp)
     os.replace(tmp, latest)
@@ -137,7 +137,7 @@ def _complete_state(folder: Path) -> dict[str, Any] | None:
 def newest_checkpoint(out: Path) -> Checkpoint | None:
     """The complete checkpoint with the most steps in ``out`` (half-written folders are skipped).
 
-    An old-layout ``out/checkpoint`` folder (``model.zip`` and ``state.json``, no hashes) counts
+    An first-layout ``out/checkpoint`` folder (``model.zip`` and ``state.json``, no hashes) counts
     when ``out/checkpoints`` holds no complete one.
     """
     root = out / CHECKPOINTS
@@ -169,10 +169,10 @@ def start_checkpoints(out: Path, start: Checkpoint | None) -> None:
         if (out / LATEST).is_symlink():
             (out / LATEST).unlink()
         elif (out / LATEST).is_dir():
-            shutil.rmtree(out / LATEST)  # an old-layout checkpoint
+            shutil.rmtree(out / LATEST)  # an first-layout checkpoint
         return
     if start.folder.parent != out / CHECKPOINTS:
-        return  # an old-layout checkpoint: nothing recorded to rewind to
+        return  # an first-layout checkpoint: nothing recorded to rewind to
     _publish(out, start.folder)
     evaluations = out / EVALUATIONS
     if evaluations.is_file():

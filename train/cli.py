@@ -42,18 +42,16 @@ from .config import (
     positive_int,
 )
 from .envs import DEFAULT_ENV_ID, check_env_id, check_env_kwargs, is_native
-from .evaluate import check_policy, evaluate, run_episodes
-from .models import load_policy, require_rl, write_json
+from .evaluate import check_policy, evaluate
+from .models import require_rl, write_json
 from .run_folder import claim, refuse_previous_run
-from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
+from .stats import format_table
 
 EVAL_COMPILE_SECONDS: float = 33.0
-"""How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
-quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot eval --policy pi --episodes 8`` printed ``compiling kernels`` 29.1, 30.4, 31.9, 33.5 s
-(the process 30.1-39.7 s; load 0.7-1.0, the same code from one run to the next); the engine's
-step kernel takes ~18 s of it and the PI kernel ~12 s. A learned model's first eval then
-compiles nothing more. The engine's own notice is not repeated (one notice per process)."""
+"""The compile time the first ``youbot eval``'s notice quotes, s: the engine's step kernel and the
+PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
+--policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
+repeated (one notice per process)."""
 
 
 SEED_MAX: int = 2**32 - 1
@@ -223,7 +221,8 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         description="Residual RL: the agent's action, times residual_scale, is added to the PI "
         "action (agents.ResidualPI). Hyperparameters from train/<algo>.yml, then --config, "
         "then the flags. Writes args.json, model.json, TensorBoard logs, checkpoints/ "
-        "(checkpoint -> the newest), best_model.zip and model.zip into --out.",
+        "(checkpoint -> the newest), best_model.zip and model.zip into --out, which it locks "
+        "while it runs; an --out that holds a run is refused unless --resume or --overwrite.",
         formatter_class=fmt,
     )
     t.add_argument(
@@ -347,18 +346,4 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     add_sweep_parser(sub, fmt)
 
 
-__all__ = [
-    "ALGOS",
-    "EVAL_KEYS",
-    "add_subcommands",
-    "check_env_id",
-    "cmd_collect",
-    "cmd_eval",
-    "cmd_train",
-    "evaluate",
-    "load_hyperparams",
-    "load_policy",
-    "run_episodes",
-    "summarize",
-    "wilson_interval",
-]
+__all__ = ["add_subcommands", "cmd_collect", "cmd_eval", "cmd_train"]

@@ -27,8 +27,8 @@ from youbot_env.core import validate as checks
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
 """The SB3 algorithms ``youbot train`` offers; each has ``train/<algo>.yml``."""
 DEFAULT_ALGO = "ppo"
-"""The default residual agent: the algorithm whose defaults meet issue 12's targets over five
-training seeds (README Results; ``train/sweeps/ppo_seeds.yml``)."""
+"""The default residual agent: the algorithm whose defaults meet the success and joint-limit
+targets over five training seeds (README Results; ``train/sweeps/ppo_seeds.yml``)."""
 OFF_POLICY: frozenset[str] = frozenset({"sac", "td3"})
 """The algorithms with a replay buffer (saved beside their checkpoints)."""
 EXTRA_KEYS: frozenset[str] = frozenset(
@@ -139,9 +139,10 @@ def check_extras(hp: Mapping[str, Any]) -> None:
         checks.integer(hp["actor_warmup"], "actor_warmup", low=0)
     if not isinstance(hp.get("env_kwargs") or {}, dict):
         raise TypeError(f"env_kwargs must be a mapping of env arguments, got {hp['env_kwargs']!r}")
-    from agents.residual import check_residual_args
+    from agents.residual import DEFAULT_RESIDUAL_SCALE, check_residual_args
 
-    scale = checks.number(hp.get("residual_scale", 0.2), "residual_scale", low=0.0, open_low=True)
+    scale = hp.get("residual_scale", DEFAULT_RESIDUAL_SCALE)
+    scale = checks.number(scale, "residual_scale", low=0.0, open_low=True)
     space = hp.get("residual_space") or "twist"  # empty: the env's control mode, checked with the env
     try:
         check_residual_args(scale, space, space, hp.get("residual_reward", "task"))

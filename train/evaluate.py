@@ -157,7 +157,7 @@ def run_lanes(
         deterministic: passed to ``predict``.
         live_only: ask ``predict`` for the lanes still running only (finished lanes get zero
             actions): for a policy whose action of a row depends on that row alone, such as
-            ``FeedforwardPIPolicy``; PI's finished lanes are ~40 % of its lane-steps.
+            ``FeedforwardPIPolicy`` (lanes end at different steps, so many rows are finished ones).
 
     Returns:
         The ``EpisodeStats`` of the N episodes, lane order.

@@ -30,8 +30,8 @@ def require_rl(torch_threads: int | None = None) -> None:
     if torch_threads is not None:
         import torch
 
-        # One intra-op thread: with small MLPs and a shared 2-core CPU, torch's second thread
-        # spin-waits against the env (measured: 118 SAC steps/s with 1 thread, 8 with 2).
+        # One intra-op thread: with small MLPs on a CPU the env shares, torch's other threads
+        # spin-wait against the env and training runs many times slower.
         torch.set_num_threads(positive_int(torch_threads, "--torch-threads"))
 
 

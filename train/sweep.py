@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])
     try:
         return cmd_sweep(args)
-    except (TypeError, ValueError, FileNotFoundError) as exc:
+    except arguments.EXPECTED_ERRORS as exc:  # as the youbot command: write errors included
         return arguments.fail("youbot", exc)
 
 

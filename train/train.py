@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.residual import DEFAULT_RESIDUAL_SCALE
 from youbot_env.core.atomic import atomic_path
 
 from .checkpoints import (
@@ -123,7 +124,7 @@ def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any
         space = probe.unwrapped.control_mode
         probe.close()
     return {
-        "residual_scale": float(hp.get("residual_scale", 0.2)),
+        "residual_scale": float(hp.get("residual_scale", DEFAULT_RESIDUAL_SCALE)),
         "space": str(space),
         "reward": str(hp.get("residual_reward", "task")),
         "task_weight": hp.get("task_weight"),
