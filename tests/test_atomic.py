@@ -117,9 +117,15 @@ def test_a_file_size_limit_is_one_line_naming_the_file(
     tmp_path: Path, argv: list[str], limit: int, written: str
 ) -> None:
     """The kernel's RLIMIT_FSIZE (EFBIG on the write that crosses it): one line, no partial file."""
+
+    def command(out: Path) -> list[str]:
+        place = ["--out", str(out)] if argv[0] == "run" else [str(out / written)]
+        return [sys.executable, "-m", "youbot_env.capstone.cli", *argv, *place]
+
+    # First unlimited, so that numba's kernel cache is written (a cold cache's files are large).
+    subprocess.run(command(tmp_path / "warm"), capture_output=True, check=True, timeout=300)
     out = tmp_path / "out"
-    place = ["--out", str(out)] if argv[0] == "run" else [str(out / written)]
-    cmd = [sys.executable, "-m", "youbot_env.capstone.cli", *argv, *place]
+    cmd = command(out)
     proc = subprocess.run(cmd, preexec_fn=_limited(limit), capture_output=True, text=True, timeout=300)
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("youbot: error")]
     assert proc.returncode == 2
