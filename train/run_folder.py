@@ -28,23 +28,10 @@ LOCK = ".youbot.lock"
 MARKERS: tuple[str, ...] = ("model.json", "args.json", "checkpoints", "experiment_state-*.json")
 """What makes a folder hold a run (``youbot train``: its sidecar, arguments or checkpoints) or a
 sweep (Ray Tune's experiment state)."""
-RUN_FILES: tuple[str, ...] = (
-    *MARKERS,
-    "model.zip",
-    "best_model.zip",
-    "args_resume.json",
-    "evaluations.jsonl",
-    "heldout.json",
-    "nominal.json",
-    "checkpoint",
-    "*state-*.json",
-    "tuner.pkl",
-    "trainable.pkl",
-    "trials.csv",
-    "summary.md",
-    "success_curves.png",
-    "pi.json",
-)
+TRAIN_FILES = ("model.zip", "best_model.zip", "args_resume.json", "evaluations.jsonl", "checkpoint")
+RAY_FILES = ("*state-*.json", "tuner.pkl", "trainable.pkl")
+REPORT_FILES = ("heldout.json", "nominal.json", "pi.json", "trials.csv", "summary.md", "success_curves.png")
+RUN_FILES: tuple[str, ...] = (*MARKERS, *TRAIN_FILES, *RAY_FILES, *REPORT_FILES)
 """The files and folders of a run or a sweep that ``--overwrite`` removes (with the subfolders
 holding a trial's ``model.json`` or ``params.json``, or TensorBoard event files)."""
 
