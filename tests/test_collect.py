@@ -260,8 +260,8 @@ def test_a_second_collect_of_an_id_is_refused_while_the_first_runs(tmp_path: Pat
     assert not (tmp_path / ".youbot--long-v0.staging").exists()
 
 
-def test_a_file_size_limit_leaves_no_dataset_of_the_id(tmp_path: Path) -> None:
-    """Under RLIMIT_FSIZE HDF5's write fails (h5py may even crash the process): no dataset appears."""
+def test_a_file_size_limit_leaves_no_dataset_half_written_and_the_old_one_in_place(tmp_path: Path) -> None:
+    """Under RLIMIT_FSIZE HDF5's writes fail (h5py may even crash the process): nothing of the id changes."""
     import resource
     import subprocess
     import sys
@@ -269,11 +269,17 @@ def test_a_file_size_limit_leaves_no_dataset_of_the_id(tmp_path: Path) -> None:
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
 
-    argv = [sys.executable, "-m", "youbot_env.capstone.cli", *_collect_argv(tmp_path, "youbot/big-v0", 2)]
-    proc = subprocess.run(argv, preexec_fn=limit, capture_output=True, text=True, timeout=300)
-    assert proc.returncode != 0
-    if proc.returncode == 2:  # h5py raised: one line naming the dataset
-        assert proc.stderr.splitlines()[-1].startswith(
-            f"youbot: error: cannot write {tmp_path / 'youbot' / 'big-v0'}"
-        )
+    cli = [sys.executable, "-m", "youbot_env.capstone.cli"]
+    for dataset_id, extra in (("youbot/big-v0", ()), ("youbot/kept-v0", ("--overwrite",))):
+        if extra:
+            assert main(_collect_argv(tmp_path, dataset_id, 1)) == 0  # the dataset --overwrite would replace
+        argv = [*cli, *_collect_argv(tmp_path, dataset_id, 2, *extra)]
+        proc = subprocess.run(argv, preexec_fn=limit, capture_output=True, text=True, timeout=300)
+        assert proc.returncode != 0
+        if proc.returncode == 2:  # h5py raised: one line naming the dataset
+            folder = tmp_path / dataset_id
+            assert proc.stderr.splitlines()[-1].startswith(f"youbot: error: cannot write {folder}")
     assert not (tmp_path / "youbot" / "big-v0").exists()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+        assert minari.load_dataset("youbot/kept-v0").total_episodes == 1

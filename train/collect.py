@@ -226,10 +226,11 @@ def _dataset_folder(dataset_id: str, out: Path | None) -> Path:
 
 def _refuse_existing(dataset_id: str, out: Path | None) -> None:
     """ValueError if the dataset's folder is there (a complete dataset, or one a killed collect left)."""
-    if _dataset_folder(dataset_id, out).exists():
+    folder = _dataset_folder(dataset_id, out)
+    if folder.exists():
         raise ValueError(
-            f"--dataset-id {dataset_id}: a dataset of that id is already there "
-            f"({_dataset_folder(dataset_id, out)}): --overwrite replaces it"
+            f"--dataset-id {dataset_id}: a dataset of that id is already there ({folder}): "
+            "--overwrite replaces it"
         )
 
 
@@ -247,8 +248,9 @@ def collect(
 
     The datasets folder's lock for ``dataset_id`` (``run_folder.lock``) is held while the dataset
     is written, so a second collect of the same id is refused. The dataset is written into a
-    hidden staging folder beside it and renamed into place when complete, so a collect that fails
-    or is killed (a write error, Ctrl-C, ``kill -9``) leaves no dataset of that id half-written.
+    hidden staging folder beside it and renamed into place when complete (replacing the old one
+    only then, with ``overwrite``), so a collect that fails or is killed (a write error, Ctrl-C,
+    ``kill -9``) leaves no dataset of that id half-written, and the previous one in place.
 
     Args:
         spec: ``"pi"`` or the path of a model zip written by ``youbot train``.
@@ -281,9 +283,8 @@ def collect(
     stem = dataset_id.replace("/", "--")
     staging = root / f".{stem}.staging"  # MINARI_DATASETS_PATH while writing; renamed into place
     with lock(root, f".{stem}.lock", f"--dataset-id {dataset_id} in {root}"):
-        if overwrite:
-            shutil.rmtree(folder, ignore_errors=True)
-        _refuse_existing(dataset_id, out)  # under the lock: another collect may have written it
+        if not overwrite:
+            _refuse_existing(dataset_id, out)  # under the lock: another collect may have written it
         shutil.rmtree(staging, ignore_errors=True)  # what a killed collect left
         try:
             with _datasets_path(staging), warnings.catch_warnings():
@@ -303,6 +304,7 @@ def collect(
                         )
                     else:
                         dataset.update_dataset_from_buffer(buffers)
+            shutil.rmtree(folder, ignore_errors=True)  # --overwrite: the old dataset goes only now
             _publish(staging, root, dataset_id)
         except OSError as exc:
             raise WriteError(exc.errno, exc.strerror or str(exc), str(folder)) from exc
