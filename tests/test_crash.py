@@ -88,6 +88,8 @@ def _check_readable(folder: Path) -> None:
     """Every file but the temporaries in ``folder`` (recursively) is complete and readable."""
     from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
 
+    from train.run_folder import LOCK
+
     temporaries = set(_temporaries(folder))
     for path in folder.rglob("*"):
         if path.is_dir() or path in temporaries:
@@ -106,6 +108,8 @@ def _check_readable(folder: Path) -> None:
                 pickle.load(f)
         elif path.name.startswith("events.out.tfevents"):
             list(EventFileLoader(str(path)).Load())
+        elif path.name == LOCK:  # the run folder's lock: the pid of its last holder
+            assert path.read_text().strip().isdigit(), path
         else:
             raise AssertionError(f"unexpected file {path}")
 
