@@ -11,6 +11,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -110,3 +111,35 @@ def test_a_folder_holding_a_sweep_is_refused_and_overwritten_whole(tmp_path: Pat
         pass
     with claim(folder, overwrite=True):
         assert sorted(p.name for p in folder.iterdir()) == [LOCK]
+
+
+def test_two_trainings_on_one_folder_cannot_mix(tmp_path: Path) -> None:
+    """A real ``youbot train`` holds its --out; a second is refused naming it; SIGKILL frees the folder."""
+    pytest.importorskip("stable_baselines3")
+    folder, config = tmp_path / "run", tmp_path / "tiny.yml"
+    config.write_text(
+        "learning_starts: 50\nbatch_size: 16\nbuffer_size: 100000\npolicy_kwargs: {net_arch: [8]}\n"
+    )
+    argv = ["train", "--algo", "sac", "--n-envs", "1", "--timesteps", "100000", "--config", str(config)]
+    argv += ["--no-progress-bar", "--out", str(folder)]
+    first = subprocess.Popen([*CLI, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not ((folder / LOCK).is_file() and (folder / LOCK).read_text() == f"{first.pid}\n"):
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        refused = _error(argv)
+        assert refused in (  # refused by the lock, or by the run files the first has written already
+            f"youbot: error: --out {folder} is in use by another youbot process (pid {first.pid}): "
+            "wait for it to end, or choose another folder",
+            f"youbot: error: --out {folder} holds a run already (args.json, model.json): "
+            "--resume it, --overwrite it, or choose another folder",
+        )
+        assert _error([*argv, "--overwrite"]).endswith(
+            f"(pid {first.pid}): wait for it to end, or choose another folder"
+        )
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    with claim(folder, overwrite=True):  # the killed training's lock went with it
+        assert (folder / LOCK).read_text() == f"{os.getpid()}\n"
