@@ -132,3 +132,22 @@ def test_a_file_size_limit_is_one_line_naming_the_file(
     assert errors == [f"youbot: error: cannot write {out / written}: File too large (EFBIG)"], proc.stderr
     assert "Traceback" not in proc.stderr
     assert not out.exists() or list(out.iterdir()) == []  # no partial file, no temporary
+
+
+def test_a_full_disk_is_one_line_naming_the_file(tmp_path: Path) -> None:
+    """ENOSPC from a real 300 kB tmpfs (mounted where the test may: root, mounts allowed)."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = ["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)]
+    if os.geteuid() != 0 or subprocess.run(mount, capture_output=True).returncode:
+        pytest.skip("needs root and the right to mount a tmpfs")
+    try:
+        out = disk / "run"
+        cmd = [sys.executable, "-m", "youbot_env.capstone.cli", "run", "best", "--no-plot", "--out", str(out)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2
+        message = f"cannot write {out / 'robot_config_best.csv'}: No space left on device (ENOSPC)"
+        assert proc.stderr.splitlines()[-1] == f"youbot: error: {message}"
+        assert list(out.iterdir()) == []  # no partial file, no temporary
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
