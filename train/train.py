@@ -18,7 +18,8 @@ it keeps the ``evaluations.jsonl`` lines up to that step and that step's ``best_
 the model and replay buffer and trains on to the same ``n_timesteps`` with
 ``reset_num_timesteps=False``, so the step count (and the TensorBoard curve) continues and a kill
 loses at most the steps since the last checkpoint. A fresh run (no ``--resume``) removes the
-checkpoints of a run that was in ``out`` before.
+checkpoints of a run that was in ``out`` before. ``youbot train`` holds ``out``'s lock while it
+writes the files and trains, and refuses an ``out`` that holds a run (:mod:`train.run_folder`).
 
 Needs the ``rl`` extra (stable-baselines3, torch).
 """
