@@ -113,6 +113,7 @@ def test_a_folder_holding_a_sweep_is_refused_and_overwritten_whole(tmp_path: Pat
         assert sorted(p.name for p in folder.iterdir()) == [LOCK]
 
 
+@pytest.mark.slow
 def test_two_trainings_on_one_folder_cannot_mix(tmp_path: Path) -> None:
     """A real ``youbot train`` holds its --out; a second is refused naming it; SIGKILL frees the folder."""
     pytest.importorskip("stable_baselines3")
