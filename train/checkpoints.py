@@ -84,7 +84,7 @@ def save_checkpoint(model: Any, out: Path, algo: str, best: tuple[float, float] 
     first, each atomically (``atomic_path``: synced, so even a half-written folder holds no
     truncated file); ``state.json`` (step count, ``best``, each file's size and SHA-256) is written
     last: from then on the folder is complete. ``out/checkpoint`` is then pointed at it and the
-    previous checkpoints are removed.
+    previous checkpoints are removed. A write error removes the folder before it is raised.
 
     Returns:
         The folder written.
@@ -94,17 +94,21 @@ def save_checkpoint(model: Any, out: Path, algo: str, best: tuple[float, float] 
     shutil.rmtree(folder, ignore_errors=True)  # never a published one: steps only grow within a run
     folder.mkdir(parents=True)
     fsync_dir(root)
-    with atomic_path(folder / "model.zip") as tmp:
-        model.save(tmp)
-    if algo in OFF_POLICY:
-        with atomic_path(folder / "replay_buffer.pkl") as tmp:
-            model.save_replay_buffer(tmp)
-    if (out / "best_model.zip").is_file():
-        with atomic_path(folder / "best_model.zip") as tmp:
-            shutil.copyfile(out / "best_model.zip", tmp)
-    files = {path.name: _file_record(path) for path in sorted(folder.iterdir())}
-    state = {"num_timesteps": int(model.num_timesteps), "best": list(best) if best else None, "files": files}
-    write_json(folder / STATE, state)
+    state = {"num_timesteps": int(model.num_timesteps), "best": list(best) if best else None}
+    try:
+        with atomic_path(folder / "model.zip") as tmp:
+            model.save(tmp)
+        if algo in OFF_POLICY:
+            with atomic_path(folder / "replay_buffer.pkl") as tmp:
+                model.save_replay_buffer(tmp)
+        if (out / "best_model.zip").is_file():
+            with atomic_path(folder / "best_model.zip") as tmp:
+                shutil.copyfile(out / "best_model.zip", tmp)
+        files = {path.name: _file_record(path) for path in sorted(folder.iterdir())}
+        write_json(folder / STATE, {**state, "files": files})
+    except BaseException:  # a write error: no incomplete folder left (a kill's is skipped on resume)
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
     _publish(out, folder)
     return folder
 
