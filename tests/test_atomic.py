@@ -151,3 +151,26 @@ def test_a_full_disk_is_one_line_naming_the_file(tmp_path: Path) -> None:
         assert list(out.iterdir()) == []  # no partial file, no temporary
     finally:
         subprocess.run(["umount", str(disk)], check=True)
+
+
+@pytest.mark.slow
+def test_youbot_train_under_a_file_size_limit_names_the_checkpoint_and_leaves_none_half_written(
+    tmp_path: Path,
+) -> None:
+    pytest.importorskip("stable_baselines3")
+    config = tmp_path / "tiny.yml"
+    config.write_text(
+        "learning_starts: 50\nbatch_size: 16\nbuffer_size: 1000\npolicy_kwargs: {net_arch: [8]}\n"
+    )
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "youbot_env.capstone.cli", "train", "--algo", "sac", "--timesteps", "100"]
+    argv += ["--n-envs", "1", "--eval-freq", "100", "--eval-episodes", "1", "--checkpoint-freq", "50"]
+    argv += ["--max-episode-steps", "50", "--config", str(config), "--no-progress-bar", "--out"]
+    # First unlimited, so that numba's kernel cache is written (a cold cache's files are large).
+    subprocess.run([*argv, str(tmp_path / "warm")], capture_output=True, check=True, timeout=300)
+    argv.append(str(out))
+    proc = subprocess.run(argv, preexec_fn=_limited(30_000), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    model = out / "checkpoints" / "000000050" / "model.zip"
+    assert proc.stderr.splitlines()[-1] == f"youbot: error: cannot write {model}: File too large (EFBIG)"
+    assert list((out / "checkpoints").iterdir()) == [] and remove_temporaries(out) == []
