@@ -35,6 +35,7 @@ from youbot_env.core import validate as checks
 from .config import (
     ALGOS,
     DEFAULT_ALGO,
+    SEED_MAX,
     TRAIN_FLAGS,
     apply_overrides,
     check_keys,
@@ -52,10 +53,6 @@ EVAL_COMPILE_SECONDS: float = 33.0
 PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
 --policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
 repeated (one notice per process)."""
-
-
-SEED_MAX: int = 2**32 - 1
-"""The largest seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
 
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:

@@ -50,6 +50,8 @@ EXTRA_KEYS: frozenset[str] = frozenset(
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments (see ``train/sac.yml``)."""
+SEED_MAX: int = 2**32 - 1
+"""The largest training seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
 TRAIN_FLAGS: dict[str, str] = {
     "timesteps": "n_timesteps",
     "n_envs": "n_envs",
@@ -187,6 +189,7 @@ __all__ = [
     "COUNTS",
     "EXTRA_KEYS",
     "OFF_POLICY",
+    "SEED_MAX",
     "TRAIN_FLAGS",
     "algo_class",
     "apply_overrides",

@@ -31,6 +31,7 @@ from youbot_env.core import validate as checks
 from .config import (
     ALGOS,
     DEFAULT_ALGO,
+    SEED_MAX,
     TRAIN_FLAGS,
     apply_overrides,
     check_keys,
@@ -123,7 +124,7 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     seeds = doc.get("seeds")
     if not isinstance(seeds, list) or not seeds:
         raise ValueError(f"seeds must be a non-empty list of integers >= 0, got {seeds!r}")
-    seeds = [checks.integer(s, "seeds", low=0, high=2**32 - 1) for s in seeds]
+    seeds = [checks.integer(s, "seeds", low=0, high=SEED_MAX) for s in seeds]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {seeds}")
     ev = _mapping(doc, "eval")
@@ -137,9 +138,9 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
         env_id=str(doc.get("env", DEFAULT_ENV_ID)),
         seeds=tuple(seeds),
         timesteps=None if timesteps is None else positive_int(timesteps, "timesteps"),
-        eval_episodes=positive_int(ev.get("episodes", 200), "eval.episodes"),
-        eval_seed=checks.integer(ev.get("seed", 1000), "eval.seed", low=0),
-        cpus=positive_int(doc.get("cpus_per_trial", 1), "cpus_per_trial"),
+        eval_episodes=positive_int(ev.get("episodes", SweepSpec.eval_episodes), "eval.episodes"),
+        eval_seed=checks.integer(ev.get("seed", SweepSpec.eval_seed), "eval.seed", low=0),
+        cpus=positive_int(doc.get("cpus_per_trial", SweepSpec.cpus), "cpus_per_trial"),
         hyperparams=_mapping(doc, "hyperparams"),
         grid=_parse_grid(_mapping(doc, "grid")),
         optuna=_parse_optuna(doc.get("optuna")),
