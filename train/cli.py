@@ -32,32 +32,27 @@ import youbot_env
 from youbot_env.capstone.arguments import finite_float, writable_file, writable_folder
 from youbot_env.core import validate as checks
 
-from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
-from .envs import check_env_id, check_env_kwargs, is_native
-from .evaluate import check_policy, evaluate, run_episodes
-from .models import load_policy, require_rl, write_json
-from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
+from .config import (
+    ALGOS,
+    DEFAULT_ALGO,
+    SEED_MAX,
+    TRAIN_FLAGS,
+    apply_overrides,
+    check_keys,
+    load_hyperparams,
+    positive_int,
+)
+from .envs import DEFAULT_ID, check_env_id, check_env_kwargs, is_native
+from .evaluate import check_policy, evaluate
+from .models import require_rl, write_json
+from .run_folder import claim, refuse_previous_run
+from .stats import format_table
 
-TRAIN_FLAGS: dict[str, str] = {
-    "timesteps": "n_timesteps",
-    "n_envs": "n_envs",
-    "eval_freq": "eval_freq",
-    "eval_episodes": "eval_episodes",
-    "checkpoint_freq": "checkpoint_freq",
-    "residual_scale": "residual_scale",
-}
-"""``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
 EVAL_COMPILE_SECONDS: float = 33.0
-"""How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
-quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot eval --policy pi --episodes 8`` printed ``compiling kernels`` 29.1, 30.4, 31.9, 33.5 s
-(the process 30.1-39.7 s; load 0.7-1.0, the same code from one run to the next); the engine's
-step kernel takes ~18 s of it and the PI kernel ~12 s. A learned model's first eval then
-compiles nothing more. The engine's own notice is not repeated (one notice per process)."""
-
-
-SEED_MAX: int = 2**32 - 1
-"""The largest seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
+"""The compile time the first ``youbot eval``'s notice quotes, s: the engine's step kernel and the
+PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
+--policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
+repeated (one notice per process)."""
 
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -101,6 +96,7 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
     if args.residual_scale is not None:
         checks.number(args.residual_scale, "--residual-scale", low=0.0, open_low=True)
     writable_folder(args.out, "--out")
+    refuse_previous_run(args.out, args.resume, args.overwrite)
     hp = apply_overrides(load_hyperparams(args.algo, args.env, args.config), overrides)
     check_env_kwargs(args.env, {**dict(hp.get("env_kwargs") or {}), **_env_overrides(args)})
 
@@ -114,13 +110,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
+    env_overrides = _env_overrides(args)
     run = plan_run(
-        args.algo, args.env, args.seed, args.out, args.config, overrides, _env_overrides(args), args.resume
+        args.algo, args.env, args.seed, args.out, args.config, overrides, env_overrides, args.resume
     )
     check_keys(run.algo, run.hp)
-    write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
-    progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
-    result = train(run, progress_bar=progress and not args.no_progress_bar)
+    with claim(args.out, args.resume, args.overwrite):  # the lock; the previous run checked again under it
+        write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
+        progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
+        result = train(run, progress_bar=progress and not args.no_progress_bar)
     rate = result.new_steps / max(result.wall, 1e-9)
     print(
         f"{run.run_name}: {result.steps} steps ({result.new_steps} this run, {rate:.1f} steps/s); "
@@ -131,10 +129,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def _train_seeds(args: argparse.Namespace) -> int:
     """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, seeds_spec, sweep
+    from .sweep import require_ray, sweep
+    from .sweep_spec import seeds_spec
 
     require_ray()
-    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume)
+    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite)
     done = sum(r["status"] == "done" for r in rows)
     print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
     return 0
@@ -219,7 +218,8 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         description="Residual RL: the agent's action, times residual_scale, is added to the PI "
         "action (agents.ResidualPI). Hyperparameters from train/<algo>.yml, then --config, "
         "then the flags. Writes args.json, model.json, TensorBoard logs, checkpoints/ "
-        "(checkpoint -> the newest), best_model.zip and model.zip into --out.",
+        "(checkpoint -> the newest), best_model.zip and model.zip into --out, which it locks "
+        "while it runs; an --out that holds a run is refused unless --resume or --overwrite.",
         formatter_class=fmt,
     )
     t.add_argument(
@@ -228,7 +228,7 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         default=DEFAULT_ALGO,
         help="SB3 algorithm (the default residual agent: %(default)s)",
     )
-    t.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    t.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
@@ -242,6 +242,11 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "--resume",
         action="store_true",
         help="continue from the newest complete checkpoint in --out/checkpoints",
+    )
+    t.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="--out holds a run: remove its files and train anew (without it, or --resume, it is refused)",
     )
     t.add_argument(
         "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"
@@ -275,7 +280,7 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     which = e.add_mutually_exclusive_group()
     which.add_argument("--policy", help="pi, or PATH.zip written by youbot train")
     which.add_argument("--compare", nargs="+", metavar="POLICY", help="policies to compare (pi, PATH.zip...)")
-    e.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    e.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     e.add_argument("--episodes", type=int, default=20, help="number of episodes")
     e.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     e.add_argument("--json", type=Path, metavar="FILE", help="write the statistics as JSON")
@@ -290,15 +295,13 @@ def cmd_collect(args: argparse.Namespace) -> int:
     """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
     from .collect import check_collect, collect
 
-    check_collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    settings = (args.policy, args.env, args.episodes, args.seed, args.dataset_id)
+    places = {"out": args.out, "env_kwargs": _env_overrides(args), "overwrite": args.overwrite}
+    check_collect(*settings, **places)
     if args.policy != "pi":
         _require_rl(torch_threads=1)  # see require_rl
     start = time.perf_counter()
-    ds = collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    ds = collect(*settings, **places)
     where = Path(ds.storage.data_path).parent
     print(
         f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps in {where} "
@@ -318,7 +321,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("--policy", required=True, help="pi, or PATH.zip written by youbot train")
-    c.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    c.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     c.add_argument("--episodes", type=int, default=100, help="number of episodes")
     c.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     c.add_argument("--dataset-id", required=True, metavar="NAMESPACE/NAME-vN", help="Minari dataset id")
@@ -326,6 +329,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "--out", type=Path, metavar="DIR", help="datasets folder (default: Minari's, MINARI_DATASETS_PATH)"
     )
     c.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    c.add_argument("--overwrite", action="store_true", help="replace a dataset of that id (else refused)")
     c.set_defaults(func=cmd_collect)
 
 
@@ -339,18 +343,4 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     add_sweep_parser(sub, fmt)
 
 
-__all__ = [
-    "ALGOS",
-    "EVAL_KEYS",
-    "add_subcommands",
-    "check_env_id",
-    "cmd_collect",
-    "cmd_eval",
-    "cmd_train",
-    "evaluate",
-    "load_hyperparams",
-    "load_policy",
-    "run_episodes",
-    "summarize",
-    "wilson_interval",
-]
+__all__ = ["add_subcommands", "cmd_collect", "cmd_eval", "cmd_train"]
