@@ -135,7 +135,7 @@ CASES: list[tuple[str, str, str]] = [  # (id, command line, what stderr says)
     ),
     ("garbled sidecar", f"{E} --policy {{d}}/garbledside/model.zip", "its model.json is not a JSON mapping"),
     ("bad sidecar", f"{E} --policy {{d}}/noscale/model.zip", "and space: 'residual_scale' is missing"),
-    ("no policy", E, "give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]"),
+    ("no policy", E, "give --policy {pi,camera,PATH.zip} or --compare POLICY [POLICY ...]"),
     (
         "two policies",
         f"{E} --policy pi --compare pi",
