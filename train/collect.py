@@ -244,7 +244,7 @@ def collect(
     env_kwargs: dict[str, Any] | None = None,
     overwrite: bool = False,
 ) -> Any:
-    """Collect ``episodes`` episodes of ``"pi"`` or a model zip into the Minari dataset ``dataset_id``.
+    """Collect ``episodes`` episodes of a hand policy or a model zip into the Minari dataset ``dataset_id``.
 
     The datasets folder's lock for ``dataset_id`` (``run_folder.lock``) is held while the dataset
     is written, so a second collect of the same id is refused. The dataset is written into a
@@ -253,7 +253,8 @@ def collect(
     ``kill -9``) leaves no dataset of that id half-written, and the previous one in place.
 
     Args:
-        spec: ``"pi"`` or the path of a model zip written by ``youbot train``.
+        spec: ``"pi"``, ``"camera"`` (``agents.HAND_POLICIES``) or the path of a model zip written by
+            ``youbot train``.
         env_id: a youbot id with the batched engine's vector env.
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.
@@ -274,7 +275,7 @@ def collect(
     check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs, overwrite)
     model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
     env_spec = dataset_env_spec(env_id, kwargs)
-    name = "FeedforwardPIPolicy" if model is None else f"ResidualPI {meta['algo']} ({spec})"  # type: ignore[index]
+    name = model.__name__ if meta is None else f"ResidualPI {meta['algo']} ({spec})"
     about = (
         f"youbot collect: {episodes} episodes of {name} on {env_id}; episode i was reset with seed "
         f"{seed} + i (its seed); actions are the env's normalised actions; infos: {', '.join(INFO_KEYS)}"

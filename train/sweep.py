@@ -42,7 +42,7 @@ from .checkpoints import newest_checkpoint, read_evaluations
 from .evaluate import evaluate
 from .models import require_rl, write_json
 from .run_folder import claim, refuse_previous_run
-from .sweep_report import METRIC, TIME_ATTR, pi_baseline, trial_row, write_results
+from .sweep_report import METRIC, TIME_ATTR, baselines_of, trial_row, write_results
 from .sweep_spec import SEED_INDEX, SweepSpec, budget, load_spec, trial_overrides, trial_seed
 
 
@@ -244,7 +244,7 @@ def sweep(
                 ray.shutdown()
         rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
         rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
-        write_results(spec, out, rows, pi_baseline(spec, out))
+        write_results(spec, out, rows, baselines_of(spec, out))
     return rows
 
 

@@ -2,10 +2,10 @@
 
 ``trial_row`` turns a trial's config and last report into a ``trials.csv`` row (``CSV_COLUMNS``);
 ``summary_markdown`` groups the rows per configuration (its searched hyperparameters) and gives
-the held-out success over seeds (mean, min, max, the 95 % Student-t interval,
-``stats.seed_interval``), the nominal id's, and PI's on the same episodes (``pi_baseline``, kept
-in ``pi.json``); the curves are each trial's training evaluations (``evaluations.jsonl``,
-``plots.plot_curves``).
+the held-out success over seeds (``stats.seed_statistics``: mean, IQM and its stratified-bootstrap
+interval, min, max), the nominal id's, and the hand baselines' on the same episodes
+(``baselines_of``: PI and the camera policy, kept in ``pi.json`` and ``camera.json``); the curves
+are each trial's training evaluations (``evaluations.jsonl``, ``plots.plot_curves``).
 """
 
 from __future__ import annotations
@@ -19,11 +19,9 @@ from typing import Any
 from youbot_env.core.atomic import atomic_write_text
 from youbot_env.envs.registration import NOMINAL_ID
 
+from .baselines import SEED_COLUMNS, baseline_lines, hand_baselines, seed_cells, versus_cell
 from .checkpoints import read_evaluations
-from .evaluate import evaluate
-from .models import write_json
 from .plots import plot_curves
-from .stats import seed_interval
 from .sweep_spec import SweepSpec, resolved_hyperparams, trial_seed
 
 METRIC, TIME_ATTR = "success_rate", "env_steps"
@@ -71,7 +69,7 @@ def trial_row(
 
 
 def write_results(
-    spec: SweepSpec, out: Path, rows: list[dict[str, Any]], pi: dict[str, Any] | None = None
+    spec: SweepSpec, out: Path, rows: list[dict[str, Any]], baselines: dict[str, Any] | None = None
 ) -> None:
     """``trials.csv``, ``summary.md`` and ``success_curves.png`` in ``out``, each written atomically."""
     columns = [f"hp.{k}" for k in spec.searched()] + list(CSV_COLUMNS)
@@ -80,7 +78,7 @@ def write_results(
     writer.writeheader()
     writer.writerows({k: row.get(k, "") for k in columns} for row in rows)
     atomic_write_text(out / "trials.csv", buf.getvalue())
-    atomic_write_text(out / "summary.md", summary_markdown(spec, rows, pi))
+    atomic_write_text(out / "summary.md", summary_markdown(spec, rows, baselines))
     curves = {label: [_curve(out / r["trial_dir"]) for r in rs] for label, rs in _groups(spec, rows).items()}
     title = f"{spec.algo} on {spec.env_id}: mean and min-max over seeds"
     plot_curves(out / "success_curves.png", curves, title)
@@ -106,28 +104,31 @@ def _short(value: str) -> str:
     return f"{parsed:.4g}" if isinstance(parsed, float) else value
 
 
-def summary_markdown(spec: SweepSpec, rows: list[dict[str, Any]], pi: dict[str, Any] | None = None) -> str:
-    """``summary.md``: per configuration, the held-out success over seeds, then PI's on the same episodes.
+def summary_markdown(
+    spec: SweepSpec, rows: list[dict[str, Any]], baselines: dict[str, Any] | None = None
+) -> str:
+    """``summary.md``: per configuration, the held-out success over seeds, then the hand baselines'.
 
     Args:
         spec: the sweep's spec.
         rows: the rows of ``trials.csv``.
-        pi: ``pi_baseline``'s documents (env id -> ``summarize`` document); None: no PI row.
+        baselines: ``baselines_of``'s documents (policy -> env id -> ``summarize`` document); None: no rows.
     """
     lines = [
         f"# Sweep: {spec.algo} on {spec.env_id}",
         "",
-        f"Held-out evaluation: {spec.eval_episodes} episodes from seed {spec.eval_seed}; the interval is "
-        "the 95 % Student-t interval of the mean over seeds; nominal: the same episodes on the "
-        "nominal id (mean and min over seeds).",
+        f"Held-out evaluation: {spec.eval_episodes} episodes from seed {spec.eval_seed}. Over seeds: "
+        "the interquartile mean and its stratified-bootstrap 95 % interval (train.stats); minus "
+        "camera: the mean over seeds of the success minus the camera baseline's on the same "
+        "episodes; nominal: the same episodes on the nominal id (mean and min over seeds).",
         "",
-        "| configuration | seeds done | mean | min | max | 95 % interval | contacts / 1k steps "
+        f"| configuration | seeds done | {' | '.join(SEED_COLUMNS)} | contacts / 1k steps "
         "| nominal mean | nominal min | not done |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---" * (len(SEED_COLUMNS) + 6) + "|",
     ]
-    lines += [_summary_line(label, group) for label, group in _groups(spec, rows).items()]
-    if pi:
-        lines.append(_pi_line(spec, pi))
+    groups = _groups(spec, rows).items()
+    lines += [_summary_line(label, group, baselines, spec.env_id) for label, group in groups]
+    lines += baseline_lines(baselines, spec.env_id, NOMINAL_ID)
     return "\n".join(lines) + "\n"
 
 
@@ -139,15 +140,11 @@ def _floats(rows: list[dict[str, Any]], key: str) -> list[float]:
     return [float(r[key]) for r in rows if r.get(key, "") != ""]
 
 
-def _summary_line(label: str, group: list[dict[str, Any]]) -> str:
+def _summary_line(label: str, group: list[dict[str, Any]], baselines: Any, env_id: str) -> str:
     """One configuration's row of ``summary.md``."""
     done = [r for r in group if r["status"] == "done"]
     rates, nominal = _floats(done, "heldout_success"), _floats(done, "nominal_success")
-    cells = ["-"] * 4
-    if rates:
-        ci = seed_interval(rates)
-        cells = [_mean(rates), f"{min(rates):.3f}", f"{max(rates):.3f}"]
-        cells.append(f"[{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "- (one seed)")
+    cells = [*seed_cells(rates), versus_cell(rates, baselines, env_id)]
     cells += [_mean(_floats(done, "contacts_per_1k_steps")), _mean(nominal)]
     cells.append(f"{min(nominal):.3f}" if nominal else "-")
     missing = ", ".join(f"seed {r['seed']} {r['status']}" for r in group if r["status"] != "done") or "-"
@@ -155,41 +152,21 @@ def _summary_line(label: str, group: list[dict[str, Any]]) -> str:
     return f"| {label} | {seeds} | {' | '.join(cells)} | {missing} |"
 
 
-def _pi_line(spec: SweepSpec, pi: dict[str, Any]) -> str:
-    """The PI row of ``summary.md`` (no training seeds: PI has none)."""
-    doc, nominal = pi[spec.env_id], pi.get(NOMINAL_ID)
-    rate = f"{doc['success_rate']:.3f}"
-    nom = f"{nominal['success_rate']:.3f}" if nominal else "-"
-    contacts = f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"
-    return f"| PI (no residual) | - | {rate} | {rate} | {rate} | - | {contacts} | {nom} | {nom} | - |"
-
-
-def pi_baseline(spec: SweepSpec, out: Path) -> dict[str, Any]:
-    """PI on the held-out episodes of the trained id and the nominal one: env id -> ``summarize`` document.
+def baselines_of(spec: SweepSpec, out: Path) -> dict[str, Any]:
+    """The hand baselines on the held-out episodes of the trained and nominal ids (``train.baselines``).
 
     With the trials' env kwargs (``train/<algo>.yml`` and the spec's ``hyperparams``), evaluated
-    once by the driver and kept in ``out/pi.json`` (a resumed sweep reads it back).
+    once by the driver and kept in ``out`` (a resumed sweep reads them back).
     """
-    path = out / "pi.json"
-    key = {"episodes": spec.eval_episodes, "seed": spec.eval_seed}
-    if path.is_file():
-        kept = json.loads(path.read_text(encoding="utf-8"))
-        if kept.get("eval") == key:
-            return kept["docs"]
     kwargs = resolved_hyperparams(spec).get("env_kwargs")
-    docs = {
-        env: evaluate("pi", env, spec.eval_episodes, spec.eval_seed, kwargs)[0]
-        for env in dict.fromkeys((spec.env_id, NOMINAL_ID))
-    }
-    write_json(path, {"eval": key, "docs": docs})
-    return docs
+    return hand_baselines(out, (spec.env_id, NOMINAL_ID), spec.eval_episodes, spec.eval_seed, kwargs)
 
 
 __all__ = [
     "CSV_COLUMNS",
     "METRIC",
     "TIME_ATTR",
-    "pi_baseline",
+    "baselines_of",
     "summary_markdown",
     "trial_row",
     "write_results",
