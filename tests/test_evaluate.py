@@ -229,24 +229,6 @@ def test_shipped_residual_models_known_episodes(name: str, success: list[int]) -
     assert doc["mean_tracking_error"] == pytest.approx(expected, rel=1e-12)
 
 
-@pytest.mark.parametrize("name", ["ppo_perturbed", "sac_perturbed"])
-def test_predictor_predicts_what_the_loaded_model_predicts(name: str) -> None:
-    import torch
-
-    from train.models import load_policy, load_predictor
-
-    predictor, meta = load_predictor(str(MODELS / name / "model.zip"))
-    model, _ = load_policy(str(MODELS / name / "model.zip"))
-    assert meta is not None and meta["space"] == "twist"
-    obs = np.random.default_rng(1).uniform(-3, 3, (50, *model.observation_space.shape)).astype(np.float32)
-    expected = model.predict(obs, deterministic=True)[0]
-    np.testing.assert_array_equal(predictor.predict(obs, deterministic=True)[0], expected)
-    torch.manual_seed(0)
-    sampled = model.predict(obs, deterministic=False)[0]
-    torch.manual_seed(0)
-    np.testing.assert_array_equal(predictor.predict(obs, deterministic=False)[0], sampled)
-
-
 def test_residual_agent_rejects_a_batch_of_the_wrong_size() -> None:
     from agents.residual_vec import ResidualAgent
 

@@ -277,7 +277,7 @@ def test_train_then_eval_smoke(tmp_path: Path, algo: str) -> None:
     _check_eval_json(js, 2)
 
     # save / load round trip: the reloaded model predicts the same actions
-    model, _ = load_policy(str(out / "model.zip"))
+    model, _ = load_policy(str(out / "model.zip"), trust_pickle=True)  # written by this test
     model.save(tmp_path / "copy.zip")
     again = type(model).load(tmp_path / "copy.zip")
     obs = np.random.default_rng(0).uniform(-1, 1, (5, *model.observation_space.shape)).astype(np.float32)
@@ -307,10 +307,10 @@ def test_training_evaluations_are_youbot_eval_on_held_out_seeds(tmp_path: Path) 
 def test_resume_continues_the_step_count(tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert _train(tmp_path, "sac", out, 200) == 0
-    first, _ = load_policy(str(out / "model.zip"))
+    first, _ = load_policy(str(out / "model.zip"), trust_pickle=True)  # written by this test
     assert first.num_timesteps == 200
     assert _train(tmp_path, "sac", out, 400, "--resume") == 0
-    second, _ = load_policy(str(out / "model.zip"))
+    second, _ = load_policy(str(out / "model.zip"), trust_pickle=True)  # written by this test
     assert second.num_timesteps == 400
     second.load_replay_buffer(out / "checkpoint/replay_buffer.pkl")
     assert second.replay_buffer.size() == 400

@@ -35,6 +35,7 @@ from youbot_env.core import validate as checks
 from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
 from .envs import check_env_id, check_env_kwargs, is_native
 from .evaluate import check_policy, evaluate, run_episodes
+from .model_files import TRUST_HELP
 from .models import load_policy, require_rl, write_json
 from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
 
@@ -149,7 +150,7 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
     if not specs:
         raise ValueError("give --policy {pi,PATH.zip} or --compare POLICY [POLICY ...]")
     for spec in specs:
-        meta = check_policy(spec, "--compare" if args.compare else "--policy")
+        meta = check_policy(spec, "--compare" if args.compare else "--policy", args.trust_pickle)
         if meta is not None:
             _check_flat(args.env)
         flag = " and --max-episode-steps" if args.max_episode_steps is not None else ""
@@ -176,7 +177,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if any(spec != "pi" for spec in specs):
         _require_rl(torch_threads=1)  # see require_rl
     record = (None, None) if args.compare else (args.export_csv, args.video)
-    results = _timed_evaluations(specs, args.env, episodes, args.seed, _env_overrides(args), *record)
+    results = _timed_evaluations(
+        specs, args.env, episodes, args.seed, _env_overrides(args), *record, args.trust_pickle
+    )
     docs = [doc for doc, _ in results]
     if args.compare:
         from .plots import plot_compare
@@ -196,6 +199,7 @@ def _timed_evaluations(
     env_kwargs: dict[str, Any],
     record_dir: Path | None,
     video_dir: Path | None,
+    trust_pickle: bool = False,
 ) -> list[tuple[dict[str, Any], Any]]:
     """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
@@ -203,7 +207,8 @@ def _timed_evaluations(
     notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
     start = time.perf_counter()
     with compile_timer() as compiled:
-        results = [evaluate(s, env_id, episodes, seed, env_kwargs, record_dir, video_dir) for s in specs]
+        run = (episodes, seed, env_kwargs, record_dir, video_dir, True, trust_pickle)
+        results = [evaluate(s, env_id, *run) for s in specs]
     mark_compiled("youbot eval")
     wall = time.perf_counter() - start
     print(format_table([doc for doc, _ in results]))
@@ -283,6 +288,7 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     e.add_argument("--video", type=Path, metavar="DIR", help="record the first episodes as MP4 (moviepy)")
     e.add_argument("--out", type=Path, metavar="FILE.png", help="--compare: the plot")
     e.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    e.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     e.set_defaults(func=cmd_eval)
 
 
@@ -290,15 +296,12 @@ def cmd_collect(args: argparse.Namespace) -> int:
     """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
     from .collect import check_collect, collect
 
-    check_collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    todo = (args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args))
+    check_collect(*todo, trust_pickle=args.trust_pickle)
     if args.policy != "pi":
         _require_rl(torch_threads=1)  # see require_rl
     start = time.perf_counter()
-    ds = collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    ds = collect(*todo, trust_pickle=args.trust_pickle)
     where = Path(ds.storage.data_path).parent
     print(
         f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps in {where} "
@@ -326,6 +329,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "--out", type=Path, metavar="DIR", help="datasets folder (default: Minari's, MINARI_DATASETS_PATH)"
     )
     c.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    c.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     c.set_defaults(func=cmd_collect)
 
 

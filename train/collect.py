@@ -188,6 +188,7 @@ def check_collect(
     dataset_id: str,
     out: Path | None,
     env_kwargs: dict[str, Any],
+    trust_pickle: bool = False,
 ) -> None:
     """Check every argument of ``collect`` (the messages name ``youbot collect``'s flags); nothing is written.
 
@@ -201,7 +202,7 @@ def check_collect(
     if not is_native(env_id):
         flat = [i for i in youbot_env.ENV_IDS if is_native(i)]
         raise ValueError(f"--env {env_id}: collect runs on the lanes of the batched engine of {flat}")
-    meta = check_policy(spec, "--policy")
+    meta = check_policy(spec, "--policy", trust_pickle)
     where = "--max-episode-steps" if meta is None else f"{spec}: model.json env_kwargs or --max-episode-steps"
     check_env_kwargs(env_id, {**(meta or {}).get("env_kwargs", {}), **env_kwargs}, where)
     check_dataset_id(dataset_id)
@@ -224,6 +225,7 @@ def collect(
     dataset_id: str,
     out: Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    trust_pickle: bool = False,
 ) -> Any:
     """Collect ``episodes`` episodes of ``"pi"`` or a model zip into the Minari dataset ``dataset_id``.
 
@@ -235,6 +237,7 @@ def collect(
         dataset_id: ``NAMESPACE/NAME-vN``.
         out: the datasets folder (Minari's ``MINARI_DATASETS_PATH``); None: Minari's.
         env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
+        trust_pickle: load the model with SB3's own ``load``, which runs code from the file.
 
     Returns:
         The ``minari.MinariDataset``.
@@ -245,8 +248,8 @@ def collect(
     import minari
 
     env_kwargs = dict(env_kwargs or {})
-    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs)
-    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
+    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs, trust_pickle)
+    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs, trust_pickle)
     env_spec = dataset_env_spec(env_id, kwargs)
     name = "FeedforwardPIPolicy" if model is None else f"ResidualPI {meta['algo']} ({spec})"  # type: ignore[index]
     about = (

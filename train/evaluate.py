@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from .config import ALGOS, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
-from .models import SIDECAR, load_predictor, read_sidecar, residual_of
+from .models import SIDECAR, load_predictor, model_sidecar, read_sidecar, residual_of
 from .stats import EpisodeStats, summarize
 
 Array = NDArray[np.float64]
@@ -282,23 +282,25 @@ MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
 """Entries every SB3 model zip holds (its settings and the policy's weights)."""
 
 
-def check_policy(spec: Any, flag: str = "policy") -> dict[str, Any] | None:
+def check_policy(spec: Any, flag: str = "policy", trust_pickle: bool = False) -> dict[str, Any] | None:
     """Check that ``spec`` is ``"pi"`` or a model zip written by ``youbot train``, without loading it.
 
     A model is an SB3 zip (``MODEL_ENTRIES``) with a readable ``model.json`` sidecar naming a
-    known algo, a mapping of env kwargs and valid ``ResidualPI`` arguments.
+    known algo, a mapping of env kwargs and valid ``ResidualPI`` arguments. A zip without one is
+    refused (loading it would unpickle its data) unless ``trust_pickle``.
 
     Args:
         spec: ``"pi"`` or the model zip's path.
         flag: the argument's name in the messages (``--policy`` on the command line).
+        trust_pickle: accept a zip without a sidecar (``models.model_sidecar``).
 
     Returns:
         The model's sidecar; None for ``"pi"``.
 
     Raises:
         TypeError: ``spec`` is not a string.
-        FileNotFoundError: no such file, or no sidecar.
-        ValueError: a folder, not a zip, a zip that is not an SB3 model, or a bad sidecar.
+        FileNotFoundError: no such file.
+        ValueError: a folder, not a zip, a zip that is not an SB3 model, no sidecar or a bad one.
     """
     if not isinstance(spec, str):
         raise TypeError(
@@ -319,6 +321,13 @@ def check_policy(spec: Any, flag: str = "policy") -> dict[str, Any] | None:
         meta = read_sidecar(path)
     except ValueError as exc:  # read_sidecar's "not JSON, or not a mapping"
         raise ValueError(f"{flag} {spec}: its {SIDECAR} is not a JSON mapping ({exc})") from None
+    except FileNotFoundError:
+        if not path.is_file():
+            raise
+        try:  # a zip youbot train did not write: refused, unless trust_pickle
+            meta = model_sidecar(spec, trust_pickle)[1]
+        except ValueError as exc:
+            raise ValueError(f"{flag} {exc}") from None
     _check_sidecar(meta, f"{flag} {spec}: {SIDECAR}")
     return meta
 
@@ -351,19 +360,24 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
 
 
 def load_for_lanes(
-    spec: str, env_id: str, episodes: int, env_kwargs: dict[str, Any] | None = None
+    spec: str,
+    env_id: str,
+    episodes: int,
+    env_kwargs: dict[str, Any] | None = None,
+    trust_pickle: bool = False,
 ) -> tuple[Any, dict[str, Any] | None, dict[str, Any]]:
     """Check the arguments and load the policy: (model or None for PI, sidecar, the env's kwargs).
 
-    The env's kwargs are the model's (its sidecar's ``env_kwargs``) under ``env_kwargs``.
+    The env's kwargs are the model's (its sidecar's ``env_kwargs``) under ``env_kwargs``. The
+    model is read without unpickling (``models.load_predictor``) unless ``trust_pickle``.
 
     Raises:
         ValueError, FileNotFoundError: as ``evaluate``.
     """
     positive_int(episodes, "episodes")
     check_env_id(env_id)
-    check_policy(spec)
-    model, meta = load_predictor(spec)
+    check_policy(spec, trust_pickle=trust_pickle)
+    model, meta = load_predictor(spec, trust_pickle)
     return model, meta, {**(meta or {}).get("env_kwargs", {}), **(env_kwargs or {})}
 
 
@@ -376,6 +390,7 @@ def evaluate(
     record_dir: Path | None = None,
     video_dir: Path | None = None,
     batched: bool = True,
+    trust_pickle: bool = False,
 ) -> tuple[dict[str, Any], EpisodeStats]:
     """Evaluate ``"pi"`` or a model zip on ``env_id``: (``summarize`` document, per-episode stats).
 
@@ -389,13 +404,14 @@ def evaluate(
         record_dir: write each episode's CSVs here (one by one).
         video_dir: record MP4s of the first three episodes here (one by one).
         batched: False runs one by one even without recording (the same episodes).
+        trust_pickle: load the model with SB3's own ``load``, which runs code from the file.
 
     Raises:
         ValueError: fewer than one episode, an env id that is not a youbot env's, or a policy
             file that is not a model of ``youbot train`` (``check_policy``).
         FileNotFoundError: a missing model zip or sidecar.
     """
-    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
+    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs, trust_pickle)
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
     return summarize(stats, spec, env_id, seed), stats
 

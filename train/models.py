@@ -83,64 +83,81 @@ def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _model_sidecar(spec: str) -> tuple[Path, dict[str, Any], str]:
-    """(path, sidecar, algo) of a model zip written by ``youbot train``; the algo must be known."""
+def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str, Any], str]:
+    """(path, sidecar, algo) of a model zip; the algo must be known.
+
+    Without a ``model.json`` the zip is refused, unless ``trust_pickle`` (then the sidecar is
+    ``model_files.foreign_sidecar``'s).
+
+    Raises:
+        FileNotFoundError: no model file.
+        ValueError: no sidecar (and not ``trust_pickle``), a bad one, or one naming an unknown algo.
+    """
+    from .model_files import foreign_sidecar
+
     path = Path(spec)
-    meta = read_sidecar(path)
+    try:
+        meta = read_sidecar(path)
+    except FileNotFoundError:
+        if not path.is_file():
+            raise
+        if not trust_pickle:
+            raise ValueError(
+                f"{path}: no {SIDECAR} beside it, so youbot train did not write it; another SB3 zip is "
+                "not loaded, since loading it unpickles its data, which can run code "
+                "(--trust-pickle loads it anyway)"
+            ) from None
+        meta = foreign_sidecar(path)
     algo = meta.get("algo")
     if algo not in ALGOS:
         raise ValueError(f"{path}: {SIDECAR} names algo {algo!r}, expected one of {ALGOS}")
     return path, meta, algo
 
 
-def load_policy(spec: str) -> tuple[Any, dict[str, Any] | None]:
-    """(SB3 model, sidecar) of a model zip written by ``youbot train``; (None, None) for ``"pi"``.
+def load_policy(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any] | None]:
+    """(SB3 model, sidecar) of a model zip by SB3's own ``load``; (None, None) for ``"pi"``.
+
+    SB3's ``load`` unpickles the zip's data, which runs any code a crafted file holds, so it is
+    refused unless ``trust_pickle``; ``load_predictor`` reads a model without that.
 
     Raises:
-        FileNotFoundError: no model file or sidecar.
-        ValueError: a sidecar naming an unknown algo.
+        FileNotFoundError: no model file.
+        ValueError: ``trust_pickle`` off, or as ``model_sidecar``.
     """
     if spec == "pi":
         return None, None
+    if not trust_pickle:
+        raise ValueError(
+            f"{spec}: SB3's load runs code from the file; pass trust_pickle=True for a file you trust, "
+            "or read it with load_predictor"
+        )
     require_rl()
-    path, meta, algo = _model_sidecar(spec)
+    path, meta, algo = model_sidecar(spec, trust_pickle)
     return algo_class(algo).load(str(path), device="cpu"), meta
 
 
-class _NoOptimizer:
-    """Stands in for the policy's optimizer when only ``predict`` is needed (see ``load_predictor``)."""
-
-    def __init__(self, params: Any, **kwargs: Any) -> None:
-        del params, kwargs
-
-
-def load_predictor(spec: str) -> tuple[Any, dict[str, Any] | None]:
+def load_predictor(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any] | None]:
     """(SB3 policy, sidecar) of a model zip, for ``predict`` only; (None, None) for ``"pi"``.
 
-    The policy is built as the algorithm's ``_setup_model`` builds it (same class, spaces and
-    ``policy_kwargs``, PPO's ``use_sde``) and given the zip's ``policy`` weights, so its
-    ``predict`` is the loaded model's ``predict`` bit for bit (tests/test_evaluate.py). It has
-    no optimizer: building torch's optimizers imports ``torch._dynamo`` (about 2 s), and an
-    evaluation never steps them.
+    The policy is rebuilt from the sidecar, the env's spaces and the zip's tensors, without
+    unpickling anything (``model_files.read_policy``; the same ``predict`` as SB3's ``load``,
+    bit for bit). ``trust_pickle`` takes the policy of SB3's ``load`` instead (``load_policy``).
 
     Raises:
-        FileNotFoundError: no model file or sidecar.
-        ValueError: a sidecar naming an unknown algo.
+        FileNotFoundError: no model file.
+        ValueError: as ``model_sidecar`` and ``model_files.read_policy``.
     """
     if spec == "pi":
         return None, None
     require_rl()
-    from stable_baselines3.common.save_util import load_from_zip_file
+    if trust_pickle:
+        model, meta = load_policy(spec, trust_pickle=True)
+        model.policy.set_training_mode(False)
+        return model.policy, meta
+    from .model_files import read_policy
 
-    path, meta, algo = _model_sidecar(spec)
-    data, params, _ = load_from_zip_file(path, device="cpu")
-    kwargs = {**data["policy_kwargs"], "optimizer_class": _NoOptimizer}
-    if algo == "ppo":
-        kwargs["use_sde"] = data["use_sde"]
-    policy = data["policy_class"](data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
-    policy.load_state_dict(params["policy"])
-    policy.set_training_mode(False)
-    return policy, meta
+    path, meta, _ = model_sidecar(spec)
+    return read_policy(path, meta), meta
 
 
 __all__ = [
@@ -148,6 +165,7 @@ __all__ = [
     "algo_class",
     "load_policy",
     "load_predictor",
+    "model_sidecar",
     "read_sidecar",
     "require_rl",
     "residual_of",

@@ -358,6 +358,20 @@ def _complete_state(folder: Path) -> dict[str, Any] | None:
     return state if intact and "model.zip" in files else None
 
 
+def own_files(root: Path, folder: Path) -> None:
+    """ValueError unless ``folder`` and its files are the run's own: no symbolic link out of ``root``.
+
+    A checkpoint is read with SB3's ``load`` and its replay buffer unpickled, which runs any code
+    the files hold; so only files the run wrote into its own ``out/checkpoints`` are resumed.
+    """
+    for path in (root, folder, *folder.iterdir()):
+        if path.is_symlink():
+            raise ValueError(
+                f"--resume: {path} is not a file of the run's own folder {root} (a symbolic link); "
+                "a checkpoint is unpickled, so only the run's own files are resumed"
+            )
+
+
 def newest_checkpoint(out: Path) -> Checkpoint | None:
     """The complete checkpoint with the most steps in ``out`` (half-written folders are skipped).
 
@@ -367,6 +381,7 @@ def newest_checkpoint(out: Path) -> Checkpoint | None:
     root = out / CHECKPOINTS
     folders = sorted((p for p in root.iterdir() if p.name.isdigit()), reverse=True) if root.is_dir() else []
     for folder in folders:
+        own_files(root, folder)
         state = _complete_state(folder)
         if state is not None:
             best = state.get("best")
@@ -374,6 +389,7 @@ def newest_checkpoint(out: Path) -> Checkpoint | None:
             return Checkpoint(folder, int(state["num_timesteps"]), key)
     old = out / LATEST
     if not old.is_symlink() and (old / "model.zip").is_file() and (old / STATE).is_file():
+        own_files(old, old)
         return Checkpoint(old, int(json.loads((old / STATE).read_text())["num_timesteps"]), None)
     return None
 
@@ -547,6 +563,7 @@ __all__ = [
     "TrainResult",
     "TrainRun",
     "newest_checkpoint",
+    "own_files",
     "plan_run",
     "save_checkpoint",
     "train",
