@@ -10,9 +10,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("minari")
-import minari
-
-from train.collect import INFO_KEYS, check_dataset_id, collect
+from train.collect import INFO_KEYS, check_dataset_id, collect, dataset_env, read_dataset
 from youbot_env.capstone.cli import main
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
@@ -29,14 +27,12 @@ def pi_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
     argv = ["collect", "--policy", "pi", "--env", PERTURBED, "--episodes", "3", "--seed", "0"]
     argv += ["--dataset-id", "youbot/pi-test-v0", "--out", str(out), "--max-episode-steps", str(STEPS)]
     assert main(argv) == 0
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MINARI_DATASETS_PATH", str(out))
-        return out, minari.load_dataset("youbot/pi-test-v0")
+    return out, read_dataset("youbot/pi-test-v0", out)
 
 
-def replay(env_id: str, max_steps: int, seed: int, actions: np.ndarray) -> dict[str, Any]:
-    """Re-run an episode in a fresh single env from its seed and stored actions."""
-    env = gym.make(env_id, max_episode_steps=max_steps)
+def replay(env_id: str | Any, max_steps: int, seed: int, actions: np.ndarray) -> dict[str, Any]:
+    """Re-run an episode in a fresh single env (of an id, or a dataset's) from its seed and stored actions."""
+    env = gym.make(env_id, max_episode_steps=max_steps) if isinstance(env_id, str) else dataset_env(env_id)
     obs, info = env.reset(seed=seed)
     run: dict[str, list[Any]] = {"obs": [obs], "reward": [], "terminated": [], "truncated": []}
     run.update({k: [info[k]] for k in INFO_KEYS})
@@ -78,7 +74,7 @@ def test_stored_episodes_rerun_exactly_from_their_seeds_and_actions(pi_dataset: 
     """Exact equality (not to float32 rounding): a lane is the single env, step for step."""
     _, ds = pi_dataset
     for ep, meta in zip(ds.iterate_episodes(), ds.storage.get_episode_metadata(range(3)), strict=True):
-        run = replay(PERTURBED, STEPS, meta["seed"], ep.actions)
+        run = replay(ds, STEPS, meta["seed"], ep.actions)  # the dataset's env, made from the registry
         np.testing.assert_array_equal(run["obs"], ep.observations)
         np.testing.assert_array_equal(run["reward"], ep.rewards)
         np.testing.assert_array_equal(run["terminated"], ep.terminations)
@@ -205,3 +201,85 @@ def test_actions_are_stored_as_sent_in_the_env_action_space() -> None:
     for i, buf in enumerate(buffers):
         assert buf.seed == 3 + i and buf.actions.dtype == np.float32
         np.testing.assert_array_equal(replay(PERTURBED, 300, 3 + i, buf.actions)["obs"], buf.observations)
+
+
+def _copy(pi_dataset: tuple[Path, Any], tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of the PI dataset's folder: (datasets folder, its data folder)."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(pi_dataset[0], out)
+    return out, out / "youbot" / "pi-test-v0" / "data"
+
+
+@pytest.mark.parametrize("kind", ["external link", "soft link", "external storage", "virtual dataset"])
+def test_datasets_holding_other_files_data_are_refused(pi_dataset, tmp_path: Path, kind: str) -> None:
+    import h5py
+
+    out, data = _copy(pi_dataset, tmp_path)
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(np.arange(8, dtype=np.float64).tobytes())
+    with h5py.File(tmp_path / "other.hdf5", "w") as other:
+        other["x"] = np.arange(8.0)
+    with h5py.File(data / "main_data.hdf5", "a") as f:
+        if kind == "external link":
+            f["episode_0/extra"] = h5py.ExternalLink(str(tmp_path / "other.hdf5"), "/x")
+        elif kind == "soft link":
+            f["episode_1/extra"] = h5py.SoftLink("/episode_0/actions")
+        elif kind == "external storage":
+            f["episode_2"].create_dataset("extra", (8,), np.float64, external=[(str(secret), 0, 64)])
+        else:
+            layout = h5py.VirtualLayout((8,), np.float64)
+            layout[:] = h5py.VirtualSource(str(tmp_path / "other.hdf5"), "x", (8,))
+            f["episode_0"].create_virtual_dataset("extra", layout)
+    message = {
+        "external link": "is a ExternalLink",
+        "soft link": "is a SoftLink",
+        "external storage": "is stored in another file",
+        "virtual dataset": "is a virtual dataset",
+    }[kind]
+    with pytest.raises(ValueError, match=message) as info:
+        read_dataset("youbot/pi-test-v0", out)
+    assert str(data / "main_data.hdf5") in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_dataset_spec_is_never_made(pi_dataset, tmp_path: Path) -> None:
+    """A spec whose entry point runs a command: Minari's own loader would gym.make it; ours does not."""
+    import json
+
+    out, data = _copy(pi_dataset, tmp_path)
+    marker = tmp_path / "spec-ran"
+    meta = json.loads((data / "metadata.json").read_text())
+    spec = json.loads(meta["env_spec"])
+    spec.update(entry_point="subprocess:run", kwargs={"args": f"touch {marker}", "shell": True})
+    meta["env_spec"] = json.dumps(spec)
+    (data / "metadata.json").write_text(json.dumps(meta))
+    ds = read_dataset("youbot/pi-test-v0", out)  # the spaces are in the metadata: no env is made
+    with pytest.raises(ValueError, match="names another entry point"):
+        dataset_env(ds)
+    del meta["observation_space"]
+    (data / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="names no observation_space and action_space"):
+        read_dataset("youbot/pi-test-v0", out)
+    assert not marker.exists()
+
+
+def test_yaml_is_read_with_safe_load_only(tmp_path: Path) -> None:
+    """A YAML tag that would build a Python object is refused, in every YAML reader of the project."""
+    import re
+
+    from train.config import load_hyperparams
+    from train.sweep import load_spec
+
+    marker = tmp_path / "yaml-ran"
+    text = f"policy: !!python/object/apply:os.system ['touch {marker}']\n"
+    (tmp_path / "evil.yml").write_text(text)
+    with pytest.raises(ValueError, match="python/object/apply"):
+        load_hyperparams("sac", PERTURBED, tmp_path / "evil.yml")
+    with pytest.raises(ValueError, match="python/object/apply"):
+        load_spec(tmp_path / "evil.yml")
+    unsafe = re.compile(r"yaml\.(load|unsafe_load|full_load|load_all)\(|yaml\.(Full|Unsafe)?Loader\b")
+    root = MODELS.parents[1]
+    sources = [p for d in ("youbot_env", "agents", "train") for p in (root / d).rglob("*.py")]
+    assert len(sources) > 50 and not [p for p in sources if unsafe.search(p.read_text())]
+    assert not marker.exists()

@@ -15,9 +15,13 @@ then ``MinariDataset.update_dataset_from_buffer`` for the next batch of lanes). 
 
 The step after a lane's episode ends is its autoreset (Gymnasium's ``NEXT_STEP``) and is not
 recorded. The dataset's env spec is the id's with the env kwargs used (``max_episode_steps`` as
-the spec's), so ``gym.make(dataset.env_spec)`` (or ``dataset.recover_environment()``) reset with
-an episode's seed and stepped with its actions makes its observations again
-(tests/test_collect.py).
+the spec's), so its env reset with an episode's seed and stepped with its actions makes its
+observations again (tests/test_collect.py).
+
+``read_dataset`` reads a dataset back after checking its files (no HDF5 external links, external
+storage or virtual datasets, spaces in its metadata), and ``dataset_env`` makes its env from the
+registry: ``gym.make(dataset.env_spec)`` and Minari's ``recover_environment`` import and call
+whatever entry point the file names, so a dataset from elsewhere must not go through them.
 
 Example:
     >>> import tempfile
@@ -276,12 +280,128 @@ def collect(
     return dataset
 
 
+HDF5_FILTERS: frozenset[int] = frozenset({1, 2, 3, 4, 5, 6, 32000})
+"""HDF5 filter ids a dataset may use: the library's own (deflate, shuffle, fletcher32, szip, nbit,
+scaleoffset) and h5py's lzf; any other would load a filter plugin."""
+
+
+def datasets_root(out: Path | None = None) -> Path:
+    """Minari's datasets folder: ``out``, else ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``."""
+    if out is not None:
+        return Path(out)
+    return Path(os.environ.get(DATASETS_PATH) or Path.home() / ".minari" / "datasets")
+
+
+def check_hdf5(path: Path) -> None:
+    """ValueError unless the HDF5 file ``path`` holds only its own data.
+
+    Refused: external links (another file read in its place), soft links, datasets with external
+    storage (raw bytes of another file) and virtual datasets (views of other files), and filters
+    outside ``HDF5_FILTERS``. Links are read without being followed.
+
+    Raises:
+        ValueError: one of those, naming the object; or a file HDF5 cannot open.
+    """
+    import h5py
+
+    def walk(group: Any, seen: set[Any]) -> None:
+        for name in group:
+            link = group.get(name, getlink=True)
+            where = f"{path}: {group.name.rstrip('/')}/{name}"
+            if not isinstance(link, h5py.HardLink):
+                raise ValueError(f"{where} is a {type(link).__name__}; a dataset must hold its own data")
+            obj = group[name]
+            if isinstance(obj, h5py.Group) and obj.id not in seen:
+                seen.add(obj.id)
+                walk(obj, seen)
+            elif isinstance(obj, h5py.Dataset):
+                _check_storage(obj, where)
+
+    try:
+        with h5py.File(path, "r") as f:
+            walk(f, set())
+    except (OSError, KeyError, RuntimeError) as exc:
+        raise ValueError(f"{path}: not a readable HDF5 file ({' '.join(str(exc).split())})") from None
+
+
+def _check_storage(ds: Any, where: str) -> None:
+    """ValueError unless the h5py dataset ``ds`` is stored in its own file with known filters."""
+    if ds.is_virtual or ds.external:
+        kind = "a virtual dataset" if ds.is_virtual else "stored in another file"
+        raise ValueError(f"{where} is {kind}; a dataset must hold its own data")
+    plist = ds.id.get_create_plist()
+    filters = {plist.get_filter(i)[0] for i in range(plist.get_nfilters())}
+    if filters - HDF5_FILTERS:
+        raise ValueError(
+            f"{where} uses HDF5 filter(s) {sorted(filters - HDF5_FILTERS)}, not one of {sorted(HDF5_FILTERS)}"
+        )
+
+
+def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
+    """The Minari dataset ``dataset_id`` of ``out`` (``datasets_root``), after checking its files.
+
+    Its ``metadata.json`` must name the observation and action spaces (else Minari builds the
+    env of the file's ``env_spec`` to find them, which imports and calls what the spec names)
+    and the HDF5 format; the HDF5 file must pass ``check_hdf5``. Nothing is written.
+
+    Raises:
+        ValueError: a bad id, no such dataset, or a file that fails those checks.
+    """
+    import json
+
+    from minari import MinariDataset
+
+    folder = datasets_root(out) / check_dataset_id(dataset_id) / "data"
+    try:
+        meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise ValueError(
+            f"--dataset-id {dataset_id}: no readable {folder / 'metadata.json'} ({exc})"
+        ) from None
+    if not isinstance(meta, dict) or meta.get("data_format") != "hdf5":
+        raise ValueError(f"{folder / 'metadata.json'}: not the metadata of an HDF5 Minari dataset")
+    if not all(isinstance(meta.get(k), str) for k in ("observation_space", "action_space")):
+        raise ValueError(f"{folder / 'metadata.json'}: names no observation_space and action_space")
+    check_hdf5(folder / "main_data.hdf5")
+    try:
+        return MinariDataset(folder)
+    except (ValueError, KeyError, TypeError, AssertionError, OSError) as exc:
+        raise ValueError(f"{folder}: not a Minari dataset ({' '.join(str(exc).split())})") from None
+
+
+def dataset_env(dataset: Any) -> Any:
+    """The env of a dataset's episodes, made from the registry, never from the file's spec.
+
+    The spec's id must be a youbot id with the registry's entry point, and its kwargs the env's
+    own arguments (``check_env_kwargs``); ``gym.make`` then gets the registered id, those kwargs
+    and the spec's ``max_episode_steps``, so nothing the file names is imported or called.
+
+    Raises:
+        ValueError: a spec without a youbot id, with another entry point or unknown arguments.
+    """
+    import gymnasium as gym
+
+    spec = dataset.env_spec
+    env_id = getattr(spec, "id", None)
+    check_env_id(env_id, "the dataset's env_spec id")
+    if spec.entry_point != gym.spec(env_id).entry_point or spec.additional_wrappers:
+        raise ValueError(f"the dataset's env_spec of {env_id} names another entry point or wrappers")
+    kwargs = dict(spec.kwargs)
+    check_env_kwargs(env_id, kwargs, "the dataset's env_spec kwargs")
+    return gym.make(env_id, max_episode_steps=spec.max_episode_steps, **kwargs)
+
+
 __all__ = [
     "BATCH_EPISODES",
+    "HDF5_FILTERS",
     "INFO_KEYS",
     "check_collect",
     "check_dataset_id",
+    "check_hdf5",
     "collect",
+    "dataset_env",
     "dataset_env_spec",
+    "datasets_root",
+    "read_dataset",
     "record_lanes",
 ]
