@@ -15,6 +15,8 @@ Example:
 
 from __future__ import annotations
 
+import copy
+import functools
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -61,6 +63,14 @@ def positive_int(value: Any, name: str) -> int:
     return int(value)
 
 
+@functools.lru_cache(maxsize=len(ALGOS))
+def _algo_table(algo: str) -> dict[str, Any]:
+    """``train/<algo>.yml`` parsed once (PyYAML's pure-Python parser takes ~80 ms a read)."""
+    import yaml
+
+    return yaml.safe_load(Path(__file__).with_name(f"{algo}.yml").read_text()) or {}
+
+
 def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, Any]:
     """``train/<algo>.yml``'s ``default`` mapping, then its ``env_id`` mapping, then ``config``'s.
 
@@ -76,11 +86,9 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
             mapping (``capstone.arguments.read_mapping``).
         FileNotFoundError: a missing config file.
     """
-    import yaml
-
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose from {ALGOS}")
-    table = yaml.safe_load(Path(__file__).with_name(f"{algo}.yml").read_text()) or {}
+    table = copy.deepcopy(_algo_table(algo))
     hp = merge(dict(table.get("default", {})), table.get(env_id, {}))
     if config is None:
         return hp

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import io
+import itertools
 import json
 import math
 import warnings
@@ -193,11 +194,12 @@ def agent_spaces(meta: dict[str, Any]) -> tuple[Any, Any]:
     Raises:
         ValueError: the sidecar names no youbot env id, or arguments the env or wrapper refuse.
     """
-    from .envs import check_env_id
+    from .envs import check_env_id, check_env_kwargs
     from .models import residual_of
 
     env_id = meta.get("env_id", "YoubotPickAndPlacePerturbed-v0")
     check_env_id(env_id, "model.json env_id")
+    check_env_kwargs(env_id, meta.get("env_kwargs") or {}, "model.json env_kwargs")
     key = json.dumps([env_id, meta.get("env_kwargs") or {}, residual_of(meta)], sort_keys=True)
     return _agent_spaces(key)
 
@@ -228,7 +230,15 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
         if not isinstance(use_sde, bool):
             raise ValueError(f"{path}: its data's use_sde must be true or false, got {_short(use_sde)}")
         kwargs["use_sde"] = use_sde
+    if meta["algo"] == "ppo":
+        kwargs["ortho_init"] = False  # every weight is overwritten below; orthogonal init is QR work
     weights = read_weights(path)
+    need = _least_weights(kwargs, meta["algo"] != "ppo")
+    have = sum(int(t.numel()) for t in weights.values())
+    if need > have:
+        raise ValueError(
+            f"{path}: its policy_kwargs ask for at least {need} weights, its policy.pth holds {have}"
+        )
     obs_space, action_space = agent_spaces(meta)
     policy = policy_class(obs_space, action_space, _zero, **kwargs)
     try:
@@ -238,6 +248,25 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
         raise ValueError(f"{path}: its policy.pth does not fit the {name} of model.json: {what}") from None
     policy.set_training_mode(False)
     return policy
+
+
+def _least_weights(kwargs: dict[str, Any], critics: bool) -> int:
+    """A lower bound of the policy's weight count from its ``net_arch``.
+
+    Each hidden layer's inputs times units, plus its biases; ``n_critics`` copies of the ``qf``
+    net for SAC and TD3. A zip whose tensors hold fewer is refused before a policy of that size
+    is built.
+    """
+    arch = kwargs.get("net_arch") or []
+    nets = list(arch.values()) if isinstance(arch, dict) else [arch]
+    qf = arch.get("qf", []) if isinstance(arch, dict) else arch
+    copies = kwargs.get("n_critics", 2) - 1 if critics else 0
+    return sum(_net_weights(net) for net in nets) + copies * _net_weights(qf)
+
+
+def _net_weights(net: list[int]) -> int:
+    """The weights between hidden layers of widths ``net``, plus their biases."""
+    return sum(a * b for a, b in itertools.pairwise(net)) + sum(net)
 
 
 def _zero(_: float) -> float:

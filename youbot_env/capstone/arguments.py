@@ -33,6 +33,13 @@ EXPECTED_ERRORS: tuple[type[BaseException], ...] = (
 exceptions are programming errors and keep their traceback."""
 
 
+MAX_MAPPING_CHARS: int = 1_000_000
+"""The longest settings file ``read_mapping`` parses (PyYAML reads ~1 MB/s in pure Python)."""
+MAX_FLOW_DEPTH: int = 64
+"""The deepest ``[``/``{`` nesting ``read_mapping`` parses: PyYAML's scanner slows quadratically
+with flow depth (2,000 levels take 1.3 s) and its composer recurses."""
+
+
 def one_line(exc: BaseException) -> str:
     """``exc``'s message on one line (YAML's errors span several), ``out of memory`` said for MemoryError."""
     text = " ".join(str(exc).split()) or type(exc).__name__
@@ -110,8 +117,9 @@ def read_mapping(path: Path, flag: str) -> dict[str, Any]:
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: a folder, an empty file, bytes that are not UTF-8 text, a syntax error, or a
-            document that is not a mapping with string keys; the message names ``flag`` and the file.
+        ValueError: a folder, an empty file, bytes that are not UTF-8 text, a file over
+            ``MAX_MAPPING_CHARS`` or ``MAX_FLOW_DEPTH``, a syntax error, or a document that is not
+            a mapping with string keys; the message names ``flag`` and the file.
     """
     p = input_file(path, flag)
     try:
@@ -120,9 +128,14 @@ def read_mapping(path: Path, flag: str) -> dict[str, Any]:
         raise ValueError(f"{flag} {p}: not a text file (bytes that are not UTF-8)") from None
     if not text.strip():
         raise ValueError(f"{flag} {p}: file is empty, expected a mapping of keys to values")
+    if len(text) > MAX_MAPPING_CHARS or _flow_depth(text) > MAX_FLOW_DEPTH:
+        raise ValueError(
+            f"{flag} {p}: over {MAX_MAPPING_CHARS} characters or {MAX_FLOW_DEPTH} levels of [ and {{ "
+            "(a settings file is neither)"
+        )
     try:
         data = json.loads(text) if p.suffix == ".json" else yaml.safe_load(text)
-    except (ValueError, yaml.YAMLError) as exc:
+    except (ValueError, yaml.YAMLError, RecursionError) as exc:  # RecursionError: nested too deeply to parse
         kind = "JSON" if p.suffix == ".json" else "YAML"
         raise ValueError(f"{flag} {p}: not valid {kind}: {_syntax_error(exc)}") from None
     if not isinstance(data, dict):
@@ -133,8 +146,22 @@ def read_mapping(path: Path, flag: str) -> dict[str, Any]:
     return data
 
 
+def _flow_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in ``text`` (brackets in quotes count too)."""
+    depth = deepest = 0
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest
+
+
 def _syntax_error(exc: Exception) -> str:
     """A JSON or YAML syntax error in short: YAML's as ``line L, column C: PROBLEM``."""
+    if isinstance(exc, RecursionError):
+        return "nested too deeply"
     if isinstance(exc, yaml.MarkedYAMLError) and exc.problem_mark is not None:
         mark = exc.problem_mark
         return f"line {mark.line + 1}, column {mark.column + 1}: {exc.problem}"
@@ -149,6 +176,8 @@ def fail(prog: str, exc: BaseException) -> int:
 
 __all__ = [
     "EXPECTED_ERRORS",
+    "MAX_FLOW_DEPTH",
+    "MAX_MAPPING_CHARS",
     "OneLineParser",
     "fail",
     "finite_float",

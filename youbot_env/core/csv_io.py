@@ -304,7 +304,8 @@ def read_reference(path: PathLike, name: str | None = None, *, tol: float = 1e-6
     poses[:, :3, 3] = rows[:, 9:12]
     poses[:, 3, 3] = 1.0
     R = poses[:, :3, :3]
-    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+    with np.errstate(over="ignore", invalid="ignore"):  # entries near 1e308 overflow: inf > tol, refused
+        err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
     bad = np.flatnonzero((err > tol) | (np.linalg.det(R) < 0))
     if bad.size:
         i = int(bad[0])
