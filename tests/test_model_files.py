@@ -202,7 +202,7 @@ def test_refusals_name_the_file_and_the_reason(tmp_path: Path) -> None:
         (variant(data=json.dumps({**data, "policy_kwargs": {"activation_fn": relu}}).encode()),
          "policy_kwargs key 'activation_fn' is not read without unpickling"),
         (variant(data=json.dumps({**data, "policy_kwargs": {"net_arch": [10**9]}}).encode()),
-         "policy_kwargs net_arch must be a list of at most 16 integers in [1, 4096]"),
+         "its policy_kwargs ask for at least 1000000000 weights, its policy.pth holds"),
         (variant(data=json.dumps({**data, "policy_kwargs": {"net_arch": [32]}}).encode()),
          "its policy.pth does not fit the ActorCriticPolicy of model.json"),
     ]  # fmt: skip

@@ -280,11 +280,6 @@ def collect(
     return dataset
 
 
-HDF5_FILTERS: frozenset[int] = frozenset({1, 2, 3, 4, 5, 6, 32000})
-"""HDF5 filter ids a dataset may use: the library's own (deflate, shuffle, fletcher32, szip, nbit,
-scaleoffset) and h5py's lzf; any other would load a filter plugin."""
-
-
 def datasets_root(out: Path | None = None) -> Path:
     """Minari's datasets folder: ``out``, else ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``."""
     if out is not None:
@@ -296,8 +291,8 @@ def check_hdf5(path: Path) -> None:
     """ValueError unless the HDF5 file ``path`` holds only its own data.
 
     Refused: external links (another file read in its place), soft links, datasets with external
-    storage (raw bytes of another file) and virtual datasets (views of other files), and filters
-    outside ``HDF5_FILTERS``. Links are read without being followed.
+    storage (raw bytes of another file) and virtual datasets (views of other files). Links are
+    read without being followed.
 
     Raises:
         ValueError: one of those, naming the object; or a file HDF5 cannot open.
@@ -314,27 +309,15 @@ def check_hdf5(path: Path) -> None:
             if isinstance(obj, h5py.Group) and obj.id not in seen:
                 seen.add(obj.id)
                 walk(obj, seen)
-            elif isinstance(obj, h5py.Dataset):
-                _check_storage(obj, where)
+            elif isinstance(obj, h5py.Dataset) and (obj.is_virtual or obj.external):
+                kind = "a virtual dataset" if obj.is_virtual else "stored in another file"
+                raise ValueError(f"{where} is {kind}; a dataset must hold its own data")
 
     try:
         with h5py.File(path, "r") as f:
             walk(f, set())
     except (OSError, KeyError, RuntimeError) as exc:
         raise ValueError(f"{path}: not a readable HDF5 file ({' '.join(str(exc).split())})") from None
-
-
-def _check_storage(ds: Any, where: str) -> None:
-    """ValueError unless the h5py dataset ``ds`` is stored in its own file with known filters."""
-    if ds.is_virtual or ds.external:
-        kind = "a virtual dataset" if ds.is_virtual else "stored in another file"
-        raise ValueError(f"{where} is {kind}; a dataset must hold its own data")
-    plist = ds.id.get_create_plist()
-    filters = {plist.get_filter(i)[0] for i in range(plist.get_nfilters())}
-    if filters - HDF5_FILTERS:
-        raise ValueError(
-            f"{where} uses HDF5 filter(s) {sorted(filters - HDF5_FILTERS)}, not one of {sorted(HDF5_FILTERS)}"
-        )
 
 
 def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
@@ -393,7 +376,6 @@ def dataset_env(dataset: Any) -> Any:
 
 __all__ = [
     "BATCH_EPISODES",
-    "HDF5_FILTERS",
     "INFO_KEYS",
     "check_collect",
     "check_dataset_id",

@@ -33,10 +33,6 @@ from typing import Any
 
 MAX_ENTRY_BYTES: int = 256 << 20
 """The largest ``data`` or ``policy.pth`` read from a zip (uncompressed), bytes."""
-MAX_UNITS: int = 4096
-"""The widest hidden layer ``net_arch`` may ask for."""
-MAX_LAYERS: int = 16
-"""The most hidden layers ``net_arch`` may ask for."""
 SB3_POLICIES: dict[str, tuple[str, str]] = {
     "ppo": ("stable_baselines3.common.policies", "ActorCriticPolicy"),
     "sac": ("stable_baselines3.sac.policies", "SACPolicy"),
@@ -62,8 +58,7 @@ POLICY_KWARGS: dict[str, str] = {
 (``optimizer_kwargs`` go to the stand-in optimizer, which ignores them)."""
 TRUST_HELP = (
     "load a model zip with SB3's own load, which unpickles its data and so runs any code the file "
-    "holds: only for a file you trust (a zip without model.json gets train/<algo>.yml's residual "
-    "defaults)"
+    "holds: only for a file you trust (a zip without model.json gets ResidualPI's default settings)"
 )
 """The ``--trust-pickle`` flag's help text."""
 _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, RuntimeError)
@@ -129,7 +124,7 @@ _KINDS = {
     "number": "a finite number",
     "count": "an integer in [1, 16]",
     "scalars": "a mapping of names to numbers, strings, booleans or null",
-    "layers": f"a list of at most {MAX_LAYERS} integers in [1, {MAX_UNITS}], or a mapping of pi/vf/qf to one",
+    "layers": "a list of integers >= 1, or a mapping of pi/vf/qf to one",
 }
 
 
@@ -146,11 +141,7 @@ def _is_kind(value: Any, kind: str) -> bool:
         )
     if isinstance(value, dict):
         return set(value) <= {"pi", "vf", "qf"} and all(_is_kind(v, "layers") for v in value.values())
-    return (
-        isinstance(value, list)
-        and len(value) <= MAX_LAYERS
-        and all(type(u) is int and 1 <= u <= MAX_UNITS for u in value)
-    )
+    return isinstance(value, list) and all(type(u) is int and u >= 1 for u in value)
 
 
 def read_weights(path: Path) -> dict[str, Any]:
@@ -259,14 +250,10 @@ def _least_weights(kwargs: dict[str, Any], critics: bool) -> int:
     """
     arch = kwargs.get("net_arch") or []
     nets = list(arch.values()) if isinstance(arch, dict) else [arch]
-    qf = arch.get("qf", []) if isinstance(arch, dict) else arch
-    copies = kwargs.get("n_critics", 2) - 1 if critics else 0
-    return sum(_net_weights(net) for net in nets) + copies * _net_weights(qf)
-
-
-def _net_weights(net: list[int]) -> int:
-    """The weights between hidden layers of widths ``net``, plus their biases."""
-    return sum(a * b for a, b in itertools.pairwise(net)) + sum(net)
+    if critics:
+        qf = arch.get("qf", []) if isinstance(arch, dict) else arch
+        nets += [qf] * (kwargs.get("n_critics", 2) - 1)
+    return sum(sum(a * b for a, b in itertools.pairwise(net)) + sum(net) for net in nets)
 
 
 def _zero(_: float) -> float:
