@@ -5,6 +5,8 @@ valid file: tokens, values, entries, truncations, bit flips):
 
 - ``csv configs`` / ``csv reference`` / ``csv xerr``: the Scene 6 and Scene 8 CSVs and the X_err
   log (``youbot_env.core.csv_io.read_configs``, ``read_reference``, ``read_xerr``);
+- ``check csv + json``: what ``youbot check`` reads, a Scene 6 CSV and its cube-pose JSON
+  (``youbot_env.capstone.check_csv.read_input``);
 - ``train config``: a ``youbot train --config`` YAML or JSON file, checked as ``youbot train``
   checks it before SB3 starts (``load_hyperparams``, ``apply_overrides``, ``check_keys``,
   ``check_env_kwargs``);
@@ -248,7 +250,10 @@ def _sidecars() -> st.SearchStrategy[bytes]:
     keys = st.sampled_from([*meta, "wrapper", "task_weight"]) | st.text(max_size=8)
     changed = st.dictionaries(keys, JSON, max_size=3).map(lambda d: json.dumps({**meta, **d}).encode())
     env_kwargs = _config_docs(_env_fields()).map(lambda d: json.dumps({**meta, "env_kwargs": d}).encode())
-    return st.one_of(changed, env_kwargs, JSON.map(lambda d: json.dumps(d).encode()), st.binary(max_size=200))
+    deep = st.integers(1, 100_000).map(lambda n: ("{" + '"a":[' * n + "]" * n + "}").encode())
+    return st.one_of(
+        changed, env_kwargs, JSON.map(lambda d: json.dumps(d).encode()), deep, st.binary(max_size=200)
+    )
 
 
 def _env_fields() -> list[str]:
@@ -271,6 +276,22 @@ def read_csv(kind: str) -> Callable[[Path, bytes], None]:
         )
 
     return read
+
+
+def read_check_input(work: Path, item: tuple[bytes, bytes]) -> None:
+    from youbot_env.capstone.check_csv import read_input
+
+    (work / "input.csv").write_bytes(item[0])
+    (work / "input.json").write_bytes(item[1])
+    read_input(work / "input.csv")
+
+
+def _check_sidecars() -> st.SearchStrategy[bytes]:
+    """``youbot check``'s JSON beside a CSV: cube poses of any JSON, any JSON, deep nesting, bytes."""
+    pose = JSON | st.lists(st.floats(), min_size=3, max_size=3)
+    poses = st.fixed_dictionaries({"cube_initial": pose, "cube_goal": pose}).map(json.dumps)
+    deep = st.integers(1, 100_000).map(lambda n: "[" * n + "]" * n)
+    return st.one_of(poses, JSON.map(json.dumps), deep).map(str.encode) | st.binary(max_size=100)
 
 
 def read_train_config(work: Path, item: tuple[str, bytes]) -> None:
@@ -335,6 +356,7 @@ def readers() -> dict[str, tuple[st.SearchStrategy[Any], Callable[[Path, Any], N
         "csv configs": (_csv(13), read_csv("configs")),
         "csv reference": (_csv(13), read_csv("reference")),
         "csv xerr": (_csv(6), read_csv("xerr")),
+        "check csv + json": (st.tuples(_csv(13), _check_sidecars()), read_check_input),
         "train config": (_config_file(train_keys, TRAIN_CONFIG), read_train_config),
         "env kwargs": (_config_docs(_env_fields()), read_env_kwargs),
         "sweep spec": (_config_file(sorted(SPEC_KEYS), SWEEP_SPEC), read_sweep_spec),
@@ -380,7 +402,16 @@ def outcome(read: Callable[[Path, Any], None], example: Any, work: Path) -> tupl
     return kind, message
 
 
-_INPUTS = {"input.csv", "config.yml", "config.json", "spec.yml", "spec.json", "model.zip", "model.json"}
+_INPUTS = {
+    "input.csv",
+    "input.json",
+    "config.yml",
+    "config.json",
+    "spec.yml",
+    "spec.json",
+    "model.zip",
+    "model.json",
+}
 
 
 def fuzz(name: str, examples: int, seed: int = 0) -> tuple[collections.Counter[str], list[str]]:

@@ -58,7 +58,7 @@ def read_sidecar(model_path: Path) -> dict[str, Any]:
         if (folder / SIDECAR).is_file():
             try:
                 doc = json.loads((folder / SIDECAR).read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            except (ValueError, RecursionError) as exc:  # not JSON, not UTF-8, nested too deeply
                 raise ValueError(f"{folder / SIDECAR}: not a JSON mapping ({exc})") from None
             if not isinstance(doc, dict):
                 raise ValueError(f"{folder / SIDECAR}: not a JSON mapping (a {type(doc).__name__})")

@@ -160,10 +160,10 @@ def _cube_poses(
         try:
             meta = json.loads(sidecar.read_text())
             start, goal = tuple(meta["cube_initial"]), tuple(meta["cube_goal"])
-        except (ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError, RecursionError):  # RecursionError: nested too deeply
             raise ValueError(
                 f"{sidecar}: expected JSON with 'cube_initial' and 'cube_goal' (x, y, theta)"
-            ) from exc
+            ) from None
         source = str(sidecar)
     if cube_initial is not None:
         start, source = cube_initial, "command line"
