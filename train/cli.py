@@ -246,7 +246,8 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument(
         "--resume",
         action="store_true",
-        help="continue from the newest complete checkpoint in --out/checkpoints",
+        help="continue from the newest complete checkpoint in --out/checkpoints; checkpoints are "
+        "unpickled (SB3's load, the replay buffer), so resume only runs your own youbot train wrote",
     )
     t.add_argument(
         "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"

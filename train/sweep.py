@@ -720,7 +720,11 @@ def add_sweep_parser(sub: Any, fmt: type[argparse.HelpFormatter] = argparse.Help
     s.add_argument("spec", type=Path, metavar="SPEC.yml", help="the sweep spec")
     s.add_argument("--out", type=Path, required=True, help="the experiment's folder")
     s.add_argument("--address", help="an existing Ray cluster: auto, or ray://host:port")
-    s.add_argument("--resume", action="store_true", help="continue the sweep stored in --out")
+    s.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep stored in --out (Tune's state is unpickled: only your own sweeps)",
+    )
     s.set_defaults(func=cmd_sweep)
 
 
