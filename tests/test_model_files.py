@@ -203,6 +203,8 @@ def test_refusals_name_the_file_and_the_reason(tmp_path: Path) -> None:
          "policy_kwargs key 'activation_fn' is not read without unpickling"),
         (variant(data=json.dumps({**data, "policy_kwargs": {"net_arch": [10**9]}}).encode()),
          "its policy_kwargs ask for at least 1000000000 weights, its policy.pth holds"),
+        (variant(data=json.dumps({**data, "policy_kwargs": {"squash_output": True}}).encode()),
+         "its policy_kwargs are not ones ActorCriticPolicy takes: squash_output=True is only available"),
         (variant(data=json.dumps({**data, "policy_kwargs": {"net_arch": [32]}}).encode()),
          "its policy.pth does not fit the ActorCriticPolicy of model.json"),
     ]  # fmt: skip

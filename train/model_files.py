@@ -221,7 +221,6 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
         if not isinstance(use_sde, bool):
             raise ValueError(f"{path}: its data's use_sde must be true or false, got {_short(use_sde)}")
         kwargs["use_sde"] = use_sde
-    if meta["algo"] == "ppo":
         kwargs["ortho_init"] = False  # every weight is overwritten below; orthogonal init is QR work
     weights = read_weights(path)
     need = _least_weights(kwargs, meta["algo"] != "ppo")
@@ -231,7 +230,10 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
             f"{path}: its policy_kwargs ask for at least {need} weights, its policy.pth holds {have}"
         )
     obs_space, action_space = agent_spaces(meta)
-    policy = policy_class(obs_space, action_space, _zero, **kwargs)
+    try:  # SB3 checks some of its arguments with assert
+        policy = policy_class(obs_space, action_space, _zero, **kwargs)
+    except (AssertionError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: its policy_kwargs are not ones {name} takes: {_short(exc)}") from None
     try:
         policy.load_state_dict(weights)
     except RuntimeError as exc:
