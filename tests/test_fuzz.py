@@ -50,3 +50,35 @@ def test_the_fuzz_counts_what_is_not_a_refusal(tmp_path: Path) -> None:
         "refused",
         "invalid literal for int() with base 10: 'x'",
     )
+
+
+@pytest.mark.parametrize(
+    ("name", "raw", "message"),
+    [
+        ("config.yml", b"[" * 3000 + b"]" * 3000, "over 1000000 characters or 64 levels of [ and {"),
+        ("config.json", b'{"a": ' + b"[" * 100_000 + b"]" * 100_000 + b"}", "levels of [ and {"),
+        ("config.yml", b"default: {n_envs: 2}\nYoubotPickAndPlacePerturbed-v0: 817454\n",
+         "YoubotPickAndPlacePerturbed-v0 must be a mapping of hyperparameters, not int"),
+        ("config.yml", b"default: {n_envs: 2}\nYoubotPickAndPlacePerturbed-v0: [1]\n", "not list"),
+    ],
+)  # fmt: skip
+def test_fuzz_findings_in_train_configs_are_one_line(
+    tmp_path: Path, name: str, raw: bytes, message: str
+) -> None:
+    """Inputs the fuzz found raising RecursionError or AttributeError (or taking seconds) before."""
+    from train.config import load_hyperparams
+
+    (tmp_path / name).write_bytes(raw)
+    with pytest.raises(ValueError) as info:
+        load_hyperparams("sac", "YoubotPickAndPlacePerturbed-v0", tmp_path / name)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_fuzz_finding_in_check_sidecars_is_one_line(tmp_path: Path) -> None:
+    from youbot_env.capstone.check_csv import read_input
+
+    row = ",".join(["1", "0", "0", "0", "1", "0", "0", "0", "1", "0", "0", "0", "0"])
+    (tmp_path / "a.csv").write_text(f"{row}\n{row}\n")
+    (tmp_path / "a.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ValueError, match=r"a\.json: expected JSON with 'cube_initial' and 'cube_goal'"):
+        read_input(tmp_path / "a.csv")

@@ -96,6 +96,10 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
 
     extra = read_mapping(config, "--config")
     if is_table(extra):
+        for key in ("default", env_id):
+            if not isinstance(extra.get(key) or {}, dict):
+                kind = type(extra[key]).__name__
+                raise ValueError(f"--config {config}: {key} must be a mapping of hyperparameters, not {kind}")
         extra = merge(dict(extra.get("default") or {}), extra.get(env_id) or {})
     return merge(hp, extra)
 
