@@ -408,8 +408,9 @@ def evaluate(
 
     Raises:
         ValueError: fewer than one episode, an env id that is not a youbot env's, or a policy
-            file that is not a model of ``youbot train`` (``check_policy``).
-        FileNotFoundError: a missing model zip or sidecar.
+            file that is not a model of ``youbot train`` (``check_policy``; one without a sidecar
+            unless ``trust_pickle``).
+        FileNotFoundError: a missing model zip.
     """
     model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs, trust_pickle)
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)

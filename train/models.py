@@ -2,7 +2,9 @@
 
 The sidecar beside a model zip names what ``youbot eval`` needs to rebuild the model's env:
 ``algo``, ``wrapper`` (``"ResidualPI"``), ``env_id``, ``env_kwargs``, and the residual
-arguments ``residual_scale``, ``space``, ``reward``, ``task_weight``.
+arguments ``residual_scale``, ``space``, ``reward``, ``task_weight``. ``load_predictor`` rebuilds
+a model from it without unpickling the zip (:mod:`train.model_files`); SB3's own ``load`` runs
+code from the file and needs ``trust_pickle``.
 """
 
 from __future__ import annotations
