@@ -45,6 +45,7 @@ from .config import (
 )
 from .envs import DEFAULT_ID, check_env_id, check_env_kwargs, is_native
 from .evaluate import check_policy, evaluate
+from .model_files import TRUST_HELP
 from .models import require_rl, write_json
 from .run_folder import claim, refuse_previous_run
 from .stats import format_table
@@ -149,7 +150,7 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
     if not specs:
         raise ValueError("give --policy {pi,camera,PATH.zip} or --compare POLICY [POLICY ...]")
     for spec in specs:
-        meta = check_policy(spec, "--compare" if args.compare else "--policy")
+        meta = check_policy(spec, "--compare" if args.compare else "--policy", args.trust_pickle)
         if meta is not None:
             _check_flat(args.env)
         flag = " and --max-episode-steps" if args.max_episode_steps is not None else ""
@@ -178,7 +179,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if any(spec not in HAND_POLICIES for spec in specs):
         _require_rl(torch_threads=1)  # see require_rl
     record = (None, None) if args.compare else (args.export_csv, args.video)
-    results = _timed_evaluations(specs, args.env, episodes, args.seed, _env_overrides(args), *record)
+    results = _timed_evaluations(
+        specs, args.env, episodes, args.seed, _env_overrides(args), *record, args.trust_pickle
+    )
     docs = [doc for doc, _ in results]
     if args.compare:
         from .plots import plot_compare
@@ -198,6 +201,7 @@ def _timed_evaluations(
     env_kwargs: dict[str, Any],
     record_dir: Path | None,
     video_dir: Path | None,
+    trust_pickle: bool = False,
 ) -> list[tuple[dict[str, Any], Any]]:
     """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
@@ -205,7 +209,8 @@ def _timed_evaluations(
     notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
     start = time.perf_counter()
     with compile_timer() as compiled:
-        results = [evaluate(s, env_id, episodes, seed, env_kwargs, record_dir, video_dir) for s in specs]
+        run = (episodes, seed, env_kwargs, record_dir, video_dir, True, trust_pickle)
+        results = [evaluate(s, env_id, *run) for s in specs]
     mark_compiled("youbot eval")
     wall = time.perf_counter() - start
     print(format_table([doc for doc, _ in results]))
@@ -244,7 +249,8 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument(
         "--resume",
         action="store_true",
-        help="continue from the newest complete checkpoint in --out/checkpoints",
+        help="continue from the newest complete checkpoint in --out/checkpoints; checkpoints are "
+        "unpickled (SB3's load, the replay buffer), so resume only runs your own youbot train wrote",
     )
     t.add_argument(
         "--overwrite",
@@ -293,6 +299,7 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     e.add_argument("--video", type=Path, metavar="DIR", help="record the first episodes as MP4 (moviepy)")
     e.add_argument("--out", type=Path, metavar="FILE.png", help="--compare: the plot")
     e.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    e.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     e.set_defaults(func=cmd_eval)
 
 
@@ -304,11 +311,11 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
     settings = (args.policy, args.env, args.episodes, args.seed, args.dataset_id)
     places = {"out": args.out, "env_kwargs": _env_overrides(args), "overwrite": args.overwrite}
-    check_collect(*settings, **places)
+    check_collect(*settings, **places, trust_pickle=args.trust_pickle)
     if args.policy not in HAND_POLICIES:
         _require_rl(torch_threads=1)  # see require_rl
     start = time.perf_counter()
-    ds = collect(*settings, **places)
+    ds = collect(*settings, **places, trust_pickle=args.trust_pickle)
     where = Path(ds.storage.data_path).parent
     print(
         f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps in {where} "
@@ -337,6 +344,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     )
     c.add_argument("--max-episode-steps", type=int, help="truncate episodes")
     c.add_argument("--overwrite", action="store_true", help="replace a dataset of that id (else refused)")
+    c.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     c.set_defaults(func=cmd_collect)
 
 

@@ -15,6 +15,8 @@ Example:
 
 from __future__ import annotations
 
+import copy
+import functools
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -79,6 +81,14 @@ def algo_class(algo: str) -> Any:
     return {"sac": sb3.SAC, "ppo": sb3.PPO, "td3": sb3.TD3}[algo]
 
 
+@functools.lru_cache(maxsize=len(ALGOS))
+def _algo_table(algo: str) -> dict[str, Any]:
+    """``train/<algo>.yml`` parsed once (PyYAML's pure-Python parser takes ~80 ms a read)."""
+    import yaml
+
+    return yaml.safe_load(Path(__file__).with_name(f"{algo}.yml").read_text()) or {}
+
+
 def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, Any]:
     """``train/<algo>.yml``'s ``default`` mapping, then its ``env_id`` mapping, then ``config``'s.
 
@@ -94,11 +104,9 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
             mapping (``capstone.arguments.read_mapping``).
         FileNotFoundError: a missing config file.
     """
-    import yaml
-
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose from {ALGOS}")
-    table = yaml.safe_load(Path(__file__).with_name(f"{algo}.yml").read_text()) or {}
+    table = copy.deepcopy(_algo_table(algo))
     hp = merge(dict(table.get("default", {})), table.get(env_id, {}))
     if config is None:
         return hp
@@ -106,6 +114,10 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
 
     extra = read_mapping(config, "--config")
     if is_table(extra):
+        for key in ("default", env_id):
+            if not isinstance(extra.get(key) or {}, dict):
+                kind = type(extra[key]).__name__
+                raise ValueError(f"--config {config}: {key} must be a mapping of hyperparameters, not {kind}")
         extra = merge(dict(extra.get("default") or {}), extra.get(env_id) or {})
     return merge(hp, extra)
 
