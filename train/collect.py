@@ -15,9 +15,13 @@ then ``MinariDataset.update_dataset_from_buffer`` for the next batch of lanes). 
 
 The step after a lane's episode ends is its autoreset (Gymnasium's ``NEXT_STEP``) and is not
 recorded. The dataset's env spec is the id's with the env kwargs used (``max_episode_steps`` as
-the spec's), so ``gym.make(dataset.env_spec)`` (or ``dataset.recover_environment()``) reset with
-an episode's seed and stepped with its actions makes its observations again
-(tests/test_collect.py).
+the spec's), so its env reset with an episode's seed and stepped with its actions makes its
+observations again (tests/test_collect.py).
+
+``read_dataset`` reads a dataset back after checking its files (no HDF5 external links, external
+storage or virtual datasets, spaces in its metadata), and ``dataset_env`` makes its env from the
+registry: ``gym.make(dataset.env_spec)`` and Minari's ``recover_environment`` import and call
+whatever entry point the file names, so a dataset from elsewhere must not go through them.
 
 Example:
     >>> import tempfile
@@ -33,6 +37,7 @@ import dataclasses
 import importlib.util
 import os
 import re
+import shutil
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -45,10 +50,12 @@ from numpy.typing import NDArray
 import youbot_env
 from youbot_env.capstone.arguments import writable_folder
 from youbot_env.core import validate as checks
+from youbot_env.core.atomic import WriteError, atomic_write_text, fsync_dir
 
 from .config import positive_int
 from .envs import check_env_id, check_env_kwargs, is_native
 from .evaluate import LaneStep, check_policy, lane_steps, load_for_lanes, run_batched
+from .run_folder import lock
 
 INFO_KEYS: tuple[str, ...] = ("is_success", "Xerr", "cube_event")
 """The per-step infos a dataset keeps: the episode's success, the task-space error (6,) and the
@@ -188,12 +195,14 @@ def check_collect(
     dataset_id: str,
     out: Path | None,
     env_kwargs: dict[str, Any],
+    overwrite: bool = False,
+    trust_pickle: bool = False,
 ) -> None:
     """Check every argument of ``collect`` (the messages name ``youbot collect``'s flags); nothing is written.
 
     Raises:
         ValueError, TypeError, FileNotFoundError: a bad argument, Minari not installed, or a
-            dataset ``dataset_id`` already there.
+            dataset ``dataset_id`` already there and not ``overwrite``.
     """
     positive_int(episodes, "--episodes")
     checks.integer(seed, "--seed", low=0)
@@ -201,19 +210,33 @@ def check_collect(
     if not is_native(env_id):
         flat = [i for i in youbot_env.ENV_IDS if is_native(i)]
         raise ValueError(f"--env {env_id}: collect runs on the lanes of the batched engine of {flat}")
-    meta = check_policy(spec, "--policy")
+    meta = check_policy(spec, "--policy", trust_pickle)
     where = "--max-episode-steps" if meta is None else f"{spec}: model.json env_kwargs or --max-episode-steps"
     check_env_kwargs(env_id, {**(meta or {}).get("env_kwargs", {}), **env_kwargs}, where)
     check_dataset_id(dataset_id)
     writable_folder(out, "--out")
     if importlib.util.find_spec("minari") is None or importlib.util.find_spec("h5py") is None:
         raise ValueError("youbot collect needs minari: pip install 'youbot-env[minari]'")
-    import minari
+    if not overwrite and (out is None or Path(out).is_dir()):
+        _refuse_existing(dataset_id, out)
 
-    if out is None or Path(out).is_dir():
-        with _datasets_path(out):
-            if dataset_id in minari.list_local_datasets():
-                raise ValueError(f"--dataset-id {dataset_id}: a dataset of that id is already there")
+
+def _dataset_folder(dataset_id: str, out: Path | None) -> Path:
+    """The folder of the dataset ``dataset_id`` in ``out`` (None: Minari's datasets folder)."""
+    from minari.storage import get_dataset_path
+
+    with _datasets_path(out):
+        return get_dataset_path(dataset_id)
+
+
+def _refuse_existing(dataset_id: str, out: Path | None) -> None:
+    """ValueError if the dataset's folder is there (a complete dataset, or one a killed collect left)."""
+    folder = _dataset_folder(dataset_id, out)
+    if folder.exists():
+        raise ValueError(
+            f"--dataset-id {dataset_id}: a dataset of that id is already there ({folder}): "
+            "--overwrite replaces it"
+        )
 
 
 def collect(
@@ -224,17 +247,28 @@ def collect(
     dataset_id: str,
     out: Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    overwrite: bool = False,
+    trust_pickle: bool = False,
 ) -> Any:
-    """Collect ``episodes`` episodes of ``"pi"`` or a model zip into the Minari dataset ``dataset_id``.
+    """Collect ``episodes`` episodes of a hand policy or a model zip into the Minari dataset ``dataset_id``.
+
+    The datasets folder's lock for ``dataset_id`` (``run_folder.lock``) is held while the dataset
+    is written, so a second collect of the same id is refused. The dataset is written into a
+    hidden staging folder beside it and renamed into place when complete (replacing the old one
+    only then, with ``overwrite``), so a collect that fails or is killed (a write error, Ctrl-C,
+    ``kill -9``) leaves no dataset of that id half-written, and the previous one in place.
 
     Args:
-        spec: ``"pi"`` or the path of a model zip written by ``youbot train``.
+        spec: ``"pi"``, ``"camera"`` (``agents.HAND_POLICIES``) or the path of a model zip written by
+            ``youbot train``.
         env_id: a youbot id with the batched engine's vector env.
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.
         dataset_id: ``NAMESPACE/NAME-vN``.
         out: the datasets folder (Minari's ``MINARI_DATASETS_PATH``); None: Minari's.
         env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
+        overwrite: replace a dataset ``dataset_id`` that is already there (else refused).
+        trust_pickle: load the model with SB3's own ``load``, which runs code from the file.
 
     Returns:
         The ``minari.MinariDataset``.
@@ -245,32 +279,150 @@ def collect(
     import minari
 
     env_kwargs = dict(env_kwargs or {})
-    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs)
-    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs)
+    check_collect(spec, env_id, episodes, seed, dataset_id, out, env_kwargs, overwrite, trust_pickle)
+    model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs, trust_pickle)
     env_spec = dataset_env_spec(env_id, kwargs)
-    name = "FeedforwardPIPolicy" if model is None else f"ResidualPI {meta['algo']} ({spec})"  # type: ignore[index]
+    name = model.__name__ if meta is None else f"ResidualPI {meta['algo']} ({spec})"
     about = (
         f"youbot collect: {episodes} episodes of {name} on {env_id}; episode i was reset with seed "
         f"{seed} + i (its seed); actions are the env's normalised actions; infos: {', '.join(INFO_KEYS)}"
     )
-    dataset = None
-    with _datasets_path(out), warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=_MINARI_NONE_WARNINGS, category=UserWarning)
-        for lo in range(0, episodes, BATCH_EPISODES):
-            n = min(BATCH_EPISODES, episodes - lo)
-            buffers = run_batched(model, meta, env_id, kwargs, n, seed + lo, run=record_lanes)
-            if dataset is None:
-                dataset = minari.create_dataset_from_buffers(
-                    dataset_id,
-                    buffers,
-                    env=env_spec,
-                    eval_env=env_spec,
-                    algorithm_name=name,
-                    description=about,
-                )
-            else:
-                dataset.update_dataset_from_buffer(buffers)
-    return dataset
+    folder, root = _dataset_folder(dataset_id, out), _dataset_folder("", out)
+    stem = dataset_id.replace("/", "--")
+    staging = root / f".{stem}.staging"  # MINARI_DATASETS_PATH while writing; renamed into place
+    with lock(root, f".{stem}.lock", f"--dataset-id {dataset_id} in {root}"):
+        if not overwrite:
+            _refuse_existing(dataset_id, out)  # under the lock: another collect may have written it
+        shutil.rmtree(staging, ignore_errors=True)  # what a killed collect left
+        try:
+            with _datasets_path(staging), warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=_MINARI_NONE_WARNINGS, category=UserWarning)
+                dataset = None
+                for lo in range(0, episodes, BATCH_EPISODES):
+                    n = min(BATCH_EPISODES, episodes - lo)
+                    buffers = run_batched(model, meta, env_id, kwargs, n, seed + lo, run=record_lanes)
+                    if dataset is None:
+                        dataset = minari.create_dataset_from_buffers(
+                            dataset_id,
+                            buffers,
+                            env=env_spec,
+                            eval_env=env_spec,
+                            algorithm_name=name,
+                            description=about,
+                        )
+                    else:
+                        dataset.update_dataset_from_buffer(buffers)
+            shutil.rmtree(folder, ignore_errors=True)  # --overwrite: the old dataset goes only now
+            _publish(staging, root, dataset_id)
+        except OSError as exc:
+            raise WriteError(exc.errno, exc.strerror or str(exc), str(folder)) from exc
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    return read_dataset(dataset_id, out)
+
+
+def _publish(staging: Path, root: Path, dataset_id: str) -> None:
+    """Move the dataset written in ``staging`` into ``root`` (one rename), its namespaces' metadata first."""
+    for meta in sorted(staging.rglob("namespace_metadata.json")):
+        if not (root / meta.relative_to(staging)).exists():
+            atomic_write_text(root / meta.relative_to(staging), meta.read_text(encoding="utf-8"))
+    (root / dataset_id).parent.mkdir(parents=True, exist_ok=True)
+    os.rename(staging / dataset_id, root / dataset_id)
+    fsync_dir((root / dataset_id).parent)
+
+
+def datasets_root(out: Path | None = None) -> Path:
+    """Minari's datasets folder: ``out``, else ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``."""
+    if out is not None:
+        return Path(out)
+    return Path(os.environ.get(DATASETS_PATH) or Path.home() / ".minari" / "datasets")
+
+
+def check_hdf5(path: Path) -> None:
+    """ValueError unless the HDF5 file ``path`` holds only its own data.
+
+    Refused: external links (another file read in its place), soft links, datasets with external
+    storage (raw bytes of another file) and virtual datasets (views of other files). Links are
+    read without being followed.
+
+    Raises:
+        ValueError: one of those, naming the object; or a file HDF5 cannot open.
+    """
+    import h5py
+
+    def walk(group: Any, seen: set[Any]) -> None:
+        for name in group:
+            link = group.get(name, getlink=True)
+            where = f"{path}: {group.name.rstrip('/')}/{name}"
+            if not isinstance(link, h5py.HardLink):
+                raise ValueError(f"{where} is a {type(link).__name__}; a dataset must hold its own data")
+            obj = group[name]
+            if isinstance(obj, h5py.Group) and obj.id not in seen:
+                seen.add(obj.id)
+                walk(obj, seen)
+            elif isinstance(obj, h5py.Dataset) and (obj.is_virtual or obj.external):
+                kind = "a virtual dataset" if obj.is_virtual else "stored in another file"
+                raise ValueError(f"{where} is {kind}; a dataset must hold its own data")
+
+    try:
+        with h5py.File(path, "r") as f:
+            walk(f, set())
+    except (OSError, KeyError, RuntimeError) as exc:
+        raise ValueError(f"{path}: not a readable HDF5 file ({' '.join(str(exc).split())})") from None
+
+
+def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
+    """The Minari dataset ``dataset_id`` of ``out`` (``datasets_root``), after checking its files.
+
+    Its ``metadata.json`` must name the observation and action spaces (else Minari builds the
+    env of the file's ``env_spec`` to find them, which imports and calls what the spec names)
+    and the HDF5 format; the HDF5 file must pass ``check_hdf5``. Nothing is written.
+
+    Raises:
+        ValueError: a bad id, no such dataset, or a file that fails those checks.
+    """
+    import json
+
+    from minari import MinariDataset
+
+    folder = datasets_root(out) / check_dataset_id(dataset_id) / "data"
+    try:
+        meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise ValueError(
+            f"--dataset-id {dataset_id}: no readable {folder / 'metadata.json'} ({exc})"
+        ) from None
+    if not isinstance(meta, dict) or meta.get("data_format") != "hdf5":
+        raise ValueError(f"{folder / 'metadata.json'}: not the metadata of an HDF5 Minari dataset")
+    if not all(isinstance(meta.get(k), str) for k in ("observation_space", "action_space")):
+        raise ValueError(f"{folder / 'metadata.json'}: names no observation_space and action_space")
+    check_hdf5(folder / "main_data.hdf5")
+    try:
+        return MinariDataset(folder)
+    except (ValueError, KeyError, TypeError, AssertionError, OSError) as exc:
+        raise ValueError(f"{folder}: not a Minari dataset ({' '.join(str(exc).split())})") from None
+
+
+def dataset_env(dataset: Any) -> Any:
+    """The env of a dataset's episodes, made from the registry, never from the file's spec.
+
+    The spec's id must be a youbot id with the registry's entry point, and its kwargs the env's
+    own arguments (``check_env_kwargs``); ``gym.make`` then gets the registered id, those kwargs
+    and the spec's ``max_episode_steps``, so nothing the file names is imported or called.
+
+    Raises:
+        ValueError: a spec without a youbot id, with another entry point or unknown arguments.
+    """
+    import gymnasium as gym
+
+    spec = dataset.env_spec
+    env_id = getattr(spec, "id", None)
+    check_env_id(env_id, "the dataset's env_spec id")
+    if spec.entry_point != gym.spec(env_id).entry_point or spec.additional_wrappers:
+        raise ValueError(f"the dataset's env_spec of {env_id} names another entry point or wrappers")
+    kwargs = dict(spec.kwargs)
+    check_env_kwargs(env_id, kwargs, "the dataset's env_spec kwargs")
+    return gym.make(env_id, max_episode_steps=spec.max_episode_steps, **kwargs)
 
 
 __all__ = [
@@ -278,7 +430,11 @@ __all__ = [
     "INFO_KEYS",
     "check_collect",
     "check_dataset_id",
+    "check_hdf5",
     "collect",
+    "dataset_env",
     "dataset_env_spec",
+    "datasets_root",
+    "read_dataset",
     "record_lanes",
 ]
