@@ -223,7 +223,7 @@ PERTURBED = Perturbation(
 HARD = Perturbation(
     **{f.name: getattr(PERTURBED, f.name) for f in fields(PERTURBED) if f.name in _MAGNITUDES[:6]},
     slip_gain=0.1,
-    grasp_friction=0.3,
+    grasp_friction=0.1,
     camera_half_angle=float(np.radians(35.0)),
     camera_range=(0.1, 1.0),
     camera_occlusion=True,
