@@ -26,6 +26,10 @@ reference re-anchored on what the camera sees, a twist in {e} (rad, m):
   ``E = T_eg inv(T_sg) X_d inv(T_ec T_ce,grasp)``;
 - after the release (segments 7-8): nothing to re-anchor, ``X_err`` itself.
 
+A frame the camera did not deliver reads all zero (``YoubotPickAndPlaceHard-v0``): without the
+cube's frame before the grasp, or the goal's while held, ``task_error`` is ``X_err``; a held
+cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``).
+
 ``task_error = log(E)``. On the nominal env (exact odometry and cube) it equals ``X_err``
 until the grasp; while the cube is held it also corrects for where the cube sits in the
 fingers (PI grasps it ~4 mm off centre).
@@ -160,14 +164,20 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
     released = np.argmax(o[:, _IX["segment"]], axis=1) >= RELEASED_SEGMENT
     held = o[:, _IX["gripper"]][:, 0] > 0.5
     E = np.empty((n, 4, 4))
+    seen_cube, seen_goal = _seen(o, "cube"), _seen(o, "goal")
     # Each lane's products alone (row subsets of the same stacked matmuls, so the same bits).
-    for lanes, place in ((~held & ~released, False), (held & ~released, True)):
+    for lanes, place in ((~held & ~released & seen_cube, False), (held & ~released & seen_goal, True)):
         if lanes.any():
             E[lanes] = _reanchored(o[lanes], T_sc_believed[lanes], T_sg[lanes], place)
-    active = ~released
+    active = ~released & np.where(held, seen_goal, seen_cube)
     if active.any():
         err[active] = log6(E[active], check=False)
     return err
+
+
+def _seen(o: Array, block: str) -> NDArray[np.bool_]:
+    """(n,) the camera delivered ``block``'s frame (``"cube"`` or ``"goal"``): not all zero."""
+    return o[:, _IX[f"{block}_p"]].any(axis=1) | o[:, _IX[f"{block}_R"]].any(axis=1)
 
 
 def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Array:
@@ -177,6 +187,7 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     if not place:
         return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
     T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
+    T_ec[~_seen(o, "cube")] = trans_inv(_T_CE_GRASP, check=False)  # a hidden cube sits as planned
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from agents.feedforward_pi import FeedforwardPIPolicy
+from agents.residual import believed_frames, task_error, x_err
 from youbot_env.core.kinematics import ee_pose
 from youbot_env.envs.registration import HARD_ID
 from youbot_env.sim import perturb
@@ -198,3 +199,13 @@ STORED = {
 @pytest.mark.parametrize("env_id", sorted(STORED))
 def test_nominal_and_perturbed_rollouts_are_unchanged(env_id: str) -> None:
     assert _digest(env_id) == STORED[env_id]
+
+
+def test_task_error_without_a_camera_frame_is_x_err() -> None:
+    env = gym.make("YoubotPickAndPlacePerturbed-v0", obs_dtype="float64")
+    obs, _ = env.reset(seed=0)
+    T_sc, T_sg = believed_frames(env.unwrapped.engine)
+    blind = obs[None].copy()
+    blind[0, CAMERA] = 0.0
+    assert np.abs(task_error(obs[None], T_sc, T_sg) - x_err(obs[None])).max() > 1e-3  # the view corrects
+    np.testing.assert_array_equal(task_error(blind, T_sc, T_sg), x_err(blind))
