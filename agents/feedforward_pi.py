@@ -32,6 +32,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -52,15 +53,8 @@ def _settings(env: Any) -> Any:
     if hasattr(base, "controller"):
         return base
     if hasattr(env, "get_attr"):  # a vector env: every sub-env has the same settings
-
-        class _View:
-            pass
-
-        view = _View()
-        for name in ("controller", "dt", "control_mode", "action_scale"):
-            value = env.get_attr(name)
-            setattr(view, name, value[0] if isinstance(value, (list, tuple)) else value)
-        return view
+        values = {name: env.get_attr(name) for name in ("controller", "dt", "control_mode", "action_scale")}
+        return SimpleNamespace(**{k: v[0] if isinstance(v, (list, tuple)) else v for k, v in values.items()})
     raise TypeError(f"FeedforwardPIPolicy needs a youbot_env pick-and-place env, got {type(env).__name__}")
 
 

@@ -101,7 +101,7 @@ SETTINGS_LAYOUT = np.dtype(
         ("ilimit", _F8),  # bound on each component of the X_err integral (inf: none)
     ]
 )
-"""The settings of twist_to_speeds / pi_step, one float64 vector (``pack_settings``)."""
+"""The settings of twist_to_speeds / pi_step, one float64 vector (``control.Controller.settings``)."""
 SET = offsets("SettingsOffsets", SETTINGS_LAYOUT)
 
 PI_OUTPUT = np.dtype(
@@ -1522,7 +1522,7 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
         poses: (N, 4, 4) reference T_se, one row per settings[SET.dt] seconds.
         Kp: (6, 6) proportional gain, 1/s.
         Ki: (6, 6) integral gain, 1/s^2.
-        settings: (SET.size,) packed settings (``pack_settings``); NextState clips to its SET.speed.
+        settings: (SET.size,) packed settings (``Controller.settings``); NextState clips to SET.speed.
         geo: (GEO.size,) packed geometry.
         configs: (N, 12) output, configs[0] = config0.
         X_err: (N - 1, 6) output, the error twist of each step.
@@ -1706,38 +1706,6 @@ def speed_dt(speed_limit: object, dt: float) -> np.ndarray:
     if isinstance(speed_limit, (int, float)):
         return _speed_dt_scalar(float(speed_limit), float(dt))
     return np.append(speed_vector(speed_limit), float(dt))
-
-
-def pack_settings(
-    lower: np.ndarray,
-    upper: np.ndarray,
-    speed_limit: object,
-    dt: float,
-    rcond: float,
-    method: int,
-    max_passes: int,
-    wheel_weight: float = 1.0,
-    posture_gain: float = 0.0,
-    posture: object = (0.0, 0.0, 0.0, 0.0, 0.0),
-    scale_speeds: bool = False,
-    integral_limit: float = np.inf,
-) -> np.ndarray:
-    """(SET.size,) settings of ``twist_to_speeds_all`` / ``pi_step_*``."""
-    return pack(
-        SETTINGS_LAYOUT,
-        lower=lower,
-        upper=upper,
-        speed=speed_vector(speed_limit),
-        dt=dt,
-        rcond=rcond,
-        method=method,
-        passes=max_passes,
-        weight=wheel_weight,
-        posture_gain=posture_gain,
-        posture=posture,
-        scale=float(scale_speeds),
-        ilimit=integral_limit,
-    )
 
 
 def shaped(out: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:

@@ -234,19 +234,20 @@ def _make_settings(
         code = _METHOD_CODE[method]
     except (KeyError, TypeError):
         raise ValueError(f"method must be one of {JOINT_LIMIT_METHODS}, got {method!r}") from None
-    return K.pack_settings(
-        limits.lower,
-        limits.upper,
-        speed_limit,
-        float(dt),
-        float(rcond),
-        code,
-        int(max_passes),
-        solver.wheel_weight,
-        solver.posture_gain,
-        solver.posture,
-        solver.scale_speeds,
-        float(integral_limit),
+    return K.pack(
+        K.SETTINGS_LAYOUT,
+        lower=limits.lower,
+        upper=limits.upper,
+        speed=K.speed_vector(speed_limit),
+        dt=float(dt),
+        rcond=float(rcond),
+        method=code,
+        passes=int(max_passes),
+        weight=solver.wheel_weight,
+        posture_gain=solver.posture_gain,
+        posture=solver.posture,
+        scale=float(solver.scale_speeds),
+        ilimit=float(integral_limit),
     )
 
 

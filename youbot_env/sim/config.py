@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -442,15 +442,10 @@ class EngineConfig:
         """The weights of the dense terms."""
         return rewards.RewardWeights.from_mapping(self.env.reward_weights)
 
-    @property
-    def grasp_tolerance(self) -> GraspTolerance:
-        """The cube model's capture tolerances (the capstone's; not an env argument)."""
-        return GraspTolerance()
-
-    @property
-    def place_tolerance(self) -> PlaceTolerance:
-        """The cube model's place tolerances (the capstone's; not an env argument)."""
-        return PlaceTolerance()
+    grasp_tolerance: ClassVar[GraspTolerance] = GraspTolerance()
+    """The cube model's capture tolerances (the capstone's; not an env argument)."""
+    place_tolerance: ClassVar[PlaceTolerance] = PlaceTolerance()
+    """The cube model's place tolerances (the capstone's; not an env argument)."""
 
     def episode_limit(self, reference_rows: npt.ArrayLike) -> NDArray[np.int64]:
         """Step limit of episodes whose references have ``reference_rows`` rows.
