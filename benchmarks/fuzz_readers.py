@@ -314,7 +314,7 @@ def read_env_kwargs(work: Path, doc: Any) -> None:
 
 
 def read_sweep_spec(work: Path, item: tuple[str, bytes]) -> None:
-    from train.sweep import load_spec
+    from train.sweep_spec import load_spec
 
     path = work / f"spec{item[0]}"
     path.write_bytes(item[1])
@@ -342,7 +342,7 @@ def read_model_zip(work: Path, raw: bytes) -> None:
 def readers() -> dict[str, tuple[st.SearchStrategy[Any], Callable[[Path, Any], None]]]:
     """Reader name -> (hypothesis strategy of its inputs, the read of one input in a folder)."""
     from train.config import EXTRA_KEYS
-    from train.sweep import SPEC_KEYS
+    from train.sweep_spec import SPEC_KEYS
 
     train_keys = [
         *EXTRA_KEYS,

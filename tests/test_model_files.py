@@ -119,11 +119,12 @@ def test_trust_pickle_loads_a_foreign_zip_and_its_help_says_it_runs_code(tmp_pat
 def test_sweep_evaluations_run_nothing(tmp_path: Path, marker: Path) -> None:
     pytest.importorskip("ray")
     from train import sweep as sw
+    from train.sweep_spec import parse_spec
 
     out = tmp_path / "trial"
     craft(out, marker, name="best_model.zip")
     doc = {"algo": "ppo", "env": "YoubotPickAndPlacePerturbed-v0", "timesteps": 100, "seeds": [0]}
-    spec = sw.parse_spec({**doc, "eval": {"episodes": 2, "seed": 1000}})
+    spec = parse_spec({**doc, "eval": {"episodes": 2, "seed": 1000}})
     row = sw.nominal_metrics(spec, out)
     assert set(row) == {"nominal_success", "nominal_contacts_per_1k_steps"}
     assert json.loads((out / "nominal.json").read_text())["episodes"] == 2

@@ -1,7 +1,7 @@
 """The envs of training and evaluation, built from an env id, its kwargs and a residual setting.
 
 ``residual`` below is the ``ResidualPI`` argument mapping a model's sidecar names
-(``models.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
+(``model_files.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
 the PI controller.
 """
 

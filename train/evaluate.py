@@ -31,7 +31,8 @@ from numpy.typing import NDArray
 
 from .config import ALGOS, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
-from .models import SIDECAR, load_predictor, model_sidecar, read_sidecar, residual_of
+from .model_files import residual_of
+from .models import SIDECAR, load_predictor, model_sidecar, read_sidecar
 from .stats import EpisodeStats, summarize
 
 Array = NDArray[np.float64]

@@ -65,6 +65,16 @@ _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, Runt
 _ZIP_ERRORS += (NotImplementedError, ValueError, zlib.error, KeyError)
 
 
+def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
+    """The ``ResidualPI`` arguments a model's sidecar names (``reward`` "env" for older sidecars)."""
+    return {
+        "residual_scale": float(meta["residual_scale"]),
+        "space": str(meta["space"]),
+        "reward": str(meta.get("reward", "env")),
+        "task_weight": meta.get("task_weight"),
+    }
+
+
 def zip_entry(path: Path, name: str) -> bytes:
     """The bytes of entry ``name`` of the zip ``path``.
 
@@ -186,7 +196,6 @@ def agent_spaces(meta: dict[str, Any]) -> tuple[Any, Any]:
         ValueError: the sidecar names no youbot env id, or arguments the env or wrapper refuse.
     """
     from .envs import check_env_id, check_env_kwargs
-    from .models import residual_of
 
     env_id = meta.get("env_id", "YoubotPickAndPlacePerturbed-v0")
     check_env_id(env_id, "model.json env_id")
@@ -323,6 +332,7 @@ __all__ = [
     "policy_kwargs_of",
     "read_policy",
     "read_weights",
+    "residual_of",
     "zip_entry",
     "zip_settings",
 ]

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .config import ALGOS, algo_class, positive_int
+from .model_files import foreign_sidecar, read_policy
 
 SIDECAR = "model.json"
 """File name of the sidecar, next to the model zip (or in the run's folder, for checkpoints)."""
@@ -68,16 +69,6 @@ def write_json(path: Path, doc: Any) -> None:
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
 
 
-def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
-    """The ``ResidualPI`` arguments a model's sidecar names (``reward`` "env" for older sidecars)."""
-    return {
-        "residual_scale": float(meta["residual_scale"]),
-        "space": str(meta["space"]),
-        "reward": str(meta.get("reward", "env")),
-        "task_weight": meta.get("task_weight"),
-    }
-
-
 def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str, Any], str]:
     """(path, sidecar, algo) of a model zip; the algo must be known.
 
@@ -88,8 +79,6 @@ def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str
         FileNotFoundError: no model file.
         ValueError: no sidecar (and not ``trust_pickle``), a bad one, or one naming an unknown algo.
     """
-    from .model_files import foreign_sidecar
-
     path = Path(spec)
     try:
         meta = read_sidecar(path)
@@ -149,8 +138,6 @@ def load_predictor(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str
         model, meta = load_policy(spec, trust_pickle=True)
         model.policy.set_training_mode(False)
         return model.policy, meta
-    from .model_files import read_policy
-
     path, meta, _ = model_sidecar(spec)
     return read_policy(path, meta), meta
 
@@ -162,6 +149,5 @@ __all__ = [
     "model_sidecar",
     "read_sidecar",
     "require_rl",
-    "residual_of",
     "write_json",
 ]
