@@ -33,34 +33,30 @@ import youbot_env
 from youbot_env.capstone.arguments import finite_float, writable_file, writable_folder
 from youbot_env.core import validate as checks
 
-from .config import ALGOS, DEFAULT_ALGO, apply_overrides, check_keys, load_hyperparams, positive_int
-from .envs import check_env_id, check_env_kwargs, is_native
-from .evaluate import check_policy, evaluate, run_episodes
-from .models import load_policy, require_rl, write_json
-from .stats import EVAL_KEYS, format_table, summarize, wilson_interval
+from .config import (
+    ALGOS,
+    DEFAULT_ALGO,
+    SEED_MAX,
+    TRAIN_FLAGS,
+    apply_overrides,
+    check_keys,
+    load_hyperparams,
+    positive_int,
+)
+from .envs import DEFAULT_ID, check_env_id, check_env_kwargs, is_native
+from .evaluate import check_policy, evaluate
+from .model_files import TRUST_HELP
+from .models import require_rl, write_json
+from .run_folder import claim, refuse_previous_run
+from .stats import format_table
 
-TRAIN_FLAGS: dict[str, str] = {
-    "timesteps": "n_timesteps",
-    "n_envs": "n_envs",
-    "eval_freq": "eval_freq",
-    "eval_episodes": "eval_episodes",
-    "checkpoint_freq": "checkpoint_freq",
-    "residual_scale": "residual_scale",
-}
-"""``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
 EVAL_COMPILE_SECONDS: float = 33.0
-"""How long the first ``youbot eval`` after an install compiles its numba kernels, s (its notice
-quotes it). Measured on the 2-core development machine with ``NUMBA_CACHE_DIR=$(mktemp -d)``:
-``youbot eval --policy pi --episodes 8`` printed ``compiling kernels`` 29.1, 30.4, 31.9, 33.5 s
-(the process 30.1-39.7 s; load 0.7-1.0, the same code from one run to the next); the engine's
-step kernel takes ~18 s of it and the PI kernel ~12 s. A learned model's first eval then
-compiles nothing more. The engine's own notice is not repeated (one notice per process)."""
-
-
+"""The compile time the first ``youbot eval``'s notice quotes, s: the engine's step kernel and the
+PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
+--policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
+repeated (one notice per process)."""
 HAND_NAMES: str = "pi, camera, camera_memory, oracle (privileged)"
 """The ``agents.HAND_POLICIES`` names the help texts list (agents is imported only when a command runs)."""
-SEED_MAX: int = 2**32 - 1
-"""The largest seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
 
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -104,6 +100,7 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
     if args.residual_scale is not None:
         checks.number(args.residual_scale, "--residual-scale", low=0.0, open_low=True)
     writable_folder(args.out, "--out")
+    refuse_previous_run(args.out, args.resume, args.overwrite)
     hp = apply_overrides(load_hyperparams(args.algo, args.env, args.config), overrides)
     check_env_kwargs(args.env, {**dict(hp.get("env_kwargs") or {}), **_env_overrides(args)})
 
@@ -117,13 +114,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
+    env_overrides = _env_overrides(args)
     run = plan_run(
-        args.algo, args.env, args.seed, args.out, args.config, overrides, _env_overrides(args), args.resume
+        args.algo, args.env, args.seed, args.out, args.config, overrides, env_overrides, args.resume
     )
     check_keys(run.algo, run.hp)
-    write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
-    progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
-    result = train(run, progress_bar=progress and not args.no_progress_bar)
+    with claim(args.out, args.resume, args.overwrite):  # the lock; the previous run checked again under it
+        write_run_files(run, {k: v for k, v in vars(args).items() if k != "func"})
+        progress = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
+        result = train(run, progress_bar=progress and not args.no_progress_bar)
     rate = result.new_steps / max(result.wall, 1e-9)
     print(
         f"{run.run_name}: {result.steps} steps ({result.new_steps} this run, {rate:.1f} steps/s); "
@@ -134,10 +133,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def _train_seeds(args: argparse.Namespace) -> int:
     """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, seeds_spec, sweep
+    from .sweep import require_ray, sweep
+    from .sweep_spec import seeds_spec
 
     require_ray()
-    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume)
+    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite)
     done = sum(r["status"] == "done" for r in rows)
     print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
     return 0
@@ -152,7 +152,7 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
     if not specs:
         raise ValueError("give --policy {pi,camera,PATH.zip} or --compare POLICY [POLICY ...]")
     for spec in specs:
-        meta = check_policy(spec, "--compare" if args.compare else "--policy")
+        meta = check_policy(spec, "--compare" if args.compare else "--policy", args.trust_pickle)
         if meta is not None:
             _check_flat(args.env)
         flag = " and --max-episode-steps" if args.max_episode_steps is not None else ""
@@ -181,7 +181,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if any(spec not in HAND_POLICIES for spec in specs):
         _require_rl(torch_threads=1)  # see require_rl
     record = (None, None) if args.compare else (args.export_csv, args.video)
-    results = _timed_evaluations(specs, args.env, episodes, args.seed, _env_overrides(args), *record)
+    results = _timed_evaluations(
+        specs, args.env, episodes, args.seed, _env_overrides(args), *record, args.trust_pickle
+    )
     docs = [doc for doc, _ in results]
     if args.compare:
         from .plots import plot_compare
@@ -201,6 +203,7 @@ def _timed_evaluations(
     env_kwargs: dict[str, Any],
     record_dir: Path | None,
     video_dir: Path | None,
+    trust_pickle: bool = False,
 ) -> list[tuple[dict[str, Any], Any]]:
     """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
@@ -208,7 +211,8 @@ def _timed_evaluations(
     notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
     start = time.perf_counter()
     with compile_timer() as compiled:
-        results = [evaluate(s, env_id, episodes, seed, env_kwargs, record_dir, video_dir) for s in specs]
+        run = (episodes, seed, env_kwargs, record_dir, video_dir, True, trust_pickle)
+        results = [evaluate(s, env_id, *run) for s in specs]
     mark_compiled("youbot eval")
     wall = time.perf_counter() - start
     print(format_table([doc for doc, _ in results]))
@@ -224,7 +228,8 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         description="Residual RL: the agent's action, times residual_scale, is added to the PI "
         "action (agents.ResidualPI). Hyperparameters from train/<algo>.yml, then --config, "
         "then the flags. Writes args.json, model.json, TensorBoard logs, checkpoints/ "
-        "(checkpoint -> the newest), best_model.zip and model.zip into --out.",
+        "(checkpoint -> the newest), best_model.zip and model.zip into --out, which it locks "
+        "while it runs; an --out that holds a run is refused unless --resume or --overwrite.",
         formatter_class=fmt,
     )
     t.add_argument(
@@ -233,7 +238,7 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         default=DEFAULT_ALGO,
         help="SB3 algorithm (the default residual agent: %(default)s)",
     )
-    t.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    t.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
@@ -246,7 +251,13 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument(
         "--resume",
         action="store_true",
-        help="continue from the newest complete checkpoint in --out/checkpoints",
+        help="continue from the newest complete checkpoint in --out/checkpoints; checkpoints are "
+        "unpickled (SB3's load, the replay buffer), so resume only runs your own youbot train wrote",
+    )
+    t.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="--out holds a run: remove its files and train anew (without it, or --resume, it is refused)",
     )
     t.add_argument(
         "--n-envs", type=int, help="training envs, lanes of one batched engine (default from the yml)"
@@ -282,7 +293,7 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     which.add_argument(
         "--compare", nargs="+", metavar="POLICY", help=f"policies to compare ({HAND_NAMES}, PATH.zip...)"
     )
-    e.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    e.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     e.add_argument("--episodes", type=int, default=20, help="number of episodes")
     e.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     e.add_argument("--json", type=Path, metavar="FILE", help="write the statistics as JSON")
@@ -290,6 +301,7 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     e.add_argument("--video", type=Path, metavar="DIR", help="record the first episodes as MP4 (moviepy)")
     e.add_argument("--out", type=Path, metavar="FILE.png", help="--compare: the plot")
     e.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    e.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     e.set_defaults(func=cmd_eval)
 
 
@@ -299,15 +311,13 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
     from .collect import check_collect, collect
 
-    check_collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    settings = (args.policy, args.env, args.episodes, args.seed, args.dataset_id)
+    places = {"out": args.out, "env_kwargs": _env_overrides(args), "overwrite": args.overwrite}
+    check_collect(*settings, **places, trust_pickle=args.trust_pickle)
     if args.policy not in HAND_POLICIES:
         _require_rl(torch_threads=1)  # see require_rl
     start = time.perf_counter()
-    ds = collect(
-        args.policy, args.env, args.episodes, args.seed, args.dataset_id, args.out, _env_overrides(args)
-    )
+    ds = collect(*settings, **places, trust_pickle=args.trust_pickle)
     where = Path(ds.storage.data_path).parent
     print(
         f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps in {where} "
@@ -327,7 +337,7 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("--policy", required=True, help=f"{HAND_NAMES}, or PATH.zip written by youbot train")
-    c.add_argument("--env", default="YoubotPickAndPlacePerturbed-v0", help="Gymnasium env id")
+    c.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     c.add_argument("--episodes", type=int, default=100, help="number of episodes")
     c.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     c.add_argument("--dataset-id", required=True, metavar="NAMESPACE/NAME-vN", help="Minari dataset id")
@@ -335,6 +345,8 @@ def _add_collect(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "--out", type=Path, metavar="DIR", help="datasets folder (default: Minari's, MINARI_DATASETS_PATH)"
     )
     c.add_argument("--max-episode-steps", type=int, help="truncate episodes")
+    c.add_argument("--overwrite", action="store_true", help="replace a dataset of that id (else refused)")
+    c.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     c.set_defaults(func=cmd_collect)
 
 
@@ -348,18 +360,4 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     add_sweep_parser(sub, fmt)
 
 
-__all__ = [
-    "ALGOS",
-    "EVAL_KEYS",
-    "add_subcommands",
-    "check_env_id",
-    "cmd_collect",
-    "cmd_eval",
-    "cmd_train",
-    "evaluate",
-    "load_hyperparams",
-    "load_policy",
-    "run_episodes",
-    "summarize",
-    "wilson_interval",
-]
+__all__ = ["add_subcommands", "cmd_collect", "cmd_eval", "cmd_train"]

@@ -15,6 +15,8 @@ Example:
 
 from __future__ import annotations
 
+import copy
+import functools
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -27,8 +29,8 @@ from youbot_env.core import validate as checks
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
 """The SB3 algorithms ``youbot train`` offers; each has ``train/<algo>.yml``."""
 DEFAULT_ALGO = "ppo"
-"""The default residual agent: the algorithm whose defaults meet issue 12's targets over five
-training seeds (README Results; ``train/sweeps/ppo_seeds.yml``)."""
+"""The default residual agent: the algorithm whose defaults meet the success and joint-limit
+targets over five training seeds (README Results; ``train/sweeps/ppo_seeds.yml``)."""
 OFF_POLICY: frozenset[str] = frozenset({"sac", "td3"})
 """The algorithms with a replay buffer (saved beside their checkpoints)."""
 EXTRA_KEYS: frozenset[str] = frozenset(
@@ -50,6 +52,17 @@ EXTRA_KEYS: frozenset[str] = frozenset(
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments (see ``train/sac.yml``)."""
+SEED_MAX: int = 2**32 - 1
+"""The largest training seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
+TRAIN_FLAGS: dict[str, str] = {
+    "timesteps": "n_timesteps",
+    "n_envs": "n_envs",
+    "eval_freq": "eval_freq",
+    "eval_episodes": "eval_episodes",
+    "checkpoint_freq": "checkpoint_freq",
+    "residual_scale": "residual_scale",
+}
+"""``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
 COUNTS: tuple[str, ...] = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq")
 """Hyperparameters that must be integers >= 1 (1 when a file leaves one out)."""
 
@@ -59,6 +72,21 @@ def positive_int(value: Any, name: str) -> int:
     if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     return int(value)
+
+
+def algo_class(algo: str) -> Any:
+    """The SB3 class of ``algo`` (``"sac"``, ``"ppo"`` or ``"td3"``); imports Stable-Baselines3."""
+    import stable_baselines3 as sb3
+
+    return {"sac": sb3.SAC, "ppo": sb3.PPO, "td3": sb3.TD3}[algo]
+
+
+@functools.lru_cache(maxsize=len(ALGOS))
+def _algo_table(algo: str) -> dict[str, Any]:
+    """``train/<algo>.yml`` parsed once (PyYAML's pure-Python parser takes ~80 ms a read)."""
+    import yaml
+
+    return yaml.safe_load(Path(__file__).with_name(f"{algo}.yml").read_text()) or {}
 
 
 def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, Any]:
@@ -76,11 +104,9 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
             mapping (``capstone.arguments.read_mapping``).
         FileNotFoundError: a missing config file.
     """
-    import yaml
-
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose from {ALGOS}")
-    table = yaml.safe_load(Path(__file__).with_name(f"{algo}.yml").read_text()) or {}
+    table = copy.deepcopy(_algo_table(algo))
     hp = merge(dict(table.get("default", {})), table.get(env_id, {}))
     if config is None:
         return hp
@@ -88,6 +114,10 @@ def load_hyperparams(algo: str, env_id: str, config: Path | None) -> dict[str, A
 
     extra = read_mapping(config, "--config")
     if is_table(extra):
+        for key in ("default", env_id):
+            if not isinstance(extra.get(key) or {}, dict):
+                kind = type(extra[key]).__name__
+                raise ValueError(f"--config {config}: {key} must be a mapping of hyperparameters, not {kind}")
         extra = merge(dict(extra.get("default") or {}), extra.get(env_id) or {})
     return merge(hp, extra)
 
@@ -123,9 +153,10 @@ def check_extras(hp: Mapping[str, Any]) -> None:
         checks.integer(hp["actor_warmup"], "actor_warmup", low=0)
     if not isinstance(hp.get("env_kwargs") or {}, dict):
         raise TypeError(f"env_kwargs must be a mapping of env arguments, got {hp['env_kwargs']!r}")
-    from agents.residual import check_residual_args
+    from agents.residual import DEFAULT_RESIDUAL_SCALE, check_residual_args
 
-    scale = checks.number(hp.get("residual_scale", 0.2), "residual_scale", low=0.0, open_low=True)
+    scale = hp.get("residual_scale", DEFAULT_RESIDUAL_SCALE)
+    scale = checks.number(scale, "residual_scale", low=0.0, open_low=True)
     space = hp.get("residual_space") or "twist"  # empty: the env's control mode, checked with the env
     try:
         check_residual_args(scale, space, space, hp.get("residual_reward", "task"))
@@ -136,11 +167,9 @@ def check_extras(hp: Mapping[str, Any]) -> None:
 def check_keys(algo: str, hp: Mapping[str, Any]) -> None:
     """ValueError unless every key of ``hp`` is an ``EXTRA_KEYS`` one or an argument of the SB3 class.
 
-    Imports Stable-Baselines3 (``models.algo_class``); call it once SB3 is known to be installed.
+    Imports Stable-Baselines3 (``algo_class``); call it once SB3 is known to be installed.
     """
     import inspect
-
-    from .models import algo_class
 
     taken = {p for p in inspect.signature(algo_class(algo)).parameters if not p.startswith("_")} - {"env"}
     unknown = sorted(set(hp) - taken - EXTRA_KEYS)
@@ -172,6 +201,9 @@ __all__ = [
     "COUNTS",
     "EXTRA_KEYS",
     "OFF_POLICY",
+    "SEED_MAX",
+    "TRAIN_FLAGS",
+    "algo_class",
     "apply_overrides",
     "check_extras",
     "check_keys",

@@ -1,7 +1,7 @@
 """The envs of training and evaluation, built from an env id, its kwargs and a residual setting.
 
 ``residual`` below is the ``ResidualPI`` argument mapping a model's sidecar names
-(``models.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
+(``model_files.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
 the PI controller.
 """
 
@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib
 from pathlib import Path
 from typing import Any
+
+from youbot_env import DEFAULT_ID
 
 
 def check_env_id(env_id: str, flag: str = "env_id") -> None:
@@ -131,4 +133,12 @@ def make_sb3_vec_env(
     return venv
 
 
-__all__ = ["check_env_id", "check_env_kwargs", "is_native", "make_env", "make_lanes", "make_sb3_vec_env"]
+__all__ = [
+    "DEFAULT_ID",
+    "check_env_id",
+    "check_env_kwargs",
+    "is_native",
+    "make_env",
+    "make_lanes",
+    "make_sb3_vec_env",
+]

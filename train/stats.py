@@ -1,4 +1,4 @@
-"""Statistics of an evaluation: per-episode arrays, the Wilson interval, the summary document and its table.
+"""Statistics: per-episode arrays, the Wilson interval, the summary document and its table, seed statistics.
 
 ``summarize`` turns ``EpisodeStats`` into the ``EVAL_KEYS`` document that ``youbot eval --json``
 writes; ``format_table`` prints documents one row per policy.
