@@ -26,8 +26,14 @@ engine's lanes (as ``youbot eval`` and ``youbot collect`` do).
 ``Engine.camera_truth()`` (no latency, no dropout, no occlusion): PRIVILEGED information that
 no deployable policy has, to show what the hand policy does when nothing is hidden from it.
 
-Gains and latency: ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
---memory`` on training seeds 0-199 (never the held-out 1000+).
+The defaults ``MEMORY_GAINS`` = (4, 4) and ``MEMORY_LATENCY`` = 16 were chosen by
+``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0 --memory --gains-w 0 4
+--gains-v 3 4 --latency 8 12 16 20 --markdown`` on the training seeds 0-199 (never the held-out
+1000+; its table is in docs/benchmarks.md): 137 of 200 placed, against 123 at latency 12 and
+117 at 20 (the id's latency is U{0..25} steps), and at most 116 with gain_v = 3.
+They are the hard id's: on an id whose frames arrive at once (nominal, perturbed)
+the compensation has nothing to undo, and ``latency=0`` with ``DEFAULT_GAINS`` is the camera
+policy itself.
 """
 
 from __future__ import annotations
@@ -41,15 +47,15 @@ from youbot_env.core import validate as checks
 from youbot_env.core.se3 import trans_inv
 from youbot_env.sim.engine import OBS_INDEX
 
-from .camera_pi import DEFAULT_GAINS, IX, T_EC_GRASP, CameraPIPolicy, missing, put_frame
+from .camera_pi import IX, T_EC_GRASP, CameraPIPolicy, missing, put_frame
 from .residual import frame_of
 
 Array = NDArray[np.float64]
 
-MEMORY_GAINS: tuple[float, float] = DEFAULT_GAINS
-"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``: ``benchmarks/camera_gains.py --memory``."""
-MEMORY_LATENCY: int = 0
-"""The latency compensation of ``CameraMemoryPIPolicy``, steps: ``benchmarks/camera_gains.py --memory``."""
+MEMORY_GAINS: tuple[float, float] = (4.0, 4.0)
+"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen on the hard id (module docstring)."""
+MEMORY_LATENCY: int = 16
+"""The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id (module docstring)."""
 CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
 """The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
 

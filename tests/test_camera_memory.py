@@ -3,6 +3,9 @@ a frame carried forward by a known odometry motion, the held cube frozen in {e}.
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import gymnasium as gym
 import modern_robotics as mr
 import numpy as np
@@ -10,14 +13,21 @@ import pytest
 
 from agents import CameraMemoryPIPolicy, CameraPIPolicy, OraclePIPolicy
 from agents.camera_memory import CAMERA
+from agents.camera_pi import DEFAULT_GAINS
 from train.envs import make_lanes
 from youbot_env.sim.engine import OBS_INDEX as IX
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 
 
-@pytest.mark.parametrize("other, atol", [(CameraMemoryPIPolicy, 0.0), (OraclePIPolicy, 1e-12)])
-def test_equals_the_camera_policy_while_every_frame_arrives(other: type, atol: float) -> None:
+MEMORY_AT_ONCE = functools.partial(
+    CameraMemoryPIPolicy, gain_w=DEFAULT_GAINS[0], gain_v=DEFAULT_GAINS[1], latency=0
+)
+"""The memory policy with the camera policy's gains and no latency compensation."""
+
+
+@pytest.mark.parametrize("other, atol", [(MEMORY_AT_ONCE, 0.0), (OraclePIPolicy, 1e-12)])
+def test_equals_the_camera_policy_while_every_frame_arrives(other: Any, atol: float) -> None:
     # The perturbed id's camera is the truth, every frame: memory (latency 0) adds nothing, bit for
     # bit; the oracle's camera_truth is the same frames computed apart (equal to rounding).
     envs = make_lanes(PERTURBED, {"max_episode_steps": 80, "obs_dtype": "float64"}, 3)
