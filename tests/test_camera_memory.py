@@ -4,6 +4,8 @@ a frame carried forward by a known odometry motion, the held cube frozen in {e}.
 from __future__ import annotations
 
 import functools
+import json
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -116,3 +118,16 @@ def test_camera_policy_without_a_frame_is_pi() -> None:
         o[CAMERA], o[IX["gripper"]] = 0.0, gripper
         np.testing.assert_allclose(policy.correction(o[None]), 0.0, atol=1e-12)
     env.close()
+
+
+def test_youbot_eval_hard_id_hand_policies(tmp_path: Path) -> None:
+    # Hard id, seeds 1000-1002: PI and the camera policy miss every grasp; the memory places
+    # 1000 and 1002 and loses 1001; the oracle, on the true frames, places all three.
+    from youbot_env.capstone.cli import main
+
+    for policy, successes in (("pi", 0), ("camera", 0), ("camera_memory", 2), ("oracle", 3)):
+        out = tmp_path / f"{policy}.json"
+        args = ["eval", "--policy", policy, "--env", "YoubotPickAndPlaceHard-v0", "--episodes", "3"]
+        assert main([*args, "--seed", "1000", "--json", str(out)]) == 0
+        doc = json.loads(out.read_text())
+        assert (doc["policy"], doc["successes"]) == (policy, successes)
