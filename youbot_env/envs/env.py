@@ -283,7 +283,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     The registered ids: ``YoubotPickAndPlace-v0`` (these defaults, ``config.NOMINAL``),
     ``YoubotPickAndPlacePerturbed-v0`` (``config.PERTURBED``: <<PERTURBED>>),
-    ``YoubotPickAndPlaceHard-v0`` (``config.HARD``: <<HARD>>) and
+    ``YoubotPickAndPlaceHard-v0`` (``config.HARD``: the perturbed settings and <<HARD>>) and
     ``YoubotPickAndPlaceGoal-v0`` (``YoubotPickAndPlaceGoalEnv``: these defaults, a Dict
     observation, a sparse reward).
 
@@ -534,8 +534,8 @@ def _fill_docs() -> None:
     doc = doc.replace(
         "<<PERTURBED>>", ", ".join(f"``{k}={v!r}``" for k, v in settings.PERTURBED.overrides().items())
     )
-    doc = doc.replace("<<HARD>>", ", ".join(f"``{k}={v!r}``" for k, v in settings.HARD.overrides().items()
-                                            if k not in settings.PERTURBED.overrides()))  # fmt: skip
+    hard = {k: v for k, v in settings.HARD.overrides().items() if k not in settings.PERTURBED.overrides()}
+    doc = doc.replace("<<HARD>>", ", ".join(f"``{k}={v!r}``" for k, v in hard.items()))
     YoubotPickAndPlaceEnv.__doc__ = doc
 
 

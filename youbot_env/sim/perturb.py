@@ -160,18 +160,20 @@ class Perturbation:
                 f"wheel_slip + slip_gain must be < 1 (a wheel slipping fully), got {self.wheel_slip!r} "
                 f"+ {self.slip_gain!r}"
             )
-        put(self, "camera_half_angle", checks.number(self.camera_half_angle, "camera_half_angle", low=0.0,
-                                                     high=_PI, open_low=True))  # fmt: skip
+        half = checks.number(self.camera_half_angle, "camera_half_angle", low=0.0, high=_PI, open_low=True)
+        put(self, "camera_half_angle", half)
         lo, hi = (float(v) for v in np.asarray(self.camera_range, dtype=np.float64).reshape(2))
         if not (0.0 <= lo <= hi) or np.isnan(hi):
-            raise ValueError(f"camera_range must be (min, max) m with 0 <= min <= max (max may be inf), "
-                             f"got {self.camera_range!r}")  # fmt: skip
+            raise ValueError(
+                "camera_range must be (min, max) m with 0 <= min <= max (max may be inf), "
+                f"got {self.camera_range!r}"
+            )
         put(self, "camera_range", (lo, hi))
         if not isinstance(self.camera_occlusion, (bool, np.bool_)):
             raise TypeError(f"camera_occlusion must be a bool, got {self.camera_occlusion!r}")
         put(self, "camera_occlusion", bool(self.camera_occlusion))
-        put(self, "camera_latency", checks.integer(self.camera_latency, "camera_latency", low=0,
-                                                   high=CAMERA_LATENCY_CAP))  # fmt: skip
+        latency = checks.integer(self.camera_latency, "camera_latency", low=0, high=CAMERA_LATENCY_CAP)
+        put(self, "camera_latency", latency)
         put(self, "camera_dropout", checks.number(self.camera_dropout, "camera_dropout", low=0.0, high=1.0))
 
     @property
