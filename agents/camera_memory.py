@@ -16,7 +16,7 @@ t - latency, so ``X_cap`` is the believed pose of that step (from the policy's o
 of the observations' X), and arrived floor frames are replaced by their carried estimate too.
 With ``latency=0`` arrived frames pass bit for bit: while every frame arrives the policy is
 ``CameraPIPolicy`` bit for bit (tests/test_camera_memory.py). Before any frame of an episode
-the estimates are the believed ones, as ``CameraPIPolicy`` fills them (no correction).
+the estimates are the believed ones, (no correction).
 
 The memory is per lane and per episode: a lane whose engine counts 0 steps has just been reset
 and starts empty, so ``predict`` must be called once per step with the observations of all the
@@ -45,9 +45,10 @@ from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
 from youbot_env.core.se3 import trans_inv
+from youbot_env.core.task import Task
 from youbot_env.sim.engine import OBS_INDEX
 
-from .camera_pi import IX, T_EC_GRASP, CameraPIPolicy, missing, put_frame
+from .camera_pi import CameraPIPolicy
 from .residual import frame_of
 
 Array = NDArray[np.float64]
@@ -56,8 +57,22 @@ MEMORY_GAINS: tuple[float, float] = (4.0, 4.0)
 """(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen on the hard id (module docstring)."""
 MEMORY_LATENCY: int = 16
 """The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id (module docstring)."""
+IX = OBS_INDEX
+T_EC_GRASP = trans_inv(Task().T_ce_grasp)
+"""(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
 CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
 """The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
+
+
+def missing(obs: Array, block: str) -> NDArray[np.bool_]:
+    """(n,) the lanes whose ``"cube"`` or ``"goal"`` camera entries are all zero (no frame)."""
+    return ~(obs[:, IX[f"{block}_p"]].any(axis=1) | obs[:, IX[f"{block}_R"]].any(axis=1))
+
+
+def put_frame(obs: Array, block: str, T: Array, lanes: NDArray[np.bool_]) -> None:
+    """Write the (n, 4, 4) frames ``T`` into the ``block`` camera entries of the ``lanes`` of ``obs``."""
+    obs[lanes, IX[f"{block}_p"]] = T[lanes, :3, 3]
+    obs[lanes, IX[f"{block}_R"]] = np.concatenate([T[lanes, :3, 0], T[lanes, :3, 1]], axis=1)
 
 
 class CameraMemoryPIPolicy(CameraPIPolicy):

@@ -17,9 +17,8 @@ proportional term acts on the camera's error alone, so the gripper settles where
 is zero; another K leaves part of the believed error in the command.
 
 A frame that did not arrive (entries all zero: the hard id's dropped frames, objects out of view,
-the cube hidden in the fingers) is replaced by the believed one (``CameraPIPolicy.seen``), so a
-lane that sees nothing gets no correction; ``agents.CameraMemoryPIPolicy`` carries the last
-arrived frame forward instead.
+the cube hidden in the fingers) gives no correction (``task_error``);
+``agents.CameraMemoryPIPolicy`` carries the last arrived frame forward instead.
 
 On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
 (``FeedforwardPIPolicy.speeds_of_twist``); on a ``"twist"`` env the correction over the twist
@@ -55,31 +54,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
-from youbot_env.core.se3 import trans_inv
-from youbot_env.core.task import Task, cube_pose
-from youbot_env.sim.engine import OBS_DIM, OBS_INDEX, Engine
+from youbot_env.core.task import cube_pose
+from youbot_env.sim.engine import OBS_DIM, Engine
 
 from .feedforward_pi import FeedforwardPIPolicy
-from .residual import Mixer, frame_of, task_error, x_err
+from .residual import Mixer, task_error, x_err
 
 Array = NDArray[np.float64]
 
-IX = OBS_INDEX
-T_EC_GRASP = trans_inv(Task().T_ce_grasp)
-"""(4, 4) the cube in {e} at the planned grasp."""
 DEFAULT_GAINS: tuple[float, float] = (0.0, 4.0)
 """(gain_w, gain_v), 1/s, of rotation and translation: ``python benchmarks/camera_gains.py --markdown``."""
-
-
-def missing(obs: Array, block: str) -> NDArray[np.bool_]:
-    """(n,) the lanes whose ``"cube"`` or ``"goal"`` camera entries are all zero (no frame)."""
-    return ~(obs[:, IX[f"{block}_p"]].any(axis=1) | obs[:, IX[f"{block}_R"]].any(axis=1))
-
-
-def put_frame(obs: Array, block: str, T: Array, lanes: NDArray[np.bool_]) -> None:
-    """Write the (n, 4, 4) frames ``T`` into the ``block`` camera entries of the ``lanes`` of ``obs``."""
-    obs[lanes, IX[f"{block}_p"]] = T[lanes, :3, 3]
-    obs[lanes, IX[f"{block}_R"]] = np.concatenate([T[lanes, :3, 0], T[lanes, :3, 1]], axis=1)
 
 
 def engines_of(env: Any) -> list[Engine]:
@@ -140,26 +124,13 @@ class CameraPIPolicy:
         return self._T_sc, np.concatenate([np.asarray(e.T_sg, dtype=np.float64) for e in self.engines])
 
     def seen(self, obs: NDArray[Any], T_sc: Array, T_sg: Array) -> Array:
-        """(n, D) float64 observations whose missing camera frames are filled with the believed ones.
+        """(n, D) float64 observations of the correction: here the camera's frames as they arrived.
 
-        A frame is missing when its entries are all zero (dropped, or not visible at capture).
-        The believed frames are what the PI assumes: the cube at its believed start (or at the
-        planned grasp while the gripper is closed) and the goal at ``T_sg``, seen from the
-        believed gripper pose, so a lane that sees nothing gets no correction. Frames that
-        arrived are kept bit for bit.
-
-        Args:
-            obs: (n, D) observations.
-            T_sc: (n, 4, 4) believed cube starts, {s}.
-            T_sg: (n, 4, 4) goals, {s}.
+        ``task_error`` gives no correction for a frame that did not arrive (entries all zero);
+        ``CameraMemoryPIPolicy`` fills such frames, ``OraclePIPolicy`` replaces every frame.
+        ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts and goals, {s}.
         """
-        o = np.array(obs, dtype=np.float64)
-        X_inv = trans_inv(frame_of(o, "X"))
-        held = o[:, IX["gripper"]][:, 0] > 0.5
-        cube = np.where(held[:, None, None], T_EC_GRASP, X_inv @ T_sc)
-        for block, T in (("cube", cube), ("goal", X_inv @ T_sg)):
-            put_frame(o, block, T, missing(o, block))
-        return o
+        return np.asarray(obs, dtype=np.float64)
 
     def correction(self, obs: NDArray[Any]) -> Array:
         """(n, 6) ``K (task_error - X_err)`` of the lanes' (n, D) observations, rad/s and m/s."""
