@@ -234,19 +234,20 @@ def _make_settings(
         code = _METHOD_CODE[method]
     except (KeyError, TypeError):
         raise ValueError(f"method must be one of {JOINT_LIMIT_METHODS}, got {method!r}") from None
-    return K.pack_settings(
-        limits.lower,
-        limits.upper,
-        speed_limit,
-        float(dt),
-        float(rcond),
-        code,
-        int(max_passes),
-        solver.wheel_weight,
-        solver.posture_gain,
-        solver.posture,
-        solver.scale_speeds,
-        float(integral_limit),
+    return K.pack(
+        K.SETTINGS_LAYOUT,
+        lower=limits.lower,
+        upper=limits.upper,
+        speed=K.speed_vector(speed_limit),
+        dt=float(dt),
+        rcond=float(rcond),
+        method=code,
+        passes=int(max_passes),
+        weight=solver.wheel_weight,
+        posture_gain=solver.posture_gain,
+        posture=solver.posture,
+        scale=float(solver.scale_speeds),
+        ilimit=float(integral_limit),
     )
 
 
@@ -263,7 +264,7 @@ def _settings(
     solver: Solver | None = None,
     integral_limit: float = np.inf,
 ) -> Array:
-    """The packed (``_kernels.S_SIZE``,) settings; cached unless the speed limit is an array."""
+    """The packed (``_kernels.S.size``,) settings; cached unless the speed limit is an array."""
     solver = PLAIN if solver is None else solver
     args = (limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
     try:
@@ -467,26 +468,8 @@ def _locked_lanes(locked: NDArray[np.bool_] | None, n: int, method: str) -> NDAr
     return np.array(np.broadcast_to(a.reshape(-1, N_ARM), (n, N_ARM)), order="C")
 
 
-_ONE_LANE = ((N_CONFIG,), (6,), (4, 4), (4, 4))
-
-
-def _pi_state(config: Array, integral: Array, X_d: Array, X_d_next: Array) -> tuple[Array, tuple[int, ...]]:
-    """Pack pi_step's per-lane inputs into one (N, ``_kernels.I_SIZE``) array, plus the batch shape."""
-    try:
-        one = (config.shape, integral.shape, X_d.shape, X_d_next.shape) == _ONE_LANE  # type: ignore[attr-defined]
-    except AttributeError:
-        one = False
-    if one:
-        state = np.concatenate((config, integral, X_d.ravel(), X_d_next.ravel()))  # type: ignore[union-attr]
-        return (state if state.dtype == np.float64 else state.astype(np.float64))[None], ()
-    (q, integral, X_d, X_d_next), batch = K.broadcast_lanes(
-        K.lanes(config, (N_CONFIG,), "config"),
-        K.lanes(integral, (6,), "integral"),
-        K.lanes(X_d, (4, 4), "X_d"),
-        K.lanes(X_d_next, (4, 4), "X_d_next"),
-    )
-    n = q.shape[0]
-    return np.concatenate((q, integral, X_d.reshape(n, 16), X_d_next.reshape(n, 16)), axis=1), batch
+_PI_FIELDS = tuple((getattr(K.PI_OUT, f), K.PI_OUTPUT[f].shape[0]) for f in K.PI_OUTPUT.names)
+"""(offset, width) of pi_step's outputs in its flat buffer, ``PIStep`` order."""
 
 
 def pi_step(
@@ -549,25 +532,71 @@ def pi_step(
         X_d_next=X_d_next.shape[:-2],
     )
     settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
-    state, batch = _pi_state(config, integral, X_d, X_d_next)
-    n = state.shape[0]
-    buf = np.empty(K.O_SIZE * n)
-    blocked = _locked_lanes(locked, n, method)
-    K.run_pi_step(state, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
-    if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
-        return PIStep(
-            buf[K.O_SPEEDS : K.O_X_ERR],
-            buf[K.O_X_ERR : K.O_INTEGRAL],
-            buf[K.O_INTEGRAL : K.O_V],
-            buf[K.O_V : K.O_V_D],
-            buf[K.O_V_D : K.O_SIZE],
-            blocked[0],
-        )
-    fields = (
-        buf[K.O_SPEEDS * n : K.O_X_ERR * n].reshape((*batch, N_CONTROLS)),
-        *(buf[k * n : (k + 6) * n].reshape((*batch, 6)) for k in (K.O_X_ERR, K.O_INTEGRAL, K.O_V, K.O_V_D)),
+    inputs, batch = K.broadcast_lanes(
+        K.lanes(config, (N_CONFIG,), "config"),
+        K.lanes(integral, (6,), "integral"),
+        K.lanes(X_d, (4, 4), "X_d"),
+        K.lanes(X_d_next, (4, 4), "X_d_next"),
     )
+    n = inputs[0].shape[0]
+    buf = np.empty(K.PI_OUT.size * n)
+    blocked = _locked_lanes(locked, n, method)
+    K.run_chunks(K.pi_step_span, n, *inputs, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
+    if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
+        return PIStep(*(buf[o : o + w] for o, w in _PI_FIELDS), blocked[0])
+    fields = (buf[o * n : (o + w) * n].reshape((*batch, w)) for o, w in _PI_FIELDS)
     return PIStep(*fields, blocked.reshape((*batch, N_ARM)))
+
+
+class PIRun(NamedTuple):
+    """A whole FF+PI run (``pi_rollout``).
+
+    Attributes:
+        configs: (N, 12) configurations; configs[0] is the initial one.
+        X_err: (N - 1, 6) error twist of each step.
+        blocked: (N - 1, 5) bool, the joints whose J_e column was zeroed at each step.
+        passes: the largest number of twist_to_speeds solves in a step.
+    """
+
+    configs: Array
+    X_err: Array
+    blocked: NDArray[np.bool_]
+    passes: int
+
+
+def pi_rollout(config0: Array, poses: Array, controller: Controller, dt: float) -> PIRun:
+    """Track reference poses from config0: per step ``control_step``, then ``next_state``, in one call.
+
+    Step i tracks poses[i] -> poses[i + 1] from configs[i] with the running integral (zero at
+    the start; the seed method keeps the joints it locked) and writes configs[i + 1] by NextState
+    with the controller's speed limit: the numbers of a Python loop of ``control_step`` and
+    ``kinematics.next_state`` (the same lane functions, ``_kernels.pi_lane``), bit for bit.
+
+    Args:
+        config0: (12,) initial configuration.
+        poses: (N, 4, 4) reference poses of {e} in {s}, one every ``dt``, N >= 2 (not re-checked
+            for SE(3): a reference from ``trajectory`` is).
+        controller: gains and joint-limit settings.
+        dt: control period, s.
+
+    Raises:
+        TypeError: ``controller`` is not a Controller, or non-numeric inputs.
+        ValueError: ``config0`` not 12 finite numbers, poses not (N >= 2, 4, 4), dt <= 0.
+    """
+    checks.instance(controller, "controller", Controller)
+    q0 = np.array(checks.as_array(config0, "config0", (N_CONFIG,), batch=False), dtype=np.float64)
+    T = np.ascontiguousarray(poses, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or len(T) < 2:
+        raise ValueError(f"poses must have shape (N >= 2, 4, 4), got {T.shape}")
+    n = len(T)
+    configs, X_err, blocked = (
+        np.empty((n, N_CONFIG)),
+        np.empty((n - 1, 6)),
+        np.zeros((n - 1, N_ARM), dtype=bool),
+    )
+    Kp, Ki, settings = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), controller.settings(dt)
+    passes = K.pi_rollout(q0, T, Kp, Ki, settings, _geo(GEOMETRY), configs, X_err, blocked)
+    return PIRun(configs, X_err, blocked, int(passes))
 
 
 def clamp_to_limits(config: Array, limits: JointLimits = JOINT_LIMITS) -> tuple[Array, NDArray[np.bool_]]:
@@ -666,7 +695,7 @@ class Controller:
         return cls.from_gains(kp, ki, method=method, **kwargs)
 
     def settings(self, dt: float) -> Array:
-        """(``_kernels.S_SIZE``,) the kernels' packed settings for control period ``dt`` (s, > 0)."""
+        """(``_kernels.S.size``,) the kernels' packed settings for control period ``dt`` (s, > 0)."""
         return _settings(
             self.limits,
             self.speed_limit,
@@ -754,6 +783,7 @@ __all__ = [
     "ControlStep",
     "Controller",
     "JointLimitMethod",
+    "PIRun",
     "PIStep",
     "Solver",
     "SpeedsResult",
@@ -761,6 +791,7 @@ __all__ = [
     "control_step",
     "feedback_control",
     "gain_matrix",
+    "pi_rollout",
     "pi_step",
     "pinv",
     "twist_to_speeds",
