@@ -135,7 +135,7 @@ def _rollout_us_per_step() -> float:
     """Microseconds per step of ``_kernels.pi_rollout`` over the whole capstone run (what the CLI runs)."""
     n = len(POSES)
     outs = np.empty((n, 12)), np.empty((n - 1, 6)), np.zeros((n - 1, 5), dtype=bool)
-    settings, geo = CONTROLLER.settings(DT), kinematics._geo(kinematics.GEOMETRY)
+    settings, geo = CONTROLLER.settings(DT), kinematics.geometry_vector(kinematics.GEOMETRY)
     poses = np.ascontiguousarray(POSES)
 
     def run() -> None:

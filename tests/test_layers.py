@@ -76,27 +76,8 @@ KERNEL_LAYERS = ("youbot_env/sim/", "youbot_env/core/")
 """The only folders whose modules may import a ``_kernels`` module (the engine's use of core's
 lane functions is the one planned seam between them)."""
 
-KNOWN_PRIVATE: frozenset[str] = frozenset(
-    {
-        "agents/feedforward_pi.py: youbot_env.core._kernels",
-        "agents/feedforward_pi.py: youbot_env.core.kinematics._geo",
-        "agents/feedforward_pi.py: youbot_env.sim._kernels",
-        "youbot_env/capstone/simulate.py: youbot_env.core._kernels",
-        "youbot_env/capstone/simulate.py: youbot_env.core.control._gain",
-        "youbot_env/capstone/simulate.py: youbot_env.core.kinematics._geo",
-        "youbot_env/core/control.py: youbot_env.core.kinematics._geo",
-        "youbot_env/sim/_kernels.py: K._TTS_SCRATCH",
-        "youbot_env/sim/_kernels.py: youbot_env.core._kernels._ee_from_arm",
-        "youbot_env/sim/_kernels.py: youbot_env.core._kernels._mul44",
-        "youbot_env/sim/engine.py: se3._log6",
-        "youbot_env/sim/engine.py: se3._trans_inv",
-        "youbot_env/sim/engine.py: youbot_env.core.control._settings",
-        "youbot_env/sim/engine.py: youbot_env.core.kinematics._geo",
-    }
-)
-"""``path: name`` uses still to be made public; the test fails on any other, and on an entry here
-that no longer occurs, so the list only shrinks. Once it is empty, the aliases kept for these
-callers go too: ``kinematics._geo``, ``se3._log6``, ``se3._trans_inv`` and ``validate.pose``."""
+KNOWN_PRIVATE: frozenset[str] = frozenset()
+"""``path: name`` uses still to be made public (none: the test is strict)."""
 
 
 def _module_of(rel: str) -> str:

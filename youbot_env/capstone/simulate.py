@@ -108,7 +108,7 @@ def pose_offset(config: Array, T_ref: Array) -> tuple[float, float]:
     Raises:
         ValueError: ``config`` is not 12 finite numbers or ``T_ref`` is not in SE(3).
     """
-    T_ref = checks.pose(T_ref, "T_ref", batch=False)
+    T_ref = checks.transform(T_ref, "T_ref", batch=False)
     T = ee_pose(checks.as_array(config, "config", (N_CONFIG,), batch=False))
     err = np.linalg.inv(T) @ T_ref
     return float(np.linalg.norm(log6(err)[:3])), float(np.linalg.norm(T[:3, 3] - T_ref[:3, 3]))

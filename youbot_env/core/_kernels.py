@@ -155,7 +155,7 @@ def pack_geometry(
 
 
 @_jit
-def _mul44(A, B, out):  # pragma: no cover - numba
+def mul44(A, B, out):  # pragma: no cover - numba
     """Out = A @ B for (4, 4) arrays (out must not alias A or B)."""
     for i in range(4):
         for j in range(4):
@@ -435,19 +435,19 @@ def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
 
 
 @_jit
-def _ee_from_arm(q, geo, T0e, X, A, B):  # pragma: no cover - numba
+def ee_from_arm(q, geo, T0e, X, A, B):  # pragma: no cover - numba
     """X = T_sb T_b0 T_0e for a T0e already computed; A, B are scratch."""
     base_pose_lane(q, geo, A)
     _load44(geo, GEO.T_b0, X)
-    _mul44(A, X, B)  # T_s0
-    _mul44(B, T0e, X)
+    mul44(A, X, B)  # T_s0
+    mul44(B, T0e, X)
 
 
 @_jit
 def ee_pose_lane(q, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
     """X = T_se = T_sb T_b0 T_0e (4, 4); T0e, pts, A, B are scratch."""
     arm_fk_lane(q[3:8], geo, T0e, pts)
-    _ee_from_arm(q, geo, T0e, X, A, B)
+    ee_from_arm(q, geo, T0e, X, A, B)
 
 
 @_jit
@@ -481,7 +481,7 @@ def arm_jacobian_lane(th, T0e, pts, geo, J, col):  # pragma: no cover - numba
 def base_jacobian_lane(T0e, geo, J, A, B, Ad):  # pragma: no cover - numba
     """J_base = [Ad(T_0e^-1 T_b0^-1)] F6 into J[:, :4]; A, B (4, 4) and Ad (6, 6) are scratch."""
     _load44(geo, GEO.T_b0, A)
-    _mul44(A, T0e, B)  # T_be
+    mul44(A, T0e, B)  # T_be
     trans_inv_lane(B, A)  # T_eb
     adjoint_lane(A, Ad)
     # F6 column j is (0, 0, F[0, j], F[1, j], F[2, j], 0).
@@ -539,14 +539,14 @@ def feedback_control_lane(
     """
     A, B, C, Ad = ws.A, ws.B, ws.C, ws.Ad
     trans_inv_lane(X, A)
-    _mul44(A, Xd, B)  # X^-1 X_d
+    mul44(A, Xd, B)  # X^-1 X_d
     log6_lane(B, X_err)
     for i in range(6):
         int_out[i] = min(max(integral[i] + X_err[i] * dt, -ilim), ilim)
     if not feedforward:
         return
     trans_inv_lane(Xd, A)
-    _mul44(A, Xdn, C)  # X_d^-1 X_d,next
+    mul44(A, Xdn, C)  # X_d^-1 X_d,next
     log6_lane(C, V_d)
     for i in range(6):
         V_d[i] = V_d[i] / dt
@@ -1020,7 +1020,7 @@ def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
     if first == PI_FK or last == PI_SOLVE:
         arm_fk_lane(th, geo, T0e, pts)
     if first == PI_FK:
-        _ee_from_arm(q, geo, T0e, X, A, B)
+        ee_from_arm(q, geo, T0e, X, A, B)
     if first <= PI_FEEDBACK <= last:
         dt, ilim = bounds[SET.dt], bounds[SET.ilimit]
         X_d, X_d_next, integral, Kp, Ki = w.X_d, w.X_d_next, w.integral, w.Kp, w.Ki
@@ -1139,7 +1139,7 @@ def cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, A):  #
         (event EV_*, height of the centre above REST_HEIGHT before any release (m), held after).
     """
     if held:
-        _mul44(T_se, T_ec, A)
+        mul44(T_se, T_ec, A)
         for r in range(4):
             for c in range(4):
                 T_sc[r, c] = A[r, c]
@@ -1158,7 +1158,7 @@ def cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, A):  #
         rest_pose(T_sc)
     if capture:
         trans_inv_lane(T_se, A)
-        _mul44(A, T_sc, T_ec)
+        mul44(A, T_sc, T_ec)
     now_held = (held or capture) and not release
     if capture:
         return EV_CAPTURED, height, now_held
@@ -1233,7 +1233,7 @@ def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # 
     for c in range(6):
         tw[c] = 0.0 if cartesian and c >= 3 else s * twists[seg, c]
     exp6_lane(tw, E)
-    _mul44(W[seg], E, out)  # Cartesian: E has no translation, so out[:3, :3] = R_i exp3(s omega_i)
+    mul44(W[seg], E, out)  # Cartesian: E has no translation, so out[:3, :3] = R_i exp3(s omega_i)
     if cartesian:
         for i in range(3):
             out[i, 3] = W[seg, i, 3] + s * (W[seg + 1, i, 3] - W[seg, i, 3])
@@ -1256,14 +1256,14 @@ def reference_rows_all(W, twists, ends, cartesian, quintic, out):  # pragma: no 
 def screw_twists_all(W, out):  # pragma: no cover - numba
     """Out (N, k - 1, 6) = log6(W_i^-1 W_(i+1)) for each of the N chains of k poses W (N, k, 4, 4).
 
-    The product is ``_mul44``'s (the kernels' one 4 x 4 product), so within rounding these are
+    The product is ``mul44``'s (the kernels' one 4 x 4 product), so within rounding these are
     ``se3.log6(se3.trans_inv(W[:, :-1]) @ W[:, 1:])``.
     """
     A, B = np.empty((4, 4)), np.empty((4, 4))
     for c in range(W.shape[0]):
         for i in range(W.shape[1] - 1):
             trans_inv_lane(W[c, i], A)
-            _mul44(A, W[c, i + 1], B)
+            mul44(A, W[c, i + 1], B)
             log6_lane(B, out[c, i])
 
 

@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 
 from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
-from youbot_env.core.kinematics import _geo
+from youbot_env.core.kinematics import geometry_vector
 from youbot_env.core.params import (
     ARM,
     GEOMETRY,
@@ -541,7 +541,7 @@ def pi_step(
     n = inputs[0].shape[0]
     buf = np.empty(K.PI_OUT.size * n)
     blocked = _locked_lanes(locked, n, method)
-    K.run_chunks(K.pi_step_span, n, *inputs, Kp, Ki, settings, _geo(GEOMETRY), buf, blocked)
+    K.run_chunks(K.pi_step_span, n, *inputs, Kp, Ki, settings, geometry_vector(GEOMETRY), buf, blocked)
     if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
         return PIStep(*(buf[o : o + w] for o, w in _PI_FIELDS), blocked[0])
     fields = (buf[o * n : (o + w) * n].reshape((*batch, w)) for o, w in _PI_FIELDS)
@@ -595,7 +595,7 @@ def pi_rollout(config0: Array, poses: Array, controller: Controller, dt: float) 
         np.zeros((n - 1, N_ARM), dtype=bool),
     )
     Kp, Ki, settings = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), controller.settings(dt)
-    passes = K.pi_rollout(q0, T, Kp, Ki, settings, _geo(GEOMETRY), configs, X_err, blocked)
+    passes = K.pi_rollout(q0, T, Kp, Ki, settings, geometry_vector(GEOMETRY), configs, X_err, blocked)
     return PIRun(configs, X_err, blocked, int(passes))
 
 

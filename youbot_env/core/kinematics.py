@@ -109,9 +109,6 @@ def geometry_vector(geometry: YoubotGeometry = GEOMETRY) -> Array:
     return K.pack_geometry(geometry.F, geometry.chassis_height, geometry.T_b0, lay.base_axis, lay.links)
 
 
-_geo = geometry_vector  # the name engine.py, control.py, simulate.py, feedforward_pi.py still import
-
-
 def chassis_twist(wheel_speeds: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
     """Planar body twist of the chassis produced by wheel speeds (MR eq. 13.33, V_b = F u).
 

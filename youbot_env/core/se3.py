@@ -18,7 +18,6 @@ Raises (every function):
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -115,9 +114,5 @@ def log6(T: Array, *, check: bool = True) -> Array:
     """
     return _run(K.log6_all, checks.transform(T, "T") if check else T, (4, 4), "T", (6,))
 
-
-# sim/engine.py's names until it calls trans_inv and log6 with check=False.
-_trans_inv = partial(trans_inv, check=False)
-_log6 = partial(log6, check=False)
 
 __all__ = ["adjoint", "exp6", "hat3", "log3", "log6", "trans_inv"]

@@ -292,9 +292,6 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
     return a
 
 
-pose = transform  # capstone/simulate.py's name until it calls transform
-
-
 def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float64], ...]:
     """``transform`` of several named (..., 4, 4) poses, with one finiteness and SE(3) test for all.
 

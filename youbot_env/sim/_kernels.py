@@ -55,12 +55,13 @@ from youbot_env.core._kernels import (
     PI_FEEDBACK,
     PI_SOLVE,
     SET,
-    _ee_from_arm,
     arm_fk_lane,
     cube_step,
+    ee_from_arm,
     feedback_control_lane,
     feedback_work,
     log6_lane,
+    mul44,
     next_state_lane,
     odometry_lane,
     offsets,
@@ -70,7 +71,6 @@ from youbot_env.core._kernels import (
     reference_pose_lane,
     trans_inv_lane,
 )
-from youbot_env.core._kernels import _mul44 as mul44
 from youbot_env.core.trajectory import SEGMENT_GRIPPER
 from youbot_env.sim.observation import OBS_DIM, OBS_INDEX
 
@@ -330,7 +330,7 @@ def _put_poses(X, Xd, Xdn, ob):  # pragma: no cover - numba
 def _put_seen(Tinv, T_sc, T_sg, ob):  # pragma: no cover - numba
     """The cube and the goal seen from Tinv (= T_se^-1): position, then x and y axes, into their blocks.
 
-    The entries of ``Tinv @ T`` it needs, each summed as ``_mul44`` sums it (so the same bits).
+    The entries of ``Tinv @ T`` it needs, each summed as ``mul44`` sums it (so the same bits).
     """
     for p, T in enumerate((T_sc, T_sg)):
         at_p, at_R = _SEEN_BLOCKS[p]
@@ -649,7 +649,7 @@ def step_span(
             _command(a, ucmd_in, n, twist, limit, ac, ucmd)
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
         arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
-        _ee_from_arm(q_true, geo, T0e, T_se, A, B)
+        ee_from_arm(q_true, geo, T0e, T_se, A, B)
         if mode == STEP:
             ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
         if exact:  # entry by entry: an array assignment compiles numba's shape-error path
@@ -657,7 +657,7 @@ def step_span(
                 X[k // 4, k % 4] = T_se[k // 4, k % 4]
         else:
             arm_fk_lane(th_bel, geo, T0e, pts)
-            _ee_from_arm(q_bel, geo, T0e, X, A, B)
+            ee_from_arm(q_bel, geo, T0e, X, A, B)
         if mode == OBSERVE:  # the stored X_err
             for k in range(6):
                 xe[k] = fs[FS.X_err + k]

@@ -63,7 +63,7 @@ from youbot_env.core.cases import INITIAL_CONFIG
 from youbot_env.core.control import Controller
 from youbot_env.core.cube import CubeState, rest_yaw
 from youbot_env.core.first_run import mark_compiled, notice_compile
-from youbot_env.core.kinematics import _geo, ee_pose
+from youbot_env.core.kinematics import ee_pose, geometry_vector
 from youbot_env.core.params import (
     DT,
     GEOMETRY,
@@ -203,7 +203,7 @@ def initial_errors(configs: Array, T_ref: Array = T_SE_INITIAL_REFERENCE) -> tup
     """
     T = ee_pose(configs)
     # the unchecked twins: T comes from ee_pose and T_ref from the planner, both in SE(3) already
-    angle = np.linalg.norm(se3._log6(se3._trans_inv(T) @ T_ref)[:, :3], axis=1)
+    angle = np.linalg.norm(se3.log6(se3.trans_inv(T, check=False) @ T_ref, check=False)[:, :3], axis=1)
     return angle, np.linalg.norm(T[:, :3, 3] - T_ref[:3, 3], axis=1)
 
 
@@ -395,7 +395,7 @@ def _pack_config(cfg: EngineConfig) -> Array:
     gt, pt = cfg.grasp_tolerance, cfg.place_tolerance
     return K.pack(
         EK.SETTINGS,
-        geo=_geo(g),
+        geo=geometry_vector(g),
         settings=c.settings(DT),
         Kp=c.Kp,
         Ki=c.Ki,

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from youbot_env.core import _kernels as K
 from youbot_env.core import validate as checks
 from youbot_env.core.control import Controller
-from youbot_env.core.kinematics import _geo
+from youbot_env.core.kinematics import geometry_vector
 from youbot_env.core.params import GEOMETRY, N_CONTROLS
 from youbot_env.sim import _kernels as EK
 
@@ -42,7 +42,7 @@ def policy_settings(controller: Controller, dt: float, control_mode: str, action
         settings=controller.settings(dt),
         Kp=controller.Kp,
         Ki=controller.Ki,
-        geo=_geo(GEOMETRY),
+        geo=geometry_vector(GEOMETRY),
         scale=np.pad(action_scale, (0, N_CONTROLS - len(action_scale))),
         twist=float(control_mode == "twist"),
     )
