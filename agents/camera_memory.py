@@ -31,9 +31,9 @@ The defaults ``MEMORY_GAINS`` = (4, 4) and ``MEMORY_LATENCY`` = 16 were chosen b
 --gains-v 3 4 --latency 8 12 16 20 --markdown`` on the training seeds 0-199 (never the held-out
 1000+; its table is in docs/benchmarks.md): 137 of 200 placed, against 123 at latency 12 and
 117 at 20 (the id's latency is U{0..25} steps), and at most 116 with gain_v = 3.
-They are the hard id's: on an id whose frames arrive at once (nominal, perturbed)
-the compensation has nothing to undo, and ``latency=0`` with ``DEFAULT_GAINS`` is the camera
-policy itself.
+They are the hard id's: on an id whose frames arrive at once (nominal, perturbed) the
+compensation has nothing to undo and costs (121 of the same seeds of the nominal id), while
+``latency=0`` with ``DEFAULT_GAINS`` is the camera policy itself.
 """
 
 from __future__ import annotations
