@@ -251,7 +251,7 @@ def test_a_model_on_the_goal_env_is_refused(capsys: pytest.CaptureFixture[str]) 
     assert main(["eval", "--policy", str(model), "--env", "YoubotPickAndPlaceGoal-v0"]) == 2
     assert capsys.readouterr().err == (
         "youbot: error: --env YoubotPickAndPlaceGoal-v0: a residual agent acts on the flat observations of "
-        "['YoubotPickAndPlace-v0', 'YoubotPickAndPlacePerturbed-v0']\n"
+        "['YoubotPickAndPlace-v0', 'YoubotPickAndPlacePerturbed-v0', 'YoubotPickAndPlaceHard-v0']\n"
     )
 
 

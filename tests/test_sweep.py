@@ -116,6 +116,8 @@ def test_summary_over_seeds_beside_the_hand_baselines() -> None:
     baselines = {
         "pi": {perturbed: doc(0.48, 1.0), nominal: doc(1.0, 0.0)},
         "camera": {perturbed: doc(0.99, 0.5), nominal: doc(1.0, 0.0)},
+        "camera_memory": {perturbed: doc(0.7, 0.5), nominal: doc(0.6, 0.0)},
+        "oracle": {perturbed: doc(1.0, 0.4), nominal: doc(1.0, 0.0)},
     }
     text = report.summary_markdown(spec, rows, baselines)
     # Two seeds: IQM = mean; the bootstrap's resampled means are 0.9, 0.95 or 1.0.
@@ -129,6 +131,32 @@ def test_summary_over_seeds_beside_the_hand_baselines() -> None:
         in text
     )
     assert "| camera (PI + camera correction) | - | 0.990 | 0.990 | - | 0.990 | 0.990 | - | 0.500 |" in text
+    assert (
+        "| camera_memory (camera + last-frame memory) | - | 0.700 | 0.700 | - | 0.700 | 0.700 | -0.290 |"
+        in text
+    )
+    # The oracle reads the true state: shown, never the baseline a result is compared with.
+    assert (
+        "| oracle (privileged: the true camera frames) | - | 1.000 | 1.000 | - | 1.000 | 1.000 | +0.010 |"
+        in text
+    )
+
+
+def test_the_best_hand_baseline_is_never_the_privileged_oracle() -> None:
+    from train.baselines import best_hand
+
+    def docs(rate: float) -> dict:
+        return {"hard": {"success_rate": rate}}
+
+    assert (
+        best_hand({"pi": docs(0.13), "camera": docs(0.07), "camera_memory": docs(0.68)}, "hard")
+        == "camera_memory"
+    )
+    assert best_hand({"pi": docs(0.5), "oracle": docs(1.0)}, "hard") == "pi"
+    assert (
+        best_hand({"camera": docs(0.5), "camera_memory": docs(0.5)}, "hard") == "camera"
+    )  # the first on a tie
+    assert best_hand(None, "hard") is None
 
 
 def test_trial_rows_say_how_a_trial_ended(tmp_path: Path) -> None:
@@ -218,6 +246,9 @@ def test_two_optuna_trials_on_two_nodes(two_nodes: Any, tmp_path: Path) -> None:
     assert "| residual_scale=" in summary and "| 3 7 | " in summary
     assert "| PI (no residual) | - |" in summary and (out / "pi.json").is_file()
     assert "| camera (PI + camera correction) | - |" in summary and (out / "camera.json").is_file()
+    assert (
+        "| oracle (privileged: the true camera frames) | - |" in summary and (out / "oracle.json").is_file()
+    )
     assert (out / "success_curves.png").stat().st_size > 1000
 
 

@@ -1,11 +1,12 @@
 """A sweep's summary rows: each configuration over seeds, and the hand baselines on the same episodes.
 
-Every learned result sits beside what a hand policy gets on the same held-out episodes
-(``BASELINES``: PI, and the camera policy, the PI twist plus a fixed correction from the wrist
-camera). ``hand_baselines`` evaluates them once per sweep and keeps them in ``out/<name>.json``;
-``seed_cells`` reports a configuration's held-out success over seeds as ``train.stats.seed_statistics``
-does (mean, IQM and its stratified-bootstrap 95 % interval, min, max); ``versus_cell`` its paired
-difference from the camera policy, seed by seed on the same episodes.
+Every learned result sits beside what the hand policies get on the same held-out episodes
+(``BASELINES``: PI; the camera policy, the PI twist plus a fixed correction from the wrist camera;
+the camera policy with a memory of the last frame; and the privileged oracle, the same hand policy
+given the true camera frames). ``hand_baselines`` evaluates them once per sweep and keeps them in
+``out/<name>.json``; ``seed_cells`` reports a configuration's held-out success over seeds as
+``train.stats.seed_statistics`` does (mean, IQM and its stratified-bootstrap 95 % interval, min,
+max); ``versus_cell`` its difference from the best non-privileged hand baseline (``best_hand``).
 """
 
 from __future__ import annotations
@@ -18,11 +19,16 @@ import numpy as np
 
 from .stats import seed_statistics, stratified_bootstrap_ci
 
-BASELINES: dict[str, str] = {"pi": "PI (no residual)", "camera": "camera (PI + camera correction)"}
+BASELINES: dict[str, str] = {
+    "pi": "PI (no residual)",
+    "camera": "camera (PI + camera correction)",
+    "camera_memory": "camera_memory (camera + last-frame memory)",
+    "oracle": "oracle (privileged: the true camera frames)",
+}
 """The hand policies of every summary (``agents.HAND_POLICIES`` names) -> their row's label."""
-VERSUS: str = "camera"
-"""The hand baseline the configurations are compared with, episode for episode."""
-SEED_COLUMNS: tuple[str, ...] = ("mean", "IQM", "IQM 95 % interval", "min", "max", f"minus {VERSUS}")
+PRIVILEGED: frozenset[str] = frozenset({"oracle"})
+"""Baselines that read the true state: shown, never the one a result is compared with."""
+SEED_COLUMNS: tuple[str, ...] = ("mean", "IQM", "IQM 95 % interval", "min", "max", "minus best hand")
 """The columns ``seed_cells`` and ``versus_cell`` fill, in order."""
 
 
@@ -66,9 +72,16 @@ def seed_cells(rates: list[float]) -> list[str]:
     return [f"{d['mean']:.3f}", f"{d['iqm']:.3f}", interval, f"{d['min']:.3f}", f"{d['max']:.3f}"]
 
 
+def best_hand(baselines: dict[str, dict[str, Any]] | None, env_id: str) -> str | None:
+    """The non-privileged baseline with the highest success on ``env_id`` (the first on a tie)."""
+    docs = {n: d[env_id] for n, d in (baselines or {}).items() if n not in PRIVILEGED and env_id in d}
+    return max(docs, key=lambda n: docs[n]["success_rate"], default=None)
+
+
 def versus_cell(rates: list[float], baselines: dict[str, dict[str, Any]] | None, env_id: str) -> str:
-    """Mean over seeds of (the seed's success - ``VERSUS``'s on the same episodes), bootstrap interval."""
-    doc = (baselines or {}).get(VERSUS, {}).get(env_id)
+    """Mean over seeds of (the seed's success - ``best_hand``'s on the same episodes), bootstrap interval."""
+    best = best_hand(baselines, env_id)
+    doc = None if best is None else baselines[best][env_id]  # type: ignore[index]
     if not rates or doc is None:
         return "-"
     diffs = [r - doc["success_rate"] for r in rates]
@@ -85,12 +98,12 @@ def baseline_lines(baselines: dict[str, dict[str, Any]] | None, env_id: str, nom
     Columns as the configurations': seeds done, the ``SEED_COLUMNS``, contacts per 1k steps,
     nominal mean and min, not done.
     """
-    lines = []
+    lines, best = [], best_hand(baselines, env_id)
     for name, docs in (baselines or {}).items():
         doc, nominal = docs[env_id], docs.get(nominal_id)
         rate = f"{doc['success_rate']:.3f}"
         nom = f"{nominal['success_rate']:.3f}" if nominal else "-"
-        versus = versus_cell([doc["success_rate"]], baselines, env_id) if name != VERSUS else "-"
+        versus = versus_cell([doc["success_rate"]], baselines, env_id) if name != best else "-"
         cells = ["-", rate, rate, "-", rate, rate, versus, f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"]
         lines.append(f"| {BASELINES.get(name, name)} | {' | '.join(cells)} | {nom} | {nom} | - |")
     return lines
@@ -98,9 +111,10 @@ def baseline_lines(baselines: dict[str, dict[str, Any]] | None, env_id: str, nom
 
 __all__ = [
     "BASELINES",
+    "PRIVILEGED",
     "SEED_COLUMNS",
-    "VERSUS",
     "baseline_lines",
+    "best_hand",
     "hand_baselines",
     "seed_cells",
     "versus_cell",

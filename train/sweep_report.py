@@ -4,7 +4,7 @@
 ``summary_markdown`` groups the rows per configuration (its searched hyperparameters) and gives
 the held-out success over seeds (``stats.seed_statistics``: mean, IQM and its stratified-bootstrap
 interval, min, max), the nominal id's, and the hand baselines' on the same episodes
-(``baselines_of``: PI and the camera policy, kept in ``pi.json`` and ``camera.json``); the curves
+(``baselines_of``: ``baselines.BASELINES``, kept in ``<name>.json``); the curves
 are each trial's training evaluations (``evaluations.jsonl``, ``plots.plot_curves``).
 """
 
@@ -118,9 +118,10 @@ def summary_markdown(
         f"# Sweep: {spec.algo} on {spec.env_id}",
         "",
         f"Held-out evaluation: {spec.eval_episodes} episodes from seed {spec.eval_seed}. Over seeds: "
-        "the interquartile mean and its stratified-bootstrap 95 % interval (train.stats); minus "
-        "camera: the mean over seeds of the success minus the camera baseline's on the same "
-        "episodes; nominal: the same episodes on the nominal id (mean and min over seeds).",
+        "the interquartile mean and its stratified-bootstrap 95 % interval (train.stats); minus best "
+        "hand: the mean over seeds of the success minus the best hand baseline's on the same "
+        "episodes (the oracle, which reads the true state, is never that one); nominal: the same "
+        "episodes on the nominal id (mean and min over seeds).",
         "",
         f"| configuration | seeds done | {' | '.join(SEED_COLUMNS)} | contacts / 1k steps "
         "| nominal mean | nominal min | not done |",
