@@ -42,3 +42,19 @@ YoubotPickAndPlacePerturbed-v0:
   eval_freq: 500000
   eval_episodes: 100
   checkpoint_freq: 500000
+# The hard id: the perturbed id's residual settings and budget; its camera sees the cube only in
+# a cone and a range, late, with dropped frames, and never in the fingers (sim.perturb.HARD).
+YoubotPickAndPlaceHard-v0:
+  n_timesteps: 4500000
+  n_envs: 256
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 10
+  residual_space: twist
+  residual_reward: task
+  task_weight: 10.0
+  env_kwargs: {reward_weights: {joint_limit: 1.0}}
+  gamma: 0.98
+  eval_freq: 500000
+  eval_episodes: 100
+  checkpoint_freq: 500000

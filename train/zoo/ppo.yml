@@ -41,3 +41,24 @@ YoubotPickAndPlacePerturbed-v0:
   - agents.residual.ResidualPI: {residual_scale: 0.2, space: twist, reward: task, task_weight: 10.0}
   callback:
   - train.zoo.ActorStart: {algo: ppo, actor_init_scale: 0.1}
+YoubotPickAndPlaceHard-v0:
+  n_timesteps: 4500000
+  n_envs: 256
+  policy: MlpPolicy
+  learning_rate: 0.0003
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    log_std_init: -2.0
+    net_arch: [64, 64]
+  env_kwargs:
+    reward_weights: {joint_limit: 1.0}
+  env_wrapper:
+  - agents.residual.ResidualPI: {residual_scale: 0.2, space: twist, reward: task, task_weight: 10.0}
+  callback:
+  - train.zoo.ActorStart: {algo: ppo, actor_init_scale: 0.1}

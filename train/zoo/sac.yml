@@ -42,3 +42,22 @@ YoubotPickAndPlacePerturbed-v0:
   - agents.residual.ResidualPI: {residual_scale: 0.2, space: twist, reward: task, task_weight: 10.0}
   callback:
   - train.zoo.ActorStart: {algo: sac, actor_init_scale: 0.01, init_log_std: -2.0, actor_warmup: 100000}
+YoubotPickAndPlaceHard-v0:
+  n_timesteps: 150000
+  n_envs: 1
+  policy: MlpPolicy
+  learning_rate: 0.0003
+  buffer_size: 150000
+  learning_starts: 1000
+  batch_size: 256
+  train_freq: 4
+  gradient_steps: 2
+  gamma: 0.99
+  tau: 0.005
+  ent_coef: auto
+  policy_kwargs:
+    net_arch: [256, 256]
+  env_wrapper:
+  - agents.residual.ResidualPI: {residual_scale: 0.2, space: speeds, reward: task, task_weight: null}
+  callback:
+  - train.zoo.ActorStart: {algo: sac, actor_init_scale: 0.01, init_log_std: -2.0}

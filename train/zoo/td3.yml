@@ -43,3 +43,23 @@ YoubotPickAndPlacePerturbed-v0:
   - train.zoo.ActorStart: {algo: td3, actor_init_scale: 0.01, actor_warmup: 100000}
   noise_type: normal
   noise_std: 0.1
+YoubotPickAndPlaceHard-v0:
+  n_timesteps: 150000
+  n_envs: 1
+  policy: MlpPolicy
+  learning_rate: 0.001
+  buffer_size: 150000
+  learning_starts: 1000
+  batch_size: 256
+  train_freq: 4
+  gradient_steps: 2
+  gamma: 0.99
+  tau: 0.005
+  policy_kwargs:
+    net_arch: [256, 256]
+  env_wrapper:
+  - agents.residual.ResidualPI: {residual_scale: 0.2, space: speeds, reward: task, task_weight: null}
+  callback:
+  - train.zoo.ActorStart: {algo: td3, actor_init_scale: 0.01}
+  noise_type: normal
+  noise_std: 0.1
