@@ -32,7 +32,8 @@ def test_shipped_files_are_a_fresh_generation(tmp_path: Path) -> None:
 @pytest.mark.parametrize("algo", ALGOS)
 def test_zoo_mapping_carries_train_yml_values(algo: str) -> None:
     table = yaml.safe_load((zoo.ZOO_DIR / f"{algo}.yml").read_text())
-    assert set(table) == {"YoubotPickAndPlace-v0", ENV_ID}  # the Dict goal id has no residual agent
+    flat = {"YoubotPickAndPlace-v0", ENV_ID, "YoubotPickAndPlaceHard-v0"}
+    assert set(table) == flat  # the Dict goal id has no residual agent
     hp, zoo_hp = load_hyperparams(algo, ENV_ID, None), table[ENV_ID]
     keys = ("n_timesteps", "n_envs", "learning_rate", "batch_size", "gamma", "policy_kwargs", "env_kwargs")
     for key in keys:
