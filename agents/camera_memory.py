@@ -49,7 +49,7 @@ from youbot_env.core.task import Task
 from youbot_env.sim.engine import OBS_INDEX
 
 from .camera_pi import CameraPIPolicy
-from .residual import frame_of
+from .residual import frame_arrived, frame_of
 
 Array = NDArray[np.float64]
 
@@ -62,11 +62,6 @@ T_EC_GRASP = trans_inv(Task().T_ce_grasp)
 """(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
 CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
 """The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
-
-
-def missing(obs: Array, block: str) -> NDArray[np.bool_]:
-    """(n,) the lanes whose ``"cube"`` or ``"goal"`` camera entries are all zero (no frame)."""
-    return ~(obs[:, IX[f"{block}_p"]].any(axis=1) | obs[:, IX[f"{block}_R"]].any(axis=1))
 
 
 def put_frame(obs: Array, block: str, T: Array, lanes: NDArray[np.bool_]) -> None:
@@ -125,7 +120,7 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
         self._held = held
         X_cap = h[:, 0]
         for block in ("cube", "goal"):
-            arrived = ~missing(o, block)
+            arrived = frame_arrived(o, block)
             T = frame_of(o, block)
             on_floor = arrived & ~held if block == "cube" else arrived
             self._floor[block][on_floor] = X_cap[on_floor] @ T[on_floor]

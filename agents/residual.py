@@ -171,7 +171,7 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
     released = np.argmax(o[:, _IX["segment"]], axis=1) >= RELEASED_SEGMENT
     held = o[:, _IX["gripper"]][:, 0] > 0.5
     E = np.empty((n, 4, 4))
-    seen_cube, seen_goal = _seen(o, "cube"), _seen(o, "goal")
+    seen_cube, seen_goal = frame_arrived(o, "cube"), frame_arrived(o, "goal")
     # Each lane's products alone (row subsets of the same stacked matmuls, so the same bits).
     for lanes, place in ((~held & ~released & seen_cube, False), (held & ~released & seen_goal, True)):
         if lanes.any():
@@ -182,7 +182,7 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
     return err
 
 
-def _seen(o: Array, block: str) -> NDArray[np.bool_]:
+def frame_arrived(o: Array, block: str) -> NDArray[np.bool_]:
     """(n,) the camera delivered ``block``'s frame (``"cube"`` or ``"goal"``): not all zero."""
     return o[:, _IX[f"{block}_p"]].any(axis=1) | o[:, _IX[f"{block}_R"]].any(axis=1)
 
@@ -194,7 +194,7 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     if not place:
         return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
     T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
-    T_ec[~_seen(o, "cube")] = trans_inv(_T_CE_GRASP, check=False)  # a hidden cube sits as planned
+    T_ec[~frame_arrived(o, "cube")] = trans_inv(_T_CE_GRASP, check=False)  # a hidden cube sits as planned
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
@@ -481,6 +481,7 @@ __all__ = [
     "ResidualSpace",
     "agent_space",
     "believed_frames",
+    "frame_arrived",
     "frame_of",
     "make_residual_env",
     "observation_features",

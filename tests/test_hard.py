@@ -132,7 +132,7 @@ def test_grasp_slip_is_coulomb_friction_on_the_filtered_acceleration() -> None:
     engine, (draw,) = _engine(grasp_friction=0.5)
     mu = draw.friction
     assert 0.5 <= mu <= 1.0
-    engine._is["grasped"][0] = 1  # hold the cube where it lies in {e}: the slip acts on the held cube
+    engine._is["grasped"][0] = 1  # grasp with the T_ec the engine holds: the slip acts on the held cube
     T_ec0 = engine.cube.T_ec[0].copy()
     T0 = ee_pose(engine.q_true[0])
     engine.step(np.array([[0.5, 0.5, 0.5, 0.5, 0, 0, 0, 0, 0]]))

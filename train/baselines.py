@@ -50,7 +50,8 @@ def hand_baselines(
     from .evaluate import evaluate
     from .models import write_json
 
-    key, docs = {"episodes": episodes, "seed": seed}, {}
+    key = {"episodes": episodes, "seed": seed, "env_ids": list(env_ids), "env_kwargs": env_kwargs or {}}
+    docs = {}
     for name in BASELINES:
         path = out / f"{name}.json"
         kept = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}

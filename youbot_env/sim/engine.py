@@ -390,7 +390,7 @@ class PolicySettings:
 
 
 def _pack_config(cfg: EngineConfig) -> Array:
-    """The (``sim._kernels.C_SIZE``,) settings vector of the step kernel."""
+    """The (``sim._kernels.CFG.size``,) settings vector of the step kernel (``SETTINGS``)."""
     c, p, g = cfg.controller, cfg.perturbation, GEOMETRY
     gt, pt = cfg.grasp_tolerance, cfg.place_tolerance
     return K.pack(

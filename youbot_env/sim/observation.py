@@ -2,7 +2,7 @@
 
 ``OBS_FIELDS`` names each block with its labels, frame, unit and bounds; the observation space,
 ``OBS_INDEX``, the env docstring's table and the step kernel's offsets
-(:data:`youbot_env.sim._kernels.O`) are all built from it.
+(:data:`youbot_env.sim._kernels.OBS`) are all built from it.
 """
 
 from __future__ import annotations

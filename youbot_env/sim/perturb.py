@@ -74,11 +74,10 @@ camera_dropout     A frame is dropped with probability p ~ U(0, camera_dropout) 
 
 A frame not seen or dropped reads as all zeros in the observation's ``cube_*`` / ``goal_*``
 entries (``Engine.camera_truth`` gives the unmasked ones).
-With ``HARD``'s magnitudes the PI baseline places 26 of the training seeds 0-199
-(``youbot eval --policy pi --env YoubotPickAndPlaceHard-v0 --episodes 200 --seed 0``); the
-camera hand policy with a memory of the last frame fails mostly at the grasp (the cube leaves
-the view in the last 0.1 m of the descent, its frames late and dropped), while the same hand
-policy on ``Engine.camera_truth`` places nearly all: what is missing is information.
+With ``HARD``'s magnitudes the camera hand policy with a memory of the last frame fails mostly
+at the grasp (the cube leaves the view in the last 0.1 m of the descent, its frames late and
+dropped), while the same hand policy on ``Engine.camera_truth`` does not: what is missing is
+information (``python benchmarks/hard_calibration.py`` measures both).
 
 Together these leave the PI baseline, which trusts odometry and the believed cube, a success
 rate of about 57 % (170 of seeds 0-299; most failures close on nothing, a few place the cube
@@ -93,7 +92,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -222,8 +221,8 @@ PERTURBED = Perturbation(
 )
 """The magnitudes of ``YoubotPickAndPlacePerturbed-v0`` (see the module table for why)."""
 
-HARD = Perturbation(
-    **{f.name: getattr(PERTURBED, f.name) for f in fields(PERTURBED) if f.name in _MAGNITUDES[:6]},
+HARD = replace(
+    PERTURBED,
     slip_gain=0.1,
     grasp_friction=0.1,
     camera_half_angle=float(np.radians(35.0)),
