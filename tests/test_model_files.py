@@ -69,6 +69,23 @@ def test_the_crafted_zip_runs_its_payload_under_sb3s_own_load(tmp_path: Path, ma
     assert marker.exists()
 
 
+def test_an_env_id_in_model_json_imports_no_module_it_names(
+    tmp_path: Path, marker: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``"module:id"`` in a given sidecar would import ``module`` (gym.make's form): refused first."""
+    (tmp_path / "evilmod.py").write_text(f"import pathlib\npathlib.Path({str(marker)!r}).touch()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    zip_path = craft(tmp_path / "m", tmp_path / "unused")
+    meta = json.loads((zip_path.parent / "model.json").read_text())
+    meta["env_id"] = "evilmod:YoubotPickAndPlacePerturbed-v0"
+    (zip_path.parent / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="a 'module:' prefix other than youbot_env is refused"):
+        load_predictor(str(zip_path))
+    assert main(["eval", "--policy", str(zip_path), "--episodes", "1"]) == 2
+    assert "a 'module:' prefix other than youbot_env is refused" in capsys.readouterr().err
+    assert not marker.exists()
+
+
 def test_python_loaders_run_nothing(tmp_path: Path, marker: Path) -> None:
     zip_path = str(craft(tmp_path / "m", marker))
     assert check_policy(zip_path)["algo"] == "ppo"

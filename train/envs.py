@@ -7,7 +7,6 @@ the PI controller.
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +16,10 @@ from youbot_env import DEFAULT_ID
 def check_env_id(env_id: str, flag: str = "env_id") -> None:
     """Raise ``ValueError`` unless ``env_id`` is a Gymnasium id of one of this package's envs.
 
-    ``"module:id"`` imports the module first, as ``gym.make`` does; the id's entry point must be a
-    ``youbot_env`` class (the evaluation and the residual wrapper drive the youbot engine).
+    ``"module:id"`` is accepted for ``module`` ``youbot_env`` (or one of its modules) only, which
+    ``import youbot_env`` has imported already: an id read from a file (``model.json``, a dataset's
+    spec, a config) must not make this process import a module it names. The id's entry point must
+    be a ``youbot_env`` class (the evaluation and the residual wrapper drive the youbot engine).
 
     Args:
         env_id: the id to check.
@@ -39,9 +40,12 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
             f"{flag} must be a youbot env id ({allowed}), got {env_id!r} ({type(env_id).__name__})"
         )
     module, _, name = env_id.rpartition(":")
+    if module and module.split(".")[0] != "youbot_env":
+        raise ValueError(
+            f"{flag} must be a youbot env id ({allowed}), got {env_id!r}: a 'module:' prefix other than "
+            "youbot_env is refused, since it would import that module"
+        )
     try:
-        if module:  # gym.make's "module:id" form imports the module first
-            importlib.import_module(module)
         spec = gym.spec(name)
     except (gym.error.Error, ImportError) as exc:
         raise ValueError(f"{flag}: unknown env id {env_id!r} ({exc}); youbot ids: {allowed}") from None
