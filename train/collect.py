@@ -314,6 +314,8 @@ def collect(
                         dataset.update_dataset_from_buffer(buffers)
             shutil.rmtree(folder, ignore_errors=True)  # --overwrite: the old dataset goes only now
             _publish(staging, root, dataset_id)
+        except WriteError:
+            raise  # it names its own file already
         except OSError as exc:
             raise WriteError(exc.errno, exc.strerror or str(exc), str(folder)) from exc
         finally:
