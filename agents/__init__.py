@@ -1,6 +1,6 @@
 """Policies for the youbot_env pick-and-place envs, scored by the same code as learned agents."""
 
-from .camera_memory import CameraMemoryPIPolicy, OraclePIPolicy
+from .camera_memory import CameraIdentifyPIPolicy, CameraMemoryPIPolicy, OraclePIPolicy
 from .camera_pi import CameraPIPolicy
 from .feedforward_pi import FeedforwardPIPolicy
 from .residual import ResidualPI, make_residual_env
@@ -9,6 +9,7 @@ HAND_POLICIES: dict[str, type] = {
     "pi": FeedforwardPIPolicy,
     "camera": CameraPIPolicy,
     "camera_memory": CameraMemoryPIPolicy,
+    "camera_identify": CameraIdentifyPIPolicy,
     "oracle": OraclePIPolicy,
 }
 """The hand-written policies by the name ``youbot eval/collect --policy`` gives them; each is built
@@ -17,6 +18,7 @@ privileged (the true camera frames, ``Engine.camera_truth``): a bound, not a bas
 
 __all__ = [
     "HAND_POLICIES",
+    "CameraIdentifyPIPolicy",
     "CameraMemoryPIPolicy",
     "CameraPIPolicy",
     "FeedforwardPIPolicy",

@@ -22,6 +22,10 @@ The memory is per lane and per episode: a lane whose engine counts 0 steps has j
 and starts empty, so ``predict`` must be called once per step with the observations of all the
 engine's lanes (as ``youbot eval`` and ``youbot collect`` do).
 
+``CameraIdentifyPIPolicy`` also identifies each episode's latency: the candidate under which
+the frames of the cube resting on the floor agree on where it lies in {s} (system
+identification by hand, beyond a memory of the last frame).
+
 ``OraclePIPolicy`` is the same hand policy given the true current frames,
 ``Engine.camera_truth()`` (no latency, no dropout, no occlusion): PRIVILEGED information that
 no deployable policy has, to show what the hand policy does when nothing is hidden from it.
@@ -57,6 +61,12 @@ MEMORY_GAINS: tuple[float, float] = (4.0, 4.0)
 """(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen on the hard id (module docstring)."""
 MEMORY_LATENCY: int = 16
 """The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id (module docstring)."""
+IDENTIFY_CANDIDATES: tuple[int, ...] = tuple(range(26))
+"""The latencies ``CameraIdentifyPIPolicy`` chooses from, steps (the hard id's are U{0..25})."""
+IDENTIFY_SMOOTHING: float = 0.1
+"""Weight of a new frame's displacement in ``CameraIdentifyPIPolicy``'s mean."""
+IDENTIFY_MIN_FRAMES: int = 4
+"""Floor frames of the cube before ``CameraIdentifyPIPolicy`` uses the latency it identified."""
 IX = OBS_INDEX
 T_EC_GRASP = trans_inv(Task().T_ce_grasp)
 """(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
@@ -113,12 +123,13 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
             h[start] = X[start, None]
             self._floor["cube"][start], self._floor["goal"][start] = T_sc[start], T_sg[start]
             self._held_cube[start], self._held[start] = T_EC_GRASP, False
+            self.restart(start)
         X_inv = trans_inv(X)
         closed, opened = held & ~self._held, ~held & self._held
         self._held_cube[closed] = X_inv[closed] @ self._floor["cube"][closed]
         self._floor["cube"][opened] = X[opened] @ self._held_cube[opened]
         self._held = held
-        X_cap = h[:, 0]
+        X_cap = self.capture_pose(o, held)
         for block in ("cube", "goal"):
             arrived = frame_arrived(o, block)
             T = frame_of(o, block)
@@ -129,9 +140,97 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
                 in_hand = arrived & held
                 self._held_cube[in_hand] = T[in_hand]
                 estimate[held] = self._held_cube[held]
-            replace = ~arrived | (on_floor if self.latency else False)
+            replace = ~arrived | (on_floor if self.compensates else False)
             put_frame(o, block, estimate, replace)
         return o
+
+    @property
+    def compensates(self) -> bool:
+        """Whether arrived floor frames are re-seen from their capture pose (a latency is compensated)."""
+        return self.latency > 0
+
+    def restart(self, lanes: NDArray[np.bool_]) -> None:
+        """Forget what the ``lanes`` learnt of their episode (nothing here: the latency is fixed)."""
+
+    def capture_pose(self, obs: Array, held: NDArray[np.bool_]) -> Array:
+        """(n, 4, 4) the believed gripper pose ``latency`` steps ago, when the delivered frames were taken."""
+        return self._history[:, -1 - self.latency]
+
+
+class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
+    """``CameraMemoryPIPolicy`` that identifies each episode's camera latency from the frames.
+
+    The cube rests on the floor until the grasp, so under the true latency L every frame that
+    arrives, seen from the believed gripper pose L steps back, puts it at the same place in
+    {s}; under a wrong one the place moves with the gripper. For each candidate latency the
+    policy keeps the cube's floor estimate of the last arrived frame and an exponential mean
+    (``smoothing``) of how far each new frame moves it, m; once ``min_frames`` floor frames of
+    the episode arrived it compensates the candidate whose estimate moved least (before that,
+    ``latency``). This is system identification by hand: a baseline beyond the issue's
+    "camera + memory of the last frame".
+
+    Args:
+        env: as ``CameraPIPolicy``.
+        gain_w, gain_v: as ``CameraMemoryPIPolicy``.
+        latency: the compensation before the identification, steps, one of ``candidates``.
+        candidates: the latencies considered, steps, ints >= 0.
+        smoothing: weight of a new frame's displacement in the mean, in (0, 1].
+        min_frames: floor frames of the cube before the identified latency is used, >= 1.
+
+    Raises:
+        TypeError, ValueError: as ``CameraMemoryPIPolicy``; candidates that are not ints >= 0
+            or do not hold ``latency``, a smoothing outside (0, 1], a min_frames < 1.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        gain_w: float = MEMORY_GAINS[0],
+        gain_v: float = MEMORY_GAINS[1],
+        latency: int = MEMORY_LATENCY,
+        candidates: tuple[int, ...] = IDENTIFY_CANDIDATES,
+        smoothing: float = IDENTIFY_SMOOTHING,
+        min_frames: int = IDENTIFY_MIN_FRAMES,
+    ) -> None:
+        c = np.array([checks.integer(v, "candidates", low=0) for v in candidates], dtype=np.int64)
+        if latency not in c:
+            raise ValueError(f"latency must be one of candidates {c.tolist()}, got {latency!r}")
+        super().__init__(env, gain_w, gain_v, int(c.max()))  # a history as long as the largest
+        self.latency, self.candidates = int(latency), c
+        self.smoothing = checks.number(smoothing, "smoothing", low=0.0, high=1.0, open_low=True)
+        self.min_frames = checks.integer(min_frames, "min_frames", low=1)
+        self._where = np.zeros((self.n, len(c), 3))  # the cube's floor estimate of each candidate, {s}
+        self._moved = np.zeros((self.n, len(c)))  # mean displacement of that estimate per frame, m
+        self._frames = np.zeros(self.n, dtype=np.int64)  # floor frames of the cube this episode
+
+    @property
+    def compensates(self) -> bool:
+        """Always: the identified latency is compensated (0 included, to rounding)."""
+        return True
+
+    def restart(self, lanes: NDArray[np.bool_]) -> None:
+        """A new episode: nothing identified yet."""
+        self._moved[lanes], self._frames[lanes] = 0.0, 0
+
+    def identified(self) -> NDArray[np.int64]:
+        """(n,) the latency each lane compensates now, steps."""
+        sure = self._frames >= self.min_frames
+        return np.where(sure, self.candidates[np.argmin(self._moved, axis=1)], self.latency)
+
+    def capture_pose(self, obs: Array, held: NDArray[np.bool_]) -> Array:
+        """(n, 4, 4) the believed gripper pose ``identified()`` steps ago, after scoring the candidates."""
+        lanes = frame_arrived(obs, "cube") & ~held
+        if lanes.any():
+            p_ec = obs[lanes, IX["cube_p"]]
+            X = self._history[lanes][:, -1 - self.candidates]  # (k, candidates, 4, 4)
+            p_sc = X[..., :3, :3] @ p_ec[:, None, :, None] + X[..., :3, 3:]
+            where = p_sc[..., 0]
+            step = np.linalg.norm(where - self._where[lanes], axis=2)
+            again = (self._frames[lanes] > 0)[:, None]
+            moved = self._moved[lanes]
+            self._moved[lanes] = np.where(again, moved + self.smoothing * (step - moved), moved)
+            self._where[lanes], self._frames[lanes] = where, self._frames[lanes] + 1
+        return self._history[np.arange(self.n), -1 - self.identified()]
 
 
 class OraclePIPolicy(CameraPIPolicy):
@@ -147,4 +246,12 @@ class OraclePIPolicy(CameraPIPolicy):
         return o
 
 
-__all__ = ["CAMERA", "MEMORY_GAINS", "MEMORY_LATENCY", "CameraMemoryPIPolicy", "OraclePIPolicy"]
+__all__ = [
+    "CAMERA",
+    "IDENTIFY_CANDIDATES",
+    "MEMORY_GAINS",
+    "MEMORY_LATENCY",
+    "CameraIdentifyPIPolicy",
+    "CameraMemoryPIPolicy",
+    "OraclePIPolicy",
+]

@@ -1,13 +1,15 @@
 """The hard id's calibration: PI, the camera baselines and the privileged oracle on held-out seeds.
 
-Every hand policy of ``agents.HAND_POLICIES`` runs ``youbot eval``'s episodes (episode i with
+Every hand baseline of ``train.baselines.BASELINES`` runs ``youbot eval``'s episodes (episode i with
 seed ``--seed + i``, 1000-1199 by default: no training run or gain sweep uses them) of
 ``--env`` (``YoubotPickAndPlaceHard-v0`` by default). The best hand baseline is the
-non-privileged policy other than PI with the most successes (camera or camera_memory); every
+non-privileged policy other than PI with the most successes (``train.baselines.best_hand``); every
 other row is paired with it episode by episode (``train.stats.paired_difference``: difference
 in success with its paired-bootstrap 95 % interval, the episodes only it / only the best won,
-McNemar's exact p-value). The issue-18 targets: PI <= 50 %, best hand baseline <= 75 %,
-oracle >= 95 % (the task is solvable; what the baselines miss is information).
+McNemar's exact p-value). The issue-18 targets: PI <= 50 %, the camera policy with a memory
+of the last frame <= 75 %, oracle >= 95 % (the task is solvable; what the baselines miss is
+information). ``camera_identify``, which also identifies the episode's latency, has no target:
+it is the strongest non-learning baseline a learned agent must beat.
 
 Usage: ``python benchmarks/hard_calibration.py [--env ID] [--episodes 200] [--seed 1000]
 [--markdown]`` (``--markdown`` writes its section of docs/benchmarks.md).
@@ -21,19 +23,14 @@ import time
 
 from report import machine, update_section
 
+from train.baselines import BASELINES, best_hand
 from train.evaluate import evaluate
 from train.stats import paired_difference
 
 HARD = "YoubotPickAndPlaceHard-v0"
-POLICIES = {
-    "pi": "PI",
-    "camera": "camera (PI + camera correction)",
-    "camera_memory": "camera_memory (last frame carried by odometry)",
-    "oracle": "oracle (PRIVILEGED: true frames)",
-}
-"""The rows, ``agents.HAND_POLICIES`` names -> labels."""
-TARGETS = {"pi": (None, 0.50), "best": (None, 0.75), "oracle": (0.95, None)}
-"""(lowest, highest) success rate each row should have on the hard id (issue 18, point 3)."""
+TARGETS = {"pi": (None, 0.50), "camera_memory": (None, 0.75), "oracle": (0.95, None)}
+"""(lowest, highest) success rate each row should have on the hard id (issue 18, point 3): the
+issue's best hand baseline is the camera policy plus a memory of the last frame."""
 TITLE = "Hard id calibration (held-out seeds)"
 
 
@@ -51,8 +48,8 @@ def main() -> None:
     p.add_argument("--markdown", action="store_true", help="write the section of docs/benchmarks.md")
     a = p.parse_args()
     start = time.perf_counter()
-    runs = {name: evaluate(name, a.env, a.episodes, a.seed) for name in POLICIES}
-    best = max(("camera", "camera_memory"), key=lambda n: runs[n][0]["successes"])
+    runs = {name: evaluate(name, a.env, a.episodes, a.seed) for name in BASELINES}
+    best = best_hand({n: {a.env: doc} for n, (doc, _) in runs.items() if n != "pi"}, a.env)
     lines = [
         "| policy | successes | % | 95 % Wilson | minus best (paired 95 %) | only it / only best "
         "| McNemar p | target |",
@@ -61,7 +58,7 @@ def main() -> None:
     for name, (doc, stats) in runs.items():
         lo, hi = doc["success_ci95"]
         rate = doc["successes"] / doc["episodes"]
-        label = POLICIES[name] + (" (best)" if name == best else "")
+        label = BASELINES[name] + (" (best)" if name == best else "")
         cells = [label, f"{doc['successes']}/{doc['episodes']}", f"{100 * rate:.1f}", f"[{lo:.3f}, {hi:.3f}]"]
         if name == best:
             cells += ["-", "-", "-"]
@@ -70,8 +67,7 @@ def main() -> None:
             dl, dh = d["ci95"]
             cells += [f"{d['difference']:+.3f} [{dl:+.3f}, {dh:+.3f}]", f"{d['a_only']} / {d['b_only']}"]
             cells.append(f"{d['mcnemar_p']:.2g}")
-        key = "best" if name == best else name
-        target = TARGETS.get(key)
+        target = TARGETS.get(name)
         cells.append("-" if target is None else f"{_text(target)}: {meets(rate, target)}")
         lines.append("| " + " | ".join(cells) + " |")
     command = " ".join(["python benchmarks/hard_calibration.py", *sys.argv[1:]])
@@ -80,7 +76,7 @@ def main() -> None:
             f"`{command}` ({machine()}; {time.perf_counter() - start:.0f} s).",
             f"{a.env}, seeds {a.seed}-{a.seed + a.episodes - 1} "
             f"({'held out' if a.seed >= 1000 else 'TRAINING seeds, not the held-out 1000+'}). "
-            "The hand policies of `agents.HAND_POLICIES` with their default gains (chosen on "
+            "The hand baselines of `train.baselines.BASELINES` with their default gains (chosen on "
             "training seeds by `benchmarks/camera_gains.py`); the oracle is the camera policy on "
             "`Engine.camera_truth()` (no latency, dropout or occlusion), privileged.",
             "\n".join(lines),

@@ -13,11 +13,14 @@ import modern_robotics as mr
 import numpy as np
 import pytest
 
-from agents import CameraMemoryPIPolicy, CameraPIPolicy, OraclePIPolicy
-from agents.camera_memory import CAMERA
+from agents import CameraIdentifyPIPolicy, CameraMemoryPIPolicy, CameraPIPolicy, OraclePIPolicy
+from agents.camera_memory import CAMERA, MEMORY_LATENCY
 from agents.camera_pi import DEFAULT_GAINS
 from train.envs import make_lanes
+from youbot_env.envs.registration import HARD_ID
+from youbot_env.sim.config import HARD, EnvConfig
 from youbot_env.sim.engine import OBS_INDEX as IX
+from youbot_env.sim.engine import sample_episode
 
 PERTURBED = "YoubotPickAndPlacePerturbed-v0"
 
@@ -122,12 +125,64 @@ def test_camera_policy_without_a_frame_is_pi() -> None:
 
 def test_youbot_eval_hard_id_hand_policies(tmp_path: Path) -> None:
     # Hard id, seeds 1000-1002: PI and the camera policy miss every grasp; the memory places
-    # 1000 and 1002 and loses 1001; the oracle, on the true frames, places all three.
+    # two, and so does the memory with the identified latency; the oracle, on the true frames,
+    # places all three.
     from youbot_env.capstone.cli import main
 
-    for policy, successes in (("pi", 0), ("camera", 0), ("camera_memory", 2), ("oracle", 3)):
+    cases = (("pi", 0), ("camera", 0), ("camera_memory", 2), ("camera_identify", 2), ("oracle", 3))
+    for policy, successes in cases:
         out = tmp_path / f"{policy}.json"
         args = ["eval", "--policy", policy, "--env", "YoubotPickAndPlaceHard-v0", "--episodes", "3"]
         assert main([*args, "--seed", "1000", "--json", str(out)]) == 0
         doc = json.loads(out.read_text())
         assert (doc["policy"], doc["successes"]) == (policy, successes)
+
+
+def test_identifies_each_episodes_latency_from_the_frames() -> None:
+    # Hard id, seeds 1000-1007 (latencies 7, 18, 23, 10, 5, 22, 3, 7 steps, the engine's draws):
+    # by step 500 every lane has seen the cube on the floor often enough to name its latency.
+    seeds = range(1000, 1008)
+    config = EnvConfig(**HARD.overrides()).engine_config()
+    want = [sample_episode(config, np.random.default_rng(s)).draw.latency for s in seeds]
+    assert want == [7, 18, 23, 10, 5, 22, 3, 7]
+    envs = make_lanes(HARD_ID, {}, len(seeds))
+    policy = CameraIdentifyPIPolicy(envs)
+    obs, _ = envs.reset(seed=seeds[0])
+    assert policy.identified().tolist() == [MEMORY_LATENCY] * len(seeds)  # nothing seen yet
+    for _ in range(500):
+        obs = envs.step(policy.predict(obs)[0])[0]
+    assert policy.identified().tolist() == want
+    envs.close()
+
+
+def test_identify_with_one_candidate_is_the_memory_policy() -> None:
+    # One candidate latency: nothing to identify, the memory policy bit for bit, over whole
+    # episodes of the hard id (grasp, carry and place included) and their resets.
+    envs = make_lanes(HARD_ID, {"obs_dtype": "float64"}, 3)
+    memory = CameraMemoryPIPolicy(envs, latency=9)
+    policy = CameraIdentifyPIPolicy(envs, latency=9, candidates=(9,))
+    obs, _ = envs.reset(seed=1000)
+    ends = 0
+    for _ in range(3000):
+        want = memory.predict(obs)[0]
+        np.testing.assert_array_equal(policy.predict(obs)[0], want)
+        obs, _, terminated, truncated, _ = envs.step(want)
+        ends += int(np.sum(terminated | truncated))
+    assert ends >= 3
+    envs.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"candidates": (0, 5)}, "latency must be one of candidates"),
+        ({"candidates": (-1, 16)}, "candidates"),
+        ({"smoothing": 0.0}, "smoothing"),
+        ({"min_frames": 0}, "min_frames"),
+    ],
+)
+def test_identify_refuses_bad_settings(kwargs: dict[str, Any], match: str) -> None:
+    env = gym.make(HARD_ID)
+    with pytest.raises(ValueError, match=match):
+        CameraIdentifyPIPolicy(env, **kwargs)
+    env.close()

@@ -281,7 +281,8 @@ def test_policy_and_env_checks_name_what_is_wrong(tmp_path: Path) -> None:
         check_policy(str(tmp_path / "model.zip"))
     with pytest.raises(
         TypeError,
-        match="policy must be 'pi', 'camera', 'camera_memory', 'oracle' or the path of a model zip, got 3 ",
+        match="policy must be 'pi', 'camera', 'camera_memory', 'camera_identify', 'oracle' or the path of a "
+        "model zip, got 3 ",
     ):
         check_policy(3)
     with pytest.raises(ValueError, match=r"env_id must be a youbot env id \(YoubotPickAndPlace-v0, "):

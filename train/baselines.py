@@ -2,7 +2,8 @@
 
 Every learned result sits beside what the hand policies get on the same held-out episodes
 (``BASELINES``: PI; the camera policy, the PI twist plus a fixed correction from the wrist camera;
-the camera policy with a memory of the last frame; and the privileged oracle, the same hand policy
+the camera policy with a memory of the last frame, and with the episode's camera latency
+identified from the frames; and the privileged oracle, the same hand policy
 given the true camera frames). ``hand_baselines`` evaluates them once per sweep and keeps them in
 ``out/<name>.json``; ``seed_cells`` reports a configuration's held-out success over seeds as
 ``train.stats.seed_statistics`` does (mean, IQM and its stratified-bootstrap 95 % interval, min,
@@ -23,6 +24,7 @@ BASELINES: dict[str, str] = {
     "pi": "PI (no residual)",
     "camera": "camera (PI + camera correction)",
     "camera_memory": "camera_memory (camera + last-frame memory)",
+    "camera_identify": "camera_identify (camera_memory + identified latency)",
     "oracle": "oracle (privileged: the true camera frames)",
 }
 """The hand policies of every summary (``agents.HAND_POLICIES`` names) -> their row's label."""

@@ -55,7 +55,7 @@ EVAL_COMPILE_SECONDS: float = 33.0
 PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
 --policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
 repeated (one notice per process)."""
-HAND_NAMES: str = "pi, camera, camera_memory, oracle (privileged)"
+HAND_NAMES: str = "pi, camera, camera_memory, camera_identify, oracle (privileged)"
 """The ``agents.HAND_POLICIES`` names the help texts list (agents is imported only when a command runs)."""
 
 

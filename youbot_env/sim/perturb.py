@@ -77,7 +77,9 @@ entries (``Engine.camera_truth`` gives the unmasked ones).
 With ``HARD``'s magnitudes the camera hand policy with a memory of the last frame fails mostly
 at the grasp (the cube leaves the view in the last 0.1 m of the descent, its frames late and
 dropped), while the same hand policy on ``Engine.camera_truth`` does not: what is missing is
-information (``python benchmarks/hard_calibration.py`` measures both).
+information (``python benchmarks/hard_calibration.py`` measures both). The latency, fixed
+within an episode, is identifiable from the frames: ``agents.CameraIdentifyPIPolicy`` does so by
+hand and closes most of that gap.
 
 Together these leave the PI baseline, which trusts odometry and the believed cube, a success
 rate of about 57 % (170 of seeds 0-299; most failures close on nothing, a few place the cube
