@@ -1,12 +1,14 @@
-"""PI, the camera baseline and residual models on the same held-out episodes, each paired with the camera.
+"""The hand baselines and residual models on the same held-out episodes, each paired with the best hand one.
 
 Every policy runs ``youbot eval``'s episodes (``train.evaluate.evaluate``: episode i with seed
-``--seed + i``) on each id; the last columns compare it with ``camera`` episode by episode
-(``train.stats.paired_difference``: the difference in success with its paired-bootstrap 95 %
-interval, the episodes only it / only the camera policy won, McNemar's exact p-value).
+``--seed + i``) on each id: the hand baselines of ``train.baselines.BASELINES``, then the models.
+The last columns compare each with the best non-privileged hand baseline other than PI on that
+id (``train.baselines.best_hand``) episode by episode (``train.stats.paired_difference``: the
+difference in success with its paired-bootstrap 95 % interval, the episodes only it / only the
+best won, McNemar's exact p-value).
 
-Usage: ``python benchmarks/hand_baseline.py [--episodes 200] [--seed 1000] [--models A.zip ...]
-[--markdown]`` (``--markdown`` writes its section of docs/benchmarks.md).
+Usage: ``python benchmarks/hand_baseline.py [--env ID ...] [--episodes 200] [--seed 1000]
+[--models A.zip ...] [--markdown]`` (``--markdown`` writes its section of docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 
 from report import machine, update_section
 
+from train.baselines import BASELINES, best_hand
 from train.evaluate import evaluate
 from train.models import require_rl
 from train.stats import paired_difference, policy_label
@@ -24,6 +28,45 @@ from train.stats import paired_difference, policy_label
 MODELS = ["agents/models/ppo_perturbed/model.zip", "agents/models/sac_perturbed/model.zip"]
 ENVS = ["YoubotPickAndPlacePerturbed-v0", "YoubotPickAndPlace-v0"]
 TITLE = "Hand baselines beside the residual agents (held-out seeds)"
+HEADER = (
+    "| env | policy | successes | % | 95 % Wilson | contacts / 1k steps | minus best (paired 95 %) "
+    "| only it / only best | McNemar p |"
+)
+
+
+def table_rows(
+    env_id: str, specs: list[str], episodes: int, seed: int, extra: Callable[[str, float], str] | None = None
+) -> list[str]:
+    """Markdown rows of ``specs`` on ``env_id``, each paired with the best hand baseline among them.
+
+    Args:
+        env_id: the env id.
+        specs: hand policy names and model zips.
+        episodes: episodes per policy, episode i with seed ``seed + i``.
+        seed: seed of the first episode.
+        extra: an extra last cell of (spec, success rate), e.g. a target; None: no extra column.
+    """
+    runs = {s: evaluate(s, env_id, episodes, seed) for s in specs}
+    hand = {s: {env_id: doc} for s, (doc, _) in runs.items() if s in BASELINES and s != "pi"}
+    best = best_hand(hand, env_id)
+    rows = []
+    for spec, (doc, stats) in runs.items():
+        lo, hi = doc["success_ci95"]
+        label = BASELINES.get(spec, policy_label(spec)) + (" (best)" if spec == best else "")
+        rate = doc["successes"] / doc["episodes"]
+        cells = [env_id, label, f"{doc['successes']}/{doc['episodes']}", f"{100 * rate:.1f}"]
+        cells += [f"[{lo:.3f}, {hi:.3f}]", f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"]
+        if spec == best or best is None:
+            cells += ["-", "-", "-"]
+        else:
+            d = paired_difference(stats.success, runs[best][1].success)
+            dl, dh = d["ci95"]
+            cells += [f"{d['difference']:+.3f} [{dl:+.3f}, {dh:+.3f}]", f"{d['a_only']} / {d['b_only']}"]
+            cells.append(f"{d['mcnemar_p']:.2g}")
+        if extra is not None:
+            cells.append(extra(spec, rate))
+        rows.append("| " + " | ".join(cells) + " |")
+    return rows
 
 
 def main() -> None:
@@ -37,37 +80,15 @@ def main() -> None:
     if a.models:
         require_rl(torch_threads=1)  # as youbot eval: torch's second thread only spin-waits here
     start = time.perf_counter()
-    lines = [
-        "| env | policy | successes | 95 % Wilson | contacts / 1k steps | minus camera (paired 95 %) "
-        "| only it / only camera | McNemar p |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    lines = [HEADER, "|" + "---|" * (HEADER.count("|") - 1)]
     for env_id in a.env:
-        runs = {s: evaluate(s, env_id, a.episodes, a.seed) for s in ["pi", "camera", *a.models]}
-        camera = runs["camera"][1].success
-        for spec, (doc, stats) in runs.items():
-            lo, hi = doc["success_ci95"]
-            cells = [
-                env_id,
-                policy_label(spec),
-                f"{doc['successes']}/{doc['episodes']}",
-                f"[{lo:.3f}, {hi:.3f}]",
-            ]
-            cells.append(f"{doc['joint_limit_contacts_per_1k_steps']:.3f}")
-            if spec == "camera":
-                cells += ["-", "-", "-"]
-            else:
-                d = paired_difference(stats.success, camera)
-                dl, dh = d["ci95"]
-                cells += [f"{d['difference']:+.3f} [{dl:+.3f}, {dh:+.3f}]", f"{d['a_only']} / {d['b_only']}"]
-                cells.append(f"{d['mcnemar_p']:.2g}")
-            lines.append("| " + " | ".join(cells) + " |")
+        lines += table_rows(env_id, [*BASELINES, *a.models], a.episodes, a.seed)
     command = " ".join(["python benchmarks/hand_baseline.py", *sys.argv[1:]])
     body = "\n\n".join(
         [
             f"`{command}` ({machine()}; {time.perf_counter() - start:.0f} s).",
             f"Episodes: seeds {a.seed}-{a.seed + a.episodes - 1} (held out: no training run or gain "
-            "sweep uses them). Camera: `agents.CameraPIPolicy` with its default gains.",
+            "sweep uses them). The hand baselines with their default gains.",
             "\n".join(lines),
         ]
     )

@@ -1,15 +1,14 @@
-"""The hard id's calibration: PI, the camera baselines and the privileged oracle on held-out seeds.
+"""The hard id's calibration: the hand baselines and the privileged oracle on held-out seeds.
 
-Every hand baseline of ``train.baselines.BASELINES`` runs ``youbot eval``'s episodes (episode i with
-seed ``--seed + i``, 1000-1199 by default: no training run or gain sweep uses them) of
-``--env`` (``YoubotPickAndPlaceHard-v0`` by default). The best hand baseline is the
-non-privileged policy other than PI with the most successes (``train.baselines.best_hand``); every
-other row is paired with it episode by episode (``train.stats.paired_difference``: difference
-in success with its paired-bootstrap 95 % interval, the episodes only it / only the best won,
-McNemar's exact p-value). The issue-18 targets: PI <= 50 %, the camera policy with a memory
-of the last frame <= 75 %, oracle >= 95 % (the task is solvable; what the baselines miss is
-information). ``camera_identify``, which also identifies the episode's latency, has no target:
-it is the strongest non-learning baseline a learned agent must beat.
+Every hand baseline of ``train.baselines.BASELINES`` runs ``youbot eval``'s episodes (episode i
+with seed ``--seed + i``, 1000-1199 by default: no training run or gain sweep uses them) of
+``--env`` (``YoubotPickAndPlaceHard-v0`` by default). The best hand baseline is the non-
+privileged policy other than PI with the most successes; every other row is paired with it
+episode by episode (the table of ``hand_baseline.py``). The issue-18 targets: PI <= 50 %, the
+camera policy with a memory of the last frame <= 75 %, oracle >= 95 % (the task is solvable;
+what the baselines miss is information). ``camera_identify``, which also identifies the
+episode's latency, has no target: it is the strongest non-learning baseline a learned agent
+must beat.
 
 Usage: ``python benchmarks/hard_calibration.py [--env ID] [--episodes 200] [--seed 1000]
 [--markdown]`` (``--markdown`` writes its section of docs/benchmarks.md).
@@ -21,11 +20,10 @@ import argparse
 import sys
 import time
 
+from hand_baseline import HEADER, table_rows
 from report import machine, update_section
 
-from train.baselines import BASELINES, best_hand
-from train.evaluate import evaluate
-from train.stats import paired_difference
+from train.baselines import BASELINES
 
 HARD = "YoubotPickAndPlaceHard-v0"
 TARGETS = {"pi": (None, 0.50), "camera_memory": (None, 0.75), "oracle": (0.95, None)}
@@ -48,28 +46,13 @@ def main() -> None:
     p.add_argument("--markdown", action="store_true", help="write the section of docs/benchmarks.md")
     a = p.parse_args()
     start = time.perf_counter()
-    runs = {name: evaluate(name, a.env, a.episodes, a.seed) for name in BASELINES}
-    best = best_hand({n: {a.env: doc} for n, (doc, _) in runs.items() if n != "pi"}, a.env)
-    lines = [
-        "| policy | successes | % | 95 % Wilson | minus best (paired 95 %) | only it / only best "
-        "| McNemar p | target |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for name, (doc, stats) in runs.items():
-        lo, hi = doc["success_ci95"]
-        rate = doc["successes"] / doc["episodes"]
-        label = BASELINES[name] + (" (best)" if name == best else "")
-        cells = [label, f"{doc['successes']}/{doc['episodes']}", f"{100 * rate:.1f}", f"[{lo:.3f}, {hi:.3f}]"]
-        if name == best:
-            cells += ["-", "-", "-"]
-        else:
-            d = paired_difference(stats.success, runs[best][1].success)
-            dl, dh = d["ci95"]
-            cells += [f"{d['difference']:+.3f} [{dl:+.3f}, {dh:+.3f}]", f"{d['a_only']} / {d['b_only']}"]
-            cells.append(f"{d['mcnemar_p']:.2g}")
-        target = TARGETS.get(name)
-        cells.append("-" if target is None else f"{_text(target)}: {meets(rate, target)}")
-        lines.append("| " + " | ".join(cells) + " |")
+
+    def target(name: str, rate: float) -> str:
+        t = TARGETS.get(name)
+        return "-" if t is None else f"{_text(t)}: {meets(rate, t)}"
+
+    lines = [HEADER + " target |", "|" + "---|" * HEADER.count("|")]
+    lines += table_rows(a.env, list(BASELINES), a.episodes, a.seed, target)
     command = " ".join(["python benchmarks/hard_calibration.py", *sys.argv[1:]])
     body = "\n\n".join(
         [

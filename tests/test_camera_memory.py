@@ -35,13 +35,16 @@ MEMORY_AT_ONCE = functools.partial(
 def test_equals_the_camera_policy_while_every_frame_arrives(other: Any, atol: float) -> None:
     # The perturbed id's camera is the truth, every frame: memory (latency 0) adds nothing, bit for
     # bit; the oracle's camera_truth is the same frames computed apart (equal to rounding).
-    envs = make_lanes(PERTURBED, {"max_episode_steps": 80, "obs_dtype": "float64"}, 3)
+    envs = make_lanes(PERTURBED, {"obs_dtype": "float64"}, 3)
     camera, policy = CameraPIPolicy(envs), other(envs)
     obs, _ = envs.reset(seed=1000)
-    for _ in range(200):  # over resets (80-step episodes)
+    ends = 0
+    for _ in range(3000):  # whole episodes (grasp, carry, place) and their resets
         want = camera.predict(obs)[0]
         np.testing.assert_allclose(policy.predict(obs)[0], want, rtol=0.0, atol=atol)
-        obs = envs.step(want)[0]
+        obs, _, terminated, truncated, _ = envs.step(want)
+        ends += int(np.sum(terminated | truncated))
+    assert ends >= 3
     envs.close()
 
 

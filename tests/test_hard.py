@@ -45,7 +45,17 @@ def _pi_rollout(engine: Engine, steps: int) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def test_hard_config_is_the_perturbed_one_plus_the_difficulties() -> None:
-    assert gym.spec(HARD_ID).kwargs == HARD.overrides()
+    hard = gym.spec(HARD_ID).kwargs  # the documented magnitudes (sim.perturb's table)
+    difficulties = {k: v for k, v in hard.items() if k not in PERTURBED.overrides()}
+    assert difficulties == {
+        "slip_gain": 0.1,
+        "grasp_friction": 0.1,
+        "camera_half_angle": pytest.approx(np.radians(35.0), abs=1e-15),
+        "camera_range": (0.1, 1.0),
+        "camera_occlusion": True,
+        "camera_latency": 25,
+        "camera_dropout": 0.5,
+    }
     assert perturb.HARD.camera and not perturb.PERTURBED.camera and not perturb.NOMINAL.camera
     perturbed = PERTURBED.overrides()
     assert {k: HARD.overrides()[k] for k in perturbed} == perturbed

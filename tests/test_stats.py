@@ -29,6 +29,11 @@ def test_bootstrap_interval_holds_the_mean_and_is_reproducible() -> None:
     # Stratified: each task keeps its own runs, so two constant tasks give a mean of exactly 0.5.
     two_tasks = np.array([[0.0, 1.0]] * 6)
     assert stratified_bootstrap_ci(two_tasks, np.mean, reps=500) == (0.5, 0.5)
+    # ... and resamples each task's runs on their own, not whole runs: every run below scores 0.5
+    # on average (resampling runs would give exactly 0.5), while each task's runs vary.
+    crossed = np.array([[0.0, 1.0], [1.0, 0.0]] * 6)
+    lo, hi = stratified_bootstrap_ci(crossed, np.mean, reps=2000)
+    assert lo < 0.45 and hi > 0.55
     with pytest.raises(ValueError, match="confidence must be a finite number in"):
         stratified_bootstrap_ci(x, confidence=1.5)
     with pytest.raises(ValueError, match="scores must be"):
