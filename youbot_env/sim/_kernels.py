@@ -73,6 +73,7 @@ from youbot_env.core._kernels import (
 )
 from youbot_env.core.trajectory import SEGMENT_GRIPPER
 from youbot_env.sim.observation import OBS_DIM, OBS_INDEX
+from youbot_env.sim.perturb import DROP_COMPONENT, N_NOISE
 
 _jit = njit(**K.JIT_OPTIONS)
 
@@ -106,7 +107,6 @@ SETTINGS = np.dtype(
         ("cam_cos", _F8),  # cos of the view cone's half-angle
         ("cam_range", _F8, 2),  # min, max distance seen, m
         ("occlusion", _F8),  # 1: the grasped cube is hidden
-        ("speed_slip", _F8),  # 1: the wheel slip grows with speed
         ("grasp_slip", _F8),  # 1: the grasp slips
         ("grasp_alpha", _F8),  # 1 - exp(-dt / perturb.GRASP_FILTER) of the velocity filter
     ]
@@ -189,8 +189,6 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 _TO_UNIT = 2.0**-53
-N_NOISE = 12  # perturb.N_NOISE: 9 speed factors, then 3 chassis twist components
-DROP_COMPONENT = 32  # perturb.DROP_COMPONENT: the frame-drop uniform's hash component
 _ULP_STEPS = 8  # agents.feedforward_pi: most one-ulp corrections of the recovered integral
 
 
@@ -563,9 +561,7 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
     else:  # the floor sees slipped, noisy wheels; the odometry integrates the encoders
         noisy = noisy and cfg[CFG.chassis_noise] > 0.0
         for c in range(4):  # slip grows with speed: s_i + k |u_i| / u_max (k = 0 without it)
-            eff[c] = (
-                slip[c] + fs[FS.slip_gain] * abs(u[c]) / limit[c] if cfg[CFG.speed_slip] > 0.0 else slip[c]
-            )
+            eff[c] = slip[c] + fs[FS.slip_gain] * abs(u[c]) / limit[c]
         ground_lane(u, eff, dt, cfg[CFG.chassis_noise], normals, noisy, H0, cfg[CFG.inv_lw], inc)
         odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):

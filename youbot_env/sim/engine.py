@@ -418,7 +418,6 @@ def _pack_config(cfg: EngineConfig) -> Array:
         cam_cos=np.cos(p.camera_half_angle),
         cam_range=p.camera_range,
         occlusion=float(p.camera_occlusion),
-        speed_slip=float(p.slip_gain > 0.0),
         grasp_slip=float(p.grasp_friction > 0.0),
         grasp_alpha=-np.expm1(-DT / perturb.GRASP_FILTER),
     )
