@@ -63,8 +63,11 @@ MEMORY_LATENCY: int = 16
 """The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id (module docstring)."""
 IDENTIFY_CANDIDATES: tuple[int, ...] = tuple(range(26))
 """The latencies ``CameraIdentifyPIPolicy`` chooses from, steps (the hard id's are U{0..25})."""
-IDENTIFY_SMOOTHING: float = 0.1
-"""Weight of a new frame's displacement in ``CameraIdentifyPIPolicy``'s mean."""
+IDENTIFY_SMOOTHING: float = 0.05
+"""Weight of a new frame's displacement in ``CameraIdentifyPIPolicy``'s mean, chosen on the hard id's
+training seeds 0-199 by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
+--identify --gains-w 4 --gains-v 4 --latency 16 --smoothing 0.05 0.1 0.2 --markdown`` (192, 192
+and 191 of 200 placed: the latency is identified whatever the smoothing; a tie goes to the smaller)."""
 IDENTIFY_MIN_FRAMES: int = 4
 """Floor frames of the cube before ``CameraIdentifyPIPolicy`` uses the latency it identified."""
 IX = OBS_INDEX

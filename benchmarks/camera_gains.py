@@ -10,7 +10,9 @@ to the smaller mean grasp error (the seen cube's distance from the grasp point w
 closed: what the correction is for), then to the smaller gains and latency. The chosen setting
 then runs on the same seeds of the nominal id. They are written once, by hand, as
 ``agents.camera_pi.DEFAULT_GAINS`` (perturbed id) and ``agents.camera_memory.MEMORY_GAINS`` /
-``MEMORY_LATENCY`` (``--memory`` on the hard id).
+``MEMORY_LATENCY`` (``--memory`` on the hard id); ``--identify`` grids
+``agents.CameraIdentifyPIPolicy`` (gains x latency before identification x ``--smoothing``),
+whose defaults are ``agents.camera_memory.IDENTIFY_*``.
 
 Usage: ``python benchmarks/camera_gains.py [--env ID] [--memory] [--seed 0] [--episodes 200]
 [--gains-w 0 1 ...] [--gains-v 0 1 ...] [--latency 0 5 ...] [--markdown]`` (``--markdown``
@@ -27,7 +29,7 @@ from typing import Any
 
 from report import machine, update_section
 
-from agents import CameraMemoryPIPolicy, CameraPIPolicy
+from agents import CameraIdentifyPIPolicy, CameraMemoryPIPolicy, CameraPIPolicy
 from train.envs import make_lanes
 from train.evaluate import run_lanes
 from train.stats import summarize
@@ -37,22 +39,26 @@ HELD_OUT: int = 1000
 PERTURBED, NOMINAL = "YoubotPickAndPlacePerturbed-v0", "YoubotPickAndPlace-v0"
 TITLE = "Camera baseline gains (training seeds)"
 Setting = tuple[float, ...]
-"""(gain_w, gain_v), or (gain_w, gain_v, latency) of the memory policy."""
+"""(gain_w, gain_v), (gain_w, gain_v, latency) of the memory policy, or (..., smoothing) of identify."""
 
 
-def title(env_id: str, memory: bool) -> str:
+def title(env_id: str, memory: bool, identify: bool = False) -> str:
     """The docs/benchmarks.md section of a grid: ``TITLE`` for the camera policy on the perturbed id."""
     if env_id == PERTURBED and not memory:
         return TITLE
-    return f"{'Camera memory' if memory else 'Camera'} baseline gains on {env_id} (training seeds)"
+    kind = "Camera identify" if identify else "Camera memory" if memory else "Camera"
+    return f"{kind} baseline gains on {env_id} (training seeds)"
 
 
 def score(env_id: str, setting: Setting, episodes: int, seed: int) -> dict[str, Any]:
     """The ``summarize`` document of the camera policy (memory: a 3-entry setting) from ``seed`` on."""
     envs = make_lanes(env_id, {}, episodes)
     try:
-        if len(setting) == 3:
-            policy: Any = CameraMemoryPIPolicy(envs, setting[0], setting[1], int(setting[2]))
+        if len(setting) == 4:
+            gw, gv, lat, smooth = setting
+            policy: Any = CameraIdentifyPIPolicy(envs, gw, gv, int(lat), smoothing=smooth)
+        elif len(setting) == 3:
+            policy = CameraMemoryPIPolicy(envs, setting[0], setting[1], int(setting[2]))
         else:
             policy = CameraPIPolicy(envs, *setting)
         stats = run_lanes(envs, policy, seed)
@@ -74,11 +80,11 @@ def choose(rows: list[tuple[Setting, dict[str, Any]]]) -> Setting:
 
 def table(rows: list[tuple[Setting, dict[str, Any]]], chosen: Setting) -> str:
     """A Markdown table of the grid, the chosen row marked."""
-    memory = len(chosen) == 3
+    extra = ["latency (steps) | ", "smoothing | "][: len(chosen) - 2]
     lines = [
-        "| gain_w (1/s) | gain_v (1/s) | " + ("latency (steps) | " if memory else "") + "successes "
+        "| gain_w (1/s) | gain_v (1/s) | " + "".join(extra) + "successes "
         "| 95 % Wilson | mean grasp error (mm) | contacts / 1k steps | mean length |",
-        "|---|---|---|---|---|---|---|" + ("---|" if memory else ""),
+        "|---|---|---|---|---|---|---|" + "---|" * len(extra),
     ]
     for s, d in rows:
         lo, hi = d["success_ci95"]
@@ -106,7 +112,9 @@ def main() -> None:
     )
     p.add_argument("--env", default=PERTURBED, help=f"env id (default {PERTURBED})")
     p.add_argument("--memory", action="store_true", help="grid CameraMemoryPIPolicy (gains x --latency)")
+    p.add_argument("--identify", action="store_true", help="grid CameraIdentifyPIPolicy (x --smoothing)")
     p.add_argument("--latency", type=int, nargs="+", default=[0], help="latency compensations, steps")
+    p.add_argument("--smoothing", type=float, nargs="+", default=[0.1], help="identify's smoothing")
     p.add_argument("--markdown", action="store_true", help="write the section of docs/benchmarks.md")
     a = p.parse_args()
     if a.seed < 0 or a.episodes < 1 or a.seed + a.episodes > HELD_OUT:
@@ -114,13 +122,18 @@ def main() -> None:
     if min(a.latency) < 0:
         sys.exit(f"--latency must be integers >= 0, got {a.latency}")
     start = time.perf_counter()
-    grid = itertools.product(a.gains_w, a.gains_v, *([a.latency] if a.memory else []))
+    a.memory = a.memory or a.identify
+    grid = itertools.product(
+        a.gains_w, a.gains_v, *([a.latency] if a.memory else []), *([a.smoothing] if a.identify else [])
+    )
     rows = [(g, score(a.env, g, a.episodes, a.seed)) for g in grid]
     chosen = choose(rows)
     nominal = score(NOMINAL, chosen, a.episodes, a.seed)
     seeds = f"seeds {a.seed}-{a.seed + a.episodes - 1}"
     command = " ".join(["python benchmarks/camera_gains.py", *sys.argv[1:]])
-    name = "CameraMemoryPIPolicy" if a.memory else "CameraPIPolicy"
+    name = (
+        "CameraIdentifyPIPolicy" if a.identify else "CameraMemoryPIPolicy" if a.memory else "CameraPIPolicy"
+    )
     body = "\n\n".join(
         [
             f"`{command}` ({machine()}; {time.perf_counter() - start:.0f} s).",
@@ -134,7 +147,7 @@ def main() -> None:
     )
     print(body)
     if a.markdown:
-        print(f"wrote {update_section(title(a.env, a.memory), body)}")
+        print(f"wrote {update_section(title(a.env, a.memory, a.identify), body)}")
 
 
 if __name__ == "__main__":
