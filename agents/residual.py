@@ -198,10 +198,17 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
-def observation_features(obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array) -> NDArray[np.float32]:
-    """(n, D + d + 12) float32 agent observations: obs, a_PI, task error and its gap to X_err, scaled."""
+def observation_features(
+    obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array, task_features: bool = True
+) -> NDArray[np.float32]:
+    """(n, D + d + 12) float32 agent observations: obs, a_PI, task error and its gap to X_err, scaled.
+
+    Without ``task_features`` (the ablation): (n, D + d), obs and a_PI only.
+    """
     o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
     a = np.atleast_2d(np.asarray(pi_action, dtype=np.float64))
+    if not task_features:
+        return np.concatenate([o, a], axis=1).astype(np.float32)
     gap = task_err - x_err(o)
     return np.concatenate([o, a, task_err / TASK_ERROR_SCALE, gap / TASK_ERROR_SCALE], axis=1).astype(
         np.float32
@@ -218,8 +225,12 @@ def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: fl
     return reward - tracking_term - weight * error_norm(task_err)
 
 
-def agent_space(base: spaces.Space[Any], d: int, d_agent: int) -> tuple[spaces.Box, spaces.Box]:
+def agent_space(
+    base: spaces.Space[Any], d: int, d_agent: int, task_features: bool = True
+) -> tuple[spaces.Box, spaces.Box]:
     """(observation space, action space) of the agent: env obs + d PI entries + features; d_agent actions.
+
+    Without ``task_features`` the observation has no task-error entries (``observation_features``).
 
     Raises:
         TypeError: non-int ``d`` or ``d_agent``.
@@ -232,10 +243,10 @@ def agent_space(base: spaces.Space[Any], d: int, d_agent: int) -> tuple[spaces.B
         raise ValueError(
             f"the residual agent needs a flat Box observation of shape ({OBS_DIM},), got a {kind}"
         )
-    inf = np.full(N_FEATURES, np.inf)
+    inf = np.full(N_FEATURES if task_features else 0, np.inf)
     low = np.concatenate([base.low, -np.ones(d), -inf]).astype(np.float32)
     high = np.concatenate([base.high, np.ones(d), inf]).astype(np.float32)
-    obs_space = spaces.Box(low, high, (OBS_DIM + d + N_FEATURES,), np.float32)
+    obs_space = spaces.Box(low, high, low.shape, np.float32)
     return obs_space, spaces.Box(-1.0, 1.0, (d_agent,), np.float32)
 
 
@@ -363,6 +374,8 @@ class ResidualPI(
         reward: ``"task"`` (tracking term against the re-anchored reference) or ``"env"``.
         task_weight: weight of the task tracking term, per rad + m and step, >= 0; None: the
             env's ``reward_weights.tracking``.
+        task_features: give the agent the task-error features (False: the ablation without
+            them; the reward still uses the task error).
 
     Attributes:
         pi: the ``FeedforwardPIPolicy`` of the env.
@@ -383,10 +396,16 @@ class ResidualPI(
         space: ResidualSpace = "speeds",
         reward: ResidualReward = "task",
         task_weight: float | None = None,
+        task_features: bool = True,
     ) -> None:
         checks.instance(env, "env", gym.Env)
         gym.utils.RecordConstructorArgs.__init__(
-            self, residual_scale=residual_scale, space=space, reward=reward, task_weight=task_weight
+            self,
+            residual_scale=residual_scale,
+            space=space,
+            reward=reward,
+            task_weight=task_weight,
+            task_features=task_features,
         )
         gym.Wrapper.__init__(self, env)
         mode = getattr(env.unwrapped, "control_mode", None)
@@ -398,7 +417,10 @@ class ResidualPI(
         self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale)
         d_agent = 6 if space == "twist" else int(np.prod(env.action_space.shape))
         d = self.mixer.pi_dim
-        self.observation_space, self.action_space = agent_space(env.observation_space, d, d_agent)
+        self.task_features = checks.boolean(task_features, "task_features")
+        self.observation_space, self.action_space = agent_space(
+            env.observation_space, d, d_agent, self.task_features
+        )
         self.pi_action = np.zeros(d)
         self.task_error = np.zeros(6)
         self._frames = (np.eye(4)[None], np.eye(4)[None])
@@ -410,7 +432,7 @@ class ResidualPI(
         self.pi_action = self.mixer.observe(obs[None])[0]
         err = task_error(obs[None], *self._frames, check=False)
         self.task_error = err[0]
-        return observation_features(obs[None], self.pi_action[None], err)[0]
+        return observation_features(obs[None], self.pi_action[None], err, self.task_features)[0]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -451,6 +473,7 @@ def make_residual_env(
     space: ResidualSpace | None = None,
     reward: ResidualReward = "task",
     task_weight: float | None = None,
+    task_features: bool = True,
     **kwargs: Any,
 ) -> ResidualPI:
     """``ResidualPI(gym.make(env_id, **kwargs))``.
@@ -461,6 +484,7 @@ def make_residual_env(
         space: the residual's space; None: the env's ``control_mode`` (``kwargs`` may set it).
         reward: see ``ResidualPI``.
         task_weight: see ``ResidualPI``.
+        task_features: see ``ResidualPI``.
         **kwargs: ``gym.make`` keyword arguments (env arguments, ``render_mode``...).
 
     Returns:
@@ -468,7 +492,7 @@ def make_residual_env(
     """
     env = gym.make(env_id, **kwargs)
     mode = space if space is not None else getattr(env.unwrapped, "control_mode", "speeds")
-    return ResidualPI(env, residual_scale=residual_scale, space=mode, reward=reward, task_weight=task_weight)
+    return ResidualPI(env, residual_scale, mode, reward, task_weight, task_features)
 
 
 __all__ = [

@@ -57,7 +57,7 @@ Array = NDArray[np.float64]
 
 
 def lane_features(
-    obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer
+    obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer, task_features: bool = True
 ) -> tuple[NDArray[np.float32], Array, Array]:
     """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, PI command, task error (N, 6)).
 
@@ -65,10 +65,11 @@ def lane_features(
         obs: (N, D) env observations.
         frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
         mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
+        task_features: as ``observation_features`` (False: (N, D + pi_dim) features).
     """
     a = mixer.observe(obs)
     err = task_error(obs, *frames, check=False)
-    return observation_features(obs, a, err), a, err
+    return observation_features(obs, a, err, task_features), a, err
 
 
 class ResidualVecEnv(VecEnvWrapper):
@@ -81,6 +82,7 @@ class ResidualVecEnv(VecEnvWrapper):
         space: ``"speeds"`` or ``"twist"``; None: the env's ``control_mode``.
         reward: ``"task"`` or ``"env"`` (see ``agents.ResidualPI``).
         task_weight: see ``agents.ResidualPI``.
+        task_features: see ``agents.ResidualPI``.
         **kwargs: env arguments overriding the id's (``control_mode``, ``max_episode_steps``...).
 
     Raises:
@@ -96,6 +98,7 @@ class ResidualVecEnv(VecEnvWrapper):
         space: ResidualSpace | None = None,
         reward: ResidualReward = "task",
         task_weight: float | None = None,
+        task_features: bool = True,
         **kwargs: Any,
     ) -> None:
         checks.integer(num_envs, "num_envs", low=1)
@@ -112,7 +115,8 @@ class ResidualVecEnv(VecEnvWrapper):
         self.term_mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale)
         d_agent = 6 if space == "twist" else int(np.prod(base.action_space.shape))
         d = self.mixer.pi_dim
-        obs_space, act_space = agent_space(base.observation_space, d, d_agent)
+        self.task_features = checks.boolean(task_features, "task_features")
+        obs_space, act_space = agent_space(base.observation_space, d, d_agent, self.task_features)
         super().__init__(base, observation_space=obs_space, action_space=act_space)
         self.engine = engine
         self.pi_action = np.zeros((num_envs, d))
@@ -124,7 +128,7 @@ class ResidualVecEnv(VecEnvWrapper):
         obs = self.venv.reset()
         self.reset_infos = self.venv.reset_infos
         self._frames = believed_frames(self.engine)
-        out, self.pi_action, _ = lane_features(obs, self._frames, self.mixer)
+        out, self.pi_action, _ = lane_features(obs, self._frames, self.mixer, self.task_features)
         return out
 
     def step_async(self, actions: NDArray[Any]) -> None:
@@ -149,11 +153,12 @@ class ResidualVecEnv(VecEnvWrapper):
             T_sc, T_sg = old[0].copy(), old[1].copy()
             T_sc[done_lanes], T_sg[done_lanes] = believed_frames(self.engine, done_lanes)
             self._frames = (T_sc, T_sg)
-        out, self.pi_action, err = lane_features(obs, self._frames, self.mixer)
+        out, self.pi_action, err = lane_features(obs, self._frames, self.mixer, self.task_features)
         done_idx = np.flatnonzero(dones)
         if done_idx.size:
             term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
-            t_out, _, t_err = lane_features(term, (old[0][done_idx], old[1][done_idx]), self.term_mixer)
+            frames = (old[0][done_idx], old[1][done_idx])
+            t_out, _, t_err = lane_features(term, frames, self.term_mixer, self.task_features)
             err = err.copy()
             err[done_idx] = t_err  # the reward of a finished step is about its own last state
             for k, i in enumerate(done_idx):
@@ -182,6 +187,7 @@ class ResidualAgent:
         residual_scale: the model's residual scale, > 0.
         space: the model's residual space, ``"speeds"`` or ``"twist"``; None: the engine's
             ``control_mode``.
+        task_features: whether the model sees the task-error features (``agents.ResidualPI``).
 
     Raises:
         TypeError: a model without ``predict``, an engine that is not an ``Engine``; as
@@ -195,6 +201,7 @@ class ResidualAgent:
         engine: Any,
         residual_scale: float = DEFAULT_RESIDUAL_SCALE,
         space: ResidualSpace | None = None,
+        task_features: bool = True,
     ) -> None:
         if not callable(getattr(model, "predict", None)):
             raise TypeError(
@@ -204,6 +211,7 @@ class ResidualAgent:
         space = engine.control_mode if space is None else space
         scale = check_residual_args(residual_scale, space, engine.control_mode, "task")
         self.model, self.engine = model, engine
+        self.task_features = checks.boolean(task_features, "task_features")
         self.mixer = Mixer(FeedforwardPIPolicy(engine), scale, space, engine.config.twist_scale)
         n = engine.n
         self._frames = (np.tile(np.eye(4), (n, 1, 1)), np.tile(np.eye(4), (n, 1, 1)))
@@ -246,7 +254,7 @@ class ResidualAgent:
         if lanes.size:
             self._frames[0][lanes], self._frames[1][lanes] = believed_frames(self.engine, lanes)
             self._planned[lanes] = True
-        agent_obs, pi_command, _ = lane_features(obs, self._frames, self.mixer)
+        agent_obs, pi_command, _ = lane_features(obs, self._frames, self.mixer, self.task_features)
         residual, _ = self.model.predict(agent_obs, deterministic=deterministic)
         a = np.asarray(residual, dtype=np.float64).reshape(n, -1)
         return self.mixer.env_action(pi_command, a), state

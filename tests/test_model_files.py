@@ -123,6 +123,7 @@ def test_trust_pickle_loads_a_foreign_zip_and_its_help_says_it_runs_code(tmp_pat
     zip_path = str(craft(tmp_path / "m", marker, sidecar=False))
     meta = check_policy(zip_path, trust_pickle=True)
     assert (meta["algo"], meta["space"], meta["residual_scale"]) == ("ppo", "twist", 0.2)
+    assert meta["task_features"] is True  # its observation is 86 + 6 + 12 wide
     assert not marker.exists()  # checking reads the plain JSON only
     load_predictor(zip_path, trust_pickle=True)
     assert marker.exists()

@@ -91,6 +91,11 @@ def test_observation_and_action_spaces() -> None:
     twist = make_residual_env("YoubotPickAndPlace-v0", control_mode="twist")
     assert twist.observation_space.shape == (86 + 6 + N_FEATURES,)
     assert twist.action_space.shape == (6,)
+    # The ablation: the same observation without its last 12 entries, the task-error features.
+    bare = make_residual_env("YoubotPickAndPlace-v0", residual_scale=0.1, task_features=False)
+    bare_obs, _ = bare.reset(seed=0)
+    assert bare.observation_space.shape == (86 + 9,)
+    np.testing.assert_array_equal(bare_obs, obs[: 86 + 9])
 
 
 def test_task_error_is_x_err_on_the_nominal_env_until_the_grasp() -> None:
@@ -177,7 +182,9 @@ def test_camera_correction_oracle_beats_pi_on_the_perturbed_env() -> None:
 
 
 @pytest.mark.parametrize(
-    "kw", [{"control_mode": "twist"}, {"space": "twist"}], ids=["twist-env", "twist-on-speeds"]
+    "kw",
+    [{"control_mode": "twist"}, {"space": "twist"}, {"space": "twist", "task_features": False}],
+    ids=["twist-env", "twist-on-speeds", "without-task-features"],
 )
 def test_vector_residual_lanes_equal_single_residual_envs(kw: dict) -> None:
     n, seed = 3, 40
@@ -215,6 +222,8 @@ def test_bad_wrapper_arguments() -> None:
         make_residual_env("YoubotPickAndPlace-v0", task_weight=-1.0)
     with pytest.raises(ValueError, match="flat Box"):
         make_residual_env("YoubotPickAndPlaceGoal-v0")
+    with pytest.raises(TypeError, match="task_features must be a bool, got 1"):
+        make_residual_env("YoubotPickAndPlace-v0", task_features=1)
 
 
 # --- the CLI --------------------------------------------------------------------------------
@@ -313,6 +322,29 @@ def test_train_then_eval_smoke(tmp_path: Path, algo: str) -> None:
     # youbot eval's loader (the policy alone, no optimizers) predicts the same actions too
     predictor, _ = load_predictor(str(out / "model.zip"))
     np.testing.assert_array_equal(predictor.predict(obs, deterministic=True)[0], expected)
+
+
+@pytest.mark.slow
+def test_the_ablation_without_task_features_trains_and_evaluates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    config = tmp_path / "bare.yml"
+    config.write_text(TINY["ppo"] + "residual_task_features: false\n")
+    argv = ["train", "--env", PERTURBED, "--seed", "0", "--out", str(out), "--timesteps", "256"]
+    argv += ["--config", str(config), "--n-envs", "1", "--max-episode-steps", "100", "--no-progress-bar"]
+    assert main(argv) == 0
+    assert json.loads((out / "model.json").read_text())["task_features"] is False
+    predictor, _ = load_predictor(str(out / "model.zip"))
+    assert predictor.observation_space.shape == (86 + 6,)  # no task-error entries
+    js = tmp_path / "eval.json"
+    argv = ["eval", "--policy", str(out / "model.zip"), "--env", PERTURBED, "--episodes", "2"]
+    assert main([*argv, "--seed", "3", "--json", str(js), "--max-episode-steps", "100"]) == 0
+    _check_eval_json(js, 2)
+    bad = tmp_path / "bad.yml"
+    bad.write_text("residual_task_features: 'no'\n")
+    assert main(["train", "--env", PERTURBED, "--out", str(tmp_path / "b"), "--config", str(bad)]) == 2
+    assert "youbot: error: residual_task_features must be a bool, got 'no'" in capsys.readouterr().err
 
 
 @pytest.mark.slow

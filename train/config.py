@@ -49,6 +49,7 @@ EXTRA_KEYS: frozenset[str] = frozenset(
         "task_weight",
         "actor_warmup",
         "residual_space",
+        "residual_task_features",
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments (see ``train/sac.yml``)."""
@@ -149,6 +150,8 @@ def check_extras(hp: Mapping[str, Any]) -> None:
         checks.number(hp["action_noise_sigma"], "action_noise_sigma", low=0.0)
     if hp.get("task_weight") is not None:
         checks.number(hp["task_weight"], "task_weight", low=0.0)
+    if "residual_task_features" in hp:
+        checks.boolean(hp["residual_task_features"], "residual_task_features")
     if "actor_warmup" in hp:
         checks.integer(hp["actor_warmup"], "actor_warmup", low=0)
     if not isinstance(hp.get("env_kwargs") or {}, dict):

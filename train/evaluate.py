@@ -29,6 +29,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from youbot_env.core import validate as checks
+
 from .config import ALGOS, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
 from .model_files import residual_of
@@ -182,8 +184,8 @@ def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
         return model(engine)
     from agents.residual_vec import ResidualAgent
 
-    residual = residual_of(meta or {})
-    return ResidualAgent(model, engine, residual["residual_scale"], residual["space"])
+    r = residual_of(meta or {})
+    return ResidualAgent(model, engine, r["residual_scale"], r["space"], r["task_features"])
 
 
 def run_batched(
@@ -359,6 +361,7 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where} must give residual_scale (a number) and space: {what}") from None
     try:  # the space's own check: the env's control mode is checked when the env is built
         check_residual_args(r["residual_scale"], r["space"], r["space"], r["reward"])
+        checks.boolean(r["task_features"], "task_features")
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
 

@@ -72,6 +72,7 @@ def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
         "space": str(meta["space"]),
         "reward": str(meta.get("reward", "env")),
         "task_weight": meta.get("task_weight"),
+        "task_features": meta.get("task_features", True),
     }
 
 
@@ -283,13 +284,15 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
     """A sidecar for a zip without ``model.json`` (``trust_pickle`` only): the algo its data names.
 
     The algo comes from ``data["policy_class"]["__module__"]`` (plain JSON); the residual space
-    from the action space's shape (6: the twist, else the wheel and arm speeds); scale, reward and
-    env kwargs are ``ResidualPI``'s and the env's defaults.
+    from the action space's shape (6: the twist, else the wheel and arm speeds), the task-error
+    features from the observation's width; scale, reward and env kwargs are ``ResidualPI``'s and
+    the env's defaults.
 
     Raises:
         ValueError: the data names no policy class of ``SB3_POLICIES``.
     """
     from agents.residual import DEFAULT_RESIDUAL_SCALE
+    from youbot_env.sim.observation import OBS_DIM
 
     doc = zip_settings(path)
     module = _mapping(doc, "policy_class").get("__module__")
@@ -299,6 +302,7 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
             f"{path}: its data names no SB3 policy of {sorted(SB3_POLICIES)}, got {_short(module)}"
         )
     space = "twist" if _mapping(doc, "action_space").get("_shape") == [6] else "speeds"
+    width = (_mapping(doc, "observation_space").get("_shape") or [0])[0]
     return {
         "algo": algo,
         "wrapper": "ResidualPI",
@@ -307,6 +311,7 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
         "space": space,
         "reward": "task",
         "task_weight": None,
+        "task_features": width != OBS_DIM + (6 if space == "twist" else 9),
     }
 
 

@@ -129,6 +129,7 @@ def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any
         "space": str(space),
         "reward": str(hp.get("residual_reward", "task")),
         "task_weight": hp.get("task_weight"),
+        "task_features": hp.get("residual_task_features", True),
     }
 
 

@@ -392,6 +392,17 @@ def instance(x: Any, name: str, kind: type | tuple[type, ...]) -> Any:
     return x
 
 
+def boolean(x: Any, name: str) -> bool:
+    """``x`` as a bool after checking that it is one (Python's or NumPy's).
+
+    Raises:
+        TypeError: anything else (0 and 1 included).
+    """
+    if not isinstance(x, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool, got {x!r}")
+    return bool(x)
+
+
 def flags(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.bool_]:
     """``x`` as a bool array of shape (..., *last_dims) (bools, or 0/1 integers).
 

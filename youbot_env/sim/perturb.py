@@ -170,9 +170,7 @@ class Perturbation:
                 f"got {self.camera_range!r}"
             )
         put(self, "camera_range", (lo, hi))
-        if not isinstance(self.camera_occlusion, (bool, np.bool_)):
-            raise TypeError(f"camera_occlusion must be a bool, got {self.camera_occlusion!r}")
-        put(self, "camera_occlusion", bool(self.camera_occlusion))
+        put(self, "camera_occlusion", checks.boolean(self.camera_occlusion, "camera_occlusion"))
         latency = checks.integer(self.camera_latency, "camera_latency", low=0, high=CAMERA_LATENCY_CAP)
         put(self, "camera_latency", latency)
         put(self, "camera_dropout", checks.number(self.camera_dropout, "camera_dropout", low=0.0, high=1.0))
