@@ -107,14 +107,17 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
         self._held_cube = np.tile(T_EC_GRASP, (self.n, 1, 1))
         self._held = np.zeros(self.n, dtype=bool)
 
-    def seen(self, obs: NDArray[Any], T_sc: Array, T_sg: Array) -> Array:
+    def seen(
+        self, obs: NDArray[Any], T_sc: Array, T_sg: Array, start: NDArray[np.bool_] | None = None
+    ) -> Array:
         """(n, D) float64 observations with each missing frame replaced by its carried estimate.
 
         Updates the memory (call once per step). Args as ``CameraPIPolicy.seen``.
         """
         o = np.array(obs, dtype=np.float64)
         X = frame_of(o, "X")
-        start = np.concatenate([np.asarray(e.steps) for e in self.engines]) == 0
+        if start is None:
+            start = np.concatenate([np.asarray(e.steps) for e in self.engines]) == 0
         held = o[:, IX["gripper"]][:, 0] > 0.5
         h = self._history
         h[:, :-1] = h[:, 1:]
@@ -239,7 +242,9 @@ class OraclePIPolicy(CameraPIPolicy):
     Args and raises as ``CameraPIPolicy``; the engines must have ``camera_truth``.
     """
 
-    def seen(self, obs: NDArray[Any], T_sc: Array, T_sg: Array) -> Array:
+    def seen(
+        self, obs: NDArray[Any], T_sc: Array, T_sg: Array, start: NDArray[np.bool_] | None = None
+    ) -> Array:
         """(n, D) float64 observations whose 18 camera entries are the engines' true current ones."""
         o = np.array(obs, dtype=np.float64)
         o[:, CAMERA] = np.concatenate([np.asarray(e.camera_truth(), dtype=np.float64) for e in self.engines])

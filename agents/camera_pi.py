@@ -123,20 +123,60 @@ class CameraPIPolicy:
         self._believed = believed
         return self._T_sc, np.concatenate([np.asarray(e.T_sg, dtype=np.float64) for e in self.engines])
 
-    def seen(self, obs: NDArray[Any], T_sc: Array, T_sg: Array) -> Array:
+    def seen(
+        self, obs: NDArray[Any], T_sc: Array, T_sg: Array, start: NDArray[np.bool_] | None = None
+    ) -> Array:
         """(n, D) float64 observations of the correction: here the camera's frames as they arrived.
 
         ``task_error`` gives no correction for a frame that did not arrive (entries all zero);
         ``CameraMemoryPIPolicy`` fills such frames, ``OraclePIPolicy`` replaces every frame.
-        ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts and goals, {s}.
+        ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts and goals, {s};
+        ``start`` (n,) bool the lanes that begin an episode (None: those whose engine counts 0 steps).
         """
         return np.asarray(obs, dtype=np.float64)
 
     def correction(self, obs: NDArray[Any]) -> Array:
         """(n, 6) ``K (task_error - X_err)`` of the lanes' (n, D) observations, rad/s and m/s."""
-        T_sc, T_sg = self.frames()
-        o = self.seen(obs, T_sc, T_sg)
-        return self.gain * (task_error(o, T_sc, T_sg) - x_err(o))
+        return self.seen_correction(obs)[0]
+
+    def seen_correction(
+        self,
+        obs: NDArray[Any],
+        frames: tuple[Array, Array] | None = None,
+        start: NDArray[np.bool_] | None = None,
+    ) -> tuple[Array, Array]:
+        """((n, 6) the correction, rad/s and m/s, (n, D) the ``seen`` observations it is computed on).
+
+        ``frames`` and ``start`` replace ``frames()`` and the engines' episode starts (None: theirs).
+        """
+        T_sc, T_sg = self.frames() if frames is None else frames
+        o = self.seen(obs, T_sc, T_sg, start)
+        return self.gain * (task_error(o, T_sc, T_sg) - x_err(o)), o
+
+    def command(
+        self,
+        obs: NDArray[Any],
+        frames: tuple[Array, Array] | None = None,
+        start: NDArray[np.bool_] | None = None,
+    ) -> tuple[Array, Array]:
+        """((n, 6) the twist V_PI + correction of {e}, rad/s and m/s, (n, D) the ``seen`` observations).
+
+        The twist ``predict`` sends through the PI's J_e solve on a ``"speeds"`` env, bit for bit:
+        the base a residual is added to (``agents.residual.Mixer``). Updates the memory as
+        ``predict`` does (once per step); ``frames`` and ``start`` as ``seen_correction``.
+        """
+        corr, o = self.seen_correction(obs, frames, start)
+        self.mixer.observe(obs)
+        return self.mixer.twist(corr / self.mixer.twist_scale), o
+
+    def snapshot(self) -> CameraPIPolicy:
+        """A copy whose memory (every array attribute) is its own; engines, PI and mixer are shared."""
+        copy = object.__new__(type(self))
+        for k, v in vars(self).items():
+            if isinstance(v, dict):
+                v = {b: np.copy(x) for b, x in v.items()}
+            setattr(copy, k, np.copy(v) if isinstance(v, np.ndarray) else v)
+        return copy
 
     def predict(
         self,

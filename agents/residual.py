@@ -57,6 +57,14 @@ observations of ``predict`` check kinds, shapes, finiteness, ranges and names (T
 ValueError naming the argument). ``x_err``, ``observation_features``, ``error_norm`` and
 ``task_reward`` are the per-step building blocks of the wrappers and take what those checked.
 
+A residual on a hand policy (``base``, residual policy learning on the best baseline): with
+``space="twist"`` on a ``"speeds"`` env the residual twist is added to the twist of a camera hand
+policy (``RESIDUAL_BASES``; ``CameraPIPolicy.command``: the PI twist plus its correction) instead
+of the PI twist, through the same J_e solve, and ``a == 0`` is that policy's action bit for bit
+(``tests/test_residual_base.py``). The observation's command entries are then the base's twist,
+and the task error is computed on the observations the base sees (``Mixer.seen``: a memory
+policy's filled frames), so the agent sees what the base sees.
+
 ``ResidualVecEnv`` is the same wrapper for SB3's ``VecEnv`` over the native batched engine
 (``youbot_env.envs.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
 steps N lanes in one call.
@@ -269,6 +277,25 @@ def task_weight_of(config: Any, task_weight: float | None) -> float:
     return checks.number(task_weight, "task_weight", low=0.0)
 
 
+RESIDUAL_BASES: tuple[str, ...] = ("camera", "camera_memory", "camera_identify")
+"""The hand policies (``agents.HAND_POLICIES`` names) a twist residual can be added to instead of PI."""
+
+
+def make_base(base: str | None, env: Any) -> Any:
+    """The hand policy ``base`` (a ``RESIDUAL_BASES`` name) built on ``env``, or None for None (PI).
+
+    Raises:
+        TypeError: a base that is not a string.
+        ValueError: a name not in ``RESIDUAL_BASES``.
+    """
+    if base is None:
+        return None
+    checks.choice(base, "base", RESIDUAL_BASES)
+    from agents import HAND_POLICIES  # the camera policies build on this module
+
+    return HAND_POLICIES[base](env)
+
+
 def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tuple[Array, Array]:
     """((n, 4, 4) believed cube starts, (n, 4, 4) goals) of an engine's lanes (all: None), {s}."""
     idx = np.arange(engine.n) if lanes is None else np.asarray(lanes)
@@ -297,38 +324,61 @@ class Mixer:
         ValueError: a scale <= 0, an unknown space, a twist_scale that is not 6 finite values > 0.
     """
 
-    def __init__(self, pi: FeedforwardPIPolicy, scale: float, space: str, twist_scale: Array) -> None:
+    def __init__(
+        self, pi: FeedforwardPIPolicy, scale: float, space: str, twist_scale: Array, base: Any = None
+    ) -> None:
         checks.instance(pi, "pi", FeedforwardPIPolicy)
         scale = checks.number(scale, "scale", low=0.0, open_low=True)
         checks.choice(space, "space", ("speeds", "twist"))
         twist_scale = checks.array(twist_scale, "twist_scale", (6,), batch=False)
         if not (twist_scale > 0).all():
             raise ValueError(f"twist_scale entries must be > 0, got {twist_scale}")
-        self.pi, self.scale, self.space = pi, scale, space
+        self.pi, self.scale, self.space, self.base = pi, scale, space, base
         self.through_solve = space == "twist" and pi.control_mode == "speeds"
+        if base is not None and not self.through_solve:
+            raise ValueError(
+                "a residual base needs space='twist' on a control_mode='speeds' env, "
+                f"got space={space!r} on control_mode={pi.control_mode!r}"
+            )
         self.twist_scale = np.asarray(twist_scale, dtype=np.float64)
         self._obs = np.zeros((1, OBS_DIM))
         self._V = np.zeros((1, 6))
         self._dtype: type = np.float32
+        self.seen = self._obs
 
     @property
     def pi_dim(self) -> int:
         """Entries of ``observe``'s PI command: 6 (the PI twist) through the solve, else d."""
         return 6 if self.through_solve else int(self.pi.action_scale.shape[0])
 
-    def observe(self, obs: NDArray[Any]) -> Array:
-        """(n, pi_dim) the PI command of (n, D) observations, float64, normalised to [-1, 1].
+    def observe(
+        self,
+        obs: NDArray[Any],
+        frames: tuple[Array, Array] | None = None,
+        start: NDArray[np.bool_] | None = None,
+    ) -> Array:
+        """(n, pi_dim) the base command of (n, D) observations, float64, normalised to [-1, 1].
 
         The PI action; through the solve, the PI twist over ``twist_scale`` (clipped), the
-        quantity the residual is added to (the speeds follow in ``env_action``).
+        quantity the residual is added to (the speeds follow in ``env_action``), or with a
+        ``base`` its twist (``CameraPIPolicy.command``; ``frames`` and ``start`` go to it).
+        ``seen`` becomes the (n, D) observations the base acts on (``obs`` without a base).
         """
         o = np.asarray(obs)
+        self.seen = o
         self._dtype = np.float64 if o.dtype == np.float64 else np.float32
         if not self.through_solve:
             return np.asarray(self.pi.predict(o)[0], dtype=np.float64)
         self._obs = o.astype(np.float64)
-        self._V = self.pi.twist(self._obs)
+        if self.base is None:
+            self._V = self.pi.twist(self._obs)
+        else:
+            self._V, self.seen = self.base.command(o, frames, start)
         return np.clip(self._V / self.twist_scale, -1.0, 1.0)
+
+    def twist(self, action: NDArray[Any]) -> Array:
+        """(n, 6) the last observed base twist plus ``scale * action * twist_scale``, rad/s and m/s."""
+        return self._V + self.scale * np.asarray(action, dtype=np.float64) * self.twist_scale
 
     def _normalise(self, speeds: Array) -> Array:
         a = np.clip(speeds / self.pi.action_scale, -1.0, 1.0)
@@ -344,8 +394,7 @@ class Mixer:
         a = np.asarray(action, dtype=np.float64)
         if not self.through_solve:
             return np.clip(pi_command + self.scale * a, -1.0, 1.0)
-        V = self._V + self.scale * a * self.twist_scale
-        return self._normalise(self.pi.speeds_of_twist(self._obs, V))
+        return self._normalise(self.pi.speeds_of_twist(self._obs, self.twist(a)))
 
 
 class ResidualPI(
@@ -363,6 +412,9 @@ class ResidualPI(
         reward: ``"task"`` (tracking term against the re-anchored reference) or ``"env"``.
         task_weight: weight of the task tracking term, per rad + m and step, >= 0; None: the
             env's ``reward_weights.tracking``.
+        base: None (the residual corrects PI) or a ``RESIDUAL_BASES`` hand policy whose twist
+            the residual corrects (``space="twist"`` on a ``"speeds"`` env; ``Mixer``); the task
+            error is then computed on the observations the base sees (its memory's frames).
 
     Attributes:
         pi: the ``FeedforwardPIPolicy`` of the env.
@@ -383,11 +435,11 @@ class ResidualPI(
         space: ResidualSpace = "speeds",
         reward: ResidualReward = "task",
         task_weight: float | None = None,
+        base: str | None = None,
     ) -> None:
         checks.instance(env, "env", gym.Env)
-        gym.utils.RecordConstructorArgs.__init__(
-            self, residual_scale=residual_scale, space=space, reward=reward, task_weight=task_weight
-        )
+        args = {"residual_scale": residual_scale, "space": space, "reward": reward}
+        gym.utils.RecordConstructorArgs.__init__(self, **args, task_weight=task_weight, base=base)
         gym.Wrapper.__init__(self, env)
         mode = getattr(env.unwrapped, "control_mode", None)
         self.residual_scale = check_residual_args(residual_scale, space, mode, reward)
@@ -395,7 +447,7 @@ class ResidualPI(
         self.reward_mode = reward
         self.pi = FeedforwardPIPolicy(env)
         config = env.unwrapped.config  # type: ignore[attr-defined]
-        self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale)
+        self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale, make_base(base, env))
         d_agent = 6 if space == "twist" else int(np.prod(env.action_space.shape))
         d = self.mixer.pi_dim
         self.observation_space, self.action_space = agent_space(env.observation_space, d, d_agent)
@@ -408,7 +460,7 @@ class ResidualPI(
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
         self.pi_action = self.mixer.observe(obs[None])[0]
-        err = task_error(obs[None], *self._frames, check=False)
+        err = task_error(self.mixer.seen, *self._frames, check=False)
         self.task_error = err[0]
         return observation_features(obs[None], self.pi_action[None], err)[0]
 
@@ -451,6 +503,7 @@ def make_residual_env(
     space: ResidualSpace | None = None,
     reward: ResidualReward = "task",
     task_weight: float | None = None,
+    base: str | None = None,
     **kwargs: Any,
 ) -> ResidualPI:
     """``ResidualPI(gym.make(env_id, **kwargs))``.
@@ -461,6 +514,7 @@ def make_residual_env(
         space: the residual's space; None: the env's ``control_mode`` (``kwargs`` may set it).
         reward: see ``ResidualPI``.
         task_weight: see ``ResidualPI``.
+        base: see ``ResidualPI``.
         **kwargs: ``gym.make`` keyword arguments (env arguments, ``render_mode``...).
 
     Returns:
@@ -468,12 +522,15 @@ def make_residual_env(
     """
     env = gym.make(env_id, **kwargs)
     mode = space if space is not None else getattr(env.unwrapped, "control_mode", "speeds")
-    return ResidualPI(env, residual_scale=residual_scale, space=mode, reward=reward, task_weight=task_weight)
+    return ResidualPI(
+        env, residual_scale=residual_scale, space=mode, reward=reward, task_weight=task_weight, base=base
+    )
 
 
 __all__ = [
     "DEFAULT_RESIDUAL_SCALE",
     "N_FEATURES",
+    "RESIDUAL_BASES",
     "TASK_ERROR_SCALE",
     "Mixer",
     "ResidualPI",
@@ -483,6 +540,7 @@ __all__ = [
     "believed_frames",
     "frame_arrived",
     "frame_of",
+    "make_base",
     "make_residual_env",
     "observation_features",
     "task_error",

@@ -47,6 +47,7 @@ from .residual import (
     agent_space,
     believed_frames,
     check_residual_args,
+    make_base,
     observation_features,
     task_error,
     task_reward,
@@ -57,17 +58,21 @@ Array = NDArray[np.float64]
 
 
 def lane_features(
-    obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer
+    obs: NDArray[Any], frames: tuple[Array, Array], mixer: Mixer, start: NDArray[np.bool_] | None = None
 ) -> tuple[NDArray[np.float32], Array, Array]:
-    """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, PI command, task error (N, 6)).
+    """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, base command, task error (N, 6)).
+
+    The task error is computed on what the mixer's base sees (``Mixer.seen``: its memory's frames).
 
     Args:
         obs: (N, D) env observations.
         frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
         mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
+        start: None, or (N,) bool the lanes that begin an episode, given with ``frames`` to the
+            mixer's base instead of its engine's (the terminal observations of episodes that ended).
     """
-    a = mixer.observe(obs)
-    err = task_error(obs, *frames, check=False)
+    a = mixer.observe(obs) if start is None else mixer.observe(obs, frames, start)
+    err = task_error(mixer.seen, *frames, check=False)
     return observation_features(obs, a, err), a, err
 
 
@@ -81,6 +86,8 @@ class ResidualVecEnv(VecEnvWrapper):
         space: ``"speeds"`` or ``"twist"``; None: the env's ``control_mode``.
         reward: ``"task"`` or ``"env"`` (see ``agents.ResidualPI``).
         task_weight: see ``agents.ResidualPI``.
+        base: see ``agents.ResidualPI``; the base policy is called once per step on all lanes, and
+            a copy of its memory (``CameraPIPolicy.snapshot``) gives the terminal observations'.
         **kwargs: env arguments overriding the id's (``control_mode``, ``max_episode_steps``...).
 
     Raises:
@@ -96,24 +103,26 @@ class ResidualVecEnv(VecEnvWrapper):
         space: ResidualSpace | None = None,
         reward: ResidualReward = "task",
         task_weight: float | None = None,
+        base: str | None = None,
         **kwargs: Any,
     ) -> None:
         checks.integer(num_envs, "num_envs", low=1)
         checks.instance(env_id, "env_id", str)
-        base = YoubotSB3VecEnv(num_envs, env_id, **kwargs)
-        mode = base.control_mode
+        lanes = YoubotSB3VecEnv(num_envs, env_id, **kwargs)
+        mode = lanes.control_mode
         space = mode if space is None else space
         self.residual_scale = check_residual_args(residual_scale, space, mode, reward)
         self.space = space
         self.reward_mode = reward
-        engine = base.venv.engine
-        self.pi = FeedforwardPIPolicy(base)
-        self.mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale)
-        self.term_mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale)
-        d_agent = 6 if space == "twist" else int(np.prod(base.action_space.shape))
+        engine = lanes.venv.engine
+        self.pi = FeedforwardPIPolicy(lanes)
+        base_policy = make_base(base, engine)
+        self.mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale, base_policy)
+        self.term_mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale, base_policy)
+        d_agent = 6 if space == "twist" else int(np.prod(lanes.action_space.shape))
         d = self.mixer.pi_dim
-        obs_space, act_space = agent_space(base.observation_space, d, d_agent)
-        super().__init__(base, observation_space=obs_space, action_space=act_space)
+        obs_space, act_space = agent_space(lanes.observation_space, d, d_agent)
+        super().__init__(lanes, observation_space=obs_space, action_space=act_space)
         self.engine = engine
         self.pi_action = np.zeros((num_envs, d))
         self._tracking_weight = task_weight_of(self.engine.config, task_weight)
@@ -144,6 +153,7 @@ class ResidualVecEnv(VecEnvWrapper):
         """Step; finished envs' terminal observations get their own episode's features."""
         old = self._frames
         obs, rewards, dones, infos = self.venv.step_wait()
+        before = None if self.mixer.base is None or not dones.any() else self.mixer.base.snapshot()
         if dones.any():  # only the lanes that reset planned a new episode
             done_lanes = np.flatnonzero(dones)
             T_sc, T_sg = old[0].copy(), old[1].copy()
@@ -153,7 +163,14 @@ class ResidualVecEnv(VecEnvWrapper):
         done_idx = np.flatnonzero(dones)
         if done_idx.size:
             term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
-            t_out, _, t_err = lane_features(term, (old[0][done_idx], old[1][done_idx]), self.term_mixer)
+            if before is None:
+                t_out, _, t_err = lane_features(term, (old[0][done_idx], old[1][done_idx]), self.term_mixer)
+            else:  # the base's memory as it was, on every lane (its memory is per lane), old episodes
+                self.term_mixer.base = before
+                full = np.array(obs, copy=True)
+                full[done_idx] = term
+                t_all = lane_features(full, old, self.term_mixer, np.zeros(self.num_envs, dtype=bool))
+                t_out, t_err = t_all[0][done_idx], t_all[2][done_idx]
             err = err.copy()
             err[done_idx] = t_err  # the reward of a finished step is about its own last state
             for k, i in enumerate(done_idx):
@@ -182,6 +199,7 @@ class ResidualAgent:
         residual_scale: the model's residual scale, > 0.
         space: the model's residual space, ``"speeds"`` or ``"twist"``; None: the engine's
             ``control_mode``.
+        base: the model's base hand policy (see ``agents.ResidualPI``), None: PI.
 
     Raises:
         TypeError: a model without ``predict``, an engine that is not an ``Engine``; as
@@ -195,6 +213,7 @@ class ResidualAgent:
         engine: Any,
         residual_scale: float = DEFAULT_RESIDUAL_SCALE,
         space: ResidualSpace | None = None,
+        base: str | None = None,
     ) -> None:
         if not callable(getattr(model, "predict", None)):
             raise TypeError(
@@ -204,7 +223,8 @@ class ResidualAgent:
         space = engine.control_mode if space is None else space
         scale = check_residual_args(residual_scale, space, engine.control_mode, "task")
         self.model, self.engine = model, engine
-        self.mixer = Mixer(FeedforwardPIPolicy(engine), scale, space, engine.config.twist_scale)
+        pi, twist_scale = FeedforwardPIPolicy(engine), engine.config.twist_scale
+        self.mixer = Mixer(pi, scale, space, twist_scale, make_base(base, engine))
         n = engine.n
         self._frames = (np.tile(np.eye(4), (n, 1, 1)), np.tile(np.eye(4), (n, 1, 1)))
         self._planned = np.zeros(n, dtype=bool)

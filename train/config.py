@@ -49,6 +49,7 @@ EXTRA_KEYS: frozenset[str] = frozenset(
         "task_weight",
         "actor_warmup",
         "residual_space",
+        "residual_base",
     }
 )
 """Hyperparameter keys that are not SB3 constructor arguments (see ``train/sac.yml``)."""
@@ -162,6 +163,19 @@ def check_extras(hp: Mapping[str, Any]) -> None:
         check_residual_args(scale, space, space, hp.get("residual_reward", "task"))
     except (TypeError, ValueError) as exc:  # its names are ResidualPI's arguments: say which hyperparameters
         raise ValueError(f"residual_space / residual_reward: {exc}") from None
+    check_base(hp.get("residual_base"), hp.get("residual_space"), "residual_base")
+
+
+def check_base(base: Any, space: Any, name: str) -> None:
+    """ValueError naming ``name`` unless ``base`` is None or a ``RESIDUAL_BASES`` name with a twist space."""
+    from agents.residual import RESIDUAL_BASES
+
+    if base is None:
+        return
+    if base not in RESIDUAL_BASES:
+        raise ValueError(f"{name} must be one of {RESIDUAL_BASES} or empty (PI), got {base!r}")
+    if space != "twist":
+        raise ValueError(f"{name} {base!r} needs residual_space twist, got {space!r}")
 
 
 def check_keys(algo: str, hp: Mapping[str, Any]) -> None:

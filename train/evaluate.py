@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import ALGOS, positive_int
+from .config import ALGOS, check_base, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
 from .model_files import residual_of
 from .models import SIDECAR, load_predictor, model_sidecar, read_sidecar
@@ -183,7 +183,7 @@ def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
     from agents.residual_vec import ResidualAgent
 
     residual = residual_of(meta or {})
-    return ResidualAgent(model, engine, residual["residual_scale"], residual["space"])
+    return ResidualAgent(model, engine, residual["residual_scale"], residual["space"], residual["base"])
 
 
 def run_batched(
@@ -359,6 +359,7 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where} must give residual_scale (a number) and space: {what}") from None
     try:  # the space's own check: the env's control mode is checked when the env is built
         check_residual_args(r["residual_scale"], r["space"], r["space"], r["reward"])
+        check_base(r["base"], r["space"], "base")
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
 

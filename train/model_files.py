@@ -66,12 +66,13 @@ _ZIP_ERRORS += (NotImplementedError, ValueError, zlib.error, KeyError)
 
 
 def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
-    """The ``ResidualPI`` arguments a model's sidecar names (``reward`` "env" for older sidecars)."""
+    """The ``ResidualPI`` arguments a model's sidecar names (older ones: ``reward`` "env", no ``base``)."""
     return {
         "residual_scale": float(meta["residual_scale"]),
         "space": str(meta["space"]),
         "reward": str(meta.get("reward", "env")),
         "task_weight": meta.get("task_weight"),
+        "base": meta.get("base"),
     }
 
 
@@ -307,6 +308,7 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
         "space": space,
         "reward": "task",
         "task_weight": None,
+        "base": None,
     }
 
 

@@ -5,7 +5,9 @@
 # starts near 0), init_log_std (bias of SAC's log-std layer: initial std exp(-2) = 0.14),
 # eval_freq, eval_episodes, checkpoint_freq (env steps), residual_space ("speeds" or "twist";
 # default the env's control mode), residual_reward ("task" or "env"), task_weight (ResidualPI),
-# env_kwargs (env arguments), actor_warmup (env steps with the actor frozen).
+# env_kwargs (env arguments), actor_warmup (env steps with the actor frozen), residual_base
+# (a hand policy, "camera", "camera_memory" or "camera_identify", whose twist the residual
+# corrects instead of PI's; needs residual_space twist; stored in model.json as "base").
 # The default mapping (one env, train_freq 4, gradient_steps 2, one torch thread: 118-126 env
 # steps/s) is sized for <= 30 min on 2 CPU cores: 150k steps take ~21 min.
 default:

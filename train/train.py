@@ -118,7 +118,10 @@ def plan_run(
 
 
 def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """The ``ResidualPI`` arguments of the hyperparameters; the space defaults to the env's control mode."""
+    """The ``ResidualPI`` arguments of the hyperparameters; the space defaults to the env's control mode.
+
+    ``base`` only when ``residual_base`` names one (a PI residual's settings are as before it existed).
+    """
     space = hp.get("residual_space")
     if not space:
         probe = make_env(env_id, env_kwargs)
@@ -129,6 +132,7 @@ def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any
         "space": str(space),
         "reward": str(hp.get("residual_reward", "task")),
         "task_weight": hp.get("task_weight"),
+        **({"base": hp["residual_base"]} if hp.get("residual_base") else {}),
     }
 
 

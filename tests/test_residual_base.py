@@ -1,0 +1,113 @@
+"""A residual on a hand policy's twist (``residual_base``): zero residual is that policy bit for bit."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import CameraIdentifyPIPolicy, make_residual_env
+from agents.residual import task_error
+
+pytest.importorskip("stable_baselines3")
+from agents.residual_vec import ResidualAgent, ResidualVecEnv
+from train.config import check_extras
+from youbot_env.envs.sb3 import YoubotSB3VecEnv
+
+HARD = "YoubotPickAndPlaceHard-v0"
+N, SEED, STEPS, EPISODE = 3, 7, 420, 200  # two resets of every lane
+
+
+class _ZeroModel:
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.zeros((len(obs), 6), dtype=np.float32), None
+
+
+def test_zero_residual_vec_env_is_camera_identify_bit_for_bit() -> None:
+    venv = ResidualVecEnv(N, HARD, space="twist", base="camera_identify", max_episode_steps=EPISODE)
+    ref = YoubotSB3VecEnv(N, HARD, max_episode_steps=EPISODE)
+    policy = CameraIdentifyPIPolicy(ref.venv.engine)
+    venv.seed(SEED)
+    ref.seed(SEED)
+    venv.reset()
+    ref_obs = ref.reset()
+    filled = resets = 0
+    for _ in range(STEPS):
+        action = venv.mixer.env_action(venv.pi_action, np.zeros((N, 6)))
+        before = policy.snapshot()  # a copy's memory: seeing with it leaves the policy's alone
+        filled += int((before.seen(ref_obs, *before.frames()) != ref_obs).any(axis=1).sum())
+        np.testing.assert_array_equal(action, policy.predict(ref_obs)[0])
+        _, _, dones, infos = venv.step(np.zeros((N, 6), dtype=np.float32))
+        ref_obs, _, ref_dones, ref_infos = ref.step(action)
+        np.testing.assert_array_equal(dones, ref_dones)
+        for i in np.flatnonzero(dones):
+            t = infos[i]["terminal_observation"]
+            np.testing.assert_array_equal(t[:86], ref_infos[i]["terminal_observation"])
+        resets += int(dones.sum())
+    assert resets == 2 * N and filled > 100  # the memory filled frames: the base is not the camera policy
+    venv.close()
+    ref.close()
+
+
+def test_features_task_error_is_on_the_memory_filled_observation() -> None:
+    venv = ResidualVecEnv(N, HARD, space="twist", base="camera_identify", max_episode_steps=EPISODE)
+    shadow = CameraIdentifyPIPolicy(venv.engine)  # sees the same observations as the base
+    venv.seed(SEED)
+    obs = venv.reset()[:, :86]
+    shadow.seen(obs, *shadow.frames())
+    differs = 0
+    for _ in range(STEPS):
+        out, _, dones, infos = venv.step(np.zeros((N, 6), dtype=np.float32))
+        obs = out[:, :86]
+        frames = shadow.frames()
+        expected, raw = task_error(shadow.seen(obs, *frames), *frames), task_error(obs, *frames)
+        got = np.stack([inf["task_error"] for inf in infos])
+        live = ~dones  # a finished lane's task error is its terminal observation's
+        np.testing.assert_array_equal(got[live], expected[live])
+        differs += int((np.abs(expected - raw) > 1e-9).any(axis=1)[live].sum())
+    assert differs > 100
+    venv.close()
+
+
+def test_zero_residual_agent_is_camera_identify_bit_for_bit() -> None:
+    lanes = [
+        gym.make_vec(HARD, num_envs=N, vectorization_mode="vector_entry_point", max_episode_steps=EPISODE)
+        for _ in range(2)
+    ]
+    agent = ResidualAgent(_ZeroModel(), lanes[0].unwrapped.engine, 0.2, "twist", "camera_identify")
+    policy = CameraIdentifyPIPolicy(lanes[1].unwrapped.engine)
+    obs = [e.reset(seed=SEED)[0] for e in lanes]
+    start, resets = np.ones(N, dtype=bool), 0
+    for _ in range(STEPS):
+        a, _ = agent.predict(obs[0], None, start)
+        b, _ = policy.predict(obs[1])
+        np.testing.assert_array_equal(a, b)
+        obs[0], _, term, trunc, _ = lanes[0].step(a)
+        obs[1], *_ = lanes[1].step(b)
+        np.testing.assert_array_equal(obs[0], obs[1])
+        start = term | trunc
+        resets += int(start.sum())
+    assert resets >= 2 * N
+    for e in lanes:
+        e.close()
+
+
+def test_single_env_with_a_base_and_bad_bases() -> None:
+    env = make_residual_env(HARD, space="twist", base="camera_identify")
+    ref = gym.make(HARD)
+    policy = CameraIdentifyPIPolicy(ref)
+    env.reset(seed=SEED)
+    ref_obs, _ = ref.reset(seed=SEED)
+    for _ in range(150):
+        a = env.env_action(np.zeros(6))
+        np.testing.assert_array_equal(a, policy.predict(ref_obs)[0])
+        env.step(np.zeros(6))
+        ref_obs, *_ = ref.step(a)
+    with pytest.raises(ValueError, match="base must be one of"):
+        make_residual_env(HARD, space="twist", base="oracle")
+    with pytest.raises(ValueError, match="needs space='twist'"):
+        make_residual_env(HARD, space="speeds", base="camera")
+    with pytest.raises(ValueError, match="residual_base must be one of"):
+        check_extras({"residual_base": "pi", "residual_space": "twist"})
+    with pytest.raises(ValueError, match="needs residual_space twist"):
+        check_extras({"residual_base": "camera_identify", "residual_space": "speeds"})
