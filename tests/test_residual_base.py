@@ -55,8 +55,9 @@ def test_features_task_error_is_on_the_memory_filled_observation() -> None:
     venv.seed(SEED)
     obs = venv.reset()[:, :86]
     shadow.seen(obs, *shadow.frames())
-    differs = 0
+    differs = ended = 0
     for _ in range(STEPS):
+        before, old = shadow.snapshot(), tuple(np.copy(T) for T in shadow.frames())
         out, _, dones, infos = venv.step(np.zeros((N, 6), dtype=np.float32))
         obs = out[:, :86]
         frames = shadow.frames()
@@ -65,7 +66,18 @@ def test_features_task_error_is_on_the_memory_filled_observation() -> None:
         live = ~dones  # a finished lane's task error is its terminal observation's
         np.testing.assert_array_equal(got[live], expected[live])
         differs += int((np.abs(expected - raw) > 1e-9).any(axis=1)[live].sum())
-    assert differs > 100
+        if dones.any():  # the memory before the step, on the old episodes' last observations
+            full = obs.astype(np.float64)
+            full[dones] = [infos[i]["terminal_observation"][:86] for i in np.flatnonzero(dones)]
+            V, seen = before.command(full, old, np.zeros(N, dtype=bool))
+            np.testing.assert_array_equal(got[dones], task_error(seen, *old)[dones])
+            for i in np.flatnonzero(dones):
+                command = infos[i]["terminal_observation"][86:92]
+                np.testing.assert_array_equal(
+                    command, np.clip(V[i] / venv.mixer.twist_scale, -1, 1).astype(np.float32)
+                )
+            ended += int(dones.sum())
+    assert differs > 100 and ended == 2 * N
     venv.close()
 
 
