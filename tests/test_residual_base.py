@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,6 +15,9 @@ from agents.residual import task_error
 pytest.importorskip("stable_baselines3")
 from agents.residual_vec import ResidualAgent, ResidualVecEnv
 from train.config import check_extras
+from train.envs import make_lanes
+from train.evaluate import agent_of
+from train.models import load_predictor
 from youbot_env.envs.sb3 import YoubotSB3VecEnv
 
 HARD = "YoubotPickAndPlaceHard-v0"
@@ -123,3 +129,25 @@ def test_single_env_with_a_base_and_bad_bases() -> None:
         check_extras({"residual_base": "pi", "residual_space": "twist"})
     with pytest.raises(ValueError, match="needs residual_space twist"):
         check_extras({"residual_base": "camera_identify", "residual_space": "speeds"})
+
+
+@pytest.mark.slow
+def test_train_stores_the_base_and_eval_rebuilds_it(tmp_path: Path) -> None:
+    from youbot_env.capstone.cli import main
+
+    out, config = tmp_path / "run", tmp_path / "c.yml"
+    config.write_text("residual_base: camera_identify\nn_envs: 4\nn_steps: 32\nbatch_size: 64\nn_epochs: 1\n")
+    argv = ["train", "--algo", "ppo", "--env", HARD, "--out", str(out), "--timesteps", "128"]
+    argv += ["--config", str(config), "--eval-freq", "128", "--eval-episodes", "2"]
+    assert main([*argv, "--max-episode-steps", "60", "--no-progress-bar"]) == 0
+    meta = json.loads((out / "model.json").read_text())
+    assert (meta["base"], meta["space"]) == ("camera_identify", "twist")
+    model, meta = load_predictor(str(out / "model.zip"))
+    envs = make_lanes(HARD, {"max_episode_steps": 60}, 2)
+    agent = agent_of(model, meta, envs.unwrapped.engine)
+    assert type(agent.mixer.base) is CameraIdentifyPIPolicy
+    envs.close()
+    js = tmp_path / "eval.json"
+    argv = ["eval", "--policy", str(out / "model.zip"), "--env", HARD, "--episodes", "2", "--json", str(js)]
+    assert main([*argv, "--max-episode-steps", "60"]) == 0
+    assert json.loads(js.read_text())["episodes"] == 2
