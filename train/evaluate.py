@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
 
-from .config import ALGOS, positive_int
+from .config import ALGOS, check_base, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
 from .model_files import residual_of
 from .models import SIDECAR, load_predictor, model_sidecar, read_sidecar
@@ -185,7 +185,7 @@ def agent_of(model: Any, meta: dict[str, Any] | None, engine: Any) -> Any:
     from agents.residual_vec import ResidualAgent
 
     r = residual_of(meta or {})
-    return ResidualAgent(model, engine, r["residual_scale"], r["space"], r["task_features"])
+    return ResidualAgent(model, engine, r["residual_scale"], r["space"], r["task_features"], r["base"])
 
 
 def run_batched(
@@ -362,6 +362,7 @@ def _check_sidecar(meta: dict[str, Any], where: str) -> None:
     try:  # the space's own check: the env's control mode is checked when the env is built
         check_residual_args(r["residual_scale"], r["space"], r["space"], r["reward"])
         checks.boolean(r["task_features"], "task_features")
+        check_base(r["base"], r["space"], "base")
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
 

@@ -66,13 +66,14 @@ _ZIP_ERRORS += (NotImplementedError, ValueError, zlib.error, KeyError)
 
 
 def residual_of(meta: dict[str, Any]) -> dict[str, Any]:
-    """The ``ResidualPI`` arguments a model's sidecar names (``reward`` "env" for older sidecars)."""
+    """The ``ResidualPI`` arguments a model's sidecar names (older ones: ``reward`` "env", no ``base``)."""
     return {
         "residual_scale": float(meta["residual_scale"]),
         "space": str(meta["space"]),
         "reward": str(meta.get("reward", "env")),
         "task_weight": meta.get("task_weight"),
         "task_features": meta.get("task_features", True),
+        "base": meta.get("base"),
     }
 
 
@@ -312,6 +313,7 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
         "reward": "task",
         "task_weight": None,
         "task_features": width != OBS_DIM + (6 if space == "twist" else 9),
+        "base": None,
     }
 
 
