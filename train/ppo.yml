@@ -43,8 +43,12 @@ YoubotPickAndPlacePerturbed-v0:
   eval_episodes: 100
   checkpoint_freq: 500000
 # The hard id: the perturbed id's residual settings and budget; its camera sees the cube only in
-# a cone and a range, late, with dropped frames, and never in the fingers (sim.perturb.HARD).
+# a cone and a range, late, with dropped frames, and never in the fingers (sim.perturb.HARD). The
+# residual corrects the best hand baseline, camera_identify (the camera policy with a memory of
+# the last frame and the episode's latency identified), not PI: on PI, with no memory of the
+# frames, the agent stayed at 11-16 % of its training evaluations over 4.5 M steps.
 YoubotPickAndPlaceHard-v0:
+  residual_base: camera_identify
   n_timesteps: 4500000
   n_envs: 256
   n_steps: 64
