@@ -128,12 +128,13 @@ def test_camera_policy_without_a_frame_is_pi() -> None:
 
 def test_youbot_eval_hard_id_hand_policies(tmp_path: Path) -> None:
     # Hard id, seeds 1000-1002: PI and the camera policy miss every grasp; the memory places
-    # two, and so does the memory with the identified latency; the oracle, on the true frames,
-    # places all three.
+    # two, and so do the memory with the identified latency and the shipped residual on it; the
+    # oracle, on the true frames, places all three.
     from youbot_env.capstone.cli import main
 
+    shipped = str(Path(__file__).parents[1] / "agents" / "models" / "ppo_hard" / "model.zip")
     cases = (("pi", 0), ("camera", 0), ("camera_memory", 2), ("camera_identify", 2), ("oracle", 3))
-    for policy, successes in cases:
+    for policy, successes in (*cases, (shipped, 2)):
         out = tmp_path / f"{policy}.json"
         args = ["eval", "--policy", policy, "--env", "YoubotPickAndPlaceHard-v0", "--episodes", "3"]
         assert main([*args, "--seed", "1000", "--json", str(out)]) == 0

@@ -177,7 +177,7 @@ def test_resume_reads_checkpoints_of_the_runs_own_folder_only(tmp_path: Path, ma
     assert not marker.exists()
 
 
-@pytest.mark.parametrize("name", ["ppo_perturbed", "sac_perturbed"])
+@pytest.mark.parametrize("name", ["ppo_perturbed", "sac_perturbed", "ppo_hard"])
 def test_shipped_models_predict_as_sb3_loads_them_bit_for_bit(name: str) -> None:
     import torch
 
