@@ -286,7 +286,14 @@ def test_resume_after_the_driver_is_killed(two_nodes: Any, tmp_path: Path) -> No
     while "[sweep] finished" not in log.read_text() and time.monotonic() < deadline:
         assert proc.poll() is None, log.read_text()
         time.sleep(0.2)
-    time.sleep(3.0)  # the experiment state is saved every second (TUNE_GLOBAL_CHECKPOINT_S)
+    # Kill once Tune's saved experiment state holds the finished trial (it saves every second or
+    # so; a driver killed before its first save leaves nothing to resume, which is not this test).
+    while time.monotonic() < deadline and not any(
+        '\\"status\\": \\"TERMINATED\\"' in f.read_text() for f in out.glob("experiment_state-*.json")
+    ):
+        assert proc.poll() is None, log.read_text()
+        time.sleep(0.2)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     _wait_group_gone(proc.pid, 20.0)

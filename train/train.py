@@ -120,7 +120,8 @@ def plan_run(
 def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The ``ResidualPI`` arguments of the hyperparameters; the space defaults to the env's control mode.
 
-    ``base`` only when ``residual_base`` names one (a PI residual's settings are as before it existed).
+    ``base`` only when ``residual_base`` names one, ``task_features`` only when False (the default
+    settings are as before either existed).
     """
     space = hp.get("residual_space")
     if not space:
@@ -132,7 +133,7 @@ def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any
         "space": str(space),
         "reward": str(hp.get("residual_reward", "task")),
         "task_weight": hp.get("task_weight"),
-        "task_features": hp.get("residual_task_features", True),
+        **({"task_features": False} if hp.get("residual_task_features") is False else {}),
         **({"base": hp["residual_base"]} if hp.get("residual_base") else {}),
     }
 

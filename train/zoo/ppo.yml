@@ -59,6 +59,6 @@ YoubotPickAndPlaceHard-v0:
   env_kwargs:
     reward_weights: {joint_limit: 1.0}
   env_wrapper:
-  - agents.residual.ResidualPI: {residual_scale: 0.2, space: twist, reward: task, task_weight: 10.0}
+  - agents.residual.ResidualPI: {residual_scale: 0.2, space: twist, reward: task, task_weight: 10.0, base: camera_identify}
   callback:
   - train.zoo.ActorStart: {algo: ppo, actor_init_scale: 0.1}
