@@ -126,6 +126,7 @@ def test_camera_policy_without_a_frame_is_pi() -> None:
     env.close()
 
 
+@pytest.mark.slow
 def test_youbot_eval_hard_id_hand_policies(tmp_path: Path) -> None:
     # Hard id, seeds 1000-1002: PI and the camera policy miss every grasp; the memory places
     # two, and so do the memory with the identified latency and the shipped residual on it; the

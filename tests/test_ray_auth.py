@@ -28,6 +28,7 @@ def _driver(address: str, **env: str) -> subprocess.CompletedProcess[str]:
                           text=True, timeout=120)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_token_cluster_takes_only_drivers_with_its_token(tmp_path: Path, monkeypatch) -> None:
     from ray.cluster_utils import Cluster
 

@@ -41,6 +41,7 @@ def _error(argv: list[str]) -> str:
     return proc.stderr.strip().splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_a_held_folder_is_refused_naming_the_pid_until_the_holder_is_killed(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     child = _holder(folder)
