@@ -198,11 +198,12 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
         smoothing: float = IDENTIFY_SMOOTHING,
         min_frames: int = IDENTIFY_MIN_FRAMES,
     ) -> None:
+        latency = checks.integer(latency, "latency", low=0)
         c = np.array([checks.integer(v, "candidates", low=0) for v in candidates], dtype=np.int64)
         if latency not in c:
             raise ValueError(f"latency must be one of candidates {c.tolist()}, got {latency!r}")
         super().__init__(env, gain_w, gain_v, int(c.max()))  # a history as long as the largest
-        self.latency, self.candidates = int(latency), c
+        self.latency, self.candidates = latency, c
         self.smoothing = checks.number(smoothing, "smoothing", low=0.0, high=1.0, open_low=True)
         self.min_frames = checks.integer(min_frames, "min_frames", low=1)
         self._where = np.zeros((self.n, len(c), 3))  # the cube's floor estimate of each candidate, {s}

@@ -181,6 +181,8 @@ def test_identify_with_one_candidate_is_the_memory_policy() -> None:
     ("kwargs", "match"),
     [
         ({"candidates": (0, 5)}, "latency must be one of candidates"),
+        ({"candidates": ()}, "latency must be one of candidates"),
+        ({"latency": -1}, "latency must be"),
         ({"candidates": (-1, 16)}, "candidates"),
         ({"smoothing": 0.0}, "smoothing"),
         ({"min_frames": 0}, "min_frames"),
