@@ -1,91 +1,61 @@
 """A kinematic model of the cube: captured by a closing gripper, carried rigidly, dropped to the floor.
 
-Frames (MR notation, ``T_ab`` is {b} in {a}): {s} space, {e} the end effector
-(``kinematics.ee_pose``), {c} the cube: origin at its centre, z up when it rests on the floor,
-where ``task.cube_pose(x, y, theta)`` puts the centre at z = CUBE_SIDE / 2 = 0.025 m. At the
-nominal grasp ``T_ce = task.grasp_frames()[0]`` (3 pi / 4 about the cube's y axis), so {e}'s origin
-is the cube centre, {e}'s y axis (the direction in which the fingers close) is the cube's y axis
-and {e}'s z axis (the approach direction) points down and forward.
+Frames (MR notation, ``T_ab`` is {b} in {a}): {s} space, {e} the end effector (``kinematics.ee_pose``),
+{c} the cube: origin at its centre, z up when it rests on the floor, where ``task.cube_pose(x, y, theta)``
+puts the centre at z = REST_HEIGHT = CUBE_SIDE / 2 = 0.025 m. At the nominal grasp
+``T_ce = task.grasp_frames()[0]`` (3 pi / 4 about the cube's y axis) {e}'s origin is the cube centre,
+e_y (the direction in which the fingers close) is the cube's y axis and e_z (the approach) points
+down and forward.
 
 The model has three rules. Each row is one 0.01 s step of a Scene 6 rollout.
 
-1. **Capture.** When the gripper goes from open to closed (the value crosses 0.5; in a Scene 6
-   CSV it goes from 0 to 1), ``grasp_errors`` measures the cube against the gripper. If all four
-   errors are within ``GraspTolerance``, the cube is captured and keeps the relative pose
-   ``T_ec = T_se^-1 T_sc`` it had at that moment. The model does not snap it to the nominal
-   grasp. Otherwise the gripper has "closed on nothing": the cube stays where it is and the
-   reason is recorded with numbers.
+1. **Capture.** When the gripper goes from open to closed (its value crosses GRIPPER_CLOSED = 0.5;
+   0 -> 1 in a Scene 6 CSV) and all four ``grasp_errors`` are within ``GraspTolerance``, the cube
+   is captured and keeps the relative pose ``T_ec = T_se^-1 T_sc`` it had then (it is not snapped
+   to the nominal grasp). Otherwise the gripper "closed on nothing": the cube stays and the reason
+   is recorded with numbers.
 2. **Carry.** While the cube is grasped, ``T_sc = T_se T_ec`` at every row, a rigid attachment.
-3. **Release.** When the gripper goes from closed to open, the cube falls straight down and
-   comes to rest on the floor (``rest_pose``). Its centre keeps (x, y), z becomes 0.025 and its
-   yaw is ``rest_yaw``. The height it fell from, centre above 0.025 m, is recorded. If that is
-   more than ``PlaceTolerance.max_drop_height`` the cube counts as dropped, not placed.
+3. **Release.** When the gripper opens, the cube falls straight down to ``rest_pose``: centre (x, y)
+   kept, z = REST_HEIGHT, yaw ``rest_yaw``. The height it fell from (centre above REST_HEIGHT) is
+   recorded; above ``PlaceTolerance.max_drop_height`` the cube counts as dropped, not placed.
 
-The order within a row is follow, then capture or release, so a release uses the pose at the
-release row. A close while the cube is already held, or an open with nothing held, changes
-nothing. Before the first row the gripper counts as open, so a rollout whose first row is
-closed closes at row 0.
+Within a row the cube follows first, then is captured or released, so a release uses the pose at
+the release row. A close while holding, or an open with nothing held, changes nothing. Before the
+first row the gripper counts as open. The model leaves out contact (the robot passes through a
+cube it does not hold, a cube released below rest rises to the floor, a fall never bounces or tips
+it) and self-centring (a captured cube keeps its offset in the hand).
 
-The model leaves out contact: the robot passes through a cube it is not holding, a cube
-released below its resting height rises to the floor, and a fall never bounces or tips the
-cube. It also gives no self-centring: a captured cube keeps its offset in the hand.
+Tolerances: our choices (the capstone judges by eye in CoppeliaSim); ``test_cube.py`` holds the
+number on each line below to the dataclass default.
 
-Tolerances (our choices; the capstone judges by eye in CoppeliaSim). ``test_cube.py`` holds
-this table to the dataclass defaults.
+GraspTolerance.position 0.02 m: the finger pads press on the two 0.05 m faces. A centre within
+    0.02 m of {e}'s origin, across the fingers, keeps the pad centre >= 5 mm inside the face edge
+    (half-side 0.025 m), so the pads grip a face, not an edge or corner.
+GraspTolerance.centering 0.01 m: the youBot gripper strokes about 20 mm (10 mm per finger);
+    mounted for a 5 cm object it opens to about 0.07 m, (0.07 - 0.05) / 2 = 0.01 m each side. A
+    cube further off-centre along e_y is struck by a fingertip; within that the fingers centre it.
+GraspTolerance.approach_angle 0.2618 rad (15 deg): a squeeze at angle a to a face normal holds while
+    tan a < mu; a pad on a plastic cube has mu ~ 0.3, atan(0.3) = 16.7 deg.
+GraspTolerance.alignment 0.2618 rad (15 deg): a cube turned b about z spans 0.05 (cos b + sin b)
+    across the fingers: 0.061 m at 15 deg, within the 0.07 m opening (the fingers square it up),
+    but 0.068 m at 30 deg, which leaves no room for any centring error.
+PlaceTolerance.position 0.02 m: 40 % of the cube side, as for the grasp. It separates a placement
+    from a miss without asking for more precision than a kinematic model has.
+PlaceTolerance.yaw 0.1745 rad (10 deg): resting yaw against goal yaw. A cube 10 deg off still reads
+    as "placed square" at a glance.
+PlaceTolerance.max_drop_height 0.03 m: a cube let go 3 cm above rest (over half its side) lands at
+    sqrt(2 g h) = 0.77 m/s or faster and may bounce or tip, so this model can no longer predict
+    where it rests. The nominal release is at 0 m; 3 cm allows for tracking error.
 
-=============================== ======================= =================================================
-Field                           Default                 Why that number
-=============================== ======================= =================================================
-GraspTolerance.position         0.02 m                  The finger pads press on the two 0.05 m faces.
-                                                        With the centre within 0.02 m of {e}'s origin,
-                                                        measured across the fingers, the pad centre
-                                                        stays >= 5 mm inside the face edge (face
-                                                        half-side 0.025 m), so the pads grip a face,
-                                                        not an edge or corner.
-GraspTolerance.centering        0.01 m                  The youBot gripper strokes about 20 mm
-                                                        (10 mm per finger). Mounted for a 5 cm object
-                                                        it opens to about 0.07 m, which leaves
-                                                        (0.07 - 0.05) / 2 = 0.01 m each side. A cube
-                                                        further off-centre along e_y is struck by a
-                                                        fingertip instead of entering between the
-                                                        fingers. Within that the closing fingers
-                                                        centre it.
-GraspTolerance.approach_angle   0.2618 rad (15 deg)     A squeeze at angle a to a face normal holds
-                                                        while tan a < mu. For a pad on a plastic cube,
-                                                        mu ~ 0.3 gives atan(0.3) = 16.7 deg, so 15 deg
-                                                        keeps the grip inside the friction cone.
-GraspTolerance.alignment        0.2618 rad (15 deg)     A cube turned b about z spans
-                                                        0.05 (cos b + sin b) across the fingers:
-                                                        0.061 m at 15 deg, within the 0.07 m opening
-                                                        (the closing fingers square it up), but
-                                                        0.068 m at 30 deg, which leaves no room for
-                                                        any centring error. The error is taken
-                                                        modulo 90 deg (the cube's symmetry).
-PlaceTolerance.position         0.02 m                  40 % of the cube side, the same as the grasp
-                                                        position tolerance. This separates a placement
-                                                        from a miss without asking for more precision
-                                                        than a kinematic model has.
-PlaceTolerance.yaw              0.1745 rad (10 deg)     Resting yaw against goal yaw, modulo 90 deg.
-                                                        A cube 10 deg off still reads as "placed
-                                                        square" at a glance. The error is taken
-                                                        modulo 90 deg, so 89 deg off counts as 1 deg.
-PlaceTolerance.max_drop_height  0.03 m                  A cube let go 3 cm above rest (more than half
-                                                        its side) lands at sqrt(2 g h) = 0.77 m/s or
-                                                        faster. It may bounce or tip, so this model
-                                                        can no longer predict where it rests. The
-                                                        nominal release is at 0 m, and 3 cm allows
-                                                        for tracking error.
-=============================== ======================= =================================================
+Yaw and alignment errors are taken modulo 90 deg (the cube's symmetry): 89 deg off counts as 1 deg.
 
 Validation: every public function checks its arguments once per call, on the whole batch: poses
 in SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite
-numbers with the documented shapes (TypeError for None, strings, bools, objects), gripper values
-in [0, 1], tolerances real numbers > 0 and of their classes. ``rest_yaw`` checks only the shape
-and finiteness of its poses: the engine reads it at every step (``Engine.achieved_goal``).
-
-State is held in small arrays with optional leading batch dimensions (``T_sc`` (..., 4, 4),
-``grasped`` (...,), ...). ``step_cube`` steps one env or a batch with the same code.
-``replay`` judges a whole Scene 6 rollout.
+numbers with the documented shapes, gripper values in [0, 1], tolerances of their classes with
+fields > 0, batch shapes that broadcast. TypeError for None, strings, bools, objects or a wrong
+class, ValueError for the rest. ``rest_yaw`` checks only the shape and finiteness of its poses:
+the engine reads it at every step (``Engine.achieved_goal``). Every function takes optional
+leading batch dimensions, so ``step_cube`` steps one env or a batch with the same code.
 
 Example:
     >>> from youbot_env.core.task import cube_pose, grasp_frames
@@ -99,7 +69,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -122,16 +92,11 @@ GRIPPER_CLOSED: float = K.GRIPPER_CLOSED
 class CubeEvent(IntEnum):
     """What one step did to the cube (stored as int8 in ``CubeState.event``)."""
 
-    NONE = K.EV_NONE
-    """Nothing changed state: the cube rests or is carried."""
-    CAPTURED = K.EV_CAPTURED
-    """The gripper closed and captured the cube."""
-    CLOSED_ON_NOTHING = K.EV_CLOSED_ON_NOTHING
-    """The gripper closed, but the cube was not within ``GraspTolerance``."""
-    RELEASED = K.EV_RELEASED
-    """The gripper opened and the cube settled within ``max_drop_height``."""
-    DROPPED = K.EV_DROPPED
-    """The gripper opened and the cube fell from more than ``max_drop_height``."""
+    NONE = K.EV_NONE  # nothing changed state: the cube rests or is carried
+    CAPTURED = K.EV_CAPTURED  # the gripper closed and captured the cube
+    CLOSED_ON_NOTHING = K.EV_CLOSED_ON_NOTHING  # the gripper closed, the cube not within GraspTolerance
+    RELEASED = K.EV_RELEASED  # the gripper opened, the cube settled from within max_drop_height
+    DROPPED = K.EV_DROPPED  # the gripper opened, the cube fell from more than max_drop_height
 
 
 @dataclass(frozen=True)
@@ -142,9 +107,9 @@ class GraspTolerance:
         position: m, largest distance of the cube centre from {e}'s origin, measured in the plane
             perpendicular to the closing axis e_y.
         centering: m, largest |offset| of the cube centre along e_y.
-        approach_angle: rad, largest tilt of e_y out of the horizontal plane.
+        approach_angle: rad, largest tilt of e_y out of the horizontal plane, <= pi/2.
         alignment: rad, largest angle in the horizontal plane between e_y and the nearest cube
-            face normal (cube +-x or +-y), modulo 90 deg.
+            face normal (cube +-x or +-y), modulo 90 deg, <= pi/4.
     """
 
     position: float = 0.02
@@ -166,11 +131,11 @@ class GraspTolerance:
 
 @dataclass(frozen=True)
 class PlaceTolerance:
-    """How close the resting cube must be to its goal, and how low it must be let go.
+    """How close the resting cube must be to its goal, and how low it must be let go (see module table).
 
     Attributes:
         position: m, largest distance between the resting centre and the goal centre.
-        yaw: rad, largest |resting yaw - goal yaw| modulo 90 deg (the cube's symmetry).
+        yaw: rad, largest |resting yaw - goal yaw| modulo 90 deg, <= pi/4.
         max_drop_height: m, a cube released with its centre higher than REST_HEIGHT plus this
             counts as dropped.
     """
@@ -188,11 +153,6 @@ class PlaceTolerance:
             )
 
 
-def _out(a: Array) -> Array | float:
-    """Return a 0-d result as a Python float and any other as the array."""
-    return float(a) if np.ndim(a) == 0 else a
-
-
 def _mm(length: float) -> str:
     """Format a length in m to the millimetre, without printing -0.000 for rounding noise."""
     return f"{round(length, 3) + 0.0:.3f}"
@@ -208,7 +168,7 @@ def _floor_frame(x: Any, y: Any, yaw: Any) -> Array:
 
 
 def _lanes(a: Any, batch: tuple[int, ...], inner: tuple[int, ...]) -> Array:
-    """``a`` broadcast to (*batch, *inner), as a new C-contiguous, writable float64 (N, *inner) array.
+    """``a`` broadcast to (*batch, *inner), as a new writable C-contiguous float64 (N, *inner) array.
 
     Always writable, so the kernels see one array type (numba compiles read-only arrays apart).
     """
@@ -217,16 +177,7 @@ def _lanes(a: Any, batch: tuple[int, ...], inner: tuple[int, ...]) -> Array:
 
 
 def _cube_numbers(T_sc: Any, T_se: Any = None, goal: Any = None) -> tuple[Array, Array, Array, Array]:
-    """The cube model's numbers (``_kernels.cube_errors_all``) in the inputs' broadcast batch shape.
-
-    Args:
-        T_sc: (..., 4, 4) cube frames in {s}.
-        T_se: (..., 4, 4) end-effector frames in {s} (the grasp errors are only meaningful with it).
-        goal: (..., 3) goals (x, y, theta) (the place errors are only meaningful with it).
-
-    Returns:
-        grasp (..., 4), place (..., 2), rest yaw (...,) rad and rest pose (..., 4, 4).
-    """
+    """Grasp (..., 4), place (..., 2) errors, rest yaw (...,) and rest pose (``_kernels.cube_errors_all``)."""
     T_sc = np.asarray(T_sc, dtype=np.float64)
     shapes = [T_sc.shape[:-2]]
     if T_se is not None:
@@ -254,25 +205,24 @@ def rest_yaw(T_sc: Array) -> Array | float:
     The cube axis closest to vertical (largest |z component|: x, y or z) becomes the vertical one.
     The yaw is the heading of the horizontal projection of the next axis in cyclic order
     (x -> y -> z -> x). For the usual nearly-upright cube that is its x axis:
-    yaw = atan2(R[1, 0], R[0, 0]). The cube is symmetric, so only yaw modulo 90 deg matters.
+    yaw = atan2(R[1, 0], R[0, 0]).
 
     Args:
-        T_sc: (..., 4, 4) cube frame in {s}.
+        T_sc: (..., 4, 4) cube frame in {s} (shape and finiteness checked, not SE(3)).
 
     Returns:
         Yaw in (-pi, pi], rad: a float for one pose, (...,) for a batch.
 
     Raises:
-        TypeError: non-numeric poses.
-        ValueError: poses that are not (..., 4, 4) finite numbers (SE(3) is not checked here:
-            the engine calls this at every step).
+        TypeError, ValueError: bad input (module docstring).
 
     Example:
         >>> from youbot_env.core.task import cube_pose
         >>> round(rest_yaw(cube_pose(0.0, 0.0, 0.3)), 6)
         0.3
     """
-    return _out(_cube_numbers(checks.array(T_sc, "T_sc", (4, 4)))[2])
+    yaw = _cube_numbers(checks.array(T_sc, "T_sc", (4, 4)))[2]
+    return float(yaw) if np.ndim(yaw) == 0 else yaw
 
 
 def rest_pose(T_sc: Array) -> Array:
@@ -285,8 +235,7 @@ def rest_pose(T_sc: Array) -> Array:
         (..., 4, 4) upright frame: centre (x, y) kept, z = REST_HEIGHT, yaw ``rest_yaw(T_sc)``.
 
     Raises:
-        TypeError: non-numeric poses.
-        ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6.
+        TypeError, ValueError: bad input (module docstring).
     """
     return _cube_numbers(checks.transform(T_sc, "T_sc"))[3]
 
@@ -301,15 +250,38 @@ def planar_pose(T_sc: Array) -> Array:
         (..., 3) x (m), y (m), yaw in (-pi, pi] (rad).
 
     Raises:
-        TypeError: non-numeric poses.
-        ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6.
+        TypeError, ValueError: bad input (module docstring).
     """
     T_sc = checks.transform(T_sc, "T_sc")
     return np.stack([T_sc[..., 0, 3], T_sc[..., 1, 3], _cube_numbers(T_sc)[2]], axis=-1)
 
 
+class _Errors:
+    """``within`` and ``failures`` of an error record, read off its ``_limits`` table."""
+
+    _tolerance: ClassVar[type]
+    _limits: ClassVar[tuple[tuple[str, str, bool, str], ...]]
+    """(error field, tolerance field, shown in degrees, failure text with {error} and {limit})."""
+
+    def within(self, tol: Any) -> BoolArray:
+        """(...,) True where every error is within ``tol`` (TypeError unless of the record's class)."""
+        checks.instance(tol, "tol", self._tolerance)
+        return np.logical_and.reduce([getattr(self, e) <= getattr(tol, t) for e, t, _, _ in self._limits])
+
+    def failures(self, tol: Any) -> list[str]:
+        """Describe, with numbers, each error that exceeds ``tol``. Only for a single record."""
+        checks.instance(tol, "tol", self._tolerance)
+        out = []
+        for e, t, degrees, text in self._limits:
+            error, limit = getattr(self, e), getattr(tol, t)
+            if error > limit:
+                shown = (np.degrees(error), math.degrees(limit)) if degrees else (float(error), limit)
+                out.append(text.format(*shown))
+        return out
+
+
 @dataclass(frozen=True, eq=False)
-class GraspErrors:
+class GraspErrors(_Errors):
     """How far the cube is from the nominal grasp. Each field is (...,), one value per pose pair.
 
     Attributes:
@@ -325,38 +297,13 @@ class GraspErrors:
     tilt: Array
     alignment: Array
 
-    def within(self, tol: GraspTolerance) -> BoolArray:
-        """(...,) True where every error is within ``tol`` (TypeError unless a ``GraspTolerance``)."""
-        checks.instance(tol, "tol", GraspTolerance)
-        return (
-            (self.position <= tol.position)
-            & (self.centering <= tol.centering)
-            & (self.tilt <= tol.approach_angle)
-            & (self.alignment <= tol.alignment)
-        )
-
-    def failures(self, tol: GraspTolerance) -> list[str]:
-        """Describe, with numbers, each error that exceeds ``tol``. Only for a single pose pair."""
-        checks.instance(tol, "tol", GraspTolerance)
-        out = []
-        if self.position > tol.position:
-            out.append(f"cube centre {float(self.position):.3f} m from the gripper (max {tol.position:g})")
-        if self.centering > tol.centering:
-            out.append(
-                f"cube centre {float(self.centering):.3f} m off-centre between the fingers "
-                f"(max {tol.centering:g})"
-            )
-        if self.tilt > tol.approach_angle:
-            out.append(
-                f"closing axis tilted {np.degrees(self.tilt):.1f} deg out of horizontal "
-                f"(max {math.degrees(tol.approach_angle):.1f})"
-            )
-        if self.alignment > tol.alignment:
-            out.append(
-                f"fingers {np.degrees(self.alignment):.1f} deg askew to the cube faces "
-                f"(max {math.degrees(tol.alignment):.1f})"
-            )
-        return out
+    _tolerance = GraspTolerance
+    _limits = (
+        ("position", "position", False, "cube centre {:.3f} m from the gripper (max {:g})"),
+        ("centering", "centering", False, "cube centre {:.3f} m off-centre between the fingers (max {:g})"),
+        ("tilt", "approach_angle", True, "closing axis tilted {:.1f} deg out of horizontal (max {:.1f})"),
+        ("alignment", "alignment", True, "fingers {:.1f} deg askew to the cube faces (max {:.1f})"),
+    )
 
 
 def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
@@ -370,9 +317,7 @@ def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
         The four errors, each (...,). All are 0 at the nominal grasp ``T_se = T_sc T_ce,grasp``.
 
     Raises:
-        TypeError: non-numeric poses.
-        ValueError: poses that are not (..., 4, 4) elements of SE(3) within 1e-6, batch shapes
-            that do not broadcast.
+        TypeError, ValueError: bad input (module docstring).
     """
     T_se, T_sc = checks.transforms(T_se=T_se, T_sc=T_sc)
     checks.batch_shapes(T_se=T_se.shape[:-2], T_sc=T_sc.shape[:-2])
@@ -395,8 +340,7 @@ def capture_check(T_se: Array, T_sc: Array, tol: GraspTolerance | None = None) -
         0.030 m from the gripper (max 0.02)". Several failures are joined by "; ".
 
     Raises:
-        TypeError: non-numeric poses, a ``tol`` that is not a ``GraspTolerance``.
-        ValueError: a pose that is not a (4, 4) element of SE(3) within 1e-6.
+        TypeError, ValueError: bad input (module docstring).
     """
     tol = _tolerance(tol, "tol", GraspTolerance)
     errors = grasp_errors(
@@ -413,7 +357,7 @@ def capture_check(T_se: Array, T_sc: Array, tol: GraspTolerance | None = None) -
 
 
 @dataclass(frozen=True, eq=False)
-class PlaceErrors:
+class PlaceErrors(_Errors):
     """How far a resting cube is from its goal. Each field is (...,).
 
     Attributes:
@@ -424,23 +368,11 @@ class PlaceErrors:
     position: Array
     yaw: Array
 
-    def within(self, tol: PlaceTolerance) -> BoolArray:
-        """(...,) True where both errors are within ``tol`` (TypeError unless a ``PlaceTolerance``)."""
-        checks.instance(tol, "tol", PlaceTolerance)
-        return (self.position <= tol.position) & (self.yaw <= tol.yaw)
-
-    def failures(self, tol: PlaceTolerance) -> list[str]:
-        """Describe, with numbers, each error that exceeds ``tol``. Only for a single cube."""
-        checks.instance(tol, "tol", PlaceTolerance)
-        out = []
-        if self.position > tol.position:
-            out.append(f"cube rests {float(self.position):.3f} m from the goal (max {tol.position:g})")
-        if self.yaw > tol.yaw:
-            out.append(
-                f"cube yaw {np.degrees(self.yaw):.1f} deg off the goal modulo 90 deg "
-                f"(max {math.degrees(tol.yaw):.1f})"
-            )
-        return out
+    _tolerance = PlaceTolerance
+    _limits = (
+        ("position", "position", False, "cube rests {:.3f} m from the goal (max {:g})"),
+        ("yaw", "yaw", True, "cube yaw {:.1f} deg off the goal modulo 90 deg (max {:.1f})"),
+    )
 
 
 def place_errors(T_sc: Array, goal: Any) -> PlaceErrors:
@@ -454,14 +386,18 @@ def place_errors(T_sc: Array, goal: Any) -> PlaceErrors:
         The position and yaw errors, each (...,).
 
     Raises:
-        TypeError: non-numeric inputs.
-        ValueError: poses not in SE(3) within 1e-6, goals not (..., 3) finite numbers, batch
-            shapes that do not broadcast.
+        TypeError, ValueError: bad input (module docstring).
     """
     T_sc, goal = checks.transform(T_sc, "T_sc"), checks.array(goal, "goal", (3,))
     checks.batch_shapes(T_sc=T_sc.shape[:-2], goal=goal.shape[:-1])
     e = _cube_numbers(T_sc, goal=goal)[1]
     return PlaceErrors(position=e[..., 0][()], yaw=e[..., 1][()])
+
+
+def _placed_text(errors: PlaceErrors, subject: str) -> str:
+    """The sentence "<subject> rests ... from the goal": a single cube's two errors with numbers."""
+    position, yaw = float(errors.position), np.degrees(errors.yaw)
+    return f"{subject} rests {position:.3f} m and {yaw:.1f} deg (modulo 90 deg) from the goal"
 
 
 def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) -> tuple[bool, str]:
@@ -477,8 +413,7 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
         (placed, reason). The reason gives both errors with their numbers.
 
     Raises:
-        TypeError: non-numeric inputs, a ``tol`` that is not a ``PlaceTolerance``.
-        ValueError: a pose not in SE(3) within 1e-6, a goal that is not 3 finite numbers.
+        TypeError, ValueError: bad input (module docstring).
 
     Example:
         >>> from youbot_env.core.task import cube_pose
@@ -491,10 +426,7 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
     bad = errors.failures(tol)
     if bad:
         return False, "; ".join(bad)
-    return True, (
-        f"cube rests {float(errors.position):.3f} m and {np.degrees(errors.yaw):.1f} deg "
-        "(modulo 90 deg) from the goal"
-    )
+    return True, _placed_text(errors, "cube")
 
 
 def _tolerance(tol: Any, name: str, kind: type) -> Any:
@@ -502,16 +434,12 @@ def _tolerance(tol: Any, name: str, kind: type) -> Any:
     return kind() if tol is None else checks.instance(tol, name, kind)
 
 
-def _identity(shape: tuple[int, ...]) -> Array:
-    return np.broadcast_to(np.eye(4), (*shape, 4, 4)).copy()
-
-
 @dataclass(frozen=True, eq=False)
 class CubeState:
     """The cube's state, for one env (no leading dimensions) or a batch (leading shape ``B``).
 
-    Build one with ``CubeState.at_rest`` and advance it with ``step_cube``. Every step returns a
-    new state, and a state is never mutated.
+    Build one with ``CubeState.at_rest`` and advance it with ``step_cube``, which returns a new
+    state (a state is never mutated).
 
     Attributes:
         T_sc: (*B, 4, 4) cube frame in {s}.
@@ -520,8 +448,8 @@ class CubeState:
         event: (*B,) int8 ``CubeEvent`` of the step that produced this state.
         drop_height: (*B,) m, height of the centre above REST_HEIGHT at the latest release (NaN
             before any release; negative if it was let go below the floor level).
-        note: a single env's last event in words with numbers ("" if nothing happened). It is
-            always "" for a batch.
+        note: a single env's last event in words with numbers ("" if nothing happened; always ""
+            for a batch).
     """
 
     T_sc: Array
@@ -541,7 +469,7 @@ class CubeState:
             theta: yaw about z, rad.
 
         Raises:
-            ValueError: non-finite or non-numeric inputs.
+            TypeError, ValueError: bad input (module docstring).
         """
         x, y, theta = (checks.array(v, n, ()) for v, n in ((x, "x"), (y, "y"), (theta, "theta")))
         checks.batch_shapes(x=x.shape, y=y.shape, theta=theta.shape)
@@ -550,10 +478,15 @@ class CubeState:
         return cls(
             T_sc=T_sc,
             grasped=np.zeros(shape, dtype=bool),
-            T_ec=_identity(shape),
+            T_ec=np.broadcast_to(np.eye(4), (*shape, 4, 4)).copy(),
             event=np.zeros(shape, dtype=np.int8),
             drop_height=np.full(shape, np.nan),
         )
+
+
+def _drop_limit(dropped: bool, place_tol: PlaceTolerance) -> str:
+    """The clause " (max <max_drop_height>)" after a drop, "" otherwise."""
+    return f" (max {place_tol.max_drop_height:g})" if dropped else ""
 
 
 def _note(
@@ -567,13 +500,18 @@ def _note(
         return "closed on nothing: " + "; ".join(errors.failures(grasp_tol))
     if event in (CubeEvent.RELEASED, CubeEvent.DROPPED):
         x, y, yaw = planar_pose(T_sc)
-        how = "dropped" if event == CubeEvent.DROPPED else "released"
-        limit = f" (max {place_tol.max_drop_height:g})" if event == CubeEvent.DROPPED else ""
+        dropped = event == CubeEvent.DROPPED
         return (
-            f"{how} {_mm(height)} m above its resting height{limit}; it rests at "
+            f"{'dropped' if dropped else 'released'} {_mm(height)} m above its resting height"
+            f"{_drop_limit(dropped, place_tol)}; it rests at "
             f"({x:.3f}, {y:.3f}) m, yaw {np.degrees(yaw):.1f} deg"
         )
     return ""
+
+
+def _released(event: Array) -> BoolArray:
+    """Where ``event`` is a release or a drop."""
+    return (event == CubeEvent.RELEASED) | (event == CubeEvent.DROPPED)
 
 
 def step_cube(
@@ -584,13 +522,7 @@ def step_cube(
     grasp_tol: GraspTolerance | None = None,
     place_tol: PlaceTolerance | None = None,
 ) -> CubeState:
-    """Advance the cube by one row: follow the gripper, then capture or release it.
-
-    A gripper value >= GRIPPER_CLOSED counts as closed. Open -> closed captures the cube when
-    ``grasp_errors`` are within ``grasp_tol``, else records CLOSED_ON_NOTHING. Closed -> open
-    releases a held cube onto the floor below (``rest_pose``), and counts it DROPPED if it fell
-    more than ``place_tol.max_drop_height``. The model is ``_kernels.cube_step``, run on every
-    lane (the engine's kernels run the same function).
+    """Advance the cube by one row by the module's three rules (``_kernels.cube_step``, as the engine).
 
     Args:
         state: the cube before this row; one env or a batch of shape ``B``.
@@ -604,11 +536,7 @@ def step_cube(
         The new state. For one env its ``note`` describes the event.
 
     Raises:
-        TypeError: a ``state`` that is not a ``CubeState``, non-numeric poses or gripper values,
-            tolerances of other classes.
-        ValueError: poses not in SE(3) within 1e-6 (``T_se``, ``state.T_sc``, ``state.T_ec``),
-            gripper values that are not finite numbers in [0, 1], batch shapes that do not
-            broadcast.
+        TypeError, ValueError: bad input (module docstring), also in ``state.T_sc`` and ``state.T_ec``.
     """
     grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
     place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
@@ -630,7 +558,6 @@ def step_cube(
     gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
     K.cube_step_all(_lanes(T_se, batch, (4, 4)), T_sc, T_ec, held, g_prev, g_now, gtol, drop, event, height)
     event, height, T_sc = event.reshape(batch), height.reshape(batch), T_sc.reshape((*batch, 4, 4))
-    release = (event == CubeEvent.RELEASED) | (event == CubeEvent.DROPPED)
     note = ""
     if not batch:
         note = _note(int(event), T_se, T_sc, float(height), grasp_tol, place_tol)
@@ -639,7 +566,7 @@ def step_cube(
         grasped=held.reshape(batch),
         T_ec=T_ec.reshape((*batch, 4, 4)),
         event=event,
-        drop_height=np.where(release, height, state.drop_height),
+        drop_height=np.where(_released(event), height, state.drop_height),
         note=note,
     )
 
@@ -674,13 +601,6 @@ def _gripper(gripper: Any, name: str, shape: tuple[int, ...] | None = None) -> A
     return g
 
 
-def _rollout_inputs(configs: Any, gripper: Any) -> tuple[Array, Array]:
-    configs = checks.array(configs, "configs", (N_CONFIG,))
-    if configs.ndim != 2 or len(configs) == 0:
-        raise ValueError(f"configs must have shape (N, {N_CONFIG}) with N >= 1, got {configs.shape}")
-    return configs, _gripper(gripper, "gripper", (len(configs),))
-
-
 def track_cube(
     configs: Any,
     gripper: Any,
@@ -689,16 +609,14 @@ def track_cube(
     place_tol: PlaceTolerance | None = None,
     geometry: YoubotGeometry = GEOMETRY,
 ) -> CubeTrack:
-    """The cube through every row of a Scene 6 rollout: ``step_cube``'s model on each row.
+    """The cube through every row of a Scene 6 rollout: ``step_cube`` on each row, bit for bit.
 
-    One kernel call (``_kernels.cube_track``) steps the cube model (``_kernels.cube_step``, the
-    function ``step_cube`` and the engine run) through all rows, with ``ee_pose`` batched once
-    for all rows; the words of each event are composed afterwards from the rows' numbers. The
-    result is that of ``step_cube`` applied to every row in turn, bit for bit.
+    One kernel call (``_kernels.cube_track``) steps the cube model through all rows, with
+    ``ee_pose`` batched once; the words of each event are composed afterwards.
 
     Args:
         configs: (N, 12) robot configurations (phi, x, y, J1..J5, W1..W4), one per 0.01 s row.
-        gripper: (N,) gripper column, 0 open and 1 closed. It counts as open before row 0.
+        gripper: (N,) gripper column, 0 open and 1 closed.
         cube_initial: (3,) the cube's start (x, y, theta), m, m, rad, resting on the floor.
         grasp_tol: capture tolerances, ``GraspTolerance()`` by default.
         place_tol: drop-height tolerance, ``PlaceTolerance()`` by default.
@@ -708,12 +626,14 @@ def track_cube(
         The cube pose and grasp flag after each row, and the rows where something happened.
 
     Raises:
-        TypeError: non-numeric inputs, tolerances or geometry of other classes.
-        ValueError: wrong shapes, non-finite values, gripper values outside [0, 1].
+        TypeError, ValueError: bad input (module docstring); N >= 1.
     """
     grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
     place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
-    configs, gripper = _rollout_inputs(configs, gripper)
+    configs = checks.array(configs, "configs", (N_CONFIG,))
+    if configs.ndim != 2 or len(configs) == 0:
+        raise ValueError(f"configs must have shape (N, {N_CONFIG}) with N >= 1, got {configs.shape}")
+    gripper = _gripper(gripper, "gripper", (len(configs),))
     start = checks.array(cube_initial, "cube_initial", (3,), batch=False)
     T_se = np.ascontiguousarray(ee_pose(configs, geometry))  # every row at once
     n = len(configs)
@@ -732,7 +652,7 @@ def track_cube(
         )
         for r in np.flatnonzero(event != CubeEvent.NONE)
     )
-    releases = np.flatnonzero((event == CubeEvent.RELEASED) | (event == CubeEvent.DROPPED))
+    releases = np.flatnonzero(_released(event))
     final = CubeState(
         T_sc=T_sc,
         grasped=np.array(grasped[-1]),
@@ -824,7 +744,7 @@ def _reason(
     dropped = drop > place_tol.max_drop_height
     success = placed and not dropped
     how = f"dropped at row {release_row} from" if dropped else f"released at row {release_row}"
-    limit = f" (max {place_tol.max_drop_height:g})" if dropped else ""
+    limit = _drop_limit(dropped, place_tol)
     later = _missed_text(track.events, release_row)
     return (
         f"{'Success' if success else 'Failure'}: the cube was grasped at row {grasp_row} and {how} "
@@ -843,11 +763,9 @@ def replay(
 ) -> RolloutVerdict:
     """Judge a Scene 6 rollout: was the cube grasped, placed on its goal and let go properly?
 
-    Runs ``track_cube`` (``step_cube``'s rules on every row, ``ee_pose`` batched once for all rows).
-    Success is judged on the cube's final pose. A second close on nothing after a release is
-    only noted. A cube still in the gripper at the end is not placed. A cube let go from more
-    than ``max_drop_height`` above rest is dropped, and a dropped cube is no success even when
-    it lands on the goal.
+    Runs ``track_cube`` and judges the cube's final pose. A close on nothing after a release is
+    only noted, a cube still in the gripper at the end is not placed, and a dropped cube is no
+    success even when it lands on the goal.
 
     Args:
         configs: (N, 12) robot configurations, one per 0.01 s row (a Scene 6 CSV without its
@@ -863,8 +781,7 @@ def replay(
         The verdict, with row numbers, the final cube pose and a reason sentence.
 
     Raises:
-        TypeError: non-numeric inputs, tolerances or geometry of other classes.
-        ValueError: wrong shapes, non-finite values, gripper values outside [0, 1].
+        TypeError, ValueError: bad input (module docstring).
     """
     place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
     goal = checks.array(cube_goal, "cube_goal", (3,), batch=False)
@@ -874,13 +791,7 @@ def replay(
     errors = place_errors(final.T_sc, goal)
     resting = not bool(final.grasped)
     placed = resting and bool(errors.within(place_tol))
-    bad = errors.failures(place_tol)
-    place_text = (
-        "; ".join(bad)
-        if bad
-        else f"it rests {float(errors.position):.3f} m and {np.degrees(errors.yaw):.1f} deg (modulo 90 deg) "
-        "from the goal"
-    )
+    place_text = "; ".join(errors.failures(place_tol)) or _placed_text(errors, "it")
     drop = None if release_row is None else float(final.drop_height)
     success = placed and drop is not None and drop <= place_tol.max_drop_height
     x, y, theta = (float(v) for v in planar_pose(final.T_sc))
