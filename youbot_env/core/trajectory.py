@@ -24,20 +24,18 @@ so the segment takes
     T = max(c * max(L / max_linear_speed, theta / max_angular_speed), min_duration),
 
 which keeps the peak linear and angular speeds within the limits. A hold segment (3 and 7) lasts
-``gripper_time`` (>= 0.625 s, the gripper's opening/closing time). Every duration is then rounded
-UP to a whole number of 0.01 s steps, so a segment has exactly ``duration * k / 0.01`` rows.
+``gripper_time``. Every duration is then rounded UP to a whole number of 0.01 s steps, so a
+segment has exactly ``duration * k / 0.01`` rows.
 
 Row layout. Row 0 is T_se_initial exactly (gripper 0, segment 0). Segment i then contributes its
 rows at t = j * dt for j = 1..n_i after its start, so its last row is its end waypoint exactly and
 no pose is repeated at a boundary: ``N = 1 + sum(n_i)``. The gripper column switches 0 -> 1 at the
 first row of segment 3 and 1 -> 0 at the first row of segment 7, and nowhere else.
 
-Plan and rows. A reference is planned once as the nine waypoints, the eight segments' twists
-(``plan_twists``) and the cumulative row counts: ``plan_references``, batched over references,
-the one planner (``reference_trajectory`` calls it for its one reference, the engine for all the
-lanes it resets). Any row t is then a function of that plan, ``_kernels.reference_pose_lane``.
-``reference_trajectory`` evaluates it for every row and the engine's step kernel for the rows it
-needs, so both see the same poses bit for bit.
+Plan and rows. ``plan_references``, batched over references, is the one planner: waypoints,
+the segments' twists (``plan_twists``) and cumulative row counts. Any row is a function of that
+plan, ``_kernels.reference_pose_lane``, which ``reference_trajectory`` evaluates for every row and
+the engine's step kernel for the rows it needs, so both see the same poses bit for bit.
 
 Example:
     >>> from youbot_env.core.task import Task
@@ -50,8 +48,8 @@ Example:
 
 Validation. Every public function checks its arguments once per call: poses and waypoints in
 SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite numbers
-(TypeError for None, strings, bools, objects), ``k`` an int >= 1, speeds and durations real
-numbers > 0, ``method`` / ``time_scaling`` among the allowed names (TypeError for a non-string).
+with the documented shapes, the planning options as above. TypeError for None, strings, bools,
+objects (a non-int ``k``, a non-string name), ValueError for the rest.
 """
 
 from __future__ import annotations
@@ -170,8 +168,7 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
         (...) path parameter s in [0, 1], with s(0) = 0, s(1) = 1 and zero velocity at both ends.
 
     Raises:
-        TypeError: non-numeric ``t_over_T``, a non-string ``kind``.
-        ValueError: unknown ``kind``, NaN or inf in ``t_over_T``.
+        TypeError, ValueError: bad input (module docstring).
 
     Example:
         >>> time_scaling(np.array([0.0, 0.25, 0.5, 1.0]), "cubic")
@@ -202,8 +199,7 @@ def segment_waypoints(
         (..., 9, 4, 4) poses in {s}; segment i runs from waypoint i to waypoint i + 1.
 
     Raises:
-        TypeError: an input that is not real numbers.
-        ValueError: an input is not a (..., 4, 4) element of SE(3) within 1e-6.
+        TypeError, ValueError: bad input (module docstring).
     """
     batch = max(np.ndim(T) for T in (T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)) > 2
     T_se0 = checks.transform(T_se_initial, "T_se_initial", batch=batch)
@@ -266,28 +262,21 @@ def plan_references(
 ) -> ReferencePlan:
     """Plan L references at once: their twists and segment row counts by the duration rule.
 
-    The one planner: ``reference_trajectory`` plans its one reference with it (L = 1) and the
-    engine the references of all lanes it resets.
-
     Args:
-        waypoints: (L, 9, 4, 4) poses of {e} in {s}, as ``segment_waypoints`` returns them (which
-            checks that they are in SE(3); here only the shape and finiteness are checked).
-        k: reference rows per 0.01 s (int >= 1).
-        method: ``"screw"`` or ``"cartesian"``.
-        time_scaling: ``"cubic"`` or ``"quintic"``.
-        max_linear_speed: peak speed of the {e} origin, m/s (> 0).
-        max_angular_speed: peak angular speed of {e}, rad/s (> 0).
-        min_duration: shortest motion segment, s (> 0).
-        gripper_time: duration of each hold segment, s (>= 0.625).
+        waypoints: (L, 9, 4, 4) poses of {e} in {s}, as ``segment_waypoints`` returns them.
+        k: reference rows per 0.01 s, an int >= 1; rows are ``dt = 0.01 / k`` s apart.
+        method: ``"screw"`` (MR ScrewTrajectory) or ``"cartesian"`` (MR CartesianTrajectory).
+        time_scaling: ``"cubic"`` or ``"quintic"`` (``time_scaling``).
+        max_linear_speed: peak speed of the {e} origin, m/s, > 0.
+        max_angular_speed: peak angular speed of {e}, rad/s, > 0.
+        min_duration: shortest motion segment, s, > 0.
+        gripper_time: duration of each hold segment, s, >= MIN_GRIPPER_TIME = 0.625.
 
     Returns:
         The plans; lane i's is the one ``reference_trajectory`` computes of waypoints[i].
 
     Raises:
-        TypeError: non-numeric waypoints or limits, a non-int ``k``, a non-string name.
-        ValueError: a waypoint is not in SE(3) within 1e-6, the shape is not (L, 9, 4, 4), ``k``
-            < 1, a limit is not positive, ``gripper_time`` < 0.625, or ``method`` /
-            ``time_scaling`` is not one of the allowed values.
+        TypeError, ValueError: bad input (module docstring).
     """
     k = _check_k(k)
     checks.choice(method, "method", METHODS)
@@ -330,26 +319,20 @@ def segment_durations(
 ) -> tuple[float, ...]:
     """Durations of the eight segments by the module's duration rule.
 
-    A motion segment lasts ``max(c * max(L / max_linear_speed, theta / max_angular_speed),
-    min_duration)`` with c the time scaling's peak ds/dt times T (1.5 cubic, 1.875 quintic), L the
-    {e} origin's path length and theta the rotation angle; a hold segment lasts ``gripper_time``.
-    Each is rounded up to a whole number of 0.01 s steps.
-
     Args:
         waypoints: (9, 4, 4) poses of {e} in {s}, see ``segment_waypoints``.
-        method: ``"screw"`` (constant twist) or ``"cartesian"`` (straight line, decoupled rotation).
-        time_scaling: ``"cubic"`` or ``"quintic"``.
-        max_linear_speed: peak speed of the {e} origin, m/s (> 0).
-        max_angular_speed: peak angular speed of {e}, rad/s (> 0).
-        min_duration: shortest motion segment, s (> 0).
-        gripper_time: duration of each hold segment, s (>= 0.625).
+        method: ``"screw"`` (MR ScrewTrajectory) or ``"cartesian"`` (MR CartesianTrajectory).
+        time_scaling: ``"cubic"`` or ``"quintic"`` (``time_scaling``).
+        max_linear_speed: peak speed of the {e} origin, m/s, > 0.
+        max_angular_speed: peak angular speed of {e}, rad/s, > 0.
+        min_duration: shortest motion segment, s, > 0.
+        gripper_time: duration of each hold segment, s, >= MIN_GRIPPER_TIME = 0.625.
 
     Returns:
         Eight durations, s, each a multiple of 0.01 s.
 
     Raises:
-        ValueError: a waypoint is not in SE(3), a limit is not positive, ``gripper_time`` < 0.625,
-            or ``method`` / ``time_scaling`` is not one of the allowed values.
+        TypeError, ValueError: bad input (module docstring).
     """
     W = checks.transform(waypoints, "waypoints")
     if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
@@ -377,8 +360,7 @@ def screw_twists(waypoints: Array) -> Array:
         start; ``se3.log6(se3.trans_inv(W_i) @ W_(i+1))`` bit for bit (``_kernels.screw_twists_all``).
 
     Raises:
-        TypeError: non-numeric waypoints.
-        ValueError: wrong shape, NaN/inf, a waypoint not in SE(3).
+        TypeError, ValueError: bad input (module docstring).
     """
     return _screw_twists(_check_chain(waypoints))
 
@@ -405,8 +387,7 @@ def plan_twists(waypoints: Array, method: str) -> Array:
         (..., k - 1, 6) float64, C-contiguous.
 
     Raises:
-        TypeError: non-numeric waypoints, a non-string method.
-        ValueError: wrong shape, NaN/inf, a waypoint not in SE(3), an unknown method.
+        TypeError, ValueError: bad input (module docstring).
     """
     checks.choice(method, "method", METHODS)
     return _plan_twists(_check_chain(waypoints), method)
@@ -448,23 +429,20 @@ def reference_trajectory(
         T_sc_final: (4, 4) cube goal frame in {s}.
         T_ce_grasp: (4, 4) {e} in {c} at the grasp.
         T_ce_standoff: (4, 4) {e} in {c} at the standoff above the grasp.
-        k: reference rows per 0.01 s (int >= 1); rows are ``dt = 0.01 / k`` s apart.
-        method: ``"screw"`` (constant twist, MR ScrewTrajectory) or ``"cartesian"`` (straight-line
-            origin and decoupled rotation, MR CartesianTrajectory).
-        time_scaling: ``"cubic"`` or ``"quintic"``.
-        max_linear_speed: peak speed of the {e} origin, m/s (> 0).
-        max_angular_speed: peak angular speed of {e}, rad/s (> 0).
-        min_duration: shortest motion segment, s (> 0).
-        gripper_time: duration of each hold segment, s (>= 0.625).
+        k: reference rows per 0.01 s, an int >= 1; rows are ``dt = 0.01 / k`` s apart.
+        method: ``"screw"`` (MR ScrewTrajectory) or ``"cartesian"`` (MR CartesianTrajectory).
+        time_scaling: ``"cubic"`` or ``"quintic"`` (``time_scaling``).
+        max_linear_speed: peak speed of the {e} origin, m/s, > 0.
+        max_angular_speed: peak angular speed of {e}, rad/s, > 0.
+        min_duration: shortest motion segment, s, > 0.
+        gripper_time: duration of each hold segment, s, >= MIN_GRIPPER_TIME = 0.625.
 
     Returns:
         The trajectory: ``N = 1 + sum(durations) * k / 0.01`` rows, the last one the standoff above
         the goal, exactly.
 
     Raises:
-        TypeError: non-numeric poses or limits, a non-int ``k``, a non-string name.
-        ValueError: a pose is not in SE(3) within 1e-6, ``k`` < 1, a limit is not positive,
-            ``gripper_time`` < 0.625, or ``method`` / ``time_scaling`` is unknown.
+        TypeError, ValueError: bad input (module docstring).
     """
     k = _check_k(k)
     W = segment_waypoints(T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)
@@ -509,8 +487,7 @@ def reference_from_task(task: Task, **kwargs: Any) -> Trajectory:
         The reference trajectory.
 
     Raises:
-        TypeError: ``task`` is not a ``Task``; TypeError, ValueError: bad options, as
-            ``reference_trajectory``.
+        TypeError, ValueError: a ``task`` that is not a ``Task``, bad options (module docstring).
     """
     checks.instance(task, "task", Task)
     return reference_trajectory(
