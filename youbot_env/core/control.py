@@ -28,8 +28,8 @@ numbers (TypeError for None, strings, bools, objects) with exactly the documente
 poses are in SE(3) within ``validate.POSE_TOL`` = 1e-6 (rotation orthonormal, det +1, last row
 0 0 0 1); gains are (6, 6) and finite; ``dt`` > 0; speed and integral limits in (0, inf];
 ``rcond`` in [0, 1]; ``max_passes`` an int >= 1; ``method`` one of ``JOINT_LIMIT_METHODS``;
-``limits``, ``solver`` and ``controller`` of their classes. ValueError names the argument, what
-it got and what is allowed.
+``Solver.wheel_weight`` > 0, ``posture_gain`` >= 0; ``limits``, ``solver`` and ``controller`` of
+their classes. ValueError names the argument, what it got and what is allowed.
 """
 
 from __future__ import annotations
@@ -138,8 +138,7 @@ class Solver:
         scale_speeds: scale the speed vector into the speed limit.
 
     Raises:
-        TypeError: a non-numeric weight, gain or posture, a non-bool ``scale_speeds``.
-        ValueError: ``wheel_weight`` <= 0, ``posture_gain`` < 0, NaN/inf, a posture that is not 5 values.
+        TypeError, ValueError: bad input (module docstring; ``scale_speeds`` a bool).
     """
 
     wheel_weight: float = 1.0
@@ -172,8 +171,7 @@ def gain_matrix(gain: object, name: str) -> Array:
         (6, 6) float64 matrix, ordered (omega; v) like the twists.
 
     Raises:
-        TypeError: not real numbers (None, strings, bools, objects).
-        ValueError: other shapes, non-finite or negative diagonal entries.
+        TypeError, ValueError: bad input (module docstring); other shapes, negative diagonals.
     """
     plain = isinstance(gain, (int, float)) and not isinstance(gain, bool)
     a = np.float64(gain) if plain else checks.array(gain, name, ())
@@ -193,12 +191,8 @@ class PIStep(NamedTuple):
     """Result of ``pi_step``.
 
     Attributes:
-        speeds: (..., 9) wheel speeds u1..u4 then joint speeds, rad/s (not yet speed-limited).
-        X_err: (..., 6) error twist log(X^-1 X_d) in {e}, rad and m.
-        integral: (..., 6) the updated running integral of X_err, rad s and m s.
-        V: (..., 6) commanded body twist of {e}, rad/s and m/s.
-        V_d: (..., 6) feedforward reference twist in {e_d}, rad/s and m/s.
-        blocked: (..., 5) bool, the arm joints whose J_e column ended up zeroed this step.
+        speeds, blocked: as in ``SpeedsResult``.
+        X_err, integral, V, V_d: as in ``ControlOutput``.
     """
 
     speeds: Array
@@ -220,7 +214,8 @@ def _gain(gain: Array, name: str) -> Array:
     return a
 
 
-def _make_settings(
+@lru_cache(maxsize=64)
+def _packed_settings(
     limits: JointLimits,
     speed_limit: float | Array,
     dt: float,
@@ -230,6 +225,7 @@ def _make_settings(
     solver: Solver,
     integral_limit: float,
 ) -> Array:
+    """The packed (``_kernels.S.size``,) settings of checked arguments, ``_kernels.SETTINGS_LAYOUT``."""
     try:
         code = _METHOD_CODE[method]
     except (KeyError, TypeError):
@@ -251,26 +247,12 @@ def _make_settings(
     )
 
 
-_cached_settings = lru_cache(maxsize=64)(_make_settings)
-
-
-def _settings(
-    limits: JointLimits,
-    speed_limit: float | Array,
-    dt: float,
-    method: str,
-    rcond: float,
-    max_passes: int,
-    solver: Solver | None = None,
-    integral_limit: float = np.inf,
-) -> Array:
-    """The packed (``_kernels.S.size``,) settings; cached unless the speed limit is an array."""
-    solver = PLAIN if solver is None else solver
-    args = (limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
+def _settings(*args: Any) -> Array:
+    """``_packed_settings(*args)``, cached unless the speed limit is an array."""
     try:
-        return _cached_settings(*args)
+        return _packed_settings(*args)
     except TypeError:  # an unhashable (array) speed limit
-        return _make_settings(*args)
+        return _packed_settings.__wrapped__(*args)
 
 
 def feedback_control(
@@ -295,14 +277,13 @@ def feedback_control(
         dt: time step, s, > 0.
         integral_limit: the updated integral is clipped to +-integral_limit per component
             (anti-windup: a long blocked or saturated stretch cannot wind it up); inf: off; > 0.
+            The default is the capstone's plain inf on purpose; ``Controller`` uses ``INTEGRAL_LIMIT``.
 
     Returns:
         ControlOutput with the twist V in {e}, X_err, the updated integral and V_d.
 
     Raises:
-        TypeError: non-numeric inputs.
-        ValueError: a pose not in SE(3) within 1e-6, wrong shapes, NaN/inf, dt <= 0, a gain not
-            (6, 6), integral_limit <= 0.
+        TypeError, ValueError: bad input (module docstring).
 
     Example (Milestone 3, Kp = Ki = 0): V_d = (0, 0, 0, 20, 0, 10) and
     V = [Ad(X^-1 X_d)] V_d = (0, 0, 0, 21.409, 0, 6.455).
@@ -338,19 +319,26 @@ def _gain_arg(gain: Any, name: str) -> Array:
     return _gain(checks.array(gain, name, (6, 6), batch=False), name)
 
 
-def _solve_args(
-    dt: Any, limits: Any, method: Any, speed_limit: Any, rcond: Any, max_passes: Any, solver: Any
-) -> tuple[float, JointLimits, str, float | Array, float, int, Solver]:
-    """The shared arguments of ``twist_to_speeds`` and ``pi_step``, checked."""
-    return (
-        _dt(dt),
-        checks.instance(limits, "limits", JointLimits),
-        checks.choice(method, "method", JOINT_LIMIT_METHODS),
-        checks.limits(speed_limit, "speed_limit", N_CONTROLS),
-        checks.number(rcond, "rcond", low=0.0, high=1.0),
-        checks.integer(max_passes, "max_passes", low=1),
-        checks.instance(solver, "solver", Solver),
-    )
+def _solve_settings(
+    dt: Any,
+    limits: Any,
+    method: Any,
+    speed_limit: Any,
+    rcond: Any,
+    max_passes: Any,
+    solver: Any,
+    integral_limit: Any = np.inf,
+) -> Array:
+    """The shared arguments of ``twist_to_speeds`` and ``pi_step``, checked and packed (``_settings``)."""
+    dt = _dt(dt)
+    limits = checks.instance(limits, "limits", JointLimits)
+    method = checks.choice(method, "method", JOINT_LIMIT_METHODS)
+    speed_limit = checks.limits(speed_limit, "speed_limit", N_CONTROLS)
+    rcond = checks.number(rcond, "rcond", low=0.0, high=1.0)
+    max_passes = checks.integer(max_passes, "max_passes", low=1)
+    solver = checks.instance(solver, "solver", Solver)
+    integral_limit = checks.limit(integral_limit, "integral_limit")
+    return _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
 
 
 def _locked_arg(locked: Any) -> NDArray[np.bool_] | None:
@@ -381,8 +369,7 @@ def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
         (..., n, m) Moore-Penrose pseudo-inverses.
 
     Raises:
-        TypeError: non-numeric J or rcond.
-        ValueError: J with fewer than 2 dimensions or NaN/inf entries, rcond outside [0, 1].
+        TypeError, ValueError: bad input (module docstring); J needs >= 2 dimensions.
     """
     a = checks.array(J, "J", ())
     rcond = checks.number(rcond, "rcond", low=0.0, high=1.0)
@@ -415,7 +402,8 @@ def twist_to_speeds(
 
     Each pass solves with the columns of the blocked joints removed, predicts the joint angles
     after ``dt`` (with the speeds clipped to ``speed_limit`` as ``next_state`` will clip them),
-    and blocks the joints the method says must not move (see the module docstring).
+    and blocks the joints the method says must not move (see the module docstring). The defaults
+    are the capstone's plain ones on purpose (no speed limit, ``PLAIN``); ``Controller`` improves them.
 
     Args:
         config: (..., 12) current configuration.
@@ -436,18 +424,12 @@ def twist_to_speeds(
         SpeedsResult(speeds (..., 9), blocked (..., 5), passes).
 
     Raises:
-        TypeError: non-numeric arrays, a ``limits`` / ``solver`` of another class, a non-int
-            ``max_passes``, a non-string ``method``.
-        ValueError: wrong shapes, NaN/inf, dt <= 0, speed_limit <= 0, rcond outside [0, 1],
-            max_passes < 1, an unknown method.
+        TypeError, ValueError: bad input (module docstring).
     """
-    dt, limits, method, speed_limit, rcond, max_passes, solver = _solve_args(
-        dt, limits, method, speed_limit, rcond, max_passes, solver
-    )
+    settings = _solve_settings(dt, limits, method, speed_limit, rcond, max_passes, solver)
     config, V = checks.array(config, "config", (N_CONFIG,)), checks.array(V, "V", (6,))
     J_e, locked = checks.array(J_e, "J_e", (6, N_CONTROLS)), _locked_arg(locked)
     checks.batch_shapes(config=config.shape[:-1], V=V.shape[:-1], J_e=J_e.shape[:-2])
-    settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver)
     (q, V, J), batch = K.broadcast_lanes(
         K.lanes(config, (N_CONFIG,), "config"), K.lanes(V, (6,), "V"), K.lanes(J_e, (6, N_CONTROLS), "J_e")
     )
@@ -459,13 +441,10 @@ def twist_to_speeds(
 
 
 def _locked_lanes(locked: NDArray[np.bool_] | None, n: int, method: str) -> NDArray[np.bool_]:
-    """The (n, 5) blocked buffer the kernels fill; for the seed it starts as the locked joints."""
+    """The (n, 5) blocked buffer the kernels fill; for the seed it starts as the (checked) locked joints."""
     if locked is None or method != "seed":
         return np.zeros((n, N_ARM), dtype=np.bool_)
-    a = np.asarray(locked, dtype=np.bool_)
-    if a.shape[-1:] != (N_ARM,):
-        raise ValueError(f"locked must have shape (..., 5), got {a.shape}")
-    return np.array(np.broadcast_to(a.reshape(-1, N_ARM), (n, N_ARM)), order="C")
+    return np.array(np.broadcast_to(locked.reshape(-1, N_ARM), (n, N_ARM)), order="C")
 
 
 _PI_FIELDS = tuple((getattr(K.PI_OUT, f), K.PI_OUTPUT[f].shape[0]) for f in K.PI_OUTPUT.names)
@@ -493,7 +472,8 @@ def pi_step(
     """One FF+PI control step, fused: X = ee_pose(config), feedback_control, J_e, twist_to_speeds.
 
     The same numbers as calling those four functions in turn (capstone geometry), in one kernel
-    call for the whole batch.
+    call for the whole batch. The defaults are the capstone's plain ones on purpose (no speed
+    limit, ``PLAIN``, no anti-windup); ``Controller`` and ``control_step`` use the improved ones.
 
     Args:
         config: (..., 12) current configuration.
@@ -516,22 +496,18 @@ def pi_step(
         PIStep(speeds, X_err, integral, V, V_d, blocked) in the broadcast batch shape of the inputs.
 
     Raises:
-        TypeError, ValueError: as ``feedback_control`` and ``twist_to_speeds``.
+        TypeError, ValueError: bad input (module docstring).
     """
-    dt, limits, method, speed_limit, rcond, max_passes, solver = _solve_args(
-        dt, limits, method, speed_limit, rcond, max_passes, solver
-    )
+    settings = _solve_settings(dt, limits, method, speed_limit, rcond, max_passes, solver, integral_limit)
     config, integral = checks.array(config, "config", (N_CONFIG,)), checks.array(integral, "integral", (6,))
     X_d, X_d_next = checks.transforms(X_d=X_d, X_d_next=X_d_next)
     Kp, Ki, locked = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki"), _locked_arg(locked)
-    integral_limit = checks.limit(integral_limit, "integral_limit")
     checks.batch_shapes(
         config=config.shape[:-1],
         integral=integral.shape[:-1],
         X_d=X_d.shape[:-2],
         X_d_next=X_d_next.shape[:-2],
     )
-    settings = _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
     inputs, batch = K.broadcast_lanes(
         K.lanes(config, (N_CONFIG,), "config"),
         K.lanes(integral, (6,), "integral"),
@@ -580,8 +556,7 @@ def pi_rollout(config0: Array, poses: Array, controller: Controller, dt: float) 
         dt: control period, s.
 
     Raises:
-        TypeError: ``controller`` is not a Controller, or non-numeric inputs.
-        ValueError: ``config0`` not 12 finite numbers, poses not (N >= 2, 4, 4), dt <= 0.
+        TypeError, ValueError: bad input (module docstring); poses must be (N >= 2, 4, 4).
     """
     checks.instance(controller, "controller", Controller)
     q0 = np.array(checks.as_array(config0, "config0", (N_CONFIG,), batch=False), dtype=np.float64)
@@ -610,8 +585,7 @@ def clamp_to_limits(config: Array, limits: JointLimits = JOINT_LIMITS) -> tuple[
         (config with J1..J5 clipped into [lower, upper], (..., 5) bool mask of joints that hit a bound).
 
     Raises:
-        TypeError: a non-numeric config or ``limits`` that is not a ``JointLimits``.
-        ValueError: a config that is not (..., 12) finite numbers.
+        TypeError, ValueError: bad input (module docstring).
     """
     config = checks.array(config, "config", (N_CONFIG,))
     checks.instance(limits, "limits", JointLimits)
@@ -650,11 +624,8 @@ class Controller:
         integral_limit: anti-windup clip of each integral component (rad s, m s); inf: off.
 
     Raises:
-        TypeError: non-numeric gains or limits, a non-string method, ``limits`` / ``solver`` of
-            other classes.
-        ValueError: gains that are not a scalar, 6 values or 6x6, NaN/inf, negative gain
-            diagonals, an unknown method, speed limits <= 0 or inf, ``rcond`` outside (0, 1),
-            ``integral_limit`` <= 0.
+        TypeError, ValueError: bad input (module docstring; gains as ``gain_matrix``, a finite
+            speed limit, ``rcond`` in (0, 1)).
     """
 
     Kp: Array = field(default_factory=lambda: gain_matrix(2.0, "Kp"))
@@ -737,7 +708,7 @@ def control_step(
     Args:
         config: (..., 12) current configuration.
         integral: (..., 6) running integral of X_err.
-        X_d: (..., 4, 4) reference pose now; X_d_next: the next one, ``dt`` later.
+        X_d: (..., 4, 4) reference pose now.
         X_d_next: (..., 4, 4) reference pose at t + dt.
         dt: control period, s.
         controller: gains and joint-limit settings.
@@ -748,7 +719,7 @@ def control_step(
         ControlStep with the speeds (..., 9), the ControlOutput and the blocked-joint mask.
 
     Raises:
-        TypeError, ValueError: as ``pi_step``; TypeError for a ``controller`` that is not a ``Controller``.
+        TypeError, ValueError: bad input (module docstring).
     """
     checks.instance(controller, "controller", Controller)
     step = pi_step(

@@ -67,7 +67,7 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import IntEnum
 from typing import Any, ClassVar
 
@@ -99,6 +99,19 @@ class CubeEvent(IntEnum):
     DROPPED = K.EV_DROPPED  # the gripper opened, the cube fell from more than max_drop_height
 
 
+_QUARTER = "pi/4 rad (errors are modulo 90 deg)"
+
+
+def _check_fields(tol: Any, **maxima: tuple[float, str]) -> None:
+    """Every field of a tolerance a real number > 0, and at most ``maxima[name]`` = (bound, its text)."""
+    for f in fields(tol):
+        name, value = f"{type(tol).__name__}.{f.name}", getattr(tol, f.name)
+        checks.number(value, name, low=0.0, open_low=True)
+        bound, text = maxima.get(f.name, (np.inf, ""))
+        if value > bound:
+            raise ValueError(f"{name} must be <= {text}, got {value}")
+
+
 @dataclass(frozen=True)
 class GraspTolerance:
     """How far the cube may be from the nominal grasp when the gripper closes (see module table).
@@ -118,15 +131,7 @@ class GraspTolerance:
     alignment: float = math.radians(15.0)
 
     def __post_init__(self) -> None:
-        for name in ("position", "centering", "approach_angle", "alignment"):
-            checks.number(getattr(self, name), f"GraspTolerance.{name}", low=0.0, open_low=True)
-        if self.approach_angle > np.pi / 2:
-            raise ValueError(f"GraspTolerance.approach_angle must be <= pi/2 rad, got {self.approach_angle}")
-        if self.alignment > np.pi / 4:
-            raise ValueError(
-                "GraspTolerance.alignment must be <= pi/4 rad (errors are modulo 90 deg), "
-                f"got {self.alignment}"
-            )
+        _check_fields(self, approach_angle=(np.pi / 2, "pi/2 rad"), alignment=(np.pi / 4, _QUARTER))
 
 
 @dataclass(frozen=True)
@@ -145,12 +150,7 @@ class PlaceTolerance:
     max_drop_height: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in ("position", "yaw", "max_drop_height"):
-            checks.number(getattr(self, name), f"PlaceTolerance.{name}", low=0.0, open_low=True)
-        if self.yaw > np.pi / 4:
-            raise ValueError(
-                f"PlaceTolerance.yaw must be <= pi/4 rad (errors are modulo 90 deg), got {self.yaw}"
-            )
+        _check_fields(self, yaw=(np.pi / 4, _QUARTER))
 
 
 def _mm(length: float) -> str:
@@ -178,25 +178,14 @@ def _lanes(a: Any, batch: tuple[int, ...], inner: tuple[int, ...]) -> Array:
 
 def _cube_numbers(T_sc: Any, T_se: Any = None, goal: Any = None) -> tuple[Array, Array, Array, Array]:
     """Grasp (..., 4), place (..., 2) errors, rest yaw (...,) and rest pose (``_kernels.cube_errors_all``)."""
-    T_sc = np.asarray(T_sc, dtype=np.float64)
-    shapes = [T_sc.shape[:-2]]
-    if T_se is not None:
-        shapes.append(np.shape(T_se)[:-2])
-    if goal is not None:
-        shapes.append(np.shape(goal)[:-1])
-    batch = np.broadcast_shapes(*shapes)
-    sc = _lanes(T_sc, batch, (4, 4))
-    se = sc if T_se is None else _lanes(T_se, batch, (4, 4))
-    g = np.zeros((len(sc), 3)) if goal is None else _lanes(goal, batch, (3,))
+    T_se = T_sc if T_se is None else T_se  # the grasp errors are only meaningful with T_se given
+    goal = np.zeros(3) if goal is None else goal  # and the place errors with a goal
+    batch = np.broadcast_shapes(np.shape(T_sc)[:-2], np.shape(T_se)[:-2], np.shape(goal)[:-1])
+    sc, se, g = _lanes(T_sc, batch, (4, 4)), _lanes(T_se, batch, (4, 4)), _lanes(goal, batch, (3,))
     n = len(sc)
     grasp, place, yaw, rest = np.empty((n, 4)), np.empty((n, 2)), np.empty(n), np.empty((n, 4, 4))
     K.cube_errors_all(se, sc, g, grasp, place, yaw, rest)
-    return (
-        grasp.reshape((*batch, 4)),
-        place.reshape((*batch, 2)),
-        yaw.reshape(batch),
-        rest.reshape((*batch, 4, 4)),
-    )
+    return tuple(a.reshape((*batch, *a.shape[1:])) for a in (grasp, place, yaw, rest))
 
 
 def rest_yaw(T_sc: Array) -> Array | float:

@@ -38,7 +38,6 @@ class _ArmLayout:
 
     base_axis: Array  # (3,) a point on the J1 axis, in {0}
     links: Array  # (4, 3) vectors J2<-J1 point, J3<-J2, J4<-J3, e<-J4 at the zero config, in {0}
-    points0: Array  # (3, 3) points on the J2, J3, J4 axes at the zero configuration, in {0}
 
 
 @lru_cache(maxsize=8)
@@ -60,7 +59,7 @@ def _layout(geometry: YoubotGeometry) -> _ArmLayout:
     base[2] = 0.0
     chain = np.vstack([points[1:], p_e])  # J2, J3, J4, e
     links = np.diff(np.vstack([base, chain]), axis=0)
-    return _ArmLayout(base_axis=base, links=links, points0=points[1:])
+    return _ArmLayout(base_axis=base, links=links)
 
 
 def _config(config: object, name: str, lengths: tuple[int, ...]) -> Array:

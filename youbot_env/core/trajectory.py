@@ -142,11 +142,6 @@ class Trajectory:
         """Number of rows N."""
         return len(self.poses)
 
-    @property
-    def times(self) -> Array:
-        """(N,) time of each row since the start, s."""
-        return np.arange(len(self)) * self.dt
-
     def rows(self) -> Array:
         """Scene 8 CSV rows: r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz, gripper.
 
@@ -293,7 +288,7 @@ def plan_references(
     W = checks.transform(waypoints, "waypoints")
     if W.ndim != 4 or W.shape[1:] != (len(SEGMENT_NAMES) + 1, 4, 4):
         raise ValueError(f"waypoints must have shape (L, 9, 4, 4), got {W.shape}")
-    V = _screw_twists(W)
+    V = _plan_twists(W, "screw")
     angle = np.linalg.norm(V[..., :3], axis=-1)
     if method == "screw":
         length = np.linalg.norm(V[..., 3:], axis=-1)  # |v_b| = speed of the {e} origin per unit s
@@ -303,7 +298,7 @@ def plan_references(
     T = np.maximum(rate * np.maximum(length / v_max, angle / w_max), t_min)
     steps = np.array([[_steps(t) for t in row] for row in T.tolist()], dtype=np.int64).reshape(T.shape)
     steps[:, list(HOLD_SEGMENTS)] = _steps(t_grip)
-    twists = np.ascontiguousarray(V) if method == "screw" else _plan_twists(W, method)
+    twists = V if method == "screw" else _plan_twists(W, method)
     return ReferencePlan(W, twists, steps, np.cumsum(steps * k, axis=1))
 
 
@@ -362,17 +357,7 @@ def screw_twists(waypoints: Array) -> Array:
     Raises:
         TypeError, ValueError: bad input (module docstring).
     """
-    return _screw_twists(_check_chain(waypoints))
-
-
-def _screw_twists(waypoints: Array) -> Array:
-    """``screw_twists`` of checked waypoints."""
-    W = np.asarray(waypoints, dtype=np.float64)
-    k = W.shape[-3]
-    chains = np.array(W.reshape((-1, k, 4, 4)), order="C")
-    out = np.empty((len(chains), k - 1, 6))
-    K.screw_twists_all(chains, out)
-    return out.reshape((*W.shape[:-3], k - 1, 6))
+    return plan_twists(waypoints, "screw")
 
 
 def plan_twists(waypoints: Array, method: str) -> Array:
@@ -396,13 +381,14 @@ def plan_twists(waypoints: Array, method: str) -> Array:
 def _plan_twists(waypoints: Array, method: str) -> Array:
     """``plan_twists`` of checked waypoints and method."""
     W = np.asarray(waypoints, dtype=np.float64)
-    if method == "screw":
-        return np.ascontiguousarray(_screw_twists(W))
-    chains = W.reshape((-1, *W.shape[-3:]))
+    chains = np.array(W.reshape((-1, *W.shape[-3:])), order="C")
     out = np.zeros((len(chains), W.shape[-3] - 1, 6))
-    for c, w in enumerate(chains):
-        for i in range(len(w) - 1):
-            out[c, i, :3] = log3(w[i, :3, :3].T @ w[i + 1, :3, :3], check=False)
+    if method == "screw":
+        K.screw_twists_all(chains, out)
+    else:
+        for c, w in enumerate(chains):
+            for i in range(len(w) - 1):
+                out[c, i, :3] = log3(w[i, :3, :3].T @ w[i + 1, :3, :3], check=False)
     return out.reshape((*W.shape[:-3], W.shape[-3] - 1, 6))
 
 
