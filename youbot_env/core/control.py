@@ -18,10 +18,9 @@ joint and solving again (capstone wiki), with three selectable methods:
   state is always outside, its column always zero ("locked at the limit").
 - ``"none"``: no joint limits.
 
-``pi_step`` fuses the whole step (X = ee_pose(config), feedback_control, J_e, twist_to_speeds)
-into one numba kernel call. All functions accept leading batch dimensions, broadcast against each
-other; gains, limits and the speed limit are shared across the batch. The math lives in the numba
-kernels of :mod:`youbot_env.core._kernels`; the functions here validate and reshape.
+All functions accept leading batch dimensions, broadcast against each other; gains, limits and
+the speed limit are shared across the batch. The math lives in the numba kernels of
+:mod:`youbot_env.core._kernels`; the functions here validate and reshape.
 
 Validation (at each public function, once per call on the whole batch): arrays hold real finite
 numbers (TypeError for None, strings, bools, objects) with exactly the documented trailing shape;
@@ -34,7 +33,7 @@ their classes. ValueError names the argument, what it got and what is allowed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from typing import Any, Literal, NamedTuple, get_args
 
@@ -520,8 +519,8 @@ def pi_step(
     K.run_chunks(K.pi_step_span, n, *inputs, Kp, Ki, settings, geometry_vector(GEOMETRY), buf, blocked)
     if not batch:  # one lane: the flat buffer's fields are already (9,) and (6,) slices
         return PIStep(*(buf[o : o + w] for o, w in _PI_FIELDS), blocked[0])
-    fields = (buf[o * n : (o + w) * n].reshape((*batch, w)) for o, w in _PI_FIELDS)
-    return PIStep(*fields, blocked.reshape((*batch, N_ARM)))
+    outputs = (buf[o * n : (o + w) * n].reshape((*batch, w)) for o, w in _PI_FIELDS)
+    return PIStep(*outputs, blocked.reshape((*batch, N_ARM)))
 
 
 class PIRun(NamedTuple):
@@ -564,11 +563,8 @@ def pi_rollout(config0: Array, poses: Array, controller: Controller, dt: float) 
     if T.ndim != 3 or T.shape[1:] != (4, 4) or len(T) < 2:
         raise ValueError(f"poses must have shape (N >= 2, 4, 4), got {T.shape}")
     n = len(T)
-    configs, X_err, blocked = (
-        np.empty((n, N_CONFIG)),
-        np.empty((n - 1, 6)),
-        np.zeros((n - 1, N_ARM), dtype=bool),
-    )
+    configs, X_err = np.empty((n, N_CONFIG)), np.empty((n - 1, 6))
+    blocked = np.zeros((n - 1, N_ARM), dtype=bool)
     Kp, Ki, settings = _gain(controller.Kp, "Kp"), _gain(controller.Ki, "Ki"), controller.settings(dt)
     passes = K.pi_rollout(q0, T, Kp, Ki, settings, geometry_vector(GEOMETRY), configs, X_err, blocked)
     return PIRun(configs, X_err, blocked, int(passes))
@@ -722,22 +718,8 @@ def control_step(
         TypeError, ValueError: bad input (module docstring).
     """
     checks.instance(controller, "controller", Controller)
-    step = pi_step(
-        config,
-        integral,
-        X_d,
-        X_d_next,
-        dt,
-        controller.Kp,
-        controller.Ki,
-        limits=controller.limits,
-        method=controller.method,
-        speed_limit=controller.speed_limit,
-        rcond=controller.rcond,
-        solver=controller.solver,
-        integral_limit=controller.integral_limit,
-        locked=locked,
-    )
+    options = {f.name: getattr(controller, f.name) for f in fields(Controller)}  # each a pi_step keyword
+    step = pi_step(config, integral, X_d, X_d_next, dt, locked=locked, **options)
     out = ControlOutput(V=step.V, X_err=step.X_err, integral=step.integral, V_d=step.V_d)
     return ControlStep(controls=step.speeds, control=out, blocked=step.blocked)
 

@@ -172,9 +172,7 @@ def next_state(
         (..., 12) the configuration after ``dt``.
 
     Raises:
-        TypeError: non-numeric inputs (strings, None, bools, objects), a geometry of another type.
-        ValueError: wrong shapes (config exactly 12, controls exactly 9), non-finite values,
-            non-positive or non-finite dt or speed limit.
+        TypeError, ValueError: bad input (module docstring); dt and speed limit finite and > 0.
 
     Example:
         >>> q = np.zeros(12)

@@ -48,7 +48,7 @@ Example:
 
 Validation. Every public function checks its arguments once per call: poses and waypoints in
 SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite numbers
-with the documented shapes, the planning options as above. TypeError for None, strings, bools,
+with the documented shapes, options as each function's Args say. TypeError for None, strings, bools,
 objects (a non-int ``k``, a non-string name), ValueError for the rest.
 """
 
