@@ -117,12 +117,10 @@ class GraspTolerance:
     """How far the cube may be from the nominal grasp when the gripper closes (see module table).
 
     Attributes:
-        position: m, largest distance of the cube centre from {e}'s origin, measured in the plane
-            perpendicular to the closing axis e_y.
-        centering: m, largest |offset| of the cube centre along e_y.
-        approach_angle: rad, largest tilt of e_y out of the horizontal plane, <= pi/2.
-        alignment: rad, largest angle in the horizontal plane between e_y and the nearest cube
-            face normal (cube +-x or +-y), modulo 90 deg, <= pi/4.
+        position: m, the largest ``GraspErrors.position``.
+        centering: m, the largest ``GraspErrors.centering``.
+        approach_angle: rad, the largest ``GraspErrors.tilt``, <= pi/2.
+        alignment: rad, the largest ``GraspErrors.alignment``, <= pi/4.
     """
 
     position: float = 0.02
@@ -139,8 +137,8 @@ class PlaceTolerance:
     """How close the resting cube must be to its goal, and how low it must be let go (see module table).
 
     Attributes:
-        position: m, largest distance between the resting centre and the goal centre.
-        yaw: rad, largest |resting yaw - goal yaw| modulo 90 deg, <= pi/4.
+        position: m, the largest ``PlaceErrors.position``.
+        yaw: rad, the largest ``PlaceErrors.yaw``, <= pi/4.
         max_drop_height: m, a cube released with its centre higher than REST_HEIGHT plus this
             counts as dropped.
     """
@@ -274,11 +272,12 @@ class GraspErrors(_Errors):
     """How far the cube is from the nominal grasp. Each field is (...,), one value per pose pair.
 
     Attributes:
-        position: m, cube centre from {e}'s origin in {e}'s x-z plane (across the fingers).
+        position: m, cube centre from {e}'s origin in {e}'s x-z plane, perpendicular to the closing
+            axis e_y (across the fingers).
         centering: m, |cube centre offset along e_y|.
         tilt: rad, angle of e_y out of the horizontal plane, in [0, pi/2].
         alignment: rad, angle in the horizontal plane between e_y and the nearest cube face
-            normal, in [0, pi/4] (modulo 90 deg).
+            normal (cube +-x or +-y), in [0, pi/4] (modulo 90 deg).
     """
 
     position: Array
