@@ -62,15 +62,6 @@ def _layout(geometry: YoubotGeometry) -> _ArmLayout:
     return _ArmLayout(base_axis=base, links=links)
 
 
-def _config(config: object, name: str, lengths: tuple[int, ...]) -> Array:
-    """``config`` checked as real finite numbers whose last dimension is one of ``lengths``."""
-    a = checks.array(config, name, ())
-    if a.ndim < 1 or a.shape[-1] not in lengths:
-        allowed = " or ".join(f"(..., {n})" for n in lengths)
-        raise ValueError(f"{name} must have shape {allowed}, got {a.shape}")
-    return a
-
-
 def _checked_geo(geometry: object) -> Array:
     """``geometry_vector`` of ``geometry`` after checking it is a ``YoubotGeometry``."""
     return geometry_vector(checks.instance(geometry, "geometry", YoubotGeometry))
@@ -91,7 +82,11 @@ def _theta(theta: object) -> Lanes:
 
 def _config_lanes(config: object, lengths: tuple[int, ...], width: int) -> Lanes:
     """(N, width) lanes and the batch shape of a checked configuration (last dim one of ``lengths``)."""
-    return K.config_lanes(_config(config, "config", lengths), width, "config")
+    a = checks.array(config, "config", ())
+    if a.ndim < 1 or a.shape[-1] not in lengths:
+        allowed = " or ".join(f"(..., {n})" for n in lengths)
+        raise ValueError(f"config must have shape {allowed}, got {a.shape}")
+    return K.config_lanes(a, width, "config")
 
 
 @lru_cache(maxsize=8)
