@@ -546,9 +546,7 @@ def step_cube(
     gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
     K.cube_step_all(_lanes(T_se, batch, (4, 4)), T_sc, T_ec, held, g_prev, g_now, gtol, drop, event, height)
     event, height, T_sc = event.reshape(batch), height.reshape(batch), T_sc.reshape((*batch, 4, 4))
-    note = ""
-    if not batch:
-        note = _note(int(event), T_se, T_sc, float(height), grasp_tol, place_tol)
+    note = "" if batch else _note(int(event), T_se, T_sc, float(height), grasp_tol, place_tol)
     return CubeState(
         T_sc=T_sc,
         grasped=held.reshape(batch),
