@@ -209,19 +209,6 @@ def segment_waypoints(
     return np.stack(np.broadcast_arrays(*chain), axis=-3)
 
 
-def _check_k(k: Any) -> int:
-    """``k`` (reference rows per 0.01 s) checked: an int >= 1."""
-    return checks.integer(k, "k", low=1)
-
-
-def _check_chain(waypoints: Any) -> Array:
-    """(..., k, 4, 4) poses in SE(3) with k >= 2, for the twist functions."""
-    W = checks.transform(waypoints, "waypoints")
-    if W.ndim < 3 or W.shape[-3] < 2:
-        raise ValueError(f"waypoints must have shape (..., k, 4, 4) with k >= 2, got {W.shape}")
-    return W
-
-
 def _steps(duration: float) -> int:
     """Whole 0.01 s steps covering ``duration`` (s), rounding up."""
     return math.ceil(round(duration / DT, _ROUND_DECIMALS))
@@ -273,7 +260,7 @@ def plan_references(
     Raises:
         TypeError, ValueError: bad input (module docstring).
     """
-    k = _check_k(k)
+    k = checks.integer(k, "k", low=1)
     checks.choice(method, "method", METHODS)
     checks.choice(time_scaling, "time_scaling", tuple(TIME_SCALING_PEAK_RATE))
     v_max = checks.number(max_linear_speed, "max_linear_speed", low=0.0, open_low=True)
@@ -375,7 +362,10 @@ def plan_twists(waypoints: Array, method: str) -> Array:
         TypeError, ValueError: bad input (module docstring).
     """
     checks.choice(method, "method", METHODS)
-    return _plan_twists(_check_chain(waypoints), method)
+    W = checks.transform(waypoints, "waypoints")
+    if W.ndim < 3 or W.shape[-3] < 2:
+        raise ValueError(f"waypoints must have shape (..., k, 4, 4) with k >= 2, got {W.shape}")
+    return _plan_twists(W, method)
 
 
 def _plan_twists(waypoints: Array, method: str) -> Array:
@@ -430,7 +420,7 @@ def reference_trajectory(
     Raises:
         TypeError, ValueError: bad input (module docstring).
     """
-    k = _check_k(k)
+    k = checks.integer(k, "k", low=1)
     W = segment_waypoints(T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)
     if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
         raise ValueError(
