@@ -357,8 +357,7 @@ def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
     """Batched pseudo-inverse with the relative cut-off ``rcond`` (see ``PINV_RCOND``).
 
     Equals ``numpy.linalg.pinv(J, rcond=rcond)`` to rounding, rank-deficient matrices and zeroed
-    columns included (``_kernels._pinv_body``: J^T (J J^T)^-1 with a Newton step when no singular
-    value can be cut, one-sided Jacobi otherwise).
+    columns included (``_kernels._pinv_body``).
 
     Args:
         J: (..., m, n) matrices, finite.

@@ -166,10 +166,7 @@ def _floor_frame(x: Any, y: Any, yaw: Any) -> Array:
 
 
 def _lanes(a: Any, batch: tuple[int, ...], inner: tuple[int, ...]) -> Array:
-    """``a`` broadcast to (*batch, *inner), as a new writable C-contiguous float64 (N, *inner) array.
-
-    Always writable, so the kernels see one array type (numba compiles read-only arrays apart).
-    """
+    """``a`` broadcast to (*batch, *inner) as a new writable (numba's one array type) (N, *inner) float64."""
     full = np.broadcast_to(np.asarray(a, dtype=np.float64), (*batch, *inner))
     return np.array(full, order="C").reshape((-1, *inner))
 
