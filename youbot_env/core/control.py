@@ -266,6 +266,8 @@ def feedback_control(
 ) -> ControlOutput:
     """Feedforward plus PI task-space control (capstone Milestone 3, MR eq. 11.16).
 
+    The default is the capstone's plain one on purpose (no anti-windup); ``Controller`` uses the improved one.
+
     Args:
         X: (..., 4, 4) current end-effector pose T_se.
         X_d: (..., 4, 4) reference pose now.
@@ -276,7 +278,6 @@ def feedback_control(
         dt: time step, s, > 0.
         integral_limit: the updated integral is clipped to +-integral_limit per component
             (anti-windup: a long blocked or saturated stretch cannot wind it up); inf: off; > 0.
-            The default is the capstone's plain inf on purpose; ``Controller`` uses ``INTEGRAL_LIMIT``.
 
     Returns:
         ControlOutput with the twist V in {e}, X_err, the updated integral and V_d.
@@ -400,8 +401,8 @@ def twist_to_speeds(
 
     Each pass solves with the columns of the blocked joints removed, predicts the joint angles
     after ``dt`` (with the speeds clipped to ``speed_limit`` as ``next_state`` will clip them),
-    and blocks the joints the method says must not move (see the module docstring). The defaults
-    are the capstone's plain ones on purpose (no speed limit, ``PLAIN``); ``Controller`` improves them.
+    and blocks the joints the method says must not move (see the module docstring).
+    The defaults are the capstone's plain ones on purpose; ``Controller`` uses the improved ones.
 
     Args:
         config: (..., 12) current configuration.
@@ -470,8 +471,8 @@ def pi_step(
     """One FF+PI control step, fused: X = ee_pose(config), feedback_control, J_e, twist_to_speeds.
 
     The same numbers as calling those four functions in turn (capstone geometry), in one kernel
-    call for the whole batch. The defaults are the capstone's plain ones on purpose (no speed
-    limit, ``PLAIN``, no anti-windup); ``Controller`` and ``control_step`` use the improved ones.
+    call for the whole batch.
+    The defaults are the capstone's plain ones on purpose; ``Controller`` uses the improved ones.
 
     Args:
         config: (..., 12) current configuration.
