@@ -5,28 +5,17 @@ elsewhere by tracking an 8-segment end-effector reference with feedforward + PI 
 
 Layers (each imports only the ones before it):
 
-- :mod:`youbot_env.core`: numpy + numba, no Gymnasium: constants, SE(3), kinematics, reference
-  trajectory, control, the cube model, tasks, the capstone cases and the CSV formats.
+- :mod:`youbot_env.core`: numpy + numba, no Gymnasium: the capstone's math and data.
 - :mod:`youbot_env.sim`: the batched simulation engine (N lanes, one step kernel), its
   perturbations and rewards.
 - :mod:`youbot_env.envs`: Gymnasium envs, vector env, wrappers, SB3 adapter, renderer.
 - :mod:`youbot_env.capstone`: the ``youbot run`` / ``youbot check`` jobs and the ``youbot`` CLI.
 
-Importing the package registers the Gymnasium ids (string entry points, so the env modules are
-imported only by ``gym.make``):
-
-- ``YoubotPickAndPlace-v0``: nominal kinematics, random cube poses and initial error.
-- ``YoubotPickAndPlacePerturbed-v0``: the same with ``sim.perturb.PERTURBED`` (wheel slip,
-  actuator lag, speed noise, a wrong believed cube pose).
-- ``YoubotPickAndPlaceHard-v0``: the perturbed task with ``sim.perturb.HARD``: a wrist camera
-  with a field of view, a range, latency, dropout and the cube hidden in the fingers, and hidden
-  state-dependent dynamics (wheel slip growing with speed, a grasp that slips).
-- ``YoubotPickAndPlaceGoal-v0``: the nominal task with a goal-conditioned Dict observation
-  and a batched ``compute_reward``, for HER.
-
-``gym.make("youbot_env:YoubotPickAndPlace-v0")`` imports the package in a fresh process.
-``DEFAULT_ID`` (the perturbed id) is the id training, evaluation and the residual agents use
-when none is given.
+Importing the package registers the Gymnasium ids ``ENV_IDS`` (nominal, perturbed, hard and
+goal-conditioned; :mod:`youbot_env.envs.registration` says what each holds) as string entry points,
+so the env modules are imported only by ``gym.make``; ``gym.make("youbot_env:YoubotPickAndPlace-v0")``
+imports the package in a fresh process. ``DEFAULT_ID`` (the perturbed id) is the id training,
+evaluation and the residual agents use when none is given.
 """
 
 from __future__ import annotations

@@ -46,16 +46,12 @@ class WriteError(OSError):
 
 
 def _fsync(path: PathLike, flags: int) -> None:
+    """Flush ``path`` (a file written by anyone, closed or not, or a folder) to disk."""
     fd = os.open(path, flags)
     try:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def fsync_file(path: PathLike) -> None:
-    """Flush the data of the file ``path`` (written by anyone, closed or not) to disk."""
-    _fsync(path, os.O_RDONLY)
 
 
 def fsync_dir(path: PathLike) -> None:
@@ -98,7 +94,7 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
         tmp = Path(name)
         yield tmp
         os.chmod(tmp, _FILE_MODE)  # mkstemp makes the file 0600; the result gets open()'s mode
-        fsync_file(tmp)
+        _fsync(tmp, os.O_RDONLY)
         os.replace(tmp, target)
         fsync_dir(target.parent)
     except BaseException as exc:
@@ -135,4 +131,4 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
     return Path(path)
 
 
-__all__ = ["WriteError", "atomic_path", "atomic_write_text", "fsync_dir", "fsync_file", "remove_temporaries"]
+__all__ = ["WriteError", "atomic_path", "atomic_write_text", "fsync_dir", "remove_temporaries"]

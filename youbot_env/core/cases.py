@@ -1,20 +1,16 @@
 """The capstone deliverables as named cases: ``best``, ``overshoot`` and ``newTask``.
 
-Each case fixes the cube poses, the gains and the robot's initial configuration. The initial
-configuration puts the gripper about 46 deg and 0.27 m away from the reference's first pose, so
-the controller visibly removes the error in segment 1 (the capstone asks for >= 30 deg and
->= 0.2 m; ``tests/test_cases.py`` checks it).
+Each case fixes the cube poses, the gains and the robot's initial configuration, which puts the
+gripper about 46 deg and 0.27 m away from the reference's first pose (the capstone asks for
+>= 30 deg and >= 0.2 m), so the controller visibly removes the error in segment 1.
 
-``best`` tracks the Cartesian reference (straight line, rotation decoupled), the others the
-screw reference. From T_se_initial (0.5 m high, gripper horizontal) to the standoff above the
-default cube the screw motion is a circular arc that first rises to 0.535 m while the gripper is
-still nearly horizontal. With the gripper pitched p below horizontal, {e} cannot get higher than
-0.534 - 0.2176 sin(p) m (arm stretched upright, J3 at its -0.2 bound; 0.536 with no bound at all),
-so that reference is out of reach from t = 1.77 s to 5.36 s, by up to 0.082 m at t = 3.77 s.
-The arm stretches until J3 and J4 sit at their bounds and the error, below 1 cm / 1 deg at
-t = 0.96 s, climbs back to 0.082 m and 4.3 deg, whatever the gains or the limit handling. The
-Cartesian path descends from the start and stays in reach: the error stays below 0.005 m and
-1 deg after t = 0.96 s, with no joint at a bound (``tests/test_best.py``).
+``best`` tracks the Cartesian reference (straight line, rotation decoupled), the others the screw
+reference. From T_se_initial (0.5 m high, gripper horizontal) to the default cube's standoff the
+screw motion is an arc that first rises to 0.535 m with the gripper nearly horizontal, out of the
+arm's reach (0.534 - 0.2176 sin(pitch) m with J3 at its -0.2 bound) from t = 1.77 s to 5.36 s, by
+up to 0.082 m: J3 and J4 stop at their bounds and the error climbs back to 0.082 m and 4.3 deg,
+whatever the gains or the limit handling. The Cartesian path descends from the start and stays in
+reach: below 0.005 m and 1 deg after t = 0.96 s, no joint at a bound (``tests/test_best.py``).
 """
 
 from __future__ import annotations

@@ -7,10 +7,10 @@ header, as CoppeliaSim's scenes read them (shared/capstone.md):
 - reference, 13 columns: r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz, gripper;
 - X_err, 6 columns: the error twist (omega; v) at each step.
 
-Writers are atomic: they write a temporary file in the target's directory and ``os.replace`` it
-over the target, so a failed or interrupted write leaves any previous file intact. The default
-format ``%.17g`` round-trips every float64 exactly. Readers are strict and say which row and
-column is wrong (1-based, as an editor shows them).
+Writers are atomic (``atomic.atomic_path``): they write a temporary file beside the target,
+creating missing folders, and ``os.replace`` it over the target, so a failed or interrupted write
+leaves any previous file intact. The default format ``%.17g`` round-trips every float64 exactly.
+Readers are strict and say which row and column is wrong (1-based, as an editor shows them).
 
 Example:
     >>> import tempfile, pathlib
@@ -98,11 +98,7 @@ def _check_fmt(fmt: Any) -> None:
 
 
 def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
-    """Write rows of numbers as a header-less CSV, atomically.
-
-    The rows go to a temporary file next to ``path`` that then replaces ``path`` in one
-    ``os.replace``; if anything fails, the temporary file is removed and ``path`` is untouched.
-    Missing parent directories are created.
+    """Write rows of numbers as a header-less CSV, atomically (see the module docstring).
 
     Args:
         path: target file.
@@ -126,10 +122,7 @@ def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
     a = _matrix(a, a.shape[1], "rows")
     _check_fmt(fmt)
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
-        for text in _formatted(a, fmt):
-            f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
+        f.writelines(_formatted(a, fmt))  # atomic_path syncs the file to disk when it is closed
     return Path(path)
 
 

@@ -1,17 +1,12 @@
 """The first run after an install compiles the numba kernels once: say so first, measure it, remember it.
 
 The kernels are ``numba.njit(cache=True)`` dispatchers: the first process that calls them compiles
-them (tens of seconds on a 2-core machine) and stores the machine code in numba's cache; later
-processes load it in well under a second. numba cannot tell beforehand which of the two a call will
-do, so this module keeps its own record: a stamp file per job (``what``), written after that job
-has run its kernels once. Its name holds a hash of everything numba's cache depends on that we
-can see: the package version, the Python and numba versions, and the path, size, modification
-time and bytes of each kernel source file (numba recompiles when any of these changes; a changed
-source shows the notice once more for every job). It lives in numba's cache directory when
-``NUMBA_CACHE_DIR`` is set (so a fresh one shows the notice again), else in the per-user cache
-directory ``$XDG_CACHE_HOME/youbot_env`` (default ``~/.cache/youbot_env``). If numba's own cache
-is deleted behind the stamp's back, the compile is not announced, but :func:`compile_timer` still
-measures it.
+them (tens of seconds on a 2-core machine) into numba's cache; later processes load it in well under
+a second. numba cannot tell beforehand which of the two a call will do, so this module keeps its
+own record: a stamp file per job, written after that job has run its kernels once, and named by a
+hash of what numba's cache depends on that we can see (the versions and each kernel source file:
+a changed source shows the notice once more for every job). If numba's own cache is deleted behind
+the stamp's back, the compile is not announced, but :func:`compile_timer` still measures it.
 
 A job calls, in this order::
 
@@ -50,7 +45,7 @@ KERNEL_SOURCES: tuple[Path, ...] = (_PACKAGE / "core" / "_kernels.py", _PACKAGE 
 
 
 def stamp_dir() -> Path:
-    """The folder of the stamps: ``NUMBA_CACHE_DIR`` if set, else the per-user cache folder."""
+    """The stamps' folder: ``NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME`` (~/.cache) / youbot_env."""
     if numba.config.CACHE_DIR:
         return Path(numba.config.CACHE_DIR)
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"

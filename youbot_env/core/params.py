@@ -93,8 +93,8 @@ class YoubotGeometry:
     def __post_init__(self) -> None:
         for name in ("wheel_radius", "half_length", "half_width", "chassis_height"):
             checks.number(getattr(self, name), name, low=0.0, open_low=True)
-        object.__setattr__(self, "T_b0", _ro(checks.transform(self.T_b0, "T_b0", batch=False)))
-        object.__setattr__(self, "M_0e", _ro(checks.transform(self.M_0e, "M_0e", batch=False)))
+        for name in ("T_b0", "M_0e"):
+            object.__setattr__(self, name, _ro(checks.transform(getattr(self, name), name, batch=False)))
         object.__setattr__(self, "B_list", _ro(checks.array(self.B_list, "B_list", (5, 6), batch=False)))
 
     @property
@@ -143,10 +143,7 @@ class JointLimits:
     ========= ============ ============ ===========================================================
 
     With J3 and J4 negative the elbow and the wrist always bend the same way, so the arm can
-    never flip between elbow-up and elbow-down solutions. The table costs reach: a gripper
-    tilted 45 deg (the often used T_ce rotation of 3 pi / 4) cannot get lower than about 0.08 m
-    above the floor, which is why ``GRASP_PITCH`` is 7 pi / 8 (tilted 22.5 deg), reachable down
-    to the floor itself, 0.025 m below the cube centre.
+    never flip between elbow-up and elbow-down solutions. The table costs reach (see ``GRASP_PITCH``).
 
     Attributes:
         lower: (5,) lower bounds, rad.
@@ -163,8 +160,6 @@ class JointLimits:
             raise ValueError(
                 f"joint limits must have shape (5,), got lower {lower.shape}, upper {upper.shape}"
             )
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ValueError("joint limits must be finite")
         if np.any(lower >= upper):
             raise ValueError(f"joint limits need lower < upper, got lower={lower}, upper={upper}")
         object.__setattr__(self, "lower", lower)
@@ -190,9 +185,10 @@ CUBE_GOAL: tuple[float, float, float] = (0.0, -1.0, -np.pi / 2)
 GRASP_PITCH: float = 7.0 * np.pi / 8.0
 """Rotation of {e} about the cube's y axis at the grasp, rad: the gripper points down, tilted 22.5 deg.
 
-The often used 3 pi / 4 (tilted 45 deg) is out of reach with J3, J4 < -0.2 (see JointLimits);
-pi (straight down) makes the J5 axis parallel to J1 and the chassis yaw, a singularity of the
-5R arm that leaves no joint to roll the gripper about the arm's horizontal axis.
+Within ``JointLimits`` the often used 3 pi / 4 (tilted 45 deg) gets no lower than about 0.08 m
+above the floor, while 7 pi / 8 reaches the floor itself, 0.025 m below the cube centre. Pi
+(straight down) makes the J5 axis parallel to J1 and the chassis yaw, a singularity of the 5R arm
+that leaves no joint to roll the gripper about the arm's horizontal axis.
 """
 STANDOFF_HEIGHT: float = 0.15
 """Height of the standoff pose above the grasp pose, along the cube's z axis, m."""

@@ -85,11 +85,6 @@ def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_H
     return grasp, standoff
 
 
-def _cube_triplet(value: object, name: str) -> tuple[float, float, float]:
-    a = checks.array(value, name, (3,), batch=False)
-    return float(a[0]), float(a[1]), float(a[2])
-
-
 def check_reach(name: str, xyt: NDArray[np.float64]) -> None:
     """Check that the cube centre (x, y, theta) ``xyt`` (3,) lies within WORKSPACE_RADIUS of the origin.
 
@@ -159,11 +154,10 @@ class Task:
 
     def __post_init__(self) -> None:
         """Check the fields (see the module docstring); raises TypeError or ValueError."""
-        start = _cube_triplet(self.cube_initial, "cube_initial")
-        goal = _cube_triplet(self.cube_goal, "cube_goal")
-        check_tasks(np.array([start]), np.array([goal]))
-        object.__setattr__(self, "cube_initial", start)
-        object.__setattr__(self, "cube_goal", goal)
+        for name in ("cube_initial", "cube_goal"):
+            xyt = checks.array(getattr(self, name), name, (3,), batch=False)
+            object.__setattr__(self, name, tuple(float(v) for v in xyt))
+        check_tasks(np.array([self.cube_initial]), np.array([self.cube_goal]))
         for name in ("T_se_initial", "T_ce_grasp", "T_ce_standoff"):
             object.__setattr__(self, name, checks.transform(getattr(self, name), name, batch=False))
 

@@ -1,6 +1,9 @@
 """Boundary validation helpers: each raises ``ValueError`` naming the parameter and what it allows.
 
-Used by public functions, constructors, CLI parsing and readers; never inside inner loops.
+Used by public functions, constructors, CLI parsing and readers; never inside inner loops. Every
+helper takes ``name``, the parameter's name that starts its one-line messages. The array helpers
+take ``last_dims``, the required trailing shape (``(12,)``, ``(4, 4)``), and ``batch``: whether
+leading batch dimensions may come in front of it.
 """
 
 from __future__ import annotations
@@ -17,13 +20,7 @@ from numpy.typing import NDArray
 
 
 def as_array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) -> NDArray[np.float64]:
-    """Convert ``x`` to a finite float64 array whose trailing dimensions are ``last_dims``.
-
-    Args:
-        x: array-like input.
-        name: parameter name used in the error message.
-        last_dims: required trailing shape, e.g. ``(12,)`` or ``(4, 4)``.
-        batch: allow leading batch dimensions in front of ``last_dims``.
+    """Convert the array-like ``x`` to a finite float64 array whose trailing dimensions are ``last_dims``.
 
     Returns:
         The array (a float64 view or copy).
@@ -36,9 +33,7 @@ def as_array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = Tru
     except (TypeError, ValueError) as exc:
         shape = _shape_text(last_dims, batch)
         raise ValueError(f"{name} must be numeric with shape {shape}, got {x!r}") from exc
-    nd = len(last_dims)
-    ok = a.shape[a.ndim - nd :] == last_dims and (a.ndim == nd or (batch and a.ndim > nd))
-    if not ok:
+    if not _has_shape(a, last_dims, batch):
         raise ValueError(f"{name} must have shape {_shape_text(last_dims, batch)}, got {a.shape}")
     return _finite(a, name)
 
@@ -49,6 +44,12 @@ def _finite(a: NDArray[Any], name: str) -> NDArray[Any]:
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
         raise ValueError(f"{name} must be finite, got {a[bad]} at index {bad}")
     return a
+
+
+def _has_shape(a: NDArray[Any], last_dims: tuple[int, ...], batch: bool) -> bool:
+    """Whether ``a``'s trailing dimensions are ``last_dims``, with leading ones only if ``batch``."""
+    nd = len(last_dims)
+    return a.shape[a.ndim - nd :] == last_dims and (a.ndim == nd or (batch and a.ndim > nd))
 
 
 def _shape_text(last_dims: tuple[int, ...], batch: bool) -> str:
@@ -92,27 +93,30 @@ _EYE3 = np.eye(3)
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
-def _so3_problem(R: NDArray[np.float64], tol: float) -> tuple[str, float]:
-    """("orthonormal", max |R^T R - I|), ("det", -1.0) or ("", 0.0) for (..., 3, 3) matrices."""
+def _so3_error(R: NDArray[np.float64], tol: float, name: str, *, of_pose: bool = False) -> str:
+    """The message if the (..., 3, 3) ``R`` (a pose's rotation if ``of_pose``) is not in SO(3), else ""."""
     if R.size == 0:
-        return "", 0.0
+        return ""
+    group = "SE(3) (rotation " if of_pose else "SO(3) ("
     G = np.swapaxes(R, -1, -2) @ R
     G -= _EYE3
     err = float(np.abs(G).max())
     if err > tol:
-        return "orthonormal", err
+        return f"{name} must be in {group}orthonormal within {tol:g}), got max |R^T R - I| = {err:.2e}"
     if (np.linalg.det(R) < 0).any():
-        return "det", -1.0
-    return "", 0.0
+        return f"{name} must be in {group}{'with ' if of_pose else ''}det +1), got det -1 (a reflection)"
+    return ""
 
 
-def _se3_problem(T: NDArray[np.float64], tol: float) -> tuple[str, float]:
-    """``_so3_problem`` of the rotation, then ("row", max |last row - (0, 0, 0, 1)|) or ("", 0.0)."""
-    problem = _so3_problem(T[..., :3, :3], tol)
-    if problem[0] or T.size == 0:
-        return problem
+def _se3_error(T: NDArray[np.float64], tol: float, name: str) -> str:
+    """``_so3_error`` of the rotation, then the message if the last row is not (0, 0, 0, 1), else ""."""
+    message = _so3_error(T[..., :3, :3], tol, name, of_pose=True)
+    if message or T.size == 0:
+        return message
     err = float(np.abs(T[..., 3, :] - _LAST_ROW).max())
-    return ("row", err) if err > tol else ("", 0.0)
+    if err > tol:
+        return f"{name} must be in SE(3) (last row (0, 0, 0, 1) within {tol:g}), got {err:.2e} away from it"
+    return ""
 
 
 def number(
@@ -230,24 +234,16 @@ def _real(x: Any, name: str, what: str) -> NDArray[Any]:
 def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) -> NDArray[np.float64]:
     """``as_array`` after checking that ``x`` holds real numbers (not bools, strings, None, objects).
 
-    Args:
-        x: array-like input.
-        name: parameter name used in the error message.
-        last_dims: required trailing shape, e.g. ``(12,)``.
-        batch: allow leading batch dimensions in front of ``last_dims``.
-
     Returns:
-        The finite float64 array.
+        The finite float64 array (``x`` itself when it is one already).
 
     Raises:
         TypeError: ``x`` is None, a string, bools, complex or objects.
         ValueError: wrong shape, NaN or inf entries.
     """
-    if type(x) is np.ndarray and x.dtype == np.float64:  # the common case, in few numpy calls
-        nd = len(last_dims)
-        shaped = x.shape[x.ndim - nd :] == last_dims and (x.ndim == nd or (batch and x.ndim > nd))
-        if shaped and np.isfinite(x).all():
-            return x
+    common = type(x) is np.ndarray and x.dtype == np.float64  # the common case, in few numpy calls
+    if common and _has_shape(x, last_dims, batch) and np.isfinite(x).all():
+        return x
     what = f"real numbers with shape {_shape_text(last_dims, batch)}"
     return as_array(_real(x, name, what), name, last_dims, batch=batch)
 
@@ -278,17 +274,9 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
         ValueError: wrong shape, non-finite, or not in SE(3) within ``tol``.
     """
     a = array(T, name, (4, 4), batch=batch)
-    problem, err = _se3_problem(a, tol)
-    if problem == "orthonormal":
-        raise ValueError(
-            f"{name} must be in SE(3) (rotation orthonormal within {tol:g}), got max |R^T R - I| = {err:.2e}"
-        )
-    if problem == "det":
-        raise ValueError(f"{name} must be in SE(3) (rotation with det +1), got det -1 (a reflection)")
-    if problem == "row":
-        raise ValueError(
-            f"{name} must be in SE(3) (last row (0, 0, 0, 1) within {tol:g}), got {err:.2e} away from it"
-        )
+    message = _se3_error(a, tol, name)
+    if message:
+        raise ValueError(message)
     return a
 
 
@@ -307,7 +295,7 @@ def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float
     """
     arrays = tuple(_shaped(T, name, (4, 4)) for name, T in poses.items())
     stacked = np.concatenate([a.reshape(-1, 16) for a in arrays])
-    if not np.isfinite(stacked).all() or _se3_problem(stacked.reshape(-1, 4, 4), tol)[0]:
+    if not np.isfinite(stacked).all() or _se3_error(stacked.reshape(-1, 4, 4), tol, "poses"):
         for (name, _), a in zip(poses.items(), arrays, strict=True):
             transform(a, name, tol=tol)
     return arrays
@@ -317,8 +305,7 @@ def _shaped(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.float64
     """``x`` as a float64 array of real numbers with trailing dims ``last_dims`` (finiteness unchecked)."""
     what = f"real numbers with shape {_shape_text(last_dims, True)}"
     a = x if type(x) is np.ndarray and x.dtype == np.float64 else _real(x, name, what).astype(np.float64)
-    nd = len(last_dims)
-    if a.ndim < nd or a.shape[a.ndim - nd :] != last_dims:
+    if not _has_shape(a, last_dims, True):
         raise ValueError(f"{name} must have shape {_shape_text(last_dims, True)}, got {a.shape}")
     return a
 
@@ -331,13 +318,9 @@ def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) ->
         ValueError: wrong shape, non-finite, not in SO(3) within ``tol``.
     """
     a = array(R, name, (3, 3), batch=batch)
-    problem, err = _so3_problem(a, tol)
-    if problem == "orthonormal":
-        raise ValueError(
-            f"{name} must be in SO(3) (orthonormal within {tol:g}), got max |R^T R - I| = {err:.2e}"
-        )
-    if problem == "det":
-        raise ValueError(f"{name} must be in SO(3) (det +1), got det -1 (a reflection)")
+    message = _so3_error(a, tol, name)
+    if message:
+        raise ValueError(message)
     return a
 
 
@@ -414,8 +397,7 @@ def flags(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.bool_]:
     what = f"bools with shape {_shape_text(last_dims, True)}"
     if a.dtype.kind not in "biu":
         raise TypeError(f"{name} must be {what}, got {a.dtype} entries")
-    nd = len(last_dims)
-    if a.shape[a.ndim - nd :] != last_dims or a.ndim < nd:
+    if not _has_shape(a, last_dims, True):
         raise ValueError(f"{name} must have shape {_shape_text(last_dims, True)}, got {a.shape}")
     if a.dtype.kind != "b" and np.any((a != 0) & (a != 1)):
         raise ValueError(f"{name} must be {what} (or 0/1), got {np.unique(a)}")
