@@ -22,13 +22,9 @@ from pathlib import Path
 PathLike = str | os.PathLike[str]
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_FILE_MODE = 0o666 & ~_umask()
+_UMASK = os.umask(0)  # reading the umask sets it: put it back at once
+os.umask(_UMASK)
+_FILE_MODE = 0o666 & ~_UMASK
 """The mode ``open(path, "w")`` gives a new file under this process's umask (read once at import)."""
 _SUFFIX = ".tmp"
 """The end of ``atomic_path``'s temporary names: ``.<name>.<random>.tmp``."""
@@ -67,9 +63,8 @@ def fsync_dir(path: PathLike) -> None:
 def atomic_path(path: PathLike) -> Iterator[Path]:
     """A temporary path beside ``path`` that replaces ``path`` when the block ends without error.
 
-    Missing parent folders are created. When the block ends, the temporary file is synced to disk,
-    renamed over ``path`` and the folder synced (whatever wrote the file, it should be closed by
-    then). On an exception the temporary file is removed and ``path`` is untouched.
+    Missing parent folders are created. Whatever writes the file should close it inside the block;
+    on an exception the temporary file is removed and ``path`` is untouched.
 
     Args:
         path: the file to write.

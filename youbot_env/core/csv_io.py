@@ -10,7 +10,8 @@ header, as CoppeliaSim's scenes read them (shared/capstone.md):
 Writers are atomic (``atomic.atomic_path``): they write a temporary file beside the target,
 creating missing folders, and ``os.replace`` it over the target, so a failed or interrupted write
 leaves any previous file intact. The default format ``%.17g`` round-trips every float64 exactly.
-Readers are strict and say which row and column is wrong (1-based, as an editor shows them).
+Readers are strict and say which row and column is wrong (1-based, as an editor shows them); their
+``name`` labels the messages (the file name by default).
 
 Example:
     >>> import tempfile, pathlib
@@ -254,11 +255,7 @@ def gripper_column(rows: Array, label: str) -> Array:
 
 
 def read_configs(path: PathLike, name: str | None = None) -> tuple[Array, Array]:
-    """Read a Scene 6 CSV.
-
-    Args:
-        path: file to read.
-        name: label used in error messages; the file name by default.
+    """Read the Scene 6 CSV ``path`` (errors labelled ``name``).
 
     Returns:
         (configs (N, 12), gripper (N,)): phi, x, y, J1..J5, W1..W4 and the 0 / 1 gripper flags.
@@ -310,11 +307,7 @@ def read_reference(path: PathLike, name: str | None = None, *, tol: float = 1e-6
 
 
 def read_xerr(path: PathLike, name: str | None = None) -> Array:
-    """Read an X_err log.
-
-    Args:
-        path: file to read.
-        name: label used in error messages; the file name by default.
+    """Read the X_err log ``path`` (errors labelled ``name``).
 
     Returns:
         (N, 6) error twists (omega; v).

@@ -129,21 +129,11 @@ GEOMETRY = YoubotGeometry()
 class JointLimits:
     """Bounds of the arm joints J1..J5, rad.
 
-    ========= ============ ============ ===========================================================
-    Joint     lower (rad)  upper (rad)  Why
-    ========= ============ ============ ===========================================================
-    J1        -2.93        2.93         the youBot's base-joint range (about +-168 deg)
-    J2        -1.117       1.553        the youBot's shoulder range (about -64 / +89 deg)
-    J3        -2.62        -0.2         the elbow range, kept below -0.2 (capstone wiki): J3 = 0
-                                        lines up links 2 and 3, the arm's stretched singularity,
-                                        and positive J3 bends the elbow back over the chassis
-    J4        -1.78        -0.2         the wrist range, kept below -0.2 for the same reason: J4 = 0
-                                        lines up link 3 and the gripper
-    J5        -2.88        2.88         the gripper-roll range (about +-165 deg)
-    ========= ============ ============ ===========================================================
-
-    With J3 and J4 negative the elbow and the wrist always bend the same way, so the arm can
-    never flip between elbow-up and elbow-down solutions. The table costs reach (see ``GRASP_PITCH``).
+    J1, J2 and J5 keep the youBot's ranges (about +-168 deg, -64 / +89 deg and +-165 deg). J3 stays
+    below -0.2 (capstone wiki): J3 = 0 lines up links 2 and 3, the arm's stretched singularity, and
+    positive J3 bends the elbow back over the chassis; with J3 negative the arm never flips between
+    elbow-up and elbow-down solutions. J4 = 0 (link 3 in line with the gripper) is not singular, so
+    the wrist's upper bound is 1.0 rather than -0.2. The J3 bound costs reach (see ``GRASP_PITCH``).
 
     Attributes:
         lower: (5,) lower bounds, rad.

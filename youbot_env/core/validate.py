@@ -80,10 +80,9 @@ def speed_bound(x: Any, name: str = "speed_limit", n: int = 9) -> NDArray[np.flo
     Raises:
         ValueError: non-positive, non-finite or wrongly shaped limit.
     """
-    a = np.asarray(x, dtype=np.float64) if not isinstance(x, (int, float)) else None
-    if a is None or a.ndim == 0:
+    if np.ndim(x) == 0:
         return positive(x, name)
-    a = as_array(a, name, (n,), batch=False)
+    a = as_array(x, name, (n,), batch=False)
     if np.any(a <= 0):
         raise ValueError(f"{name} entries must lie in (0, inf), got {a}")
     return a
@@ -264,10 +263,9 @@ def rows(x: Any, name: str, width: int) -> NDArray[Any]:
 
 
 def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
-    """Check that ``T`` is a (..., 4, 4) element of SE(3) within ``tol``, with the tolerance in the message.
+    """Check that ``T`` is a (..., 4, 4) element of SE(3) within ``tol`` (``POSE_TOL``) and det R = +1.
 
-    SE(3) within ``tol`` (default ``POSE_TOL`` = 1e-6): max |R^T R - I| <= tol, det R = +1 and
-    max |last row - (0, 0, 0, 1)| <= tol. One vectorised check for the whole batch.
+    One vectorised check for the whole batch; the message states the tolerance.
 
     Raises:
         TypeError: ``T`` is not an array of real numbers (None, strings, bools, objects).
@@ -283,9 +281,8 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
 def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float64], ...]:
     """``transform`` of several named (..., 4, 4) poses, with one finiteness and SE(3) test for all.
 
-    Each pose's kind and shape are checked alone; their values are tested together (one isfinite,
-    one matmul, one det); only when that fails is each pose tested alone, in argument order, so
-    the message names the first bad one.
+    Each pose's kind and shape are checked alone, their values together; only when that fails is
+    each pose tested alone, in argument order, so the message names the first bad one.
 
     Returns:
         The checked float64 arrays, in argument order.
