@@ -2,10 +2,6 @@
 
 A cube pose is given as (x, y, theta) on the floor: position of its centre in {s} (m) and yaw
 about z (rad). ``T_sc`` is its (4, 4) frame, centre at z = CUBE_SIDE / 2.
-
-Every public function and ``Task`` check their arguments: real finite numbers (TypeError for
-None, strings, bools, objects), the documented shapes, poses in SE(3) within
-``validate.POSE_TOL`` = 1e-6, lengths > 0, the workspace rule.
 """
 
 from __future__ import annotations
@@ -144,6 +140,11 @@ class Task:
         T_se_initial: (4, 4) first pose of the reference trajectory, {e} in {s}.
         T_ce_grasp: (4, 4) {e} in {c} at the grasp.
         T_ce_standoff: (4, 4) {e} in {c} at the standoff above the grasp.
+
+    Raises:
+        TypeError: a field that is not real numbers (None, strings, bools, objects).
+        ValueError: a wrong shape, NaN or inf, the rule of ``check_tasks`` broken, or a frame not in
+            SE(3) within ``validate.POSE_TOL``.
     """
 
     cube_initial: tuple[float, float, float] = CUBE_INITIAL
@@ -153,7 +154,6 @@ class Task:
     T_ce_standoff: Array = field(default_factory=lambda: grasp_frames()[1])
 
     def __post_init__(self) -> None:
-        """Check the fields (see the module docstring); raises TypeError or ValueError."""
         for name in ("cube_initial", "cube_goal"):
             xyt = checks.array(getattr(self, name), name, (3,), batch=False)
             object.__setattr__(self, name, tuple(float(v) for v in xyt))

@@ -243,8 +243,7 @@ def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) 
     common = type(x) is np.ndarray and x.dtype == np.float64  # the common case, in few numpy calls
     if common and _has_shape(x, last_dims, batch) and np.isfinite(x).all():
         return x
-    what = f"real numbers with shape {_shape_text(last_dims, batch)}"
-    return as_array(_real(x, name, what), name, last_dims, batch=batch)
+    return _finite(_shaped(x, name, last_dims, batch), name)
 
 
 def rows(x: Any, name: str, width: int) -> NDArray[Any]:
@@ -298,13 +297,13 @@ def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float
     return arrays
 
 
-def _shaped(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.float64]:
+def _shaped(x: Any, name: str, last_dims: tuple[int, ...], batch: bool = True) -> NDArray[np.float64]:
     """``x`` as a float64 array of real numbers with trailing dims ``last_dims`` (finiteness unchecked)."""
-    what = f"real numbers with shape {_shape_text(last_dims, True)}"
-    a = x if type(x) is np.ndarray and x.dtype == np.float64 else _real(x, name, what).astype(np.float64)
-    if not _has_shape(a, last_dims, True):
-        raise ValueError(f"{name} must have shape {_shape_text(last_dims, True)}, got {a.shape}")
-    return a
+    shape = _shape_text(last_dims, batch)
+    a = _real(x, name, f"real numbers with shape {shape}")
+    if not _has_shape(a, last_dims, batch):
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    return np.asarray(a, dtype=np.float64)
 
 
 def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
@@ -328,13 +327,12 @@ def limit(x: Any, name: str) -> float:
         TypeError: ``x`` is not a real number (a bool, a string, None...).
         ValueError: ``x`` is NaN or <= 0.
     """
+    allowed = "(0, inf] (inf: no limit)"
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise TypeError(
-            f"{name} must be a real number in (0, inf] (inf: no limit), got {x!r} ({type(x).__name__})"
-        )
+        raise TypeError(f"{name} must be a real number in {allowed}, got {x!r} ({type(x).__name__})")
     v = float(x)
     if not v > 0.0:  # NaN fails too
-        raise ValueError(f"{name} must be a number in (0, inf] (inf: no limit), got {x!r}")
+        raise ValueError(f"{name} must be a number in {allowed}, got {x!r}")
     return v
 
 
