@@ -83,9 +83,7 @@ which would announce its own compile again inside the one the user was just told
 
 
 def notice_compile(what: str, seconds: float) -> bool:
-    """Log one WARNING that ``what`` compiles its kernels now, if it has not done so before.
-
-    Call it before the first kernel call, so the line comes before the wait.
+    """Log one WARNING that ``what`` compiles its kernels now (before the wait), if it has not yet.
 
     Args:
         what: the job, as the user knows it (``"youbot run"``); it also names the stamp.

@@ -1,14 +1,13 @@
 """Batched SE(3) helpers in closed form (MR ch. 3).
 
 Every function accepts any number of leading batch dimensions: a pose is ``(..., 4, 4)``, a twist
-``(..., 6)`` ordered (omega; v) as in Modern Robotics. These replace ``modern_robotics``'s
-``TransInv``, ``Adjoint``, ``MatrixExp6``/``MatrixLog6`` and ``MatrixExp3``/``MatrixLog3`` in the
-hot loop; the tests hold them to ``modern_robotics`` over random inputs. The math is in the numba
-kernels of :mod:`youbot_env.core._kernels` (``*_lane``); these wrappers validate their input once
-for the whole batch (real finite numbers of the right shape; poses in SE(3) and rotations in SO(3)
-within ``validate.POSE_TOL`` = 1e-6, see ``validate.transform``) and reshape to ``(N, ...)`` lanes.
-``trans_inv``, ``log3`` and ``log6`` take ``check=False`` to skip the checks, for callers whose
-inputs are already checked (the SE(3) check costs several times the math it guards).
+``(..., 6)`` ordered (omega; v) as in Modern Robotics. They replace ``modern_robotics``'s
+``TransInv``, ``Adjoint``, ``MatrixExp6`` / ``MatrixLog6`` and ``MatrixLog3`` in the hot loop (the
+tests hold them to it over random inputs). The math is in the numba kernels of
+:mod:`youbot_env.core._kernels`; these wrappers validate their input once for the whole batch
+(``validate.array``, ``validate.transform``, ``validate.rotation``: poses and rotations within
+``validate.POSE_TOL``) and reshape it to ``(N, ...)`` lanes. ``check=False`` skips the pose check,
+which costs several times the math it guards, for inputs already checked.
 
 Raises (every function):
     TypeError: an input that is not real numbers (None, strings, bools, objects).

@@ -115,11 +115,9 @@ def check_tasks(starts: Array, goals: Array) -> None:
     if s.shape != g.shape or s.ndim > 2:
         raise ValueError(f"starts and goals must both be (k, 3) or (3,), got {s.shape} and {g.shape}")
     s, g = s.reshape(-1, 3), g.reshape(-1, 3)
-    reach_s, reach_g = np.hypot(s[:, 0], s[:, 1]), np.hypot(g[:, 0], g[:, 1])
+    far = np.maximum(np.hypot(s[:, 0], s[:, 1]), np.hypot(g[:, 0], g[:, 1])) > WORKSPACE_RADIUS
     gap = np.hypot(s[:, 0] - g[:, 0], s[:, 1] - g[:, 1])
-    bad = np.flatnonzero(
-        (reach_s > WORKSPACE_RADIUS) | (reach_g > WORKSPACE_RADIUS) | (gap < MIN_CUBE_SEPARATION)
-    )
+    bad = np.flatnonzero(far | (gap < MIN_CUBE_SEPARATION))
     if not bad.size:
         return
     i = bad[0]
