@@ -61,15 +61,6 @@ def _matrix(x: Any, ncols: int, name: str) -> Array:
     return a
 
 
-def _gripper(x: Any, n: int, name: str = "gripper") -> Array:
-    """``x`` as an (n,) array of 0.0 / 1.0 flags."""
-    g = checks.as_array(x, name, (n,), batch=False)
-    bad = np.flatnonzero((g != 0.0) & (g != 1.0))
-    if bad.size:
-        raise ValueError(f"{name} must be 0 or 1, got {float(g[bad[0]])!r} at index {int(bad[0])}")
-    return g
-
-
 _CHUNK_ROWS = 4096
 """Rows formatted per ``%`` call by ``_formatted`` (bounds the size of one temporary string)."""
 
@@ -143,7 +134,10 @@ def write_configs(path: PathLike, configs: Array, gripper: Array, *, fmt: str = 
         ValueError: wrong shapes, non-finite numbers or a gripper value other than 0 or 1.
     """
     q = _matrix(configs, N_CONFIG, "configs")
-    g = _gripper(gripper, len(q))
+    g = checks.as_array(gripper, "gripper", (len(q),), batch=False)
+    bad = np.flatnonzero((g != 0.0) & (g != 1.0))
+    if bad.size:
+        raise ValueError(f"gripper must be 0 or 1, got {float(g[bad[0]])!r} at index {int(bad[0])}")
     return write_rows(path, np.hstack([q, g[:, None]]), fmt=fmt)
 
 
