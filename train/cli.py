@@ -1,24 +1,9 @@
 """``youbot train``, ``eval`` and ``collect``: the argparse wiring of the ``train`` package's modules.
 
-``youbot_env.capstone.cli`` calls ``add_subcommands`` to add the three commands to the ``youbot``
-parser when this package imports.
-
-- ``youbot train --algo sac --env YoubotPickAndPlacePerturbed-v0 --seed 0 --out DIR``: residual
-  RL on the PI controller; hyperparameters from ``train/<algo>.yml``, then ``--config``, then
-  the flags (:mod:`train.config`); the files it writes into DIR and ``--resume`` are described
-  in :mod:`train.train`.
-- ``youbot eval --policy {pi,camera,PATH.zip}`` scores the PI controller, the camera baseline
-  (``agents.CameraPIPolicy``) or a learned residual agent
-  (episode i uses seed S + i; :mod:`train.evaluate`) and prints and writes the statistics
-  (``train.stats.EVAL_KEYS``); ``youbot eval --compare pi A.zip B.zip --out FILE.png`` plots
-  them side by side (:mod:`train.plots`).
-- ``youbot collect --policy {pi,camera,PATH.zip} --dataset-id NAMESPACE/NAME-v0 [--out DIR]`` writes
-  the episodes as a Minari dataset (:mod:`train.collect`).
-
-Each checks its whole command line first (numbers, the env id and its arguments, the policy
-files, the config file, the output places; ``youbot_env.capstone.arguments``), before torch is
-imported or anything is written, simulated or compiled. Nothing here imports Stable-Baselines3 or
-torch until a command needs them.
+``youbot_env.capstone.cli`` calls ``add_subcommands`` to add them (and ``youbot sweep``) to the
+``youbot`` parser; each parser's description says what its command does. Each command checks its
+whole command line first (``youbot_env.capstone.arguments``), before torch is imported or anything
+is written, simulated or compiled.
 """
 
 from __future__ import annotations
@@ -91,10 +76,7 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
     if checks.integer(args.seed, "--seed", low=0) > SEED_MAX:
         raise ValueError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
     positive_int(args.torch_threads, "--torch-threads")
-    for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs)):
-        if value is not None:
-            positive_int(value, flag)
-    for flag in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+    for flag in ("timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
         if getattr(args, flag) is not None:
             positive_int(getattr(args, flag), "--" + flag.replace("_", "-"))
     if args.residual_scale is not None:
@@ -133,14 +115,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def _train_seeds(args: argparse.Namespace) -> int:
     """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, sweep
+    from .sweep import require_ray, run_sweep
     from .sweep_spec import seeds_spec
 
     require_ray()
-    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite)
-    done = sum(r["status"] == "done" for r in rows)
-    print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
-    return 0
+    return run_sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite, "seeds")
 
 
 def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
@@ -180,10 +159,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     specs, episodes = _check_eval_args(args)
     if any(spec not in HAND_POLICIES for spec in specs):
         _require_rl(torch_threads=1)  # see require_rl
-    record = (None, None) if args.compare else (args.export_csv, args.video)
-    results = _timed_evaluations(
-        specs, args.env, episodes, args.seed, _env_overrides(args), *record, args.trust_pickle
-    )
+    results = _timed_evaluations(args, specs, episodes)
     docs = [doc for doc, _ in results]
     if args.compare:
         from .plots import plot_compare
@@ -196,23 +172,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _timed_evaluations(
-    specs: list[str],
-    env_id: str,
-    episodes: int,
-    seed: int,
-    env_kwargs: dict[str, Any],
-    record_dir: Path | None,
-    video_dir: Path | None,
-    trust_pickle: bool = False,
+    args: argparse.Namespace, specs: list[str], episodes: int
 ) -> list[tuple[dict[str, Any], Any]]:
     """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
     notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
     start = time.perf_counter()
+    record = (None, None) if args.compare else (args.export_csv, args.video)
     with compile_timer() as compiled:
-        run = (episodes, seed, env_kwargs, record_dir, video_dir, True, trust_pickle)
-        results = [evaluate(s, env_id, *run) for s in specs]
+        run = (episodes, args.seed, _env_overrides(args), *record, True, args.trust_pickle)
+        results = [evaluate(s, args.env, *run) for s in specs]
     mark_compiled("youbot eval")
     wall = time.perf_counter() - start
     print(format_table([doc for doc, _ in results]))
@@ -232,21 +202,13 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "while it runs; an --out that holds a run is refused unless --resume or --overwrite.",
         formatter_class=fmt,
     )
-    t.add_argument(
-        "--algo",
-        choices=ALGOS,
-        default=DEFAULT_ALGO,
-        help="SB3 algorithm (the default residual agent: %(default)s)",
-    )
+    t.add_argument("--algo", choices=ALGOS, default=DEFAULT_ALGO, help="SB3 algorithm (default %(default)s)")
     t.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
     t.add_argument(
-        "--config",
-        type=Path,
-        metavar="FILE.yml",
-        help="hyperparameter overrides: a mapping, or a table like train/<algo>.yml",
+        "--config", type=Path, metavar="FILE.yml", help="a mapping, or a table like train/<algo>.yml"
     )
     t.add_argument(
         "--resume",
@@ -270,11 +232,7 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument("--no-progress-bar", action="store_true", help="no SB3 progress bar")
     t.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads")
     t.add_argument(
-        "--seeds",
-        type=int,
-        nargs="+",
-        metavar="SEED",
-        help="one run per seed, as a Ray Tune sweep into --out (youbot sweep; the sweep extra)",
+        "--seeds", type=int, nargs="+", metavar="SEED", help="one run per seed, as a youbot sweep into --out"
     )
     t.set_defaults(func=cmd_train)
 

@@ -33,17 +33,15 @@ DEFAULT_ALGO = "ppo"
 targets over five training seeds (README Results; ``train/sweeps/ppo_seeds.yml``)."""
 OFF_POLICY: frozenset[str] = frozenset({"sac", "td3"})
 """The algorithms with a replay buffer (saved beside their checkpoints)."""
+COUNTS: tuple[str, ...] = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq")
+"""Hyperparameters that must be integers >= 1 (1 when a file leaves one out)."""
 EXTRA_KEYS: frozenset[str] = frozenset(
     {
-        "n_timesteps",
-        "n_envs",
+        *COUNTS,
         "residual_scale",
         "actor_init_scale",
         "init_log_std",
         "action_noise_sigma",
-        "eval_freq",
-        "eval_episodes",
-        "checkpoint_freq",
         "env_kwargs",
         "residual_reward",
         "task_weight",
@@ -58,15 +56,10 @@ SEED_MAX: int = 2**32 - 1
 """The largest training seed: NumPy's legacy global seed, which SB3 sets, takes 32 bits."""
 TRAIN_FLAGS: dict[str, str] = {
     "timesteps": "n_timesteps",
-    "n_envs": "n_envs",
-    "eval_freq": "eval_freq",
-    "eval_episodes": "eval_episodes",
-    "checkpoint_freq": "checkpoint_freq",
+    **{k: k for k in COUNTS[1:]},
     "residual_scale": "residual_scale",
 }
 """``youbot train`` flag (argparse dest) -> the hyperparameter it overrides."""
-COUNTS: tuple[str, ...] = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq")
-"""Hyperparameters that must be integers >= 1 (1 when a file leaves one out)."""
 
 
 def positive_int(value: Any, name: str) -> int:
@@ -144,11 +137,9 @@ def check_extras(hp: Mapping[str, Any]) -> None:
         TypeError: a value of the wrong kind (a string for a number...).
         ValueError: a value out of range, naming the key, what came and what is allowed.
     """
-    for key in ("actor_init_scale", "init_log_std"):
+    for key, low in (("actor_init_scale", None), ("init_log_std", None), ("action_noise_sigma", 0.0)):
         if key in hp:
-            checks.number(hp[key], key)
-    if "action_noise_sigma" in hp:
-        checks.number(hp["action_noise_sigma"], "action_noise_sigma", low=0.0)
+            checks.number(hp[key], key, low=low)
     if hp.get("task_weight") is not None:
         checks.number(hp["task_weight"], "task_weight", low=0.0)
     if "residual_task_features" in hp:

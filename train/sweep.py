@@ -1,30 +1,17 @@
 """``youbot sweep SPEC.yml --out DIR``: many ``youbot train`` runs as the trials of one Ray Tune experiment.
 
-A trial is one ``youbot train`` run (``train.plan_run``, ``write_run_files``, ``train.train``: the
-same code path and the same files, in the trial's folder ``DIR/<trial id>_seed<seed>/``, or
-``..._idx<i>`` for the i-th seed under Optuna), then the held-out evaluation of its
-``best_model.zip`` (``train.evaluate.evaluate``: ``eval.episodes`` episodes from seed
-``eval.seed``), written to ``heldout.json``, and, for a trial on another id than the nominal
-``YoubotPickAndPlace-v0``, the same episodes on the nominal id (``nominal.json``: does the
-residual cost anything where PI already succeeds?). Each trial declares
-``cpus_per_trial`` CPUs (``tune.with_resources``) and sets torch's threads to that number. While
-it trains, the trial reports each training evaluation (``evaluations.jsonl``: held-out seeds
-``EVAL_SEED_BASE + k``) through ``tune.report`` as ``success_rate`` at ``env_steps``, which the
-optional ASHA scheduler stops trials on; its last report is the held-out evaluation (a trial ASHA
-stopped has none: ``trials.csv`` says ``stopped``).
+A trial (``run_trial``) is one ``youbot train`` run in ``DIR/<trial id>_seed<seed>/`` (``..._idx<i>``
+for the i-th seed under Optuna), then the held-out evaluation of its ``best_model.zip``
+(``heldout.json``) and, off the nominal ``YoubotPickAndPlace-v0``, the same episodes on it
+(``nominal.json``: does the residual cost anything where PI already succeeds?). It reports each
+training evaluation (``evaluations.jsonl``) as ``success_rate`` at ``env_steps``, which the optional
+ASHA scheduler stops trials on (a stopped trial has no held-out report: ``trials.csv`` says
+``stopped``). The spec is :mod:`train.sweep_spec`'s, the report :mod:`train.sweep_report`'s.
 
-The spec is :mod:`train.sweep_spec`'s; the report (``trials.csv``, ``summary.md``,
-``success_curves.png``) :mod:`train.sweep_report`'s.
-
-Ray is ``ray.init(address)``: no address starts Ray in this process; ``auto`` or
-``ray://host:port`` joins an existing cluster. The experiment is stored in ``DIR`` itself
-(``tune.RunConfig(storage_path=DIR's parent, name=DIR's name)``), so on a cluster ``DIR`` must be a
-path every node shares. The driver holds ``DIR``'s lock (:mod:`train.run_folder`) while it runs.
-``--resume`` is ``tune.Tuner.restore``: finished trials are kept, the others start again (a trial
-whose folder holds a ``youbot train`` checkpoint resumes from it, as ``youbot train --resume``);
-``--overwrite`` removes the sweep stored in ``DIR`` first.
-
-Needs the ``sweep`` extra (``ray[tune]``, ``optuna``) and the ``rl`` extra.
+``ray.init(address)``: no address starts Ray in this process; ``auto`` or ``ray://host:port`` joins
+a cluster, where ``DIR`` (the experiment's storage) must be a path every node shares. ``--resume``
+is ``tune.Tuner.restore``: finished trials are kept, the others start again (from the newest
+``youbot train`` checkpoint in their folder). Needs the ``sweep`` and ``rl`` extras.
 """
 
 from __future__ import annotations
@@ -76,13 +63,8 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     result = _train_reporting(run, where)
     doc, _ = evaluate(str(out / "best_model.zip"), spec.env_id, spec.eval_episodes, spec.eval_seed)
     write_json(out / "heldout.json", doc)
-    tune.report(
-        {
-            **heldout_metrics(doc, result.steps, time.perf_counter() - start),
-            **where,
-            **nominal_metrics(spec, out),
-        }
-    )
+    heldout = heldout_metrics(doc, result.steps, time.perf_counter() - start)
+    tune.report({**heldout, **where, **nominal_metrics(spec, out)})
 
 
 def heldout_metrics(doc: dict[str, Any], steps: int, wall_s: float) -> dict[str, Any]:
@@ -296,14 +278,20 @@ def require_ray() -> None:
             raise ValueError(f"youbot sweep needs {mod}: pip install 'youbot-env[sweep]'")
 
 
+def run_sweep(
+    spec: SweepSpec, out: Path, address: str | None, resume: bool, overwrite: bool, what: str = "trials"
+) -> int:
+    """``sweep``, then print how many trials (``what``) are done and the files written; returns 0."""
+    rows = sweep(spec, out, address, resume, overwrite)
+    done = sum(r["status"] == "done" for r in rows)
+    print(f"{done}/{len(rows)} {what} done; wrote {Path(out) / 'trials.csv'} and summary.md")
+    return 0
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``youbot sweep``: check the spec (one line naming a bad key), then run it on Ray."""
     require_ray()
-    spec = load_spec(args.spec)
-    rows = sweep(spec, args.out, args.address, args.resume, args.overwrite)
-    done = sum(r["status"] == "done" for r in rows)
-    print(f"{done}/{len(rows)} trials done; wrote {Path(args.out) / 'trials.csv'} and summary.md")
-    return 0
+    return run_sweep(load_spec(args.spec), args.out, args.address, args.resume, args.overwrite)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -327,6 +315,7 @@ __all__ = [
     "check_out",
     "cmd_sweep",
     "require_ray",
+    "run_sweep",
     "run_trial",
     "sweep",
     "trial_dirname",

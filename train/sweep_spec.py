@@ -103,10 +103,12 @@ def load_spec(path: Path) -> SweepSpec:
         raise ValueError(f"SPEC {path}: {exc}") from None
 
 
-def _mapping(doc: dict[str, Any], key: str) -> dict[str, Any]:
+def _mapping(doc: dict[str, Any], key: str, allowed: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """``doc[key]`` ({} if absent), checked to be a mapping of only the ``allowed`` keys (None: any)."""
     value = doc.get(key) or {}
-    if not isinstance(value, dict):
-        raise ValueError(f"{key} must be a mapping, got {value!r}")
+    if not isinstance(value, dict) or (allowed is not None and set(value) - set(allowed)):
+        of = "" if allowed is None else f" of {', '.join(allowed)}"
+        raise ValueError(f"{key} must be a mapping{of}, got {value!r}")
     return dict(value)
 
 
@@ -127,11 +129,7 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     seeds = [checks.integer(s, "seeds", low=0, high=SEED_MAX) for s in seeds]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {seeds}")
-    ev = _mapping(doc, "eval")
-    if set(ev) - {"episodes", "seed"}:
-        raise ValueError(
-            f"eval: unknown keys {sorted(set(ev) - {'episodes', 'seed'})}; allowed: episodes, seed"
-        )
+    ev = _mapping(doc, "eval", ("episodes", "seed"))
     timesteps = doc.get("timesteps")
     spec = SweepSpec(
         algo=doc.get("algo", DEFAULT_ALGO),
@@ -143,8 +141,8 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
         cpus=positive_int(doc.get("cpus_per_trial", SweepSpec.cpus), "cpus_per_trial"),
         hyperparams=_mapping(doc, "hyperparams"),
         grid=_parse_grid(_mapping(doc, "grid")),
-        optuna=_parse_optuna(doc.get("optuna")),
-        asha=_parse_asha(doc.get("asha")),
+        optuna=_parse_optuna(doc),
+        asha=_parse_asha(doc),
     )
     if spec.grid and spec.optuna:
         raise ValueError("grid and optuna: give one search space, not both")
@@ -159,11 +157,10 @@ def _parse_grid(grid: dict[str, Any]) -> dict[str, list[Any]]:
     return grid
 
 
-def _parse_optuna(doc: Any) -> dict[str, Any] | None:
-    if doc is None:
+def _parse_optuna(spec: dict[str, Any]) -> dict[str, Any] | None:
+    if spec.get("optuna") is None:
         return None
-    if not isinstance(doc, dict) or set(doc) - {"samples", "space"}:
-        raise ValueError(f"optuna must be a mapping of samples and space, got {doc!r}")
+    doc = _mapping(spec, "optuna", ("samples", "space"))
     space = doc.get("space")
     if not isinstance(space, dict) or not space:
         raise ValueError(f"optuna.space must be a non-empty mapping, got {space!r}")
@@ -176,11 +173,10 @@ def _parse_optuna(doc: Any) -> dict[str, Any] | None:
     return {"samples": positive_int(doc.get("samples", 1), "optuna.samples"), "space": space}
 
 
-def _parse_asha(doc: Any) -> dict[str, int] | None:
-    if doc is None:
+def _parse_asha(spec: dict[str, Any]) -> dict[str, int] | None:
+    if spec.get("asha") is None:
         return None
-    if not isinstance(doc, dict) or set(doc) - {"grace_period", "reduction_factor"}:
-        raise ValueError(f"asha must be a mapping of grace_period and reduction_factor, got {doc!r}")
+    doc = _mapping(spec, "asha", ("grace_period", "reduction_factor"))
     return {
         "grace_period": positive_int(doc.get("grace_period", 1), "asha.grace_period"),
         "reduction_factor": checks.integer(doc.get("reduction_factor", 2), "asha.reduction_factor", low=2),
@@ -226,12 +222,9 @@ def trial_overrides(spec: SweepSpec, config: dict[str, Any]) -> dict[str, Any]:
 
 
 def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
-    """The sweep over seeds only of ``youbot train`` arguments (``train/<algo>.yml``, ``--config``, flags).
+    """The sweep over seeds only of ``youbot train`` arguments: their hyperparameters are its fixed ones.
 
-    The hyperparameters are resolved as ``youbot train`` resolves them (``load_hyperparams`` of
-    ``--config``, then the flags; ``--max-episode-steps`` over the env kwargs) and become the
-    spec's fixed ones; ``--torch-threads`` is the CPUs per trial; the held-out evaluation is the
-    spec's default (200 episodes from seed 1000).
+    ``--torch-threads`` is the CPUs per trial; the held-out evaluation is the spec's default.
 
     Raises:
         TypeError, ValueError: as ``parse_spec``.
@@ -239,11 +232,9 @@ def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
     hp = load_hyperparams(train_args.algo, train_args.env, train_args.config)
     flags = {key: getattr(train_args, flag) for flag, key in TRAIN_FLAGS.items() if key != "n_timesteps"}
     hp.update({k: v for k, v in flags.items() if v is not None})
-    if getattr(train_args, "max_episode_steps", None) is not None:
-        hp["env_kwargs"] = {
-            **dict(hp.get("env_kwargs") or {}),
-            "max_episode_steps": train_args.max_episode_steps,
-        }
+    steps = getattr(train_args, "max_episode_steps", None)
+    if steps is not None:
+        hp["env_kwargs"] = {**dict(hp.get("env_kwargs") or {}), "max_episode_steps": steps}
     doc = {
         "algo": train_args.algo,
         "env": train_args.env,
