@@ -1,13 +1,7 @@
-"""A sweep's summary rows: each configuration over seeds, and the hand baselines on the same episodes.
+"""A sweep's summary cells: each configuration over seeds, and the hand baselines on the same episodes.
 
-Every learned result sits beside what the hand policies get on the same held-out episodes
-(``BASELINES``: PI; the camera policy, the PI twist plus a fixed correction from the wrist camera;
-the camera policy with a memory of the last frame, and with the episode's camera latency
-identified from the frames; and the privileged oracle, the same hand policy
-given the true camera frames). ``hand_baselines`` evaluates them once per sweep and keeps them in
-``out/<name>.json``; ``seed_cells`` reports a configuration's held-out success over seeds as
-``train.stats.seed_statistics`` does (mean, IQM and its stratified-bootstrap 95 % interval, min,
-max); ``versus_cell`` its difference from the best non-privileged hand baseline (``best_hand``).
+Every learned result sits beside what the hand policies (``BASELINES``) get on the same held-out
+episodes.
 """
 
 from __future__ import annotations

@@ -50,8 +50,12 @@ def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
     return {"max_episode_steps": positive_int(args.max_episode_steps, "--max-episode-steps")}
 
 
-def _require_rl(torch_threads: int | None) -> None:
-    """``require_rl``, its ImportError (the ``rl`` extra is not installed) as a one-line ValueError."""
+def _require_rl(torch_threads: int | None, specs: list[str] | None = None) -> None:
+    """``require_rl`` unless ``specs`` are all hand policies; its ImportError as a one-line ValueError."""
+    from agents import HAND_POLICIES
+
+    if specs is not None and all(spec in HAND_POLICIES for spec in specs):
+        return
     try:
         require_rl(torch_threads)
     except ImportError as exc:
@@ -59,11 +63,7 @@ def _require_rl(torch_threads: int | None) -> None:
 
 
 def _check_flat(env_id: str) -> None:
-    """ValueError unless ``env_id`` has flat observations, which a residual agent acts on.
-
-    The ids with flat observations are those with the batched engine's vector env (the goal env,
-    whose observations are dicts, has none).
-    """
+    """ValueError unless ``env_id`` has the flat observations a residual agent acts on (``is_native``)."""
     if not is_native(env_id):
         flat = [i for i in youbot_env.ENV_IDS if is_native(i)]
         raise ValueError(f"--env {env_id}: a residual agent acts on the flat observations of {flat}")
@@ -75,8 +75,7 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
     _check_flat(args.env)
     if checks.integer(args.seed, "--seed", low=0) > SEED_MAX:
         raise ValueError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
-    positive_int(args.torch_threads, "--torch-threads")
-    for flag in ("timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
+    for flag in ("torch_threads", "timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
         if getattr(args, flag) is not None:
             positive_int(getattr(args, flag), "--" + flag.replace("_", "-"))
     if args.residual_scale is not None:
@@ -153,30 +152,14 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``)."""
-    from agents import HAND_POLICIES
+    """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``).
 
-    specs, episodes = _check_eval_args(args)
-    if any(spec not in HAND_POLICIES for spec in specs):
-        _require_rl(torch_threads=1)  # see require_rl
-    results = _timed_evaluations(args, specs, episodes)
-    docs = [doc for doc, _ in results]
-    if args.compare:
-        from .plots import plot_compare
-
-        plot_compare(args.out, docs, [stats for _, stats in results])
-        print(f"wrote {args.out}")
-    if args.json:
-        write_json(args.json, docs if args.compare else docs[0])
-    return 0
-
-
-def _timed_evaluations(
-    args: argparse.Namespace, specs: list[str], episodes: int
-) -> list[tuple[dict[str, Any], Any]]:
-    """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
+    Prints the table and the wall time, compiling included and said.
+    """
     from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
+    specs, episodes = _check_eval_args(args)
+    _require_rl(1, specs)  # see require_rl
     notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
     start = time.perf_counter()
     record = (None, None) if args.compare else (args.export_csv, args.video)
@@ -185,10 +168,18 @@ def _timed_evaluations(
         results = [evaluate(s, args.env, *run) for s in specs]
     mark_compiled("youbot eval")
     wall = time.perf_counter() - start
-    print(format_table([doc for doc, _ in results]))
+    docs = [doc for doc, _ in results]
+    print(format_table(docs))
     steps = sum(int(stats.length.sum()) for _, stats in results)
     print(f"wall {wall:.2f} s for {steps} env steps (compiling kernels {compiled.seconds:.1f} s of it)")
-    return results
+    if args.compare:
+        from .plots import plot_compare
+
+        plot_compare(args.out, docs, [stats for _, stats in results])
+        print(f"wrote {args.out}")
+    if args.json:
+        write_json(args.json, docs if args.compare else docs[0])
+    return 0
 
 
 def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
@@ -265,15 +256,12 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 
 def cmd_collect(args: argparse.Namespace) -> int:
     """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
-    from agents import HAND_POLICIES
-
     from .collect import check_collect, collect
 
     settings = (args.policy, args.env, args.episodes, args.seed, args.dataset_id)
     places = {"out": args.out, "env_kwargs": _env_overrides(args), "overwrite": args.overwrite}
     check_collect(*settings, **places, trust_pickle=args.trust_pickle)
-    if args.policy not in HAND_POLICIES:
-        _require_rl(torch_threads=1)  # see require_rl
+    _require_rl(1, [args.policy])  # see require_rl
     start = time.perf_counter()
     ds = collect(*settings, **places, trust_pickle=args.trust_pickle)
     where = Path(ds.storage.data_path).parent

@@ -1,8 +1,4 @@
-"""The figures: the ``youbot eval --compare`` plot and the success curves of ``youbot sweep``.
-
-``plot_compare``: success rates with their Wilson intervals, and tracking errors; ``plot_curves``:
-training evaluations over env steps, per configuration, over seeds.
-"""
+"""The figures: the ``youbot eval --compare`` plot and the success curves of ``youbot sweep``."""
 
 from __future__ import annotations
 

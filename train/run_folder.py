@@ -1,14 +1,8 @@
 """The output folders of ``youbot train``, ``sweep`` and ``collect``: one process at a time, no run lost.
 
-- ``lock``: an OS lock (``fcntl.flock``, exclusive, not waiting) on a lock file, held while the
-  command runs. The kernel drops it when the process ends, however it ends (``kill -9``
-  included), so no stale lock is ever left to clear. The file holds the holder's pid, which a
-  refused process names: ``--out runs/x is in use by another youbot process (pid 4242)``.
-- ``claim``: the lock of a run's folder (``LOCK`` in it), then, under the lock, the refusal of a
-  folder that already holds a run or a sweep, unless it is resumed or ``--overwrite`` removes the
-  previous run's files first (``previous_run``: only the files a run writes, never others).
-
-A folder that holds a run is refused rather than numbered anew (RL Zoo's ``DIR_2``, ``DIR_3``): the
+The lock is an OS lock (``fcntl.flock``, exclusive, not waiting) that the kernel drops when the
+process ends, however it ends (``kill -9`` included), so no stale lock is ever left to clear. A
+folder that holds a run is refused rather than numbered anew (RL Zoo's ``DIR_2``, ``DIR_3``): the
 folder a command names is the one it writes, so what follows (``youbot eval --policy
 DIR/model.zip``, ``--resume``) finds the run where the user said, and a rerun by mistake stops
 with a message instead of growing folders nobody asked for.
@@ -39,6 +33,8 @@ holding a trial's ``model.json`` or ``params.json``, or TensorBoard event files)
 @contextmanager
 def lock(folder: Path, name: str = LOCK, what: str | None = None) -> Iterator[Path]:
     """Hold the lock ``folder/name`` (made with its folders) for the block; refuse a held one.
+
+    The file holds the holder's pid, which a refused process names.
 
     Raises:
         ValueError: another process holds it; the message names ``what`` (default ``--out

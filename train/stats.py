@@ -1,15 +1,9 @@
-"""Statistics: per-episode arrays, the Wilson interval, the summary document and its table, seed statistics.
+"""Statistics: per-episode arrays, the Wilson interval, the ``youbot eval --json`` document, seed statistics.
 
-``summarize`` turns ``EpisodeStats`` into the ``EVAL_KEYS`` document that ``youbot eval --json``
-writes; ``format_table`` prints documents one row per policy.
-
-Over training seeds, results are reported the way Agarwal et al. (2021, "Deep RL at the Edge of
-the Statistical Precipice", the ``rliable`` library) recommend: ``seed_statistics`` gives the
-mean, the interquartile mean (``iqm``), min and max and the stratified-bootstrap 95 % interval
-(``stratified_bootstrap_ci``, rliable's method written here in numpy with a seeded generator:
-a dozen lines, instead of a dependency that pulls in ``arch`` and ``scipy`` for one resampling
-loop); ``paired_difference`` compares two policies on the same episodes (a paired bootstrap of
-the difference in success, and McNemar's exact test on the discordant episodes).
+Over training seeds, results are reported as Agarwal et al. (2021, "Deep RL at the Edge of the
+Statistical Precipice", the ``rliable`` library) recommend: the interquartile mean and its
+stratified-bootstrap interval, rliable's method written here in numpy with a seeded generator
+(rliable pulls in ``arch`` and ``scipy`` for one resampling loop).
 
 Example:
     >>> stats = EpisodeStats.of(
@@ -246,10 +240,9 @@ def paired_difference(
     Args:
         a: (n,) bool, A's success on episode i.
         b: (n,) bool, B's success on the same episode i (same seed).
-        reps: bootstrap resamples of the episode pairs (``stratified_bootstrap_ci``): episodes
-            are resampled as pairs, so what both policies share cancels out.
-        confidence: of the interval, in (0, 1].
-        seed: seed of the resampling generator.
+        reps: bootstrap resamples of the episode pairs, so what both policies share cancels out.
+        confidence: as ``stratified_bootstrap_ci``.
+        seed: as ``stratified_bootstrap_ci``.
 
     Returns:
         ``{"n", "difference", "ci95", "a_only", "b_only", "mcnemar_p"}``: the difference in

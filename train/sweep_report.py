@@ -1,11 +1,6 @@
 """The report of a ``youbot sweep``: ``trials.csv``, ``summary.md`` and ``success_curves.png`` in its folder.
 
-``trial_row`` turns a trial's config and last report into a ``trials.csv`` row (``CSV_COLUMNS``);
-``summary_markdown`` groups the rows per configuration (its searched hyperparameters) and gives
-the held-out success over seeds (``stats.seed_statistics``: mean, IQM and its stratified-bootstrap
-interval, min, max), the nominal id's, and the hand baselines' on the same episodes
-(``baselines_of``: ``baselines.BASELINES``, kept in ``<name>.json``); the curves
-are each trial's training evaluations (``evaluations.jsonl``, ``plots.plot_curves``).
+A configuration is the set of trials that share the searched hyperparameters (one per seed).
 """
 
 from __future__ import annotations
@@ -109,6 +104,9 @@ def summary_markdown(
 ) -> str:
     """``summary.md``: per configuration, the held-out success over seeds, then the hand baselines'.
 
+    The held-out success over seeds as ``baselines.seed_cells``, the nominal id's, and the hand
+    baselines' on the same episodes.
+
     Args:
         spec: the sweep's spec.
         rows: the rows of ``trials.csv``.
@@ -154,11 +152,7 @@ def _summary_line(label: str, group: list[dict[str, Any]], baselines: Any, env_i
 
 
 def baselines_of(spec: SweepSpec, out: Path) -> dict[str, Any]:
-    """The hand baselines on the held-out episodes of the trained and nominal ids (``train.baselines``).
-
-    With the trials' env kwargs (``train/<algo>.yml`` and the spec's ``hyperparams``), evaluated
-    once by the driver and kept in ``out`` (a resumed sweep reads them back).
-    """
+    """``baselines.hand_baselines`` on the trained and nominal ids, with the trials' env kwargs."""
     kwargs = resolved_hyperparams(spec).get("env_kwargs")
     return hand_baselines(out, (spec.env_id, NOMINAL_ID), spec.eval_episodes, spec.eval_seed, kwargs)
 

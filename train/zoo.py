@@ -14,7 +14,7 @@ id's), translated key by key:
   ``env_wrapper: agents.residual.ResidualPI``, so RL Zoo trains, evaluates (its
   ``EvalCallback``), tunes and ``rl_zoo3.enjoy``-s the residual agent;
 - ``actor_init_scale``, ``init_log_std`` and ``actor_warmup`` as the keyword arguments of
-  ``callback: train.zoo.ActorStart`` (``train.train.shrink_actor`` and ``freeze_actor``);
+  ``callback: train.zoo.ActorStart``;
 - TD3's ``action_noise_sigma`` as RL Zoo's ``noise_type: normal`` and ``noise_std``;
 - ``eval_freq``, ``eval_episodes`` and ``checkpoint_freq`` are left out: in RL Zoo they are the
   command-line flags ``--eval-freq``, ``--eval-episodes`` and ``--save-freq``.
@@ -51,9 +51,8 @@ KEPT_EXTRAS: tuple[str, ...] = ("n_timesteps", "n_envs", "env_kwargs")
 class ActorStart(BaseCallback):
     """At the start of training: shrink the actor's last layer; freeze the actor for a warm-up.
 
-    The residual starts near 0 (``train.train.shrink_actor``), so the first rollouts are the PI
-    controller's; a model that has already trained (RL Zoo's ``--trained-agent``) is not shrunk
-    again. During the first ``actor_warmup`` env steps only the critic learns (``freeze_actor``).
+    As ``youbot train`` does (``train.train.shrink_actor`` and ``freeze_actor``); a model that has
+    already trained (RL Zoo's ``--trained-agent``) is not shrunk again.
 
     Args:
         algo: ``"sac"``, ``"ppo"`` or ``"td3"``.
