@@ -36,10 +36,8 @@ from .run_folder import claim, refuse_previous_run
 from .stats import format_table
 
 EVAL_COMPILE_SECONDS: float = 33.0
-"""The compile time the first ``youbot eval``'s notice quotes, s: the engine's step kernel and the
-PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
---policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
-repeated (one notice per process)."""
+"""The compile time the first ``youbot eval``'s notice quotes, s: the step and PI kernels on a fresh
+numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval --policy pi``)."""
 HAND_NAMES: str = "pi, camera, camera_memory, camera_identify, oracle (privileged)"
 """The ``agents.HAND_POLICIES`` names the help texts list (agents is imported only when a command runs)."""
 
@@ -90,8 +88,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     """``youbot train``: check the arguments, plan the run, write its files, train, report."""
     overrides = {key: getattr(args, flag) for flag, key in TRAIN_FLAGS.items()}
     _check_train_args(args, overrides)
-    if args.seeds is not None:
-        return _train_seeds(args)
+    if args.seeds is not None:  # the sweep over seeds only
+        from .sweep import require_ray, sweep
+        from .sweep_spec import seeds_spec
+
+        require_ray()
+        sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite, "seeds")
+        return 0
     _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
@@ -110,15 +113,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"model in {run.out / 'model.zip'}"
     )
     return 0
-
-
-def _train_seeds(args: argparse.Namespace) -> int:
-    """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, run_sweep
-    from .sweep_spec import seeds_spec
-
-    require_ray()
-    return run_sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite, "seeds")
 
 
 def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:

@@ -1,9 +1,7 @@
 """Hyperparameters of ``youbot train``: ``train/<algo>.yml``, then ``--config FILE.yml``, then flags.
 
 ``train/<algo>.yml`` is laid out like the RL Zoo's files: a ``default`` mapping and one mapping
-per env id. ``load_hyperparams`` merges the ``default`` mapping, the env id's, and a
-``--config`` file (a flat mapping, or a table in the same layout); ``apply_overrides`` puts the
-command-line flags on top. Nested mappings (``policy_kwargs``, ``env_kwargs``) merge key by key.
+per env id. Nested mappings (``policy_kwargs``, ``env_kwargs``) merge key by key.
 
 Example:
     >>> hp = load_hyperparams("ppo", "YoubotPickAndPlacePerturbed-v0", None)

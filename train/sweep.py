@@ -30,13 +30,7 @@ from .evaluate import evaluate
 from .models import require_rl, write_json
 from .run_folder import claim, refuse_previous_run
 from .sweep_report import METRIC, TIME_ATTR, baselines_of, trial_row, write_results
-from .sweep_spec import SEED_INDEX, SweepSpec, budget, load_spec, trial_overrides, trial_seed
-
-
-def _where() -> dict[str, str]:
-    import ray
-
-    return {"node_id": ray.get_runtime_context().get_node_id(), "node_ip": ray.util.get_node_ip_address()}
+from .sweep_spec import SEED_INDEX, SweepSpec, load_spec, resolved_hyperparams, trial_overrides, trial_seed
 
 
 def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
@@ -48,6 +42,7 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     a complete ``youbot train`` checkpoint (a trial restarted by ``--resume``) resumes from it.
     Reports each training evaluation while it trains, then the held-out one.
     """
+    import ray
     from ray import tune
 
     from .train import plan_run, write_run_files
@@ -58,7 +53,8 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     resume = newest_checkpoint(out) is not None
     run = plan_run(spec.algo, spec.env_id, seed, out, None, overrides, None, resume)
     write_run_files(run, {"sweep": True, "config": config, "seed": seed, "resume": resume})
-    where = {**_where(), "host": socket.gethostname()}
+    node = ray.get_runtime_context().get_node_id()
+    where = {"node_id": node, "node_ip": ray.util.get_node_ip_address(), "host": socket.gethostname()}
     start = time.perf_counter()
     result = _train_reporting(run, where)
     doc, _ = evaluate(str(out / "best_model.zip"), spec.env_id, spec.eval_episodes, spec.eval_seed)
@@ -125,13 +121,6 @@ def _train_reporting(run: Any, where: dict[str, str]) -> Any:
     return box["result"]
 
 
-def _domain(dom: dict[str, list[Any]]) -> Any:
-    from ray import tune
-
-    kind, args = next(iter(dom.items()))
-    return tune.choice(args) if kind == "choice" else getattr(tune, kind)(*args)
-
-
 def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
     """(param_space, ``tune.TuneConfig``): the grid crossed with the seeds, or Optuna repeated per seed."""
     from ray import tune
@@ -139,9 +128,10 @@ def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
 
     scheduler = None
     if spec.asha:
-        # max_t one step past the budget: ASHA stops a trial that reaches max_t, and a trial's
-        # last training evaluation and its held-out report are both at the budget.
-        scheduler = ASHAScheduler(time_attr=TIME_ATTR, max_t=budget(spec) + 1, **spec.asha)
+        # max_t one step past the budget (a trial's env steps): ASHA stops a trial that reaches
+        # max_t, and a trial's last training evaluation and its held-out report are both at the budget.
+        budget = spec.timesteps or resolved_hyperparams(spec)["n_timesteps"]
+        scheduler = ASHAScheduler(time_attr=TIME_ATTR, max_t=budget + 1, **spec.asha)
     common = {"metric": METRIC, "mode": "max", "scheduler": scheduler, "trial_dirname_creator": trial_dirname}
     if spec.optuna is None:
         space = {k: tune.grid_search(v) for k, v in spec.grid.items()}
@@ -149,7 +139,10 @@ def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
     from ray.tune.search import Repeater
     from ray.tune.search.optuna import OptunaSearch
 
-    space = {k: _domain(dom) for k, dom in spec.optuna["space"].items()}
+    space = {}
+    for key, dom in spec.optuna["space"].items():
+        ((kind, args),) = dom.items()
+        space[key] = tune.choice(args) if kind == "choice" else getattr(tune, kind)(*args)
     n = len(spec.seeds)
     search = Repeater(OptunaSearch(), repeat=n)
     return space, tune.TuneConfig(search_alg=search, num_samples=spec.optuna["samples"] * n, **common)
@@ -195,9 +188,14 @@ def build_tuner(spec: SweepSpec, out: Path, resume: bool) -> Any:
 
 
 def sweep(
-    spec: SweepSpec, out: Path, address: str | None = None, resume: bool = False, overwrite: bool = False
+    spec: SweepSpec,
+    out: Path,
+    address: str | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    what: str = "trials",
 ) -> list[dict[str, Any]]:
-    """Run (or resume) the sweep on Ray and write ``trials.csv``, ``summary.md``, ``success_curves.png``.
+    """Run (or resume) the sweep on Ray, write ``trials.csv``, ``summary.md``, ``success_curves.png``, say so.
 
     ``out``'s lock (``run_folder.claim``) is held from before Ray starts until the report is written.
 
@@ -207,6 +205,7 @@ def sweep(
         address: ``ray.init``'s address (None: start Ray in this process).
         resume: continue the sweep stored in ``out`` (``tune.Tuner.restore``).
         overwrite: remove the sweep (or run) stored in ``out`` first.
+        what: what the printed count of finished trials counts (``"seeds"`` for ``train --seeds``).
 
     Returns:
         The rows of ``trials.csv``.
@@ -227,6 +226,8 @@ def sweep(
         rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
         rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
         write_results(spec, out, rows, baselines_of(spec, out))
+    done = sum(r["status"] == "done" for r in rows)
+    print(f"{done}/{len(rows)} {what} done; wrote {out / 'trials.csv'} and summary.md")
     return rows
 
 
@@ -278,20 +279,11 @@ def require_ray() -> None:
             raise ValueError(f"youbot sweep needs {mod}: pip install 'youbot-env[sweep]'")
 
 
-def run_sweep(
-    spec: SweepSpec, out: Path, address: str | None, resume: bool, overwrite: bool, what: str = "trials"
-) -> int:
-    """``sweep``, then print how many trials (``what``) are done and the files written; returns 0."""
-    rows = sweep(spec, out, address, resume, overwrite)
-    done = sum(r["status"] == "done" for r in rows)
-    print(f"{done}/{len(rows)} {what} done; wrote {Path(out) / 'trials.csv'} and summary.md")
-    return 0
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``youbot sweep``: check the spec (one line naming a bad key), then run it on Ray."""
     require_ray()
-    return run_sweep(load_spec(args.spec), args.out, args.address, args.resume, args.overwrite)
+    sweep(load_spec(args.spec), args.out, args.address, args.resume, args.overwrite)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -315,7 +307,6 @@ __all__ = [
     "check_out",
     "cmd_sweep",
     "require_ray",
-    "run_sweep",
     "run_trial",
     "sweep",
     "trial_dirname",

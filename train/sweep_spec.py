@@ -54,20 +54,10 @@ SEED_INDEX = "__trial_index__"
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A checked sweep spec (see the module docstring).
+    """A checked sweep spec: the fields are the module docstring's keys, with the same defaults.
 
-    Attributes:
-        algo: the SB3 algorithm.
-        env_id: the Gymnasium id trained and evaluated on.
-        seeds: the training seeds.
-        timesteps: env steps per trial (None: the yml's).
-        eval_episodes: episodes of the held-out evaluation.
-        eval_seed: seed of its first episode.
-        cpus: CPUs per trial (and torch threads).
-        hyperparams: fixed overrides of every trial.
-        grid: hyperparameter -> values, crossed with the seeds.
-        optuna: ``{"samples": n, "space": {key: {kind: args}}}`` or None.
-        asha: ASHA's ``grace_period`` and ``reduction_factor`` (env steps) or None.
+    ``env`` is ``env_id``, ``eval`` is ``eval_episodes`` and ``eval_seed`` (the seed of the first
+    held-out episode), ``cpus_per_trial`` is ``cpus``; absent ``optuna`` and ``asha`` are None.
     """
 
     algo: str
@@ -205,11 +195,6 @@ def resolved_hyperparams(spec: SweepSpec) -> dict[str, Any]:
     return apply_overrides(load_hyperparams(spec.algo, spec.env_id, None), spec.hyperparams)
 
 
-def budget(spec: SweepSpec) -> int:
-    """A trial's env steps: the spec's ``timesteps`` or the yml's ``n_timesteps``."""
-    return spec.timesteps or resolved_hyperparams(spec)["n_timesteps"]
-
-
 def trial_seed(spec: SweepSpec, config: dict[str, Any]) -> int:
     """The training seed of a trial's config (``seed``, or the Repeater's index into ``spec.seeds``)."""
     return int(config["seed"]) if "seed" in config else spec.seeds[int(config[SEED_INDEX])]
@@ -251,7 +236,6 @@ __all__ = [
     "SEED_INDEX",
     "SPEC_KEYS",
     "SweepSpec",
-    "budget",
     "load_spec",
     "parse_spec",
     "resolved_hyperparams",
