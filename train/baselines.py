@@ -104,15 +104,3 @@ def baseline_lines(baselines: dict[str, dict[str, Any]] | None, env_id: str, nom
         cells = ["-", rate, rate, "-", rate, rate, versus, f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"]
         lines.append(f"| {BASELINES.get(name, name)} | {' | '.join(cells)} | {nom} | {nom} | - |")
     return lines
-
-
-__all__ = [
-    "BASELINES",
-    "PRIVILEGED",
-    "SEED_COLUMNS",
-    "baseline_lines",
-    "best_hand",
-    "hand_baselines",
-    "seed_cells",
-    "versus_cell",
-]

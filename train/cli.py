@@ -298,6 +298,3 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     _add_eval(sub, fmt)
     _add_collect(sub, fmt)
     add_sweep_parser(sub, fmt)
-
-
-__all__ = ["add_subcommands", "cmd_collect", "cmd_eval", "cmd_train"]

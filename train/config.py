@@ -200,21 +200,3 @@ def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
     for k, v in over.items():
         out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
-
-
-__all__ = [
-    "ALGOS",
-    "COUNTS",
-    "EXTRA_KEYS",
-    "OFF_POLICY",
-    "SEED_MAX",
-    "TRAIN_FLAGS",
-    "algo_class",
-    "apply_overrides",
-    "check_extras",
-    "check_keys",
-    "is_table",
-    "load_hyperparams",
-    "merge",
-    "positive_int",
-]

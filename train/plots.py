@@ -84,6 +84,3 @@ def plot_curves(path: Path, curves: dict[str, list[dict[int, float]]], title: st
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     return save_png(fig, path)
-
-
-__all__ = ["plot_compare", "plot_curves"]

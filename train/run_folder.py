@@ -102,6 +102,3 @@ def claim(folder: Path, resume: bool = False, overwrite: bool = False, flag: str
                 else:
                     path.unlink()
         yield Path(folder)
-
-
-__all__ = ["LOCK", "MARKERS", "RUN_FILES", "claim", "lock", "previous_run", "refuse_previous_run"]

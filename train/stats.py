@@ -331,18 +331,3 @@ def format_table(docs: list[dict[str, Any]]) -> str:
             f"{d['mean_episode_length']:>8.1f}"
         )
     return "\n".join(lines)
-
-
-__all__ = [
-    "EVAL_KEYS",
-    "Z95",
-    "EpisodeStats",
-    "format_table",
-    "iqm",
-    "paired_difference",
-    "policy_label",
-    "seed_statistics",
-    "stratified_bootstrap_ci",
-    "summarize",
-    "wilson_interval",
-]

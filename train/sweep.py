@@ -301,17 +301,5 @@ def main(argv: list[str] | None = None) -> int:
         return arguments.fail("youbot", exc)
 
 
-__all__ = [
-    "add_sweep_parser",
-    "build_tuner",
-    "check_out",
-    "cmd_sweep",
-    "require_ray",
-    "run_trial",
-    "sweep",
-    "trial_dirname",
-    "tune_setup",
-]
-
 if __name__ == "__main__":
     raise SystemExit(main())

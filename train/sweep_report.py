@@ -155,14 +155,3 @@ def baselines_of(spec: SweepSpec, out: Path) -> dict[str, Any]:
     """``baselines.hand_baselines`` on the trained and nominal ids, with the trials' env kwargs."""
     kwargs = resolved_hyperparams(spec).get("env_kwargs")
     return hand_baselines(out, (spec.env_id, NOMINAL_ID), spec.eval_episodes, spec.eval_seed, kwargs)
-
-
-__all__ = [
-    "CSV_COLUMNS",
-    "METRIC",
-    "TIME_ATTR",
-    "baselines_of",
-    "summary_markdown",
-    "trial_row",
-    "write_results",
-]

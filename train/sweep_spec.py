@@ -229,17 +229,3 @@ def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
         "cpus_per_trial": train_args.torch_threads,
     }
     return parse_spec({k: v for k, v in doc.items() if v is not None})
-
-
-__all__ = [
-    "OPTUNA_KINDS",
-    "SEED_INDEX",
-    "SPEC_KEYS",
-    "SweepSpec",
-    "load_spec",
-    "parse_spec",
-    "resolved_hyperparams",
-    "seeds_spec",
-    "trial_overrides",
-    "trial_seed",
-]

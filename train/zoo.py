@@ -141,15 +141,3 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
-
-
-__all__ = [
-    "CALLBACK",
-    "WRAPPER",
-    "ZOO_DIR",
-    "ActorStart",
-    "main",
-    "render",
-    "write_zoo_files",
-    "zoo_hyperparams",
-]
