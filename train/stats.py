@@ -97,8 +97,7 @@ class EpisodeStats:
     @classmethod
     def concatenate(cls, parts: list[EpisodeStats]) -> EpisodeStats:
         """The episodes of ``parts``, in order."""
-        names = cls.__dataclass_fields__
-        return cls.of(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names})
+        return cls.of(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in cls.__dataclass_fields__})
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

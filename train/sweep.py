@@ -17,12 +17,15 @@ is ``tune.Tuner.restore``: finished trials are kept, the others start again (fro
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import socket
+import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
+from youbot_env.capstone import arguments
 from youbot_env.envs.registration import NOMINAL_ID
 
 from .checkpoints import newest_checkpoint, read_evaluations
@@ -40,7 +43,6 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     staging copy of it, ``get_trial_dir()``, which Ray copies to the storage path: a copy would
     turn the ``checkpoint`` symlink into a folder and keep removed checkpoints). A folder holding
     a complete ``youbot train`` checkpoint (a trial restarted by ``--resume``) resumes from it.
-    Reports each training evaluation while it trains, then the held-out one.
     """
     import ray
     from ray import tune
@@ -272,8 +274,6 @@ def add_sweep_parser(sub: Any, fmt: type[argparse.HelpFormatter] = argparse.Help
 
 def require_ray() -> None:
     """ValueError saying what to install unless Ray (Tune) and Optuna are installed."""
-    import importlib.util
-
     for mod in ("ray", "optuna"):
         if importlib.util.find_spec(mod) is None:
             raise ValueError(f"youbot sweep needs {mod}: pip install 'youbot-env[sweep]'")
@@ -288,10 +288,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.sweep SPEC.yml --out DIR``: ``youbot sweep`` without the ``youbot`` parser."""
-    import sys
-
-    from youbot_env.capstone import arguments
-
     parser = argparse.ArgumentParser(prog="youbot")
     add_sweep_parser(parser.add_subparsers(required=True))
     args = parser.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])

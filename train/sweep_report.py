@@ -102,10 +102,7 @@ def _short(value: str) -> str:
 def summary_markdown(
     spec: SweepSpec, rows: list[dict[str, Any]], baselines: dict[str, Any] | None = None
 ) -> str:
-    """``summary.md``: per configuration, the held-out success over seeds, then the hand baselines'.
-
-    The held-out success over seeds as ``baselines.seed_cells``, the nominal id's, and the hand
-    baselines' on the same episodes.
+    """``summary.md``: per configuration, ``baselines.seed_cells`` over seeds, then the hand baselines'.
 
     Args:
         spec: the sweep's spec.

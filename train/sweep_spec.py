@@ -14,9 +14,6 @@ Every key is checked; a bad one is a ``ValueError`` naming it::
       samples: 8                           #   configurations, each trained on every seed
       space: {residual_scale: {loguniform: [0.05, 0.4]}, batch_size: {choice: [256, 1024]}}
     asha: {grace_period: 500000, reduction_factor: 2}   # optional, in env steps
-
-``seeds_spec`` makes the spec of ``youbot train --seeds``; ``trial_seed`` and ``trial_overrides``
-read a trial's settings from its Ray Tune config.
 """
 
 from __future__ import annotations
@@ -26,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from youbot_env.capstone.arguments import read_mapping
 from youbot_env.core import validate as checks
 
 from .config import (
@@ -84,8 +82,6 @@ def load_spec(path: Path) -> SweepSpec:
         FileNotFoundError: no such file.
         ValueError: not a YAML mapping, an unknown key or a bad value; the message names the key.
     """
-    from youbot_env.capstone.arguments import read_mapping
-
     doc = read_mapping(Path(path), "SPEC")
     try:
         return parse_spec(doc)
@@ -120,6 +116,10 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {seeds}")
     ev = _mapping(doc, "eval", ("episodes", "seed"))
+    grid = _mapping(doc, "grid")
+    for key, values in grid.items():
+        if key == "seed" or not isinstance(values, list) or not values:
+            raise ValueError(f"grid.{key} must be a non-empty list of values (seeds go in seeds)")
     timesteps = doc.get("timesteps")
     spec = SweepSpec(
         algo=doc.get("algo", DEFAULT_ALGO),
@@ -130,7 +130,7 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
         eval_seed=checks.integer(ev.get("seed", SweepSpec.eval_seed), "eval.seed", low=0),
         cpus=positive_int(doc.get("cpus_per_trial", SweepSpec.cpus), "cpus_per_trial"),
         hyperparams=_mapping(doc, "hyperparams"),
-        grid=_parse_grid(_mapping(doc, "grid")),
+        grid=grid,
         optuna=_parse_optuna(doc),
         asha=_parse_asha(doc),
     )
@@ -138,13 +138,6 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
         raise ValueError("grid and optuna: give one search space, not both")
     _check_hyperparams(spec)
     return spec
-
-
-def _parse_grid(grid: dict[str, Any]) -> dict[str, list[Any]]:
-    for key, values in grid.items():
-        if key == "seed" or not isinstance(values, list) or not values:
-            raise ValueError(f"grid.{key} must be a non-empty list of values (seeds go in seeds)")
-    return grid
 
 
 def _parse_optuna(spec: dict[str, Any]) -> dict[str, Any] | None:
