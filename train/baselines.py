@@ -78,10 +78,9 @@ def best_hand(baselines: dict[str, dict[str, Any]] | None, env_id: str) -> str |
 def versus_cell(rates: list[float], baselines: dict[str, dict[str, Any]] | None, env_id: str) -> str:
     """Mean over seeds of (the seed's success - ``best_hand``'s on the same episodes), bootstrap interval."""
     best = best_hand(baselines, env_id)
-    doc = None if best is None else baselines[best][env_id]  # type: ignore[index]
-    if not rates or doc is None:
+    if not rates or best is None:
         return "-"
-    diffs = [r - doc["success_rate"] for r in rates]
+    diffs = [r - baselines[best][env_id]["success_rate"] for r in rates]  # type: ignore[index]
     mean = sum(diffs) / len(diffs)
     if len(diffs) == 1:
         return f"{mean:+.3f}"
