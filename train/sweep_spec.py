@@ -91,7 +91,7 @@ def load_spec(path: Path) -> SweepSpec:
 
 def _mapping(doc: dict[str, Any], key: str, allowed: tuple[str, ...] | None = None) -> dict[str, Any]:
     """``doc[key]`` ({} if absent), checked to be a mapping of only the ``allowed`` keys (None: any)."""
-    value = doc.get(key) or {}
+    value = {} if doc.get(key) is None else doc[key]
     if not isinstance(value, dict) or (allowed is not None and set(value) - set(allowed)):
         of = "" if allowed is None else f" of {', '.join(allowed)}"
         raise ValueError(f"{key} must be a mapping{of}, got {value!r}")
