@@ -1,13 +1,7 @@
-"""A sweep's summary rows: each configuration over seeds, and the hand baselines on the same episodes.
+"""A sweep's summary cells: each configuration over seeds, and the hand baselines on the same episodes.
 
-Every learned result sits beside what the hand policies get on the same held-out episodes
-(``BASELINES``: PI; the camera policy, the PI twist plus a fixed correction from the wrist camera;
-the camera policy with a memory of the last frame, and with the episode's camera latency
-identified from the frames; and the privileged oracle, the same hand policy
-given the true camera frames). ``hand_baselines`` evaluates them once per sweep and keeps them in
-``out/<name>.json``; ``seed_cells`` reports a configuration's held-out success over seeds as
-``train.stats.seed_statistics`` does (mean, IQM and its stratified-bootstrap 95 % interval, min,
-max); ``versus_cell`` its difference from the best non-privileged hand baseline (``best_hand``).
+Every learned result sits beside what the hand policies (``BASELINES``) get on the same held-out
+episodes.
 """
 
 from __future__ import annotations
@@ -84,10 +78,9 @@ def best_hand(baselines: dict[str, dict[str, Any]] | None, env_id: str) -> str |
 def versus_cell(rates: list[float], baselines: dict[str, dict[str, Any]] | None, env_id: str) -> str:
     """Mean over seeds of (the seed's success - ``best_hand``'s on the same episodes), bootstrap interval."""
     best = best_hand(baselines, env_id)
-    doc = None if best is None else baselines[best][env_id]  # type: ignore[index]
-    if not rates or doc is None:
+    if not rates or best is None:
         return "-"
-    diffs = [r - doc["success_rate"] for r in rates]
+    diffs = [r - baselines[best][env_id]["success_rate"] for r in rates]  # type: ignore[index]
     mean = sum(diffs) / len(diffs)
     if len(diffs) == 1:
         return f"{mean:+.3f}"
@@ -110,15 +103,3 @@ def baseline_lines(baselines: dict[str, dict[str, Any]] | None, env_id: str, nom
         cells = ["-", rate, rate, "-", rate, rate, versus, f"{doc['joint_limit_contacts_per_1k_steps']:.3f}"]
         lines.append(f"| {BASELINES.get(name, name)} | {' | '.join(cells)} | {nom} | {nom} | - |")
     return lines
-
-
-__all__ = [
-    "BASELINES",
-    "PRIVILEGED",
-    "SEED_COLUMNS",
-    "baseline_lines",
-    "best_hand",
-    "hand_baselines",
-    "seed_cells",
-    "versus_cell",
-]

@@ -1,24 +1,9 @@
 """``youbot train``, ``eval`` and ``collect``: the argparse wiring of the ``train`` package's modules.
 
-``youbot_env.capstone.cli`` calls ``add_subcommands`` to add the three commands to the ``youbot``
-parser when this package imports.
-
-- ``youbot train --algo sac --env YoubotPickAndPlacePerturbed-v0 --seed 0 --out DIR``: residual
-  RL on the PI controller; hyperparameters from ``train/<algo>.yml``, then ``--config``, then
-  the flags (:mod:`train.config`); the files it writes into DIR and ``--resume`` are described
-  in :mod:`train.train`.
-- ``youbot eval --policy {pi,camera,PATH.zip}`` scores the PI controller, the camera baseline
-  (``agents.CameraPIPolicy``) or a learned residual agent
-  (episode i uses seed S + i; :mod:`train.evaluate`) and prints and writes the statistics
-  (``train.stats.EVAL_KEYS``); ``youbot eval --compare pi A.zip B.zip --out FILE.png`` plots
-  them side by side (:mod:`train.plots`).
-- ``youbot collect --policy {pi,camera,PATH.zip} --dataset-id NAMESPACE/NAME-v0 [--out DIR]`` writes
-  the episodes as a Minari dataset (:mod:`train.collect`).
-
-Each checks its whole command line first (numbers, the env id and its arguments, the policy
-files, the config file, the output places; ``youbot_env.capstone.arguments``), before torch is
-imported or anything is written, simulated or compiled. Nothing here imports Stable-Baselines3 or
-torch until a command needs them.
+``youbot_env.capstone.cli`` calls ``add_subcommands`` to add them (and ``youbot sweep``) to the
+``youbot`` parser; each parser's description says what its command does. Each command checks its
+whole command line first (``youbot_env.capstone.arguments``), before torch is imported or anything
+is written, simulated or compiled.
 """
 
 from __future__ import annotations
@@ -51,10 +36,8 @@ from .run_folder import claim, refuse_previous_run
 from .stats import format_table
 
 EVAL_COMPILE_SECONDS: float = 33.0
-"""The compile time the first ``youbot eval``'s notice quotes, s: the engine's step kernel and the
-PI kernel on a fresh numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval
---policy pi``). A learned model's first eval compiles nothing more; the engine's own notice is not
-repeated (one notice per process)."""
+"""The compile time the first ``youbot eval``'s notice quotes, s: the step and PI kernels on a fresh
+numba cache (a 2-core machine, ``NUMBA_CACHE_DIR=$(mktemp -d) youbot eval --policy pi``)."""
 HAND_NAMES: str = "pi, camera, camera_memory, camera_identify, oracle (privileged)"
 """The ``agents.HAND_POLICIES`` names the help texts list (agents is imported only when a command runs)."""
 
@@ -65,8 +48,12 @@ def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
     return {"max_episode_steps": positive_int(args.max_episode_steps, "--max-episode-steps")}
 
 
-def _require_rl(torch_threads: int | None) -> None:
-    """``require_rl``, its ImportError (the ``rl`` extra is not installed) as a one-line ValueError."""
+def _require_rl(torch_threads: int | None, specs: list[str] | None = None) -> None:
+    """``require_rl`` unless ``specs`` are all hand policies; its ImportError as a one-line ValueError."""
+    from agents import HAND_POLICIES
+
+    if specs is not None and all(spec in HAND_POLICIES for spec in specs):
+        return
     try:
         require_rl(torch_threads)
     except ImportError as exc:
@@ -74,11 +61,7 @@ def _require_rl(torch_threads: int | None) -> None:
 
 
 def _check_flat(env_id: str) -> None:
-    """ValueError unless ``env_id`` has flat observations, which a residual agent acts on.
-
-    The ids with flat observations are those with the batched engine's vector env (the goal env,
-    whose observations are dicts, has none).
-    """
+    """ValueError unless ``env_id`` has the flat observations a residual agent acts on (``is_native``)."""
     if not is_native(env_id):
         flat = [i for i in youbot_env.ENV_IDS if is_native(i)]
         raise ValueError(f"--env {env_id}: a residual agent acts on the flat observations of {flat}")
@@ -90,11 +73,7 @@ def _check_train_args(args: argparse.Namespace, overrides: dict[str, Any]) -> No
     _check_flat(args.env)
     if checks.integer(args.seed, "--seed", low=0) > SEED_MAX:
         raise ValueError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
-    positive_int(args.torch_threads, "--torch-threads")
-    for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs)):
-        if value is not None:
-            positive_int(value, flag)
-    for flag in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+    for flag in ("torch_threads", "timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
         if getattr(args, flag) is not None:
             positive_int(getattr(args, flag), "--" + flag.replace("_", "-"))
     if args.residual_scale is not None:
@@ -109,8 +88,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     """``youbot train``: check the arguments, plan the run, write its files, train, report."""
     overrides = {key: getattr(args, flag) for flag, key in TRAIN_FLAGS.items()}
     _check_train_args(args, overrides)
-    if args.seeds is not None:
-        return _train_seeds(args)
+    if args.seeds is not None:  # the sweep over seeds only
+        from .sweep import require_ray, sweep
+        from .sweep_spec import seeds_spec
+
+        require_ray()
+        sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite, "seeds")
+        return 0
     _require_rl(args.torch_threads)
     from .train import plan_run, train, write_run_files
 
@@ -128,18 +112,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"{run.run_name}: {result.steps} steps ({result.new_steps} this run, {rate:.1f} steps/s); "
         f"model in {run.out / 'model.zip'}"
     )
-    return 0
-
-
-def _train_seeds(args: argparse.Namespace) -> int:
-    """``youbot train --seeds ...``: the sweep over seeds only (``train.sweep``)."""
-    from .sweep import require_ray, sweep
-    from .sweep_spec import seeds_spec
-
-    require_ray()
-    rows = sweep(seeds_spec(args, args.seeds), args.out, None, args.resume, args.overwrite)
-    done = sum(r["status"] == "done" for r in rows)
-    print(f"{done}/{len(rows)} seeds done; wrote {args.out / 'trials.csv'} and summary.md")
     return 0
 
 
@@ -174,17 +146,26 @@ def _check_eval_args(args: argparse.Namespace) -> tuple[list[str], int]:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``)."""
-    from agents import HAND_POLICIES
+    """``youbot eval``: score one policy (``--policy``) or compare several (``--compare``).
+
+    Prints the table and the wall time, compiling included and said.
+    """
+    from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
 
     specs, episodes = _check_eval_args(args)
-    if any(spec not in HAND_POLICIES for spec in specs):
-        _require_rl(torch_threads=1)  # see require_rl
+    _require_rl(1, specs)  # see require_rl
+    notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
+    start = time.perf_counter()
     record = (None, None) if args.compare else (args.export_csv, args.video)
-    results = _timed_evaluations(
-        specs, args.env, episodes, args.seed, _env_overrides(args), *record, args.trust_pickle
-    )
+    with compile_timer() as compiled:
+        run = (episodes, args.seed, _env_overrides(args), *record, True, args.trust_pickle)
+        results = [evaluate(s, args.env, *run) for s in specs]
+    mark_compiled("youbot eval")
+    wall = time.perf_counter() - start
     docs = [doc for doc, _ in results]
+    print(format_table(docs))
+    steps = sum(int(stats.length.sum()) for _, stats in results)
+    print(f"wall {wall:.2f} s for {steps} env steps (compiling kernels {compiled.seconds:.1f} s of it)")
     if args.compare:
         from .plots import plot_compare
 
@@ -193,32 +174,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, docs if args.compare else docs[0])
     return 0
-
-
-def _timed_evaluations(
-    specs: list[str],
-    env_id: str,
-    episodes: int,
-    seed: int,
-    env_kwargs: dict[str, Any],
-    record_dir: Path | None,
-    video_dir: Path | None,
-    trust_pickle: bool = False,
-) -> list[tuple[dict[str, Any], Any]]:
-    """``evaluate`` each policy; print the table and the wall time, compiling included and said."""
-    from youbot_env.core.first_run import compile_timer, mark_compiled, notice_compile
-
-    notice_compile("youbot eval", EVAL_COMPILE_SECONDS)
-    start = time.perf_counter()
-    with compile_timer() as compiled:
-        run = (episodes, seed, env_kwargs, record_dir, video_dir, True, trust_pickle)
-        results = [evaluate(s, env_id, *run) for s in specs]
-    mark_compiled("youbot eval")
-    wall = time.perf_counter() - start
-    print(format_table([doc for doc, _ in results]))
-    steps = sum(int(stats.length.sum()) for _, stats in results)
-    print(f"wall {wall:.2f} s for {steps} env steps (compiling kernels {compiled.seconds:.1f} s of it)")
-    return results
 
 
 def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
@@ -232,21 +187,13 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         "while it runs; an --out that holds a run is refused unless --resume or --overwrite.",
         formatter_class=fmt,
     )
-    t.add_argument(
-        "--algo",
-        choices=ALGOS,
-        default=DEFAULT_ALGO,
-        help="SB3 algorithm (the default residual agent: %(default)s)",
-    )
+    t.add_argument("--algo", choices=ALGOS, default=DEFAULT_ALGO, help="SB3 algorithm (default %(default)s)")
     t.add_argument("--env", default=DEFAULT_ID, help="Gymnasium env id")
     t.add_argument("--seed", type=int, default=0, help="seed of the model and the training envs")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--timesteps", type=int, help="total env steps (default: the yml's n_timesteps)")
     t.add_argument(
-        "--config",
-        type=Path,
-        metavar="FILE.yml",
-        help="hyperparameter overrides: a mapping, or a table like train/<algo>.yml",
+        "--config", type=Path, metavar="FILE.yml", help="a mapping, or a table like train/<algo>.yml"
     )
     t.add_argument(
         "--resume",
@@ -270,11 +217,7 @@ def _add_train(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     t.add_argument("--no-progress-bar", action="store_true", help="no SB3 progress bar")
     t.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads")
     t.add_argument(
-        "--seeds",
-        type=int,
-        nargs="+",
-        metavar="SEED",
-        help="one run per seed, as a Ray Tune sweep into --out (youbot sweep; the sweep extra)",
+        "--seeds", type=int, nargs="+", metavar="SEED", help="one run per seed, as a youbot sweep into --out"
     )
     t.set_defaults(func=cmd_train)
 
@@ -307,15 +250,12 @@ def _add_eval(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 
 def cmd_collect(args: argparse.Namespace) -> int:
     """``youbot collect``: check the arguments, collect the episodes into a Minari dataset, report."""
-    from agents import HAND_POLICIES
-
     from .collect import check_collect, collect
 
     settings = (args.policy, args.env, args.episodes, args.seed, args.dataset_id)
     places = {"out": args.out, "env_kwargs": _env_overrides(args), "overwrite": args.overwrite}
     check_collect(*settings, **places, trust_pickle=args.trust_pickle)
-    if args.policy not in HAND_POLICIES:
-        _require_rl(torch_threads=1)  # see require_rl
+    _require_rl(1, [args.policy])  # see require_rl
     start = time.perf_counter()
     ds = collect(*settings, **places, trust_pickle=args.trust_pickle)
     where = Path(ds.storage.data_path).parent
@@ -358,6 +298,3 @@ def add_subcommands(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     _add_eval(sub, fmt)
     _add_collect(sub, fmt)
     add_sweep_parser(sub, fmt)
-
-
-__all__ = ["add_subcommands", "cmd_collect", "cmd_eval", "cmd_train"]

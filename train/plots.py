@@ -1,8 +1,4 @@
-"""The figures: the ``youbot eval --compare`` plot and the success curves of ``youbot sweep``.
-
-``plot_compare``: success rates with their Wilson intervals, and tracking errors; ``plot_curves``:
-training evaluations over env steps, per configuration, over seeds.
-"""
+"""The figures: the ``youbot eval --compare`` plot and the success curves of ``youbot sweep``."""
 
 from __future__ import annotations
 
@@ -88,6 +84,3 @@ def plot_curves(path: Path, curves: dict[str, list[dict[int, float]]], title: st
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     return save_png(fig, path)
-
-
-__all__ = ["plot_compare", "plot_curves"]

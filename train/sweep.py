@@ -1,41 +1,31 @@
 """``youbot sweep SPEC.yml --out DIR``: many ``youbot train`` runs as the trials of one Ray Tune experiment.
 
-A trial is one ``youbot train`` run (``train.plan_run``, ``write_run_files``, ``train.train``: the
-same code path and the same files, in the trial's folder ``DIR/<trial id>_seed<seed>/``, or
-``..._idx<i>`` for the i-th seed under Optuna), then the held-out evaluation of its
-``best_model.zip`` (``train.evaluate.evaluate``: ``eval.episodes`` episodes from seed
-``eval.seed``), written to ``heldout.json``, and, for a trial on another id than the nominal
-``YoubotPickAndPlace-v0``, the same episodes on the nominal id (``nominal.json``: does the
-residual cost anything where PI already succeeds?). Each trial declares
-``cpus_per_trial`` CPUs (``tune.with_resources``) and sets torch's threads to that number. While
-it trains, the trial reports each training evaluation (``evaluations.jsonl``: held-out seeds
-``EVAL_SEED_BASE + k``) through ``tune.report`` as ``success_rate`` at ``env_steps``, which the
-optional ASHA scheduler stops trials on; its last report is the held-out evaluation (a trial ASHA
-stopped has none: ``trials.csv`` says ``stopped``).
+A trial (``run_trial``) is one ``youbot train`` run in ``DIR/<trial id>_seed<seed>/`` (``..._idx<i>``
+for the i-th seed under Optuna), then the held-out evaluation of its ``best_model.zip``
+(``heldout.json``) and, off the nominal ``YoubotPickAndPlace-v0``, the same episodes on it
+(``nominal.json``: does the residual cost anything where PI already succeeds?). It reports each
+training evaluation (``evaluations.jsonl``) as ``success_rate`` at ``env_steps``, which the optional
+ASHA scheduler stops trials on (a stopped trial has no held-out report: ``trials.csv`` says
+``stopped``). The spec is :mod:`train.sweep_spec`'s, the report :mod:`train.sweep_report`'s.
 
-The spec is :mod:`train.sweep_spec`'s; the report (``trials.csv``, ``summary.md``,
-``success_curves.png``) :mod:`train.sweep_report`'s.
-
-Ray is ``ray.init(address)``: no address starts Ray in this process; ``auto`` or
-``ray://host:port`` joins an existing cluster. The experiment is stored in ``DIR`` itself
-(``tune.RunConfig(storage_path=DIR's parent, name=DIR's name)``), so on a cluster ``DIR`` must be a
-path every node shares. The driver holds ``DIR``'s lock (:mod:`train.run_folder`) while it runs.
-``--resume`` is ``tune.Tuner.restore``: finished trials are kept, the others start again (a trial
-whose folder holds a ``youbot train`` checkpoint resumes from it, as ``youbot train --resume``);
-``--overwrite`` removes the sweep stored in ``DIR`` first.
-
-Needs the ``sweep`` extra (``ray[tune]``, ``optuna``) and the ``rl`` extra.
+``ray.init(address)``: no address starts Ray in this process; ``auto`` or ``ray://host:port`` joins
+a cluster, where ``DIR`` (the experiment's storage) must be a path every node shares. ``--resume``
+is ``tune.Tuner.restore``: finished trials are kept, the others start again (from the newest
+``youbot train`` checkpoint in their folder). Needs the ``sweep`` and ``rl`` extras.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import socket
+import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
+from youbot_env.capstone import arguments
 from youbot_env.envs.registration import NOMINAL_ID
 
 from .checkpoints import newest_checkpoint, read_evaluations
@@ -43,13 +33,7 @@ from .evaluate import evaluate
 from .models import require_rl, write_json
 from .run_folder import claim, refuse_previous_run
 from .sweep_report import METRIC, TIME_ATTR, baselines_of, trial_row, write_results
-from .sweep_spec import SEED_INDEX, SweepSpec, budget, load_spec, trial_overrides, trial_seed
-
-
-def _where() -> dict[str, str]:
-    import ray
-
-    return {"node_id": ray.get_runtime_context().get_node_id(), "node_ip": ray.util.get_node_ip_address()}
+from .sweep_spec import SEED_INDEX, SweepSpec, load_spec, resolved_hyperparams, trial_overrides, trial_seed
 
 
 def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
@@ -59,8 +43,8 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     staging copy of it, ``get_trial_dir()``, which Ray copies to the storage path: a copy would
     turn the ``checkpoint`` symlink into a folder and keep removed checkpoints). A folder holding
     a complete ``youbot train`` checkpoint (a trial restarted by ``--resume``) resumes from it.
-    Reports each training evaluation while it trains, then the held-out one.
     """
+    import ray
     from ray import tune
 
     from .train import plan_run, write_run_files
@@ -71,18 +55,14 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     resume = newest_checkpoint(out) is not None
     run = plan_run(spec.algo, spec.env_id, seed, out, None, overrides, None, resume)
     write_run_files(run, {"sweep": True, "config": config, "seed": seed, "resume": resume})
-    where = {**_where(), "host": socket.gethostname()}
+    node = ray.get_runtime_context().get_node_id()
+    where = {"node_id": node, "node_ip": ray.util.get_node_ip_address(), "host": socket.gethostname()}
     start = time.perf_counter()
     result = _train_reporting(run, where)
     doc, _ = evaluate(str(out / "best_model.zip"), spec.env_id, spec.eval_episodes, spec.eval_seed)
     write_json(out / "heldout.json", doc)
-    tune.report(
-        {
-            **heldout_metrics(doc, result.steps, time.perf_counter() - start),
-            **where,
-            **nominal_metrics(spec, out),
-        }
-    )
+    heldout = heldout_metrics(doc, result.steps, time.perf_counter() - start)
+    tune.report({**heldout, **where, **nominal_metrics(spec, out)})
 
 
 def heldout_metrics(doc: dict[str, Any], steps: int, wall_s: float) -> dict[str, Any]:
@@ -143,13 +123,6 @@ def _train_reporting(run: Any, where: dict[str, str]) -> Any:
     return box["result"]
 
 
-def _domain(dom: dict[str, list[Any]]) -> Any:
-    from ray import tune
-
-    kind, args = next(iter(dom.items()))
-    return tune.choice(args) if kind == "choice" else getattr(tune, kind)(*args)
-
-
 def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
     """(param_space, ``tune.TuneConfig``): the grid crossed with the seeds, or Optuna repeated per seed."""
     from ray import tune
@@ -157,9 +130,10 @@ def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
 
     scheduler = None
     if spec.asha:
-        # max_t one step past the budget: ASHA stops a trial that reaches max_t, and a trial's
-        # last training evaluation and its held-out report are both at the budget.
-        scheduler = ASHAScheduler(time_attr=TIME_ATTR, max_t=budget(spec) + 1, **spec.asha)
+        # max_t one step past the budget (a trial's env steps): ASHA stops a trial that reaches
+        # max_t, and a trial's last training evaluation and its held-out report are both at the budget.
+        budget = spec.timesteps or resolved_hyperparams(spec)["n_timesteps"]
+        scheduler = ASHAScheduler(time_attr=TIME_ATTR, max_t=budget + 1, **spec.asha)
     common = {"metric": METRIC, "mode": "max", "scheduler": scheduler, "trial_dirname_creator": trial_dirname}
     if spec.optuna is None:
         space = {k: tune.grid_search(v) for k, v in spec.grid.items()}
@@ -167,7 +141,10 @@ def tune_setup(spec: SweepSpec) -> tuple[dict[str, Any], Any]:
     from ray.tune.search import Repeater
     from ray.tune.search.optuna import OptunaSearch
 
-    space = {k: _domain(dom) for k, dom in spec.optuna["space"].items()}
+    space = {}
+    for key, dom in spec.optuna["space"].items():
+        ((kind, args),) = dom.items()
+        space[key] = tune.choice(args) if kind == "choice" else getattr(tune, kind)(*args)
     n = len(spec.seeds)
     search = Repeater(OptunaSearch(), repeat=n)
     return space, tune.TuneConfig(search_alg=search, num_samples=spec.optuna["samples"] * n, **common)
@@ -213,9 +190,14 @@ def build_tuner(spec: SweepSpec, out: Path, resume: bool) -> Any:
 
 
 def sweep(
-    spec: SweepSpec, out: Path, address: str | None = None, resume: bool = False, overwrite: bool = False
+    spec: SweepSpec,
+    out: Path,
+    address: str | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    what: str = "trials",
 ) -> list[dict[str, Any]]:
-    """Run (or resume) the sweep on Ray and write ``trials.csv``, ``summary.md``, ``success_curves.png``.
+    """Run (or resume) the sweep on Ray, write ``trials.csv``, ``summary.md``, ``success_curves.png``, say so.
 
     ``out``'s lock (``run_folder.claim``) is held from before Ray starts until the report is written.
 
@@ -225,6 +207,7 @@ def sweep(
         address: ``ray.init``'s address (None: start Ray in this process).
         resume: continue the sweep stored in ``out`` (``tune.Tuner.restore``).
         overwrite: remove the sweep (or run) stored in ``out`` first.
+        what: what the printed count of finished trials counts (``"seeds"`` for ``train --seeds``).
 
     Returns:
         The rows of ``trials.csv``.
@@ -245,6 +228,8 @@ def sweep(
         rows = [trial_row(spec, r.config, r.metrics or {}, Path(r.path), r.error) for r in grid]
         rows.sort(key=lambda row: ([row[f"hp.{k}"] for k in spec.searched()], row["seed"], row["trial_id"]))
         write_results(spec, out, rows, baselines_of(spec, out))
+    done = sum(r["status"] == "done" for r in rows)
+    print(f"{done}/{len(rows)} {what} done; wrote {out / 'trials.csv'} and summary.md")
     return rows
 
 
@@ -289,8 +274,6 @@ def add_sweep_parser(sub: Any, fmt: type[argparse.HelpFormatter] = argparse.Help
 
 def require_ray() -> None:
     """ValueError saying what to install unless Ray (Tune) and Optuna are installed."""
-    import importlib.util
-
     for mod in ("ray", "optuna"):
         if importlib.util.find_spec(mod) is None:
             raise ValueError(f"youbot sweep needs {mod}: pip install 'youbot-env[sweep]'")
@@ -299,19 +282,12 @@ def require_ray() -> None:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``youbot sweep``: check the spec (one line naming a bad key), then run it on Ray."""
     require_ray()
-    spec = load_spec(args.spec)
-    rows = sweep(spec, args.out, args.address, args.resume, args.overwrite)
-    done = sum(r["status"] == "done" for r in rows)
-    print(f"{done}/{len(rows)} trials done; wrote {Path(args.out) / 'trials.csv'} and summary.md")
+    sweep(load_spec(args.spec), args.out, args.address, args.resume, args.overwrite)
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.sweep SPEC.yml --out DIR``: ``youbot sweep`` without the ``youbot`` parser."""
-    import sys
-
-    from youbot_env.capstone import arguments
-
     parser = argparse.ArgumentParser(prog="youbot")
     add_sweep_parser(parser.add_subparsers(required=True))
     args = parser.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])
@@ -320,18 +296,6 @@ def main(argv: list[str] | None = None) -> int:
     except arguments.EXPECTED_ERRORS as exc:  # as the youbot command: write errors included
         return arguments.fail("youbot", exc)
 
-
-__all__ = [
-    "add_sweep_parser",
-    "build_tuner",
-    "check_out",
-    "cmd_sweep",
-    "require_ray",
-    "run_trial",
-    "sweep",
-    "trial_dirname",
-    "tune_setup",
-]
 
 if __name__ == "__main__":
     raise SystemExit(main())

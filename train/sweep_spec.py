@@ -14,9 +14,6 @@ Every key is checked; a bad one is a ``ValueError`` naming it::
       samples: 8                           #   configurations, each trained on every seed
       space: {residual_scale: {loguniform: [0.05, 0.4]}, batch_size: {choice: [256, 1024]}}
     asha: {grace_period: 500000, reduction_factor: 2}   # optional, in env steps
-
-``seeds_spec`` makes the spec of ``youbot train --seeds``; ``trial_seed`` and ``trial_overrides``
-read a trial's settings from its Ray Tune config.
 """
 
 from __future__ import annotations
@@ -26,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from youbot_env.capstone.arguments import read_mapping
 from youbot_env.core import validate as checks
 
 from .config import (
@@ -54,20 +52,10 @@ SEED_INDEX = "__trial_index__"
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A checked sweep spec (see the module docstring).
+    """A checked sweep spec: the fields are the module docstring's keys, with the same defaults.
 
-    Attributes:
-        algo: the SB3 algorithm.
-        env_id: the Gymnasium id trained and evaluated on.
-        seeds: the training seeds.
-        timesteps: env steps per trial (None: the yml's).
-        eval_episodes: episodes of the held-out evaluation.
-        eval_seed: seed of its first episode.
-        cpus: CPUs per trial (and torch threads).
-        hyperparams: fixed overrides of every trial.
-        grid: hyperparameter -> values, crossed with the seeds.
-        optuna: ``{"samples": n, "space": {key: {kind: args}}}`` or None.
-        asha: ASHA's ``grace_period`` and ``reduction_factor`` (env steps) or None.
+    ``env`` is ``env_id``, ``eval`` is ``eval_episodes`` and ``eval_seed`` (the seed of the first
+    held-out episode), ``cpus_per_trial`` is ``cpus``; absent ``optuna`` and ``asha`` are None.
     """
 
     algo: str
@@ -94,8 +82,6 @@ def load_spec(path: Path) -> SweepSpec:
         FileNotFoundError: no such file.
         ValueError: not a YAML mapping, an unknown key or a bad value; the message names the key.
     """
-    from youbot_env.capstone.arguments import read_mapping
-
     doc = read_mapping(Path(path), "SPEC")
     try:
         return parse_spec(doc)
@@ -103,10 +89,12 @@ def load_spec(path: Path) -> SweepSpec:
         raise ValueError(f"SPEC {path}: {exc}") from None
 
 
-def _mapping(doc: dict[str, Any], key: str) -> dict[str, Any]:
-    value = doc.get(key) or {}
-    if not isinstance(value, dict):
-        raise ValueError(f"{key} must be a mapping, got {value!r}")
+def _mapping(doc: dict[str, Any], key: str, allowed: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """``doc[key]`` ({} if absent), checked to be a mapping of only the ``allowed`` keys (None: any)."""
+    value = {} if doc.get(key) is None else doc[key]
+    if not isinstance(value, dict) or (allowed is not None and set(value) - set(allowed)):
+        of = "" if allowed is None else f" of {', '.join(allowed)}"
+        raise ValueError(f"{key} must be a mapping{of}, got {value!r}")
     return dict(value)
 
 
@@ -127,11 +115,11 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     seeds = [checks.integer(s, "seeds", low=0, high=SEED_MAX) for s in seeds]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {seeds}")
-    ev = _mapping(doc, "eval")
-    if set(ev) - {"episodes", "seed"}:
-        raise ValueError(
-            f"eval: unknown keys {sorted(set(ev) - {'episodes', 'seed'})}; allowed: episodes, seed"
-        )
+    ev = _mapping(doc, "eval", ("episodes", "seed"))
+    grid = _mapping(doc, "grid")
+    for key, values in grid.items():
+        if key == "seed" or not isinstance(values, list) or not values:
+            raise ValueError(f"grid.{key} must be a non-empty list of values (seeds go in seeds)")
     timesteps = doc.get("timesteps")
     spec = SweepSpec(
         algo=doc.get("algo", DEFAULT_ALGO),
@@ -142,9 +130,9 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
         eval_seed=checks.integer(ev.get("seed", SweepSpec.eval_seed), "eval.seed", low=0),
         cpus=positive_int(doc.get("cpus_per_trial", SweepSpec.cpus), "cpus_per_trial"),
         hyperparams=_mapping(doc, "hyperparams"),
-        grid=_parse_grid(_mapping(doc, "grid")),
-        optuna=_parse_optuna(doc.get("optuna")),
-        asha=_parse_asha(doc.get("asha")),
+        grid=grid,
+        optuna=_parse_optuna(doc),
+        asha=_parse_asha(doc),
     )
     if spec.grid and spec.optuna:
         raise ValueError("grid and optuna: give one search space, not both")
@@ -152,18 +140,10 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     return spec
 
 
-def _parse_grid(grid: dict[str, Any]) -> dict[str, list[Any]]:
-    for key, values in grid.items():
-        if key == "seed" or not isinstance(values, list) or not values:
-            raise ValueError(f"grid.{key} must be a non-empty list of values (seeds go in seeds)")
-    return grid
-
-
-def _parse_optuna(doc: Any) -> dict[str, Any] | None:
-    if doc is None:
+def _parse_optuna(spec: dict[str, Any]) -> dict[str, Any] | None:
+    if spec.get("optuna") is None:
         return None
-    if not isinstance(doc, dict) or set(doc) - {"samples", "space"}:
-        raise ValueError(f"optuna must be a mapping of samples and space, got {doc!r}")
+    doc = _mapping(spec, "optuna", ("samples", "space"))
     space = doc.get("space")
     if not isinstance(space, dict) or not space:
         raise ValueError(f"optuna.space must be a non-empty mapping, got {space!r}")
@@ -176,11 +156,10 @@ def _parse_optuna(doc: Any) -> dict[str, Any] | None:
     return {"samples": positive_int(doc.get("samples", 1), "optuna.samples"), "space": space}
 
 
-def _parse_asha(doc: Any) -> dict[str, int] | None:
-    if doc is None:
+def _parse_asha(spec: dict[str, Any]) -> dict[str, int] | None:
+    if spec.get("asha") is None:
         return None
-    if not isinstance(doc, dict) or set(doc) - {"grace_period", "reduction_factor"}:
-        raise ValueError(f"asha must be a mapping of grace_period and reduction_factor, got {doc!r}")
+    doc = _mapping(spec, "asha", ("grace_period", "reduction_factor"))
     return {
         "grace_period": positive_int(doc.get("grace_period", 1), "asha.grace_period"),
         "reduction_factor": checks.integer(doc.get("reduction_factor", 2), "asha.reduction_factor", low=2),
@@ -209,11 +188,6 @@ def resolved_hyperparams(spec: SweepSpec) -> dict[str, Any]:
     return apply_overrides(load_hyperparams(spec.algo, spec.env_id, None), spec.hyperparams)
 
 
-def budget(spec: SweepSpec) -> int:
-    """A trial's env steps: the spec's ``timesteps`` or the yml's ``n_timesteps``."""
-    return spec.timesteps or resolved_hyperparams(spec)["n_timesteps"]
-
-
 def trial_seed(spec: SweepSpec, config: dict[str, Any]) -> int:
     """The training seed of a trial's config (``seed``, or the Repeater's index into ``spec.seeds``)."""
     return int(config["seed"]) if "seed" in config else spec.seeds[int(config[SEED_INDEX])]
@@ -226,12 +200,9 @@ def trial_overrides(spec: SweepSpec, config: dict[str, Any]) -> dict[str, Any]:
 
 
 def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
-    """The sweep over seeds only of ``youbot train`` arguments (``train/<algo>.yml``, ``--config``, flags).
+    """The sweep over seeds only of ``youbot train`` arguments: their hyperparameters are its fixed ones.
 
-    The hyperparameters are resolved as ``youbot train`` resolves them (``load_hyperparams`` of
-    ``--config``, then the flags; ``--max-episode-steps`` over the env kwargs) and become the
-    spec's fixed ones; ``--torch-threads`` is the CPUs per trial; the held-out evaluation is the
-    spec's default (200 episodes from seed 1000).
+    ``--torch-threads`` is the CPUs per trial; the held-out evaluation is the spec's default.
 
     Raises:
         TypeError, ValueError: as ``parse_spec``.
@@ -239,11 +210,9 @@ def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
     hp = load_hyperparams(train_args.algo, train_args.env, train_args.config)
     flags = {key: getattr(train_args, flag) for flag, key in TRAIN_FLAGS.items() if key != "n_timesteps"}
     hp.update({k: v for k, v in flags.items() if v is not None})
-    if getattr(train_args, "max_episode_steps", None) is not None:
-        hp["env_kwargs"] = {
-            **dict(hp.get("env_kwargs") or {}),
-            "max_episode_steps": train_args.max_episode_steps,
-        }
+    steps = getattr(train_args, "max_episode_steps", None)
+    if steps is not None:
+        hp["env_kwargs"] = {**dict(hp.get("env_kwargs") or {}), "max_episode_steps": steps}
     doc = {
         "algo": train_args.algo,
         "env": train_args.env,
@@ -253,18 +222,3 @@ def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
         "cpus_per_trial": train_args.torch_threads,
     }
     return parse_spec({k: v for k, v in doc.items() if v is not None})
-
-
-__all__ = [
-    "OPTUNA_KINDS",
-    "SEED_INDEX",
-    "SPEC_KEYS",
-    "SweepSpec",
-    "budget",
-    "load_spec",
-    "parse_spec",
-    "resolved_hyperparams",
-    "seeds_spec",
-    "trial_overrides",
-    "trial_seed",
-]

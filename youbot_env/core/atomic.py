@@ -22,13 +22,9 @@ from pathlib import Path
 PathLike = str | os.PathLike[str]
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_FILE_MODE = 0o666 & ~_umask()
+_UMASK = os.umask(0)  # reading the umask sets it: put it back at once
+os.umask(_UMASK)
+_FILE_MODE = 0o666 & ~_UMASK
 """The mode ``open(path, "w")`` gives a new file under this process's umask (read once at import)."""
 _SUFFIX = ".tmp"
 """The end of ``atomic_path``'s temporary names: ``.<name>.<random>.tmp``."""
@@ -46,16 +42,12 @@ class WriteError(OSError):
 
 
 def _fsync(path: PathLike, flags: int) -> None:
+    """Flush ``path`` (a file written by anyone, closed or not, or a folder) to disk."""
     fd = os.open(path, flags)
     try:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def fsync_file(path: PathLike) -> None:
-    """Flush the data of the file ``path`` (written by anyone, closed or not) to disk."""
-    _fsync(path, os.O_RDONLY)
 
 
 def fsync_dir(path: PathLike) -> None:
@@ -71,9 +63,8 @@ def fsync_dir(path: PathLike) -> None:
 def atomic_path(path: PathLike) -> Iterator[Path]:
     """A temporary path beside ``path`` that replaces ``path`` when the block ends without error.
 
-    Missing parent folders are created. When the block ends, the temporary file is synced to disk,
-    renamed over ``path`` and the folder synced (whatever wrote the file, it should be closed by
-    then). On an exception the temporary file is removed and ``path`` is untouched.
+    Missing parent folders are created. Whatever writes the file should close it inside the block;
+    on an exception the temporary file is removed and ``path`` is untouched.
 
     Args:
         path: the file to write.
@@ -98,7 +89,7 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
         tmp = Path(name)
         yield tmp
         os.chmod(tmp, _FILE_MODE)  # mkstemp makes the file 0600; the result gets open()'s mode
-        fsync_file(tmp)
+        _fsync(tmp, os.O_RDONLY)
         os.replace(tmp, target)
         fsync_dir(target.parent)
     except BaseException as exc:
@@ -135,4 +126,4 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
     return Path(path)
 
 
-__all__ = ["WriteError", "atomic_path", "atomic_write_text", "fsync_dir", "fsync_file", "remove_temporaries"]
+__all__ = ["WriteError", "atomic_path", "atomic_write_text", "fsync_dir", "remove_temporaries"]

@@ -7,10 +7,11 @@ header, as CoppeliaSim's scenes read them (shared/capstone.md):
 - reference, 13 columns: r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz, gripper;
 - X_err, 6 columns: the error twist (omega; v) at each step.
 
-Writers are atomic: they write a temporary file in the target's directory and ``os.replace`` it
-over the target, so a failed or interrupted write leaves any previous file intact. The default
-format ``%.17g`` round-trips every float64 exactly. Readers are strict and say which row and
-column is wrong (1-based, as an editor shows them).
+Writers are atomic (``atomic.atomic_path``): they write a temporary file beside the target,
+creating missing folders, and ``os.replace`` it over the target, so a failed or interrupted write
+leaves any previous file intact. The default format ``%.17g`` round-trips every float64 exactly.
+Readers are strict and say which row and column is wrong (1-based, as an editor shows them); their
+``name`` labels the messages (the file name by default).
 
 Example:
     >>> import tempfile, pathlib
@@ -60,15 +61,6 @@ def _matrix(x: Any, ncols: int, name: str) -> Array:
     return a
 
 
-def _gripper(x: Any, n: int, name: str = "gripper") -> Array:
-    """``x`` as an (n,) array of 0.0 / 1.0 flags."""
-    g = checks.as_array(x, name, (n,), batch=False)
-    bad = np.flatnonzero((g != 0.0) & (g != 1.0))
-    if bad.size:
-        raise ValueError(f"{name} must be 0 or 1, got {float(g[bad[0]])!r} at index {int(bad[0])}")
-    return g
-
-
 _CHUNK_ROWS = 4096
 """Rows formatted per ``%`` call by ``_formatted`` (bounds the size of one temporary string)."""
 
@@ -98,11 +90,7 @@ def _check_fmt(fmt: Any) -> None:
 
 
 def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
-    """Write rows of numbers as a header-less CSV, atomically.
-
-    The rows go to a temporary file next to ``path`` that then replaces ``path`` in one
-    ``os.replace``; if anything fails, the temporary file is removed and ``path`` is untouched.
-    Missing parent directories are created.
+    """Write rows of numbers as a header-less CSV, atomically (see the module docstring).
 
     Args:
         path: target file.
@@ -126,10 +114,7 @@ def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
     a = _matrix(a, a.shape[1], "rows")
     _check_fmt(fmt)
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
-        for text in _formatted(a, fmt):
-            f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
+        f.writelines(_formatted(a, fmt))  # atomic_path syncs the file to disk when it is closed
     return Path(path)
 
 
@@ -149,7 +134,10 @@ def write_configs(path: PathLike, configs: Array, gripper: Array, *, fmt: str = 
         ValueError: wrong shapes, non-finite numbers or a gripper value other than 0 or 1.
     """
     q = _matrix(configs, N_CONFIG, "configs")
-    g = _gripper(gripper, len(q))
+    g = checks.as_array(gripper, "gripper", (len(q),), batch=False)
+    bad = np.flatnonzero((g != 0.0) & (g != 1.0))
+    if bad.size:
+        raise ValueError(f"gripper must be 0 or 1, got {float(g[bad[0]])!r} at index {int(bad[0])}")
     return write_rows(path, np.hstack([q, g[:, None]]), fmt=fmt)
 
 
@@ -261,11 +249,7 @@ def gripper_column(rows: Array, label: str) -> Array:
 
 
 def read_configs(path: PathLike, name: str | None = None) -> tuple[Array, Array]:
-    """Read a Scene 6 CSV.
-
-    Args:
-        path: file to read.
-        name: label used in error messages; the file name by default.
+    """Read the Scene 6 CSV ``path`` (errors labelled ``name``).
 
     Returns:
         (configs (N, 12), gripper (N,)): phi, x, y, J1..J5, W1..W4 and the 0 / 1 gripper flags.
@@ -317,11 +301,7 @@ def read_reference(path: PathLike, name: str | None = None, *, tol: float = 1e-6
 
 
 def read_xerr(path: PathLike, name: str | None = None) -> Array:
-    """Read an X_err log.
-
-    Args:
-        path: file to read.
-        name: label used in error messages; the file name by default.
+    """Read the X_err log ``path`` (errors labelled ``name``).
 
     Returns:
         (N, 6) error twists (omega; v).

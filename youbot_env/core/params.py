@@ -93,8 +93,8 @@ class YoubotGeometry:
     def __post_init__(self) -> None:
         for name in ("wheel_radius", "half_length", "half_width", "chassis_height"):
             checks.number(getattr(self, name), name, low=0.0, open_low=True)
-        object.__setattr__(self, "T_b0", _ro(checks.transform(self.T_b0, "T_b0", batch=False)))
-        object.__setattr__(self, "M_0e", _ro(checks.transform(self.M_0e, "M_0e", batch=False)))
+        for name in ("T_b0", "M_0e"):
+            object.__setattr__(self, name, _ro(checks.transform(getattr(self, name), name, batch=False)))
         object.__setattr__(self, "B_list", _ro(checks.array(self.B_list, "B_list", (5, 6), batch=False)))
 
     @property
@@ -129,24 +129,11 @@ GEOMETRY = YoubotGeometry()
 class JointLimits:
     """Bounds of the arm joints J1..J5, rad.
 
-    ========= ============ ============ ===========================================================
-    Joint     lower (rad)  upper (rad)  Why
-    ========= ============ ============ ===========================================================
-    J1        -2.93        2.93         the youBot's base-joint range (about +-168 deg)
-    J2        -1.117       1.553        the youBot's shoulder range (about -64 / +89 deg)
-    J3        -2.62        -0.2         the elbow range, kept below -0.2 (capstone wiki): J3 = 0
-                                        lines up links 2 and 3, the arm's stretched singularity,
-                                        and positive J3 bends the elbow back over the chassis
-    J4        -1.78        -0.2         the wrist range, kept below -0.2 for the same reason: J4 = 0
-                                        lines up link 3 and the gripper
-    J5        -2.88        2.88         the gripper-roll range (about +-165 deg)
-    ========= ============ ============ ===========================================================
-
-    With J3 and J4 negative the elbow and the wrist always bend the same way, so the arm can
-    never flip between elbow-up and elbow-down solutions. The table costs reach: a gripper
-    tilted 45 deg (the often used T_ce rotation of 3 pi / 4) cannot get lower than about 0.08 m
-    above the floor, which is why ``GRASP_PITCH`` is 7 pi / 8 (tilted 22.5 deg), reachable down
-    to the floor itself, 0.025 m below the cube centre.
+    J1, J2 and J5 keep the youBot's ranges (about +-168 deg, -64 / +89 deg and +-165 deg). J3 stays
+    below -0.2 (capstone wiki): J3 = 0 lines up links 2 and 3, the arm's stretched singularity, and
+    positive J3 bends the elbow back over the chassis; with J3 negative the arm never flips between
+    elbow-up and elbow-down solutions. J4 = 0 (link 3 in line with the gripper) is not singular, so
+    the wrist's upper bound is 1.0 rather than -0.2. The J3 bound costs reach (see ``GRASP_PITCH``).
 
     Attributes:
         lower: (5,) lower bounds, rad.
@@ -163,8 +150,6 @@ class JointLimits:
             raise ValueError(
                 f"joint limits must have shape (5,), got lower {lower.shape}, upper {upper.shape}"
             )
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ValueError("joint limits must be finite")
         if np.any(lower >= upper):
             raise ValueError(f"joint limits need lower < upper, got lower={lower}, upper={upper}")
         object.__setattr__(self, "lower", lower)
@@ -190,9 +175,10 @@ CUBE_GOAL: tuple[float, float, float] = (0.0, -1.0, -np.pi / 2)
 GRASP_PITCH: float = 7.0 * np.pi / 8.0
 """Rotation of {e} about the cube's y axis at the grasp, rad: the gripper points down, tilted 22.5 deg.
 
-The often used 3 pi / 4 (tilted 45 deg) is out of reach with J3, J4 < -0.2 (see JointLimits);
-pi (straight down) makes the J5 axis parallel to J1 and the chassis yaw, a singularity of the
-5R arm that leaves no joint to roll the gripper about the arm's horizontal axis.
+Within ``JointLimits`` the often used 3 pi / 4 (tilted 45 deg) gets no lower than about 0.08 m
+above the floor, while 7 pi / 8 reaches the floor itself, 0.025 m below the cube centre. Pi
+(straight down) makes the J5 axis parallel to J1 and the chassis yaw, a singularity of the 5R arm
+that leaves no joint to roll the gripper about the arm's horizontal axis.
 """
 STANDOFF_HEIGHT: float = 0.15
 """Height of the standoff pose above the grasp pose, along the cube's z axis, m."""

@@ -2,10 +2,6 @@
 
 A cube pose is given as (x, y, theta) on the floor: position of its centre in {s} (m) and yaw
 about z (rad). ``T_sc`` is its (4, 4) frame, centre at z = CUBE_SIDE / 2.
-
-Every public function and ``Task`` check their arguments: real finite numbers (TypeError for
-None, strings, bools, objects), the documented shapes, poses in SE(3) within
-``validate.POSE_TOL`` = 1e-6, lengths > 0, the workspace rule.
 """
 
 from __future__ import annotations
@@ -85,11 +81,6 @@ def grasp_frames(pitch: float = GRASP_PITCH, standoff_height: float = STANDOFF_H
     return grasp, standoff
 
 
-def _cube_triplet(value: object, name: str) -> tuple[float, float, float]:
-    a = checks.array(value, name, (3,), batch=False)
-    return float(a[0]), float(a[1]), float(a[2])
-
-
 def check_reach(name: str, xyt: NDArray[np.float64]) -> None:
     """Check that the cube centre (x, y, theta) ``xyt`` (3,) lies within WORKSPACE_RADIUS of the origin.
 
@@ -124,11 +115,9 @@ def check_tasks(starts: Array, goals: Array) -> None:
     if s.shape != g.shape or s.ndim > 2:
         raise ValueError(f"starts and goals must both be (k, 3) or (3,), got {s.shape} and {g.shape}")
     s, g = s.reshape(-1, 3), g.reshape(-1, 3)
-    reach_s, reach_g = np.hypot(s[:, 0], s[:, 1]), np.hypot(g[:, 0], g[:, 1])
+    far = np.maximum(np.hypot(s[:, 0], s[:, 1]), np.hypot(g[:, 0], g[:, 1])) > WORKSPACE_RADIUS
     gap = np.hypot(s[:, 0] - g[:, 0], s[:, 1] - g[:, 1])
-    bad = np.flatnonzero(
-        (reach_s > WORKSPACE_RADIUS) | (reach_g > WORKSPACE_RADIUS) | (gap < MIN_CUBE_SEPARATION)
-    )
+    bad = np.flatnonzero(far | (gap < MIN_CUBE_SEPARATION))
     if not bad.size:
         return
     i = bad[0]
@@ -149,6 +138,11 @@ class Task:
         T_se_initial: (4, 4) first pose of the reference trajectory, {e} in {s}.
         T_ce_grasp: (4, 4) {e} in {c} at the grasp.
         T_ce_standoff: (4, 4) {e} in {c} at the standoff above the grasp.
+
+    Raises:
+        TypeError: a field that is not real numbers (None, strings, bools, objects).
+        ValueError: a wrong shape, NaN or inf, the rule of ``check_tasks`` broken, or a frame not in
+            SE(3) within ``validate.POSE_TOL``.
     """
 
     cube_initial: tuple[float, float, float] = CUBE_INITIAL
@@ -158,12 +152,10 @@ class Task:
     T_ce_standoff: Array = field(default_factory=lambda: grasp_frames()[1])
 
     def __post_init__(self) -> None:
-        """Check the fields (see the module docstring); raises TypeError or ValueError."""
-        start = _cube_triplet(self.cube_initial, "cube_initial")
-        goal = _cube_triplet(self.cube_goal, "cube_goal")
-        check_tasks(np.array([start]), np.array([goal]))
-        object.__setattr__(self, "cube_initial", start)
-        object.__setattr__(self, "cube_goal", goal)
+        for name in ("cube_initial", "cube_goal"):
+            xyt = checks.array(getattr(self, name), name, (3,), batch=False)
+            object.__setattr__(self, name, tuple(float(v) for v in xyt))
+        check_tasks(np.array([self.cube_initial]), np.array([self.cube_goal]))
         for name in ("T_se_initial", "T_ce_grasp", "T_ce_standoff"):
             object.__setattr__(self, name, checks.transform(getattr(self, name), name, batch=False))
 
