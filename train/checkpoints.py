@@ -10,26 +10,24 @@ Every ``checkpoint_freq`` env steps and at the end, a run writes a checkpoint::
                                    and each file's size and SHA-256
     out/checkpoint -> checkpoints/000400000   a symlink to the newest complete checkpoint
 
-Every single file is written to a temporary name, synced and renamed over the old one
-(``youbot_env.core.atomic``). A checkpoint's files are written into its own new folder and
-synced; the folder becomes a checkpoint in one atomic step, when its ``state.json`` is renamed
-into place; only then is ``out/checkpoint`` re-pointed (one ``os.replace`` of the link) and the
-previous checkpoint removed. So a run killed at any moment (``kill -9``, a power loss) leaves the
-previous checkpoint or the new one complete, never a model and a buffer of different steps.
-
-``newest_checkpoint`` finds the complete checkpoint a resumed run starts from (half-written
-folders are skipped); ``start_checkpoints`` rewinds ``out`` to it: the ``evaluations.jsonl`` lines
-up to its step and its ``best_model.zip``. An ``out/checkpoint/`` folder of the first layout
-(``model.zip``, ``replay_buffer.pkl``, ``state.json`` without hashes) also resumes; the first new
-checkpoint replaces it.
+Every file is written to a temporary name, synced and renamed over the old one
+(``youbot_env.core.atomic``). The folder becomes a checkpoint in one atomic step, when its
+``state.json`` is renamed into place; only then is ``out/checkpoint`` re-pointed (one
+``os.replace`` of the link) and the previous checkpoint removed. So a run killed at any moment
+(``kill -9``, a power loss) leaves the previous checkpoint or the new one complete, never a model
+and a buffer of different steps. An ``out/checkpoint/`` folder of the first layout (``model.zip``,
+``replay_buffer.pkl``, ``state.json`` without hashes) also resumes; the first new checkpoint
+replaces it.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,12 +39,8 @@ from .models import write_json
 
 CHECKPOINTS = "checkpoints"
 """The folder in ``out`` holding one folder per checkpoint, named by its step count (9 digits)."""
-
-
 LATEST = "checkpoint"
 """The symlink in ``out`` to the newest complete checkpoint (a first-layout checkpoint folder)."""
-
-
 STATE = "state.json"
 """A checkpoint's manifest, written last: a folder without a matching one is not a checkpoint."""
 EVALUATIONS = "evaluations.jsonl"
@@ -58,7 +52,7 @@ class Checkpoint:
     """A complete checkpoint on disk.
 
     Attributes:
-        folder: ``out/checkpoints/<steps>`` (or an first-layout ``out/checkpoint`` folder).
+        folder: ``out/checkpoints/<steps>`` (or a first-layout ``out/checkpoint`` folder).
         num_timesteps: the env steps its model had taken.
         best: the best evaluation key so far, (success rate, -mean tracking error), or None.
     """
@@ -66,6 +60,17 @@ class Checkpoint:
     folder: Path
     num_timesteps: int
     best: tuple[float, float] | None
+
+
+def save_atomic(write: Callable[[str], Any], path: Path) -> None:
+    """``write(tmp)`` to a temporary file beside ``path``, synced and renamed over it (``atomic_path``)."""
+    with atomic_path(path) as tmp:
+        write(tmp)
+
+
+def copy_atomic(source: Path, path: Path) -> None:
+    """Copy ``source`` over ``path`` atomically."""
+    save_atomic(functools.partial(shutil.copyfile, source), path)
 
 
 def _file_record(path: Path) -> dict[str, Any]:
@@ -78,13 +83,10 @@ def _file_record(path: Path) -> dict[str, Any]:
 
 
 def save_checkpoint(model: Any, out: Path, algo: str, best: tuple[float, float] | None = None) -> Path:
-    """Write ``out/checkpoints/<steps>/`` complete, publish it, then remove the older checkpoints.
+    """Write ``out/checkpoints/<steps>/`` complete (module docstring), publish it, remove the older ones.
 
-    The model zip, the replay buffer (off-policy) and a copy of ``out/best_model.zip`` are written
-    first, each atomically (``atomic_path``: synced, so even a half-written folder holds no
-    truncated file); ``state.json`` (step count, ``best``, each file's size and SHA-256) is written
-    last: from then on the folder is complete. ``out/checkpoint`` is then pointed at it and the
-    previous checkpoints are removed. A write error removes the folder before it is raised.
+    ``best`` is the best evaluation key so far (``Checkpoint.best``). A write error removes the
+    folder before it is raised.
 
     Returns:
         The folder written.
@@ -96,14 +98,11 @@ def save_checkpoint(model: Any, out: Path, algo: str, best: tuple[float, float] 
     fsync_dir(root)
     state = {"num_timesteps": int(model.num_timesteps), "best": list(best) if best else None}
     try:
-        with atomic_path(folder / "model.zip") as tmp:
-            model.save(tmp)
+        save_atomic(model.save, folder / "model.zip")
         if algo in OFF_POLICY:
-            with atomic_path(folder / "replay_buffer.pkl") as tmp:
-                model.save_replay_buffer(tmp)
+            save_atomic(model.save_replay_buffer, folder / "replay_buffer.pkl")
         if (out / "best_model.zip").is_file():
-            with atomic_path(folder / "best_model.zip") as tmp:
-                shutil.copyfile(out / "best_model.zip", tmp)
+            copy_atomic(out / "best_model.zip", folder / "best_model.zip")
         files = {path.name: _file_record(path) for path in sorted(folder.iterdir())}
         write_json(folder / STATE, {**state, "files": files})
     except BaseException:  # a write error: no incomplete folder left (a kill's is skipped on resume)
@@ -117,7 +116,7 @@ def _publish(out: Path, folder: Path) -> None:
     """Point the ``out/checkpoint`` symlink at ``folder`` (one ``os.replace``); remove the others."""
     latest, tmp = out / LATEST, out / f".{LATEST}.tmp"
     if latest.is_dir() and not latest.is_symlink():
-        shutil.rmtree(latest)  # an first-layout folder; the complete new checkpoint supersedes it
+        shutil.rmtree(latest)  # a first-layout folder; the complete new checkpoint supersedes it
     tmp.unlink(missing_ok=True)
     os.symlink(Path(CHECKPOINTS) / folder.name, tmp)
     os.replace(tmp, latest)
@@ -177,11 +176,9 @@ def newest_checkpoint(out: Path) -> Checkpoint | None:
 def start_checkpoints(out: Path, start: Checkpoint | None) -> None:
     """Before training: a fresh run (``start`` None) removes old checkpoints; a resumed one rewinds ``out``.
 
-    Both first remove the temporary files a killed run left in ``out``.
-
-    Rewinding keeps the checkpoint (re-published, half-written and older folders removed), drops
-    the ``evaluations.jsonl`` lines after its step and restores its ``best_model.zip`` (or
-    removes one written after it): the resumed run redoes those steps.
+    Both first remove the temporary files a killed run left in ``out``. Rewinding re-publishes the
+    checkpoint (half-written and older folders removed), drops the ``evaluations.jsonl`` lines after
+    its step and restores its ``best_model.zip`` (or removes a later one): the run redoes those steps.
     """
     remove_temporaries(out)
     if start is None:
@@ -189,10 +186,10 @@ def start_checkpoints(out: Path, start: Checkpoint | None) -> None:
         if (out / LATEST).is_symlink():
             (out / LATEST).unlink()
         elif (out / LATEST).is_dir():
-            shutil.rmtree(out / LATEST)  # an first-layout checkpoint
+            shutil.rmtree(out / LATEST)  # a first-layout checkpoint
         return
     if start.folder.parent != out / CHECKPOINTS:
-        return  # an first-layout checkpoint: nothing recorded to rewind to
+        return  # a first-layout checkpoint: nothing recorded to rewind to
     _publish(out, start.folder)
     evaluations = out / EVALUATIONS
     if evaluations.is_file():
@@ -204,8 +201,7 @@ def start_checkpoints(out: Path, start: Checkpoint | None) -> None:
             evaluations.unlink()
     best = start.folder / "best_model.zip"
     if best.is_file():
-        with atomic_path(out / "best_model.zip") as tmp:
-            shutil.copyfile(best, tmp)
+        copy_atomic(best, out / "best_model.zip")
     else:
         (out / "best_model.zip").unlink(missing_ok=True)
 
@@ -240,9 +236,11 @@ __all__ = [
     "STATE",
     "Checkpoint",
     "append_evaluation",
+    "copy_atomic",
     "newest_checkpoint",
     "own_files",
     "read_evaluations",
+    "save_atomic",
     "save_checkpoint",
     "start_checkpoints",
 ]

@@ -1,10 +1,9 @@
 """``youbot collect``: a Minari dataset of a policy's episodes, collected on the lanes of the batched engine.
 
-Episode i runs in a lane of one batched engine reset with seed S + i (``train.evaluate``'s lane
-loop, ``lane_steps``; up to ``BATCH_EPISODES`` lanes per engine). Minari's ``DataCollector``
-records one env at a time, so the lanes' step arrays are cut into one ``EpisodeBuffer`` per
-episode and written with Minari's dataset-creation API (``minari.create_dataset_from_buffers``,
-then ``MinariDataset.update_dataset_from_buffer`` for the next batch of lanes). An episode holds:
+Episode i runs in a lane of one batched engine reset with seed S + i (``evaluate.lane_steps``;
+up to ``BATCH_EPISODES`` lanes per engine). Minari's ``DataCollector`` records one env at a
+time, so the lanes' step arrays are cut into one ``EpisodeBuffer`` per episode and written with
+``minari.create_dataset_from_buffers``, then ``update_dataset_from_buffer``. An episode holds:
 
 - ``observations``: its T + 1 observations, the reset's first;
 - ``actions``: the T normalised actions the env received, in the env's action space (float32;
@@ -18,10 +17,9 @@ recorded. The dataset's env spec is the id's with the env kwargs used (``max_epi
 the spec's), so its env reset with an episode's seed and stepped with its actions makes its
 observations again (tests/test_collect.py).
 
-``read_dataset`` reads a dataset back after checking its files (no HDF5 external links, external
-storage or virtual datasets, spaces in its metadata), and ``dataset_env`` makes its env from the
-registry: ``gym.make(dataset.env_spec)`` and Minari's ``recover_environment`` import and call
-whatever entry point the file names, so a dataset from elsewhere must not go through them.
+``read_dataset`` reads a dataset back after checking its files and ``dataset_env`` makes its env
+from the registry, never from what the file names (``gym.make(dataset.env_spec)`` and Minari's
+``recover_environment`` would import and call it).
 
 Example:
     >>> import tempfile
@@ -97,6 +95,10 @@ class _InSpace:
         return np.asarray(action).astype(self.dtype), state
 
 
+_STEP_SERIES = ("actions", "rewards", "terminations", "truncations")
+"""An ``EpisodeBuffer``'s series of T rows (observations and infos have T + 1)."""
+
+
 class _Recorder:
     """The step arrays of every lane, cut into one Minari ``EpisodeBuffer`` per lane's episode."""
 
@@ -105,7 +107,7 @@ class _Recorder:
         self.action_dtype = action_dtype
         self.series: dict[str, list[NDArray[Any]]] = {"observations": [np.array(obs)]}
         self.series.update({k: [np.array(info[k])] for k in INFO_KEYS})
-        self.series.update({k: [] for k in ("actions", "rewards", "terminations", "truncations")})
+        self.series.update({k: [] for k in _STEP_SERIES})
 
     def add(self, step: LaneStep) -> None:
         """Keep a step's arrays (copies) and count it for the lanes still in their episode."""
@@ -128,30 +130,17 @@ class _Recorder:
             rows = slice(lo, lo + BLOCK_LANES)
             block = {k: np.stack([a[rows] for a in v], axis=1) for k, v in self.series.items()}
             for j, steps in enumerate(self.length[rows]):
-                per_step = {k: v[j, :steps] for k, v in block.items()}
-                per_state = {k: v[j, : steps + 1] for k, v in block.items()}
-                out.append(
-                    EpisodeBuffer(
-                        seed=seed + lo + j,
-                        observations=per_state["observations"],
-                        actions=per_step["actions"],
-                        rewards=per_step["rewards"],
-                        terminations=per_step["terminations"],
-                        truncations=per_step["truncations"],
-                        infos={k: per_state[k] for k in INFO_KEYS},
-                    )
-                )
+                lane = {k: v[j, : steps if k in _STEP_SERIES else steps + 1] for k, v in block.items()}
+                infos = {k: lane[k] for k in INFO_KEYS}
+                series = {k: lane[k] for k in ("observations", *_STEP_SERIES)}
+                out.append(EpisodeBuffer(seed=seed + lo + j, infos=infos, **series))
         return out
 
 
 def record_lanes(
     envs: Any, policy: Any, seed: int, deterministic: bool = True, live_only: bool = False
 ) -> list[Any]:
-    """One episode in every lane of ``envs`` (lane i reset with seed ``seed + i``), as Minari episode buffers.
-
-    Arguments as ``train.evaluate.run_lanes``; the policy's actions are cast to the env's action
-    dtype before they are sent (and stored).
-    """
+    """``evaluate.run_lanes``'s episodes as Minari episode buffers, actions cast to the action dtype."""
     dtype = envs.single_action_space.dtype
     obs, info = envs.reset(seed=seed)
     recorder = _Recorder(obs, info, dtype)
@@ -252,11 +241,9 @@ def collect(
 ) -> Any:
     """Collect ``episodes`` episodes of a hand policy or a model zip into the Minari dataset ``dataset_id``.
 
-    The datasets folder's lock for ``dataset_id`` (``run_folder.lock``) is held while the dataset
-    is written, so a second collect of the same id is refused. The dataset is written into a
-    hidden staging folder beside it and renamed into place when complete (replacing the old one
-    only then, with ``overwrite``), so a collect that fails or is killed (a write error, Ctrl-C,
-    ``kill -9``) leaves no dataset of that id half-written, and the previous one in place.
+    Under the datasets folder's lock for ``dataset_id`` (``run_folder.lock``) the dataset is written
+    into a hidden staging folder and renamed into place when complete (replacing an old one only
+    then), so a collect that fails or is killed leaves no dataset half-written, and the old one.
 
     Args:
         spec: ``"pi"``, ``"camera"`` (``agents.HAND_POLICIES``) or the path of a model zip written by
@@ -343,9 +330,8 @@ def datasets_root(out: Path | None = None) -> Path:
 def check_hdf5(path: Path) -> None:
     """ValueError unless the HDF5 file ``path`` holds only its own data.
 
-    Refused: external links (another file read in its place), soft links, datasets with external
-    storage (raw bytes of another file) and virtual datasets (views of other files). Links are
-    read without being followed.
+    Refused, links read without being followed: external and soft links, datasets with external
+    storage (raw bytes of another file) and virtual datasets (views of other files).
 
     Raises:
         ValueError: one of those, naming the object; or a file HDF5 cannot open.
@@ -376,9 +362,8 @@ def check_hdf5(path: Path) -> None:
 def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
     """The Minari dataset ``dataset_id`` of ``out`` (``datasets_root``), after checking its files.
 
-    Its ``metadata.json`` must name the observation and action spaces (else Minari builds the
-    env of the file's ``env_spec`` to find them, which imports and calls what the spec names)
-    and the HDF5 format; the HDF5 file must pass ``check_hdf5``. Nothing is written.
+    Its ``metadata.json`` must name the HDF5 format and the spaces (else Minari builds the env of
+    the file's ``env_spec``, importing what it names); the HDF5 file must pass ``check_hdf5``.
 
     Raises:
         ValueError: a bad id, no such dataset, or a file that fails those checks.
@@ -408,9 +393,8 @@ def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
 def dataset_env(dataset: Any) -> Any:
     """The env of a dataset's episodes, made from the registry, never from the file's spec.
 
-    The spec's id must be a youbot id with the registry's entry point, and its kwargs the env's
-    own arguments (``check_env_kwargs``); ``gym.make`` then gets the registered id, those kwargs
-    and the spec's ``max_episode_steps``, so nothing the file names is imported or called.
+    The spec's id must be a youbot id with the registry's entry point and its kwargs the env's own
+    (``check_env_kwargs``), so nothing the file names is imported or called.
 
     Raises:
         ValueError: a spec without a youbot id, with another entry point or unknown arguments.

@@ -35,16 +35,12 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
     import youbot_env
 
     allowed = ", ".join(youbot_env.ENV_IDS)
+    bad = f"{flag} must be a youbot env id ({allowed}), got {env_id!r}"
     if not isinstance(env_id, str):
-        raise TypeError(
-            f"{flag} must be a youbot env id ({allowed}), got {env_id!r} ({type(env_id).__name__})"
-        )
+        raise TypeError(f"{bad} ({type(env_id).__name__})")
     module, _, name = env_id.rpartition(":")
     if module and module.split(".")[0] != "youbot_env":
-        raise ValueError(
-            f"{flag} must be a youbot env id ({allowed}), got {env_id!r}: a 'module:' prefix other than "
-            "youbot_env is refused, since it would import that module"
-        )
+        raise ValueError(f"{bad}: a 'module:' prefix other than youbot_env is refused (it would import it)")
     try:
         spec = gym.spec(name)
     except (gym.error.Error, ImportError) as exc:
@@ -52,7 +48,7 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
     entry = spec.entry_point
     where = entry.split(":")[0] if isinstance(entry, str) else getattr(entry, "__module__", "")
     if where.split(".")[0] != "youbot_env":
-        raise ValueError(f"{flag} must be a youbot env id ({allowed}), got {env_id!r} (an env of {where})")
+        raise ValueError(f"{bad} (an env of {where})")
 
 
 def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_kwargs") -> None:

@@ -1,17 +1,15 @@
 """``youbot eval``'s evaluation: one loop over the arrays of a vector env, episode i with seed S + i.
 
 ``run_lanes`` runs one episode in every lane of a Gymnasium vector env (lane i reset with seed
-S + i) and reads what it scores from the step's arrays: ``info["is_success"]``,
-``info["joint_limit_contacts_total"]``, ``info["Xerr"]`` (N, 6) and ``info["cube_event"]``.
-The policy is anything with SB3's ``predict(observation, state, episode_start, deterministic)``
-on (N, D) batches, one forward pass for all lanes: a hand policy (``agents.HAND_POLICIES``: PI,
-the camera baseline), or a trained residual model as ``agents.residual_vec.ResidualAgent``.
+S + i) and scores it from the step's arrays. The policy is anything with SB3's
+``predict(observation, state, episode_start, deterministic)`` on (N, D) batches, one forward
+pass for all lanes: a hand policy (``agents.HAND_POLICIES``: PI, the camera baseline), or a
+trained residual model as ``agents.residual_vec.ResidualAgent``.
 
-``evaluate`` runs the episodes as the N lanes of one batched engine
-(``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``). Lane i of that
-engine is the single env reset with seed S + i, so these are the episodes of a one-by-one run;
-when CSVs or videos are recorded (the recording wrappers wrap one env), or the id has no
-vector entry point, the same loop runs one episode at a time on a one-env ``SyncVectorEnv``.
+``evaluate`` runs the episodes as the N lanes of one batched engine (``run_batched``). Lane i of
+that engine is the single env reset with seed S + i, so these are the episodes of a one-by-one
+run; when CSVs or videos are recorded (the recording wrappers wrap one env), or the id has no
+vector entry point, the same loop runs one episode at a time (``run_one_by_one``).
 
 Example:
     >>> doc, stats = evaluate("pi", "YoubotPickAndPlace-v0", 2, 1000)
@@ -121,9 +119,8 @@ def lane_steps(
 ) -> Iterator[LaneStep]:
     """Step ``envs`` from its reset observations ``obs`` until every lane has ended one episode.
 
-    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP``
-    autoreset) and keep stepping until every lane has finished; those steps have ``live`` False.
-    Arguments as ``run_lanes``.
+    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP`` autoreset)
+    and keep stepping until every lane has finished, with ``live`` False. Arguments as ``run_lanes``.
     """
     live = np.ones(envs.num_envs, dtype=bool)
     start, ended = live.copy(), ~live
@@ -199,8 +196,7 @@ def run_batched(
 ) -> Any:
     """``run(envs, policy, seed, live_only=...)`` on ``episodes`` lanes of one batched engine.
 
-    ``run`` is ``run_lanes`` (the ``EpisodeStats``; see the module docstring) or another
-    function with its arguments (``train.collect.record_lanes``).
+    ``run`` is ``run_lanes`` or another function with its arguments (``train.collect.record_lanes``).
     """
     envs = make_lanes(env_id, env_kwargs, episodes)
     try:
@@ -222,11 +218,7 @@ def run_one_by_one(
     record_dir: Path | None = None,
     video_dir: Path | None = None,
 ) -> EpisodeStats:
-    """The same episodes, one at a time in a one-env ``SyncVectorEnv`` through the recording wrappers.
-
-    ``RecordRollout`` writes each episode's CSVs into ``record_dir``; ``RecordVideo`` the first
-    three episodes' MP4s into ``video_dir``. Arguments as ``run_episodes``.
-    """
+    """The same episodes, one at a time in a one-env ``SyncVectorEnv`` through the recording wrappers."""
     import gymnasium as gym
 
     def build() -> Any:
@@ -242,6 +234,7 @@ def run_one_by_one(
 
 
 def _record_video(env: Any, directory: Path, episodes: int) -> Any:
+    """``env`` under ``RecordVideo`` of its first three episodes (needs moviepy)."""
     import importlib.util
 
     if importlib.util.find_spec("moviepy") is None:
@@ -273,7 +266,7 @@ def run_episodes(
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.
         record_dir: write each episode's CSVs here (one by one, ``RecordRollout``).
-        video_dir: record MP4s of the first three episodes here (one by one).
+        video_dir: record MP4s of the first three episodes here (one by one, ``RecordVideo``).
         batched: False runs one by one even without recording (the same episodes).
     """
     if batched and record_dir is None and video_dir is None and is_native(env_id):
@@ -410,9 +403,9 @@ def evaluate(
         spec: ``"pi"``, ``"camera"`` or the path of a model zip written by ``youbot train`` (its
             ``model.json`` names the env kwargs and residual settings).
         env_id: a Gymnasium id of this package (or ``"module:id"``).
+        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.
-        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
         record_dir: write each episode's CSVs here (one by one).
         video_dir: record MP4s of the first three episodes here (one by one).
         batched: False runs one by one even without recording (the same episodes).

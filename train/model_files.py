@@ -209,10 +209,9 @@ def agent_spaces(meta: dict[str, Any]) -> tuple[Any, Any]:
 def read_policy(path: Path, meta: dict[str, Any]) -> Any:
     """The SB3 policy of a model zip, rebuilt without unpickling anything (module docstring).
 
-    The policy is built as the algorithm's ``_setup_model`` builds it (same class, spaces,
-    ``policy_kwargs``, PPO's ``use_sde``) with a stand-in optimizer (building torch's optimizers
-    imports ``torch._dynamo``, about 2 s, and ``predict`` never steps them), so its ``predict`` is
-    the SB3-loaded model's ``predict`` bit for bit (tests/test_model_files.py).
+    Built as the algorithm's ``_setup_model`` builds it (same class, spaces, ``policy_kwargs``,
+    PPO's ``use_sde``) with a stand-in optimizer (torch's import ``torch._dynamo``; ``predict``
+    never steps them), so its ``predict`` is the SB3-loaded model's bit for bit.
 
     Args:
         path: the model zip.
@@ -255,12 +254,7 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
 
 
 def _least_weights(kwargs: dict[str, Any], critics: bool) -> int:
-    """A lower bound of the policy's weight count from its ``net_arch``.
-
-    Each hidden layer's inputs times units, plus its biases; ``n_critics`` copies of the ``qf``
-    net for SAC and TD3. A zip whose tensors hold fewer is refused before a policy of that size
-    is built.
-    """
+    """A lower bound of the policy's weight count from ``net_arch`` (``n_critics`` qf nets if ``critics``)."""
     arch = kwargs.get("net_arch") or []
     nets = list(arch.values()) if isinstance(arch, dict) else [arch]
     if critics:
@@ -284,10 +278,8 @@ class _NoOptimizer:
 def foreign_sidecar(path: Path) -> dict[str, Any]:
     """A sidecar for a zip without ``model.json`` (``trust_pickle`` only): the algo its data names.
 
-    The algo comes from ``data["policy_class"]["__module__"]`` (plain JSON); the residual space
-    from the action space's shape (6: the twist, else the wheel and arm speeds), the task-error
-    features from the observation's width; scale, reward and env kwargs are ``ResidualPI``'s and
-    the env's defaults.
+    The algo is ``data["policy_class"]["__module__"]``'s (plain JSON), the space the action
+    shape's (6: twist, else speeds), the task features the observation width's; the rest defaults.
 
     Raises:
         ValueError: the data names no policy class of ``SB3_POLICIES``.

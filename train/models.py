@@ -1,10 +1,10 @@
-"""Saved models of ``youbot train``: the SB3 classes, the ``model.json`` sidecar, loading, JSON files.
+"""Saved models of ``youbot train``: the ``model.json`` sidecar, loading, JSON files.
 
 The sidecar beside a model zip names what ``youbot eval`` needs to rebuild the model's env:
-``algo``, ``wrapper`` (``"ResidualPI"``), ``env_id``, ``env_kwargs``, and the residual
-arguments ``residual_scale``, ``space``, ``reward``, ``task_weight``. ``load_predictor`` rebuilds
-a model from it without unpickling the zip (:mod:`train.model_files`); SB3's own ``load`` runs
-code from the file and needs ``trust_pickle``.
+``algo``, ``wrapper`` (``"ResidualPI"``), ``env_id``, ``env_kwargs`` and the ``ResidualPI``
+arguments (``model_files.residual_of``). ``load_predictor`` rebuilds a model from it without
+unpickling the zip (:mod:`train.model_files`); SB3's own ``load`` runs code from the file and
+needs ``trust_pickle``.
 """
 
 from __future__ import annotations
@@ -39,10 +39,7 @@ def require_rl(torch_threads: int | None = None) -> None:
 
 
 def read_sidecar(model_path: Path) -> dict[str, Any]:
-    """The ``model.json`` of a saved model: next to the zip, or one or two folders up (checkpoints).
-
-    A checkpoint's model is ``out/checkpoint/model.zip`` or ``out/checkpoints/<steps>/model.zip``
-    and its sidecar ``out/model.json``.
+    """The ``model.json`` of a saved model: next to the zip, or one or two folders up (a checkpoint's).
 
     Raises:
         FileNotFoundError: no model file, or no sidecar.
@@ -70,10 +67,9 @@ def write_json(path: Path, doc: Any) -> None:
 
 
 def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str, Any], str]:
-    """(path, sidecar, algo) of a model zip; the algo must be known.
+    """(path, sidecar, algo) of a model zip; without a ``model.json``, refused unless ``trust_pickle``.
 
-    Without a ``model.json`` the zip is refused, unless ``trust_pickle`` (then the sidecar is
-    ``model_files.foreign_sidecar``'s).
+    With ``trust_pickle`` the sidecar of a zip without one is ``model_files.foreign_sidecar``'s.
 
     Raises:
         FileNotFoundError: no model file.
@@ -102,7 +98,7 @@ def load_policy(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
     """(SB3 model, sidecar) of a model zip by SB3's own ``load``; (None, None) for ``"pi"``.
 
     SB3's ``load`` unpickles the zip's data, which runs any code a crafted file holds, so it is
-    refused unless ``trust_pickle``; ``load_predictor`` reads a model without that.
+    refused unless ``trust_pickle``.
 
     Raises:
         FileNotFoundError: no model file.
@@ -123,9 +119,8 @@ def load_policy(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
 def load_predictor(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any] | None]:
     """(SB3 policy, sidecar) of a model zip, for ``predict`` only; (None, None) for ``"pi"``.
 
-    The policy is rebuilt from the sidecar, the env's spaces and the zip's tensors, without
-    unpickling anything (``model_files.read_policy``; the same ``predict`` as SB3's ``load``,
-    bit for bit). ``trust_pickle`` takes the policy of SB3's ``load`` instead (``load_policy``).
+    Rebuilt without unpickling anything (``model_files.read_policy``); ``trust_pickle`` takes the
+    policy of SB3's ``load`` instead (``load_policy``).
 
     Raises:
         FileNotFoundError: no model file.

@@ -8,18 +8,15 @@ writes into the run's folder ``out``:
 - ``model.json``: the sidecar ``youbot eval`` reads to rebuild the env of a saved model
   (algo, wrapper, residual_scale, space, reward, task_weight, env id and kwargs).
 
-``train`` then writes TensorBoard event files (``out/<run name>_1``, with ``eval/success_rate``),
-``best_model.zip`` (best ``eval/success_rate``, then lowest tracking error), ``evaluations.jsonl``
-(one line per evaluation), ``model.zip`` and, every ``checkpoint_freq`` env steps and at the
-end, a checkpoint (:mod:`train.checkpoints`: each complete or absent, whenever the run is killed).
+``train`` then writes TensorBoard event files (``out/<run name>_1``), ``best_model.zip`` (best
+``eval/success_rate``, then lowest tracking error), ``evaluations.jsonl`` (one line per
+evaluation), ``model.zip`` and checkpoints (:mod:`train.checkpoints`).
 
-A resumed run (``--resume``) starts from the newest complete checkpoint (``newest_checkpoint``):
-it keeps the ``evaluations.jsonl`` lines up to that step and that step's ``best_model.zip``, loads
-the model and replay buffer and trains on to the same ``n_timesteps`` with
-``reset_num_timesteps=False``, so the step count (and the TensorBoard curve) continues and a kill
-loses at most the steps since the last checkpoint. A fresh run (no ``--resume``) removes the
-checkpoints of a run that was in ``out`` before. ``youbot train`` holds ``out``'s lock while it
-writes the files and trains, and refuses an ``out`` that holds a run (:mod:`train.run_folder`).
+A resumed run (``--resume``) starts from the newest complete checkpoint, rewound as
+``start_checkpoints`` says, loads the model and replay buffer and trains on to the same
+``n_timesteps`` with ``reset_num_timesteps=False``, so the step count (and the TensorBoard curve)
+continues and a kill loses at most the steps since the last checkpoint. ``youbot train`` holds
+``out``'s lock while it writes the files and trains (:mod:`train.run_folder`).
 
 Needs the ``rl`` extra (stable-baselines3, torch).
 """
@@ -27,7 +24,6 @@ Needs the ``rl`` extra (stable-baselines3, torch).
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,14 +33,15 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.residual import DEFAULT_RESIDUAL_SCALE
-from youbot_env.core.atomic import atomic_path
 
 from .checkpoints import (
     CHECKPOINTS,
     LATEST,
     Checkpoint,
     append_evaluation,
+    copy_atomic,
     newest_checkpoint,
+    save_atomic,
     save_checkpoint,
     start_checkpoints,
 )
@@ -236,15 +233,6 @@ def freeze_actor(model: Any, algo: str, frozen: bool) -> None:
         p.requires_grad_(not frozen)
 
 
-# --- files ------------------------------------------------------------------------------------
-
-
-def atomic_save(model: Any, path: Path) -> None:
-    """``model.save`` to a temporary file beside ``path``, synced and renamed over it."""
-    with atomic_path(path) as tmp:
-        model.save(tmp)
-
-
 def save_final(model: Any, run: TrainRun, trained: bool, best: tuple[float, float] | None) -> None:
     """The last checkpoint (if ``trained``), ``model.zip``; ``best_model.zip`` if no evaluation wrote one.
 
@@ -253,10 +241,9 @@ def save_final(model: Any, run: TrainRun, trained: bool, best: tuple[float, floa
     """
     if trained:
         save_checkpoint(model, run.out, run.algo, best)
-    atomic_save(model, run.out / "model.zip")
+    save_atomic(model.save, run.out / "model.zip")
     if not (run.out / "best_model.zip").is_file():
-        with atomic_path(run.out / "best_model.zip") as tmp:
-            shutil.copyfile(run.out / "model.zip", tmp)
+        copy_atomic(run.out / "model.zip", run.out / "best_model.zip")
 
 
 # --- the callback -----------------------------------------------------------------------------
@@ -320,15 +307,14 @@ class EvalAndCheckpoint(BaseCallback):
             self.model, self.sidecar, run.env_id, run.env_kwargs, run.hp["eval_episodes"], EVAL_SEED_BASE
         )
         doc = summarize(stats, "training", "", EVAL_SEED_BASE)
-        self.logger.record("eval/success_rate", doc["success_rate"])
-        self.logger.record("eval/mean_tracking_error", doc["mean_tracking_error"])
-        self.logger.record("eval/mean_return", doc["mean_return"])
+        for name in ("success_rate", "mean_tracking_error", "mean_return"):
+            self.logger.record(f"eval/{name}", doc[name])
         self.logger.record("eval/mean_ep_length", doc["mean_episode_length"])
         self.logger.dump(self.num_timesteps)
         key = (doc["success_rate"], -doc["mean_tracking_error"])
         if self.best is None or key > self.best:
             self.best = key
-            atomic_save(self.model, run.out / "best_model.zip")
+            save_atomic(self.model.save, run.out / "best_model.zip")
         append_evaluation(run.out, {"num_timesteps": self.num_timesteps, **doc})
 
 
