@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import json
 import os
 import re
 import shutil
@@ -42,6 +43,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
@@ -151,8 +153,6 @@ def record_lanes(
 
 def dataset_env_spec(env_id: str, env_kwargs: dict[str, Any]) -> Any:
     """The id's ``EnvSpec`` with ``env_kwargs``: ``gym.make`` of it makes the env the lanes ran."""
-    import gymnasium as gym
-
     spec = gym.spec(env_id.rpartition(":")[2])
     kwargs = {**spec.kwargs, **env_kwargs}
     steps = kwargs.pop("max_episode_steps", spec.max_episode_steps)  # as gym.make(id, max_episode_steps=n)
@@ -368,8 +368,6 @@ def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
     Raises:
         ValueError: a bad id, no such dataset, or a file that fails those checks.
     """
-    import json
-
     from minari import MinariDataset
 
     folder = datasets_root(out) / check_dataset_id(dataset_id) / "data"
@@ -399,8 +397,6 @@ def dataset_env(dataset: Any) -> Any:
     Raises:
         ValueError: a spec without a youbot id, with another entry point or unknown arguments.
     """
-    import gymnasium as gym
-
     spec = dataset.env_spec
     env_id = getattr(spec, "id", None)
     check_env_id(env_id, "the dataset's env_spec id")

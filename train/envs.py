@@ -10,7 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from youbot_env import DEFAULT_ID
+import gymnasium as gym
+
+from youbot_env import DEFAULT_ID, ENV_IDS
+from youbot_env.sim.config import EnvConfig
 
 
 def check_env_id(env_id: str, flag: str = "env_id") -> None:
@@ -30,11 +33,7 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
         ValueError: Gymnasium does not know the id, or its env is not a youbot env; the message
             lists the youbot ids.
     """
-    import gymnasium as gym
-
-    import youbot_env
-
-    allowed = ", ".join(youbot_env.ENV_IDS)
+    allowed = ", ".join(ENV_IDS)
     bad = f"{flag} must be a youbot env id ({allowed}), got {env_id!r}"
     if not isinstance(env_id, str):
         raise TypeError(f"{bad} ({type(env_id).__name__})")
@@ -59,10 +58,6 @@ def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_
     Raises:
         TypeError, ValueError: an unknown argument or a bad value, the message prefixed by ``where``.
     """
-    import gymnasium as gym
-
-    from youbot_env.sim.config import EnvConfig
-
     try:
         EnvConfig.from_mapping({**gym.spec(env_id.rpartition(":")[2]).kwargs, **env_kwargs})
     except (TypeError, ValueError) as exc:
@@ -71,8 +66,6 @@ def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_
 
 def is_native(env_id: str) -> bool:
     """True when ``env_id`` has the batched engine's vector env (a ``vector_entry_point``)."""
-    import gymnasium as gym
-
     return gym.spec(env_id.rpartition(":")[2]).vector_entry_point is not None
 
 
@@ -84,8 +77,6 @@ def make_env(
     record_dir: Path | None = None,
 ) -> Any:
     """One env: ``gym.make`` (+ ``RecordRollout`` into ``record_dir``) (+ ``ResidualPI`` of ``residual``)."""
-    import gymnasium as gym
-
     from youbot_env.envs.wrappers import RecordRollout
 
     check_env_id(env_id)
@@ -104,8 +95,6 @@ def make_env(
 
 def make_lanes(env_id: str, env_kwargs: dict[str, Any], n: int) -> Any:
     """N envs of one batched engine: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``."""
-    import gymnasium as gym
-
     check_env_id(env_id)
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
 

@@ -9,7 +9,7 @@ trained residual model as ``agents.residual_vec.ResidualAgent``.
 ``evaluate`` runs the episodes as the N lanes of one batched engine (``run_batched``). Lane i of
 that engine is the single env reset with seed S + i, so these are the episodes of a one-by-one
 run; when CSVs or videos are recorded (the recording wrappers wrap one env), or the id has no
-vector entry point, the same loop runs one episode at a time (``run_one_by_one``).
+vector entry point, the same loop runs one episode at a time on a one-env ``SyncVectorEnv``.
 
 Example:
     >>> doc, stats = evaluate("pi", "YoubotPickAndPlace-v0", 2, 1000)
@@ -19,15 +19,19 @@ Example:
 
 from __future__ import annotations
 
+import importlib.util
 import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
+from youbot_env.core.cube import CubeEvent
+from youbot_env.core.task import Task
 
 from .config import ALGOS, check_base, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
@@ -40,7 +44,6 @@ Array = NDArray[np.float64]
 
 def grasp_error(obs: NDArray[Any]) -> Array:
     """(n,) distance of the seen cube centre from the grasp point of {e}, m, of (n, >= 86) observations."""
-    from youbot_env.core.task import Task
     from youbot_env.sim.engine import OBS_INDEX
 
     o = np.asarray(obs, dtype=np.float64)
@@ -52,8 +55,6 @@ class _Tally:
     """Running per-lane sums of an evaluation (lanes that ended are no longer counted)."""
 
     def __init__(self, xerr0: Array) -> None:
-        from youbot_env.core.cube import CubeEvent
-
         n = xerr0.shape[0]
         err = np.linalg.norm(xerr0, axis=1)
         self.err_sum, self.err_max, self.count = err.copy(), err.copy(), np.ones(n)
@@ -143,10 +144,9 @@ def run_lanes(
 ) -> EpisodeStats:
     """One episode in every lane of ``envs``, lane i reset with seed ``seed + i``.
 
-    The steps are those of ``lane_steps``; the steps after a lane's episode are not counted.
-    The |X_err| of a step is the 2-norm of ``info["Xerr"]``; an episode's mean counts its reset
-    state and every step. The grasp error is that of the observation of the step where the
-    gripper closed (``cube_event`` captured or closed on nothing).
+    The steps are those of ``lane_steps``, scored from ``info``'s ``is_success``,
+    ``joint_limit_contacts_total``, ``Xerr`` (N, 6; its 2-norm, mean over the reset state and every
+    step) and ``cube_event`` (the grasp error of the step where the gripper closed).
 
     Args:
         envs: a Gymnasium vector env of youbot envs with ``NEXT_STEP`` autoreset (the native
@@ -155,9 +155,8 @@ def run_lanes(
             batches; ``episode_start`` marks the lanes whose observation starts an episode.
         seed: seed of lane 0.
         deterministic: passed to ``predict``.
-        live_only: ask ``predict`` for the lanes still running only (finished lanes get zero
-            actions): for a policy whose action of a row depends on that row alone, such as
-            ``FeedforwardPIPolicy`` (lanes end at different steps, so many rows are finished ones).
+        live_only: ask ``predict`` for the running lanes only (finished lanes get zero actions):
+            for a policy whose action of a row depends on that row alone (``FeedforwardPIPolicy``).
 
     Returns:
         The ``EpisodeStats`` of the N episodes, lane order.
@@ -208,41 +207,12 @@ def run_batched(
         envs.close()
 
 
-def run_one_by_one(
-    model: Any,
-    meta: dict[str, Any] | None,
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    episodes: int,
-    seed: int,
-    record_dir: Path | None = None,
-    video_dir: Path | None = None,
-) -> EpisodeStats:
-    """The same episodes, one at a time in a one-env ``SyncVectorEnv`` through the recording wrappers."""
-    import gymnasium as gym
-
-    def build() -> Any:
-        env = make_env(env_id, env_kwargs, None, "rgb_array" if video_dir else None, record_dir)
-        return env if video_dir is None else _record_video(env, video_dir, episodes)
-
-    envs = gym.vector.SyncVectorEnv([build])
-    try:
-        policy = agent_of(model, meta, envs.envs[0].unwrapped.engine)
-        return EpisodeStats.concatenate([run_lanes(envs, policy, seed + i) for i in range(episodes)])
-    finally:
-        envs.close()
-
-
 def _record_video(env: Any, directory: Path, episodes: int) -> Any:
     """``env`` under ``RecordVideo`` of its first three episodes (needs moviepy)."""
-    import importlib.util
-
     if importlib.util.find_spec("moviepy") is None:
         raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
-    from gymnasium.wrappers import RecordVideo
-
     n = min(3, episodes)
-    return RecordVideo(env, str(directory), episode_trigger=lambda e: e < n, disable_logger=True)
+    return gym.wrappers.RecordVideo(env, str(directory), episode_trigger=lambda e: e < n, disable_logger=True)
 
 
 def run_episodes(
@@ -256,7 +226,7 @@ def run_episodes(
     video_dir: Path | None = None,
     batched: bool = True,
 ) -> EpisodeStats:
-    """``run_batched`` when the id has a vector entry point and nothing is recorded, else ``run_one_by_one``.
+    """``run_batched`` when the id has a vector entry point and nothing is recorded, else one by one.
 
     Args:
         model: an SB3 model, or a hand policy's class (``agents.HAND_POLICIES``).
@@ -271,7 +241,17 @@ def run_episodes(
     """
     if batched and record_dir is None and video_dir is None and is_native(env_id):
         return run_batched(model, meta, env_id, env_kwargs, episodes, seed)
-    return run_one_by_one(model, meta, env_id, env_kwargs, episodes, seed, record_dir, video_dir)
+
+    def build() -> Any:
+        env = make_env(env_id, env_kwargs, None, "rgb_array" if video_dir else None, record_dir)
+        return env if video_dir is None else _record_video(env, video_dir, episodes)
+
+    envs = gym.vector.SyncVectorEnv([build])  # one by one, through the recording wrappers
+    try:
+        policy = agent_of(model, meta, envs.envs[0].unwrapped.engine)
+        return EpisodeStats.concatenate([run_lanes(envs, policy, seed + i) for i in range(episodes)])
+    finally:
+        envs.close()
 
 
 MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
@@ -281,9 +261,8 @@ MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
 def check_policy(spec: Any, flag: str = "policy", trust_pickle: bool = False) -> dict[str, Any] | None:
     """Check that ``spec`` names a hand policy or is a model zip of ``youbot train``, without loading it.
 
-    A model is an SB3 zip (``MODEL_ENTRIES``) with a readable ``model.json`` sidecar naming a
-    known algo, a mapping of env kwargs and valid ``ResidualPI`` arguments. A zip without one is
-    refused (loading it would unpickle its data) unless ``trust_pickle``.
+    A model is an SB3 zip (``MODEL_ENTRIES``) with a ``model.json`` sidecar naming a known algo, a
+    mapping of env kwargs and valid ``ResidualPI`` arguments (without one: ``models.model_sidecar``).
 
     Args:
         spec: a name of ``agents.HAND_POLICIES`` (``"pi"``, ``"camera"``) or the model zip's path.
@@ -369,8 +348,7 @@ def load_for_lanes(
 ) -> tuple[Any, dict[str, Any] | None, dict[str, Any]]:
     """Check the arguments and load the policy: (model or hand policy class, sidecar, the env's kwargs).
 
-    The env's kwargs are the model's (its sidecar's ``env_kwargs``) under ``env_kwargs``. The
-    model is read without unpickling (``models.load_predictor``) unless ``trust_pickle``.
+    The env's kwargs are the sidecar's under ``env_kwargs``; the model is ``models.load_predictor``'s.
 
     Raises:
         ValueError, FileNotFoundError: as ``evaluate``.
@@ -434,5 +412,4 @@ __all__ = [
     "run_batched",
     "run_episodes",
     "run_lanes",
-    "run_one_by_one",
 ]

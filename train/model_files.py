@@ -21,6 +21,7 @@ for zips the project did not write.
 from __future__ import annotations
 
 import functools
+import importlib
 import io
 import itertools
 import json
@@ -30,6 +31,8 @@ import zipfile
 import zlib
 from pathlib import Path
 from typing import Any
+
+from .envs import DEFAULT_ID, check_env_id, check_env_kwargs, make_env
 
 MAX_ENTRY_BYTES: int = 256 << 20
 """The largest ``data`` or ``policy.pth`` read from a zip (uncompressed), bytes."""
@@ -181,8 +184,6 @@ def read_weights(path: Path) -> dict[str, Any]:
 @functools.lru_cache(maxsize=8)
 def _agent_spaces(key: str) -> tuple[Any, Any]:
     """(observation, action) spaces of ``ResidualPI`` on the env of ``key`` (JSON of id, kwargs, residual)."""
-    from .envs import make_env
-
     env_id, env_kwargs, residual = json.loads(key)
     env = make_env(env_id, env_kwargs, residual)
     try:
@@ -197,9 +198,7 @@ def agent_spaces(meta: dict[str, Any]) -> tuple[Any, Any]:
     Raises:
         ValueError: the sidecar names no youbot env id, or arguments the env or wrapper refuse.
     """
-    from .envs import check_env_id, check_env_kwargs
-
-    env_id = meta.get("env_id", "YoubotPickAndPlacePerturbed-v0")
+    env_id = meta.get("env_id", DEFAULT_ID)
     check_env_id(env_id, "model.json env_id")
     check_env_kwargs(env_id, meta.get("env_kwargs") or {}, "model.json env_kwargs")
     key = json.dumps([env_id, meta.get("env_kwargs") or {}, residual_of(meta)], sort_keys=True)
@@ -220,8 +219,6 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
     Raises:
         ValueError: the zip is not one the project wrote, as each reader above says.
     """
-    import importlib
-
     module, name = SB3_POLICIES[meta["algo"]]
     policy_class = getattr(importlib.import_module(module), name)
     doc = zip_settings(path)
@@ -296,17 +293,9 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
         )
     space = "twist" if _mapping(doc, "action_space").get("_shape") == [6] else "speeds"
     width = (_mapping(doc, "observation_space").get("_shape") or [0])[0]
-    return {
-        "algo": algo,
-        "wrapper": "ResidualPI",
-        "env_kwargs": {},
-        "residual_scale": DEFAULT_RESIDUAL_SCALE,
-        "space": space,
-        "reward": "task",
-        "task_weight": None,
-        "task_features": width != OBS_DIM + (6 if space == "twist" else 9),
-        "base": None,
-    }
+    residual = {"residual_scale": DEFAULT_RESIDUAL_SCALE, "space": space, "reward": "task"}
+    residual["task_features"] = width != OBS_DIM + (6 if space == "twist" else 9)
+    return {"algo": algo, "wrapper": "ResidualPI", "env_kwargs": {}, **residual_of(residual)}
 
 
 def _mapping(doc: dict[str, Any], key: str) -> dict[str, Any]:

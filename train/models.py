@@ -14,6 +14,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from youbot_env.core.atomic import atomic_write_text
+
 from .config import ALGOS, algo_class, positive_int
 from .model_files import foreign_sidecar, read_policy
 
@@ -61,8 +63,6 @@ def read_sidecar(model_path: Path) -> dict[str, Any]:
 
 def write_json(path: Path, doc: Any) -> None:
     """Write ``doc`` as indented JSON, atomically (a temporary file renamed over ``path``)."""
-    from youbot_env.core.atomic import atomic_write_text
-
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
 
 

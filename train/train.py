@@ -1,13 +1,9 @@
 """``youbot train``: residual SAC / PPO / TD3 on the PI controller with Stable-Baselines3.
 
 ``plan_run`` resolves a run (hyperparameters, env, residual settings, run name); ``write_run_files``
-writes into the run's folder ``out``:
-
-- ``args.json`` (``args_resume.json`` when resuming): every argument, the run name
-  ``{env_id}__residual_{algo}__{seed}__{time}`` and the resolved hyperparameters;
-- ``model.json``: the sidecar ``youbot eval`` reads to rebuild the env of a saved model
-  (algo, wrapper, residual_scale, space, reward, task_weight, env id and kwargs).
-
+writes into the run's folder ``out`` ``args.json`` (``args_resume.json`` when resuming: every
+argument, the run name ``{env_id}__residual_{algo}__{seed}__{time}``, the hyperparameters) and
+``model.json`` (the sidecar ``youbot eval`` rebuilds a saved model's env from, :mod:`train.models`).
 ``train`` then writes TensorBoard event files (``out/<run name>_1``), ``best_model.zip`` (best
 ``eval/success_rate``, then lowest tracking error), ``evaluations.jsonl`` (one line per
 evaluation), ``model.zip`` and checkpoints (:mod:`train.checkpoints`).
@@ -117,8 +113,7 @@ def plan_run(
 def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The ``ResidualPI`` arguments of the hyperparameters; the space defaults to the env's control mode.
 
-    ``base`` only when ``residual_base`` names one, ``task_features`` only when False (the default
-    settings are as before either existed).
+    ``base`` only when ``residual_base`` names one, ``task_features`` only when False.
     """
     space = hp.get("residual_space")
     if not space:
@@ -141,7 +136,7 @@ def _previous_run(out: Path, default: str) -> str:
 
 
 def write_run_files(run: TrainRun, args: dict[str, Any]) -> None:
-    """Write ``model.json`` and ``args.json`` (``args_resume.json`` when resuming) into ``run.out``.
+    """Write ``model.json`` and ``args.json`` (module docstring) into ``run.out``.
 
     Args:
         run: the planned run.
@@ -252,16 +247,9 @@ def save_final(model: Any, run: TrainRun, trained: bool, best: tuple[float, floa
 class EvalAndCheckpoint(BaseCallback):
     """The training callback: evaluations, checkpoints, the end of the actor's warm-up.
 
-    Every ``eval_freq`` env steps it evaluates on held-out seeds and keeps the best model; every
-    ``checkpoint_freq`` it checkpoints, at the end of that step's rollout (SB3's
-    ``train_freq`` steps for SAC and TD3, ``n_steps`` for PPO), except at the last step, which
-    ``save_final`` checkpoints; after ``actor_warmup`` steps it unfreezes the actor.
-    The evaluation (``eval_episodes`` episodes, seeds ``EVAL_SEED_BASE + k``) logs
-    ``eval/success_rate``, ``eval/mean_tracking_error``, ``eval/mean_return`` and
-    ``eval/mean_ep_length`` and appends its document to ``out/evaluations.jsonl``. It is
-    ``youbot eval`` (``evaluate.run_episodes``), so ``eval/mean_return`` is the env's own return,
-    the same reward for every policy, not the residual's task reward the agent is trained on
-    (``rollout/ep_rew_mean``).
+    Every ``eval_freq`` env steps it evaluates (``evaluate``); every ``checkpoint_freq`` it
+    checkpoints at the end of that step's rollout, except at the last step (``save_final``'s);
+    after ``actor_warmup`` steps it unfreezes the actor.
     """
 
     def __init__(self, run: TrainRun) -> None:
@@ -301,7 +289,12 @@ class EvalAndCheckpoint(BaseCallback):
         self.checkpoint_due = False
 
     def evaluate(self) -> None:
-        """Evaluate the model now: log, keep the best model, append to ``evaluations.jsonl``."""
+        """Evaluate now: log ``eval/*``, keep the best model, append to ``evaluations.jsonl``.
+
+        ``eval_episodes`` episodes of ``youbot eval`` (``evaluate.run_episodes``), seeds
+        ``EVAL_SEED_BASE + k``: ``eval/mean_return`` is the env's own return, not the residual's
+        task reward the agent is trained on (``rollout/ep_rew_mean``).
+        """
         run = self.run
         stats = run_episodes(
             self.model, self.sidecar, run.env_id, run.env_kwargs, run.hp["eval_episodes"], EVAL_SEED_BASE
