@@ -12,14 +12,10 @@ time, so the lanes' step arrays are cut into one ``EpisodeBuffer`` per episode a
 - ``infos``: ``INFO_KEYS`` of the reset and of each step (T + 1 rows);
 - its seed (``dataset.storage.get_episode_metadata([i])``'s ``"seed"``).
 
-The step after a lane's episode ends is its autoreset (Gymnasium's ``NEXT_STEP``) and is not
-recorded. The dataset's env spec is the id's with the env kwargs used (``max_episode_steps`` as
-the spec's), so its env reset with an episode's seed and stepped with its actions makes its
-observations again (tests/test_collect.py).
-
-``read_dataset`` reads a dataset back after checking its files and ``dataset_env`` makes its env
-from the registry, never from what the file names (``gym.make(dataset.env_spec)`` and Minari's
-``recover_environment`` would import and call it).
+The autoreset step after a lane's episode is not recorded. The dataset's env spec is the id's
+with the env kwargs used, so its env reset with an episode's seed and stepped with its actions
+makes its observations again. ``read_dataset`` and ``dataset_env`` read a dataset back without
+importing or calling what its file names (``gym.make(dataset.env_spec)`` would).
 
 Example:
     >>> import tempfile
@@ -371,16 +367,15 @@ def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
     from minari import MinariDataset
 
     folder = datasets_root(out) / check_dataset_id(dataset_id) / "data"
+    path = folder / "metadata.json"
     try:
-        meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+        meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError) as exc:
-        raise ValueError(
-            f"--dataset-id {dataset_id}: no readable {folder / 'metadata.json'} ({exc})"
-        ) from None
+        raise ValueError(f"--dataset-id {dataset_id}: no readable {path} ({exc})") from None
     if not isinstance(meta, dict) or meta.get("data_format") != "hdf5":
-        raise ValueError(f"{folder / 'metadata.json'}: not the metadata of an HDF5 Minari dataset")
+        raise ValueError(f"{path}: not the metadata of an HDF5 Minari dataset")
     if not all(isinstance(meta.get(k), str) for k in ("observation_space", "action_space")):
-        raise ValueError(f"{folder / 'metadata.json'}: names no observation_space and action_space")
+        raise ValueError(f"{path}: names no observation_space and action_space")
     check_hdf5(folder / "main_data.hdf5")
     try:
         return MinariDataset(folder)

@@ -200,21 +200,20 @@ def shrink_actor(model: Any, algo: str, scale: float, init_log_std: float | None
     """Scale the actor's output layer by ``scale`` (and set SAC's log-std bias): residual ~0 at start."""
     import torch as th
 
+    if algo == "sac":
+        last = model.actor.mu
+    elif algo == "td3":
+        last = [m for m in model.actor.mu if isinstance(m, th.nn.Linear)][-1]
+    else:
+        last = model.policy.action_net
     with th.no_grad():
-        if algo == "sac":
-            model.actor.mu.weight.mul_(scale)
-            model.actor.mu.bias.zero_()
-            if init_log_std is not None:
-                model.actor.log_std.weight.mul_(scale)
-                model.actor.log_std.bias.fill_(init_log_std)
-        elif algo == "td3":
-            last = [m for m in model.actor.mu if isinstance(m, th.nn.Linear)][-1]
-            last.weight.mul_(scale)
-            last.bias.zero_()
+        last.weight.mul_(scale)
+        last.bias.zero_()
+        if algo == "sac" and init_log_std is not None:
+            model.actor.log_std.weight.mul_(scale)
+            model.actor.log_std.bias.fill_(init_log_std)
+        if algo == "td3":
             model.actor_target.load_state_dict(model.actor.state_dict())
-        else:
-            model.policy.action_net.weight.mul_(scale)
-            model.policy.action_net.bias.zero_()
 
 
 def freeze_actor(model: Any, algo: str, frozen: bool) -> None:
