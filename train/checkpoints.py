@@ -227,20 +227,3 @@ def read_evaluations(out: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
     return [json.loads(ln) for ln in path.read_text(encoding="utf-8").splitlines() if ln.strip()]
-
-
-__all__ = [
-    "CHECKPOINTS",
-    "EVALUATIONS",
-    "LATEST",
-    "STATE",
-    "Checkpoint",
-    "append_evaluation",
-    "copy_atomic",
-    "newest_checkpoint",
-    "own_files",
-    "read_evaluations",
-    "save_atomic",
-    "save_checkpoint",
-    "start_checkpoints",
-]

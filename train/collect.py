@@ -400,18 +400,3 @@ def dataset_env(dataset: Any) -> Any:
     kwargs = dict(spec.kwargs)
     check_env_kwargs(env_id, kwargs, "the dataset's env_spec kwargs")
     return gym.make(env_id, max_episode_steps=spec.max_episode_steps, **kwargs)
-
-
-__all__ = [
-    "BATCH_EPISODES",
-    "INFO_KEYS",
-    "check_collect",
-    "check_dataset_id",
-    "check_hdf5",
-    "collect",
-    "dataset_env",
-    "dataset_env_spec",
-    "datasets_root",
-    "read_dataset",
-    "record_lanes",
-]

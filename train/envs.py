@@ -12,7 +12,8 @@ from typing import Any
 
 import gymnasium as gym
 
-from youbot_env import DEFAULT_ID, ENV_IDS
+from youbot_env import DEFAULT_ID as DEFAULT_ID  # re-exported: the default id of train's commands
+from youbot_env import ENV_IDS
 from youbot_env.sim.config import EnvConfig
 
 
@@ -120,14 +121,3 @@ def make_sb3_vec_env(
     venv = VecMonitor(ResidualVecEnv(n, env_id.rpartition(":")[2], **residual, **env_kwargs))
     venv.seed(seed)
     return venv
-
-
-__all__ = [
-    "DEFAULT_ID",
-    "check_env_id",
-    "check_env_kwargs",
-    "is_native",
-    "make_env",
-    "make_lanes",
-    "make_sb3_vec_env",
-]

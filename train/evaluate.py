@@ -398,18 +398,3 @@ def evaluate(
     model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs, trust_pickle)
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
     return summarize(stats, spec, env_id, seed), stats
-
-
-__all__ = [
-    "MODEL_ENTRIES",
-    "LaneStep",
-    "agent_of",
-    "check_policy",
-    "evaluate",
-    "grasp_error",
-    "lane_steps",
-    "load_for_lanes",
-    "run_batched",
-    "run_episodes",
-    "run_lanes",
-]

@@ -308,19 +308,3 @@ def _short(x: Any) -> str:
     """``x`` (an exception's message, or a value) on one line, at most 120 characters."""
     text = " ".join(str(x).split()) if isinstance(x, BaseException) else repr(x)
     return text if len(text) <= 120 else text[:117] + "..."
-
-
-__all__ = [
-    "MAX_ENTRY_BYTES",
-    "POLICY_KWARGS",
-    "SB3_POLICIES",
-    "TRUST_HELP",
-    "agent_spaces",
-    "foreign_sidecar",
-    "policy_kwargs_of",
-    "read_policy",
-    "read_weights",
-    "residual_of",
-    "zip_entry",
-    "zip_settings",
-]

@@ -135,14 +135,3 @@ def load_predictor(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str
         return model.policy, meta
     path, meta, _ = model_sidecar(spec)
     return read_policy(path, meta), meta
-
-
-__all__ = [
-    "SIDECAR",
-    "load_policy",
-    "load_predictor",
-    "model_sidecar",
-    "read_sidecar",
-    "require_rl",
-    "write_json",
-]

@@ -349,14 +349,3 @@ def train(run: TrainRun, progress_bar: bool = False) -> TrainResult:
     wall = time.perf_counter() - start
     save_final(model, run, remaining > 0, callback.best)
     return TrainResult(model, int(model.num_timesteps), int(model.num_timesteps - n0), wall)
-
-
-__all__ = [
-    "EVAL_SEED_BASE",
-    "EvalAndCheckpoint",
-    "TrainResult",
-    "TrainRun",
-    "plan_run",
-    "train",
-    "write_run_files",
-]
