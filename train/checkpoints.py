@@ -152,11 +152,7 @@ def own_files(root: Path, folder: Path) -> None:
 
 
 def newest_checkpoint(out: Path) -> Checkpoint | None:
-    """The complete checkpoint with the most steps in ``out`` (half-written folders are skipped).
-
-    A first-layout ``out/checkpoint`` folder (``model.zip`` and ``state.json``, no hashes) counts
-    when ``out/checkpoints`` holds no complete one.
-    """
+    """The complete checkpoint with the most steps in ``out``, else a first-layout ``out/checkpoint``."""
     root = out / CHECKPOINTS
     folders = sorted((p for p in root.iterdir() if p.name.isdigit()), reverse=True) if root.is_dir() else []
     for folder in folders:

@@ -241,17 +241,10 @@ def collect(
     into a hidden staging folder and renamed into place when complete (replacing an old one only
     then), so a collect that fails or is killed leaves no dataset half-written, and the old one.
 
-    Args:
-        spec: ``"pi"``, ``"camera"`` (``agents.HAND_POLICIES``) or the path of a model zip written by
-            ``youbot train``.
-        env_id: a youbot id with the batched engine's vector env.
-        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
-        seed: seed of episode 0.
-        dataset_id: ``NAMESPACE/NAME-vN``.
-        out: the datasets folder (Minari's ``MINARI_DATASETS_PATH``); None: Minari's.
-        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
-        overwrite: replace a dataset ``dataset_id`` that is already there (else refused).
-        trust_pickle: load the model with SB3's own ``load``, which runs code from the file.
+    ``spec``, ``env_id`` (an id with the batched engine's vector env), ``episodes``, ``seed``,
+    ``env_kwargs`` and ``trust_pickle`` are as ``evaluate.evaluate``'s; ``dataset_id`` is
+    ``NAMESPACE/NAME-vN``, ``out`` the datasets folder (``MINARI_DATASETS_PATH``; None: Minari's),
+    ``overwrite`` replaces a dataset ``dataset_id`` that is already there (else refused).
 
     Returns:
         The ``minari.MinariDataset``.

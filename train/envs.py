@@ -20,10 +20,9 @@ from youbot_env.sim.config import EnvConfig
 def check_env_id(env_id: str, flag: str = "env_id") -> None:
     """Raise ``ValueError`` unless ``env_id`` is a Gymnasium id of one of this package's envs.
 
-    ``"module:id"`` is accepted for ``module`` ``youbot_env`` (or one of its modules) only, which
-    ``import youbot_env`` has imported already: an id read from a file (``model.json``, a dataset's
-    spec, a config) must not make this process import a module it names. The id's entry point must
-    be a ``youbot_env`` class (the evaluation and the residual wrapper drive the youbot engine).
+    ``"module:id"`` is accepted for ``module`` ``youbot_env`` (or one of its modules) only: an id
+    read from a file must not make this process import a module it names. The id's entry point
+    must be a ``youbot_env`` class (the evaluation and the residual wrapper drive its engine).
 
     Args:
         env_id: the id to check.
@@ -52,9 +51,7 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
 
 
 def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_kwargs") -> None:
-    """Check ``env_kwargs`` over the id's registered kwargs as the env will (``EnvConfig.from_mapping``).
-
-    Builds no env: a bad argument is found before anything is written or compiled.
+    """Check ``env_kwargs`` over the id's registered kwargs as the env will, building no env.
 
     Raises:
         TypeError, ValueError: an unknown argument or a bad value, the message prefixed by ``where``.
@@ -105,8 +102,8 @@ def make_sb3_vec_env(
 ) -> Any:
     """N seeded training envs with SB3's VecEnv API (lane i gets seed + i at the first ``reset``).
 
-    ``ResidualVecEnv`` lanes of one engine under a ``VecMonitor`` when the id has them, else SB3's
-    ``make_vec_env`` of N ``make_env`` envs (each under a ``Monitor``) in a ``DummyVecEnv``.
+    ``ResidualVecEnv`` lanes of one engine under a ``VecMonitor`` when the id has them, else a
+    ``DummyVecEnv`` of N ``make_env`` envs (SB3's ``make_vec_env``).
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor

@@ -1,10 +1,8 @@
 """``youbot eval``'s evaluation: one loop over the arrays of a vector env, episode i with seed S + i.
 
-``run_lanes`` runs one episode in every lane of a Gymnasium vector env (lane i reset with seed
-S + i) and scores it from the step's arrays. The policy is anything with SB3's
-``predict(observation, state, episode_start, deterministic)`` on (N, D) batches, one forward
-pass for all lanes: a hand policy (``agents.HAND_POLICIES``: PI, the camera baseline), or a
-trained residual model as ``agents.residual_vec.ResidualAgent``.
+``run_lanes`` runs one episode in every lane of a Gymnasium vector env and scores it from the
+step's arrays, one forward pass of the policy for all lanes: a hand policy
+(``agents.HAND_POLICIES``) or a trained residual model as ``agents.residual_vec.ResidualAgent``.
 
 ``evaluate`` runs the episodes as the N lanes of one batched engine (``run_batched``). Lane i of
 that engine is the single env reset with seed S + i, so these are the episodes of a one-by-one
@@ -27,6 +25,7 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import RecordVideo
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
@@ -65,8 +64,9 @@ class _Tally:
         self.contacts = np.zeros(n, dtype=np.int64)
         self.closing = (int(CubeEvent.CAPTURED), int(CubeEvent.CLOSED_ON_NOTHING))
 
-    def step(self, live: NDArray[np.bool_], obs: NDArray[Any], reward: Array, info: dict[str, Any]) -> None:
-        """Count a step of the ``live`` lanes: length, return, |X_err|, the grasp error when closing."""
+    def add(self, step: LaneStep) -> None:
+        """Count a step of the live lanes (length, return, |X_err|, grasp error), record ended lanes."""
+        live, reward, info = step.live, step.reward, step.info
         self.length += live
         self.count += live
         np.add(self.ret, reward, out=self.ret, where=live)
@@ -76,10 +76,8 @@ class _Tally:
         event = info["cube_event"]
         closed = live & ((event == self.closing[0]) | (event == self.closing[1])) & np.isnan(self.grasp)
         if closed.any():
-            self.grasp[closed] = grasp_error(_flat(obs)[closed])
-
-    def end(self, ended: NDArray[np.bool_], info: dict[str, Any]) -> None:
-        """Record the outcome of the lanes whose episode ended on this step."""
+            self.grasp[closed] = grasp_error(_flat(step.obs)[closed])
+        ended = live & (step.terminated | step.truncated)
         self.success[ended] = info["is_success"][ended]
         self.contacts[ended] = info["joint_limit_contacts_total"][ended]
 
@@ -120,8 +118,8 @@ def lane_steps(
 ) -> Iterator[LaneStep]:
     """Step ``envs`` from its reset observations ``obs`` until every lane has ended one episode.
 
-    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP`` autoreset)
-    and keep stepping until every lane has finished, with ``live`` False. Arguments as ``run_lanes``.
+    Finished lanes are reset on the next step (``NEXT_STEP``) and step on with ``live`` False.
+    Arguments as ``run_lanes``.
     """
     live = np.ones(envs.num_envs, dtype=bool)
     start, ended = live.copy(), ~live
@@ -164,8 +162,7 @@ def run_lanes(
     obs, info = envs.reset(seed=seed)
     tally = _Tally(np.asarray(info["Xerr"], dtype=np.float64))
     for step in lane_steps(envs, policy, obs, deterministic, live_only):
-        tally.step(step.live, step.obs, step.reward, step.info)
-        tally.end(step.live & (step.terminated | step.truncated), step.info)
+        tally.add(step)
     return tally.stats()
 
 
@@ -195,7 +192,8 @@ def run_batched(
 ) -> Any:
     """``run(envs, policy, seed, live_only=...)`` on ``episodes`` lanes of one batched engine.
 
-    ``run`` is ``run_lanes`` or another function with its arguments (``train.collect.record_lanes``).
+    ``run`` is ``run_lanes`` or one with its arguments (``collect.record_lanes``); the rest as
+    ``run_episodes``.
     """
     envs = make_lanes(env_id, env_kwargs, episodes)
     try:
@@ -205,14 +203,6 @@ def run_batched(
         return run(envs, policy, seed, live_only=model is FeedforwardPIPolicy)  # PI acts row by row
     finally:
         envs.close()
-
-
-def _record_video(env: Any, directory: Path, episodes: int) -> Any:
-    """``env`` under ``RecordVideo`` of its first three episodes (needs moviepy)."""
-    if importlib.util.find_spec("moviepy") is None:
-        raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
-    n = min(3, episodes)
-    return gym.wrappers.RecordVideo(env, str(directory), episode_trigger=lambda e: e < n, disable_logger=True)
 
 
 def run_episodes(
@@ -228,23 +218,20 @@ def run_episodes(
 ) -> EpisodeStats:
     """``run_batched`` when the id has a vector entry point and nothing is recorded, else one by one.
 
-    Args:
-        model: an SB3 model, or a hand policy's class (``agents.HAND_POLICIES``).
-        meta: the model's sidecar (``residual_scale``, ``space``); None for a hand policy.
-        env_id: the env's Gymnasium id.
-        env_kwargs: env arguments over the id's.
-        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
-        seed: seed of episode 0.
-        record_dir: write each episode's CSVs here (one by one, ``RecordRollout``).
-        video_dir: record MP4s of the first three episodes here (one by one, ``RecordVideo``).
-        batched: False runs one by one even without recording (the same episodes).
+    Arguments as ``evaluate``'s; ``model`` and ``meta`` as ``load_for_lanes`` returns them (an SB3
+    model or a hand policy's class; its sidecar, None for a hand policy), ``env_kwargs`` all of them.
     """
     if batched and record_dir is None and video_dir is None and is_native(env_id):
         return run_batched(model, meta, env_id, env_kwargs, episodes, seed)
 
     def build() -> Any:
         env = make_env(env_id, env_kwargs, None, "rgb_array" if video_dir else None, record_dir)
-        return env if video_dir is None else _record_video(env, video_dir, episodes)
+        if video_dir is None:
+            return env
+        if importlib.util.find_spec("moviepy") is None:
+            raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
+        n = min(3, episodes)
+        return RecordVideo(env, str(video_dir), episode_trigger=lambda e: e < n, disable_logger=True)
 
     envs = gym.vector.SyncVectorEnv([build])  # one by one, through the recording wrappers
     try:
@@ -346,9 +333,9 @@ def load_for_lanes(
     env_kwargs: dict[str, Any] | None = None,
     trust_pickle: bool = False,
 ) -> tuple[Any, dict[str, Any] | None, dict[str, Any]]:
-    """Check the arguments and load the policy: (model or hand policy class, sidecar, the env's kwargs).
+    """(model or hand policy class, sidecar, the sidecar's env kwargs under ``env_kwargs``), checked.
 
-    The env's kwargs are the sidecar's under ``env_kwargs``; the model is ``models.load_predictor``'s.
+    The model is ``models.load_predictor``'s.
 
     Raises:
         ValueError, FileNotFoundError: as ``evaluate``.

@@ -238,7 +238,7 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
         )
     obs_space, action_space = agent_spaces(meta)
     try:  # SB3 checks some of its arguments with assert
-        policy = policy_class(obs_space, action_space, _zero, **kwargs)
+        policy = policy_class(obs_space, action_space, lambda _: 0.0, **kwargs)  # lr: never trained
     except (AssertionError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: its policy_kwargs are not ones {name} takes: {_short(exc)}") from None
     try:
@@ -258,11 +258,6 @@ def _least_weights(kwargs: dict[str, Any], critics: bool) -> int:
         qf = arch.get("qf", []) if isinstance(arch, dict) else arch
         nets += [qf] * (kwargs.get("n_critics", 2) - 1)
     return sum(sum(a * b for a, b in itertools.pairwise(net)) + sum(net) for net in nets)
-
-
-def _zero(_: float) -> float:
-    """The learning-rate schedule of a policy that is never trained."""
-    return 0.0
 
 
 class _NoOptimizer:

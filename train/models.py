@@ -67,9 +67,9 @@ def write_json(path: Path, doc: Any) -> None:
 
 
 def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str, Any], str]:
-    """(path, sidecar, algo) of a model zip; without a ``model.json``, refused unless ``trust_pickle``.
+    """(path, sidecar, algo) of a model zip; one without a ``model.json`` needs ``trust_pickle``.
 
-    With ``trust_pickle`` the sidecar of a zip without one is ``model_files.foreign_sidecar``'s.
+    Then its sidecar is ``model_files.foreign_sidecar``'s.
 
     Raises:
         FileNotFoundError: no model file.
@@ -95,10 +95,10 @@ def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str
 
 
 def load_policy(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any] | None]:
-    """(SB3 model, sidecar) of a model zip by SB3's own ``load``; (None, None) for ``"pi"``.
+    """(SB3 model, sidecar) of a model zip by SB3's own ``load``, refused unless ``trust_pickle``.
 
-    SB3's ``load`` unpickles the zip's data, which runs any code a crafted file holds, so it is
-    refused unless ``trust_pickle``.
+    SB3's ``load`` unpickles the zip's data, which runs any code a crafted file holds. ``"pi"``:
+    (None, None).
 
     Raises:
         FileNotFoundError: no model file.

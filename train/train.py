@@ -62,8 +62,7 @@ class TrainRun:
         out: the run's folder.
         hp: the merged hyperparameters (``config.load_hyperparams`` + overrides).
         env_kwargs: env arguments (the hyperparameters' ``env_kwargs`` + command-line ones).
-        residual: the ``ResidualPI`` arguments (``residual_scale``, ``space``, ``reward``,
-            ``task_weight``).
+        residual: the ``ResidualPI`` arguments (``residual_settings``).
         run_name: the TensorBoard run name.
         resume: continue from ``start``.
         start: the checkpoint a resumed run starts from (``newest_checkpoint``), else None.
@@ -231,7 +230,6 @@ def save_final(model: Any, run: TrainRun, trained: bool, best: tuple[float, floa
     """The last checkpoint (if ``trained``), ``model.zip``; ``best_model.zip`` if no evaluation wrote one.
 
     A resumed run with nothing left to train writes no checkpoint: the one it loaded is its model.
-    ``best`` is the best evaluation key so far (``EvalAndCheckpoint.best``).
     """
     if trained:
         save_checkpoint(model, run.out, run.algo, best)
@@ -280,9 +278,8 @@ class EvalAndCheckpoint(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        # Here, not in _on_step: SB3 stores a step's transition in the replay buffer after the
-        # step's callback, so a checkpoint written there would hold one transition fewer than
-        # its step count.
+        # Not in _on_step: SB3 stores a step's transition after the step's callback, so a
+        # checkpoint written there would hold one transition fewer than its step count.
         if self.checkpoint_due and self.num_timesteps < self.run.hp["n_timesteps"]:  # else save_final
             save_checkpoint(self.model, self.run.out, self.run.algo, self.best)
         self.checkpoint_due = False
