@@ -1,8 +1,7 @@
 """The envs of training and evaluation, built from an env id, its kwargs and a residual setting.
 
 ``residual`` below is the ``ResidualPI`` argument mapping a model's sidecar names
-(``model_files.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
-the PI controller.
+(``model_files.residual_of``); None for the PI controller.
 """
 
 from __future__ import annotations
