@@ -1,10 +1,9 @@
 """``youbot collect``: a Minari dataset of a policy's episodes, collected on the lanes of the batched engine.
 
-Episode i runs in a lane of one batched engine reset with seed S + i (``train.evaluate``'s lane
-loop, ``lane_steps``; up to ``BATCH_EPISODES`` lanes per engine). Minari's ``DataCollector``
-records one env at a time, so the lanes' step arrays are cut into one ``EpisodeBuffer`` per
-episode and written with Minari's dataset-creation API (``minari.create_dataset_from_buffers``,
-then ``MinariDataset.update_dataset_from_buffer`` for the next batch of lanes). An episode holds:
+Episode i runs in a lane of one batched engine reset with seed S + i (``evaluate.lane_steps``;
+up to ``BATCH_EPISODES`` lanes per engine). Minari's ``DataCollector`` records one env at a
+time, so the lanes' step arrays are cut into one ``EpisodeBuffer`` per episode and written with
+``minari.create_dataset_from_buffers``, then ``update_dataset_from_buffer``. An episode holds:
 
 - ``observations``: its T + 1 observations, the reset's first;
 - ``actions``: the T normalised actions the env received, in the env's action space (float32;
@@ -13,15 +12,10 @@ then ``MinariDataset.update_dataset_from_buffer`` for the next batch of lanes). 
 - ``infos``: ``INFO_KEYS`` of the reset and of each step (T + 1 rows);
 - its seed (``dataset.storage.get_episode_metadata([i])``'s ``"seed"``).
 
-The step after a lane's episode ends is its autoreset (Gymnasium's ``NEXT_STEP``) and is not
-recorded. The dataset's env spec is the id's with the env kwargs used (``max_episode_steps`` as
-the spec's), so its env reset with an episode's seed and stepped with its actions makes its
-observations again (tests/test_collect.py).
-
-``read_dataset`` reads a dataset back after checking its files (no HDF5 external links, external
-storage or virtual datasets, spaces in its metadata), and ``dataset_env`` makes its env from the
-registry: ``gym.make(dataset.env_spec)`` and Minari's ``recover_environment`` import and call
-whatever entry point the file names, so a dataset from elsewhere must not go through them.
+The autoreset step after a lane's episode is not recorded. The dataset's env spec is the id's
+with the env kwargs used, so its env reset with an episode's seed and stepped with its actions
+makes its observations again. ``read_dataset`` and ``dataset_env`` read a dataset back without
+importing or calling what its file names (``gym.make(dataset.env_spec)`` would).
 
 Example:
     >>> import tempfile
@@ -35,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import json
 import os
 import re
 import shutil
@@ -44,6 +39,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
@@ -97,6 +93,10 @@ class _InSpace:
         return np.asarray(action).astype(self.dtype), state
 
 
+_STEP_SERIES = ("actions", "rewards", "terminations", "truncations")
+"""An ``EpisodeBuffer``'s series of T rows (observations and infos have T + 1)."""
+
+
 class _Recorder:
     """The step arrays of every lane, cut into one Minari ``EpisodeBuffer`` per lane's episode."""
 
@@ -105,7 +105,7 @@ class _Recorder:
         self.action_dtype = action_dtype
         self.series: dict[str, list[NDArray[Any]]] = {"observations": [np.array(obs)]}
         self.series.update({k: [np.array(info[k])] for k in INFO_KEYS})
-        self.series.update({k: [] for k in ("actions", "rewards", "terminations", "truncations")})
+        self.series.update({k: [] for k in _STEP_SERIES})
 
     def add(self, step: LaneStep) -> None:
         """Keep a step's arrays (copies) and count it for the lanes still in their episode."""
@@ -128,30 +128,17 @@ class _Recorder:
             rows = slice(lo, lo + BLOCK_LANES)
             block = {k: np.stack([a[rows] for a in v], axis=1) for k, v in self.series.items()}
             for j, steps in enumerate(self.length[rows]):
-                per_step = {k: v[j, :steps] for k, v in block.items()}
-                per_state = {k: v[j, : steps + 1] for k, v in block.items()}
-                out.append(
-                    EpisodeBuffer(
-                        seed=seed + lo + j,
-                        observations=per_state["observations"],
-                        actions=per_step["actions"],
-                        rewards=per_step["rewards"],
-                        terminations=per_step["terminations"],
-                        truncations=per_step["truncations"],
-                        infos={k: per_state[k] for k in INFO_KEYS},
-                    )
-                )
+                lane = {k: v[j, : steps if k in _STEP_SERIES else steps + 1] for k, v in block.items()}
+                infos = {k: lane[k] for k in INFO_KEYS}
+                series = {k: lane[k] for k in ("observations", *_STEP_SERIES)}
+                out.append(EpisodeBuffer(seed=seed + lo + j, infos=infos, **series))
         return out
 
 
 def record_lanes(
     envs: Any, policy: Any, seed: int, deterministic: bool = True, live_only: bool = False
 ) -> list[Any]:
-    """One episode in every lane of ``envs`` (lane i reset with seed ``seed + i``), as Minari episode buffers.
-
-    Arguments as ``train.evaluate.run_lanes``; the policy's actions are cast to the env's action
-    dtype before they are sent (and stored).
-    """
+    """``evaluate.run_lanes``'s episodes as Minari episode buffers, actions cast to the action dtype."""
     dtype = envs.single_action_space.dtype
     obs, info = envs.reset(seed=seed)
     recorder = _Recorder(obs, info, dtype)
@@ -162,8 +149,6 @@ def record_lanes(
 
 def dataset_env_spec(env_id: str, env_kwargs: dict[str, Any]) -> Any:
     """The id's ``EnvSpec`` with ``env_kwargs``: ``gym.make`` of it makes the env the lanes ran."""
-    import gymnasium as gym
-
     spec = gym.spec(env_id.rpartition(":")[2])
     kwargs = {**spec.kwargs, **env_kwargs}
     steps = kwargs.pop("max_episode_steps", spec.max_episode_steps)  # as gym.make(id, max_episode_steps=n)
@@ -252,23 +237,14 @@ def collect(
 ) -> Any:
     """Collect ``episodes`` episodes of a hand policy or a model zip into the Minari dataset ``dataset_id``.
 
-    The datasets folder's lock for ``dataset_id`` (``run_folder.lock``) is held while the dataset
-    is written, so a second collect of the same id is refused. The dataset is written into a
-    hidden staging folder beside it and renamed into place when complete (replacing the old one
-    only then, with ``overwrite``), so a collect that fails or is killed (a write error, Ctrl-C,
-    ``kill -9``) leaves no dataset of that id half-written, and the previous one in place.
+    Under the datasets folder's lock for ``dataset_id`` (``run_folder.lock``) the dataset is written
+    into a hidden staging folder and renamed into place when complete (replacing an old one only
+    then), so a collect that fails or is killed leaves no dataset half-written, and the old one.
 
-    Args:
-        spec: ``"pi"``, ``"camera"`` (``agents.HAND_POLICIES``) or the path of a model zip written by
-            ``youbot train``.
-        env_id: a youbot id with the batched engine's vector env.
-        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
-        seed: seed of episode 0.
-        dataset_id: ``NAMESPACE/NAME-vN``.
-        out: the datasets folder (Minari's ``MINARI_DATASETS_PATH``); None: Minari's.
-        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
-        overwrite: replace a dataset ``dataset_id`` that is already there (else refused).
-        trust_pickle: load the model with SB3's own ``load``, which runs code from the file.
+    ``spec``, ``env_id`` (an id with the batched engine's vector env), ``episodes``, ``seed``,
+    ``env_kwargs`` and ``trust_pickle`` are as ``evaluate.evaluate``'s; ``dataset_id`` is
+    ``NAMESPACE/NAME-vN``, ``out`` the datasets folder (``MINARI_DATASETS_PATH``; None: Minari's),
+    ``overwrite`` replaces a dataset ``dataset_id`` that is already there (else refused).
 
     Returns:
         The ``minari.MinariDataset``.
@@ -343,9 +319,8 @@ def datasets_root(out: Path | None = None) -> Path:
 def check_hdf5(path: Path) -> None:
     """ValueError unless the HDF5 file ``path`` holds only its own data.
 
-    Refused: external links (another file read in its place), soft links, datasets with external
-    storage (raw bytes of another file) and virtual datasets (views of other files). Links are
-    read without being followed.
+    Refused, links read without being followed: external and soft links, datasets with external
+    storage (raw bytes of another file) and virtual datasets (views of other files).
 
     Raises:
         ValueError: one of those, naming the object; or a file HDF5 cannot open.
@@ -376,28 +351,24 @@ def check_hdf5(path: Path) -> None:
 def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
     """The Minari dataset ``dataset_id`` of ``out`` (``datasets_root``), after checking its files.
 
-    Its ``metadata.json`` must name the observation and action spaces (else Minari builds the
-    env of the file's ``env_spec`` to find them, which imports and calls what the spec names)
-    and the HDF5 format; the HDF5 file must pass ``check_hdf5``. Nothing is written.
+    Its ``metadata.json`` must name the HDF5 format and the spaces (else Minari builds the env of
+    the file's ``env_spec``, importing what it names); the HDF5 file must pass ``check_hdf5``.
 
     Raises:
         ValueError: a bad id, no such dataset, or a file that fails those checks.
     """
-    import json
-
     from minari import MinariDataset
 
     folder = datasets_root(out) / check_dataset_id(dataset_id) / "data"
+    path = folder / "metadata.json"
     try:
-        meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+        meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError) as exc:
-        raise ValueError(
-            f"--dataset-id {dataset_id}: no readable {folder / 'metadata.json'} ({exc})"
-        ) from None
+        raise ValueError(f"--dataset-id {dataset_id}: no readable {path} ({exc})") from None
     if not isinstance(meta, dict) or meta.get("data_format") != "hdf5":
-        raise ValueError(f"{folder / 'metadata.json'}: not the metadata of an HDF5 Minari dataset")
+        raise ValueError(f"{path}: not the metadata of an HDF5 Minari dataset")
     if not all(isinstance(meta.get(k), str) for k in ("observation_space", "action_space")):
-        raise ValueError(f"{folder / 'metadata.json'}: names no observation_space and action_space")
+        raise ValueError(f"{path}: names no observation_space and action_space")
     check_hdf5(folder / "main_data.hdf5")
     try:
         return MinariDataset(folder)
@@ -408,15 +379,12 @@ def read_dataset(dataset_id: str, out: Path | None = None) -> Any:
 def dataset_env(dataset: Any) -> Any:
     """The env of a dataset's episodes, made from the registry, never from the file's spec.
 
-    The spec's id must be a youbot id with the registry's entry point, and its kwargs the env's
-    own arguments (``check_env_kwargs``); ``gym.make`` then gets the registered id, those kwargs
-    and the spec's ``max_episode_steps``, so nothing the file names is imported or called.
+    The spec's id must be a youbot id with the registry's entry point and its kwargs the env's own
+    (``check_env_kwargs``), so nothing the file names is imported or called.
 
     Raises:
         ValueError: a spec without a youbot id, with another entry point or unknown arguments.
     """
-    import gymnasium as gym
-
     spec = dataset.env_spec
     env_id = getattr(spec, "id", None)
     check_env_id(env_id, "the dataset's env_spec id")
@@ -425,18 +393,3 @@ def dataset_env(dataset: Any) -> Any:
     kwargs = dict(spec.kwargs)
     check_env_kwargs(env_id, kwargs, "the dataset's env_spec kwargs")
     return gym.make(env_id, max_episode_steps=spec.max_episode_steps, **kwargs)
-
-
-__all__ = [
-    "BATCH_EPISODES",
-    "INFO_KEYS",
-    "check_collect",
-    "check_dataset_id",
-    "check_hdf5",
-    "collect",
-    "dataset_env",
-    "dataset_env_spec",
-    "datasets_root",
-    "read_dataset",
-    "record_lanes",
-]

@@ -1,8 +1,7 @@
 """The envs of training and evaluation, built from an env id, its kwargs and a residual setting.
 
 ``residual`` below is the ``ResidualPI`` argument mapping a model's sidecar names
-(``model_files.residual_of``): ``residual_scale``, ``space``, ``reward``, ``task_weight``; None for
-the PI controller.
+(``model_files.residual_of``); None for the PI controller.
 """
 
 from __future__ import annotations
@@ -10,16 +9,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from youbot_env import DEFAULT_ID
+import gymnasium as gym
+
+from youbot_env import DEFAULT_ID as DEFAULT_ID  # re-exported: the default id of train's commands
+from youbot_env import ENV_IDS
+from youbot_env.sim.config import EnvConfig
 
 
 def check_env_id(env_id: str, flag: str = "env_id") -> None:
     """Raise ``ValueError`` unless ``env_id`` is a Gymnasium id of one of this package's envs.
 
-    ``"module:id"`` is accepted for ``module`` ``youbot_env`` (or one of its modules) only, which
-    ``import youbot_env`` has imported already: an id read from a file (``model.json``, a dataset's
-    spec, a config) must not make this process import a module it names. The id's entry point must
-    be a ``youbot_env`` class (the evaluation and the residual wrapper drive the youbot engine).
+    ``"module:id"`` is accepted for ``module`` ``youbot_env`` (or one of its modules) only: an id
+    read from a file must not make this process import a module it names. The id's entry point
+    must be a ``youbot_env`` class (the evaluation and the residual wrapper drive its engine).
 
     Args:
         env_id: the id to check.
@@ -30,21 +32,13 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
         ValueError: Gymnasium does not know the id, or its env is not a youbot env; the message
             lists the youbot ids.
     """
-    import gymnasium as gym
-
-    import youbot_env
-
-    allowed = ", ".join(youbot_env.ENV_IDS)
+    allowed = ", ".join(ENV_IDS)
+    bad = f"{flag} must be a youbot env id ({allowed}), got {env_id!r}"
     if not isinstance(env_id, str):
-        raise TypeError(
-            f"{flag} must be a youbot env id ({allowed}), got {env_id!r} ({type(env_id).__name__})"
-        )
+        raise TypeError(f"{bad} ({type(env_id).__name__})")
     module, _, name = env_id.rpartition(":")
     if module and module.split(".")[0] != "youbot_env":
-        raise ValueError(
-            f"{flag} must be a youbot env id ({allowed}), got {env_id!r}: a 'module:' prefix other than "
-            "youbot_env is refused, since it would import that module"
-        )
+        raise ValueError(f"{bad}: a 'module:' prefix other than youbot_env is refused (it would import it)")
     try:
         spec = gym.spec(name)
     except (gym.error.Error, ImportError) as exc:
@@ -52,21 +46,15 @@ def check_env_id(env_id: str, flag: str = "env_id") -> None:
     entry = spec.entry_point
     where = entry.split(":")[0] if isinstance(entry, str) else getattr(entry, "__module__", "")
     if where.split(".")[0] != "youbot_env":
-        raise ValueError(f"{flag} must be a youbot env id ({allowed}), got {env_id!r} (an env of {where})")
+        raise ValueError(f"{bad} (an env of {where})")
 
 
 def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_kwargs") -> None:
-    """Check ``env_kwargs`` over the id's registered kwargs as the env will (``EnvConfig.from_mapping``).
-
-    Builds no env: a bad argument is found before anything is written or compiled.
+    """Check ``env_kwargs`` over the id's registered kwargs as the env will, building no env.
 
     Raises:
         TypeError, ValueError: an unknown argument or a bad value, the message prefixed by ``where``.
     """
-    import gymnasium as gym
-
-    from youbot_env.sim.config import EnvConfig
-
     try:
         EnvConfig.from_mapping({**gym.spec(env_id.rpartition(":")[2]).kwargs, **env_kwargs})
     except (TypeError, ValueError) as exc:
@@ -75,8 +63,6 @@ def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], where: str = "env_
 
 def is_native(env_id: str) -> bool:
     """True when ``env_id`` has the batched engine's vector env (a ``vector_entry_point``)."""
-    import gymnasium as gym
-
     return gym.spec(env_id.rpartition(":")[2]).vector_entry_point is not None
 
 
@@ -88,8 +74,6 @@ def make_env(
     record_dir: Path | None = None,
 ) -> Any:
     """One env: ``gym.make`` (+ ``RecordRollout`` into ``record_dir``) (+ ``ResidualPI`` of ``residual``)."""
-    import gymnasium as gym
-
     from youbot_env.envs.wrappers import RecordRollout
 
     check_env_id(env_id)
@@ -108,8 +92,6 @@ def make_env(
 
 def make_lanes(env_id: str, env_kwargs: dict[str, Any], n: int) -> Any:
     """N envs of one batched engine: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``."""
-    import gymnasium as gym
-
     check_env_id(env_id)
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
 
@@ -119,8 +101,8 @@ def make_sb3_vec_env(
 ) -> Any:
     """N seeded training envs with SB3's VecEnv API (lane i gets seed + i at the first ``reset``).
 
-    ``ResidualVecEnv`` lanes of one engine under a ``VecMonitor`` when the id has them, else SB3's
-    ``make_vec_env`` of N ``make_env`` envs (each under a ``Monitor``) in a ``DummyVecEnv``.
+    ``ResidualVecEnv`` lanes of one engine under a ``VecMonitor`` when the id has them, else a
+    ``DummyVecEnv`` of N ``make_env`` envs (SB3's ``make_vec_env``).
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
@@ -135,14 +117,3 @@ def make_sb3_vec_env(
     venv = VecMonitor(ResidualVecEnv(n, env_id.rpartition(":")[2], **residual, **env_kwargs))
     venv.seed(seed)
     return venv
-
-
-__all__ = [
-    "DEFAULT_ID",
-    "check_env_id",
-    "check_env_kwargs",
-    "is_native",
-    "make_env",
-    "make_lanes",
-    "make_sb3_vec_env",
-]

@@ -1,16 +1,12 @@
 """``youbot eval``'s evaluation: one loop over the arrays of a vector env, episode i with seed S + i.
 
-``run_lanes`` runs one episode in every lane of a Gymnasium vector env (lane i reset with seed
-S + i) and reads what it scores from the step's arrays: ``info["is_success"]``,
-``info["joint_limit_contacts_total"]``, ``info["Xerr"]`` (N, 6) and ``info["cube_event"]``.
-The policy is anything with SB3's ``predict(observation, state, episode_start, deterministic)``
-on (N, D) batches, one forward pass for all lanes: a hand policy (``agents.HAND_POLICIES``: PI,
-the camera baseline), or a trained residual model as ``agents.residual_vec.ResidualAgent``.
+``run_lanes`` runs one episode in every lane of a Gymnasium vector env and scores it from the
+step's arrays, one forward pass of the policy for all lanes: a hand policy
+(``agents.HAND_POLICIES``) or a trained residual model as ``agents.residual_vec.ResidualAgent``.
 
-``evaluate`` runs the episodes as the N lanes of one batched engine
-(``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``). Lane i of that
-engine is the single env reset with seed S + i, so these are the episodes of a one-by-one run;
-when CSVs or videos are recorded (the recording wrappers wrap one env), or the id has no
+``evaluate`` runs the episodes as the N lanes of one batched engine (``run_batched``). Lane i of
+that engine is the single env reset with seed S + i, so these are the episodes of a one-by-one
+run; when CSVs or videos are recorded (the recording wrappers wrap one env), or the id has no
 vector entry point, the same loop runs one episode at a time on a one-env ``SyncVectorEnv``.
 
 Example:
@@ -21,15 +17,20 @@ Example:
 
 from __future__ import annotations
 
+import importlib.util
 import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import RecordVideo
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
+from youbot_env.core.cube import CubeEvent
+from youbot_env.core.task import Task
 
 from .config import ALGOS, check_base, positive_int
 from .envs import check_env_id, is_native, make_env, make_lanes
@@ -42,7 +43,6 @@ Array = NDArray[np.float64]
 
 def grasp_error(obs: NDArray[Any]) -> Array:
     """(n,) distance of the seen cube centre from the grasp point of {e}, m, of (n, >= 86) observations."""
-    from youbot_env.core.task import Task
     from youbot_env.sim.engine import OBS_INDEX
 
     o = np.asarray(obs, dtype=np.float64)
@@ -54,8 +54,6 @@ class _Tally:
     """Running per-lane sums of an evaluation (lanes that ended are no longer counted)."""
 
     def __init__(self, xerr0: Array) -> None:
-        from youbot_env.core.cube import CubeEvent
-
         n = xerr0.shape[0]
         err = np.linalg.norm(xerr0, axis=1)
         self.err_sum, self.err_max, self.count = err.copy(), err.copy(), np.ones(n)
@@ -66,8 +64,9 @@ class _Tally:
         self.contacts = np.zeros(n, dtype=np.int64)
         self.closing = (int(CubeEvent.CAPTURED), int(CubeEvent.CLOSED_ON_NOTHING))
 
-    def step(self, live: NDArray[np.bool_], obs: NDArray[Any], reward: Array, info: dict[str, Any]) -> None:
-        """Count a step of the ``live`` lanes: length, return, |X_err|, the grasp error when closing."""
+    def add(self, step: LaneStep) -> None:
+        """Count a step of the live lanes (length, return, |X_err|, grasp error), record ended lanes."""
+        live, reward, info = step.live, step.reward, step.info
         self.length += live
         self.count += live
         np.add(self.ret, reward, out=self.ret, where=live)
@@ -77,10 +76,8 @@ class _Tally:
         event = info["cube_event"]
         closed = live & ((event == self.closing[0]) | (event == self.closing[1])) & np.isnan(self.grasp)
         if closed.any():
-            self.grasp[closed] = grasp_error(_flat(obs)[closed])
-
-    def end(self, ended: NDArray[np.bool_], info: dict[str, Any]) -> None:
-        """Record the outcome of the lanes whose episode ended on this step."""
+            self.grasp[closed] = grasp_error(_flat(step.obs)[closed])
+        ended = live & (step.terminated | step.truncated)
         self.success[ended] = info["is_success"][ended]
         self.contacts[ended] = info["joint_limit_contacts_total"][ended]
 
@@ -121,8 +118,7 @@ def lane_steps(
 ) -> Iterator[LaneStep]:
     """Step ``envs`` from its reset observations ``obs`` until every lane has ended one episode.
 
-    Lanes that finish are reset by the env on the next step (Gymnasium's ``NEXT_STEP``
-    autoreset) and keep stepping until every lane has finished; those steps have ``live`` False.
+    Finished lanes are reset on the next step (``NEXT_STEP``) and step on with ``live`` False.
     Arguments as ``run_lanes``.
     """
     live = np.ones(envs.num_envs, dtype=bool)
@@ -146,10 +142,9 @@ def run_lanes(
 ) -> EpisodeStats:
     """One episode in every lane of ``envs``, lane i reset with seed ``seed + i``.
 
-    The steps are those of ``lane_steps``; the steps after a lane's episode are not counted.
-    The |X_err| of a step is the 2-norm of ``info["Xerr"]``; an episode's mean counts its reset
-    state and every step. The grasp error is that of the observation of the step where the
-    gripper closed (``cube_event`` captured or closed on nothing).
+    The steps are those of ``lane_steps``, scored from ``info``'s ``is_success``,
+    ``joint_limit_contacts_total``, ``Xerr`` (N, 6; its 2-norm, mean over the reset state and every
+    step) and ``cube_event`` (the grasp error of the step where the gripper closed).
 
     Args:
         envs: a Gymnasium vector env of youbot envs with ``NEXT_STEP`` autoreset (the native
@@ -158,9 +153,8 @@ def run_lanes(
             batches; ``episode_start`` marks the lanes whose observation starts an episode.
         seed: seed of lane 0.
         deterministic: passed to ``predict``.
-        live_only: ask ``predict`` for the lanes still running only (finished lanes get zero
-            actions): for a policy whose action of a row depends on that row alone, such as
-            ``FeedforwardPIPolicy`` (lanes end at different steps, so many rows are finished ones).
+        live_only: ask ``predict`` for the running lanes only (finished lanes get zero actions):
+            for a policy whose action of a row depends on that row alone (``FeedforwardPIPolicy``).
 
     Returns:
         The ``EpisodeStats`` of the N episodes, lane order.
@@ -168,8 +162,7 @@ def run_lanes(
     obs, info = envs.reset(seed=seed)
     tally = _Tally(np.asarray(info["Xerr"], dtype=np.float64))
     for step in lane_steps(envs, policy, obs, deterministic, live_only):
-        tally.step(step.live, step.obs, step.reward, step.info)
-        tally.end(step.live & (step.terminated | step.truncated), step.info)
+        tally.add(step)
     return tally.stats()
 
 
@@ -199,8 +192,8 @@ def run_batched(
 ) -> Any:
     """``run(envs, policy, seed, live_only=...)`` on ``episodes`` lanes of one batched engine.
 
-    ``run`` is ``run_lanes`` (the ``EpisodeStats``; see the module docstring) or another
-    function with its arguments (``train.collect.record_lanes``).
+    ``run`` is ``run_lanes`` or one with its arguments (``collect.record_lanes``); the rest as
+    ``run_episodes``.
     """
     envs = make_lanes(env_id, env_kwargs, episodes)
     try:
@@ -210,46 +203,6 @@ def run_batched(
         return run(envs, policy, seed, live_only=model is FeedforwardPIPolicy)  # PI acts row by row
     finally:
         envs.close()
-
-
-def run_one_by_one(
-    model: Any,
-    meta: dict[str, Any] | None,
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    episodes: int,
-    seed: int,
-    record_dir: Path | None = None,
-    video_dir: Path | None = None,
-) -> EpisodeStats:
-    """The same episodes, one at a time in a one-env ``SyncVectorEnv`` through the recording wrappers.
-
-    ``RecordRollout`` writes each episode's CSVs into ``record_dir``; ``RecordVideo`` the first
-    three episodes' MP4s into ``video_dir``. Arguments as ``run_episodes``.
-    """
-    import gymnasium as gym
-
-    def build() -> Any:
-        env = make_env(env_id, env_kwargs, None, "rgb_array" if video_dir else None, record_dir)
-        return env if video_dir is None else _record_video(env, video_dir, episodes)
-
-    envs = gym.vector.SyncVectorEnv([build])
-    try:
-        policy = agent_of(model, meta, envs.envs[0].unwrapped.engine)
-        return EpisodeStats.concatenate([run_lanes(envs, policy, seed + i) for i in range(episodes)])
-    finally:
-        envs.close()
-
-
-def _record_video(env: Any, directory: Path, episodes: int) -> Any:
-    import importlib.util
-
-    if importlib.util.find_spec("moviepy") is None:
-        raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
-    from gymnasium.wrappers import RecordVideo
-
-    n = min(3, episodes)
-    return RecordVideo(env, str(directory), episode_trigger=lambda e: e < n, disable_logger=True)
 
 
 def run_episodes(
@@ -263,22 +216,29 @@ def run_episodes(
     video_dir: Path | None = None,
     batched: bool = True,
 ) -> EpisodeStats:
-    """``run_batched`` when the id has a vector entry point and nothing is recorded, else ``run_one_by_one``.
+    """``run_batched`` when the id has a vector entry point and nothing is recorded, else one by one.
 
-    Args:
-        model: an SB3 model, or a hand policy's class (``agents.HAND_POLICIES``).
-        meta: the model's sidecar (``residual_scale``, ``space``); None for a hand policy.
-        env_id: the env's Gymnasium id.
-        env_kwargs: env arguments over the id's.
-        episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
-        seed: seed of episode 0.
-        record_dir: write each episode's CSVs here (one by one, ``RecordRollout``).
-        video_dir: record MP4s of the first three episodes here (one by one).
-        batched: False runs one by one even without recording (the same episodes).
+    Arguments as ``evaluate``'s; ``model`` and ``meta`` as ``load_for_lanes`` returns them (an SB3
+    model or a hand policy's class; its sidecar, None for a hand policy), ``env_kwargs`` all of them.
     """
     if batched and record_dir is None and video_dir is None and is_native(env_id):
         return run_batched(model, meta, env_id, env_kwargs, episodes, seed)
-    return run_one_by_one(model, meta, env_id, env_kwargs, episodes, seed, record_dir, video_dir)
+
+    def build() -> Any:
+        env = make_env(env_id, env_kwargs, None, "rgb_array" if video_dir else None, record_dir)
+        if video_dir is None:
+            return env
+        if importlib.util.find_spec("moviepy") is None:
+            raise ValueError("--video needs moviepy: pip install 'youbot-env[video]'")
+        n = min(3, episodes)
+        return RecordVideo(env, str(video_dir), episode_trigger=lambda e: e < n, disable_logger=True)
+
+    envs = gym.vector.SyncVectorEnv([build])  # one by one, through the recording wrappers
+    try:
+        policy = agent_of(model, meta, envs.envs[0].unwrapped.engine)
+        return EpisodeStats.concatenate([run_lanes(envs, policy, seed + i) for i in range(episodes)])
+    finally:
+        envs.close()
 
 
 MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
@@ -288,9 +248,8 @@ MODEL_ENTRIES: frozenset[str] = frozenset({"data", "policy.pth"})
 def check_policy(spec: Any, flag: str = "policy", trust_pickle: bool = False) -> dict[str, Any] | None:
     """Check that ``spec`` names a hand policy or is a model zip of ``youbot train``, without loading it.
 
-    A model is an SB3 zip (``MODEL_ENTRIES``) with a readable ``model.json`` sidecar naming a
-    known algo, a mapping of env kwargs and valid ``ResidualPI`` arguments. A zip without one is
-    refused (loading it would unpickle its data) unless ``trust_pickle``.
+    A model is an SB3 zip (``MODEL_ENTRIES``) with a ``model.json`` sidecar naming a known algo, a
+    mapping of env kwargs and valid ``ResidualPI`` arguments (without one: ``models.model_sidecar``).
 
     Args:
         spec: a name of ``agents.HAND_POLICIES`` (``"pi"``, ``"camera"``) or the model zip's path.
@@ -374,10 +333,9 @@ def load_for_lanes(
     env_kwargs: dict[str, Any] | None = None,
     trust_pickle: bool = False,
 ) -> tuple[Any, dict[str, Any] | None, dict[str, Any]]:
-    """Check the arguments and load the policy: (model or hand policy class, sidecar, the env's kwargs).
+    """(model or hand policy class, sidecar, the sidecar's env kwargs under ``env_kwargs``), checked.
 
-    The env's kwargs are the model's (its sidecar's ``env_kwargs``) under ``env_kwargs``. The
-    model is read without unpickling (``models.load_predictor``) unless ``trust_pickle``.
+    The model is ``models.load_predictor``'s.
 
     Raises:
         ValueError, FileNotFoundError: as ``evaluate``.
@@ -410,9 +368,9 @@ def evaluate(
         spec: ``"pi"``, ``"camera"`` or the path of a model zip written by ``youbot train`` (its
             ``model.json`` names the env kwargs and residual settings).
         env_id: a Gymnasium id of this package (or ``"module:id"``).
+        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
         episodes: number of episodes, >= 1; episode i has seed ``seed + i``.
         seed: seed of episode 0.
-        env_kwargs: env arguments over the model's (e.g. ``max_episode_steps``).
         record_dir: write each episode's CSVs here (one by one).
         video_dir: record MP4s of the first three episodes here (one by one).
         batched: False runs one by one even without recording (the same episodes).
@@ -427,19 +385,3 @@ def evaluate(
     model, meta, kwargs = load_for_lanes(spec, env_id, episodes, env_kwargs, trust_pickle)
     stats = run_episodes(model, meta, env_id, kwargs, episodes, seed, record_dir, video_dir, batched)
     return summarize(stats, spec, env_id, seed), stats
-
-
-__all__ = [
-    "MODEL_ENTRIES",
-    "LaneStep",
-    "agent_of",
-    "check_policy",
-    "evaluate",
-    "grasp_error",
-    "lane_steps",
-    "load_for_lanes",
-    "run_batched",
-    "run_episodes",
-    "run_lanes",
-    "run_one_by_one",
-]

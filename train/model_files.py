@@ -21,6 +21,7 @@ for zips the project did not write.
 from __future__ import annotations
 
 import functools
+import importlib
 import io
 import itertools
 import json
@@ -30,6 +31,8 @@ import zipfile
 import zlib
 from pathlib import Path
 from typing import Any
+
+from .envs import DEFAULT_ID, check_env_id, check_env_kwargs, make_env
 
 MAX_ENTRY_BYTES: int = 256 << 20
 """The largest ``data`` or ``policy.pth`` read from a zip (uncompressed), bytes."""
@@ -181,8 +184,6 @@ def read_weights(path: Path) -> dict[str, Any]:
 @functools.lru_cache(maxsize=8)
 def _agent_spaces(key: str) -> tuple[Any, Any]:
     """(observation, action) spaces of ``ResidualPI`` on the env of ``key`` (JSON of id, kwargs, residual)."""
-    from .envs import make_env
-
     env_id, env_kwargs, residual = json.loads(key)
     env = make_env(env_id, env_kwargs, residual)
     try:
@@ -197,9 +198,7 @@ def agent_spaces(meta: dict[str, Any]) -> tuple[Any, Any]:
     Raises:
         ValueError: the sidecar names no youbot env id, or arguments the env or wrapper refuse.
     """
-    from .envs import check_env_id, check_env_kwargs
-
-    env_id = meta.get("env_id", "YoubotPickAndPlacePerturbed-v0")
+    env_id = meta.get("env_id", DEFAULT_ID)
     check_env_id(env_id, "model.json env_id")
     check_env_kwargs(env_id, meta.get("env_kwargs") or {}, "model.json env_kwargs")
     key = json.dumps([env_id, meta.get("env_kwargs") or {}, residual_of(meta)], sort_keys=True)
@@ -209,10 +208,9 @@ def agent_spaces(meta: dict[str, Any]) -> tuple[Any, Any]:
 def read_policy(path: Path, meta: dict[str, Any]) -> Any:
     """The SB3 policy of a model zip, rebuilt without unpickling anything (module docstring).
 
-    The policy is built as the algorithm's ``_setup_model`` builds it (same class, spaces,
-    ``policy_kwargs``, PPO's ``use_sde``) with a stand-in optimizer (building torch's optimizers
-    imports ``torch._dynamo``, about 2 s, and ``predict`` never steps them), so its ``predict`` is
-    the SB3-loaded model's ``predict`` bit for bit (tests/test_model_files.py).
+    Built as the algorithm's ``_setup_model`` builds it (same class, spaces, ``policy_kwargs``,
+    PPO's ``use_sde``) with a stand-in optimizer (torch's import ``torch._dynamo``; ``predict``
+    never steps them), so its ``predict`` is the SB3-loaded model's bit for bit.
 
     Args:
         path: the model zip.
@@ -221,8 +219,6 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
     Raises:
         ValueError: the zip is not one the project wrote, as each reader above says.
     """
-    import importlib
-
     module, name = SB3_POLICIES[meta["algo"]]
     policy_class = getattr(importlib.import_module(module), name)
     doc = zip_settings(path)
@@ -242,7 +238,7 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
         )
     obs_space, action_space = agent_spaces(meta)
     try:  # SB3 checks some of its arguments with assert
-        policy = policy_class(obs_space, action_space, _zero, **kwargs)
+        policy = policy_class(obs_space, action_space, lambda _: 0.0, **kwargs)  # lr: never trained
     except (AssertionError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: its policy_kwargs are not ones {name} takes: {_short(exc)}") from None
     try:
@@ -255,23 +251,13 @@ def read_policy(path: Path, meta: dict[str, Any]) -> Any:
 
 
 def _least_weights(kwargs: dict[str, Any], critics: bool) -> int:
-    """A lower bound of the policy's weight count from its ``net_arch``.
-
-    Each hidden layer's inputs times units, plus its biases; ``n_critics`` copies of the ``qf``
-    net for SAC and TD3. A zip whose tensors hold fewer is refused before a policy of that size
-    is built.
-    """
+    """A lower bound of the policy's weight count from ``net_arch`` (``n_critics`` qf nets if ``critics``)."""
     arch = kwargs.get("net_arch") or []
     nets = list(arch.values()) if isinstance(arch, dict) else [arch]
     if critics:
         qf = arch.get("qf", []) if isinstance(arch, dict) else arch
         nets += [qf] * (kwargs.get("n_critics", 2) - 1)
     return sum(sum(a * b for a, b in itertools.pairwise(net)) + sum(net) for net in nets)
-
-
-def _zero(_: float) -> float:
-    """The learning-rate schedule of a policy that is never trained."""
-    return 0.0
 
 
 class _NoOptimizer:
@@ -284,10 +270,8 @@ class _NoOptimizer:
 def foreign_sidecar(path: Path) -> dict[str, Any]:
     """A sidecar for a zip without ``model.json`` (``trust_pickle`` only): the algo its data names.
 
-    The algo comes from ``data["policy_class"]["__module__"]`` (plain JSON); the residual space
-    from the action space's shape (6: the twist, else the wheel and arm speeds), the task-error
-    features from the observation's width; scale, reward and env kwargs are ``ResidualPI``'s and
-    the env's defaults.
+    The algo is ``data["policy_class"]["__module__"]``'s (plain JSON), the space the action
+    shape's (6: twist, else speeds), the task features the observation width's; the rest defaults.
 
     Raises:
         ValueError: the data names no policy class of ``SB3_POLICIES``.
@@ -304,17 +288,9 @@ def foreign_sidecar(path: Path) -> dict[str, Any]:
         )
     space = "twist" if _mapping(doc, "action_space").get("_shape") == [6] else "speeds"
     width = (_mapping(doc, "observation_space").get("_shape") or [0])[0]
-    return {
-        "algo": algo,
-        "wrapper": "ResidualPI",
-        "env_kwargs": {},
-        "residual_scale": DEFAULT_RESIDUAL_SCALE,
-        "space": space,
-        "reward": "task",
-        "task_weight": None,
-        "task_features": width != OBS_DIM + (6 if space == "twist" else 9),
-        "base": None,
-    }
+    residual = {"residual_scale": DEFAULT_RESIDUAL_SCALE, "space": space, "reward": "task"}
+    residual["task_features"] = width != OBS_DIM + (6 if space == "twist" else 9)
+    return {"algo": algo, "wrapper": "ResidualPI", "env_kwargs": {}, **residual_of(residual)}
 
 
 def _mapping(doc: dict[str, Any], key: str) -> dict[str, Any]:
@@ -327,19 +303,3 @@ def _short(x: Any) -> str:
     """``x`` (an exception's message, or a value) on one line, at most 120 characters."""
     text = " ".join(str(x).split()) if isinstance(x, BaseException) else repr(x)
     return text if len(text) <= 120 else text[:117] + "..."
-
-
-__all__ = [
-    "MAX_ENTRY_BYTES",
-    "POLICY_KWARGS",
-    "SB3_POLICIES",
-    "TRUST_HELP",
-    "agent_spaces",
-    "foreign_sidecar",
-    "policy_kwargs_of",
-    "read_policy",
-    "read_weights",
-    "residual_of",
-    "zip_entry",
-    "zip_settings",
-]

@@ -1,10 +1,10 @@
-"""Saved models of ``youbot train``: the SB3 classes, the ``model.json`` sidecar, loading, JSON files.
+"""Saved models of ``youbot train``: the ``model.json`` sidecar, loading, JSON files.
 
 The sidecar beside a model zip names what ``youbot eval`` needs to rebuild the model's env:
-``algo``, ``wrapper`` (``"ResidualPI"``), ``env_id``, ``env_kwargs``, and the residual
-arguments ``residual_scale``, ``space``, ``reward``, ``task_weight``. ``load_predictor`` rebuilds
-a model from it without unpickling the zip (:mod:`train.model_files`); SB3's own ``load`` runs
-code from the file and needs ``trust_pickle``.
+``algo``, ``wrapper`` (``"ResidualPI"``), ``env_id``, ``env_kwargs`` and the ``ResidualPI``
+arguments (``model_files.residual_of``). ``load_predictor`` rebuilds a model from it without
+unpickling the zip (:mod:`train.model_files`); SB3's own ``load`` runs code from the file and
+needs ``trust_pickle``.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import importlib.util
 import json
 from pathlib import Path
 from typing import Any
+
+from youbot_env.core.atomic import atomic_write_text
 
 from .config import ALGOS, algo_class, positive_int
 from .model_files import foreign_sidecar, read_policy
@@ -39,10 +41,7 @@ def require_rl(torch_threads: int | None = None) -> None:
 
 
 def read_sidecar(model_path: Path) -> dict[str, Any]:
-    """The ``model.json`` of a saved model: next to the zip, or one or two folders up (checkpoints).
-
-    A checkpoint's model is ``out/checkpoint/model.zip`` or ``out/checkpoints/<steps>/model.zip``
-    and its sidecar ``out/model.json``.
+    """The ``model.json`` of a saved model: next to the zip, or one or two folders up (a checkpoint's).
 
     Raises:
         FileNotFoundError: no model file, or no sidecar.
@@ -64,16 +63,13 @@ def read_sidecar(model_path: Path) -> dict[str, Any]:
 
 def write_json(path: Path, doc: Any) -> None:
     """Write ``doc`` as indented JSON, atomically (a temporary file renamed over ``path``)."""
-    from youbot_env.core.atomic import atomic_write_text
-
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
 
 
 def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str, Any], str]:
-    """(path, sidecar, algo) of a model zip; the algo must be known.
+    """(path, sidecar, algo) of a model zip; one without a ``model.json`` needs ``trust_pickle``.
 
-    Without a ``model.json`` the zip is refused, unless ``trust_pickle`` (then the sidecar is
-    ``model_files.foreign_sidecar``'s).
+    Then its sidecar is ``model_files.foreign_sidecar``'s.
 
     Raises:
         FileNotFoundError: no model file.
@@ -99,10 +95,10 @@ def model_sidecar(spec: str, trust_pickle: bool = False) -> tuple[Path, dict[str
 
 
 def load_policy(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any] | None]:
-    """(SB3 model, sidecar) of a model zip by SB3's own ``load``; (None, None) for ``"pi"``.
+    """(SB3 model, sidecar) of a model zip by SB3's own ``load``, refused unless ``trust_pickle``.
 
-    SB3's ``load`` unpickles the zip's data, which runs any code a crafted file holds, so it is
-    refused unless ``trust_pickle``; ``load_predictor`` reads a model without that.
+    SB3's ``load`` unpickles the zip's data, which runs any code a crafted file holds. ``"pi"``:
+    (None, None).
 
     Raises:
         FileNotFoundError: no model file.
@@ -123,9 +119,8 @@ def load_policy(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
 def load_predictor(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any] | None]:
     """(SB3 policy, sidecar) of a model zip, for ``predict`` only; (None, None) for ``"pi"``.
 
-    The policy is rebuilt from the sidecar, the env's spaces and the zip's tensors, without
-    unpickling anything (``model_files.read_policy``; the same ``predict`` as SB3's ``load``,
-    bit for bit). ``trust_pickle`` takes the policy of SB3's ``load`` instead (``load_policy``).
+    Rebuilt without unpickling anything (``model_files.read_policy``); ``trust_pickle`` takes the
+    policy of SB3's ``load`` instead (``load_policy``).
 
     Raises:
         FileNotFoundError: no model file.
@@ -140,14 +135,3 @@ def load_predictor(spec: str, trust_pickle: bool = False) -> tuple[Any, dict[str
         return model.policy, meta
     path, meta, _ = model_sidecar(spec)
     return read_policy(path, meta), meta
-
-
-__all__ = [
-    "SIDECAR",
-    "load_policy",
-    "load_predictor",
-    "model_sidecar",
-    "read_sidecar",
-    "require_rl",
-    "write_json",
-]

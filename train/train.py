@@ -1,25 +1,18 @@
 """``youbot train``: residual SAC / PPO / TD3 on the PI controller with Stable-Baselines3.
 
 ``plan_run`` resolves a run (hyperparameters, env, residual settings, run name); ``write_run_files``
-writes into the run's folder ``out``:
+writes into the run's folder ``out`` ``args.json`` (``args_resume.json`` when resuming: every
+argument, the run name ``{env_id}__residual_{algo}__{seed}__{time}``, the hyperparameters) and
+``model.json`` (the sidecar ``youbot eval`` rebuilds a saved model's env from, :mod:`train.models`).
+``train`` then writes TensorBoard event files (``out/<run name>_1``), ``best_model.zip`` (best
+``eval/success_rate``, then lowest tracking error), ``evaluations.jsonl`` (one line per
+evaluation), ``model.zip`` and checkpoints (:mod:`train.checkpoints`).
 
-- ``args.json`` (``args_resume.json`` when resuming): every argument, the run name
-  ``{env_id}__residual_{algo}__{seed}__{time}`` and the resolved hyperparameters;
-- ``model.json``: the sidecar ``youbot eval`` reads to rebuild the env of a saved model
-  (algo, wrapper, residual_scale, space, reward, task_weight, env id and kwargs).
-
-``train`` then writes TensorBoard event files (``out/<run name>_1``, with ``eval/success_rate``),
-``best_model.zip`` (best ``eval/success_rate``, then lowest tracking error), ``evaluations.jsonl``
-(one line per evaluation), ``model.zip`` and, every ``checkpoint_freq`` env steps and at the
-end, a checkpoint (:mod:`train.checkpoints`: each complete or absent, whenever the run is killed).
-
-A resumed run (``--resume``) starts from the newest complete checkpoint (``newest_checkpoint``):
-it keeps the ``evaluations.jsonl`` lines up to that step and that step's ``best_model.zip``, loads
-the model and replay buffer and trains on to the same ``n_timesteps`` with
-``reset_num_timesteps=False``, so the step count (and the TensorBoard curve) continues and a kill
-loses at most the steps since the last checkpoint. A fresh run (no ``--resume``) removes the
-checkpoints of a run that was in ``out`` before. ``youbot train`` holds ``out``'s lock while it
-writes the files and trains, and refuses an ``out`` that holds a run (:mod:`train.run_folder`).
+A resumed run (``--resume``) starts from the newest complete checkpoint, rewound as
+``start_checkpoints`` says, loads the model and replay buffer and trains on to the same
+``n_timesteps`` with ``reset_num_timesteps=False``, so the step count (and the TensorBoard curve)
+continues and a kill loses at most the steps since the last checkpoint. ``youbot train`` holds
+``out``'s lock while it writes the files and trains (:mod:`train.run_folder`).
 
 Needs the ``rl`` extra (stable-baselines3, torch).
 """
@@ -27,7 +20,6 @@ Needs the ``rl`` extra (stable-baselines3, torch).
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,14 +29,15 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.residual import DEFAULT_RESIDUAL_SCALE
-from youbot_env.core.atomic import atomic_path
 
 from .checkpoints import (
     CHECKPOINTS,
     LATEST,
     Checkpoint,
     append_evaluation,
+    copy_atomic,
     newest_checkpoint,
+    save_atomic,
     save_checkpoint,
     start_checkpoints,
 )
@@ -69,8 +62,7 @@ class TrainRun:
         out: the run's folder.
         hp: the merged hyperparameters (``config.load_hyperparams`` + overrides).
         env_kwargs: env arguments (the hyperparameters' ``env_kwargs`` + command-line ones).
-        residual: the ``ResidualPI`` arguments (``residual_scale``, ``space``, ``reward``,
-            ``task_weight``).
+        residual: the ``ResidualPI`` arguments (``residual_settings``).
         run_name: the TensorBoard run name.
         resume: continue from ``start``.
         start: the checkpoint a resumed run starts from (``newest_checkpoint``), else None.
@@ -120,8 +112,7 @@ def plan_run(
 def residual_settings(hp: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The ``ResidualPI`` arguments of the hyperparameters; the space defaults to the env's control mode.
 
-    ``base`` only when ``residual_base`` names one, ``task_features`` only when False (the default
-    settings are as before either existed).
+    ``base`` only when ``residual_base`` names one, ``task_features`` only when False.
     """
     space = hp.get("residual_space")
     if not space:
@@ -144,7 +135,7 @@ def _previous_run(out: Path, default: str) -> str:
 
 
 def write_run_files(run: TrainRun, args: dict[str, Any]) -> None:
-    """Write ``model.json`` and ``args.json`` (``args_resume.json`` when resuming) into ``run.out``.
+    """Write ``model.json`` and ``args.json`` (module docstring) into ``run.out``.
 
     Args:
         run: the planned run.
@@ -208,21 +199,20 @@ def shrink_actor(model: Any, algo: str, scale: float, init_log_std: float | None
     """Scale the actor's output layer by ``scale`` (and set SAC's log-std bias): residual ~0 at start."""
     import torch as th
 
+    if algo == "sac":
+        last = model.actor.mu
+    elif algo == "td3":
+        last = [m for m in model.actor.mu if isinstance(m, th.nn.Linear)][-1]
+    else:
+        last = model.policy.action_net
     with th.no_grad():
-        if algo == "sac":
-            model.actor.mu.weight.mul_(scale)
-            model.actor.mu.bias.zero_()
-            if init_log_std is not None:
-                model.actor.log_std.weight.mul_(scale)
-                model.actor.log_std.bias.fill_(init_log_std)
-        elif algo == "td3":
-            last = [m for m in model.actor.mu if isinstance(m, th.nn.Linear)][-1]
-            last.weight.mul_(scale)
-            last.bias.zero_()
+        last.weight.mul_(scale)
+        last.bias.zero_()
+        if algo == "sac" and init_log_std is not None:
+            model.actor.log_std.weight.mul_(scale)
+            model.actor.log_std.bias.fill_(init_log_std)
+        if algo == "td3":
             model.actor_target.load_state_dict(model.actor.state_dict())
-        else:
-            model.policy.action_net.weight.mul_(scale)
-            model.policy.action_net.bias.zero_()
 
 
 def freeze_actor(model: Any, algo: str, frozen: bool) -> None:
@@ -236,27 +226,16 @@ def freeze_actor(model: Any, algo: str, frozen: bool) -> None:
         p.requires_grad_(not frozen)
 
 
-# --- files ------------------------------------------------------------------------------------
-
-
-def atomic_save(model: Any, path: Path) -> None:
-    """``model.save`` to a temporary file beside ``path``, synced and renamed over it."""
-    with atomic_path(path) as tmp:
-        model.save(tmp)
-
-
 def save_final(model: Any, run: TrainRun, trained: bool, best: tuple[float, float] | None) -> None:
     """The last checkpoint (if ``trained``), ``model.zip``; ``best_model.zip`` if no evaluation wrote one.
 
     A resumed run with nothing left to train writes no checkpoint: the one it loaded is its model.
-    ``best`` is the best evaluation key so far (``EvalAndCheckpoint.best``).
     """
     if trained:
         save_checkpoint(model, run.out, run.algo, best)
-    atomic_save(model, run.out / "model.zip")
+    save_atomic(model.save, run.out / "model.zip")
     if not (run.out / "best_model.zip").is_file():
-        with atomic_path(run.out / "best_model.zip") as tmp:
-            shutil.copyfile(run.out / "model.zip", tmp)
+        copy_atomic(run.out / "model.zip", run.out / "best_model.zip")
 
 
 # --- the callback -----------------------------------------------------------------------------
@@ -265,16 +244,9 @@ def save_final(model: Any, run: TrainRun, trained: bool, best: tuple[float, floa
 class EvalAndCheckpoint(BaseCallback):
     """The training callback: evaluations, checkpoints, the end of the actor's warm-up.
 
-    Every ``eval_freq`` env steps it evaluates on held-out seeds and keeps the best model; every
-    ``checkpoint_freq`` it checkpoints, at the end of that step's rollout (SB3's
-    ``train_freq`` steps for SAC and TD3, ``n_steps`` for PPO), except at the last step, which
-    ``save_final`` checkpoints; after ``actor_warmup`` steps it unfreezes the actor.
-    The evaluation (``eval_episodes`` episodes, seeds ``EVAL_SEED_BASE + k``) logs
-    ``eval/success_rate``, ``eval/mean_tracking_error``, ``eval/mean_return`` and
-    ``eval/mean_ep_length`` and appends its document to ``out/evaluations.jsonl``. It is
-    ``youbot eval`` (``evaluate.run_episodes``), so ``eval/mean_return`` is the env's own return,
-    the same reward for every policy, not the residual's task reward the agent is trained on
-    (``rollout/ep_rew_mean``).
+    Every ``eval_freq`` env steps it evaluates (``evaluate``); every ``checkpoint_freq`` it
+    checkpoints at the end of that step's rollout, except at the last step (``save_final``'s);
+    after ``actor_warmup`` steps it unfreezes the actor.
     """
 
     def __init__(self, run: TrainRun) -> None:
@@ -306,29 +278,32 @@ class EvalAndCheckpoint(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        # Here, not in _on_step: SB3 stores a step's transition in the replay buffer after the
-        # step's callback, so a checkpoint written there would hold one transition fewer than
-        # its step count.
+        # Not in _on_step: SB3 stores a step's transition after the step's callback, so a
+        # checkpoint written there would hold one transition fewer than its step count.
         if self.checkpoint_due and self.num_timesteps < self.run.hp["n_timesteps"]:  # else save_final
             save_checkpoint(self.model, self.run.out, self.run.algo, self.best)
         self.checkpoint_due = False
 
     def evaluate(self) -> None:
-        """Evaluate the model now: log, keep the best model, append to ``evaluations.jsonl``."""
+        """Evaluate now: log ``eval/*``, keep the best model, append to ``evaluations.jsonl``.
+
+        ``eval_episodes`` episodes of ``youbot eval`` (``evaluate.run_episodes``), seeds
+        ``EVAL_SEED_BASE + k``: ``eval/mean_return`` is the env's own return, not the residual's
+        task reward the agent is trained on (``rollout/ep_rew_mean``).
+        """
         run = self.run
         stats = run_episodes(
             self.model, self.sidecar, run.env_id, run.env_kwargs, run.hp["eval_episodes"], EVAL_SEED_BASE
         )
         doc = summarize(stats, "training", "", EVAL_SEED_BASE)
-        self.logger.record("eval/success_rate", doc["success_rate"])
-        self.logger.record("eval/mean_tracking_error", doc["mean_tracking_error"])
-        self.logger.record("eval/mean_return", doc["mean_return"])
+        for name in ("success_rate", "mean_tracking_error", "mean_return"):
+            self.logger.record(f"eval/{name}", doc[name])
         self.logger.record("eval/mean_ep_length", doc["mean_episode_length"])
         self.logger.dump(self.num_timesteps)
         key = (doc["success_rate"], -doc["mean_tracking_error"])
         if self.best is None or key > self.best:
             self.best = key
-            atomic_save(self.model, run.out / "best_model.zip")
+            save_atomic(self.model.save, run.out / "best_model.zip")
         append_evaluation(run.out, {"num_timesteps": self.num_timesteps, **doc})
 
 
@@ -371,14 +346,3 @@ def train(run: TrainRun, progress_bar: bool = False) -> TrainResult:
     wall = time.perf_counter() - start
     save_final(model, run, remaining > 0, callback.best)
     return TrainResult(model, int(model.num_timesteps), int(model.num_timesteps - n0), wall)
-
-
-__all__ = [
-    "EVAL_SEED_BASE",
-    "EvalAndCheckpoint",
-    "TrainResult",
-    "TrainRun",
-    "plan_run",
-    "train",
-    "write_run_files",
-]
