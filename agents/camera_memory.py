@@ -1,8 +1,8 @@
 """The camera baseline with a memory of the last frame, and its privileged oracle.
 
-``CameraMemoryPIPolicy`` is ``CameraPIPolicy`` (the PI twist plus ``K (task_error - X_err)``)
-where a camera frame that did not arrive (entries all zero: dropped, out of view, the cube
-hidden in the fingers) is replaced by the last one that did, carried forward by odometry:
+``CameraMemoryPIPolicy`` is ``CameraPIPolicy`` where a camera frame that did not arrive (entries
+all zero: dropped, out of view, the cube hidden in the fingers) is replaced by the last one that
+did, carried forward by odometry:
 
 - the goal, and the cube while the gripper is open, rest on the floor, so their last frame
   ``T_e,c`` seen from the believed gripper pose ``X_cap`` of its capture becomes the believed
@@ -16,28 +16,16 @@ t - latency, so ``X_cap`` is the believed pose of that step (from the policy's o
 of the observations' X), and arrived floor frames are replaced by their carried estimate too.
 With ``latency=0`` arrived frames pass bit for bit: while every frame arrives the policy is
 ``CameraPIPolicy`` bit for bit (tests/test_camera_memory.py). Before any frame of an episode
-the estimates are the believed ones, (no correction).
+the estimates are the believed ones (no correction).
 
 The memory is per lane and per episode: a lane whose engine counts 0 steps has just been reset
 and starts empty, so ``predict`` must be called once per step with the observations of all the
 engine's lanes (as ``youbot eval`` and ``youbot collect`` do).
 
-``CameraIdentifyPIPolicy`` also identifies each episode's latency: the candidate under which
-the frames of the cube resting on the floor agree on where it lies in {s} (system
-identification by hand, beyond a memory of the last frame).
-
+``CameraIdentifyPIPolicy`` also identifies each episode's latency from the frames.
 ``OraclePIPolicy`` is the same hand policy given the true current frames,
 ``Engine.camera_truth()`` (no latency, no dropout, no occlusion): PRIVILEGED information that
 no deployable policy has, to show what the hand policy does when nothing is hidden from it.
-
-The defaults ``MEMORY_GAINS`` = (4, 4) and ``MEMORY_LATENCY`` = 16 were chosen by
-``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0 --memory --gains-w 0 4
---gains-v 3 4 --latency 8 12 16 20 --markdown`` on the training seeds 0-199 (never the held-out
-1000+; its table is in docs/benchmarks.md): 137 of 200 placed, against 123 at latency 12 and
-117 at 20 (the id's latency is U{0..25} steps), and at most 116 with gain_v = 3.
-They are the hard id's: on an id whose frames arrive at once (nominal, perturbed) the
-compensation has nothing to undo and costs (121 of the same seeds of the nominal id), while
-``latency=0`` with ``DEFAULT_GAINS`` is the camera policy itself.
 """
 
 from __future__ import annotations
@@ -58,16 +46,20 @@ from .residual import frame_arrived, frame_of
 Array = NDArray[np.float64]
 
 MEMORY_GAINS: tuple[float, float] = (4.0, 4.0)
-"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen on the hard id (module docstring)."""
+"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen with ``MEMORY_LATENCY``."""
 MEMORY_LATENCY: int = 16
-"""The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id (module docstring)."""
+"""The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id's training seeds
+0-199 (never the held-out 1000+) by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
+--memory --gains-w 0 4 --gains-v 3 4 --latency 8 12 16 20 --markdown`` (docs/benchmarks.md; the id's
+latency is U{0..25} steps). On an id whose frames arrive at once the compensation has nothing to undo and
+costs: there ``latency=0`` with ``DEFAULT_GAINS`` is the camera policy itself."""
 IDENTIFY_CANDIDATES: tuple[int, ...] = tuple(range(26))
 """The latencies ``CameraIdentifyPIPolicy`` chooses from, steps (the hard id's are U{0..25})."""
 IDENTIFY_SMOOTHING: float = 0.05
 """Weight of a new frame's displacement in ``CameraIdentifyPIPolicy``'s mean, chosen on the hard id's
-training seeds 0-199 by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
---identify --gains-w 4 --gains-v 4 --latency 16 --smoothing 0.05 0.1 0.2 --markdown`` (192, 192
-and 191 of 200 placed: the latency is identified whatever the smoothing; a tie goes to the smaller)."""
+training seeds 0-199 by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0 --identify
+--gains-w 4 --gains-v 4 --latency 16 --smoothing 0.05 0.1 0.2 --markdown`` (docs/benchmarks.md: the
+latency is identified whatever the smoothing; a tie goes to the smaller)."""
 IDENTIFY_MIN_FRAMES: int = 4
 """Floor frames of the cube before ``CameraIdentifyPIPolicy`` uses the latency it identified."""
 IX = OBS_INDEX
@@ -77,19 +69,11 @@ CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
 """The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
 
 
-def put_frame(obs: Array, block: str, T: Array, lanes: NDArray[np.bool_]) -> None:
-    """Write the (n, 4, 4) frames ``T`` into the ``block`` camera entries of the ``lanes`` of ``obs``."""
-    obs[lanes, IX[f"{block}_p"]] = T[lanes, :3, 3]
-    obs[lanes, IX[f"{block}_R"]] = np.concatenate([T[lanes, :3, 0], T[lanes, :3, 1]], axis=1)
-
-
 class CameraMemoryPIPolicy(CameraPIPolicy):
     """``CameraPIPolicy`` with the last camera frame carried forward by odometry (module docstring).
 
     Args:
-        env: as ``CameraPIPolicy``.
-        gain_w: rotation gain, 1/s, >= 0.
-        gain_v: translation gain, 1/s, >= 0.
+        env, gain_w, gain_v: as ``CameraPIPolicy``.
         latency: the camera delay compensated, steps of 0.01 s, int >= 0.
 
     Raises:
@@ -146,8 +130,9 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
                 in_hand = arrived & held
                 self._held_cube[in_hand] = T[in_hand]
                 estimate[held] = self._held_cube[held]
-            replace = ~arrived | (on_floor if self.compensates else False)
-            put_frame(o, block, estimate, replace)
+            put = ~arrived | (on_floor if self.compensates else False)  # the estimate's camera entries
+            o[put, IX[f"{block}_p"]] = estimate[put, :3, 3]
+            o[put, IX[f"{block}_R"]] = np.concatenate([estimate[put, :3, 0], estimate[put, :3, 1]], axis=1)
         return o
 
     @property
@@ -172,12 +157,10 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
     policy keeps the cube's floor estimate of the last arrived frame and an exponential mean
     (``smoothing``) of how far each new frame moves it, m; once ``min_frames`` floor frames of
     the episode arrived it compensates the candidate whose estimate moved least (before that,
-    ``latency``). This is system identification by hand: a baseline beyond the issue's
-    "camera + memory of the last frame".
+    ``latency``): system identification by hand.
 
     Args:
-        env: as ``CameraPIPolicy``.
-        gain_w, gain_v: as ``CameraMemoryPIPolicy``.
+        env, gain_w, gain_v: as ``CameraPIPolicy``.
         latency: the compensation before the identification, steps, one of ``candidates``.
         candidates: the latencies considered, steps, ints >= 0.
         smoothing: weight of a new frame's displacement in the mean, in (0, 1].

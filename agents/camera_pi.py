@@ -6,18 +6,16 @@
 
 where ``V_PI`` is ``FeedforwardPIPolicy``'s twist, ``X_err`` the observation's error against the
 reference planned for the believed cube (odometry), and ``task_error`` (``agents.residual``) the
-error against that reference re-anchored on the cube and goal the wrist camera sees. The
-difference is the reference's offset that odometry cannot see (a perturbed cube start, drift,
-where the cube sits in the fingers); the PI tracks the believed reference, the correction moves
-it onto the seen one. It is what a residual agent would have to learn, written by hand with one
-gain for rotation and one for translation (1/s), so every learned result has a classical
-baseline that uses the same camera. With ``V_PI = [Ad] V_d + Kp X_err + Ki integral`` the sum is
+error against that reference re-anchored on the cube and goal the wrist camera sees: the PI
+tracks the believed reference, the correction moves it onto the seen one (a perturbed cube
+start, drift, where the cube sits in the fingers). It is what a residual agent would have to
+learn, written by hand with one gain for rotation and one for translation (1/s), so every
+learned result has a classical baseline that uses the same camera. With
+``V_PI = [Ad] V_d + Kp X_err + Ki integral`` the sum is
 ``[Ad] V_d + (Kp - K) X_err + K task_error + Ki integral``: at K = Kp (the env's 4) the
-proportional term acts on the camera's error alone, so the gripper settles where the task error
-is zero; another K leaves part of the believed error in the command.
+proportional term acts on the camera's error alone, so the gripper settles where the task error is zero.
 
-A frame that did not arrive (entries all zero: the hard id's dropped frames, objects out of view,
-the cube hidden in the fingers) gives no correction (``task_error``);
+A frame that did not arrive (entries all zero) gives no correction (``task_error``);
 ``agents.CameraMemoryPIPolicy`` carries the last arrived frame forward instead.
 
 On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
@@ -25,17 +23,10 @@ On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-li
 scale is added to the PI action (the ``agents.residual.Mixer`` of a twist residual with scale 1).
 With both gains 0 the action is the PI action bit for bit (tests/test_camera_pi.py).
 
-The defaults ``DEFAULT_GAINS`` were chosen by ``python benchmarks/camera_gains.py --markdown``
-on the training seeds 0-199 of ``YoubotPickAndPlacePerturbed-v0`` (never the held-out seeds
-1000+ that ``youbot eval`` and the sweeps score; its table is in docs/benchmarks.md): gain_v = 4
-(= Kp) places all 200 cubes with the smallest grasp error (4.9 mm; 3 and 6 place 196 and 189,
-0 and 8 place 95 and 107), and every gain_w from 0 to 8 ties with it, so the rule (then the
-smaller gains) corrects translation only.
-
-Unlike PI, the policy needs the believed cube start and the goal of each lane's episode, which
-the observation does not carry: it reads them from the env's engine, re-computing a lane's frame
-when the engine's believed cube of that lane changes (a reset), so ``predict`` takes the
-observations of all the engine's lanes, in lane order.
+The policy reads the believed cube start and the goal of each lane's episode from the env's
+engine (the observation does not carry them), re-computing a lane's frame when the engine's
+believed cube of that lane changes (a reset), so ``predict`` takes the observations of all the
+engine's lanes, in lane order.
 
 Example:
     >>> import gymnasium as gym
@@ -57,13 +48,15 @@ from youbot_env.core import validate as checks
 from youbot_env.core.task import cube_pose
 from youbot_env.sim.engine import OBS_DIM, Engine
 
-from .feedforward_pi import FeedforwardPIPolicy
+from .feedforward_pi import FeedforwardPIPolicy, HandPolicy
 from .residual import Mixer, task_error, x_err
 
 Array = NDArray[np.float64]
 
 DEFAULT_GAINS: tuple[float, float] = (0.0, 4.0)
-"""(gain_w, gain_v), 1/s, of rotation and translation: ``python benchmarks/camera_gains.py --markdown``."""
+"""(gain_w, gain_v), 1/s, of rotation and translation, chosen on the perturbed id's training seeds 0-199
+(never the held-out 1000+) by ``python benchmarks/camera_gains.py --markdown`` (docs/benchmarks.md):
+gain_v = 4 places the most cubes with the smallest grasp error, and every gain_w ties with 0."""
 
 
 def engines_of(env: Any) -> list[Engine]:
@@ -88,8 +81,11 @@ def engines_of(env: Any) -> list[Engine]:
     raise TypeError(f"CameraPIPolicy needs a youbot_env env, vector env or engine, got {type(env).__name__}")
 
 
-class CameraPIPolicy:
+class CameraPIPolicy(HandPolicy):
     """The PI twist plus ``K (task_error - X_err)`` (see the module docstring), an SB3-style policy.
+
+    ``predict`` (``HandPolicy``) takes one observation (D,) of a one-lane env, or (n, D) of the
+    engines' n lanes in lane order; a memory it needs lives in the policy or the engines.
 
     Args:
         env: as ``engines_of``; its PI settings are read as ``FeedforwardPIPolicy`` reads them.
@@ -128,10 +124,10 @@ class CameraPIPolicy:
     ) -> Array:
         """(n, D) float64 observations of the correction: here the camera's frames as they arrived.
 
-        ``task_error`` gives no correction for a frame that did not arrive (entries all zero);
-        ``CameraMemoryPIPolicy`` fills such frames, ``OraclePIPolicy`` replaces every frame.
-        ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts and goals, {s};
-        ``start`` (n,) bool the lanes that begin an episode (None: those whose engine counts 0 steps).
+        ``CameraMemoryPIPolicy`` fills the frames that did not arrive, ``OraclePIPolicy`` replaces
+        every frame. ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts
+        and goals, {s}; ``start`` (n,) bool the lanes that begin an episode (None: those whose engine
+        counts 0 steps).
         """
         return np.asarray(obs, dtype=np.float64)
 
@@ -178,40 +174,14 @@ class CameraPIPolicy:
             setattr(copy, k, np.copy(v) if isinstance(v, np.ndarray) else v)
         return copy
 
-    def predict(
-        self,
-        observation: Any,
-        state: tuple[NDArray[Any], ...] | None = None,
-        episode_start: NDArray[Any] | None = None,
-        deterministic: bool = True,
-    ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
-        """The action of every lane: one observation (D,) of a one-lane env, or (n, D) of n lanes.
-
-        Args:
-            observation: the lanes' flat observations in lane order, or the goal env's dict.
-            state: unused (the policy is memoryless: a reset shows in the engine's believed cube).
-            episode_start: unused, for the same reason.
-            deterministic: unused (the policy is deterministic).
-
-        Returns:
-            (action, state): normalised action(s) in [-1, 1], shape (d,) or (n, d), float32 for
-            float32 observations and float64 for float64 ones; ``state`` unchanged.
-
-        Raises:
-            TypeError: observations that are not real numbers.
-            ValueError: observations not (D,) or (n, D) for the engine's n lanes, or not finite.
-        """
-        if isinstance(observation, dict):
-            observation = observation["observation"]
-        obs = np.asarray(observation)
+    def actions(self, obs: NDArray[Any]) -> Array:
+        """(n, d) the actions of the lanes' observations, ``predict``'s; updates the memory."""
         if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2) or obs.size != self.n * OBS_DIM:
             want = f"({OBS_DIM},)" if self.n == 1 else f"({self.n}, {OBS_DIM})"
             raise ValueError(f"observation must have shape {want}, one row per lane, got {obs.shape}")
         o = obs.reshape(-1, OBS_DIM)
         command = self.mixer.observe(o)  # checks the observations (the PI's predict or twist)
-        action = self.mixer.env_action(command, self.correction(o) / self.mixer.twist_scale)
-        action = action if obs.dtype == np.float64 else action.astype(np.float32)
-        return (action[0] if obs.ndim == 1 else action), state
+        return self.mixer.env_action(command, self.correction(o) / self.mixer.twist_scale)
 
 
 __all__ = ["DEFAULT_GAINS", "CameraPIPolicy", "engines_of"]

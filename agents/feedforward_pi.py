@@ -1,19 +1,13 @@
 """The capstone's feedforward + PI controller as a policy of the pick-and-place envs.
 
-``FeedforwardPIPolicy`` is a pure function of the observation: it reads the believed gripper
-pose X, the references X_d and X_d,next, the integral and the arm joints from the flat
-observation (``youbot_env.sim.engine.OBS_INDEX``), and computes what ``simulate.control_step``
-computes: ``control.feedback_control`` (V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral),
-then ``control.twist_to_speeds`` on ``kinematics.jacobian`` with the env's joint-limit
-method. ``control_step`` itself takes a configuration with the raw heading phi, which the
-observation does not carry (only cos phi, sin phi), so the policy runs its parts on the
-observed X; J_e and the joint-limit handling need only the arm joints.
-
-``predict`` follows Stable-Baselines3's ``PolicyPredictor``, so ``evaluate_policy`` scores it
-like a learned agent, and takes one observation or a batch (N, D): the whole batch is one call
-of ``youbot_env.sim.policy.pi_commands`` (observation -> X, X_d, X_d,next -> the lane
-functions of ``feedback_control`` -> J_e -> ``twist_to_speeds`` -> normalised action), split
-over two threads for large batches.
+``FeedforwardPIPolicy`` is a pure function of the observation: from the believed gripper pose
+X, the references X_d and X_d,next, the integral and the arm joints of the flat observation
+(``youbot_env.sim.engine.OBS_INDEX``) it computes what ``simulate.control_step`` computes:
+``control.feedback_control`` (V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral), then
+``control.twist_to_speeds`` on ``kinematics.jacobian`` with the env's joint-limit method. It runs
+these parts on the observed X because ``control_step`` takes the raw heading phi, which the
+observation does not carry (only cos phi, sin phi); J_e and the joint limits need only the arm
+joints. A batch is one call of ``youbot_env.sim.policy.pi_commands``, on two threads when large.
 With ``obs_dtype="float64"`` the env's rollout under this policy is the rollout of
 ``simulate.run_capstone`` from the same start (bit for bit when the speed limit is a power of
 two, see ``tests/test_agents_pi.py``).
@@ -58,8 +52,52 @@ def _settings(env: Any) -> Any:
     raise TypeError(f"FeedforwardPIPolicy needs a youbot_env pick-and-place env, got {type(env).__name__}")
 
 
-class FeedforwardPIPolicy:
-    """Feedforward + PI control (capstone Milestone 3) as an SB3-style policy.
+class HandPolicy:
+    """SB3's ``PolicyPredictor`` ``predict`` of a deterministic hand policy of flat observations.
+
+    A subclass computes the (n, d) float64 actions of (n, D) observations in ``actions``.
+    """
+
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
+        """The action of one observation (D,) or a batch (N, D).
+
+        Args:
+            observation: flat observation(s) (``engine.OBS_FIELDS``), or the goal env's dict (its
+                ``"observation"``).
+            state: returned unchanged (a memory the policy needs lives in the policy or the engine).
+            episode_start: unused.
+            deterministic: unused (the policy is deterministic).
+
+        Returns:
+            (action, state): the normalised action(s) in [-1, 1], shape (d,) or (N, d), float32 for
+            float32 observations and float64 for float64 ones (so no rounding is added); and
+            ``state`` unchanged.
+
+        Raises:
+            TypeError: observations that are not real numbers (strings, bools, objects).
+            ValueError: an observation of the wrong shape, or with NaN / inf entries.
+        """
+        if isinstance(observation, dict):
+            observation = observation["observation"]
+        obs = observation if type(observation) is np.ndarray else np.asarray(observation)
+        action = self.actions(obs)
+        if obs.dtype != np.float64:
+            action = action.astype(np.float32)
+        return (action[0] if obs.ndim == 1 else action), state
+
+    def actions(self, obs: NDArray[Any]) -> Array:
+        """(n, d) float64 actions of the observations ``predict`` got, (D,) or (n, D), after checking them."""
+        raise NotImplementedError
+
+
+class FeedforwardPIPolicy(HandPolicy):
+    """Feedforward + PI control (capstone Milestone 3) as an SB3-style policy (``HandPolicy``).
 
     Args:
         env: a youbot_env pick-and-place env (wrapped or not, or a vector env of them); the
@@ -84,45 +122,12 @@ class FeedforwardPIPolicy:
         self.action_scale = np.asarray(s.action_scale, dtype=np.float64)
         self._pcfg = policy_settings(self.controller, self.dt, self.control_mode, self.action_scale)
 
-    def predict(
-        self,
-        observation: Any,
-        state: tuple[NDArray[Any], ...] | None = None,
-        episode_start: NDArray[Any] | None = None,
-        deterministic: bool = True,
-    ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
-        """The PI action of one observation (D,) or a batch (N, D).
-
-        One fused kernel call for the whole batch (``sim.policy.pi_commands``, on two threads
-        for large batches): the arithmetic of ``control.feedback_control`` then
-        ``control.twist_to_speeds``, lane by lane.
-
-        Args:
-            observation: flat observation(s), or the goal env's dict (its ``"observation"``).
-            state: unused (the policy is memoryless: the integral is in the observation).
-            episode_start: unused.
-            deterministic: unused (the policy is deterministic).
-
-        Returns:
-            (action, state): the normalised action(s) in [-1, 1], shape (d,) or (N, d), float32 for
-            float32 observations and float64 for float64 ones (so no rounding is added); and
-            ``state`` unchanged.
-
-        Raises:
-            TypeError: observations that are not real numbers (strings, bools, objects).
-            ValueError: an observation of the wrong shape, or with NaN / inf entries.
-        """
-        if isinstance(observation, dict):
-            observation = observation["observation"]
-        obs = observation if type(observation) is np.ndarray else np.asarray(observation)
+    def actions(self, obs: NDArray[Any]) -> Array:
+        """(n, d) the PI actions, ``predict``'s (the memoryless policy's integral is in the observation)."""
         if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2):
             raise ValueError(f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}")
         _check_finite(obs, "observation")
-        o = obs.reshape(-1, OBS_DIM)
-        action = pi_commands(o, self._pcfg, "action", len(self.action_scale))
-        if obs.dtype != np.float64:
-            action = action.astype(np.float32)
-        return (action[0] if obs.ndim == 1 else action), state
+        return pi_commands(obs.reshape(-1, OBS_DIM), self._pcfg, "action", len(self.action_scale))
 
     def twist(self, o: Array) -> Array:
         """(n, 6) the feedforward + PI twist V of {e} (rad/s, m/s) of observations (n, D), float64.
@@ -203,4 +208,4 @@ def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, lis
     return float(success.mean()), [s for s, ok in zip(seeds, success, strict=True) if not ok]
 
 
-__all__ = ["FeedforwardPIPolicy", "previous_integral", "success_rate"]
+__all__ = ["FeedforwardPIPolicy", "HandPolicy", "previous_integral", "success_rate"]

@@ -6,68 +6,52 @@
     clip(a_PI + residual_scale * a, -1, 1)
 
 to the env, where ``a`` in [-1, 1]^d is the agent's action (d = 9 wheel and joint speeds in
-``control_mode="speeds"``, or d = 6 twist components in ``"twist"``; the residual lives in the
-env's own normalised action space, so in ``"twist"`` it goes through the env's J_e solve with
-the same joint-limit handling and speed limits as the PI twist). With ``a == 0`` the sum is
-``a_PI`` itself (the clip is the identity on the PI action, already in [-1, 1]), so the
-rollout is the PI rollout bit for bit (``tests/test_residual.py``).
+``control_mode="speeds"``, or d = 6 twist components in ``"twist"``; in ``"twist"`` it goes
+through the env's J_e solve with the same joint-limit handling and speed limits as the PI
+twist). With ``a == 0`` the sum is ``a_PI`` itself, so the rollout is the PI rollout bit for bit
+(``tests/test_residual.py``).
 
 What the residual can see that PI cannot use. The PI controller tracks the reference planned
 for the *believed* cube start, from odometry. On ``YoubotPickAndPlacePerturbed-v0`` both are
 off by millimetres (``youbot_env.sim.perturb``) and the grasp misses. The wrist camera (the
 observation's ``cube_*`` and ``goal_*`` entries, relative to the true gripper) shows where the
 cube and the goal really are. ``task_error`` turns that into the gripper's error against the
-reference re-anchored on what the camera sees, a twist in {e} (rad, m):
+reference re-anchored on what the camera sees, a twist in {e} (rad, m), ``log(E)``:
 
 - before the grasp (gripper open, segments 1-2): the reference moved rigidly from the believed
   cube onto the seen cube, ``E = T_ec inv(T_sc,believed) X_d``;
 - while the cube is held (gripper closed): the reference of the place, corrected for the seen
-  goal (odometry drift) and for where the cube sits in the fingers,
-  ``E = T_eg inv(T_sg) X_d inv(T_ec T_ce,grasp)``;
+  goal (odometry drift) and for where the cube sits in the fingers (PI grasps it ~4 mm off
+  centre), ``E = T_eg inv(T_sg) X_d inv(T_ec T_ce,grasp)``;
 - after the release (segments 7-8): nothing to re-anchor, ``X_err`` itself.
 
 A frame the camera did not deliver reads all zero (``YoubotPickAndPlaceHard-v0``): without the
 cube's frame before the grasp, or the goal's while held, ``task_error`` is ``X_err``; a held
-cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``).
-
-``task_error = log(E)``. On the nominal env (exact odometry and cube) it equals ``X_err``
-until the grasp; while the cube is held it also corrects for where the cube sits in the
-fingers (PI grasps it ~4 mm off centre).
-Driving it to zero is the task: the hand baseline ``agents.CameraPIPolicy`` adds the fixed
-correction ``K (task_error - X_err)`` to the PI twist and places all 200 cubes of the perturbed
-seeds 1000-1199, where PI alone places 96. ``tests/test_residual.py`` checks the formula against
-the engine's ground truth, and that the agent's features carry that correction. The agent is
-not given that gain: it learns what to add, and when, from the reward.
+cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``). Driving the task
+error to zero is the task: the hand baseline ``agents.CameraPIPolicy`` adds the fixed correction
+``K (task_error - X_err)`` to the PI twist; the agent is not given that gain, it learns what to
+add, and when, from the reward.
 
 The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
 D = 86), the PI command (``Mixer.observe``: the PI action ``a_PI``, d entries, or for a twist
 residual on a speeds env the normalised PI twist, 6), then ``task_error / TASK_ERROR_SCALE`` and
-``(task_error - X_err) / TASK_ERROR_SCALE`` (6 + 6; 1.0 = 1 cm or 0.01 rad), a float32
-``Box``.
+``(task_error - X_err) / TASK_ERROR_SCALE`` (6 + 6), a float32 ``Box``.
 
 The reward (``reward="task"``, the default) is the env's dense reward with its tracking term
 (against the believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``
 (``task_weight`` defaults to the env's tracking weight): tracking the re-anchored reference
-is what wins the grasp and the place.
-``reward="env"`` passes the env's reward through. Sparse envs' rewards are passed through.
-
-Validation. The constructors (``ResidualPI``, ``make_residual_env``, ``Mixer``, and
-``residual_vec``'s ``ResidualVecEnv`` / ``ResidualAgent``), ``task_error``, the actions and the
-observations of ``predict`` check kinds, shapes, finiteness, ranges and names (TypeError /
-ValueError naming the argument). ``x_err``, ``observation_features``, ``error_norm`` and
-``task_reward`` are the per-step building blocks of the wrappers and take what those checked.
+is what wins the grasp and the place. ``reward="env"``, and a sparse env, pass the env's reward
+through.
 
 A residual on a hand policy (``base``, residual policy learning on the best baseline): with
 ``space="twist"`` on a ``"speeds"`` env the residual twist is added to the twist of a camera hand
-policy (``RESIDUAL_BASES``; ``CameraPIPolicy.command``: the PI twist plus its correction) instead
-of the PI twist, through the same J_e solve, and ``a == 0`` is that policy's action bit for bit
-(``tests/test_residual_base.py``). The observation's command entries are then the base's twist,
-and the task error is computed on the observations the base sees (``Mixer.seen``: a memory
-policy's filled frames), so the agent sees what the base sees.
+policy (``RESIDUAL_BASES``; ``CameraPIPolicy.command``) instead of the PI twist, through the same
+J_e solve, and ``a == 0`` is that policy's action bit for bit (``tests/test_residual_base.py``).
+The observation's command entries are then the base's twist, and the task error is computed on
+the observations the base sees (``Mixer.seen``: a memory policy's filled frames).
 
-``ResidualVecEnv`` is the same wrapper for SB3's ``VecEnv`` over the native batched engine
-(``youbot_env.envs.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
-steps N lanes in one call.
+``x_err``, ``observation_features`` and ``task_reward`` are the per-step building blocks of the
+wrappers (here and in ``agents.residual_vec``) and take what those checked.
 
 Example:
     >>> env = make_residual_env("youbot_env:YoubotPickAndPlace-v0")
@@ -110,33 +94,26 @@ _T_CE_GRASP = Task().T_ce_grasp
 _IX = OBS_INDEX
 
 
-def _pose(R: Array, p: Array) -> Array:
-    """(n, 4, 4) poses of (n, 3, 3) rotations and (n, 3) positions."""
-    T = np.zeros((len(p), 4, 4))
-    T[:, :3, :3] = R
-    T[:, :3, 3] = p
+def frame_of(obs: Array, block: str) -> Array:
+    """(n, 4, 4) a frame of (n, D) float64 observations.
+
+    ``block``: ``"X"`` (believed T_se) or ``"X_d"`` (the reference), whose rotation the observation
+    holds whole, or ``"cube"`` or ``"goal"`` (the camera's T_ec, T_eg), x and y axes only (z = x cross y).
+    """
+    T = np.zeros((len(obs), 4, 4))
+    if block in ("X", "X_d"):
+        T[:, :3, :3] = obs[:, _IX[f"{block}_R"]].reshape(-1, 3, 3)
+    else:
+        xy = obs[:, _IX[f"{block}_R"]].reshape(-1, 2, 3)
+        x, y = xy[:, 0], xy[:, 1]
+        T[:, :3, 0], T[:, :3, 1] = x, y
+        # x cross y, written out: the products and differences of np.cross, without its overhead.
+        T[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+        T[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+        T[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
+    T[:, :3, 3] = obs[:, _IX[f"{block}_p"]]
     T[:, 3, 3] = 1.0
     return T
-
-
-def _frame(obs: Array, p: slice, axes: slice) -> Array:
-    """(n, 4, 4) the frame of an observation's position and x, y axes (z = x cross y)."""
-    xy = obs[:, axes].reshape(-1, 2, 3)
-    x, y = xy[:, 0], xy[:, 1]
-    R = np.empty((len(obs), 3, 3))
-    R[:, :, 0], R[:, :, 1] = x, y
-    # x cross y, written out: the products and differences of np.cross, without its overhead.
-    R[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
-    R[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
-    R[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
-    return _pose(R, obs[:, p])
-
-
-def frame_of(obs: Array, block: str) -> Array:
-    """(n, 4, 4) a frame of (n, D) float64 observations: ``"X"`` (believed T_se), ``"cube"``, ``"goal"``."""
-    if block == "X":
-        return _pose(obs[:, _IX["X_R"]].reshape(-1, 3, 3), obs[:, _IX["X_p"]])
-    return _frame(obs, _IX[f"{block}_p"], _IX[f"{block}_R"])
 
 
 def x_err(obs: NDArray[Any]) -> Array:
@@ -197,11 +174,10 @@ def frame_arrived(o: Array, block: str) -> NDArray[np.bool_]:
 
 def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Array:
     """(n, 4, 4) E of the module docstring: the pick's (gripper open) or the place's (cube held)."""
-    T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
-    X_d = _pose(o[:, _IX["X_d_R"]].reshape(-1, 3, 3), o[:, _IX["X_d_p"]])
+    T_ec, X_d = frame_of(o, "cube"), frame_of(o, "X_d")
     if not place:
         return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
-    T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
+    T_eg = frame_of(o, "goal")
     T_ec[~frame_arrived(o, "cube")] = trans_inv(_T_CE_GRASP, check=False)  # a hidden cube sits as planned
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
@@ -215,22 +191,16 @@ def observation_features(
     """
     o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
     a = np.atleast_2d(np.asarray(pi_action, dtype=np.float64))
-    if not task_features:
-        return np.concatenate([o, a], axis=1).astype(np.float32)
-    gap = task_err - x_err(o)
-    return np.concatenate([o, a, task_err / TASK_ERROR_SCALE, gap / TASK_ERROR_SCALE], axis=1).astype(
-        np.float32
-    )
-
-
-def error_norm(twist: Array) -> Array:
-    """(n,) |omega| + |v| of (n, 6) twists, rad + m (the env's tracking-term norm)."""
-    return np.linalg.norm(twist[:, :3], axis=1) + np.linalg.norm(twist[:, 3:], axis=1)
+    parts = [o, a]
+    if task_features:
+        parts += [task_err / TASK_ERROR_SCALE, (task_err - x_err(o)) / TASK_ERROR_SCALE]
+    return np.concatenate(parts, axis=1).astype(np.float32)
 
 
 def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: float) -> Array:
-    """(n,) the env reward with its tracking term replaced by ``-weight * error_norm(task_err)``."""
-    return reward - tracking_term - weight * error_norm(task_err)
+    """(n,) the env reward with its tracking term replaced by ``-weight (|task_err_w| + |task_err_v|)``."""
+    norm = np.linalg.norm(task_err[:, :3], axis=1) + np.linalg.norm(task_err[:, 3:], axis=1)
+    return reward - tracking_term - weight * norm
 
 
 def agent_space(
@@ -530,8 +500,8 @@ def make_residual_env(
 
     Args:
         env_id: a youbot_env id with a flat observation, e.g. ``"YoubotPickAndPlacePerturbed-v0"``.
-        residual_scale: see ``ResidualPI``.
         space: the residual's space; None: the env's ``control_mode`` (``kwargs`` may set it).
+        residual_scale: see ``ResidualPI``.
         reward: see ``ResidualPI``.
         task_weight: see ``ResidualPI``.
         task_features: see ``ResidualPI``.
