@@ -197,6 +197,30 @@ def observation_features(
     return np.concatenate(parts, axis=1).astype(np.float32)
 
 
+def lane_features(
+    obs: NDArray[Any],
+    frames: tuple[Array, Array],
+    mixer: Mixer,
+    task_features: bool = True,
+    start: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.float32], Array, Array]:
+    """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, base command, task error (N, 6)).
+
+    The task error is computed on what the mixer's base sees (``Mixer.seen``: its memory's frames).
+
+    Args:
+        obs: (N, D) env observations.
+        frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
+        mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
+        task_features: as ``observation_features``.
+        start: None, or (N,) bool the lanes that begin an episode, given with ``frames`` to the
+            mixer's base instead of its engine's (the terminal observations of episodes that ended).
+    """
+    a = mixer.observe(obs) if start is None else mixer.observe(obs, frames, start)
+    err = task_error(mixer.seen, *frames, check=False)
+    return observation_features(obs, a, err, task_features), a, err
+
+
 def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: float) -> Array:
     """(n,) the env reward with its tracking term replaced by ``-weight (|task_err_w| + |task_err_v|)``."""
     norm = np.linalg.norm(task_err[:, :3], axis=1) + np.linalg.norm(task_err[:, 3:], axis=1)
@@ -204,28 +228,27 @@ def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: fl
 
 
 def agent_space(
-    base: spaces.Space[Any], d: int, d_agent: int, task_features: bool = True
+    base: spaces.Space[Any], action: spaces.Space[Any], mixer: Mixer, task_features: bool = True
 ) -> tuple[spaces.Box, spaces.Box]:
-    """(observation space, action space) of the agent: env obs + d PI entries + features; d_agent actions.
+    """(observation space, action space) of ``mixer``'s agent on an env of spaces ``base``, ``action``.
 
-    Without ``task_features`` the observation has no task-error entries (``observation_features``).
+    The observation is ``observation_features``' (the env's, ``mixer.pi_dim`` command entries in
+    [-1, 1], the task-error features unless not ``task_features``); the action has 6 entries for a
+    twist residual, else the env's.
 
     Raises:
-        TypeError: non-int ``d`` or ``d_agent``.
-        ValueError: ``base`` is not a flat (86,) Box, ``d`` or ``d_agent`` < 1.
+        ValueError: ``base`` is not a flat (86,) Box.
     """
-    checks.integer(d, "d", low=1)
-    checks.integer(d_agent, "d_agent", low=1)
     if not isinstance(base, spaces.Box) or base.shape != (OBS_DIM,):
         kind = type(base).__name__
         raise ValueError(
             f"the residual agent needs a flat Box observation of shape ({OBS_DIM},), got a {kind}"
         )
-    inf = np.full(N_FEATURES if task_features else 0, np.inf)
+    inf, d = np.full(N_FEATURES if task_features else 0, np.inf), mixer.pi_dim
     low = np.concatenate([base.low, -np.ones(d), -inf]).astype(np.float32)
     high = np.concatenate([base.high, np.ones(d), inf]).astype(np.float32)
-    obs_space = spaces.Box(low, high, low.shape, np.float32)
-    return obs_space, spaces.Box(-1.0, 1.0, (d_agent,), np.float32)
+    d_agent = 6 if mixer.space == "twist" else int(np.prod(action.shape))
+    return spaces.Box(low, high, low.shape, np.float32), spaces.Box(-1.0, 1.0, (d_agent,), np.float32)
 
 
 def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) -> float:
@@ -361,10 +384,6 @@ class Mixer:
         """(n, 6) the last observed base twist plus ``scale * action * twist_scale``, rad/s and m/s."""
         return self._V + self.scale * np.asarray(action, dtype=np.float64) * self.twist_scale
 
-    def _normalise(self, speeds: Array) -> Array:
-        a = np.clip(speeds / self.pi.action_scale, -1.0, 1.0)
-        return a.astype(self._dtype).astype(np.float64)
-
     def env_action(self, pi_command: Array, action: NDArray[Any]) -> Array:
         """(n, d) the env action of the agent's (n, d_agent) actions for the last observed batch.
 
@@ -375,7 +394,8 @@ class Mixer:
         a = np.asarray(action, dtype=np.float64)
         if not self.through_solve:
             return np.clip(pi_command + self.scale * a, -1.0, 1.0)
-        return self._normalise(self.pi.speeds_of_twist(self._obs, self.twist(a)))
+        a = np.clip(self.pi.speeds_of_twist(self._obs, self.twist(a)) / self.pi.action_scale, -1.0, 1.0)
+        return a.astype(self._dtype).astype(np.float64)  # the PI action's float32 rounding
 
 
 class ResidualPI(
@@ -434,13 +454,11 @@ class ResidualPI(
         self.pi = FeedforwardPIPolicy(env)
         config = env.unwrapped.config  # type: ignore[attr-defined]
         self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale, make_base(base, env))
-        d_agent = 6 if space == "twist" else int(np.prod(env.action_space.shape))
-        d = self.mixer.pi_dim
         self.task_features = checks.boolean(task_features, "task_features")
         self.observation_space, self.action_space = agent_space(
-            env.observation_space, d, d_agent, self.task_features
+            env.observation_space, env.action_space, self.mixer, self.task_features
         )
-        self.pi_action = np.zeros(d)
+        self.pi_action = np.zeros(self.mixer.pi_dim)
         self.task_error = np.zeros(6)
         self._frames = (np.eye(4)[None], np.eye(4)[None])
         self._tracking_weight = task_weight_of(env.unwrapped.config, task_weight)
@@ -448,10 +466,9 @@ class ResidualPI(
     def _observe(self, obs: NDArray[Any]) -> NDArray[np.float32]:
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
-        self.pi_action = self.mixer.observe(obs[None])[0]
-        err = task_error(self.mixer.seen, *self._frames, check=False)
-        self.task_error = err[0]
-        return observation_features(obs[None], self.pi_action[None], err, self.task_features)[0]
+        out, pi_action, err = lane_features(obs[None], self._frames, self.mixer, self.task_features)
+        self.pi_action, self.task_error = pi_action[0], err[0]
+        return out[0]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -529,6 +546,7 @@ __all__ = [
     "believed_frames",
     "frame_arrived",
     "frame_of",
+    "lane_features",
     "make_base",
     "make_residual_env",
     "observation_features",

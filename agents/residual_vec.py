@@ -1,19 +1,10 @@
 """The residual agent on N lanes of one batched engine: ``ResidualVecEnv`` and ``ResidualAgent``.
 
-Both run the functions of :mod:`agents.residual` (``task_error``, ``observation_features``,
-``Mixer``, ``task_reward``) on all N lanes at once (``lane_features``):
-
-- ``ResidualVecEnv`` is ``ResidualPI`` for SB3's ``VecEnv`` over
-  :class:`youbot_env.envs.sb3.YoubotSB3VecEnv` (training: N envs in one call, no per-env Python
-  env). Lane i matches ``ResidualPI(gym.make(env_id))`` reset with seed s + i
-  (``tests/test_residual.py``). SB3 resets a finished env within the step; its
-  ``terminal_observation`` is turned into an agent observation with the believed cube and goal
-  of the episode that ended (kept from before the step), not of the new one.
-- ``ResidualAgent`` is a trained residual model as a policy of the env's own observations: its
-  ``predict`` takes the (N, 86) observations of any vector env over an engine and returns the
-  env actions (PI plus residual), so ``train.evaluate`` scores it with the loop it runs for PI
-  (lane i matches ``ResidualPI(gym.make(env_id))`` too, ``tests/test_evaluate.py``).
-
+Both run ``agents.residual.lane_features`` on all N lanes at once.
+``ResidualVecEnv`` is ``ResidualPI`` for SB3's ``VecEnv`` over
+:class:`youbot_env.envs.sb3.YoubotSB3VecEnv` (training); ``ResidualAgent`` is a trained residual
+model as a policy of the env's own observations (evaluation). Lane i of either matches
+``ResidualPI(gym.make(env_id))`` (``tests/test_residual.py``, ``tests/test_evaluate.py``).
 Requires the ``rl`` extra (stable-baselines3).
 
 Example:
@@ -47,9 +38,8 @@ from .residual import (
     agent_space,
     believed_frames,
     check_residual_args,
+    lane_features,
     make_base,
-    observation_features,
-    task_error,
     task_reward,
     task_weight_of,
 )
@@ -57,41 +47,17 @@ from .residual import (
 Array = NDArray[np.float64]
 
 
-def lane_features(
-    obs: NDArray[Any],
-    frames: tuple[Array, Array],
-    mixer: Mixer,
-    task_features: bool = True,
-    start: NDArray[np.bool_] | None = None,
-) -> tuple[NDArray[np.float32], Array, Array]:
-    """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, base command, task error (N, 6)).
-
-    The task error is computed on what the mixer's base sees (``Mixer.seen``: its memory's frames).
-
-    Args:
-        obs: (N, D) env observations.
-        frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
-        mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
-        task_features: as ``observation_features`` (False: (N, D + pi_dim) features).
-        start: None, or (N,) bool the lanes that begin an episode, given with ``frames`` to the
-            mixer's base instead of its engine's (the terminal observations of episodes that ended).
-    """
-    a = mixer.observe(obs) if start is None else mixer.observe(obs, frames, start)
-    err = task_error(mixer.seen, *frames, check=False)
-    return observation_features(obs, a, err, task_features), a, err
-
-
 class ResidualVecEnv(VecEnvWrapper):
-    """N residual envs of one batched engine (see the module docstring).
+    """``ResidualPI`` on N lanes of one batched engine, an SB3 ``VecEnv``.
+
+    SB3 resets a finished env within the step: its ``terminal_observation`` becomes an agent
+    observation with the believed cube and goal of the episode that ended, not of the new one.
 
     Args:
         num_envs: N >= 1.
         env_id: a flat-observation id with a vector env; default ``registration.DEFAULT_ID``.
-        residual_scale: see ``agents.ResidualPI``.
         space: ``"speeds"`` or ``"twist"``; None: the env's ``control_mode``.
-        reward: ``"task"`` or ``"env"`` (see ``agents.ResidualPI``).
-        task_weight: see ``agents.ResidualPI``.
-        task_features: see ``agents.ResidualPI``.
+        residual_scale, reward, task_weight, task_features: see ``agents.ResidualPI``.
         base: see ``agents.ResidualPI``; the base policy is called once per step on all lanes, and
             a copy of its memory (``CameraPIPolicy.snapshot``) gives the terminal observations'.
         **kwargs: env arguments overriding the id's (``control_mode``, ``max_episode_steps``...).
@@ -126,13 +92,13 @@ class ResidualVecEnv(VecEnvWrapper):
         base_policy = make_base(base, engine)
         self.mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale, base_policy)
         self.term_mixer = Mixer(self.pi, self.residual_scale, space, engine.config.twist_scale, base_policy)
-        d_agent = 6 if space == "twist" else int(np.prod(lanes.action_space.shape))
-        d = self.mixer.pi_dim
         self.task_features = checks.boolean(task_features, "task_features")
-        obs_space, act_space = agent_space(lanes.observation_space, d, d_agent, self.task_features)
+        obs_space, act_space = agent_space(
+            lanes.observation_space, lanes.action_space, self.mixer, self.task_features
+        )
         super().__init__(lanes, observation_space=obs_space, action_space=act_space)
         self.engine = engine
-        self.pi_action = np.zeros((num_envs, d))
+        self.pi_action = np.zeros((num_envs, self.mixer.pi_dim))
         self._tracking_weight = task_weight_of(self.engine.config, task_weight)
         self._frames = believed_frames(self.engine)
 
@@ -161,14 +127,13 @@ class ResidualVecEnv(VecEnvWrapper):
         """Step; finished envs' terminal observations get their own episode's features."""
         old = self._frames
         obs, rewards, dones, infos = self.venv.step_wait()
-        before = None if self.mixer.base is None or not dones.any() else self.mixer.base.snapshot()
-        if dones.any():  # only the lanes that reset planned a new episode
-            done_lanes = np.flatnonzero(dones)
+        done_idx = np.flatnonzero(dones)
+        before = None if self.mixer.base is None or not done_idx.size else self.mixer.base.snapshot()
+        if done_idx.size:  # only the lanes that reset planned a new episode
             T_sc, T_sg = old[0].copy(), old[1].copy()
-            T_sc[done_lanes], T_sg[done_lanes] = believed_frames(self.engine, done_lanes)
+            T_sc[done_idx], T_sg[done_idx] = believed_frames(self.engine, done_idx)
             self._frames = (T_sc, T_sg)
         out, self.pi_action, err = lane_features(obs, self._frames, self.mixer, self.task_features)
-        done_idx = np.flatnonzero(dones)
         if done_idx.size:
             term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
             if before is None:
@@ -197,20 +162,17 @@ class ResidualVecEnv(VecEnvWrapper):
 class ResidualAgent:
     """A trained residual model as a policy of N engine lanes' own observations.
 
-    ``predict`` forms the agent's observations of the lanes (``lane_features``, the believed
-    frames re-planned for the lanes that start an episode), asks the model for its residuals
-    in one batched forward pass, and returns the env actions ``Mixer.env_action``: what
-    ``ResidualVecEnv`` sends to the engine for the same model (tests/test_evaluate.py).
+    ``predict`` forms the agent's observations of the lanes (``lane_features``), asks the model
+    for its residuals in one batched forward pass, and returns the env actions
+    ``Mixer.env_action``: what ``ResidualVecEnv`` sends to the engine for the same model.
 
     Args:
         model: has SB3's ``predict(observation, deterministic=...)`` on (N, D + pi_dim + 12) batches.
         engine: the ``youbot_env.sim.engine.Engine`` whose lanes make the observations (its
             believed cube starts and goals anchor the task error; its settings give the PI).
-        residual_scale: the model's residual scale, > 0.
+        residual_scale, task_features, base: the model's, as ``agents.ResidualPI``'s.
         space: the model's residual space, ``"speeds"`` or ``"twist"``; None: the engine's
             ``control_mode``.
-        task_features: whether the model sees the task-error features (``agents.ResidualPI``).
-        base: the model's base hand policy (see ``agents.ResidualPI``), None: PI.
 
     Raises:
         TypeError: a model without ``predict``, an engine that is not an ``Engine``; as
@@ -285,4 +247,4 @@ class ResidualAgent:
         return self.mixer.env_action(pi_command, a), state
 
 
-__all__ = ["ResidualAgent", "ResidualVecEnv", "lane_features"]
+__all__ = ["ResidualAgent", "ResidualVecEnv"]
