@@ -126,7 +126,11 @@ class FeedforwardPIPolicy(HandPolicy):
         """(n, d) the PI actions, ``predict``'s (the memoryless policy's integral is in the observation)."""
         if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2):
             raise ValueError(f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}")
-        _check_finite(obs, "observation")
+        if obs.dtype.kind not in "fiu":
+            raise TypeError(f"observation must be real numbers, got {obs.dtype} entries")
+        if not np.isfinite(obs).all():
+            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(obs))[0])
+            raise ValueError(f"observation must be finite, got {obs[bad]} at index {bad}")
         return pi_commands(obs.reshape(-1, OBS_DIM), self._pcfg, "action", len(self.action_scale))
 
     def twist(self, o: Array) -> Array:
@@ -135,7 +139,7 @@ class FeedforwardPIPolicy(HandPolicy):
         Raises:
             TypeError, ValueError: observations that are not (n, D) finite real numbers.
         """
-        return pi_commands(_batch(o, "o", OBS_DIM), self._pcfg, "twist", 6)
+        return pi_commands(checks.rows(o, "o", OBS_DIM), self._pcfg, "twist", 6)
 
     def speeds_of_twist(self, o: Array, V: Array) -> Array:
         """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
@@ -145,29 +149,11 @@ class FeedforwardPIPolicy(HandPolicy):
         Raises:
             TypeError, ValueError: ``o`` not (n, D) or ``V`` not (n, 6) finite real numbers.
         """
-        o = _batch(o, "o", OBS_DIM)
-        V = _batch(V, "V", 6)
+        o = checks.rows(o, "o", OBS_DIM)
+        V = checks.rows(V, "V", 6)
         if len(V) != len(o):
             raise ValueError(f"V must have one row per observation, got {len(V)} rows for {len(o)}")
         return pi_commands(o, self._pcfg, "speeds", N_CONTROLS, V)
-
-
-def _check_finite(a: NDArray[Any], name: str) -> None:
-    """TypeError unless ``a`` holds real numbers, ValueError unless finite: O(1) numpy calls on the batch."""
-    if a.dtype.kind not in "fiu":
-        raise TypeError(f"{name} must be real numbers, got {a.dtype} entries")
-    if not np.isfinite(a).all():
-        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-        raise ValueError(f"{name} must be finite, got {a[bad]} at index {bad}")
-
-
-def _batch(a: Any, name: str, width: int) -> NDArray[Any]:
-    """``a`` checked as an (n, width) array of finite real numbers."""
-    a = a if type(a) is np.ndarray else np.asarray(a)
-    if a.ndim != 2 or a.shape[1] != width:
-        raise ValueError(f"{name} must have shape (n, {width}), got {a.shape}")
-    _check_finite(a, name)
-    return a
 
 
 def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, list[int]]:

@@ -128,28 +128,22 @@ class ResidualVecEnv(VecEnvWrapper):
         old = self._frames
         obs, rewards, dones, infos = self.venv.step_wait()
         done_idx = np.flatnonzero(dones)
-        before = None if self.mixer.base is None or not done_idx.size else self.mixer.base.snapshot()
         if done_idx.size:  # only the lanes that reset planned a new episode
+            if self.mixer.base is not None:  # the base's memory as it was, for the old episodes
+                self.term_mixer.base = self.mixer.base.snapshot()
             T_sc, T_sg = old[0].copy(), old[1].copy()
             T_sc[done_idx], T_sg[done_idx] = believed_frames(self.engine, done_idx)
             self._frames = (T_sc, T_sg)
         out, self.pi_action, err = lane_features(obs, self._frames, self.mixer, self.task_features)
-        if done_idx.size:
-            term = np.stack([infos[i]["terminal_observation"] for i in done_idx])
-            if before is None:
-                frames = (old[0][done_idx], old[1][done_idx])
-                t_out, _, t_err = lane_features(term, frames, self.term_mixer, self.task_features)
-            else:  # the base's memory as it was, on every lane (its memory is per lane), old episodes
-                self.term_mixer.base = before
-                full = np.array(obs, copy=True)
-                full[done_idx] = term
-                start = np.zeros(self.num_envs, dtype=bool)
-                t_all = lane_features(full, old, self.term_mixer, self.task_features, start)
-                t_out, t_err = t_all[0][done_idx], t_all[2][done_idx]
+        if done_idx.size:  # every lane (a base's memory is per lane) on its old episode, row by row
+            full = np.array(obs, copy=True)
+            full[done_idx] = np.stack([infos[i]["terminal_observation"] for i in done_idx])
+            start = np.zeros(self.num_envs, dtype=bool)
+            t_out, _, t_err = lane_features(full, old, self.term_mixer, self.task_features, start)
             err = err.copy()
-            err[done_idx] = t_err  # the reward of a finished step is about its own last state
-            for k, i in enumerate(done_idx):
-                infos[i]["terminal_observation"] = t_out[k]
+            err[done_idx] = t_err[done_idx]  # the reward of a finished step is about its own last state
+            for i in done_idx:
+                infos[i]["terminal_observation"] = t_out[i]
         if self.reward_mode == "task":
             tracking = np.array([inf.get("reward_tracking", np.nan) for inf in infos], dtype=np.float64)
             if not np.isnan(tracking).any():
