@@ -37,11 +37,10 @@ from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
 from youbot_env.core.se3 import trans_inv
-from youbot_env.core.task import Task
 from youbot_env.sim.engine import OBS_INDEX
 
 from .camera_pi import CameraPIPolicy
-from .residual import frame_arrived, frame_of
+from .residual import T_EC_GRASP, frame_arrived, frame_of
 
 Array = NDArray[np.float64]
 
@@ -63,8 +62,6 @@ latency is identified whatever the smoothing; a tie goes to the smaller)."""
 IDENTIFY_MIN_FRAMES: int = 4
 """Floor frames of the cube before ``CameraIdentifyPIPolicy`` uses the latency it identified."""
 IX = OBS_INDEX
-T_EC_GRASP = trans_inv(Task().T_ce_grasp)
-"""(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
 CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
 """The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
 
@@ -89,6 +86,7 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
     ) -> None:
         super().__init__(env, gain_w, gain_v)
         self.latency = checks.integer(latency, "latency", low=0)
+        self.compensates = self.latency > 0  # arrived floor frames are re-seen from their capture pose
         self._history = np.tile(np.eye(4), (self.n, latency + 1, 1, 1))  # believed X, newest last
         self._floor = {"cube": np.tile(np.eye(4), (self.n, 1, 1)), "goal": np.tile(np.eye(4), (self.n, 1, 1))}
         self._held_cube = np.tile(T_EC_GRASP, (self.n, 1, 1))
@@ -134,11 +132,6 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
             o[put, IX[f"{block}_p"]] = estimate[put, :3, 3]
             o[put, IX[f"{block}_R"]] = np.concatenate([estimate[put, :3, 0], estimate[put, :3, 1]], axis=1)
         return o
-
-    @property
-    def compensates(self) -> bool:
-        """Whether arrived floor frames are re-seen from their capture pose (a latency is compensated)."""
-        return self.latency > 0
 
     def restart(self, lanes: NDArray[np.bool_]) -> None:
         """Forget what the ``lanes`` learnt of their episode (nothing here: the latency is fixed)."""
@@ -187,16 +180,12 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
             raise ValueError(f"latency must be one of candidates {c.tolist()}, got {latency!r}")
         super().__init__(env, gain_w, gain_v, int(c.max()))  # a history as long as the largest
         self.latency, self.candidates = latency, c
+        self.compensates = True  # the identified latency, 0 included (to rounding)
         self.smoothing = checks.number(smoothing, "smoothing", low=0.0, high=1.0, open_low=True)
         self.min_frames = checks.integer(min_frames, "min_frames", low=1)
         self._where = np.zeros((self.n, len(c), 3))  # the cube's floor estimate of each candidate, {s}
         self._moved = np.zeros((self.n, len(c)))  # mean displacement of that estimate per frame, m
         self._frames = np.zeros(self.n, dtype=np.int64)  # floor frames of the cube this episode
-
-    @property
-    def compensates(self) -> bool:
-        """Always: the identified latency is compensated (0 included, to rounding)."""
-        return True
 
     def restart(self, lanes: NDArray[np.bool_]) -> None:
         """A new episode: nothing identified yet."""

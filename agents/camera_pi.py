@@ -4,29 +4,25 @@
 
     V = V_PI + K (task_error - X_err),    K = diag(gain_w, gain_w, gain_w, gain_v, gain_v, gain_v)
 
-where ``V_PI`` is ``FeedforwardPIPolicy``'s twist, ``X_err`` the observation's error against the
-reference planned for the believed cube (odometry), and ``task_error`` (``agents.residual``) the
-error against that reference re-anchored on the cube and goal the wrist camera sees: the PI
-tracks the believed reference, the correction moves it onto the seen one (a perturbed cube
-start, drift, where the cube sits in the fingers). It is what a residual agent would have to
-learn, written by hand with one gain for rotation and one for translation (1/s), so every
-learned result has a classical baseline that uses the same camera. With
+where ``V_PI`` is ``FeedforwardPIPolicy``'s twist and ``task_error - X_err`` (``agents.residual``)
+the offset between the reference re-anchored on what the wrist camera sees and the one planned
+for the believed cube (a perturbed cube start, drift, where the cube sits in the fingers). It is
+what a residual agent would have to learn, written by hand with one gain for rotation and one
+for translation (1/s): a classical baseline on the same camera. With
 ``V_PI = [Ad] V_d + Kp X_err + Ki integral`` the sum is
 ``[Ad] V_d + (Kp - K) X_err + K task_error + Ki integral``: at K = Kp (the env's 4) the
-proportional term acts on the camera's error alone, so the gripper settles where the task error is zero.
-
-A frame that did not arrive (entries all zero) gives no correction (``task_error``);
+proportional term acts on the camera's error alone, so the gripper settles where it is zero.
+A frame that did not arrive (entries all zero) gives no correction;
 ``agents.CameraMemoryPIPolicy`` carries the last arrived frame forward instead.
 
 On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
 (``FeedforwardPIPolicy.speeds_of_twist``); on a ``"twist"`` env the correction over the twist
-scale is added to the PI action (the ``agents.residual.Mixer`` of a twist residual with scale 1).
-With both gains 0 the action is the PI action bit for bit (tests/test_camera_pi.py).
+scale is added to the PI action (the ``Mixer`` of a twist residual with scale 1). With both
+gains 0 the action is the PI action bit for bit (tests/test_camera_pi.py).
 
-The policy reads the believed cube start and the goal of each lane's episode from the env's
-engine (the observation does not carry them), re-computing a lane's frame when the engine's
-believed cube of that lane changes (a reset), so ``predict`` takes the observations of all the
-engine's lanes, in lane order.
+The believed cube start and goal of each lane's episode come from the env's engine (the
+observation does not carry them; a lane's frame is re-computed when its believed cube changes,
+at a reset), so ``predict`` takes the observations of all the engine's lanes, in lane order.
 
 Example:
     >>> import gymnasium as gym
@@ -82,10 +78,7 @@ def engines_of(env: Any) -> list[Engine]:
 
 
 class CameraPIPolicy(HandPolicy):
-    """The PI twist plus ``K (task_error - X_err)`` (see the module docstring), an SB3-style policy.
-
-    ``predict`` (``HandPolicy``) takes one observation (D,) of a one-lane env, or (n, D) of the
-    engines' n lanes in lane order; a memory it needs lives in the policy or the engines.
+    """The PI twist plus ``K (task_error - X_err)`` (module docstring), an SB3-style ``HandPolicy``.
 
     Args:
         env: as ``engines_of``; its PI settings are read as ``FeedforwardPIPolicy`` reads them.
@@ -124,10 +117,9 @@ class CameraPIPolicy(HandPolicy):
     ) -> Array:
         """(n, D) float64 observations of the correction: here the camera's frames as they arrived.
 
-        ``CameraMemoryPIPolicy`` fills the frames that did not arrive, ``OraclePIPolicy`` replaces
-        every frame. ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts
-        and goals, {s}; ``start`` (n,) bool the lanes that begin an episode (None: those whose engine
-        counts 0 steps).
+        ``T_sc``, ``T_sg``: (n, 4, 4) the lanes' believed cube starts and goals, {s}; ``start``: (n,)
+        the lanes that begin an episode (None: those whose engine counts 0 steps). Overridden to fill
+        (``CameraMemoryPIPolicy``) or replace (``OraclePIPolicy``) the frames.
         """
         return np.asarray(obs, dtype=np.float64)
 
@@ -157,9 +149,9 @@ class CameraPIPolicy(HandPolicy):
     ) -> tuple[Array, Array]:
         """((n, 6) the twist V_PI + correction of {e}, rad/s and m/s, (n, D) the ``seen`` observations).
 
-        The twist ``predict`` sends through the PI's J_e solve on a ``"speeds"`` env, bit for bit:
-        the base a residual is added to (``agents.residual.Mixer``). Updates the memory as
-        ``predict`` does (once per step); ``frames`` and ``start`` as ``seen_correction``.
+        What ``predict`` sends through the PI's J_e solve on a ``"speeds"`` env, bit for bit, and
+        the base a residual is added to (``Mixer``). Updates the memory as ``predict`` does (once
+        per step); ``frames`` and ``start`` as ``seen_correction``.
         """
         corr, o = self.seen_correction(obs, frames, start)
         self.mixer.observe(obs)

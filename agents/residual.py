@@ -1,22 +1,21 @@
 """Residual RL on the feedforward + PI controller: the agent learns a correction to the PI action.
 
-``ResidualPI`` wraps a pick-and-place env. At each step it computes the PI action
-``a_PI = FeedforwardPIPolicy(env).predict(obs)`` of the env's latest observation and passes
+The action. ``ResidualPI`` wraps a pick-and-place env and passes it
+``clip(a_PI + residual_scale * a, -1, 1)``, where ``a_PI = FeedforwardPIPolicy(env).predict(obs)``
+and ``a`` in [-1, 1]^d is the agent's action in the env's own action space (d = 9 wheel and joint
+speeds, or 6 twist components on a ``"twist"`` env, which solves J_e with the PI's joint-limit
+handling and speed limits). A twist residual on a ``"speeds"`` env is added to the PI twist
+before the PI's own J_e solve (``Mixer``), or with a ``base`` (``RESIDUAL_BASES``) to the twist
+of a camera hand policy (``CameraPIPolicy.command``): residual policy learning on the best
+baseline. Either way ``a == 0`` is the base policy's rollout bit for bit
+(``tests/test_residual.py``, ``tests/test_residual_base.py``).
 
-    clip(a_PI + residual_scale * a, -1, 1)
-
-to the env, where ``a`` in [-1, 1]^d is the agent's action (d = 9 wheel and joint speeds in
-``control_mode="speeds"``, or d = 6 twist components in ``"twist"``; in ``"twist"`` it goes
-through the env's J_e solve with the same joint-limit handling and speed limits as the PI
-twist). With ``a == 0`` the sum is ``a_PI`` itself, so the rollout is the PI rollout bit for bit
-(``tests/test_residual.py``).
-
-What the residual can see that PI cannot use. The PI controller tracks the reference planned
-for the *believed* cube start, from odometry. On ``YoubotPickAndPlacePerturbed-v0`` both are
-off by millimetres (``youbot_env.sim.perturb``) and the grasp misses. The wrist camera (the
-observation's ``cube_*`` and ``goal_*`` entries, relative to the true gripper) shows where the
-cube and the goal really are. ``task_error`` turns that into the gripper's error against the
-reference re-anchored on what the camera sees, a twist in {e} (rad, m), ``log(E)``:
+The task error. The PI controller tracks the reference planned for the *believed* cube start,
+from odometry; on ``YoubotPickAndPlacePerturbed-v0`` both are off by millimetres
+(``youbot_env.sim.perturb``) and the grasp misses. The wrist camera (the observation's ``cube_*``
+and ``goal_*`` entries, relative to the true gripper) shows where the cube and the goal really
+are. ``task_error = log(E)`` is the gripper's error against the reference re-anchored on what
+the camera sees, a twist in {e} (rad, m):
 
 - before the grasp (gripper open, segments 1-2): the reference moved rigidly from the believed
   cube onto the seen cube, ``E = T_ec inv(T_sc,believed) X_d``;
@@ -27,31 +26,23 @@ reference re-anchored on what the camera sees, a twist in {e} (rad, m), ``log(E)
 
 A frame the camera did not deliver reads all zero (``YoubotPickAndPlaceHard-v0``): without the
 cube's frame before the grasp, or the goal's while held, ``task_error`` is ``X_err``; a held
-cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``). Driving the task
-error to zero is the task: the hand baseline ``agents.CameraPIPolicy`` adds the fixed correction
-``K (task_error - X_err)`` to the PI twist; the agent is not given that gain, it learns what to
-add, and when, from the reward.
+cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``). With a base the
+task error is computed on the observations it sees (``Mixer.seen``: a memory's filled frames).
+The hand baseline ``agents.CameraPIPolicy`` adds the fixed correction ``K (task_error - X_err)``
+to the PI twist; the agent is not given that gain, it learns what to add, and when.
 
-The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
-D = 86), the PI command (``Mixer.observe``: the PI action ``a_PI``, d entries, or for a twist
-residual on a speeds env the normalised PI twist, 6), then ``task_error / TASK_ERROR_SCALE`` and
-``(task_error - X_err) / TASK_ERROR_SCALE`` (6 + 6), a float32 ``Box``.
+The observation (``observation_features``, a float32 ``Box``): the env's flat observation
+(``engine.OBS_FIELDS``, D = 86), the base command (``Mixer.observe``: ``a_PI``, d entries, or the
+normalised base twist, 6), then ``task_error`` and ``task_error - X_err`` over
+``TASK_ERROR_SCALE`` (6 + 6, unless ``task_features=False``).
 
-The reward (``reward="task"``, the default) is the env's dense reward with its tracking term
-(against the believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``
-(``task_weight`` defaults to the env's tracking weight): tracking the re-anchored reference
-is what wins the grasp and the place. ``reward="env"``, and a sparse env, pass the env's reward
-through.
+The reward (``reward="task"``) is the env's dense reward with its tracking term (against the
+believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``: tracking the
+re-anchored reference is what wins the grasp and the place. ``reward="env"``, and a sparse env,
+pass the env's reward through.
 
-A residual on a hand policy (``base``, residual policy learning on the best baseline): with
-``space="twist"`` on a ``"speeds"`` env the residual twist is added to the twist of a camera hand
-policy (``RESIDUAL_BASES``; ``CameraPIPolicy.command``) instead of the PI twist, through the same
-J_e solve, and ``a == 0`` is that policy's action bit for bit (``tests/test_residual_base.py``).
-The observation's command entries are then the base's twist, and the task error is computed on
-the observations the base sees (``Mixer.seen``: a memory policy's filled frames).
-
-``x_err``, ``observation_features`` and ``task_reward`` are the per-step building blocks of the
-wrappers (here and in ``agents.residual_vec``) and take what those checked.
+``x_err``, ``lane_features``, ``observation_features`` and ``task_reward`` are the per-step
+building blocks of the wrappers (here and in ``agents.residual_vec``) and take what those checked.
 
 Example:
     >>> env = make_residual_env("youbot_env:YoubotPickAndPlace-v0")
@@ -91,6 +82,8 @@ RELEASED_SEGMENT: int = 6
 """Index (0-based) of the first segment after the cube is placed ("open")."""
 
 _T_CE_GRASP = Task().T_ce_grasp
+T_EC_GRASP = trans_inv(_T_CE_GRASP)
+"""(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
 _IX = OBS_INDEX
 
 
@@ -178,7 +171,7 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     if not place:
         return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
     T_eg = frame_of(o, "goal")
-    T_ec[~frame_arrived(o, "cube")] = trans_inv(_T_CE_GRASP, check=False)  # a hidden cube sits as planned
+    T_ec[~frame_arrived(o, "cube")] = T_EC_GRASP  # a hidden cube sits as planned
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
@@ -309,19 +302,20 @@ def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tu
 
 
 class Mixer:
-    """The PI action, and the env action of a residual, for batches of observations.
+    """The base command, and the env action of a residual, for batches of observations.
 
     ``space == control_mode``: ``clip(a_PI + scale * a, -1, 1)`` in the env's action space.
-    ``space="twist"`` on a ``"speeds"`` env: the residual twist ``scale * a * twist_scale``
-    is added to the PI twist before the PI's own J_e solve and joint-limit handling
+    ``space="twist"`` on a ``"speeds"`` env: the residual twist ``scale * a * twist_scale`` is added
+    to the PI (or base) twist before the PI's own J_e solve and joint-limit handling
     (``FeedforwardPIPolicy.speeds_of_twist``), then normalised like the PI action. Either way
-    ``a == 0`` gives the PI action bit for bit (same operations, same float32 rounding).
+    ``a == 0`` gives the base action bit for bit (same operations, same float32 rounding).
 
     Args:
         pi: the env's PI policy.
         scale: the residual scale, > 0.
         space: the residual's space, ``"speeds"`` or ``"twist"``.
         twist_scale: (6,) the env's twist of action 1 (``EngineConfig.twist_scale``), each > 0.
+        base: None (PI) or a camera hand policy whose ``command`` twist the residual is added to.
 
     Raises:
         TypeError: ``pi`` is not a ``FeedforwardPIPolicy``, non-numeric scales, a non-string space.
@@ -363,10 +357,9 @@ class Mixer:
     ) -> Array:
         """(n, pi_dim) the base command of (n, D) observations, float64, normalised to [-1, 1].
 
-        The PI action; through the solve, the PI twist over ``twist_scale`` (clipped), the
-        quantity the residual is added to (the speeds follow in ``env_action``), or with a
-        ``base`` its twist (``CameraPIPolicy.command``; ``frames`` and ``start`` go to it).
-        ``seen`` becomes the (n, D) observations the base acts on (``obs`` without a base).
+        The PI action, or through the solve the PI (or ``base``) twist over ``twist_scale``, clipped
+        (``frames`` and ``start`` go to ``base.command``). ``seen`` becomes the (n, D) observations
+        the base acts on (``obs`` without a base).
         """
         o = np.asarray(obs)
         self.seen = o
@@ -407,17 +400,14 @@ class ResidualPI(
         env: a youbot_env pick-and-place env with a flat observation (not the Goal id).
         residual_scale: weight of the agent's action, > 0; the residual per entry is at most
             this, in units of the normalised action (``speed_limit`` or the twist scale).
-        space: ``"speeds"`` (the default; needs a ``"speeds"`` env) or ``"twist"``: on a
-            ``"twist"`` env the residual is added to the env's action; on a ``"speeds"`` env it
-            is a twist added to the PI twist before the PI's J_e solve (``Mixer``).
-        reward: ``"task"`` (tracking term against the re-anchored reference) or ``"env"``.
+        space: ``"speeds"`` (needs a ``"speeds"`` env) or ``"twist"`` (module docstring).
+        reward: ``"task"`` or ``"env"`` (module docstring).
         task_weight: weight of the task tracking term, per rad + m and step, >= 0; None: the
             env's ``reward_weights.tracking``.
         task_features: give the agent the task-error features (False: the ablation without
             them; the reward still uses the task error).
         base: None (the residual corrects PI) or a ``RESIDUAL_BASES`` hand policy whose twist
-            the residual corrects (``space="twist"`` on a ``"speeds"`` env; ``Mixer``); the task
-            error is then computed on the observations the base sees (its memory's frames).
+            the residual corrects (``space="twist"`` on a ``"speeds"`` env; module docstring).
 
     Attributes:
         pi: the ``FeedforwardPIPolicy`` of the env.
@@ -488,8 +478,7 @@ class ResidualPI(
         a = checks.array(action, "action", ())
         if a.size != int(np.prod(shape)):
             raise ValueError(f"action must have shape {shape}, got {a.shape}")
-        a = a.reshape(shape)
-        return self.mixer.env_action(self.pi_action[None], a[None])[0]
+        return self.mixer.env_action(self.pi_action[None], a.reshape(1, -1))[0]
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env with the PI action plus the scaled residual."""
@@ -538,6 +527,7 @@ __all__ = [
     "N_FEATURES",
     "RESIDUAL_BASES",
     "TASK_ERROR_SCALE",
+    "T_EC_GRASP",
     "Mixer",
     "ResidualPI",
     "ResidualReward",

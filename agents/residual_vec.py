@@ -156,9 +156,8 @@ class ResidualVecEnv(VecEnvWrapper):
 class ResidualAgent:
     """A trained residual model as a policy of N engine lanes' own observations.
 
-    ``predict`` forms the agent's observations of the lanes (``lane_features``), asks the model
-    for its residuals in one batched forward pass, and returns the env actions
-    ``Mixer.env_action``: what ``ResidualVecEnv`` sends to the engine for the same model.
+    ``predict`` returns the env actions ``ResidualVecEnv`` sends to the engine for the same model,
+    the model's residuals of the lanes' ``lane_features`` asked for in one batched forward pass.
 
     Args:
         model: has SB3's ``predict(observation, deterministic=...)`` on (N, D + pi_dim + 12) batches.
@@ -194,9 +193,8 @@ class ResidualAgent:
         self.task_features = checks.boolean(task_features, "task_features")
         pi, twist_scale = FeedforwardPIPolicy(engine), engine.config.twist_scale
         self.mixer = Mixer(pi, scale, space, twist_scale, make_base(base, engine))
-        n = engine.n
-        self._frames = (np.tile(np.eye(4), (n, 1, 1)), np.tile(np.eye(4), (n, 1, 1)))
-        self._planned = np.zeros(n, dtype=bool)
+        self._frames = (np.tile(np.eye(4), (engine.n, 1, 1)), np.tile(np.eye(4), (engine.n, 1, 1)))
+        self._planned = np.zeros(engine.n, dtype=bool)
 
     def predict(
         self,
@@ -224,11 +222,9 @@ class ResidualAgent:
         if obs.ndim != 2 or obs.shape[0] != n:
             raise ValueError(f"observation must have shape ({n}, D), one row per lane, got {obs.shape}")
         checks.rows(obs, "observation", obs.shape[1])
-        start = (
-            np.ones(n, dtype=bool)
-            if episode_start is None
-            else checks.flags(episode_start, "episode_start", ())
-        )
+        start = np.ones(n, dtype=bool)
+        if episode_start is not None:
+            start = checks.flags(episode_start, "episode_start", ())
         if start.shape != (n,):
             raise ValueError(f"episode_start must have shape ({n},), got {start.shape}")
         lanes = np.flatnonzero(start | ~self._planned)
