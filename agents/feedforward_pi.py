@@ -2,15 +2,13 @@
 
 ``FeedforwardPIPolicy`` is a pure function of the observation: from the believed gripper pose
 X, the references X_d and X_d,next, the integral and the arm joints of the flat observation
-(``youbot_env.sim.engine.OBS_INDEX``) it computes what ``simulate.control_step`` computes:
-``control.feedback_control`` (V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral), then
-``control.twist_to_speeds`` on ``kinematics.jacobian`` with the env's joint-limit method. It runs
-these parts on the observed X because ``control_step`` takes the raw heading phi, which the
-observation does not carry (only cos phi, sin phi); J_e and the joint limits need only the arm
-joints. A batch is one call of ``youbot_env.sim.policy.pi_commands``, on two threads when large.
-With ``obs_dtype="float64"`` the env's rollout under this policy is the rollout of
-``simulate.run_capstone`` from the same start (bit for bit when the speed limit is a power of
-two, see ``tests/test_agents_pi.py``).
+(``youbot_env.sim.engine.OBS_INDEX``) it computes ``control.feedback_control``
+(V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral), then ``control.twist_to_speeds`` on
+``kinematics.jacobian`` with the env's joint-limit method: ``simulate.control_step`` on the
+observed X (the observation carries cos phi and sin phi, not the heading phi ``control_step``
+takes). A batch is one call of ``youbot_env.sim.policy.pi_commands``. With
+``obs_dtype="float64"`` the env's rollout under this policy is ``simulate.run_capstone``'s from
+the same start (bit for bit when the speed limit is a power of two, ``tests/test_agents_pi.py``).
 
 Example:
     >>> import gymnasium as gym
@@ -76,8 +74,7 @@ class HandPolicy:
 
         Returns:
             (action, state): the normalised action(s) in [-1, 1], shape (d,) or (N, d), float32 for
-            float32 observations and float64 for float64 ones (so no rounding is added); and
-            ``state`` unchanged.
+            float32 observations and float64 for float64 ones (no rounding added); ``state``.
 
         Raises:
             TypeError: observations that are not real numbers (strings, bools, objects).
@@ -142,9 +139,7 @@ class FeedforwardPIPolicy(HandPolicy):
         return pi_commands(checks.rows(o, "o", OBS_DIM), self._pcfg, "twist", 6)
 
     def speeds_of_twist(self, o: Array, V: Array) -> Array:
-        """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): J_e solve with joint limits.
-
-        The env's joint-limit method and solver at the observed arm joints, as for the PI twist.
+        """(n, 9) wheel and joint speeds (rad/s) of twists V (n, 6): the PI's J_e solve and joint limits.
 
         Raises:
             TypeError, ValueError: ``o`` not (n, D) or ``V`` not (n, 6) finite real numbers.

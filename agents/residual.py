@@ -31,18 +31,13 @@ task error is computed on the observations it sees (``Mixer.seen``: a memory's f
 The hand baseline ``agents.CameraPIPolicy`` adds the fixed correction ``K (task_error - X_err)``
 to the PI twist; the agent is not given that gain, it learns what to add, and when.
 
-The observation (``observation_features``, a float32 ``Box``): the env's flat observation
-(``engine.OBS_FIELDS``, D = 86), the base command (``Mixer.observe``: ``a_PI``, d entries, or the
-normalised base twist, 6), then ``task_error`` and ``task_error - X_err`` over
-``TASK_ERROR_SCALE`` (6 + 6, unless ``task_features=False``).
-
-The reward (``reward="task"``) is the env's dense reward with its tracking term (against the
-believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``: tracking the
-re-anchored reference is what wins the grasp and the place. ``reward="env"``, and a sparse env,
-pass the env's reward through.
-
-``x_err``, ``lane_features``, ``observation_features`` and ``task_reward`` are the per-step
-building blocks of the wrappers (here and in ``agents.residual_vec``) and take what those checked.
+The agent observes ``lane_features``: the env's observation, the base command and the task
+error (a float32 ``Box``, ``agent_space``). The reward (``reward="task"``) is the env's dense
+reward with its tracking term (against the believed reference) replaced by
+``-task_weight (|task_error_w| + |task_error_v|)``: tracking the re-anchored reference is what
+wins the grasp and the place. ``reward="env"``, and a sparse env, pass the env's reward through.
+``x_err``, ``lane_features`` and ``task_reward`` are the wrappers' per-step building blocks (here
+and in ``agents.residual_vec``) and take what those checked.
 
 Example:
     >>> env = make_residual_env("youbot_env:YoubotPickAndPlace-v0")
@@ -137,8 +132,7 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
     """
     if check:
         o = checks.rows(np.atleast_2d(obs), "obs", OBS_DIM)
-        T_sc_believed = checks.transform(T_sc_believed, "T_sc_believed")
-        T_sg = checks.transform(T_sg, "T_sg")
+        T_sc_believed, T_sg = checks.transforms(T_sc_believed=T_sc_believed, T_sg=T_sg)
         for name, T in (("T_sc_believed", T_sc_believed), ("T_sg", T_sg)):
             if T.ndim > 3 or (T.ndim == 3 and len(T) not in (1, len(o))):
                 raise ValueError(f"{name} must have shape ({len(o)}, 4, 4) or (4, 4), got {T.shape}")
@@ -175,21 +169,6 @@ def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Arr
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
-def observation_features(
-    obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array, task_features: bool = True
-) -> NDArray[np.float32]:
-    """(n, D + d + 12) float32 agent observations: obs, a_PI, task error and its gap to X_err, scaled.
-
-    Without ``task_features`` (the ablation): (n, D + d), obs and a_PI only.
-    """
-    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-    a = np.atleast_2d(np.asarray(pi_action, dtype=np.float64))
-    parts = [o, a]
-    if task_features:
-        parts += [task_err / TASK_ERROR_SCALE, (task_err - x_err(o)) / TASK_ERROR_SCALE]
-    return np.concatenate(parts, axis=1).astype(np.float32)
-
-
 def lane_features(
     obs: NDArray[Any],
     frames: tuple[Array, Array],
@@ -199,19 +178,25 @@ def lane_features(
 ) -> tuple[NDArray[np.float32], Array, Array]:
     """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, base command, task error (N, 6)).
 
-    The task error is computed on what the mixer's base sees (``Mixer.seen``: its memory's frames).
+    The features are the observations, the base command (``Mixer.observe``), then ``task_error``
+    and ``task_error - X_err`` over ``TASK_ERROR_SCALE``; the task error is computed on what the
+    mixer's base sees (``Mixer.seen``: its memory's frames).
 
     Args:
         obs: (N, D) env observations.
         frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
         mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
-        task_features: as ``observation_features``.
+        task_features: False: the ablation without the task-error entries, (N, D + pi_dim) features.
         start: None, or (N,) bool the lanes that begin an episode, given with ``frames`` to the
             mixer's base instead of its engine's (the terminal observations of episodes that ended).
     """
     a = mixer.observe(obs) if start is None else mixer.observe(obs, frames, start)
     err = task_error(mixer.seen, *frames, check=False)
-    return observation_features(obs, a, err, task_features), a, err
+    o = np.asarray(obs, dtype=np.float64)
+    parts = [o, a]
+    if task_features:
+        parts += [err / TASK_ERROR_SCALE, (err - x_err(o)) / TASK_ERROR_SCALE]
+    return np.concatenate(parts, axis=1).astype(np.float32), a, err
 
 
 def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: float) -> Array:
@@ -225,9 +210,9 @@ def agent_space(
 ) -> tuple[spaces.Box, spaces.Box]:
     """(observation space, action space) of ``mixer``'s agent on an env of spaces ``base``, ``action``.
 
-    The observation is ``observation_features``' (the env's, ``mixer.pi_dim`` command entries in
-    [-1, 1], the task-error features unless not ``task_features``); the action has 6 entries for a
-    twist residual, else the env's.
+    The observation is ``lane_features``' (the env's, ``mixer.pi_dim`` command entries in [-1, 1],
+    the task-error features unless not ``task_features``); the action has 6 entries for a twist
+    residual, else the env's.
 
     Raises:
         ValueError: ``base`` is not a flat (86,) Box.
@@ -249,8 +234,7 @@ def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) 
 
     Raises:
         TypeError: a scale that is not a real number, a space or reward that is not a string.
-        ValueError: a non-positive scale, an unknown space or reward, or a speeds residual on a
-            twist env.
+        ValueError: a scale <= 0, an unknown space or reward, a speeds residual on a twist env.
     """
     s = checks.number(scale, "residual_scale", low=0.0, open_low=True)
     checks.choice(space, "space", ("speeds", "twist"))
@@ -415,10 +399,8 @@ class ResidualPI(
         task_error: (6,) ``task_error`` of the latest observation.
 
     Raises:
-        TypeError: ``env`` is not a Gymnasium env of this package; arguments of the wrong kind
-            (see ``check_residual_args``).
-        ValueError: a non-positive scale, an unknown space or reward, a speeds residual on a
-            twist env, or a Dict observation.
+        TypeError: ``env`` is not a Gymnasium env of this package; as ``check_residual_args``.
+        ValueError: a Dict observation; as ``check_residual_args``.
     """
 
     def __init__(
@@ -539,7 +521,6 @@ __all__ = [
     "lane_features",
     "make_base",
     "make_residual_env",
-    "observation_features",
     "task_error",
     "task_reward",
     "task_weight_of",

@@ -168,9 +168,8 @@ class ResidualAgent:
             ``control_mode``.
 
     Raises:
-        TypeError: a model without ``predict``, an engine that is not an ``Engine``; as
-            ``ResidualPI`` for arguments of the wrong kind.
-        ValueError: as ``ResidualPI`` for a bad scale or space.
+        TypeError: a model without ``predict``, an engine that is not an ``Engine``; as ``ResidualPI``.
+        ValueError: as ``ResidualPI``.
     """
 
     def __init__(
