@@ -23,9 +23,8 @@ and starts empty, so ``predict`` must be called once per step with the observati
 engine's lanes (as ``youbot eval`` and ``youbot collect`` do).
 
 ``CameraIdentifyPIPolicy`` also identifies each episode's latency from the frames.
-``OraclePIPolicy`` is the same hand policy given the true current frames,
-``Engine.camera_truth()`` (no latency, no dropout, no occlusion): PRIVILEGED information that
-no deployable policy has, to show what the hand policy does when nothing is hidden from it.
+``OraclePIPolicy`` (PRIVILEGED) is the camera hand policy on the true current frames: a bound on
+what the hand policy does when nothing is hidden from it, not a deployable baseline.
 """
 
 from __future__ import annotations
@@ -145,12 +144,11 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
     """``CameraMemoryPIPolicy`` that identifies each episode's camera latency from the frames.
 
     The cube rests on the floor until the grasp, so under the true latency L every frame that
-    arrives, seen from the believed gripper pose L steps back, puts it at the same place in
-    {s}; under a wrong one the place moves with the gripper. For each candidate latency the
-    policy keeps the cube's floor estimate of the last arrived frame and an exponential mean
-    (``smoothing``) of how far each new frame moves it, m; once ``min_frames`` floor frames of
-    the episode arrived it compensates the candidate whose estimate moved least (before that,
-    ``latency``): system identification by hand.
+    arrives, seen from the believed gripper pose L steps back, puts it at the same place in {s};
+    under a wrong one the place moves with the gripper. For each candidate the policy keeps the
+    cube's floor estimate of the last arrived frame and an exponential mean (``smoothing``) of how
+    far each new frame moves it, m; from ``min_frames`` floor frames of the episode on it
+    compensates the candidate whose estimate moved least (before, ``latency``).
 
     Args:
         env, gain_w, gain_v: as ``CameraPIPolicy``.
@@ -215,7 +213,8 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
 class OraclePIPolicy(CameraPIPolicy):
     """PRIVILEGED: the camera hand policy on the true current frames (``Engine.camera_truth``).
 
-    Args and raises as ``CameraPIPolicy``; the engines must have ``camera_truth``.
+    No latency, dropout or occlusion. Args and raises as ``CameraPIPolicy``; the engines must have
+    ``camera_truth``.
     """
 
     def seen(

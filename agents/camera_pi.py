@@ -65,9 +65,7 @@ def engines_of(env: Any) -> list[Engine]:
     Raises:
         TypeError: none of these.
     """
-    if isinstance(env, Engine):
-        return [env]
-    engine = getattr(getattr(env, "unwrapped", env), "engine", None)
+    engine = env if isinstance(env, Engine) else getattr(getattr(env, "unwrapped", env), "engine", None)
     if isinstance(engine, Engine):
         return [engine]
     if hasattr(env, "get_attr"):

@@ -158,8 +158,7 @@ def success_rate(config: EngineConfig, seeds: Sequence[int]) -> tuple[float, lis
     what ``gym.make(id)`` + ``FeedforwardPIPolicy`` scores, in one vectorised run.
 
     Args:
-        config: the engine configuration (``sim.config.PERTURBED.engine_config()`` for
-            the perturbed id).
+        config: the engine configuration (the perturbed id's: ``sim.config.PERTURBED.engine_config()``).
         seeds: one episode per seed.
 
     Returns:

@@ -182,9 +182,8 @@ class ResidualAgent:
         base: str | None = None,
     ) -> None:
         if not callable(getattr(model, "predict", None)):
-            raise TypeError(
-                f"model must have a predict(observation, deterministic=...), got {type(model).__name__}"
-            )
+            kind = type(model).__name__
+            raise TypeError(f"model must have a predict(observation, deterministic=...), got {kind}")
         checks.instance(engine, "engine", Engine)
         space = engine.control_mode if space is None else space
         scale = check_residual_args(residual_scale, space, engine.control_mode, "task")
