@@ -56,8 +56,8 @@ class ResidualVecEnv(VecEnvWrapper):
     Args:
         num_envs: N >= 1.
         env_id: a flat-observation id with a vector env; default ``registration.DEFAULT_ID``.
-        space: ``"speeds"`` or ``"twist"``; None: the env's ``control_mode``.
-        residual_scale, reward, task_weight, task_features: see ``agents.ResidualPI``.
+        residual_scale, space, reward, task_weight, task_features: see ``agents.ResidualPI`` (space
+            None: the env's ``control_mode``).
         base: see ``agents.ResidualPI``; the base policy is called once per step on all lanes, and
             a copy of its memory (``CameraPIPolicy.snapshot``) gives the terminal observations'.
         **kwargs: env arguments overriding the id's (``control_mode``, ``max_episode_steps``...).
@@ -163,9 +163,8 @@ class ResidualAgent:
         model: has SB3's ``predict(observation, deterministic=...)`` on (N, D + pi_dim + 12) batches.
         engine: the ``youbot_env.sim.engine.Engine`` whose lanes make the observations (its
             believed cube starts and goals anchor the task error; its settings give the PI).
-        residual_scale, task_features, base: the model's, as ``agents.ResidualPI``'s.
-        space: the model's residual space, ``"speeds"`` or ``"twist"``; None: the engine's
-            ``control_mode``.
+        residual_scale, space, task_features, base: the model's, as ``agents.ResidualPI``'s (space
+            None: the engine's ``control_mode``).
 
     Raises:
         TypeError: a model without ``predict``, an engine that is not an ``Engine``; as ``ResidualPI``.
