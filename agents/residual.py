@@ -111,9 +111,7 @@ def x_err(obs: NDArray[Any]) -> Array:
 
 
 def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: bool = True) -> Array:
-    """The gripper's error twist against the reference re-anchored on the camera's view.
-
-    See the module docstring for the three phases.
+    """The gripper's error twist against the reference re-anchored on the camera's view (module docstring).
 
     Args:
         obs: (n, 86) flat observations (``engine.OBS_FIELDS``).
