@@ -1,8 +1,8 @@
 """The camera baseline with a memory of the last frame, and its privileged oracle.
 
-``CameraMemoryPIPolicy`` is ``CameraPIPolicy`` (the PI twist plus ``K (task_error - X_err)``)
-where a camera frame that did not arrive (entries all zero: dropped, out of view, the cube
-hidden in the fingers) is replaced by the last one that did, carried forward by odometry:
+``CameraMemoryPIPolicy`` is ``CameraPIPolicy`` where a camera frame that did not arrive (entries
+all zero: dropped, out of view, the cube hidden in the fingers) is replaced by the last one that
+did, carried forward by odometry:
 
 - the goal, and the cube while the gripper is open, rest on the floor, so their last frame
   ``T_e,c`` seen from the believed gripper pose ``X_cap`` of its capture becomes the believed
@@ -16,28 +16,15 @@ t - latency, so ``X_cap`` is the believed pose of that step (from the policy's o
 of the observations' X), and arrived floor frames are replaced by their carried estimate too.
 With ``latency=0`` arrived frames pass bit for bit: while every frame arrives the policy is
 ``CameraPIPolicy`` bit for bit (tests/test_camera_memory.py). Before any frame of an episode
-the estimates are the believed ones, (no correction).
+the estimates are the believed ones (no correction).
 
 The memory is per lane and per episode: a lane whose engine counts 0 steps has just been reset
 and starts empty, so ``predict`` must be called once per step with the observations of all the
 engine's lanes (as ``youbot eval`` and ``youbot collect`` do).
 
-``CameraIdentifyPIPolicy`` also identifies each episode's latency: the candidate under which
-the frames of the cube resting on the floor agree on where it lies in {s} (system
-identification by hand, beyond a memory of the last frame).
-
-``OraclePIPolicy`` is the same hand policy given the true current frames,
-``Engine.camera_truth()`` (no latency, no dropout, no occlusion): PRIVILEGED information that
-no deployable policy has, to show what the hand policy does when nothing is hidden from it.
-
-The defaults ``MEMORY_GAINS`` = (4, 4) and ``MEMORY_LATENCY`` = 16 were chosen by
-``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0 --memory --gains-w 0 4
---gains-v 3 4 --latency 8 12 16 20 --markdown`` on the training seeds 0-199 (never the held-out
-1000+; its table is in docs/benchmarks.md): 137 of 200 placed, against 123 at latency 12 and
-117 at 20 (the id's latency is U{0..25} steps), and at most 116 with gain_v = 3.
-They are the hard id's: on an id whose frames arrive at once (nominal, perturbed) the
-compensation has nothing to undo and costs (121 of the same seeds of the nominal id), while
-``latency=0`` with ``DEFAULT_GAINS`` is the camera policy itself.
+``CameraIdentifyPIPolicy`` also identifies each episode's latency from the frames.
+``OraclePIPolicy`` (PRIVILEGED) is the camera hand policy on the true current frames: a bound on
+what the hand policy does when nothing is hidden from it, not a deployable baseline.
 """
 
 from __future__ import annotations
@@ -49,47 +36,40 @@ from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
 from youbot_env.core.se3 import trans_inv
-from youbot_env.core.task import Task
 from youbot_env.sim.engine import OBS_INDEX
 
 from .camera_pi import CameraPIPolicy
-from .residual import frame_arrived, frame_of
+from .residual import T_EC_GRASP, frame_arrived, frame_of
 
 Array = NDArray[np.float64]
 
 MEMORY_GAINS: tuple[float, float] = (4.0, 4.0)
-"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen on the hard id (module docstring)."""
+"""(gain_w, gain_v), 1/s, of ``CameraMemoryPIPolicy``, chosen with ``MEMORY_LATENCY``."""
 MEMORY_LATENCY: int = 16
-"""The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id (module docstring)."""
+"""The latency compensation of ``CameraMemoryPIPolicy``, steps, chosen on the hard id's training seeds
+0-199 (never the held-out 1000+) by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
+--memory --gains-w 0 4 --gains-v 3 4 --latency 8 12 16 20 --markdown`` (docs/benchmarks.md; the id's
+latency is U{0..25} steps). On an id whose frames arrive at once the compensation has nothing to undo and
+costs: there ``latency=0`` with ``DEFAULT_GAINS`` is the camera policy itself."""
 IDENTIFY_CANDIDATES: tuple[int, ...] = tuple(range(26))
 """The latencies ``CameraIdentifyPIPolicy`` chooses from, steps (the hard id's are U{0..25})."""
 IDENTIFY_SMOOTHING: float = 0.05
 """Weight of a new frame's displacement in ``CameraIdentifyPIPolicy``'s mean, chosen on the hard id's
-training seeds 0-199 by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0
---identify --gains-w 4 --gains-v 4 --latency 16 --smoothing 0.05 0.1 0.2 --markdown`` (192, 192
-and 191 of 200 placed: the latency is identified whatever the smoothing; a tie goes to the smaller)."""
+training seeds 0-199 by ``python benchmarks/camera_gains.py --env YoubotPickAndPlaceHard-v0 --identify
+--gains-w 4 --gains-v 4 --latency 16 --smoothing 0.05 0.1 0.2 --markdown`` (docs/benchmarks.md: the
+latency is identified whatever the smoothing; a tie goes to the smaller)."""
 IDENTIFY_MIN_FRAMES: int = 4
 """Floor frames of the cube before ``CameraIdentifyPIPolicy`` uses the latency it identified."""
 IX = OBS_INDEX
-T_EC_GRASP = trans_inv(Task().T_ce_grasp)
-"""(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
 CAMERA = slice(OBS_INDEX["cube_p"].start, OBS_INDEX["goal_R"].stop)
 """The 18 camera entries (cube p, x and y axes, then the goal's) of the flat observation."""
-
-
-def put_frame(obs: Array, block: str, T: Array, lanes: NDArray[np.bool_]) -> None:
-    """Write the (n, 4, 4) frames ``T`` into the ``block`` camera entries of the ``lanes`` of ``obs``."""
-    obs[lanes, IX[f"{block}_p"]] = T[lanes, :3, 3]
-    obs[lanes, IX[f"{block}_R"]] = np.concatenate([T[lanes, :3, 0], T[lanes, :3, 1]], axis=1)
 
 
 class CameraMemoryPIPolicy(CameraPIPolicy):
     """``CameraPIPolicy`` with the last camera frame carried forward by odometry (module docstring).
 
     Args:
-        env: as ``CameraPIPolicy``.
-        gain_w: rotation gain, 1/s, >= 0.
-        gain_v: translation gain, 1/s, >= 0.
+        env, gain_w, gain_v: as ``CameraPIPolicy``.
         latency: the camera delay compensated, steps of 0.01 s, int >= 0.
 
     Raises:
@@ -105,6 +85,7 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
     ) -> None:
         super().__init__(env, gain_w, gain_v)
         self.latency = checks.integer(latency, "latency", low=0)
+        self.compensates = self.latency > 0  # arrived floor frames are re-seen from their capture pose
         self._history = np.tile(np.eye(4), (self.n, latency + 1, 1, 1))  # believed X, newest last
         self._floor = {"cube": np.tile(np.eye(4), (self.n, 1, 1)), "goal": np.tile(np.eye(4), (self.n, 1, 1))}
         self._held_cube = np.tile(T_EC_GRASP, (self.n, 1, 1))
@@ -146,14 +127,10 @@ class CameraMemoryPIPolicy(CameraPIPolicy):
                 in_hand = arrived & held
                 self._held_cube[in_hand] = T[in_hand]
                 estimate[held] = self._held_cube[held]
-            replace = ~arrived | (on_floor if self.compensates else False)
-            put_frame(o, block, estimate, replace)
+            put = ~arrived | (on_floor if self.compensates else False)  # the estimate's camera entries
+            o[put, IX[f"{block}_p"]] = estimate[put, :3, 3]
+            o[put, IX[f"{block}_R"]] = np.concatenate([estimate[put, :3, 0], estimate[put, :3, 1]], axis=1)
         return o
-
-    @property
-    def compensates(self) -> bool:
-        """Whether arrived floor frames are re-seen from their capture pose (a latency is compensated)."""
-        return self.latency > 0
 
     def restart(self, lanes: NDArray[np.bool_]) -> None:
         """Forget what the ``lanes`` learnt of their episode (nothing here: the latency is fixed)."""
@@ -167,17 +144,14 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
     """``CameraMemoryPIPolicy`` that identifies each episode's camera latency from the frames.
 
     The cube rests on the floor until the grasp, so under the true latency L every frame that
-    arrives, seen from the believed gripper pose L steps back, puts it at the same place in
-    {s}; under a wrong one the place moves with the gripper. For each candidate latency the
-    policy keeps the cube's floor estimate of the last arrived frame and an exponential mean
-    (``smoothing``) of how far each new frame moves it, m; once ``min_frames`` floor frames of
-    the episode arrived it compensates the candidate whose estimate moved least (before that,
-    ``latency``). This is system identification by hand: a baseline beyond the issue's
-    "camera + memory of the last frame".
+    arrives, seen from the believed gripper pose L steps back, puts it at the same place in {s};
+    under a wrong one the place moves with the gripper. For each candidate the policy keeps the
+    cube's floor estimate of the last arrived frame and an exponential mean (``smoothing``) of how
+    far each new frame moves it, m; from ``min_frames`` floor frames of the episode on it
+    compensates the candidate whose estimate moved least (before, ``latency``).
 
     Args:
-        env: as ``CameraPIPolicy``.
-        gain_w, gain_v: as ``CameraMemoryPIPolicy``.
+        env, gain_w, gain_v: as ``CameraPIPolicy``.
         latency: the compensation before the identification, steps, one of ``candidates``.
         candidates: the latencies considered, steps, ints >= 0.
         smoothing: weight of a new frame's displacement in the mean, in (0, 1].
@@ -204,16 +178,12 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
             raise ValueError(f"latency must be one of candidates {c.tolist()}, got {latency!r}")
         super().__init__(env, gain_w, gain_v, int(c.max()))  # a history as long as the largest
         self.latency, self.candidates = latency, c
+        self.compensates = True  # the identified latency, 0 included (to rounding)
         self.smoothing = checks.number(smoothing, "smoothing", low=0.0, high=1.0, open_low=True)
         self.min_frames = checks.integer(min_frames, "min_frames", low=1)
         self._where = np.zeros((self.n, len(c), 3))  # the cube's floor estimate of each candidate, {s}
         self._moved = np.zeros((self.n, len(c)))  # mean displacement of that estimate per frame, m
         self._frames = np.zeros(self.n, dtype=np.int64)  # floor frames of the cube this episode
-
-    @property
-    def compensates(self) -> bool:
-        """Always: the identified latency is compensated (0 included, to rounding)."""
-        return True
 
     def restart(self, lanes: NDArray[np.bool_]) -> None:
         """A new episode: nothing identified yet."""
@@ -243,7 +213,8 @@ class CameraIdentifyPIPolicy(CameraMemoryPIPolicy):
 class OraclePIPolicy(CameraPIPolicy):
     """PRIVILEGED: the camera hand policy on the true current frames (``Engine.camera_truth``).
 
-    Args and raises as ``CameraPIPolicy``; the engines must have ``camera_truth``.
+    No latency, dropout or occlusion. Args and raises as ``CameraPIPolicy``; the engines must have
+    ``camera_truth``.
     """
 
     def seen(

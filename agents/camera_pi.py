@@ -4,38 +4,25 @@
 
     V = V_PI + K (task_error - X_err),    K = diag(gain_w, gain_w, gain_w, gain_v, gain_v, gain_v)
 
-where ``V_PI`` is ``FeedforwardPIPolicy``'s twist, ``X_err`` the observation's error against the
-reference planned for the believed cube (odometry), and ``task_error`` (``agents.residual``) the
-error against that reference re-anchored on the cube and goal the wrist camera sees. The
-difference is the reference's offset that odometry cannot see (a perturbed cube start, drift,
-where the cube sits in the fingers); the PI tracks the believed reference, the correction moves
-it onto the seen one. It is what a residual agent would have to learn, written by hand with one
-gain for rotation and one for translation (1/s), so every learned result has a classical
-baseline that uses the same camera. With ``V_PI = [Ad] V_d + Kp X_err + Ki integral`` the sum is
+where ``V_PI`` is ``FeedforwardPIPolicy``'s twist and ``task_error - X_err`` (``agents.residual``)
+the offset between the reference re-anchored on what the wrist camera sees and the one planned
+for the believed cube (a perturbed cube start, drift, where the cube sits in the fingers). It is
+what a residual agent would have to learn, written by hand with one gain for rotation and one
+for translation (1/s): a classical baseline on the same camera. With
+``V_PI = [Ad] V_d + Kp X_err + Ki integral`` the sum is
 ``[Ad] V_d + (Kp - K) X_err + K task_error + Ki integral``: at K = Kp (the env's 4) the
-proportional term acts on the camera's error alone, so the gripper settles where the task error
-is zero; another K leaves part of the believed error in the command.
-
-A frame that did not arrive (entries all zero: the hard id's dropped frames, objects out of view,
-the cube hidden in the fingers) gives no correction (``task_error``);
+proportional term acts on the camera's error alone, so the gripper settles where it is zero.
+A frame that did not arrive (entries all zero) gives no correction;
 ``agents.CameraMemoryPIPolicy`` carries the last arrived frame forward instead.
 
 On a ``"speeds"`` env the twist goes through the PI's own J_e solve and joint-limit handling
 (``FeedforwardPIPolicy.speeds_of_twist``); on a ``"twist"`` env the correction over the twist
-scale is added to the PI action (the ``agents.residual.Mixer`` of a twist residual with scale 1).
-With both gains 0 the action is the PI action bit for bit (tests/test_camera_pi.py).
+scale is added to the PI action (the ``Mixer`` of a twist residual with scale 1). With both
+gains 0 the action is the PI action bit for bit (tests/test_camera_pi.py).
 
-The defaults ``DEFAULT_GAINS`` were chosen by ``python benchmarks/camera_gains.py --markdown``
-on the training seeds 0-199 of ``YoubotPickAndPlacePerturbed-v0`` (never the held-out seeds
-1000+ that ``youbot eval`` and the sweeps score; its table is in docs/benchmarks.md): gain_v = 4
-(= Kp) places all 200 cubes with the smallest grasp error (4.9 mm; 3 and 6 place 196 and 189,
-0 and 8 place 95 and 107), and every gain_w from 0 to 8 ties with it, so the rule (then the
-smaller gains) corrects translation only.
-
-Unlike PI, the policy needs the believed cube start and the goal of each lane's episode, which
-the observation does not carry: it reads them from the env's engine, re-computing a lane's frame
-when the engine's believed cube of that lane changes (a reset), so ``predict`` takes the
-observations of all the engine's lanes, in lane order.
+The believed cube start and goal of each lane's episode come from the env's engine (the
+observation does not carry them; a lane's frame is re-computed when its believed cube changes,
+at a reset), so ``predict`` takes the observations of all the engine's lanes, in lane order.
 
 Example:
     >>> import gymnasium as gym
@@ -57,13 +44,15 @@ from youbot_env.core import validate as checks
 from youbot_env.core.task import cube_pose
 from youbot_env.sim.engine import OBS_DIM, Engine
 
-from .feedforward_pi import FeedforwardPIPolicy
+from .feedforward_pi import FeedforwardPIPolicy, HandPolicy
 from .residual import Mixer, task_error, x_err
 
 Array = NDArray[np.float64]
 
 DEFAULT_GAINS: tuple[float, float] = (0.0, 4.0)
-"""(gain_w, gain_v), 1/s, of rotation and translation: ``python benchmarks/camera_gains.py --markdown``."""
+"""(gain_w, gain_v), 1/s, of rotation and translation, chosen on the perturbed id's training seeds 0-199
+(never the held-out 1000+) by ``python benchmarks/camera_gains.py --markdown`` (docs/benchmarks.md):
+gain_v = 4 places the most cubes with the smallest grasp error, and every gain_w ties with 0."""
 
 
 def engines_of(env: Any) -> list[Engine]:
@@ -76,9 +65,7 @@ def engines_of(env: Any) -> list[Engine]:
     Raises:
         TypeError: none of these.
     """
-    if isinstance(env, Engine):
-        return [env]
-    engine = getattr(getattr(env, "unwrapped", env), "engine", None)
+    engine = env if isinstance(env, Engine) else getattr(getattr(env, "unwrapped", env), "engine", None)
     if isinstance(engine, Engine):
         return [engine]
     if hasattr(env, "get_attr"):
@@ -88,8 +75,8 @@ def engines_of(env: Any) -> list[Engine]:
     raise TypeError(f"CameraPIPolicy needs a youbot_env env, vector env or engine, got {type(env).__name__}")
 
 
-class CameraPIPolicy:
-    """The PI twist plus ``K (task_error - X_err)`` (see the module docstring), an SB3-style policy.
+class CameraPIPolicy(HandPolicy):
+    """The PI twist plus ``K (task_error - X_err)`` (module docstring), an SB3-style ``HandPolicy``.
 
     Args:
         env: as ``engines_of``; its PI settings are read as ``FeedforwardPIPolicy`` reads them.
@@ -128,10 +115,9 @@ class CameraPIPolicy:
     ) -> Array:
         """(n, D) float64 observations of the correction: here the camera's frames as they arrived.
 
-        ``task_error`` gives no correction for a frame that did not arrive (entries all zero);
-        ``CameraMemoryPIPolicy`` fills such frames, ``OraclePIPolicy`` replaces every frame.
-        ``T_sc`` (n, 4, 4) and ``T_sg`` (n, 4, 4) are the lanes' believed cube starts and goals, {s};
-        ``start`` (n,) bool the lanes that begin an episode (None: those whose engine counts 0 steps).
+        ``T_sc``, ``T_sg``: (n, 4, 4) the lanes' believed cube starts and goals, {s}; ``start``: (n,)
+        the lanes that begin an episode (None: those whose engine counts 0 steps). Overridden to fill
+        (``CameraMemoryPIPolicy``) or replace (``OraclePIPolicy``) the frames.
         """
         return np.asarray(obs, dtype=np.float64)
 
@@ -161,9 +147,9 @@ class CameraPIPolicy:
     ) -> tuple[Array, Array]:
         """((n, 6) the twist V_PI + correction of {e}, rad/s and m/s, (n, D) the ``seen`` observations).
 
-        The twist ``predict`` sends through the PI's J_e solve on a ``"speeds"`` env, bit for bit:
-        the base a residual is added to (``agents.residual.Mixer``). Updates the memory as
-        ``predict`` does (once per step); ``frames`` and ``start`` as ``seen_correction``.
+        What ``predict`` sends through the PI's J_e solve on a ``"speeds"`` env, bit for bit, and
+        the base a residual is added to (``Mixer``). Updates the memory as ``predict`` does (once
+        per step); ``frames`` and ``start`` as ``seen_correction``.
         """
         corr, o = self.seen_correction(obs, frames, start)
         self.mixer.observe(obs)
@@ -178,40 +164,14 @@ class CameraPIPolicy:
             setattr(copy, k, np.copy(v) if isinstance(v, np.ndarray) else v)
         return copy
 
-    def predict(
-        self,
-        observation: Any,
-        state: tuple[NDArray[Any], ...] | None = None,
-        episode_start: NDArray[Any] | None = None,
-        deterministic: bool = True,
-    ) -> tuple[NDArray[np.floating], tuple[NDArray[Any], ...] | None]:
-        """The action of every lane: one observation (D,) of a one-lane env, or (n, D) of n lanes.
-
-        Args:
-            observation: the lanes' flat observations in lane order, or the goal env's dict.
-            state: unused (the policy is memoryless: a reset shows in the engine's believed cube).
-            episode_start: unused, for the same reason.
-            deterministic: unused (the policy is deterministic).
-
-        Returns:
-            (action, state): normalised action(s) in [-1, 1], shape (d,) or (n, d), float32 for
-            float32 observations and float64 for float64 ones; ``state`` unchanged.
-
-        Raises:
-            TypeError: observations that are not real numbers.
-            ValueError: observations not (D,) or (n, D) for the engine's n lanes, or not finite.
-        """
-        if isinstance(observation, dict):
-            observation = observation["observation"]
-        obs = np.asarray(observation)
+    def actions(self, obs: NDArray[Any]) -> Array:
+        """(n, d) the actions of the lanes' observations, ``predict``'s; updates the memory."""
         if obs.shape[-1:] != (OBS_DIM,) or obs.ndim not in (1, 2) or obs.size != self.n * OBS_DIM:
             want = f"({OBS_DIM},)" if self.n == 1 else f"({self.n}, {OBS_DIM})"
             raise ValueError(f"observation must have shape {want}, one row per lane, got {obs.shape}")
         o = obs.reshape(-1, OBS_DIM)
         command = self.mixer.observe(o)  # checks the observations (the PI's predict or twist)
-        action = self.mixer.env_action(command, self.correction(o) / self.mixer.twist_scale)
-        action = action if obs.dtype == np.float64 else action.astype(np.float32)
-        return (action[0] if obs.ndim == 1 else action), state
+        return self.mixer.env_action(command, self.correction(o) / self.mixer.twist_scale)
 
 
 __all__ = ["DEFAULT_GAINS", "CameraPIPolicy", "engines_of"]

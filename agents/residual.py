@@ -1,73 +1,43 @@
 """Residual RL on the feedforward + PI controller: the agent learns a correction to the PI action.
 
-``ResidualPI`` wraps a pick-and-place env. At each step it computes the PI action
-``a_PI = FeedforwardPIPolicy(env).predict(obs)`` of the env's latest observation and passes
+The action. ``ResidualPI`` wraps a pick-and-place env and passes it
+``clip(a_PI + residual_scale * a, -1, 1)``, where ``a_PI = FeedforwardPIPolicy(env).predict(obs)``
+and ``a`` in [-1, 1]^d is the agent's action in the env's own action space (d = 9 wheel and joint
+speeds, or 6 twist components on a ``"twist"`` env, which solves J_e with the PI's joint-limit
+handling and speed limits). A twist residual on a ``"speeds"`` env is added to the PI twist
+before the PI's own J_e solve (``Mixer``), or with a ``base`` (``RESIDUAL_BASES``) to the twist
+of a camera hand policy (``CameraPIPolicy.command``): residual policy learning on the best
+baseline. Either way ``a == 0`` is the base policy's rollout bit for bit
+(``tests/test_residual.py``, ``tests/test_residual_base.py``).
 
-    clip(a_PI + residual_scale * a, -1, 1)
-
-to the env, where ``a`` in [-1, 1]^d is the agent's action (d = 9 wheel and joint speeds in
-``control_mode="speeds"``, or d = 6 twist components in ``"twist"``; the residual lives in the
-env's own normalised action space, so in ``"twist"`` it goes through the env's J_e solve with
-the same joint-limit handling and speed limits as the PI twist). With ``a == 0`` the sum is
-``a_PI`` itself (the clip is the identity on the PI action, already in [-1, 1]), so the
-rollout is the PI rollout bit for bit (``tests/test_residual.py``).
-
-What the residual can see that PI cannot use. The PI controller tracks the reference planned
-for the *believed* cube start, from odometry. On ``YoubotPickAndPlacePerturbed-v0`` both are
-off by millimetres (``youbot_env.sim.perturb``) and the grasp misses. The wrist camera (the
-observation's ``cube_*`` and ``goal_*`` entries, relative to the true gripper) shows where the
-cube and the goal really are. ``task_error`` turns that into the gripper's error against the
-reference re-anchored on what the camera sees, a twist in {e} (rad, m):
+The task error. The PI controller tracks the reference planned for the *believed* cube start,
+from odometry; on ``YoubotPickAndPlacePerturbed-v0`` both are off by millimetres
+(``youbot_env.sim.perturb``) and the grasp misses. The wrist camera (the observation's ``cube_*``
+and ``goal_*`` entries, relative to the true gripper) shows where the cube and the goal really
+are. ``task_error = log(E)`` is the gripper's error against the reference re-anchored on what
+the camera sees, a twist in {e} (rad, m):
 
 - before the grasp (gripper open, segments 1-2): the reference moved rigidly from the believed
   cube onto the seen cube, ``E = T_ec inv(T_sc,believed) X_d``;
 - while the cube is held (gripper closed): the reference of the place, corrected for the seen
-  goal (odometry drift) and for where the cube sits in the fingers,
-  ``E = T_eg inv(T_sg) X_d inv(T_ec T_ce,grasp)``;
+  goal (odometry drift) and for where the cube sits in the fingers (PI grasps it ~4 mm off
+  centre), ``E = T_eg inv(T_sg) X_d inv(T_ec T_ce,grasp)``;
 - after the release (segments 7-8): nothing to re-anchor, ``X_err`` itself.
 
 A frame the camera did not deliver reads all zero (``YoubotPickAndPlaceHard-v0``): without the
 cube's frame before the grasp, or the goal's while held, ``task_error`` is ``X_err``; a held
-cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``).
+cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``). With a base the
+task error is computed on the observations it sees (``Mixer.seen``: a memory's filled frames).
+The hand baseline ``agents.CameraPIPolicy`` adds the fixed correction ``K (task_error - X_err)``
+to the PI twist; the agent is not given that gain, it learns what to add, and when.
 
-``task_error = log(E)``. On the nominal env (exact odometry and cube) it equals ``X_err``
-until the grasp; while the cube is held it also corrects for where the cube sits in the
-fingers (PI grasps it ~4 mm off centre).
-Driving it to zero is the task: the hand baseline ``agents.CameraPIPolicy`` adds the fixed
-correction ``K (task_error - X_err)`` to the PI twist and places all 200 cubes of the perturbed
-seeds 1000-1199, where PI alone places 96. ``tests/test_residual.py`` checks the formula against
-the engine's ground truth, and that the agent's features carry that correction. The agent is
-not given that gain: it learns what to add, and when, from the reward.
-
-The observation is ``observation_features``: the env's flat observation (``engine.OBS_FIELDS``,
-D = 86), the PI command (``Mixer.observe``: the PI action ``a_PI``, d entries, or for a twist
-residual on a speeds env the normalised PI twist, 6), then ``task_error / TASK_ERROR_SCALE`` and
-``(task_error - X_err) / TASK_ERROR_SCALE`` (6 + 6; 1.0 = 1 cm or 0.01 rad), a float32
-``Box``.
-
-The reward (``reward="task"``, the default) is the env's dense reward with its tracking term
-(against the believed reference) replaced by ``-task_weight (|task_error_w| + |task_error_v|)``
-(``task_weight`` defaults to the env's tracking weight): tracking the re-anchored reference
-is what wins the grasp and the place.
-``reward="env"`` passes the env's reward through. Sparse envs' rewards are passed through.
-
-Validation. The constructors (``ResidualPI``, ``make_residual_env``, ``Mixer``, and
-``residual_vec``'s ``ResidualVecEnv`` / ``ResidualAgent``), ``task_error``, the actions and the
-observations of ``predict`` check kinds, shapes, finiteness, ranges and names (TypeError /
-ValueError naming the argument). ``x_err``, ``observation_features``, ``error_norm`` and
-``task_reward`` are the per-step building blocks of the wrappers and take what those checked.
-
-A residual on a hand policy (``base``, residual policy learning on the best baseline): with
-``space="twist"`` on a ``"speeds"`` env the residual twist is added to the twist of a camera hand
-policy (``RESIDUAL_BASES``; ``CameraPIPolicy.command``: the PI twist plus its correction) instead
-of the PI twist, through the same J_e solve, and ``a == 0`` is that policy's action bit for bit
-(``tests/test_residual_base.py``). The observation's command entries are then the base's twist,
-and the task error is computed on the observations the base sees (``Mixer.seen``: a memory
-policy's filled frames), so the agent sees what the base sees.
-
-``ResidualVecEnv`` is the same wrapper for SB3's ``VecEnv`` over the native batched engine
-(``youbot_env.envs.sb3.YoubotSB3VecEnv``), with the same functions, so ``youbot train --n-envs N``
-steps N lanes in one call.
+The agent observes ``lane_features``: the env's observation, the base command and the task
+error (a float32 ``Box``, ``agent_space``). The reward (``reward="task"``) is the env's dense
+reward with its tracking term (against the believed reference) replaced by
+``-task_weight (|task_error_w| + |task_error_v|)``: tracking the re-anchored reference is what
+wins the grasp and the place. ``reward="env"``, and a sparse env, pass the env's reward through.
+``x_err``, ``lane_features`` and ``task_reward`` are the wrappers' per-step building blocks (here
+and in ``agents.residual_vec``) and take what those checked.
 
 Example:
     >>> env = make_residual_env("youbot_env:YoubotPickAndPlace-v0")
@@ -107,36 +77,31 @@ RELEASED_SEGMENT: int = 6
 """Index (0-based) of the first segment after the cube is placed ("open")."""
 
 _T_CE_GRASP = Task().T_ce_grasp
+T_EC_GRASP = trans_inv(_T_CE_GRASP)
+"""(4, 4) the cube in {e} at the planned grasp: where a held cube is believed to sit."""
 _IX = OBS_INDEX
 
 
-def _pose(R: Array, p: Array) -> Array:
-    """(n, 4, 4) poses of (n, 3, 3) rotations and (n, 3) positions."""
-    T = np.zeros((len(p), 4, 4))
-    T[:, :3, :3] = R
-    T[:, :3, 3] = p
+def frame_of(obs: Array, block: str) -> Array:
+    """(n, 4, 4) a frame of (n, D) float64 observations.
+
+    ``block``: ``"X"`` (believed T_se) or ``"X_d"`` (the reference), whose rotation the observation
+    holds whole, or ``"cube"`` or ``"goal"`` (the camera's T_ec, T_eg), x and y axes only (z = x cross y).
+    """
+    T = np.zeros((len(obs), 4, 4))
+    if block in ("X", "X_d"):
+        T[:, :3, :3] = obs[:, _IX[f"{block}_R"]].reshape(-1, 3, 3)
+    else:
+        xy = obs[:, _IX[f"{block}_R"]].reshape(-1, 2, 3)
+        x, y = xy[:, 0], xy[:, 1]
+        T[:, :3, 0], T[:, :3, 1] = x, y
+        # x cross y, written out: the products and differences of np.cross, without its overhead.
+        T[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+        T[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+        T[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
+    T[:, :3, 3] = obs[:, _IX[f"{block}_p"]]
     T[:, 3, 3] = 1.0
     return T
-
-
-def _frame(obs: Array, p: slice, axes: slice) -> Array:
-    """(n, 4, 4) the frame of an observation's position and x, y axes (z = x cross y)."""
-    xy = obs[:, axes].reshape(-1, 2, 3)
-    x, y = xy[:, 0], xy[:, 1]
-    R = np.empty((len(obs), 3, 3))
-    R[:, :, 0], R[:, :, 1] = x, y
-    # x cross y, written out: the products and differences of np.cross, without its overhead.
-    R[:, 0, 2] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
-    R[:, 1, 2] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
-    R[:, 2, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
-    return _pose(R, obs[:, p])
-
-
-def frame_of(obs: Array, block: str) -> Array:
-    """(n, 4, 4) a frame of (n, D) float64 observations: ``"X"`` (believed T_se), ``"cube"``, ``"goal"``."""
-    if block == "X":
-        return _pose(obs[:, _IX["X_R"]].reshape(-1, 3, 3), obs[:, _IX["X_p"]])
-    return _frame(obs, _IX[f"{block}_p"], _IX[f"{block}_R"])
 
 
 def x_err(obs: NDArray[Any]) -> Array:
@@ -146,9 +111,7 @@ def x_err(obs: NDArray[Any]) -> Array:
 
 
 def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: bool = True) -> Array:
-    """The gripper's error twist against the reference re-anchored on the camera's view.
-
-    See the module docstring for the three phases.
+    """The gripper's error twist against the reference re-anchored on the camera's view (module docstring).
 
     Args:
         obs: (n, 86) flat observations (``engine.OBS_FIELDS``).
@@ -167,8 +130,7 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
     """
     if check:
         o = checks.rows(np.atleast_2d(obs), "obs", OBS_DIM)
-        T_sc_believed = checks.transform(T_sc_believed, "T_sc_believed")
-        T_sg = checks.transform(T_sg, "T_sg")
+        T_sc_believed, T_sg = checks.transforms(T_sc_believed=T_sc_believed, T_sg=T_sg)
         for name, T in (("T_sc_believed", T_sc_believed), ("T_sg", T_sg)):
             if T.ndim > 3 or (T.ndim == 3 and len(T) not in (1, len(o))):
                 raise ValueError(f"{name} must have shape ({len(o)}, 4, 4) or (4, 4), got {T.shape}")
@@ -197,65 +159,72 @@ def frame_arrived(o: Array, block: str) -> NDArray[np.bool_]:
 
 def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Array:
     """(n, 4, 4) E of the module docstring: the pick's (gripper open) or the place's (cube held)."""
-    T_ec = _frame(o, _IX["cube_p"], _IX["cube_R"])
-    X_d = _pose(o[:, _IX["X_d_R"]].reshape(-1, 3, 3), o[:, _IX["X_d_p"]])
+    T_ec, X_d = frame_of(o, "cube"), frame_of(o, "X_d")
     if not place:
         return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
-    T_eg = _frame(o, _IX["goal_p"], _IX["goal_R"])
-    T_ec[~frame_arrived(o, "cube")] = trans_inv(_T_CE_GRASP, check=False)  # a hidden cube sits as planned
+    T_eg = frame_of(o, "goal")
+    T_ec[~frame_arrived(o, "cube")] = T_EC_GRASP  # a hidden cube sits as planned
     return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
-def observation_features(
-    obs: NDArray[Any], pi_action: NDArray[Any], task_err: Array, task_features: bool = True
-) -> NDArray[np.float32]:
-    """(n, D + d + 12) float32 agent observations: obs, a_PI, task error and its gap to X_err, scaled.
+def lane_features(
+    obs: NDArray[Any],
+    frames: tuple[Array, Array],
+    mixer: Mixer,
+    task_features: bool = True,
+    start: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.float32], Array, Array]:
+    """The agent's view of N lanes: (features (N, D + pi_dim + 12) float32, base command, task error (N, 6)).
 
-    Without ``task_features`` (the ablation): (n, D + d), obs and a_PI only.
+    The features are the observations, the base command (``Mixer.observe``), then ``task_error``
+    and ``task_error - X_err`` over ``TASK_ERROR_SCALE``; the task error is computed on what the
+    mixer's base sees (``Mixer.seen``: its memory's frames).
+
+    Args:
+        obs: (N, D) env observations.
+        frames: ((N, 4, 4) believed cube starts, (N, 4, 4) goals) of the lanes' episodes, {s}.
+        mixer: the ``Mixer`` whose ``env_action`` follows (it keeps the observations for it).
+        task_features: False: the ablation without the task-error entries, (N, D + pi_dim) features.
+        start: None, or (N,) bool the lanes that begin an episode, given with ``frames`` to the
+            mixer's base instead of its engine's (the terminal observations of episodes that ended).
     """
-    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-    a = np.atleast_2d(np.asarray(pi_action, dtype=np.float64))
-    if not task_features:
-        return np.concatenate([o, a], axis=1).astype(np.float32)
-    gap = task_err - x_err(o)
-    return np.concatenate([o, a, task_err / TASK_ERROR_SCALE, gap / TASK_ERROR_SCALE], axis=1).astype(
-        np.float32
-    )
-
-
-def error_norm(twist: Array) -> Array:
-    """(n,) |omega| + |v| of (n, 6) twists, rad + m (the env's tracking-term norm)."""
-    return np.linalg.norm(twist[:, :3], axis=1) + np.linalg.norm(twist[:, 3:], axis=1)
+    a = mixer.observe(obs) if start is None else mixer.observe(obs, frames, start)
+    err = task_error(mixer.seen, *frames, check=False)
+    o = np.asarray(obs, dtype=np.float64)
+    parts = [o, a]
+    if task_features:
+        parts += [err / TASK_ERROR_SCALE, (err - x_err(o)) / TASK_ERROR_SCALE]
+    return np.concatenate(parts, axis=1).astype(np.float32), a, err
 
 
 def task_reward(reward: Array, tracking_term: Array, task_err: Array, weight: float) -> Array:
-    """(n,) the env reward with its tracking term replaced by ``-weight * error_norm(task_err)``."""
-    return reward - tracking_term - weight * error_norm(task_err)
+    """(n,) the env reward with its tracking term replaced by ``-weight (|task_err_w| + |task_err_v|)``."""
+    norm = np.linalg.norm(task_err[:, :3], axis=1) + np.linalg.norm(task_err[:, 3:], axis=1)
+    return reward - tracking_term - weight * norm
 
 
 def agent_space(
-    base: spaces.Space[Any], d: int, d_agent: int, task_features: bool = True
+    base: spaces.Space[Any], action: spaces.Space[Any], mixer: Mixer, task_features: bool = True
 ) -> tuple[spaces.Box, spaces.Box]:
-    """(observation space, action space) of the agent: env obs + d PI entries + features; d_agent actions.
+    """(observation space, action space) of ``mixer``'s agent on an env of spaces ``base``, ``action``.
 
-    Without ``task_features`` the observation has no task-error entries (``observation_features``).
+    The observation is ``lane_features``' (the env's, ``mixer.pi_dim`` command entries in [-1, 1],
+    the task-error features unless not ``task_features``); the action has 6 entries for a twist
+    residual, else the env's.
 
     Raises:
-        TypeError: non-int ``d`` or ``d_agent``.
-        ValueError: ``base`` is not a flat (86,) Box, ``d`` or ``d_agent`` < 1.
+        ValueError: ``base`` is not a flat (86,) Box.
     """
-    checks.integer(d, "d", low=1)
-    checks.integer(d_agent, "d_agent", low=1)
     if not isinstance(base, spaces.Box) or base.shape != (OBS_DIM,):
         kind = type(base).__name__
         raise ValueError(
             f"the residual agent needs a flat Box observation of shape ({OBS_DIM},), got a {kind}"
         )
-    inf = np.full(N_FEATURES if task_features else 0, np.inf)
+    inf, d = np.full(N_FEATURES if task_features else 0, np.inf), mixer.pi_dim
     low = np.concatenate([base.low, -np.ones(d), -inf]).astype(np.float32)
     high = np.concatenate([base.high, np.ones(d), inf]).astype(np.float32)
-    obs_space = spaces.Box(low, high, low.shape, np.float32)
-    return obs_space, spaces.Box(-1.0, 1.0, (d_agent,), np.float32)
+    d_agent = 6 if mixer.space == "twist" else int(np.prod(action.shape))
+    return spaces.Box(low, high, low.shape, np.float32), spaces.Box(-1.0, 1.0, (d_agent,), np.float32)
 
 
 def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) -> float:
@@ -263,8 +232,7 @@ def check_residual_args(scale: Any, space: Any, control_mode: Any, reward: Any) 
 
     Raises:
         TypeError: a scale that is not a real number, a space or reward that is not a string.
-        ValueError: a non-positive scale, an unknown space or reward, or a speeds residual on a
-            twist env.
+        ValueError: a scale <= 0, an unknown space or reward, a speeds residual on a twist env.
     """
     s = checks.number(scale, "residual_scale", low=0.0, open_low=True)
     checks.choice(space, "space", ("speeds", "twist"))
@@ -316,19 +284,20 @@ def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tu
 
 
 class Mixer:
-    """The PI action, and the env action of a residual, for batches of observations.
+    """The base command, and the env action of a residual, for batches of observations.
 
     ``space == control_mode``: ``clip(a_PI + scale * a, -1, 1)`` in the env's action space.
-    ``space="twist"`` on a ``"speeds"`` env: the residual twist ``scale * a * twist_scale``
-    is added to the PI twist before the PI's own J_e solve and joint-limit handling
+    ``space="twist"`` on a ``"speeds"`` env: the residual twist ``scale * a * twist_scale`` is added
+    to the PI (or base) twist before the PI's own J_e solve and joint-limit handling
     (``FeedforwardPIPolicy.speeds_of_twist``), then normalised like the PI action. Either way
-    ``a == 0`` gives the PI action bit for bit (same operations, same float32 rounding).
+    ``a == 0`` gives the base action bit for bit (same operations, same float32 rounding).
 
     Args:
         pi: the env's PI policy.
         scale: the residual scale, > 0.
         space: the residual's space, ``"speeds"`` or ``"twist"``.
         twist_scale: (6,) the env's twist of action 1 (``EngineConfig.twist_scale``), each > 0.
+        base: None (PI) or a camera hand policy whose ``command`` twist the residual is added to.
 
     Raises:
         TypeError: ``pi`` is not a ``FeedforwardPIPolicy``, non-numeric scales, a non-string space.
@@ -370,10 +339,9 @@ class Mixer:
     ) -> Array:
         """(n, pi_dim) the base command of (n, D) observations, float64, normalised to [-1, 1].
 
-        The PI action; through the solve, the PI twist over ``twist_scale`` (clipped), the
-        quantity the residual is added to (the speeds follow in ``env_action``), or with a
-        ``base`` its twist (``CameraPIPolicy.command``; ``frames`` and ``start`` go to it).
-        ``seen`` becomes the (n, D) observations the base acts on (``obs`` without a base).
+        The PI action, or through the solve the PI (or ``base``) twist over ``twist_scale``, clipped
+        (``frames`` and ``start`` go to ``base.command``). ``seen`` becomes the (n, D) observations
+        the base acts on (``obs`` without a base).
         """
         o = np.asarray(obs)
         self.seen = o
@@ -391,10 +359,6 @@ class Mixer:
         """(n, 6) the last observed base twist plus ``scale * action * twist_scale``, rad/s and m/s."""
         return self._V + self.scale * np.asarray(action, dtype=np.float64) * self.twist_scale
 
-    def _normalise(self, speeds: Array) -> Array:
-        a = np.clip(speeds / self.pi.action_scale, -1.0, 1.0)
-        return a.astype(self._dtype).astype(np.float64)
-
     def env_action(self, pi_command: Array, action: NDArray[Any]) -> Array:
         """(n, d) the env action of the agent's (n, d_agent) actions for the last observed batch.
 
@@ -405,7 +369,8 @@ class Mixer:
         a = np.asarray(action, dtype=np.float64)
         if not self.through_solve:
             return np.clip(pi_command + self.scale * a, -1.0, 1.0)
-        return self._normalise(self.pi.speeds_of_twist(self._obs, self.twist(a)))
+        a = np.clip(self.pi.speeds_of_twist(self._obs, self.twist(a)) / self.pi.action_scale, -1.0, 1.0)
+        return a.astype(self._dtype).astype(np.float64)  # the PI action's float32 rounding
 
 
 class ResidualPI(
@@ -417,17 +382,14 @@ class ResidualPI(
         env: a youbot_env pick-and-place env with a flat observation (not the Goal id).
         residual_scale: weight of the agent's action, > 0; the residual per entry is at most
             this, in units of the normalised action (``speed_limit`` or the twist scale).
-        space: ``"speeds"`` (the default; needs a ``"speeds"`` env) or ``"twist"``: on a
-            ``"twist"`` env the residual is added to the env's action; on a ``"speeds"`` env it
-            is a twist added to the PI twist before the PI's J_e solve (``Mixer``).
-        reward: ``"task"`` (tracking term against the re-anchored reference) or ``"env"``.
+        space: ``"speeds"`` (needs a ``"speeds"`` env) or ``"twist"`` (module docstring).
+        reward: ``"task"`` or ``"env"`` (module docstring).
         task_weight: weight of the task tracking term, per rad + m and step, >= 0; None: the
             env's ``reward_weights.tracking``.
         task_features: give the agent the task-error features (False: the ablation without
             them; the reward still uses the task error).
         base: None (the residual corrects PI) or a ``RESIDUAL_BASES`` hand policy whose twist
-            the residual corrects (``space="twist"`` on a ``"speeds"`` env; ``Mixer``); the task
-            error is then computed on the observations the base sees (its memory's frames).
+            the residual corrects (``space="twist"`` on a ``"speeds"`` env; module docstring).
 
     Attributes:
         pi: the ``FeedforwardPIPolicy`` of the env.
@@ -435,10 +397,8 @@ class ResidualPI(
         task_error: (6,) ``task_error`` of the latest observation.
 
     Raises:
-        TypeError: ``env`` is not a Gymnasium env of this package; arguments of the wrong kind
-            (see ``check_residual_args``).
-        ValueError: a non-positive scale, an unknown space or reward, a speeds residual on a
-            twist env, or a Dict observation.
+        TypeError: ``env`` is not a Gymnasium env of this package; as ``check_residual_args``.
+        ValueError: a Dict observation; as ``check_residual_args``.
     """
 
     def __init__(
@@ -464,13 +424,11 @@ class ResidualPI(
         self.pi = FeedforwardPIPolicy(env)
         config = env.unwrapped.config  # type: ignore[attr-defined]
         self.mixer = Mixer(self.pi, self.residual_scale, space, config.twist_scale, make_base(base, env))
-        d_agent = 6 if space == "twist" else int(np.prod(env.action_space.shape))
-        d = self.mixer.pi_dim
         self.task_features = checks.boolean(task_features, "task_features")
         self.observation_space, self.action_space = agent_space(
-            env.observation_space, d, d_agent, self.task_features
+            env.observation_space, env.action_space, self.mixer, self.task_features
         )
-        self.pi_action = np.zeros(d)
+        self.pi_action = np.zeros(self.mixer.pi_dim)
         self.task_error = np.zeros(6)
         self._frames = (np.eye(4)[None], np.eye(4)[None])
         self._tracking_weight = task_weight_of(env.unwrapped.config, task_weight)
@@ -478,10 +436,9 @@ class ResidualPI(
     def _observe(self, obs: NDArray[Any]) -> NDArray[np.float32]:
         # The PI action of the env's own observation (float64 when the env's is), so the
         # zero-residual rollout is the PI policy's rollout on the unwrapped env.
-        self.pi_action = self.mixer.observe(obs[None])[0]
-        err = task_error(self.mixer.seen, *self._frames, check=False)
-        self.task_error = err[0]
-        return observation_features(obs[None], self.pi_action[None], err, self.task_features)[0]
+        out, pi_action, err = lane_features(obs[None], self._frames, self.mixer, self.task_features)
+        self.pi_action, self.task_error = pi_action[0], err[0]
+        return out[0]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -501,8 +458,7 @@ class ResidualPI(
         a = checks.array(action, "action", ())
         if a.size != int(np.prod(shape)):
             raise ValueError(f"action must have shape {shape}, got {a.shape}")
-        a = a.reshape(shape)
-        return self.mixer.env_action(self.pi_action[None], a[None])[0]
+        return self.mixer.env_action(self.pi_action[None], a.reshape(1, -1))[0]
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env with the PI action plus the scaled residual."""
@@ -530,8 +486,8 @@ def make_residual_env(
 
     Args:
         env_id: a youbot_env id with a flat observation, e.g. ``"YoubotPickAndPlacePerturbed-v0"``.
-        residual_scale: see ``ResidualPI``.
         space: the residual's space; None: the env's ``control_mode`` (``kwargs`` may set it).
+        residual_scale: see ``ResidualPI``.
         reward: see ``ResidualPI``.
         task_weight: see ``ResidualPI``.
         task_features: see ``ResidualPI``.
@@ -551,6 +507,7 @@ __all__ = [
     "N_FEATURES",
     "RESIDUAL_BASES",
     "TASK_ERROR_SCALE",
+    "T_EC_GRASP",
     "Mixer",
     "ResidualPI",
     "ResidualReward",
@@ -559,9 +516,9 @@ __all__ = [
     "believed_frames",
     "frame_arrived",
     "frame_of",
+    "lane_features",
     "make_base",
     "make_residual_env",
-    "observation_features",
     "task_error",
     "task_reward",
     "task_weight_of",
