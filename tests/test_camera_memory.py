@@ -136,7 +136,7 @@ def test_youbot_eval_hard_id_hand_policies(tmp_path: Path) -> None:
     shipped = str(Path(__file__).parents[1] / "agents" / "models" / "ppo_hard" / "model.zip")
     cases = (("pi", 0), ("camera", 0), ("camera_memory", 2), ("camera_identify", 2), ("oracle", 3))
     for policy, successes in (*cases, (shipped, 2)):
-        out = tmp_path / f"{policy}.json"
+        out = tmp_path / f"{Path(policy).name}.json"  # the shipped model's name, not its folder
         args = ["eval", "--policy", policy, "--env", "YoubotPickAndPlaceHard-v0", "--episodes", "3"]
         assert main([*args, "--seed", "1000", "--json", str(out)]) == 0
         doc = json.loads(out.read_text())
