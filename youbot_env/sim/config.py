@@ -1,18 +1,15 @@
 """Every setting of the pick-and-place engine and envs, validated in one place (no Gymnasium here).
 
-:class:`EnvConfig` is every keyword argument of the envs (type, default, unit, description and
-validation of each, and the docstring's Arguments table built from them); ``NOMINAL`` and
-``PERTURBED`` are the registered ids' settings. :class:`EngineConfig` is what an engine runs on,
-derived from one ``EnvConfig`` (nothing retyped); :class:`EpisodeRanges` says where
-random episodes start, :func:`validate_options` checks ``reset(options=...)``.
+``NOMINAL``, ``PERTURBED`` and ``HARD`` are the registered ids' settings.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
-from functools import cached_property
-from typing import Any, ClassVar, Literal
+from functools import cached_property, partial
+from operator import attrgetter
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -29,7 +26,6 @@ from youbot_env.sim import perturb, rewards
 Array = NDArray[np.float64]
 _INF = float("inf")
 _PI = float(np.pi)
-ControlMode = Literal["speeds", "twist"]
 CONTROL_MODES: tuple[str, ...] = ("speeds", "twist")
 
 DEFAULT_KP: float = CASES["best"].kp
@@ -103,8 +99,9 @@ class EpisodeRanges:
     initial_error_distance: tuple[float, float] = (0.2, 0.4)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "cube_initial", _box(self.cube_initial, "cube_initial_range"))
-        object.__setattr__(self, "cube_goal", _box(self.cube_goal, "cube_goal_range"))
+        put = partial(object.__setattr__, self)
+        put("cube_initial", _box(self.cube_initial, "cube_initial_range"))
+        put("cube_goal", _box(self.cube_goal, "cube_goal_range"))
         (a_lo, a_hi), (b_lo, b_hi) = (np.asarray(b)[:, :2] for b in (self.cube_initial, self.cube_goal))
         gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(a_lo - b_hi, b_lo - a_hi))))
         if gap < MIN_CUBE_SEPARATION:
@@ -115,12 +112,8 @@ class EpisodeRanges:
         angle = _pair(self.initial_error_angle, "initial_error_angle", lo=0.0)
         if angle[1] > _PI:
             raise ValueError(f"initial_error_angle must lie within [0, pi] rad, got {angle}")
-        object.__setattr__(self, "initial_error_angle", angle)
-        object.__setattr__(
-            self,
-            "initial_error_distance",
-            _pair(self.initial_error_distance, "initial_error_distance", lo=0.0),
-        )
+        put("initial_error_angle", angle)
+        put("initial_error_distance", _pair(self.initial_error_distance, "initial_error_distance", lo=0.0))
 
 
 MAX_STEPS: int = 10**9
@@ -130,11 +123,6 @@ MAX_STEPS: int = 10**9
 def _count(value: Any, name: str, minimum: int, maximum: int = MAX_STEPS) -> int:
     """``value`` as an int in [minimum, maximum] (TypeError for a non-integer, ValueError out of range)."""
     return checks.integer(value, name, low=minimum, high=maximum)
-
-
-def _speed(value: Any, name: str) -> float:
-    """A speed scale as a float: a finite real number > 0 (TypeError for a non-number)."""
-    return checks.number(value, name, low=0.0, open_low=True)
 
 
 OPTION_KEYS: tuple[str, ...] = ("cube_initial", "cube_goal", "initial_config")
@@ -318,9 +306,7 @@ class EnvConfig:
     render_height: int = _setting(480, "px", "frame height")
 
     def __post_init__(self) -> None:
-        def put(name: str, value: Any) -> None:
-            object.__setattr__(self, name, value)
-
+        put = partial(object.__setattr__, self)
         checks.choice(self.control_mode, "control_mode", CONTROL_MODES)
         checks.choice(self.reward_type, "reward_type", rewards.REWARD_TYPES)
         checks.choice(self.joint_limit_method, "joint_limit_method", JOINT_LIMIT_METHODS)
@@ -329,21 +315,15 @@ class EnvConfig:
         put("ki", _gain(self.ki, "ki"))
         limit = _real(self.speed_limit, "speed_limit", "a scalar or 9 values")
         put("speed_limit", _plain(checks.speed_bound(limit, "speed_limit")))
-        put("max_angular_speed", _speed(self.max_angular_speed, "max_angular_speed"))
-        put("max_linear_speed", _speed(self.max_linear_speed, "max_linear_speed"))
-        r = EpisodeRanges(
-            self.cube_initial_range,
-            self.cube_goal_range,
-            self.initial_error_angle,
-            self.initial_error_distance,
-        )
+        for name in ("max_angular_speed", "max_linear_speed"):
+            put(name, checks.number(getattr(self, name), name, low=0.0, open_low=True))
+        r = self.ranges  # validates and normalises the four range fields
         put("cube_initial_range", r.cube_initial)
         put("cube_goal_range", r.cube_goal)
         put("initial_error_angle", r.initial_error_angle)
         put("initial_error_distance", r.initial_error_distance)
-        p = perturb.Perturbation(**{name: getattr(self, name) for name in _PERTURBATION_FIELDS})
         for name in _PERTURBATION_FIELDS:
-            put(name, getattr(p, name))
+            put(name, getattr(self.perturbation, name))
         if self.reward_weights is not None:
             put("reward_weights", asdict(rewards.RewardWeights.from_mapping(self.reward_weights)))
         if self.max_episode_steps is not None:
@@ -387,19 +367,19 @@ class EnvConfig:
         """The fields that differ from the defaults, in field order (e.g. a registered id's kwargs)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != f.default}
 
-    @property
+    @cached_property
     def controller(self) -> Controller:
         """The PI settings: ``kp``, ``ki``, ``joint_limit_method``, ``speed_limit``."""
         return Controller.from_gains(
             self.kp, self.ki, method=self.joint_limit_method, speed_limit=self.speed_limit
         )  # type: ignore[arg-type]
 
-    @property
+    @cached_property
     def perturbation(self) -> perturb.Perturbation:
         """The perturbation magnitudes: the fields of ``perturb.Perturbation``."""
         return perturb.Perturbation(**{name: getattr(self, name) for name in _PERTURBATION_FIELDS})
 
-    @property
+    @cached_property
     def ranges(self) -> EpisodeRanges:
         """Where random episodes start: the two cube ranges and the initial-error ranges."""
         return EpisodeRanges(
@@ -426,37 +406,18 @@ class EngineConfig:
 
     Attributes:
         env: the env settings (default: the nominal id's).
+        controller, control_mode, perturbation, ranges, reward_type: ``env``'s (``EnvConfig``).
     """
 
     env: EnvConfig = field(default_factory=lambda: NOMINAL)
+    controller = property(attrgetter("env.controller"))
+    control_mode = property(attrgetter("env.control_mode"))
+    perturbation = property(attrgetter("env.perturbation"))
+    ranges = property(attrgetter("env.ranges"))
+    reward_type = property(attrgetter("env.reward_type"))
 
     def __post_init__(self) -> None:
         checks.instance(self.env, "env", EnvConfig)
-
-    @cached_property
-    def controller(self) -> Controller:
-        """The PI settings (``EnvConfig.controller``), read by the PI policy and the twist mode."""
-        return self.env.controller
-
-    @property
-    def control_mode(self) -> str:
-        """``"speeds"`` (9 normalised wheel and joint speeds) or ``"twist"`` (a body twist of {e})."""
-        return self.env.control_mode
-
-    @cached_property
-    def perturbation(self) -> perturb.Perturbation:
-        """The perturbation magnitudes."""
-        return self.env.perturbation
-
-    @cached_property
-    def ranges(self) -> EpisodeRanges:
-        """Where random episodes start."""
-        return self.env.ranges
-
-    @property
-    def reward_type(self) -> str:
-        """``"dense"`` or ``"sparse"``."""
-        return self.env.reward_type
 
     @cached_property
     def reward_weights(self) -> rewards.RewardWeights:
@@ -556,7 +517,6 @@ __all__ = [
     "OBS_DTYPES",
     "OPTION_KEYS",
     "PERTURBED",
-    "ControlMode",
     "EngineConfig",
     "EnvConfig",
     "EpisodeRanges",

@@ -34,10 +34,9 @@ needs with ``core._kernels.reference_pose_lane``, the function ``reference_traje
 its rows with, so every row equals ``reference_from_task(task).poses`` bit for bit
 (``tests/test_engine.py``). The gripper flag and segment of a row follow from the row counts.
 
-Randomness: each lane's ``np.random.Generator`` is used only in ``reset_lanes`` (episode poses,
-initial error, perturbation parameters and a noise key); per-step noise is a counter-based hash
-of (key, step, component) (:mod:`youbot_env.sim.perturb`). Lane i reset with generator G therefore
-behaves bit for bit like a single env reset with G, whatever N is.
+Randomness: each lane's generator is used only in ``reset_lanes``, per-step noise is a hash
+(:mod:`youbot_env.sim.perturb`), so lane i reset with generator G behaves bit for bit like a
+single env reset with G, whatever N is.
 
 First run. The kernels are compiled by the first process that runs them (then loaded from
 numba's cache): the first Engine of a fresh install logs one WARNING that it compiles them
@@ -50,6 +49,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from operator import attrgetter
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -60,7 +60,6 @@ from youbot_env.core import _kernels as K
 from youbot_env.core import se3
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import INITIAL_CONFIG
-from youbot_env.core.control import Controller
 from youbot_env.core.cube import CubeState, rest_yaw
 from youbot_env.core.first_run import mark_compiled, notice_compile
 from youbot_env.core.kinematics import ee_pose, geometry_vector
@@ -84,27 +83,20 @@ from youbot_env.core.trajectory import (
 from youbot_env.sim import _kernels as EK
 from youbot_env.sim import perturb, rewards
 from youbot_env.sim.config import (
-    CONTROL_MODES,
     DEFAULT_KI,
     DEFAULT_KP,
-    OPTION_KEYS,
-    ControlMode,
     EngineConfig,
     EpisodeRanges,
     validate_options,
 )
-from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW, ObsField
+from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW
 
 Array = NDArray[np.float64]
 
 INITIAL_CONFIG_CENTRE: Array = np.array(INITIAL_CONFIG[:8], dtype=np.float64)
 """(8,) centre (phi, x, y, J1..J5) of the random initial configurations: the capstone cases' start."""
 INITIAL_CONFIG_SPREAD: Array = np.array([0.6, 0.2, 0.2, 0.5, 0.4, 0.4, 0.4, 0.5])
-"""(8,) half-widths of the uniform box the initial configurations are drawn from, rad / m.
-
-Every point of the box keeps J1..J5 inside ``JOINT_LIMITS``; a draw is kept only when its
-gripper pose is within the ``initial_error_*`` ranges of the reference's first pose.
-"""
+"""(8,) half-widths of that uniform box, rad / m; every point keeps J1..J5 inside ``JOINT_LIMITS``."""
 JOINT_CONTACT_TOL: float = 1e-6
 """A joint stopped at a bound counts as a contact when its command overshot the bound by more, rad.
 
@@ -208,10 +200,12 @@ def initial_errors(configs: Array, T_ref: Array = T_SE_INITIAL_REFERENCE) -> tup
 
 
 def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges) -> Array:
-    """``sample_initial_config`` for several generators at once: (k, 12), one per generator.
+    """(k, 12) initial configurations, one per generator, whose gripper errors lie within ``ranges``.
 
-    Each generator draws exactly what ``sample_initial_config`` draws from it (one batch of 64
-    candidates per try until one fits); only the error checks are batched over the generators.
+    Each generator draws batches of ``_CANDIDATES`` uniform in ``INITIAL_CONFIG_CENTRE +-
+    INITIAL_CONFIG_SPREAD`` (wheels at 0) until one meets both error ranges (of the reference's
+    first pose), and the first that does is taken; only the error checks are batched over the
+    generators. A ValueError names the ranges when ``_MAX_TRIES`` batches had none.
     """
     lo, hi = INITIAL_CONFIG_CENTRE - INITIAL_CONFIG_SPREAD, INITIAL_CONFIG_CENTRE + INITIAL_CONFIG_SPREAD
     span = hi - lo
@@ -245,18 +239,6 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
         f"no initial configuration within initial_error_angle={ranges.initial_error_angle} rad and "
         f"initial_error_distance={ranges.initial_error_distance} m was found; widen the ranges"
     )
-
-
-def sample_initial_config(rng: np.random.Generator, ranges: EpisodeRanges) -> Array:
-    """Draw a (12,) initial configuration whose gripper error lies within ``ranges``.
-
-    Candidates are uniform in ``INITIAL_CONFIG_CENTRE +- INITIAL_CONFIG_SPREAD`` (wheels at 0);
-    the first of each batch of 64 that meets both error ranges is returned.
-
-    Raises:
-        ValueError: no candidate met the ranges in 200 batches (the ranges are too tight).
-    """
-    return _initial_configs([rng], ranges)[0]
 
 
 def _cube_frames(poses: Array) -> Array:
@@ -358,35 +340,16 @@ class StepResult(NamedTuple):
 class PolicySettings:
     """What ``agents.FeedforwardPIPolicy`` reads from an env: shared by the engine and the envs.
 
-    The class using it holds an ``EngineConfig`` as ``self.config``.
+    The class using it holds an ``EngineConfig`` as ``self.config``; ``controller`` (the PI
+    settings: Kp, Ki (6, 6), joint-limit method and limits, speed_limit, rcond), ``control_mode``
+    and ``action_scale`` are the config's, ``dt`` is the control period, s.
     """
 
     config: EngineConfig
-
-    @property
-    def controller(self) -> Controller:
-        """The PI settings: Kp, Ki (6, 6), joint-limit method and limits, speed_limit, rcond."""
-        return self.config.controller
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return DT
-
-    @property
-    def control_mode(self) -> str:
-        """``"speeds"`` or ``"twist"``."""
-        return self.config.control_mode
-
-    @property
-    def action_scale(self) -> Array:
-        """(action_dim,) physical value of action +1: rad/s per wheel/joint, or the twist scale."""
-        return self.config.action_scale
-
-    @property
-    def obs_index(self) -> dict[str, slice]:
-        """Slice of each observation block (``engine.OBS_INDEX``)."""
-        return dict(OBS_INDEX)
+    dt: float = DT
+    controller = property(attrgetter("config.controller"))
+    control_mode = property(attrgetter("config.control_mode"))
+    action_scale = property(attrgetter("config.action_scale"))
 
 
 def _pack_config(cfg: EngineConfig) -> Array:
@@ -423,6 +386,41 @@ def _pack_config(cfg: EngineConfig) -> Array:
     )
 
 
+def _outputs(n: int, make: Any, obs_dtype: npt.DTypeLike = np.float64) -> tuple[NDArray[Any], ...]:
+    """``step_span``'s output arrays for n lanes, made by ``make`` (``np.empty`` or ``np.zeros``).
+
+    obs (n, OBS_DIM), xerr (2, n, 6), terms (7, n), flags (B_SIZE, n) bool, counts (2, n) int64,
+    event (n,) int8.
+    """
+    return (
+        make((n, OBS_DIM), dtype=obs_dtype),
+        make((2, n, 6)),
+        make((7, n)),
+        make((EK.B_SIZE, n), dtype=np.bool_),
+        make((2, n), dtype=np.int64),
+        make(n, dtype=np.int8),
+    )
+
+
+def _step_info(xerr: Array, flags: NDArray[Any], counts: NDArray[Any], event: NDArray[Any]) -> dict[str, Any]:
+    """The step info entries every step and reset returns (``StepResult.info`` but the reward terms)."""
+    return {
+        "is_success": flags[EK.B_SUCCESS],
+        "Xerr": xerr[0],
+        "Xerr_true": xerr[1],
+        "grasped": flags[EK.B_GRASPED],
+        "joint_limit_contacts": counts[0],
+        "joint_limit_contacts_total": counts[1],
+        "cube_event": event,
+        "failure": flags[EK.B_FAILURE],
+    }
+
+
+def _view(state: str, name: str) -> Any:
+    """A read-only ``Engine`` attribute: field ``name`` of the packed state ``_fs`` or ``_is``, a view."""
+    return property(lambda self: getattr(self, state)[name])
+
+
 class Engine(PolicySettings):
     """N lanes of the pick-and-place task, stepped together.
 
@@ -438,9 +436,11 @@ class Engine(PolicySettings):
         u_act: (N, 9) actual wheel and joint speeds of the last step, rad/s.
         integral: (N, 6) PI integral of the last observation.
         X_err: (N, 6) error twist of the last observation.
+        T_sg: (N, 4, 4) goal frames.
         steps: (N,) steps taken in the current episode.
         ref_len: (N,) reference rows.
         max_steps: (N,) step limit of each episode.
+        contacts_total: (N,) joint-limit contacts in the current episode.
         cube: the cubes (a batched ``CubeState``; its arrays are views, except ``grasped`` and
             ``event``, which are copies).
         cube_initial, cube_goal, cube_believed: (N, 3) floor poses of each episode.
@@ -481,8 +481,7 @@ class Engine(PolicySettings):
         self._every_lane = np.arange(n, dtype=np.int64)  # step_span's lanes in STEP mode
         # step_span's step-only arguments in RESET / OBSERVE mode: unused, of the right dtype and ndim
         self._no_step = (np.zeros((0, self._action_dim)), self._ucmd[:0])
-        self._no_step_out = (np.zeros((7, 0)), np.zeros((EK.B_SIZE, 0), dtype=np.bool_),
-                             np.zeros((2, 0), dtype=np.int64), np.zeros(0, dtype=np.int8))  # fmt: skip
+        self._no_step_out = _outputs(0, np.zeros)[2:]
         self._dense = self.config.reward_type == "dense"
         self.cube_initial = np.zeros((n, 3))
         self.cube_goal = np.zeros((n, 3))
@@ -519,55 +518,16 @@ class Engine(PolicySettings):
         """(N,) the int state as ``sim._kernels.INT_STATE`` records (views)."""
         return self._i.view(EK.INT_STATE)[:, 0]
 
-    @property
-    def q_true(self) -> Array:
-        """(N, 12) true configurations (a view)."""
-        return self._fs["q_true"]
-
-    @property
-    def q_bel(self) -> Array:
-        """(N, 12) believed configurations (a view)."""
-        return self._fs["q_bel"]
-
-    @property
-    def u_act(self) -> Array:
-        """(N, 9) actual speeds of the last step, rad/s (a view)."""
-        return self._fs["u"]
-
-    @property
-    def integral(self) -> Array:
-        """(N, 6) PI integral of the last observation (a view)."""
-        return self._fs["integral"]
-
-    @property
-    def X_err(self) -> Array:
-        """(N, 6) error twist of the last observation (a view)."""
-        return self._fs["X_err"]
-
-    @property
-    def T_sg(self) -> Array:
-        """(N, 4, 4) goal frames (a view)."""
-        return self._fs["T_sg"]
-
-    @property
-    def steps(self) -> NDArray[np.int64]:
-        """(N,) steps taken in the current episode (a view)."""
-        return self._is["steps"]
-
-    @property
-    def ref_len(self) -> NDArray[np.int64]:
-        """(N,) reference rows (a view)."""
-        return self._is["rows"]
-
-    @property
-    def max_steps(self) -> NDArray[np.int64]:
-        """(N,) step limit of each episode (a view)."""
-        return self._is["max_steps"]
-
-    @property
-    def contacts_total(self) -> NDArray[np.int64]:
-        """(N,) joint-limit contacts in the current episode (a view)."""
-        return self._is["contacts"]
+    q_true = _view("_fs", "q_true")
+    q_bel = _view("_fs", "q_bel")
+    u_act = _view("_fs", "u")
+    integral = _view("_fs", "integral")
+    X_err = _view("_fs", "X_err")
+    T_sg = _view("_fs", "T_sg")
+    steps = _view("_is", "steps")
+    ref_len = _view("_is", "rows")
+    max_steps = _view("_is", "max_steps")
+    contacts_total = _view("_is", "contacts")
 
     @property
     def released(self) -> NDArray[np.bool_]:
@@ -632,8 +592,6 @@ class Engine(PolicySettings):
                 idx[c : c + step], _sample_plans(self.config, rngs[c : c + step], per_lane[c : c + step])
             )
         obs, xerr = self._observe(idx, measure=True)
-        k = len(idx)
-        zeros = np.zeros(k, dtype=bool)
         info: dict[str, Any] = {
             "cube_initial": self.cube_initial[idx],
             "cube_goal": self.cube_goal[idx],
@@ -641,16 +599,8 @@ class Engine(PolicySettings):
             "initial_config": self._fs["q_true"][idx],
             "reference_length": self._is["rows"][idx],
             "max_episode_steps": self._is["max_steps"][idx],
-            "is_success": zeros,
-            "Xerr": xerr[0],
-            "Xerr_true": xerr[1],
-            "grasped": zeros.copy(),
-            "joint_limit_contacts": np.zeros(k, dtype=np.int64),
-            "joint_limit_contacts_total": np.zeros(k, dtype=np.int64),
-            "cube_event": np.zeros(k, dtype=np.int8),
-            "failure": zeros.copy(),
         }
-        return obs, info
+        return obs, info | _step_info(xerr, *_outputs(len(idx), np.zeros)[3:])
 
     def _lane_indices(self, lanes: Any) -> NDArray[np.int64]:
         a = np.asarray(lanes)
@@ -687,11 +637,9 @@ class Engine(PolicySettings):
         it["ends"][idx] = p.plan.ends
         self._key[idx] = np.array([d.noise_key for d in p.draws], dtype=np.uint64)
         self._wp[idx], self._twists[idx] = p.plan.waypoints, p.plan.twists
-        self.cube_initial[idx], self.cube_goal[idx], self.cube_believed[idx] = (
-            p.cube_initial,
-            p.cube_goal,
-            p.cube_believed,
-        )
+        self.cube_initial[idx] = p.cube_initial
+        self.cube_goal[idx] = p.cube_goal
+        self.cube_believed[idx] = p.cube_believed
         self.goal_vec[idx] = rewards.goal_vector(T_sg, p.cube_goal[:, 2])
 
     # ---- reference rows ---------------------------------------------------------------
@@ -747,7 +695,7 @@ class Engine(PolicySettings):
         n = self.n
         if a.shape != (n, self._action_dim):
             raise ValueError(f"actions must have shape ({n}, {self._action_dim}), got {a.shape}")
-        out = self._outputs() if not reuse_outputs else self._out or self._reusable()
+        out = _outputs(n, np.empty, self.obs_dtype) if not reuse_outputs else self._out or self._reusable()
         obs, xerr, terms, flags, counts, event = out
         ucmd = self._ucmd
         if self._twist:
@@ -757,16 +705,7 @@ class Engine(PolicySettings):
         if self._unmarked:
             self._unmarked = False
             mark_compiled(COMPILE_JOB)
-        info: dict[str, NDArray[Any]] = {
-            "is_success": flags[EK.B_SUCCESS],
-            "Xerr": xerr[0],
-            "Xerr_true": xerr[1],
-            "grasped": flags[EK.B_GRASPED],
-            "joint_limit_contacts": counts[0],
-            "joint_limit_contacts_total": counts[1],
-            "cube_event": event,
-            "failure": flags[EK.B_FAILURE],
-        }
+        info = _step_info(xerr, flags, counts, event)
         if self._dense:
             for k, key in enumerate(_TERM_KEYS):
                 info[key] = terms[1 + k]
@@ -775,20 +714,8 @@ class Engine(PolicySettings):
         return StepResult(obs, terms[EK.T_REWARD], flags[EK.B_TERMINATED], flags[EK.B_TRUNCATED], info)
 
     def _reusable(self) -> tuple[Any, ...]:
-        self._out = self._outputs()
+        self._out = _outputs(self.n, np.empty, self.obs_dtype)
         return self._out
-
-    def _outputs(self) -> tuple[Array, Array, Array, NDArray[np.bool_], NDArray[np.int64], NDArray[np.int8]]:
-        """New step_span output arrays: obs, xerr, terms, flags, counts, event."""
-        n = self.n
-        return (
-            np.empty((n, OBS_DIM), dtype=self.obs_dtype),
-            np.empty((2, n, 6)),
-            np.empty((7, n)),
-            np.empty((EK.B_SIZE, n), dtype=np.bool_),
-            np.empty((2, n), dtype=np.int64),
-            np.empty(n, dtype=np.int8),
-        )
 
     # ---- observation ------------------------------------------------------------------
 
@@ -847,7 +774,6 @@ class Engine(PolicySettings):
 
 
 __all__ = [
-    "CONTROL_MODES",
     "DEFAULT_KI",
     "DEFAULT_KP",
     "OBS_DIM",
@@ -855,17 +781,13 @@ __all__ = [
     "OBS_HIGH",
     "OBS_INDEX",
     "OBS_LOW",
-    "OPTION_KEYS",
-    "ControlMode",
     "Engine",
     "EngineConfig",
     "Episode",
     "EpisodeRanges",
-    "ObsField",
     "PolicySettings",
     "StepResult",
     "initial_errors",
     "sample_episode",
-    "sample_initial_config",
     "validate_options",
 ]

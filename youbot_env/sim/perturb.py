@@ -73,18 +73,12 @@ camera_dropout     A frame is dropped with probability p ~ U(0, camera_dropout) 
 ================== =========================================================================
 
 A frame not seen or dropped reads as all zeros in the observation's ``cube_*`` / ``goal_*``
-entries (``Engine.camera_truth`` gives the unmasked ones).
-With ``HARD``'s magnitudes the camera hand policy with a memory of the last frame fails mostly
-at the grasp (the cube leaves the view in the last 0.1 m of the descent, its frames late and
-dropped), while the same hand policy on ``Engine.camera_truth`` does not: what is missing is
-information (``python benchmarks/hard_calibration.py`` measures both). The latency, fixed
-within an episode, is identifiable from the frames: ``agents.CameraIdentifyPIPolicy`` does so by
-hand and closes most of that gap.
-
-Together these leave the PI baseline, which trusts odometry and the believed cube, a success
-rate of about 57 % (170 of seeds 0-299; most failures close on nothing, a few place the cube
-out of tolerance), while every error stays within what the observation's wrist-camera entries
-(the true cube and goal relative to the gripper) reveal.
+entries (``Engine.camera_truth`` gives the unmasked ones). ``HARD``'s magnitudes are set so that
+what a camera policy lacks is information: the cube leaves the view in the last 0.1 m of the
+descent, its frames late and dropped (``benchmarks/hard_calibration.py`` compares a hand policy
+with a memory of the last frame against the same policy on ``Engine.camera_truth``). The
+latency, fixed within an episode, is identifiable from the frames
+(``agents.CameraIdentifyPIPolicy``).
 
 Example:
     >>> u = hash_uniform(np.array([7], dtype=np.uint64), np.array([0]), 3)
@@ -94,7 +88,8 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -125,15 +120,10 @@ _PI, _INF = float(np.pi), float("inf")
 
 @dataclass(frozen=True)
 class Perturbation:
-    """Magnitudes of the perturbations (see the module table); zero switches one off.
+    """Magnitudes of the perturbations, one field per row of the module's tables; zero switches one off.
 
-    Attributes:
-        wheel_slip: largest per-wheel slip fraction s_i, dimensionless in [0, 1).
-        chassis_noise: std of the per-step chassis twist noise, m/s (omega: divided by l + w).
-        actuator_lag: largest first-order time constant of the speed loops, s.
-        speed_noise: std of the per-step multiplicative speed noise, dimensionless.
-        cube_position_error: std of the believed-vs-true cube start offset in x and y, m.
-        cube_yaw_error: std of the believed-vs-true cube start yaw, rad.
+    Each field's unit and one-line description are those of the ``EnvConfig`` field of its name
+    (``sim.config``, the env's Arguments table).
     """
 
     wheel_slip: float = 0.0
@@ -151,9 +141,9 @@ class Perturbation:
     camera_dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        put = object.__setattr__
+        put = partial(object.__setattr__, self)
         for name in _MAGNITUDES:
-            put(self, name, checks.number(getattr(self, name), name, low=0.0))
+            put(name, checks.number(getattr(self, name), name, low=0.0))
         if self.wheel_slip >= 1.0:
             raise ValueError(f"wheel_slip must be a finite number in [0, 1), got {self.wheel_slip!r}")
         if self.wheel_slip + self.slip_gain >= 1.0:
@@ -162,29 +152,23 @@ class Perturbation:
                 f"+ {self.slip_gain!r}"
             )
         half = checks.number(self.camera_half_angle, "camera_half_angle", low=0.0, high=_PI, open_low=True)
-        put(self, "camera_half_angle", half)
+        put("camera_half_angle", half)
         lo, hi = (float(v) for v in np.asarray(self.camera_range, dtype=np.float64).reshape(2))
         if not (0.0 <= lo <= hi) or np.isnan(hi):
             raise ValueError(
                 "camera_range must be (min, max) m with 0 <= min <= max (max may be inf), "
                 f"got {self.camera_range!r}"
             )
-        put(self, "camera_range", (lo, hi))
-        put(self, "camera_occlusion", checks.boolean(self.camera_occlusion, "camera_occlusion"))
+        put("camera_range", (lo, hi))
+        put("camera_occlusion", checks.boolean(self.camera_occlusion, "camera_occlusion"))
         latency = checks.integer(self.camera_latency, "camera_latency", low=0, high=CAMERA_LATENCY_CAP)
-        put(self, "camera_latency", latency)
-        put(self, "camera_dropout", checks.number(self.camera_dropout, "camera_dropout", low=0.0, high=1.0))
+        put("camera_latency", latency)
+        put("camera_dropout", checks.number(self.camera_dropout, "camera_dropout", low=0.0, high=1.0))
 
     @property
     def camera(self) -> bool:
-        """True when the wrist camera is limited (field of view, range, occlusion, latency or dropout)."""
-        return (
-            self.camera_half_angle < _PI
-            or self.camera_range != (0.0, _INF)
-            or self.camera_occlusion
-            or self.camera_latency > 0
-            or self.camera_dropout > 0.0
-        )
+        """True when the wrist camera is limited: a ``camera_*`` field is not its default (no limit)."""
+        return any(getattr(self, f.name) != f.default for f in fields(self) if f.name in _CAMERA)
 
     @property
     def odometry_exact(self) -> bool:
@@ -197,16 +181,9 @@ class Perturbation:
         return self.chassis_noise > 0.0 or self.speed_noise > 0.0
 
 
-_MAGNITUDES = (
-    "wheel_slip",
-    "chassis_noise",
-    "actuator_lag",
-    "speed_noise",
-    "cube_position_error",
-    "cube_yaw_error",
-    "slip_gain",
-    "grasp_friction",
-)
+_CAMERA = tuple(f.name for f in fields(Perturbation) if f.name.startswith("camera_"))
+"""The camera's fields, each with its own check; the others are plain magnitudes (finite, >= 0)."""
+_MAGNITUDES = tuple(f.name for f in fields(Perturbation) if f.name not in _CAMERA)
 
 NOMINAL = Perturbation()
 """No perturbation: the capstone's ideal kinematic youBot."""
@@ -286,12 +263,11 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
 
 
 def episode_difficulty(p: Perturbation, key: int) -> dict[str, Any]:
-    """The per-episode camera and hidden-dynamics parameters of the episode whose noise key is ``key``.
+    """The per-episode camera and hidden-dynamics parameters of noise key ``key`` (the module's table).
 
-    Drawn from the counter-based hash at step ``EPISODE_STEP`` (components 0-3), not from the
-    lane's generator, so that the ids without these difficulties draw exactly what they drew
-    before them: latency ~ U{0, ..., camera_latency} steps, dropout ~ U(0, camera_dropout),
-    slip_gain ~ U(0, slip_gain), friction ~ U(grasp_friction, 2 grasp_friction) m/s^2.
+    Hash uniforms 0-3 at step ``EPISODE_STEP`` (see the module docstring): latency ~ U{0, ...,
+    camera_latency} steps, dropout ~ U(0, camera_dropout), slip_gain ~ U(0, slip_gain),
+    friction ~ U(grasp_friction, 2 grasp_friction) m/s^2.
 
     Returns:
         {"latency", "dropout", "slip_gain", "friction"}, ``EpisodeDraw``'s fields.
@@ -326,36 +302,25 @@ def hash_uniform(key: U64, step: NDArray[np.integer], n: int) -> Array:
     Returns:
         (N, n) float64 uniforms in the open interval (0, 1), 53 random bits each.
     """
-    k, s = _key_step(key, step)
-    out = np.empty((len(k), n))
-    _kernels().hash_uniform_all(k, s, out)
-    return out
+    return _hash("hash_uniform_all", key, step, n)
 
 
 def hash_normal(key: U64, step: NDArray[np.integer], n: int) -> Array:
-    """Counter-based standard normals by Box-Muller on ``hash_uniform`` pairs.
+    """(N, n) counter-based standard normals by Box-Muller on ``hash_uniform`` pairs (same Args).
 
     The first ceil(n / 2) uniforms give the radii, the next ceil(n / 2) the angles; the normals
     are the cosines, then the sines (``_engine_kernels.hash_normal_lane``).
-
-    Args:
-        key: (N,) uint64 per-lane noise keys.
-        step: (N,) int step index of each lane.
-        n: number of normals per lane.
-
-    Returns:
-        (N, n) float64 standard normal draws.
     """
-    k, s = _key_step(key, step)
-    out = np.empty((len(k), n))
-    _kernels().hash_normal_all(k, s, out)
-    return out
+    return _hash("hash_normal_all", key, step, n)
 
 
-def _key_step(key: U64, step: NDArray[np.integer]) -> tuple[U64, NDArray[np.int64]]:
+def _hash(kernel: str, key: U64, step: NDArray[np.integer], n: int) -> Array:
+    """(N, n) draws of the kernel ``kernel`` for lanes' keys and steps."""
     k = np.ascontiguousarray(key, dtype=np.uint64).reshape(-1)
     s = np.ascontiguousarray(np.broadcast_to(np.asarray(step, dtype=np.int64), k.shape))
-    return k, s
+    out = np.empty((len(k), n))
+    getattr(_kernels(), kernel)(k, s, out)
+    return out
 
 
 def _f64(a: Any, shape: tuple[int, ...]) -> Array:

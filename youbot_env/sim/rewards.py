@@ -102,7 +102,7 @@ def dense_terms(
     action: Array,
     weights: RewardWeights,
 ) -> dict[str, Array]:
-    """The weighted dense terms, each (N,); their sum is the dense reward.
+    """The weighted dense terms, each (N,); their sum, in ``TERM_NAMES`` order, is the dense reward.
 
     The arithmetic is ``_engine_kernels.dense_terms_lane``, the one the engine's step kernel
     runs: ``|omega|`` and ``|v|`` as square roots of sequential sums of squares, the action's
@@ -144,14 +144,6 @@ def dense_terms(
         out,
     )
     return dict(zip(TERM_NAMES, out, strict=True))
-
-
-def total(terms: dict[str, Array]) -> Array:
-    """(N,) the sum of the terms, added in ``TERM_NAMES`` order (a fixed order, so a fixed rounding)."""
-    out = np.zeros_like(terms[TERM_NAMES[0]])
-    for name in TERM_NAMES:
-        out = out + terms[name]
-    return out
 
 
 def goal_vector(T_sc: Array, yaw: Array) -> Array:
@@ -229,5 +221,4 @@ __all__ = [
     "goal_errors",
     "goal_reward",
     "goal_vector",
-    "total",
 ]
