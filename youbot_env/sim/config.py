@@ -79,12 +79,8 @@ def _box(value: Any, name: str) -> tuple[tuple[float, float, float], tuple[float
 class EpisodeRanges:
     """Where a random episode starts: cube poses and the robot's initial error.
 
-    Attributes:
-        cube_initial: ((x, y, theta) low, (x, y, theta) high) of the true cube start, m, m, rad.
-        cube_goal: the same for the cube goal.
-        initial_error_angle: (min, max) rotation angle between the robot's first gripper pose and
-            the reference's first pose, rad (the capstone asks for >= 30 deg).
-        initial_error_distance: (min, max) distance between their origins, m (capstone: >= 0.2).
+    Attributes: the ``EnvConfig`` fields ``cube_initial_range``, ``cube_goal_range``,
+    ``initial_error_angle`` and ``initial_error_distance`` (``_RANGE_FIELDS``), in that order.
     """
 
     cube_initial: tuple[tuple[float, float, float], tuple[float, float, float]] = (
@@ -189,6 +185,8 @@ MIN_RENDER_SIZE: int = 16
 MAX_RENDER_SIZE: int = 4096
 """Largest frame width and height, px (a 4096 x 4096 frame is 50 MB)."""
 _RANGES = EpisodeRanges()
+_RANGE_FIELDS = ("cube_initial_range", "cube_goal_range", "initial_error_angle", "initial_error_distance")
+"""The ``EnvConfig`` fields of ``EpisodeRanges``'s, in its order."""
 _PERTURBATION_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(perturb.Perturbation))
 
 
@@ -317,11 +315,8 @@ class EnvConfig:
         put("speed_limit", _plain(checks.speed_bound(limit, "speed_limit")))
         for name in ("max_angular_speed", "max_linear_speed"):
             put(name, checks.number(getattr(self, name), name, low=0.0, open_low=True))
-        r = self.ranges  # validates and normalises the four range fields
-        put("cube_initial_range", r.cube_initial)
-        put("cube_goal_range", r.cube_goal)
-        put("initial_error_angle", r.initial_error_angle)
-        put("initial_error_distance", r.initial_error_distance)
+        for name, f in zip(_RANGE_FIELDS, fields(EpisodeRanges), strict=True):
+            put(name, getattr(self.ranges, f.name))  # validated and normalised there
         for name in _PERTURBATION_FIELDS:
             put(name, getattr(self.perturbation, name))
         if self.reward_weights is not None:
@@ -382,12 +377,7 @@ class EnvConfig:
     @cached_property
     def ranges(self) -> EpisodeRanges:
         """Where random episodes start: the two cube ranges and the initial-error ranges."""
-        return EpisodeRanges(
-            self.cube_initial_range,
-            self.cube_goal_range,
-            self.initial_error_angle,
-            self.initial_error_distance,
-        )
+        return EpisodeRanges(*(getattr(self, name) for name in _RANGE_FIELDS))
 
     def engine_config(self) -> EngineConfig:
         """The engine's settings: the objects derived from these fields."""

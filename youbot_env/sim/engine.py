@@ -1,13 +1,10 @@
 """The batched simulation engine behind the pick-and-place envs: N lanes stepped at once.
 
-All state lives in arrays with a leading lane dimension N (configurations, odometry, lagged
-speeds, the PI integral, the cube, step counters, each lane's reference plan and the two
-reference poses of its last observation, its episode parameters). :meth:`Engine.step` advances
-every lane with one fused numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for
-large N), no Python loop over lanes; :meth:`Engine.reset_lanes` starts new episodes in some
-lanes, the only place with per-lane Python work (the lanes' random draws; the planning itself
-is batched). The single Gymnasium env (:class:`youbot_env.envs.env.YoubotPickAndPlaceEnv`) is
-this engine with N = 1; a vector env is the same engine with N > 1.
+All state lives in arrays with a leading lane dimension N. :meth:`Engine.step` advances every
+lane with one fused numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for large
+N); :meth:`Engine.reset_lanes` starts new episodes in some lanes, the only per-lane Python work
+(the random draws; the planning is batched). The single Gymnasium env is this engine with
+N = 1, a vector env the same engine with N > 1.
 
 One step of lane i, from row t of its reference to row t + 1 (0.01 s):
 
@@ -27,12 +24,10 @@ One step of lane i, from row t of its reference to row t + 1 (0.01 s):
    exactly the capstone's ``simulate.control_step``).
 
 References. A lane does not store its whole reference (2600+ rows of 4 x 4 poses, ~0.3 MB; 20 GB
-for 65,536 lanes): it stores the reference's plan (the nine waypoints, the eight segment twists
-and row counts: ``trajectory.plan_references``, the planner of ``reference_trajectory``, called
-once for all the lanes a reset starts), and the step kernel evaluates the row it
-needs with ``core._kernels.reference_pose_lane``, the function ``reference_trajectory`` computes
-its rows with, so every row equals ``reference_from_task(task).poses`` bit for bit
-(``tests/test_engine.py``). The gripper flag and segment of a row follow from the row counts.
+for 65,536 lanes) but its plan (``trajectory.plan_references``: nine waypoints, eight segment
+twists and row counts), and the step kernel evaluates each row it needs with the function
+``reference_trajectory`` computes rows with (``core._kernels.reference_pose_lane``), so every
+row equals ``reference_from_task(task).poses`` bit for bit.
 
 Randomness: each lane's generator is used only in ``reset_lanes``, per-step noise is a hash
 (:mod:`youbot_env.sim.perturb`), so lane i reset with generator G behaves bit for bit like a
@@ -217,10 +212,8 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
         q = np.zeros((len(pending), _CANDIDATES, N_CONFIG))
         for j, i in enumerate(pending):  # rng.uniform(lo, hi, (64, 8)) bit for bit, see _uniform_pose
             q[j, :, :8] = lo + span * rngs[i].random((_CANDIDATES, 8))
-        # The first fitting candidate is taken, so the errors are computed for the first few
-        # candidates of every batch, and only then for the rest of the batches with none fitting
-        # (about a quarter fit at the defaults); each candidate's numbers do not depend on what
-        # else is in the call, so the choice is the one of checking all 64.
+        # errors of the first few candidates of every batch, then of the rest where none fit: the
+        # first fitting candidate is the one checking all 64 finds (about a quarter fit at the defaults)
         undecided = np.arange(len(pending))
         for c0, c1 in _CANDIDATE_STAGES:
             angle, dist = initial_errors(q[undecided, c0:c1].reshape(-1, N_CONFIG))
@@ -743,18 +736,18 @@ class Engine(PolicySettings):
     def camera_truth(
         self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_] | None = None
     ) -> Array:
-        """(k, 18) what an ideal wrist camera sees now: the ``cube_p`` to ``goal_R`` entries.
+        """What an ideal wrist camera sees now: the observation's ``cube_p`` to ``goal_R`` entries.
 
         The true cube and goal relative to the TRUE gripper {e} at the current state, with no
-        field of view, range, occlusion, latency or dropout: the observation's entries of an env
-        without camera limits (equal to rounding), for a privileged oracle policy. Positions in m,
-        then the x and y axes, all in {e}; the order of ``OBS_INDEX`` from ``cube_p`` on.
+        field of view, range, occlusion, latency or dropout (equal to rounding to the entries of
+        an env without camera limits), for a privileged oracle policy.
 
         Args:
             lanes: lane indices or an (N,) bool mask; None: every lane.
 
         Returns:
-            (k, 18): ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` (m, then unit axes), lane by lane.
+            (k, 18): ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` in {e} (m, then the x and y
+            unit axes), the order of ``OBS_INDEX``.
 
         Raises:
             TypeError, ValueError: as ``observe``.

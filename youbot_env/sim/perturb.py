@@ -51,7 +51,7 @@ cube_yaw_error     The same for the start yaw, N(0, cube_yaw_error) rad (3 deg).
 
 ``HARD`` (``YoubotPickAndPlaceHard-v0``) adds a limited wrist camera and hidden dynamics that
 depend on the state. Their per-episode parameters come from the hash at step ``EPISODE_STEP``
-(:func:`episode_difficulty`), not from the lane's generator, so the other ids draw what they did.
+(:func:`sample_episode`), not from the lane's generator, so the other ids draw what they did.
 
 ================== =========================================================================
 Difficulty         Model
@@ -108,7 +108,7 @@ CAMERA_LATENCY_CAP: int = 50
 DROP_COMPONENT: int = 32
 """Hash component of the per-step frame-drop uniform (the noise normals use components 0-11)."""
 EPISODE_STEP: int = -1
-"""Hash step index of the per-episode difficulty draws (:func:`episode_difficulty`): no step uses it."""
+"""Hash step index of the per-episode difficulty draws (:func:`sample_episode`): no step uses it."""
 GRASP_FILTER: float = 0.1
 """Time constant of the low-pass filter on the gripper velocity whose rate drives the grasp slip, s.
 
@@ -221,7 +221,7 @@ class EpisodeDraw:
         lag_beta: exp(-dt / tau) of the first-order speed lag, 0 without lag.
         cube_offset: (3,) true minus believed cube start (x, y, theta), m, m, rad.
         noise_key: the integer key of the lane's per-step noise.
-        latency: the camera's latency, steps (:func:`episode_difficulty`).
+        latency: the camera's latency, steps.
         dropout: the camera's frame-drop probability.
         slip_gain: k of the speed-dependent wheel slip.
         friction: the grasp's friction reserve, m/s^2 (0: a rigid grasp).
@@ -241,7 +241,10 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
     """Draw one episode's perturbation parameters from ``rng`` (always the same 7 draws).
 
     The number and order of draws does not depend on the magnitudes, so switching one
-    perturbation off leaves every other draw of a seeded episode unchanged.
+    perturbation off leaves every other draw of a seeded episode unchanged. The camera and
+    hidden-dynamics parameters are hash uniforms 0-3 of the noise key at step ``EPISODE_STEP``
+    (see the module docstring): latency ~ U{0, ..., camera_latency} steps, dropout ~ U(0,
+    camera_dropout), slip_gain ~ U(0, slip_gain), friction ~ U(grasp_friction, 2 grasp_friction).
 
     Args:
         p: the magnitudes.
@@ -258,27 +261,17 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
     )
     key = int(rng.integers(0, 2**63, dtype=np.int64))
     beta = float(np.exp(-dt / tau)) if tau > 0.0 else 0.0
-    hard = episode_difficulty(p, key) if p.camera or p.slip_gain or p.grasp_friction else {}
-    return EpisodeDraw(slip=slip, lag_beta=beta, cube_offset=offset, noise_key=key, **hard)
-
-
-def episode_difficulty(p: Perturbation, key: int) -> dict[str, Any]:
-    """The per-episode camera and hidden-dynamics parameters of noise key ``key`` (the module's table).
-
-    Hash uniforms 0-3 at step ``EPISODE_STEP`` (see the module docstring): latency ~ U{0, ...,
-    camera_latency} steps, dropout ~ U(0, camera_dropout), slip_gain ~ U(0, slip_gain),
-    friction ~ U(grasp_friction, 2 grasp_friction) m/s^2.
-
-    Returns:
-        {"latency", "dropout", "slip_gain", "friction"}, ``EpisodeDraw``'s fields.
-    """
+    draw = EpisodeDraw(slip=slip, lag_beta=beta, cube_offset=offset, noise_key=key)
+    if not (p.camera or p.slip_gain or p.grasp_friction):
+        return draw
     u = hash_uniform(np.array([key], dtype=np.uint64), np.array([EPISODE_STEP]), 4)[0]
-    return {
-        "latency": min(int(u[0] * (p.camera_latency + 1)), p.camera_latency),
-        "dropout": float(u[1] * p.camera_dropout),
-        "slip_gain": float(u[2] * p.slip_gain),
-        "friction": float(p.grasp_friction * (1.0 + u[3])),
-    }
+    return replace(
+        draw,
+        latency=min(int(u[0] * (p.camera_latency + 1)), p.camera_latency),
+        dropout=float(u[1] * p.camera_dropout),
+        slip_gain=float(u[2] * p.slip_gain),
+        friction=float(p.grasp_friction * (1.0 + u[3])),
+    )
 
 
 def _kernels() -> Any:
@@ -384,17 +377,11 @@ def ground_increments(
     shape = u.shape
     noisy = normals is not None and chassis_noise > 0.0
     z = _f64(normals, (shape[0], N_NOISE)) if normals is not None else np.zeros((shape[0], N_NOISE))
+    H0 = np.ascontiguousarray(geometry.H0, dtype=np.float64).reshape(-1)
+    inv_lw = 1.0 / (geometry.half_length + geometry.half_width)
     out = np.empty(shape)
     _kernels().ground_all(
-        _f64(u, shape),
-        _f64(slip, shape),
-        float(dt),
-        float(chassis_noise),
-        z,
-        noisy,
-        np.ascontiguousarray(geometry.H0, dtype=np.float64).reshape(-1),
-        1.0 / (geometry.half_length + geometry.half_width),
-        out,
+        _f64(u, shape), _f64(slip, shape), float(dt), float(chassis_noise), z, noisy, H0, inv_lw, out
     )
     return out
 
@@ -411,7 +398,6 @@ __all__ = [
     "EpisodeDraw",
     "Perturbation",
     "actuate",
-    "episode_difficulty",
     "ground_increments",
     "hash_normal",
     "hash_uniform",

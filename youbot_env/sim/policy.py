@@ -74,10 +74,9 @@ def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
     """The integral p before this step, such that ``p + X_err * dt == integral`` in floating point.
 
     The observation holds ``integral_t = integral_{t-1} + X_err_t dt``; ``feedback_control``
-    takes ``integral_{t-1}`` and forms that sum itself. ``integral - X_err * dt`` may miss the
-    sum by an ulp, so p is nudged an ulp at a time (at most 8 times) until the sum reproduces
-    ``integral`` exactly (such a p exists: ``integral_{t-1}`` itself). Any p that does gives the
-    same twist. The arithmetic is the one the batched policy kernel runs on every observation.
+    takes ``integral_{t-1}`` and forms that sum itself. Any such p (``integral_{t-1}`` is one)
+    gives the same twist; the ulp search is ``_kernels.previous_integral_lane``, the one the
+    batched policy kernel runs on every observation.
 
     Args:
         integral: (...) integral_t (any shape, broadcast against ``X_err``).

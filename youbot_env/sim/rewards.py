@@ -133,16 +133,8 @@ def dense_terms(
     n = x.shape[0]
     out = np.empty((len(TERM_NAMES), n))
     w = np.array([getattr(weights, t) for t in TERM_NAMES])
-    _engine_kernels.dense_terms_all(
-        x,
-        np.ascontiguousarray(captured, dtype=np.bool_),
-        np.ascontiguousarray(success, dtype=np.bool_),
-        np.ascontiguousarray(failure, dtype=np.bool_),
-        np.ascontiguousarray(contacts, dtype=np.int64),
-        a,
-        w,
-        out,
-    )
+    events = (np.ascontiguousarray(e, dtype=np.bool_) for e in (captured, success, failure))
+    _engine_kernels.dense_terms_all(x, *events, np.ascontiguousarray(contacts, dtype=np.int64), a, w, out)
     return dict(zip(TERM_NAMES, out, strict=True))
 
 
