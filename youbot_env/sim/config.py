@@ -33,8 +33,6 @@ DEFAULT_KP: float = CASES["best"].kp
 DEFAULT_KI: float = CASES["best"].ki
 """Integral gain of the env's PI settings: the capstone ``best`` case's, 1/s^2."""
 
-# --- configuration ------------------------------------------------------------------------
-
 
 def _real(value: Any, name: str, allowed: str) -> Any:
     """``value`` after checking it is a real number or an array-like of real numbers.
@@ -175,8 +173,6 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
         out["initial_config"] = q
     return out
 
-
-# --- the env's settings -------------------------------------------------------------------
 
 OBS_DTYPES: tuple[str, ...] = ("float32", "float64")
 """Observation dtypes the envs offer."""
@@ -422,10 +418,8 @@ class EngineConfig:
     def episode_limit(self, reference_rows: npt.ArrayLike) -> NDArray[np.int64]:
         """Step limit of episodes whose references have ``reference_rows`` rows.
 
-        The env's own limit is the step after which the reference has run ``episode_margin``
-        steps past its last row: rows - 1 + ``episode_margin``. ``max_episode_steps`` caps it, so
-        the episode is truncated at the step Gymnasium's ``TimeLimit(max_episode_steps)`` over
-        the uncapped env would truncate it.
+        rows - 1 + ``episode_margin``, capped at ``max_episode_steps`` (the env docstring's
+        Episode End says why).
 
         Args:
             reference_rows: (k,) row counts of the episodes' references.

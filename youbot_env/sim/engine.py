@@ -33,10 +33,9 @@ Randomness: each lane's generator is used only in ``reset_lanes``, per-step nois
 (:mod:`youbot_env.sim.perturb`), so lane i reset with generator G behaves bit for bit like a
 single env reset with G, whatever N is.
 
-First run. The kernels are compiled by the first process that runs them (then loaded from
-numba's cache): the first Engine of a fresh install logs one WARNING that it compiles them
-(``core.first_run.notice_compile``, before any kernel runs) and, after its first step,
-writes the stamp that keeps later processes silent (``mark_compiled``).
+First run. The first Engine of a fresh install logs one WARNING that it compiles the kernels
+(``core.first_run.notice_compile``; later processes load them from numba's cache) and, after
+its first step, writes the stamp that keeps later processes silent (``mark_compiled``).
 """
 
 from __future__ import annotations
@@ -107,8 +106,6 @@ _CANDIDATE_STAGES = ((0, 8), (8, _CANDIDATES))
 """Candidates whose errors are computed first, then the rest of the batch if none of those fit."""
 
 
-# --- episodes -----------------------------------------------------------------------------
-
 _TRAJECTORY: dict[str, Any] = dict(reference_trajectory.__kwdefaults__ or {})
 """The keyword defaults of ``trajectory.reference_trajectory``: the reference every episode tracks."""
 if _TRAJECTORY.get("method") != "screw" or _TRAJECTORY.get("k") != 1:  # pragma: no cover
@@ -135,8 +132,6 @@ class Episode:
         config0: (12,) the robot's first configuration.
         draw: the perturbation parameters.
         max_steps: the episode's step limit.
-        waypoints: (9, 4, 4) the reference's waypoints (``trajectory.segment_waypoints``).
-        segment_steps: the eight segments' step counts; the reference has 1 + their sum rows.
     """
 
     cube_initial: tuple[float, float, float]
@@ -145,8 +140,6 @@ class Episode:
     config0: Array
     draw: perturb.EpisodeDraw
     max_steps: int
-    waypoints: Array
-    segment_steps: tuple[int, ...]
 
     @cached_property
     def reference(self) -> Trajectory:
@@ -301,12 +294,7 @@ def sample_episode(
         config0=p.config0[0],
         draw=p.draws[0],
         max_steps=int(p.max_steps[0]),
-        waypoints=p.plan.waypoints[0],
-        segment_steps=tuple(int(s) for s in p.plan.steps[0]),
     )
-
-
-# --- the engine ---------------------------------------------------------------------------
 
 
 class StepResult(NamedTuple):
@@ -499,8 +487,6 @@ class Engine(PolicySettings):
         self._load(np.arange(n), idle)  # a valid state before the first reset (all at rest)
         self._observe(np.arange(n), measure=True)
 
-    # ---- views of the packed state ------------------------------------------------------
-
     @property
     def _fs(self) -> NDArray[np.void]:
         """(N,) the float state as ``sim._kernels.FLOAT_STATE`` records (``_fs["u"]``: an (N, 9) view)."""
@@ -537,8 +523,6 @@ class Engine(PolicySettings):
             event=self._is["event"].astype(np.int8),
             drop_height=self._fs["drop"],
         )
-
-    # ---- reset ------------------------------------------------------------------------
 
     def reset_lanes(
         self,
@@ -635,8 +619,6 @@ class Engine(PolicySettings):
         self.cube_believed[idx] = p.cube_believed
         self.goal_vec[idx] = rewards.goal_vector(T_sg, p.cube_goal[:, 2])
 
-    # ---- reference rows ---------------------------------------------------------------
-
     def reference(self, lane: int) -> Trajectory:
         """The whole reference lane ``lane`` tracks, ``trajectory.reference_from_task`` of its task."""
         believed = tuple(float(v) for v in self.cube_believed[lane])
@@ -664,8 +646,6 @@ class Engine(PolicySettings):
         """(N,) the gripper flag of each lane's current row (0 open, 1 closed)."""
         return np.asarray(SEGMENT_GRIPPER)[self.segment_now()]
 
-    # ---- step -------------------------------------------------------------------------
-
     def step(self, actions: Array, reuse_outputs: bool = False) -> StepResult:
         """Advance every lane by one 0.01 s step (see the module docstring).
 
@@ -688,7 +668,9 @@ class Engine(PolicySettings):
         n = self.n
         if a.shape != (n, self._action_dim):
             raise ValueError(f"actions must have shape ({n}, {self._action_dim}), got {a.shape}")
-        out = _outputs(n, np.empty, self.obs_dtype) if not reuse_outputs else self._out or self._reusable()
+        if reuse_outputs and self._out is None:
+            self._out = _outputs(n, np.empty, self.obs_dtype)
+        out = self._out if reuse_outputs else _outputs(n, np.empty, self.obs_dtype)
         obs, xerr, terms, flags, counts, event = out
         ucmd = self._ucmd
         if self._twist:
@@ -705,12 +687,6 @@ class Engine(PolicySettings):
         else:
             info["reward_success"] = terms[EK.T_REWARD]
         return StepResult(obs, terms[EK.T_REWARD], flags[EK.B_TERMINATED], flags[EK.B_TRUNCATED], info)
-
-    def _reusable(self) -> tuple[Any, ...]:
-        self._out = _outputs(self.n, np.empty, self.obs_dtype)
-        return self._out
-
-    # ---- observation ------------------------------------------------------------------
 
     def _observe(self, idx: NDArray[np.int64], measure: bool) -> tuple[Array, Array]:
         k = len(idx)
@@ -730,8 +706,6 @@ class Engine(PolicySettings):
             ValueError: lanes out of range or repeated, or a mask of the wrong shape.
         """
         return self._observe(self._lane_indices(lanes), measure=False)[0]
-
-    # ---- views for wrappers -----------------------------------------------------------
 
     def camera_truth(
         self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_] | None = None

@@ -1,11 +1,9 @@
 """Physical perturbations a feedback controller working from odometry cannot fully remove.
 
 No Gymnasium: these functions take ``(N, ...)`` lane arrays, and their arithmetic is the lane
-functions of :mod:`youbot_env.sim._kernels`, which the batched engine's fused step kernel
-(:mod:`youbot_env.sim.engine`) runs for every lane, so this module and the engine cannot drift
-apart. Every perturbation has a magnitude in :class:`Perturbation`; all zero (``NOMINAL``) is
-the capstone's ideal kinematic robot, and ``PERTURBED`` holds the magnitudes of
-``YoubotPickAndPlacePerturbed-v0``.
+functions of :mod:`youbot_env.sim._kernels` the engine's step kernel runs, so the two cannot
+drift apart. Every perturbation has a magnitude in :class:`Perturbation`; all zero
+(``NOMINAL``) is the capstone's ideal kinematic robot.
 
 Randomness has two sources, so that lane i with seed s behaves exactly like a single env with
 seed s, whatever the number of lanes:
@@ -13,9 +11,9 @@ seed s, whatever the number of lanes:
 - Per episode, at reset, a lane's own ``np.random.Generator`` draws the episode parameters
   (:func:`sample_episode`): slip factors, the lag time constant, the believed-cube offset and an
   integer ``noise_key``.
-- Per step, noise is a counter-based hash of (noise_key, step index, component): splitmix64
-  mixing to 53-bit uniforms, Box-Muller to normals (:func:`hash_uniform`, :func:`hash_normal`).
-  No generator state advances during an episode, so lanes never share or reorder draws.
+- Per step, noise is a counter-based hash of (noise_key, step index, component)
+  (:func:`hash_uniform`, :func:`hash_normal`): no generator state advances during an episode,
+  so lanes never share or reorder draws.
 
 The models:
 
@@ -242,9 +240,8 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
 
     The number and order of draws does not depend on the magnitudes, so switching one
     perturbation off leaves every other draw of a seeded episode unchanged. The camera and
-    hidden-dynamics parameters are hash uniforms 0-3 of the noise key at step ``EPISODE_STEP``
-    (see the module docstring): latency ~ U{0, ..., camera_latency} steps, dropout ~ U(0,
-    camera_dropout), slip_gain ~ U(0, slip_gain), friction ~ U(grasp_friction, 2 grasp_friction).
+    hidden-dynamics parameters (the module's second table) are hash uniforms 0-3 of the noise
+    key at step ``EPISODE_STEP``.
 
     Args:
         p: the magnitudes.

@@ -82,10 +82,9 @@ class RewardWeights:
                 f"reward_weights must be a mapping of term names to weights, got {weights!r} "
                 f"({type(weights).__name__})"
             )
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(str(k) for k in set(weights) - known)
+        unknown = sorted(str(k) for k in set(weights) - set(TERM_NAMES))
         if unknown:
-            raise ValueError(f"unknown reward weight(s) {unknown}; allowed: {sorted(known)}")
+            raise ValueError(f"unknown reward weight(s) {unknown}; allowed: {sorted(TERM_NAMES)}")
         return cls(**dict(weights))
 
 
@@ -104,9 +103,7 @@ def dense_terms(
 ) -> dict[str, Array]:
     """The weighted dense terms, each (N,); their sum, in ``TERM_NAMES`` order, is the dense reward.
 
-    The arithmetic is ``_engine_kernels.dense_terms_lane``, the one the engine's step kernel
-    runs: ``|omega|`` and ``|v|`` as square roots of sequential sums of squares, the action's
-    mean square as a sequential sum over its d entries divided by d; penalties as ``0 - w x``.
+    The arithmetic is ``_engine_kernels.dense_terms_lane``, the one the engine's step kernel runs.
 
     Args:
         X_err_true: (N, 6) log(X_true^-1 X_d), the true end-effector error twist, rad and m.
@@ -151,35 +148,13 @@ def goal_vector(T_sc: Array, yaw: Array) -> Array:
     return np.concatenate([T_sc[:, :3, 3], np.cos(4.0 * yaw)[:, None], np.sin(4.0 * yaw)[:, None]], axis=1)
 
 
-def goal_errors(achieved: Array, desired: Array) -> tuple[Array, Array]:
-    """Position (m) and yaw modulo 90 deg (rad, in [0, pi/4]) between goal vectors (..., 5).
-
-    Raises:
-        ValueError: goals that are not finite (..., 5) arrays, or batches that do not broadcast.
-    """
-    a = checks.as_array(achieved, "achieved_goal", (GOAL_DIM,))
-    d = checks.as_array(desired, "desired_goal", (GOAL_DIM,))
-    try:
-        np.broadcast_shapes(a.shape, d.shape)
-    except ValueError:
-        raise ValueError(
-            f"achieved_goal and desired_goal must have broadcastable shapes (..., {GOAL_DIM}), "
-            f"got {a.shape} and {d.shape}"
-        ) from None
-    pos = np.linalg.norm(a[..., :3] - d[..., :3], axis=-1)
-    # 4 * (yaw_a - yaw_d) from the two unit vectors (cos 4 yaw, sin 4 yaw).
-    cross = a[..., 4] * d[..., 3] - a[..., 3] * d[..., 4]
-    dot = a[..., 3] * d[..., 3] + a[..., 4] * d[..., 4]
-    return pos, np.abs(np.arctan2(cross, dot)) / 4.0
-
-
 def goal_reward(achieved: Array, desired: Array, reward_type: RewardType, tol: PlaceTolerance) -> Array:
     """Reward of the goal-conditioned env, from the cube's achieved and desired goal vectors only.
 
     ``"sparse"`` (Fetch style): 0 when the cube centre is within ``tol.position`` of the desired
-    centre (z included, so a cube lifted off the floor is not there) and its yaw within
-    ``tol.yaw``, else -1. ``"dense"``: ``-(position error + (CUBE_SIDE / 2) yaw error)``, m: the
-    yaw error counted as the displacement of a face centre it causes.
+    centre (z included, so a cube lifted off the floor is not there) and its yaw modulo 90 deg
+    within ``tol.yaw``, else -1. ``"dense"``: ``-(position error + (CUBE_SIDE / 2) yaw error)``,
+    m: the yaw error counted as the displacement of a face centre it causes.
 
     Args:
         achieved: (..., 5) achieved goal vectors.
@@ -190,6 +165,10 @@ def goal_reward(achieved: Array, desired: Array, reward_type: RewardType, tol: P
     Returns:
         (...) float64 rewards.
 
+    Raises:
+        ValueError: goals that are not finite (..., 5) arrays, batches that do not broadcast, or
+            an unknown ``reward_type`` (a TypeError when it is not a string).
+
     Example:
         >>> g = np.array([0.0, -1.0, 0.025, 1.0, 0.0])
         >>> tol = PlaceTolerance()
@@ -197,7 +176,20 @@ def goal_reward(achieved: Array, desired: Array, reward_type: RewardType, tol: P
         (0.0, -1.0)
     """
     checks.choice(reward_type, "reward_type", REWARD_TYPES)
-    pos, yaw = goal_errors(achieved, desired)
+    a = checks.as_array(achieved, "achieved_goal", (GOAL_DIM,))
+    d = checks.as_array(desired, "desired_goal", (GOAL_DIM,))
+    try:
+        np.broadcast_shapes(a.shape, d.shape)
+    except ValueError:
+        raise ValueError(
+            f"achieved_goal and desired_goal must have broadcastable shapes (..., {GOAL_DIM}), "
+            f"got {a.shape} and {d.shape}"
+        ) from None
+    pos = np.linalg.norm(a[..., :3] - d[..., :3], axis=-1)
+    # |yaw_a - yaw_d| modulo 90 deg, in [0, pi/4], from the unit vectors (cos 4 yaw, sin 4 yaw)
+    cross = a[..., 4] * d[..., 3] - a[..., 3] * d[..., 4]
+    dot = a[..., 3] * d[..., 3] + a[..., 4] * d[..., 4]
+    yaw = np.abs(np.arctan2(cross, dot)) / 4.0
     if reward_type == "sparse":
         return np.where((pos > tol.position) | (yaw > tol.yaw), -1.0, 0.0)
     return -(pos + 0.5 * CUBE_SIDE * yaw)
@@ -210,7 +202,6 @@ __all__ = [
     "RewardType",
     "RewardWeights",
     "dense_terms",
-    "goal_errors",
     "goal_reward",
     "goal_vector",
 ]
