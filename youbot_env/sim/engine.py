@@ -468,18 +468,14 @@ class Engine(PolicySettings):
         self.cube_goal = np.zeros((n, 3))
         self.cube_believed = np.zeros((n, 3))
         self.goal_vec = np.zeros((n, rewards.GOAL_DIM))
+        steps = np.ones((n, 8), dtype=np.int64)  # the idle plan: identity waypoints, 1-step segments
         idle = _Plans(
             np.tile([1.0, 0.0, 0.0], (n, 1)),
             np.tile([0.0, -1.0, 0.0], (n, 1)),
             np.tile([1.0, 0.0, 0.0], (n, 1)),
             np.zeros((n, N_CONFIG)),
             [perturb.EpisodeDraw(np.zeros(4), 0.0, np.zeros(3), 0)] * n,
-            ReferencePlan(
-                self._wp.copy(),
-                self._twists.copy(),
-                np.ones((n, 8), dtype=np.int64),
-                np.broadcast_to(np.arange(1, 9), (n, 8)).copy(),
-            ),
+            ReferencePlan(self._wp, self._twists, steps, np.cumsum(steps, axis=1)),
             np.ones(n, dtype=np.int64),
         )
         self._unmarked = True  # until the first step has run: then the compile stamp is written
