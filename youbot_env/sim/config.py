@@ -485,27 +485,3 @@ def arguments_table(leading: Sequence[tuple[str, ...]] = ()) -> str:
         for f in fields(EnvConfig)
     ]
     return markdown_table(ARGUMENT_COLUMNS, rows)
-
-
-__all__ = [
-    "ARGUMENT_COLUMNS",
-    "CONTROL_MODES",
-    "DEFAULT_KI",
-    "DEFAULT_KP",
-    "FIELD_NAMES",
-    "HARD",
-    "MAX_RENDER_SIZE",
-    "MAX_STEPS",
-    "MIN_RENDER_SIZE",
-    "NOMINAL",
-    "OBS_DTYPES",
-    "OPTION_KEYS",
-    "PERTURBED",
-    "EngineConfig",
-    "EnvConfig",
-    "EpisodeRanges",
-    "argument_row",
-    "arguments_table",
-    "markdown_table",
-    "validate_options",
-]

@@ -100,6 +100,3 @@ OBS_LOW: Array = _bounds("low")
 """(OBS_DIM,) lower bounds of the observation."""
 OBS_HIGH: Array = _bounds("high")
 """(OBS_DIM,) upper bounds of the observation."""
-
-
-__all__ = ["OBS_DIM", "OBS_FIELDS", "OBS_HIGH", "OBS_INDEX", "OBS_LOW", "ObsField"]

@@ -381,22 +381,3 @@ def ground_increments(
         _f64(u, shape), _f64(slip, shape), float(dt), float(chassis_noise), z, noisy, H0, inv_lw, out
     )
     return out
-
-
-__all__ = [
-    "CAMERA_LATENCY_CAP",
-    "DROP_COMPONENT",
-    "EPISODE_STEP",
-    "GRASP_FILTER",
-    "HARD",
-    "NOMINAL",
-    "N_NOISE",
-    "PERTURBED",
-    "EpisodeDraw",
-    "Perturbation",
-    "actuate",
-    "ground_increments",
-    "hash_normal",
-    "hash_uniform",
-    "sample_episode",
-]

@@ -108,6 +108,3 @@ def previous_integral(integral: Array, X_err: Array, dt: float) -> Array:
     out = np.empty_like(flat_i)
     EK.previous_integral_lane(flat_i, flat_e, float(dt), out)
     return out.reshape(i.shape)
-
-
-__all__ = ["PICommand", "pi_commands", "policy_settings", "previous_integral"]

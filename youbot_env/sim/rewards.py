@@ -193,15 +193,3 @@ def goal_reward(achieved: Array, desired: Array, reward_type: RewardType, tol: P
     if reward_type == "sparse":
         return np.where((pos > tol.position) | (yaw > tol.yaw), -1.0, 0.0)
     return -(pos + 0.5 * CUBE_SIDE * yaw)
-
-
-__all__ = [
-    "GOAL_DIM",
-    "REWARD_TYPES",
-    "TERM_NAMES",
-    "RewardType",
-    "RewardWeights",
-    "dense_terms",
-    "goal_reward",
-    "goal_vector",
-]
