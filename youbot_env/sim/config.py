@@ -446,9 +446,7 @@ class EngineConfig:
         """(action_dim,) physical value of action +1 in each component (rad/s, or the twist scale)."""
         if self.control_mode == "twist":
             return self.twist_scale
-        return np.array(
-            np.broadcast_to(np.asarray(self.controller.speed_limit, dtype=np.float64), (N_CONTROLS,))
-        )
+        return np.broadcast_to(self.controller.speed_limit, (N_CONTROLS,)).astype(np.float64)
 
 
 FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EnvConfig))

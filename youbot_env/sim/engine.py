@@ -283,14 +283,10 @@ def sample_episode(
         ValueError: bad options, or ranges from which no valid episode can be drawn.
     """
     p = _sample_plans(config, [rng], [options])
-
-    def triple(a: Array) -> tuple[float, float, float]:
-        return float(a[0]), float(a[1]), float(a[2])
-
     return Episode(
-        cube_initial=triple(p.cube_initial[0]),
-        cube_goal=triple(p.cube_goal[0]),
-        cube_believed=triple(p.cube_believed[0]),
+        cube_initial=tuple(map(float, p.cube_initial[0])),  # type: ignore[arg-type]
+        cube_goal=tuple(map(float, p.cube_goal[0])),  # type: ignore[arg-type]
+        cube_believed=tuple(map(float, p.cube_believed[0])),  # type: ignore[arg-type]
         config0=p.config0[0],
         draw=p.draws[0],
         max_steps=int(p.max_steps[0]),
