@@ -1,5 +1,6 @@
 """Every setting of the pick-and-place engine and envs, validated in one place (no Gymnasium here).
 
+:class:`EnvConfig` holds every env keyword argument and :class:`EngineConfig` is derived from it;
 ``NOMINAL``, ``PERTURBED`` and ``HARD`` are the registered ids' settings.
 """
 
@@ -78,7 +79,8 @@ class EpisodeRanges:
     """Where a random episode starts: cube poses and the robot's initial error.
 
     Attributes: the ``EnvConfig`` fields ``cube_initial_range``, ``cube_goal_range``,
-    ``initial_error_angle`` and ``initial_error_distance`` (``_RANGE_FIELDS``), in that order.
+    ``initial_error_angle`` and ``initial_error_distance``, in that order (units and docs there).
+    The default initial error is the capstone's (>= 30 deg and >= 0.2 m).
     """
 
     cube_initial: tuple[tuple[float, float, float], tuple[float, float, float]] = (
@@ -182,7 +184,7 @@ MAX_RENDER_SIZE: int = 4096
 """Largest frame width and height, px (a 4096 x 4096 frame is 50 MB)."""
 _RANGES = EpisodeRanges()
 _RANGE_FIELDS = ("cube_initial_range", "cube_goal_range", "initial_error_angle", "initial_error_distance")
-"""The ``EnvConfig`` fields of ``EpisodeRanges``'s, in its order."""
+"""The ``EnvConfig`` names of ``EpisodeRanges``'s fields, in its order."""
 _PERTURBATION_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(perturb.Perturbation))
 
 

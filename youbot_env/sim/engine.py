@@ -90,7 +90,7 @@ Array = NDArray[np.float64]
 INITIAL_CONFIG_CENTRE: Array = np.array(INITIAL_CONFIG[:8], dtype=np.float64)
 """(8,) centre (phi, x, y, J1..J5) of the random initial configurations: the capstone cases' start."""
 INITIAL_CONFIG_SPREAD: Array = np.array([0.6, 0.2, 0.2, 0.5, 0.4, 0.4, 0.4, 0.5])
-"""(8,) half-widths of that uniform box, rad / m; every point keeps J1..J5 inside ``JOINT_LIMITS``."""
+"""(8,) half-widths of the uniform box about that centre, rad / m (J1..J5 stay in ``JOINT_LIMITS``)."""
 JOINT_CONTACT_TOL: float = 1e-6
 """A joint stopped at a bound counts as a contact when its command overshot the bound by more, rad.
 
@@ -205,8 +205,8 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
         q = np.zeros((len(pending), _CANDIDATES, N_CONFIG))
         for j, i in enumerate(pending):  # rng.uniform(lo, hi, (64, 8)) bit for bit, see _uniform_pose
             q[j, :, :8] = lo + span * rngs[i].random((_CANDIDATES, 8))
-        # errors of the first few candidates of every batch, then of the rest where none fit: the
-        # first fitting candidate is the one checking all 64 finds (about a quarter fit at the defaults)
+        # errors of each batch's first few candidates, then of the rest where none fit (about a quarter
+        # fit at the defaults): the first fitting candidate is the one a check of all 64 would take
         undecided = np.arange(len(pending))
         for c0, c1 in _CANDIDATE_STAGES:
             angle, dist = initial_errors(q[undecided, c0:c1].reshape(-1, N_CONFIG))

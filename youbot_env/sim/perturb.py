@@ -47,6 +47,9 @@ cube_yaw_error     The same for the start yaw, N(0, cube_yaw_error) rad (3 deg).
 (0.05)
 ================== =========================================================================
 
+Every error these leave the PI baseline, which trusts odometry and the believed cube, stays
+within what the observation's wrist-camera entries (the true cube and goal in {e}) reveal.
+
 ``HARD`` (``YoubotPickAndPlaceHard-v0``) adds a limited wrist camera and hidden dynamics that
 depend on the state. Their per-episode parameters come from the hash at step ``EPISODE_STEP``
 (:func:`sample_episode`), not from the lane's generator, so the other ids draw what they did.
