@@ -1,13 +1,10 @@
 """The batched simulation engine behind the pick-and-place envs: N lanes stepped at once.
 
-All state lives in arrays with a leading lane dimension N (configurations, odometry, lagged
-speeds, the PI integral, the cube, step counters, each lane's reference plan and the two
-reference poses of its last observation, its episode parameters). :meth:`Engine.step` advances
-every lane with one fused numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for
-large N), no Python loop over lanes; :meth:`Engine.reset_lanes` starts new episodes in some
-lanes, the only place with per-lane Python work (the lanes' random draws; the planning itself
-is batched). The single Gymnasium env (:class:`youbot_env.envs.env.YoubotPickAndPlaceEnv`) is
-this engine with N = 1; a vector env is the same engine with N > 1.
+All state lives in arrays with a leading lane dimension N. :meth:`Engine.step` advances every
+lane with one fused numba kernel (:mod:`youbot_env.sim._kernels`, split over threads for large
+N); :meth:`Engine.reset_lanes` starts new episodes in some lanes, the only per-lane Python work
+(the random draws; the planning is batched). The single Gymnasium env is this engine with
+N = 1, a vector env the same engine with N > 1.
 
 One step of lane i, from row t of its reference to row t + 1 (0.01 s):
 
@@ -27,22 +24,18 @@ One step of lane i, from row t of its reference to row t + 1 (0.01 s):
    exactly the capstone's ``simulate.control_step``).
 
 References. A lane does not store its whole reference (2600+ rows of 4 x 4 poses, ~0.3 MB; 20 GB
-for 65,536 lanes): it stores the reference's plan (the nine waypoints, the eight segment twists
-and row counts: ``trajectory.plan_references``, the planner of ``reference_trajectory``, called
-once for all the lanes a reset starts), and the step kernel evaluates the row it
-needs with ``core._kernels.reference_pose_lane``, the function ``reference_trajectory`` computes
-its rows with, so every row equals ``reference_from_task(task).poses`` bit for bit
-(``tests/test_engine.py``). The gripper flag and segment of a row follow from the row counts.
+for 65,536 lanes) but its plan (``trajectory.plan_references``: nine waypoints, eight segment
+twists and row counts), and the step kernel evaluates each row it needs with the function
+``reference_trajectory`` computes rows with (``core._kernels.reference_pose_lane``), so every
+row equals ``reference_from_task(task).poses`` bit for bit.
 
-Randomness: each lane's ``np.random.Generator`` is used only in ``reset_lanes`` (episode poses,
-initial error, perturbation parameters and a noise key); per-step noise is a counter-based hash
-of (key, step, component) (:mod:`youbot_env.sim.perturb`). Lane i reset with generator G therefore
-behaves bit for bit like a single env reset with G, whatever N is.
+Randomness: each lane's generator is used only in ``reset_lanes``, per-step noise is a hash
+(:mod:`youbot_env.sim.perturb`), so lane i reset with generator G behaves bit for bit like a
+single env reset with G, whatever N is.
 
-First run. The kernels are compiled by the first process that runs them (then loaded from
-numba's cache): the first Engine of a fresh install logs one WARNING that it compiles them
-(``core.first_run.notice_compile``, before any kernel runs) and, after its first step,
-writes the stamp that keeps later processes silent (``mark_compiled``).
+First run. The first Engine of a fresh install logs one WARNING that it compiles the kernels
+(``core.first_run.notice_compile``; later processes load them from numba's cache) and, after
+its first step, writes the stamp that keeps later processes silent (``mark_compiled``).
 """
 
 from __future__ import annotations
@@ -50,6 +43,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from operator import attrgetter
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -60,7 +54,6 @@ from youbot_env.core import _kernels as K
 from youbot_env.core import se3
 from youbot_env.core import validate as checks
 from youbot_env.core.cases import INITIAL_CONFIG
-from youbot_env.core.control import Controller
 from youbot_env.core.cube import CubeState, rest_yaw
 from youbot_env.core.first_run import mark_compiled, notice_compile
 from youbot_env.core.kinematics import ee_pose, geometry_vector
@@ -84,27 +77,20 @@ from youbot_env.core.trajectory import (
 from youbot_env.sim import _kernels as EK
 from youbot_env.sim import perturb, rewards
 from youbot_env.sim.config import (
-    CONTROL_MODES,
     DEFAULT_KI,
     DEFAULT_KP,
-    OPTION_KEYS,
-    ControlMode,
     EngineConfig,
     EpisodeRanges,
     validate_options,
 )
-from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW, ObsField
+from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW
 
 Array = NDArray[np.float64]
 
 INITIAL_CONFIG_CENTRE: Array = np.array(INITIAL_CONFIG[:8], dtype=np.float64)
 """(8,) centre (phi, x, y, J1..J5) of the random initial configurations: the capstone cases' start."""
 INITIAL_CONFIG_SPREAD: Array = np.array([0.6, 0.2, 0.2, 0.5, 0.4, 0.4, 0.4, 0.5])
-"""(8,) half-widths of the uniform box the initial configurations are drawn from, rad / m.
-
-Every point of the box keeps J1..J5 inside ``JOINT_LIMITS``; a draw is kept only when its
-gripper pose is within the ``initial_error_*`` ranges of the reference's first pose.
-"""
+"""(8,) half-widths of the uniform box about that centre, rad / m (J1..J5 stay in ``JOINT_LIMITS``)."""
 JOINT_CONTACT_TOL: float = 1e-6
 """A joint stopped at a bound counts as a contact when its command overshot the bound by more, rad.
 
@@ -119,8 +105,6 @@ _MAX_TRIES = 200
 _CANDIDATE_STAGES = ((0, 8), (8, _CANDIDATES))
 """Candidates whose errors are computed first, then the rest of the batch if none of those fit."""
 
-
-# --- episodes -----------------------------------------------------------------------------
 
 _TRAJECTORY: dict[str, Any] = dict(reference_trajectory.__kwdefaults__ or {})
 """The keyword defaults of ``trajectory.reference_trajectory``: the reference every episode tracks."""
@@ -148,8 +132,6 @@ class Episode:
         config0: (12,) the robot's first configuration.
         draw: the perturbation parameters.
         max_steps: the episode's step limit.
-        waypoints: (9, 4, 4) the reference's waypoints (``trajectory.segment_waypoints``).
-        segment_steps: the eight segments' step counts; the reference has 1 + their sum rows.
     """
 
     cube_initial: tuple[float, float, float]
@@ -158,8 +140,6 @@ class Episode:
     config0: Array
     draw: perturb.EpisodeDraw
     max_steps: int
-    waypoints: Array
-    segment_steps: tuple[int, ...]
 
     @cached_property
     def reference(self) -> Trajectory:
@@ -208,10 +188,12 @@ def initial_errors(configs: Array, T_ref: Array = T_SE_INITIAL_REFERENCE) -> tup
 
 
 def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges) -> Array:
-    """``sample_initial_config`` for several generators at once: (k, 12), one per generator.
+    """(k, 12) initial configurations, one per generator, whose gripper errors lie within ``ranges``.
 
-    Each generator draws exactly what ``sample_initial_config`` draws from it (one batch of 64
-    candidates per try until one fits); only the error checks are batched over the generators.
+    Each generator draws batches of ``_CANDIDATES`` uniform in ``INITIAL_CONFIG_CENTRE +-
+    INITIAL_CONFIG_SPREAD`` (wheels at 0) until one meets both error ranges (of the reference's
+    first pose), and the first that does is taken; only the error checks are batched over the
+    generators. A ValueError names the ranges when ``_MAX_TRIES`` batches had none.
     """
     lo, hi = INITIAL_CONFIG_CENTRE - INITIAL_CONFIG_SPREAD, INITIAL_CONFIG_CENTRE + INITIAL_CONFIG_SPREAD
     span = hi - lo
@@ -223,10 +205,8 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
         q = np.zeros((len(pending), _CANDIDATES, N_CONFIG))
         for j, i in enumerate(pending):  # rng.uniform(lo, hi, (64, 8)) bit for bit, see _uniform_pose
             q[j, :, :8] = lo + span * rngs[i].random((_CANDIDATES, 8))
-        # The first fitting candidate is taken, so the errors are computed for the first few
-        # candidates of every batch, and only then for the rest of the batches with none fitting
-        # (about a quarter fit at the defaults); each candidate's numbers do not depend on what
-        # else is in the call, so the choice is the one of checking all 64.
+        # errors of each batch's first few candidates, then of the rest where none fit (about a quarter
+        # fit at the defaults): the first fitting candidate is the one a check of all 64 would take
         undecided = np.arange(len(pending))
         for c0, c1 in _CANDIDATE_STAGES:
             angle, dist = initial_errors(q[undecided, c0:c1].reshape(-1, N_CONFIG))
@@ -245,18 +225,6 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
         f"no initial configuration within initial_error_angle={ranges.initial_error_angle} rad and "
         f"initial_error_distance={ranges.initial_error_distance} m was found; widen the ranges"
     )
-
-
-def sample_initial_config(rng: np.random.Generator, ranges: EpisodeRanges) -> Array:
-    """Draw a (12,) initial configuration whose gripper error lies within ``ranges``.
-
-    Candidates are uniform in ``INITIAL_CONFIG_CENTRE +- INITIAL_CONFIG_SPREAD`` (wheels at 0);
-    the first of each batch of 64 that meets both error ranges is returned.
-
-    Raises:
-        ValueError: no candidate met the ranges in 200 batches (the ranges are too tight).
-    """
-    return _initial_configs([rng], ranges)[0]
 
 
 def _cube_frames(poses: Array) -> Array:
@@ -315,23 +283,14 @@ def sample_episode(
         ValueError: bad options, or ranges from which no valid episode can be drawn.
     """
     p = _sample_plans(config, [rng], [options])
-
-    def triple(a: Array) -> tuple[float, float, float]:
-        return float(a[0]), float(a[1]), float(a[2])
-
     return Episode(
-        cube_initial=triple(p.cube_initial[0]),
-        cube_goal=triple(p.cube_goal[0]),
-        cube_believed=triple(p.cube_believed[0]),
+        cube_initial=tuple(map(float, p.cube_initial[0])),  # type: ignore[arg-type]
+        cube_goal=tuple(map(float, p.cube_goal[0])),  # type: ignore[arg-type]
+        cube_believed=tuple(map(float, p.cube_believed[0])),  # type: ignore[arg-type]
         config0=p.config0[0],
         draw=p.draws[0],
         max_steps=int(p.max_steps[0]),
-        waypoints=p.plan.waypoints[0],
-        segment_steps=tuple(int(s) for s in p.plan.steps[0]),
     )
-
-
-# --- the engine ---------------------------------------------------------------------------
 
 
 class StepResult(NamedTuple):
@@ -358,35 +317,16 @@ class StepResult(NamedTuple):
 class PolicySettings:
     """What ``agents.FeedforwardPIPolicy`` reads from an env: shared by the engine and the envs.
 
-    The class using it holds an ``EngineConfig`` as ``self.config``.
+    The class using it holds an ``EngineConfig`` as ``self.config``; ``controller`` (the PI
+    settings: Kp, Ki (6, 6), joint-limit method and limits, speed_limit, rcond), ``control_mode``
+    and ``action_scale`` are the config's, ``dt`` is the control period, s.
     """
 
     config: EngineConfig
-
-    @property
-    def controller(self) -> Controller:
-        """The PI settings: Kp, Ki (6, 6), joint-limit method and limits, speed_limit, rcond."""
-        return self.config.controller
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return DT
-
-    @property
-    def control_mode(self) -> str:
-        """``"speeds"`` or ``"twist"``."""
-        return self.config.control_mode
-
-    @property
-    def action_scale(self) -> Array:
-        """(action_dim,) physical value of action +1: rad/s per wheel/joint, or the twist scale."""
-        return self.config.action_scale
-
-    @property
-    def obs_index(self) -> dict[str, slice]:
-        """Slice of each observation block (``engine.OBS_INDEX``)."""
-        return dict(OBS_INDEX)
+    dt: float = DT
+    controller = property(attrgetter("config.controller"))
+    control_mode = property(attrgetter("config.control_mode"))
+    action_scale = property(attrgetter("config.action_scale"))
 
 
 def _pack_config(cfg: EngineConfig) -> Array:
@@ -423,6 +363,41 @@ def _pack_config(cfg: EngineConfig) -> Array:
     )
 
 
+def _outputs(n: int, make: Any, obs_dtype: npt.DTypeLike = np.float64) -> tuple[NDArray[Any], ...]:
+    """``step_span``'s output arrays for n lanes, made by ``make`` (``np.empty`` or ``np.zeros``).
+
+    obs (n, OBS_DIM), xerr (2, n, 6), terms (7, n), flags (B_SIZE, n) bool, counts (2, n) int64,
+    event (n,) int8.
+    """
+    return (
+        make((n, OBS_DIM), dtype=obs_dtype),
+        make((2, n, 6)),
+        make((7, n)),
+        make((EK.B_SIZE, n), dtype=np.bool_),
+        make((2, n), dtype=np.int64),
+        make(n, dtype=np.int8),
+    )
+
+
+def _step_info(xerr: Array, flags: NDArray[Any], counts: NDArray[Any], event: NDArray[Any]) -> dict[str, Any]:
+    """The step info entries every step and reset returns (``StepResult.info`` but the reward terms)."""
+    return {
+        "is_success": flags[EK.B_SUCCESS],
+        "Xerr": xerr[0],
+        "Xerr_true": xerr[1],
+        "grasped": flags[EK.B_GRASPED],
+        "joint_limit_contacts": counts[0],
+        "joint_limit_contacts_total": counts[1],
+        "cube_event": event,
+        "failure": flags[EK.B_FAILURE],
+    }
+
+
+def _view(state: str, name: str) -> Any:
+    """A read-only ``Engine`` attribute: field ``name`` of the packed state ``_fs`` or ``_is``, a view."""
+    return property(lambda self: getattr(self, state)[name])
+
+
 class Engine(PolicySettings):
     """N lanes of the pick-and-place task, stepped together.
 
@@ -438,9 +413,11 @@ class Engine(PolicySettings):
         u_act: (N, 9) actual wheel and joint speeds of the last step, rad/s.
         integral: (N, 6) PI integral of the last observation.
         X_err: (N, 6) error twist of the last observation.
+        T_sg: (N, 4, 4) goal frames.
         steps: (N,) steps taken in the current episode.
         ref_len: (N,) reference rows.
         max_steps: (N,) step limit of each episode.
+        contacts_total: (N,) joint-limit contacts in the current episode.
         cube: the cubes (a batched ``CubeState``; its arrays are views, except ``grasped`` and
             ``event``, which are copies).
         cube_initial, cube_goal, cube_believed: (N, 3) floor poses of each episode.
@@ -481,33 +458,26 @@ class Engine(PolicySettings):
         self._every_lane = np.arange(n, dtype=np.int64)  # step_span's lanes in STEP mode
         # step_span's step-only arguments in RESET / OBSERVE mode: unused, of the right dtype and ndim
         self._no_step = (np.zeros((0, self._action_dim)), self._ucmd[:0])
-        self._no_step_out = (np.zeros((7, 0)), np.zeros((EK.B_SIZE, 0), dtype=np.bool_),
-                             np.zeros((2, 0), dtype=np.int64), np.zeros(0, dtype=np.int8))  # fmt: skip
+        self._no_step_out = _outputs(0, np.zeros)[2:]
         self._dense = self.config.reward_type == "dense"
         self.cube_initial = np.zeros((n, 3))
         self.cube_goal = np.zeros((n, 3))
         self.cube_believed = np.zeros((n, 3))
         self.goal_vec = np.zeros((n, rewards.GOAL_DIM))
+        steps = np.ones((n, 8), dtype=np.int64)  # the idle plan: identity waypoints, 1-step segments
         idle = _Plans(
             np.tile([1.0, 0.0, 0.0], (n, 1)),
             np.tile([0.0, -1.0, 0.0], (n, 1)),
             np.tile([1.0, 0.0, 0.0], (n, 1)),
             np.zeros((n, N_CONFIG)),
             [perturb.EpisodeDraw(np.zeros(4), 0.0, np.zeros(3), 0)] * n,
-            ReferencePlan(
-                self._wp.copy(),
-                self._twists.copy(),
-                np.ones((n, 8), dtype=np.int64),
-                np.broadcast_to(np.arange(1, 9), (n, 8)).copy(),
-            ),
+            ReferencePlan(self._wp, self._twists, steps, np.cumsum(steps, axis=1)),
             np.ones(n, dtype=np.int64),
         )
         self._unmarked = True  # until the first step has run: then the compile stamp is written
         notice_compile(COMPILE_JOB, COMPILE_SECONDS)
         self._load(np.arange(n), idle)  # a valid state before the first reset (all at rest)
         self._observe(np.arange(n), measure=True)
-
-    # ---- views of the packed state ------------------------------------------------------
 
     @property
     def _fs(self) -> NDArray[np.void]:
@@ -519,55 +489,16 @@ class Engine(PolicySettings):
         """(N,) the int state as ``sim._kernels.INT_STATE`` records (views)."""
         return self._i.view(EK.INT_STATE)[:, 0]
 
-    @property
-    def q_true(self) -> Array:
-        """(N, 12) true configurations (a view)."""
-        return self._fs["q_true"]
-
-    @property
-    def q_bel(self) -> Array:
-        """(N, 12) believed configurations (a view)."""
-        return self._fs["q_bel"]
-
-    @property
-    def u_act(self) -> Array:
-        """(N, 9) actual speeds of the last step, rad/s (a view)."""
-        return self._fs["u"]
-
-    @property
-    def integral(self) -> Array:
-        """(N, 6) PI integral of the last observation (a view)."""
-        return self._fs["integral"]
-
-    @property
-    def X_err(self) -> Array:
-        """(N, 6) error twist of the last observation (a view)."""
-        return self._fs["X_err"]
-
-    @property
-    def T_sg(self) -> Array:
-        """(N, 4, 4) goal frames (a view)."""
-        return self._fs["T_sg"]
-
-    @property
-    def steps(self) -> NDArray[np.int64]:
-        """(N,) steps taken in the current episode (a view)."""
-        return self._is["steps"]
-
-    @property
-    def ref_len(self) -> NDArray[np.int64]:
-        """(N,) reference rows (a view)."""
-        return self._is["rows"]
-
-    @property
-    def max_steps(self) -> NDArray[np.int64]:
-        """(N,) step limit of each episode (a view)."""
-        return self._is["max_steps"]
-
-    @property
-    def contacts_total(self) -> NDArray[np.int64]:
-        """(N,) joint-limit contacts in the current episode (a view)."""
-        return self._is["contacts"]
+    q_true = _view("_fs", "q_true")
+    q_bel = _view("_fs", "q_bel")
+    u_act = _view("_fs", "u")
+    integral = _view("_fs", "integral")
+    X_err = _view("_fs", "X_err")
+    T_sg = _view("_fs", "T_sg")
+    steps = _view("_is", "steps")
+    ref_len = _view("_is", "rows")
+    max_steps = _view("_is", "max_steps")
+    contacts_total = _view("_is", "contacts")
 
     @property
     def released(self) -> NDArray[np.bool_]:
@@ -584,8 +515,6 @@ class Engine(PolicySettings):
             event=self._is["event"].astype(np.int8),
             drop_height=self._fs["drop"],
         )
-
-    # ---- reset ------------------------------------------------------------------------
 
     def reset_lanes(
         self,
@@ -632,8 +561,6 @@ class Engine(PolicySettings):
                 idx[c : c + step], _sample_plans(self.config, rngs[c : c + step], per_lane[c : c + step])
             )
         obs, xerr = self._observe(idx, measure=True)
-        k = len(idx)
-        zeros = np.zeros(k, dtype=bool)
         info: dict[str, Any] = {
             "cube_initial": self.cube_initial[idx],
             "cube_goal": self.cube_goal[idx],
@@ -641,16 +568,8 @@ class Engine(PolicySettings):
             "initial_config": self._fs["q_true"][idx],
             "reference_length": self._is["rows"][idx],
             "max_episode_steps": self._is["max_steps"][idx],
-            "is_success": zeros,
-            "Xerr": xerr[0],
-            "Xerr_true": xerr[1],
-            "grasped": zeros.copy(),
-            "joint_limit_contacts": np.zeros(k, dtype=np.int64),
-            "joint_limit_contacts_total": np.zeros(k, dtype=np.int64),
-            "cube_event": np.zeros(k, dtype=np.int8),
-            "failure": zeros.copy(),
         }
-        return obs, info
+        return obs, info | _step_info(xerr, *_outputs(len(idx), np.zeros)[3:])
 
     def _lane_indices(self, lanes: Any) -> NDArray[np.int64]:
         a = np.asarray(lanes)
@@ -687,14 +606,10 @@ class Engine(PolicySettings):
         it["ends"][idx] = p.plan.ends
         self._key[idx] = np.array([d.noise_key for d in p.draws], dtype=np.uint64)
         self._wp[idx], self._twists[idx] = p.plan.waypoints, p.plan.twists
-        self.cube_initial[idx], self.cube_goal[idx], self.cube_believed[idx] = (
-            p.cube_initial,
-            p.cube_goal,
-            p.cube_believed,
-        )
+        self.cube_initial[idx] = p.cube_initial
+        self.cube_goal[idx] = p.cube_goal
+        self.cube_believed[idx] = p.cube_believed
         self.goal_vec[idx] = rewards.goal_vector(T_sg, p.cube_goal[:, 2])
-
-    # ---- reference rows ---------------------------------------------------------------
 
     def reference(self, lane: int) -> Trajectory:
         """The whole reference lane ``lane`` tracks, ``trajectory.reference_from_task`` of its task."""
@@ -723,8 +638,6 @@ class Engine(PolicySettings):
         """(N,) the gripper flag of each lane's current row (0 open, 1 closed)."""
         return np.asarray(SEGMENT_GRIPPER)[self.segment_now()]
 
-    # ---- step -------------------------------------------------------------------------
-
     def step(self, actions: Array, reuse_outputs: bool = False) -> StepResult:
         """Advance every lane by one 0.01 s step (see the module docstring).
 
@@ -747,7 +660,9 @@ class Engine(PolicySettings):
         n = self.n
         if a.shape != (n, self._action_dim):
             raise ValueError(f"actions must have shape ({n}, {self._action_dim}), got {a.shape}")
-        out = self._outputs() if not reuse_outputs else self._out or self._reusable()
+        if reuse_outputs and self._out is None:
+            self._out = _outputs(n, np.empty, self.obs_dtype)
+        out = self._out if reuse_outputs else _outputs(n, np.empty, self.obs_dtype)
         obs, xerr, terms, flags, counts, event = out
         ucmd = self._ucmd
         if self._twist:
@@ -757,40 +672,13 @@ class Engine(PolicySettings):
         if self._unmarked:
             self._unmarked = False
             mark_compiled(COMPILE_JOB)
-        info: dict[str, NDArray[Any]] = {
-            "is_success": flags[EK.B_SUCCESS],
-            "Xerr": xerr[0],
-            "Xerr_true": xerr[1],
-            "grasped": flags[EK.B_GRASPED],
-            "joint_limit_contacts": counts[0],
-            "joint_limit_contacts_total": counts[1],
-            "cube_event": event,
-            "failure": flags[EK.B_FAILURE],
-        }
+        info = _step_info(xerr, flags, counts, event)
         if self._dense:
             for k, key in enumerate(_TERM_KEYS):
                 info[key] = terms[1 + k]
         else:
             info["reward_success"] = terms[EK.T_REWARD]
         return StepResult(obs, terms[EK.T_REWARD], flags[EK.B_TERMINATED], flags[EK.B_TRUNCATED], info)
-
-    def _reusable(self) -> tuple[Any, ...]:
-        self._out = self._outputs()
-        return self._out
-
-    def _outputs(self) -> tuple[Array, Array, Array, NDArray[np.bool_], NDArray[np.int64], NDArray[np.int8]]:
-        """New step_span output arrays: obs, xerr, terms, flags, counts, event."""
-        n = self.n
-        return (
-            np.empty((n, OBS_DIM), dtype=self.obs_dtype),
-            np.empty((2, n, 6)),
-            np.empty((7, n)),
-            np.empty((EK.B_SIZE, n), dtype=np.bool_),
-            np.empty((2, n), dtype=np.int64),
-            np.empty(n, dtype=np.int8),
-        )
-
-    # ---- observation ------------------------------------------------------------------
 
     def _observe(self, idx: NDArray[np.int64], measure: bool) -> tuple[Array, Array]:
         k = len(idx)
@@ -811,23 +699,21 @@ class Engine(PolicySettings):
         """
         return self._observe(self._lane_indices(lanes), measure=False)[0]
 
-    # ---- views for wrappers -----------------------------------------------------------
-
     def camera_truth(
         self, lanes: Sequence[int] | NDArray[np.integer] | NDArray[np.bool_] | None = None
     ) -> Array:
-        """(k, 18) what an ideal wrist camera sees now: the ``cube_p`` to ``goal_R`` entries.
+        """What an ideal wrist camera sees now: the observation's ``cube_p`` to ``goal_R`` entries.
 
         The true cube and goal relative to the TRUE gripper {e} at the current state, with no
-        field of view, range, occlusion, latency or dropout: the observation's entries of an env
-        without camera limits (equal to rounding), for a privileged oracle policy. Positions in m,
-        then the x and y axes, all in {e}; the order of ``OBS_INDEX`` from ``cube_p`` on.
+        field of view, range, occlusion, latency or dropout (equal to rounding to the entries of
+        an env without camera limits), for a privileged oracle policy.
 
         Args:
             lanes: lane indices or an (N,) bool mask; None: every lane.
 
         Returns:
-            (k, 18): ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` (m, then unit axes), lane by lane.
+            (k, 18): ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` in {e} (m, then the x and y
+            unit axes), the order of ``OBS_INDEX``.
 
         Raises:
             TypeError, ValueError: as ``observe``.
@@ -847,7 +733,6 @@ class Engine(PolicySettings):
 
 
 __all__ = [
-    "CONTROL_MODES",
     "DEFAULT_KI",
     "DEFAULT_KP",
     "OBS_DIM",
@@ -855,17 +740,13 @@ __all__ = [
     "OBS_HIGH",
     "OBS_INDEX",
     "OBS_LOW",
-    "OPTION_KEYS",
-    "ControlMode",
     "Engine",
     "EngineConfig",
     "Episode",
     "EpisodeRanges",
-    "ObsField",
     "PolicySettings",
     "StepResult",
     "initial_errors",
     "sample_episode",
-    "sample_initial_config",
     "validate_options",
 ]
