@@ -1,10 +1,7 @@
 """The Gymnasium envs: ``YoubotPickAndPlaceEnv`` (flat observation) and its goal-conditioned variant.
 
-Both are thin wrappers over one lane of :class:`youbot_env.sim.engine.Engine`: ``step`` validates
-the action, calls ``Engine.step`` (one fused kernel call) and converts the lane's arrays to
-Python values. The constructor's keyword arguments are the fields of
-:class:`youbot_env.sim.config.EnvConfig`. The class docstring's tables are generated from
-``engine.OBS_FIELDS`` and the ``EnvConfig`` fields, so the docs cannot drift from the code.
+Both wrap one lane of :class:`youbot_env.sim.engine.Engine`. The class docstring's tables are
+generated from ``engine.OBS_FIELDS`` and the ``EnvConfig`` fields, so the docs cannot drift.
 """
 
 from __future__ import annotations
@@ -110,8 +107,6 @@ def arguments_table() -> str:
 def as_actions(actions: Any, shape: tuple[int, ...], name: str = "actions") -> Array:
     """Validate an action (``shape`` (d,)) or a batch of them ((N, d)); returned as float64 (not rounded).
 
-    A few whole-array numpy calls, whatever the batch: a step's only check.
-
     Args:
         actions: array-like of real numbers (float or int dtype).
         shape: the required shape.
@@ -179,23 +174,13 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     See ``youbot_env.sim.perturb`` for the models and their magnitudes.
 
     ``YoubotPickAndPlaceHard-v0`` adds what a real wrist camera and a real youBot have, so that
-    no fixed correction of the camera's view removes the error:
-
-    - the camera sees an object only within ``camera_half_angle`` (rad) of the approach axis
-      z_e and within ``camera_range`` (m) of {e}'s origin; with ``camera_occlusion`` it does not
-      see the cube while it is grasped;
-    - its frames arrive ``camera_latency`` steps late (U{0..max} per episode) and are dropped
-      with a probability drawn U(0, ``camera_dropout``) per episode (counter-based hash noise);
-    - hidden per-episode dynamics: the wheel slip grows with the wheel speed,
-      s_i + k abs(u_i) / u_max with k ~ U(0, ``slip_gain``), and the grasp slips: the cube
-      slides in the fingers (Coulomb friction, reserve U(1, 2) x ``grasp_friction`` m/s^2)
-      when the gripper accelerates harder, so the cube sits elsewhere in the hand at the place.
-
-    The observation keeps its layout: ``cube_p``, ``cube_R`` (and ``goal_p``, ``goal_R``) hold
-    the camera frame delivered at t (captured at t - latency: the object relative to {e} then),
-    and are all zero when that frame was dropped or the object was not seen at its capture.
-    ``env.unwrapped.engine.camera_truth()`` returns the unmasked entries of now (no latency,
-    occlusion, dropout or field of view), for a privileged oracle.
+    no fixed correction of the camera's view removes the error: a limited field of view, latency,
+    dropped frames and occlusion (the ``camera_*`` arguments), wheel slip that grows with speed
+    (``slip_gain``) and a cube that slides in the fingers (``grasp_friction``); see the Arguments
+    table. ``cube_p``, ``cube_R`` (and ``goal_p``, ``goal_R``) then hold the camera frame
+    delivered at t (captured at t - latency), all zero when that frame was dropped or the object
+    not seen. ``env.unwrapped.engine.camera_truth()`` returns the unmasked entries of now, for a
+    privileged oracle.
 
     ## Action Space
 
@@ -251,18 +236,12 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     ``joint_limit_contacts`` (this step), ``joint_limit_contacts_total``, ``cube_event``
     (``cube.CubeEvent``), ``failure`` and the reward terms. Call ``reset`` after an episode ends.
 
-    ``truncated`` when the episode reaches its step limit. The env's own limit is the
-    episode's reference rows - 1 + ``episode_margin`` steps (the reference's length differs
-    per episode): ``episode_margin`` steps after the reference's last row. ``max_episode_steps=n``
-    means Gymnasium's ``TimeLimit(n)`` wherever it is set, so the episode is truncated at step
-    min(n, own limit) on every path: ``gym.make(id, max_episode_steps=n)`` adds the
-    ``TimeLimit`` wrapper (and reports n as ``env.spec.max_episode_steps``); this class built
-    directly, the vector env (``gym.make_vec(id, n_envs, vectorization_mode="vector_entry_point",
-    max_episode_steps=n)``, which is how Gymnasium hands the limit to a vector entry point), the
-    SB3 adapter and ``youbot eval --max-episode-steps`` cap the limit inside the engine
-    (``EngineConfig.episode_limit``). ``info["max_episode_steps"]`` at reset is the limit the
-    env applies itself (not a ``TimeLimit`` wrapper's). On a step that both ends the task and
-    reaches the limit, the engine reports ``terminated`` only, ``TimeLimit`` both flags.
+    ``truncated`` at the step limit: the reference's rows - 1 + ``episode_margin``, capped by
+    ``max_episode_steps=n`` as Gymnasium's ``TimeLimit(n)`` caps it, on every path (``gym.make``
+    adds the wrapper; this class, the vector env, the SB3 adapter and ``youbot eval`` cap it in
+    the engine, ``EngineConfig.episode_limit``). ``info["max_episode_steps"]`` at reset is the
+    env's own limit. A step that both ends the task and reaches the limit is ``terminated`` only
+    (``TimeLimit``: both flags).
 
     ## Arguments
 
@@ -275,11 +254,9 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     <<ARGS_TABLE>>
 
-    The keyword arguments are the fields of ``youbot_env.sim.config.EnvConfig`` (validated
-    there: a bad value raises ValueError naming it, an unknown name TypeError listing the
-    allowed ones); ``config=EnvConfig(...)`` passes them at once and the keyword arguments
-    override its fields. The env keeps them as ``env.env_config``, and the engine's settings
-    derived from them (``EnvConfig.engine_config``) as ``env.config``.
+    A bad value raises ValueError naming it, an unknown name TypeError (``EnvConfig``);
+    ``config=EnvConfig(...)`` passes them at once, the keyword arguments override its fields.
+    ``env.env_config`` keeps them, ``env.config`` the engine's settings derived from them.
 
     The registered ids: ``YoubotPickAndPlace-v0`` (these defaults, ``config.NOMINAL``),
     ``YoubotPickAndPlacePerturbed-v0`` (``config.PERTURBED``: <<PERTURBED>>),
@@ -289,12 +266,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     ## Version History
 
-    - v0: initial release (nominal, perturbed and goal-conditioned ids). Later in v0, spaces,
-      dynamics and rewards unchanged: the settings became one ``EnvConfig`` (``config=``), and
-      ``max_episode_steps`` given to the env itself caps its own limit as ``TimeLimit`` does
-      (it used to replace it, so a limit above the own one truncated later than ``gym.make``'s).
-      ``YoubotPickAndPlaceHard-v0`` added (the camera and hidden-dynamics fields, all off by
-      default: the other ids' observations, rewards and episode ends are unchanged).
+    - v0: nominal, perturbed, hard and goal-conditioned ids.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}  # noqa: RUF012
@@ -326,8 +298,6 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         return spaces.Box(
             OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
         )
-
-    # ---- the settings the PI policy reads ---------------------------------------------
 
     # ---- Gymnasium API ------------------------------------------------------------------
 

@@ -1,17 +1,11 @@
 """Headless pygame drawing of the pick-and-place scene, and a window for ``render_mode="human"``.
 
-``Renderer`` draws one frame per call onto an off-screen ``pygame.Surface`` (no display, no
-``pygame.init()``, no global SDL settings) and returns it as an ``(height, width, 3)`` uint8
-array, the ``render_mode="rgb_array"`` contract. ``HumanWindow`` shows such frames in a real
-window (on a machine without a display: off-screen, with one warning, as Gymnasium's pygame
-envs run there). pygame is imported only when one of the two classes is built, so importing this module
-costs nothing and the rest of the package works without pygame.
-
-The camera is a fixed oblique orthographic 3/4 view (``AZIMUTH_DEG``, ``ELEVATION_DEG``): a
-point p in {s} (m) lands on pixel ``P @ p + offset`` with a (2, 3) matrix ``P``. Heights stay
-visible, so the arm reaching down to the cube reads as such. Surfaces are painted back to
-front: floor and grid, shadows, goal, then the chassis, arm, gripper and cube sorted by depth
-along the view direction, then the reference-pose triad and the text.
+``Renderer`` draws each frame off-screen (no display, no ``pygame.init()``) as a
+``(height, width, 3)`` uint8 array; ``HumanWindow`` shows such frames. pygame is imported only
+when one of them is built. The camera is a fixed oblique orthographic 3/4 view
+(``AZIMUTH_DEG``, ``ELEVATION_DEG``): a point p in {s} (m) lands on pixel ``P @ p + offset``.
+Surfaces are painted back to front: floor and grid, shadows, goal, then the chassis, arm,
+gripper and cube sorted by depth along the view direction, then the reference triad and text.
 """
 
 from __future__ import annotations
@@ -19,6 +13,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from functools import partial
 from types import ModuleType
 from typing import Any
 
@@ -373,18 +368,19 @@ class Renderer:
         toward = self._toward
         cube_depth = float(T_sc[:3, 3] @ toward)
         behind = cube_depth < float(T_sb[:3, 3] @ toward)
+        cube_normals = _BOX_NORMALS @ T_sc[:3, :3].T
+        draw_cube = partial(self._draw_faces, self.project(cube), cube_normals, CUBE, CUBE_EDGE)
         if behind:
-            self._draw_cube(T_sc, cube)
+            draw_cube()
         self._draw_chassis(config, T_sb)
         items = self._arm_items(config, gripper, T_sb, arm)
         if not behind:
-            items.append((cube_depth, lambda: self._draw_cube(T_sc, cube)))
+            items.append((cube_depth, draw_cube))
         for _, draw in sorted(items, key=lambda item: item[0]):
             draw()
 
     def _draw_chassis(self, config: Array, T_sb: Array) -> None:
         """Box with its visible faces filled and outlined; wheels on the far side first."""
-        pg, surf = self._pg, self._surface
         R = T_sb[:3, :3]
         M, b = self._P @ R, self._P @ T_sb[:3, 3] + self._offset
         toward_b = R.T @ self._toward  # the view direction in {b}
@@ -393,13 +389,7 @@ class Renderer:
         wheel_angles = config[WHEELS]
         for i in far:
             self._draw_wheel(i, M, b, toward_b, float(wheel_angles[i]))
-        box = self._box @ M.T + b
-        normals = _BOX_NORMALS @ R.T
-        for (idx, _), n in zip(_BOX_FACES, normals, strict=True):
-            if n @ self._toward > 0.0:  # back-face culling
-                face = _pairs(box, idx)
-                pg.draw.polygon(surf, _shade(CHASSIS, n), face)
-                pg.draw.aalines(surf, CHASSIS_EDGE, True, face)
+        self._draw_faces(self._box @ M.T + b, _BOX_NORMALS @ R.T, CHASSIS, CHASSIS_EDGE)
         for i in near:
             self._draw_wheel(i, M, b, toward_b, float(wheel_angles[i]))
 
@@ -443,7 +433,8 @@ class Renderer:
         for k in range(4):
             joints = pix[[j for j in (1, 2, 3) if owner[j] == k]]
             color = JOINT if k == 0 else LINK
-            step = self._link_step(pix[k], pix[k + 1], self._px(LINK_WIDTHS[k]), color, joints, joint_radius)
+            width = self._px(LINK_WIDTHS[k])
+            step = self._bar_step(pix[k], pix[k + 1], width, color, LINK_EDGE, joints, joint_radius)
             items.append((float(seg[k]), step))
         return items
 
@@ -459,49 +450,43 @@ class Renderer:
         pix = self.project(parts.reshape(-1, 3)).reshape(3, 2, 2)
         depth = parts.mean(axis=1) @ self._toward
         width = self._px(FINGER_WIDTH)
-        return [(float(d), self._finger_step(ab[0], ab[1], width)) for d, ab in zip(depth, pix, strict=True)]
+        return [(float(d), self._bar_step(a, b, width, FINGER)) for d, (a, b) in zip(depth, pix, strict=True)]
 
-    def _link_step(
-        self, a: Array, b: Array, width: int, color: Color, joints: Array, joint_radius: float
+    def _bar_step(
+        self,
+        a: Array,
+        b: Array,
+        width: int,
+        color: Color,
+        outline: Color | None = None,
+        joints: Array = (),
+        joint_radius: float = 0.0,
     ) -> Callable[[], None]:
-        """A drawing step for one outlined link from pixel ``a`` to ``b`` and the joints it owns."""
+        """A drawing step: a round-capped bar from pixel ``a`` to ``b`` (outlined if given), its joints."""
         pg, surf = self._pg, self._surface
         pa, pb = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
-        cap = width / 2.0
+
+        def bar(c: Color, w: int, radius: float) -> None:
+            pg.draw.line(surf, c, pa, pb, w)
+            for p in (pa, pb):
+                pg.draw.circle(surf, c, p, radius)
 
         def step() -> None:
-            pg.draw.line(surf, LINK_EDGE, pa, pb, width + 2)
-            for p in (pa, pb):
-                pg.draw.circle(surf, LINK_EDGE, p, cap + 1.0)
-            pg.draw.line(surf, color, pa, pb, width)
-            for p in (pa, pb):
-                pg.draw.circle(surf, color, p, cap)
+            if outline is not None:
+                bar(outline, width + 2, width / 2.0 + 1.0)
+            bar(color, width, width / 2.0)
             for q in joints:
                 pg.draw.circle(surf, JOINT, (float(q[0]), float(q[1])), joint_radius)
 
         return step
 
-    def _finger_step(self, a: Array, b: Array, width: int) -> Callable[[], None]:
-        """A drawing step for one gripper part (finger or palm) from pixel ``a`` to ``b``."""
-        pg, surf = self._pg, self._surface
-        pa, pb = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
-
-        def step() -> None:
-            pg.draw.line(surf, FINGER, pa, pb, width)
-            for p in (pa, pb):
-                pg.draw.circle(surf, FINGER, p, width / 2.0)
-
-        return step
-
-    def _draw_cube(self, T_sc: Array, cube: Array) -> None:
-        """The cube's visible faces (at most 3), shaded and outlined; ``cube`` is (8, 3) corners in {s}."""
-        pg, surf = self._pg, self._surface
-        pix = self.project(cube)
-        for (idx, _), n in zip(_BOX_FACES, _BOX_NORMALS @ T_sc[:3, :3].T, strict=True):
+    def _draw_faces(self, pix: Array, normals: Array, color: Color, edge: Color) -> None:
+        """A box's visible faces, shaded and outlined: ``pix`` (8, 2) corners, ``normals`` (6, 3) in {s}."""
+        for (idx, _), n in zip(_BOX_FACES, normals, strict=True):
             if n @ self._toward > 0.0:  # back-face culling
                 face = _pairs(pix, idx)
-                pg.draw.polygon(surf, _shade(CUBE, n), face)
-                pg.draw.aalines(surf, CUBE_EDGE, True, face)
+                self._pg.draw.polygon(self._surface, _shade(color, n), face)
+                self._pg.draw.aalines(self._surface, edge, True, face)
 
     def _draw_triad(self, T: Array) -> None:
         """Axes of the pose ``T`` (4, 4) as x red, y green, z blue lines of TRIAD_LENGTH m."""
@@ -547,11 +532,7 @@ class Renderer:
         return (3 - shifts[0] // 8, 3 - shifts[1] // 8, 3 - shifts[2] // 8)
 
     def _pixels(self) -> NDArray[np.uint8]:
-        """Copy the surface into a new (height, width, 3) RGB array.
-
-        Three per-channel copies out of the raw 32-bit buffer are several times faster than
-        ``surfarray.array3d`` followed by a transpose.
-        """
+        """Copy the surface into a new (height, width, 3) RGB array (per channel from the raw buffer)."""
         surf = self._surface
         raw = np.frombuffer(surf.get_buffer().raw, dtype=np.uint8)
         raw = raw.reshape(self.height, surf.get_pitch() // 4, 4)[:, : self.width]
@@ -569,16 +550,11 @@ class Renderer:
 class HumanWindow:
     """A pygame window that shows rendered frames, for ``render_mode="human"``.
 
-    Without a display (a headless server: no ``DISPLAY``, no Wayland), it degrades as
-    Gymnasium's pygame envs do: pygame falls back to SDL's invisible "offscreen" driver and the
-    frames are drawn there and paced as usual. If SDL cannot start any video driver (e.g.
-    ``SDL_VIDEODRIVER`` names one that does not exist), the frames go to a plain off-screen
-    surface. Unlike Gymnasium's envs, it can say so: ``unseen`` holds the reason
-    (``NO_DISPLAY_WARNING``) and :meth:`warn_unseen` logs it once through
-    ``gymnasium.logger.warn``; the env calls it at its first step, when someone who asked for a
-    window expects to watch the episode (building the env, a reset and a render, as
-    Gymnasium's ``check_env`` does for each render mode, stay silent). Nothing to say when
-    ``SDL_VIDEODRIVER`` asks for a headless driver ("offscreen", "dummy").
+    Without a display it degrades as Gymnasium's pygame envs do: SDL's invisible "offscreen"
+    driver, or a plain off-screen surface if SDL starts no video driver. Unlike them it says so:
+    ``unseen`` holds the reason (``NO_DISPLAY_WARNING``) and :meth:`warn_unseen` logs it once;
+    the env calls it at its first step (building, reset and render stay silent, as
+    ``check_env`` does them). Nothing to say when ``SDL_VIDEODRIVER`` asks for "offscreen" or "dummy".
 
     Args:
         width: window width, px (>= 1).
