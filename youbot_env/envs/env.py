@@ -146,6 +146,11 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
     return None if seed is None else checks.integer(seed, name, low=0)
 
 
+def observation_box(dtype: np.dtype[Any]) -> spaces.Box:
+    """The flat observation space, (OBS_DIM,) of ``dtype``, bounds from ``OBS_FIELDS``."""
+    return spaces.Box(OBS_LOW.astype(dtype), OBS_HIGH.astype(dtype), (OBS_DIM,), dtype)
+
+
 def _py(value: NDArray[Any]) -> Any:
     """One lane's info entry as a Python value: bool / int / float for scalars, else an array copy."""
     return value.item(0) if value.ndim == 1 else value[0].copy()
@@ -295,9 +300,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         return self.env_config.engine_config()
 
     def _make_observation_space(self) -> spaces.Space[Any]:
-        return spaces.Box(
-            OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
-        )
+        return observation_box(self.obs_dtype)
 
     # ---- Gymnasium API ------------------------------------------------------------------
 
@@ -521,5 +524,6 @@ __all__ = [
     "arguments_table",
     "as_actions",
     "check_seed",
+    "observation_box",
     "observation_table",
 ]

@@ -31,10 +31,10 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env.core.control import Controller
 from youbot_env.envs.registration import NOMINAL_ID
 from youbot_env.envs.vector_env import YoubotPickAndPlaceVectorEnv
 from youbot_env.sim.config import EnvConfig
+from youbot_env.sim.engine import PolicySettings
 
 try:
     from stable_baselines3.common.vec_env import VecEnv
@@ -62,7 +62,7 @@ def _per_env(info: dict[str, Any], n: int, *, every: bool = False) -> list[dict[
     return out
 
 
-class YoubotSB3VecEnv(VecEnv):
+class YoubotSB3VecEnv(PolicySettings, VecEnv):
     """``num_envs`` pick-and-place envs of one batched engine, with SB3's VecEnv semantics.
 
     Args:
@@ -100,30 +100,9 @@ class YoubotSB3VecEnv(VecEnv):
             raise ValueError(f"{env_id} has no native vector env; use DummyVecEnv instead")
         base = EnvConfig.from_mapping(spec.kwargs) if config is None else config
         self.venv = YoubotPickAndPlaceVectorEnv(num_envs, autoreset_mode="same_step", config=base, **kwargs)
+        self.config = self.venv.config  # the PI policy's settings (``PolicySettings``), as the vector env's
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: NDArray[np.floating] | None = None
-
-    # ---- the settings the PI policy reads ------------------------------------------------
-
-    @property
-    def controller(self) -> Controller:
-        """The PI settings of every env."""
-        return self.venv.controller
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return self.venv.dt
-
-    @property
-    def control_mode(self) -> str:
-        """``"speeds"`` or ``"twist"``."""
-        return self.venv.control_mode
-
-    @property
-    def action_scale(self) -> NDArray[np.float64]:
-        """(action_dim,) physical value of action +1."""
-        return self.venv.action_scale
 
     # ---- VecEnv API ------------------------------------------------------------------------
 

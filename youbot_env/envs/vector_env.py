@@ -1,15 +1,10 @@
 """``YoubotPickAndPlaceVectorEnv``: N pick-and-place envs stepped as arrays by one batched engine.
 
 A Gymnasium 1.x ``VectorEnv`` over :class:`youbot_env.sim.engine.Engine` with N lanes: ``step``
-validates the (N, d) actions, calls ``Engine.step`` once (one fused numba kernel over the lanes)
-and resets the lanes whose episode ended on the previous call (``AutoresetMode.NEXT_STEP``);
-there is no Python loop over envs in ``step`` (only the per-lane random draws in
-``Engine.reset_lanes``, on the steps where some lane resets).
-
-Lane i seeded with s behaves exactly like ``gym.make(id)`` reset with seed s: its generator is
-built as ``gymnasium.Env.reset`` builds the single env's (``gymnasium.utils.seeding.np_random``)
-and is used only when that lane resets, and the engine's per-step noise is counter-based
-(:mod:`youbot_env.sim.perturb`), so a lane's rollout does not depend on N or on the other lanes.
+is one ``Engine.step`` (one fused numba kernel), no Python loop over envs. Lane i seeded with s
+behaves exactly like ``gym.make(id)`` reset with seed s: its generator is built as
+``gymnasium.Env.reset`` builds it and used only when that lane resets, and the per-step noise
+is counter-based (:mod:`youbot_env.sim.perturb`), so a lane does not depend on N or the others.
 
 Example:
     >>> import gymnasium as gym
@@ -35,9 +30,9 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
-from youbot_env.envs.env import as_actions, check_seed
+from youbot_env.envs.env import as_actions, check_seed, observation_box
 from youbot_env.sim.config import EnvConfig
-from youbot_env.sim.engine import OBS_DIM, OBS_HIGH, OBS_LOW, Engine, PolicySettings
+from youbot_env.sim.engine import OBS_DIM, Engine, PolicySettings
 
 Array = NDArray[np.float64]
 
@@ -99,12 +94,9 @@ class YoubotPickAndPlaceVectorEnv(
       than tuples, ``cube_goal``, ``cube_initial_believed``, ``initial_config``,
       ``reference_length``, ``max_episode_steps``) are masked to the envs that reset.
     - Rendering is not supported (``render_mode`` must be None).
-
-    - The settings are the single env's (``youbot_env.sim.config.EnvConfig``), kept as
-      ``env_config``; ``config`` holds the engine's. ``max_episode_steps=n`` caps every env's
-      step limit as Gymnasium's ``TimeLimit(n)`` caps the single env's (``gym.make_vec`` hands
-      its ``max_episode_steps`` to a vector entry point this way), so env i is truncated at the
-      step ``gym.make(id, max_episode_steps=n)`` is (see "Episode End" there).
+    - The settings, ``env_config`` and ``config``, are the single env's; ``max_episode_steps=n``
+      (how ``gym.make_vec`` hands on its limit) truncates env i where
+      ``gym.make(id, max_episode_steps=n)`` does.
 
     Args:
         num_envs: N >= 1.
@@ -146,17 +138,13 @@ class YoubotPickAndPlaceVectorEnv(
         self.render_mode = None
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
-        self.single_observation_space = spaces.Box(
-            OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
-        )
+        self.single_observation_space = observation_box(self.obs_dtype)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
-
-    # ---- the settings the PI policy reads (as on the single env) ------------------------
 
     # ---- Gymnasium API ------------------------------------------------------------------
 
@@ -198,11 +186,10 @@ class YoubotPickAndPlaceVectorEnv(
         seeds = lane_seeds(seed, self.num_envs)
         if isinstance(seed, int) and not isinstance(seed, bool):
             self._np_random, self._np_random_seed = seeding.np_random(seed)  # VectorEnv.np_random
-        for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._rngs[i] is None:
-                seed_i = seeds[i]
-                self._rngs[i], _ = seeding.np_random(None if seed_i is None else int(seed_i))
         idx = np.flatnonzero(mask)
+        for i in idx:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
         obs_k, info_k = self.engine.reset_lanes(idx, [self._rngs[i] for i in idx], opts or None)
         self._started = True
         self._autoreset[idx] = False
