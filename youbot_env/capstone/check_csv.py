@@ -1,12 +1,9 @@
-"""``youbot check``: judge any Scene 6 CSV with the kinematic cube model.
+"""``youbot check``: judge any Scene 6 CSV (this package's or anyone's) with the kinematic cube model.
 
-The CSV may come from this package (``youbot run``, ``RecordRollout``) or from anyone's
-capstone solution. Cube poses come from the command line, else from a JSON sidecar
-``FILE.json`` next to ``FILE.csv`` (``RecordRollout`` writes one), else the capstone defaults.
-
-A row pair whose joint or wheel angle changes faster than the speed limit fails the check; the
-report names the cause: an all-zero row after the first (a preallocated array never filled), or
-the row that jumps, in which angle and by how much.
+Cube poses come from the command line, else from a JSON sidecar ``FILE.json`` next to
+``FILE.csv`` (``RecordRollout`` writes one), else the capstone defaults. A row pair whose joint
+or wheel angle changes faster than the speed limit fails the check; the report names the cause:
+an all-zero row after the first (an array never filled), or the row that jumps, where and by how much.
 """
 
 from __future__ import annotations
@@ -206,8 +203,7 @@ def read_input(path: str | Path, *, cube_initial: Any = None, cube_goal: Any = N
     path = Path(path)
     rows = read_rows(path, N_ROW_COLUMNS, allow_nonfinite=True)
     start, goal, source = _cube_poses(path, cube_initial, cube_goal)
-    finite = np.isfinite(rows).all(axis=1)
-    if finite.all():
+    if np.isfinite(rows).all():
         gripper_column(rows, path.name)  # checked here, before anything is replayed
     return CheckInput(path, rows, start, goal, source)
 

@@ -1,15 +1,10 @@
 """The ``youbot`` command: ``run`` the capstone cases, ``check`` a Scene 6 CSV.
 
-``eval`` and ``train`` (residual RL) are added by ``agents``/``train`` when installed.
-Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line, found
-before anything is simulated or compiled (``capstone.arguments``).
-
-``--video`` (``run`` and ``check``) also writes an MP4 of the rollout (``capstone.video``); without
-imageio-ffmpeg it is refused up front, in one line that says how to install it.
-
-The first ``run`` / ``check`` after an install compiles the numba kernels (numba's cache keeps
-them); each says so on stderr before it starts (``core.first_run``), and ``run`` reports the
-compile seconds apart from the control loop's.
+``eval`` and ``train`` come from ``train.cli`` when installed. Bad input ends the program with
+exit code 2 and one ``youbot: error: ...`` line before anything is simulated or compiled
+(``capstone.arguments``); ``--video`` without imageio-ffmpeg is refused so, up front. The first
+``run`` / ``check`` after an install says on stderr that it compiles the numba kernels
+(``core.first_run``).
 """
 
 from __future__ import annotations
@@ -128,10 +123,7 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     )
     r.add_argument("case", help=f"one of: {', '.join(CASES)}")
     r.add_argument("--out", type=Path, default=Path("runs"), help="output directory")
-    r.add_argument("--cube-initial", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube start pose: x (m), y (m), yaw (rad); default from the case")  # fmt: skip
-    r.add_argument("--cube-goal", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube goal pose: x (m), y (m), yaw (rad); default from the case")  # fmt: skip
+    _add_cube_poses(r, "from the case", "from the case")
     r.add_argument("--kp", nargs="+", type=finite_float, metavar="KP",
                    help="proportional gain, 1/s: one value for all six twist components or six "
                    "values (omega_x, omega_y, omega_z, v_x, v_y, v_z); default from the case")  # fmt: skip
@@ -161,6 +153,13 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     r.set_defaults(func=cmd_run)
 
 
+def _add_cube_poses(parser: argparse.ArgumentParser, initial: str, goal: str) -> None:
+    """Add ``--cube-initial`` and ``--cube-goal`` to ``parser``; ``initial`` / ``goal`` say their defaults."""
+    for flag, what, default in (("--cube-initial", "start", initial), ("--cube-goal", "goal", goal)):
+        parser.add_argument(flag, nargs=3, type=finite_float, metavar=_XYT,
+                            help=f"cube {what} pose: x (m), y (m), yaw (rad); default {default}")  # fmt: skip
+
+
 def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Add ``youbot check`` and its options to the subparsers ``sub``."""
     c = sub.add_parser(
@@ -174,12 +173,7 @@ def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("file", type=Path, help="Scene 6 CSV")
-    c.add_argument("--cube-initial", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube start pose: x (m), y (m), yaw (rad); default: the JSON sidecar, "
-                   "else the capstone's (1, 0, 0)")  # fmt: skip
-    c.add_argument("--cube-goal", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube goal pose: x (m), y (m), yaw (rad); default: the JSON sidecar, "
-                   "else the capstone's (0, -1, -pi/2)")  # fmt: skip
+    _add_cube_poses(c, ": the JSON sidecar, else (1, 0, 0)", ": the JSON sidecar, else (0, -1, -pi/2)")
     c.add_argument("--speed-limit", type=finite_float, default=SPEED_LIMIT,
                    help="speed bound the CSV must respect between rows, rad/s")  # fmt: skip
     c.add_argument("--dt", type=finite_float, default=DT, help="time between rows, s")
@@ -263,12 +257,8 @@ class RunTiming:
 
 
 COMPILE_SECONDS: dict[str, float] = {"youbot run": 26.0, "youbot check": 7.0}
-"""How long each command's first run after an install compiles its numba kernels, s.
-
-The figure its compile notice quotes (``core.first_run``); the command names its stamp. It is the
-whole first process on an empty numba cache on a 2-core machine
-(``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot``; for ``check``, less a warm run's time).
-"""
+"""Seconds each command's first run compiles its numba kernels, quoted by its notice (``core.first_run``):
+the first process on an empty cache, 2 cores (``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot``)."""
 
 _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
     ("method", "trajectory_method"),
@@ -493,12 +483,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def console() -> int:
-    """The ``youbot`` command: :func:`main`, then an exit that skips the last garbage collection.
+    """The ``youbot`` command: :func:`main`, then ``gc.freeze()``.
 
-    ``gc.freeze()`` (Python's documented API) moves every live object to the permanent
-    generation, so the interpreter's final collection does not walk the some 10^5 objects numba
-    and LLVM leave behind, which would otherwise be most of a warm run's exit time. Only the
-    command does this: code that calls :func:`main` keeps its collector.
+    The interpreter's last collection then skips the some 10^5 objects numba and LLVM leave.
     """
     code = main()
     gc.freeze()

@@ -46,10 +46,6 @@ class Rollout:
     verdict: RolloutVerdict
     wall_time: float
 
-    def scene6_rows(self) -> Array:
-        """(M, 13) CoppeliaSim Scene 6 rows: configuration then gripper."""
-        return np.column_stack([self.configs, self.gripper])
-
 
 def run_capstone(
     task: Task, config0: Array, controller: Controller, *, k: int = 1, **trajectory_kwargs: Any

@@ -1,19 +1,12 @@
-"""MP4 videos of a run or of any Scene 6 CSV, without CoppeliaSim.
+"""MP4 videos of a run or of any Scene 6 CSV (``youbot run --video``, ``youbot check --video``).
 
-``youbot run CASE --video`` and ``youbot check FILE.csv --video OUT.mp4`` call this module. The
-frames come from the package's off-screen pygame ``envs.render.Renderer``; the writer is the
-ffmpeg binary that the ``imageio-ffmpeg`` wheel brings (``pip install 'youbot-env[video]'``), fed
-through its documented ``imageio_ffmpeg.write_frames``: no system ffmpeg.
-
-A video plays in real time: of the rows one ``dt`` apart (0.01 s), every ``frame_stride(dt)``-th
-is drawn, rows 0, 4, 8, ... at 0.01 s, so a rollout of N rows gives ceil(N / 4) frames at 25 fps.
-The cube is the kinematic cube model's (``core.cube.track_cube``, the model that ``replay`` and
-``youbot check`` judge with); the caption of each frame names the time, the reference segment
-(runs) or the gripper (CSVs), the cube's state and, for a CSV, the check's verdict.
-
-The file is written atomically (``core.atomic.atomic_path``): ffmpeg writes a temporary file
-beside the target, told the container with ``-f mp4`` because the temporary name ends in
-``.tmp``, and only a finished video is renamed over ``OUT.mp4``.
+Frames come from ``envs.render.Renderer``; the writer is the ffmpeg of the ``imageio-ffmpeg``
+wheel (``pip install 'youbot-env[video]'``) through ``imageio_ffmpeg.write_frames``. A video
+plays in real time: every ``frame_stride(dt)``-th row is drawn (rows 0, 4, 8, ... at 0.01 s,
+25 fps). The cube is the kinematic cube model's (``core.cube.track_cube``, what ``youbot
+check`` judges); each caption names the time, the segment (runs) or the gripper (CSVs), the
+cube's state and, for a CSV, the verdict. ffmpeg writes a temporary file (``-f mp4``: its name
+ends in ``.tmp``) renamed over the target only when finished (``core.atomic.atomic_path``).
 """
 
 from __future__ import annotations
@@ -56,9 +49,8 @@ INSTALL_HINT: str = "pip install 'youbot-env[video]'"
 CODEC: str = "libx264"
 """The H.264 encoder of imageio-ffmpeg's ffmpeg (MP4 files every player opens)."""
 FFMPEG_OUTPUT: tuple[str, ...] = ("-f", "mp4", "-preset", "veryfast")
-"""ffmpeg output options: the MP4 container (the temporary name ends in ``.tmp``) and x264's
-``veryfast`` preset, which encodes these flat-shaded frames in about half the time of the default
-``medium`` into a file no larger."""
+"""ffmpeg output options: the MP4 container and x264's ``veryfast`` preset (about half the time of
+``medium`` on these flat-shaded frames, a file no larger)."""
 CUBE_STATES: tuple[str, ...] = ("resting", "grasped", "placed", "dropped")
 """What a caption says of the cube: on the floor off its goal (before the grasp, or released
 elsewhere), held by the gripper, released on its goal (within ``PlaceTolerance``), fallen from
@@ -66,11 +58,7 @@ above ``PlaceTolerance.max_drop_height``."""
 
 
 class VideoWriterMissing(ImportError, ValueError):
-    """imageio-ffmpeg (or its ffmpeg binary) is missing.
-
-    An ``ImportError``, and a ``ValueError`` so that the ``youbot`` command reports it as unusable
-    input (exit 2, one line).
-    """
+    """imageio-ffmpeg (or its ffmpeg binary) is missing; a ``ValueError`` too, so ``youbot`` exits 2."""
 
 
 def require_writer() -> str:

@@ -1,15 +1,9 @@
 """``YoubotSB3VecEnv``: the batched engine as a Stable-Baselines3 ``VecEnv``, no per-env Python envs.
 
-SB3's vector API differs from Gymnasium's: a finished env is reset within the step that ended
-it, ``dones = terminated | truncated``, and ``infos`` is a list of one dict per env, where a
-finished env's dict holds ``terminal_observation`` (its last observation) and
-``TimeLimit.truncated`` (it ended by the step limit, not a task event). The adapter runs
-:class:`youbot_env.envs.vector_env.YoubotPickAndPlaceVectorEnv` with ``autoreset_mode="same_step"``
-and converts its arrays. Episode returns and lengths (``info["episode"]``) come from SB3's
-``VecMonitor``, as with any VecEnv.
-
-Requires the ``rl`` extra (``pip install youbot-env[rl]``); importing this module without
-stable-baselines3 raises an ImportError saying so.
+SB3's semantics: a finished env is reset within the step that ended it (the vector env with
+``autoreset_mode="same_step"``), ``dones = terminated | truncated``, and ``infos`` holds one dict
+per env, a finished env's with ``terminal_observation`` and ``TimeLimit.truncated``. Episode
+returns come from SB3's ``VecMonitor``. Needs the ``rl`` extra (``pip install youbot-env[rl]``).
 
 Example:
     >>> from stable_baselines3.common.vec_env import VecMonitor
@@ -69,9 +63,8 @@ class YoubotSB3VecEnv(PolicySettings, VecEnv):
         num_envs: N >= 1.
         env_id: the registered id whose kwargs are the starting point (``YoubotPickAndPlace-v0``
             or ``YoubotPickAndPlacePerturbed-v0``).
-        config: settings to start from instead of the id's kwargs (``sim.config.EnvConfig``).
-        **kwargs: ``EnvConfig`` fields overriding those; ``max_episode_steps=n`` truncates as
-            ``gym.make(env_id, max_episode_steps=n)`` does.
+        config: settings replacing the id's kwargs (``EnvConfig``).
+        **kwargs: ``EnvConfig`` fields overriding those, as in the vector env.
 
     Raises:
         TypeError: ``env_id`` is not a str, or a setting of the wrong kind (as the vector env).

@@ -80,19 +80,12 @@ class YoubotPickAndPlaceVectorEnv(
     The task, spaces, rewards and episode ends are those of ``YoubotPickAndPlaceEnv`` (see its
     docstring); each batched array holds one row per env.
 
-    - ``reset(seed=s)`` seeds env i with s + i (or takes a list of seeds); env i with seed s is
-      the single env reset with seed s. ``options`` (the single env's) apply to every env that
-      resets; ``options={"reset_mask": mask}`` resets only the masked envs (SAME_STEP usage).
-    - Autoreset (``metadata["autoreset_mode"]``): ``NEXT_STEP`` by default: the step after an
-      env terminates or truncates resets it, returning its reset observation, reward 0 and
-      terminated = truncated = False, and ignores its action. With
-      ``autoreset_mode="same_step"``, a finished env is reset within the step that ended it:
-      the reset observation is returned, and ``info["final_obs"]`` / ``info["final_info"]``
-      hold the last observation and info (the SB3 adapter uses this).
+    - Autoreset ``NEXT_STEP`` (default): the step after an env ends resets it (its reset
+      observation, reward 0, not terminated or truncated; its action ignored). ``"same_step"``:
+      the step that ends it resets it, ``info["final_obs"]`` / ``info["final_info"]`` holding
+      the last observation and info (the SB3 adapter's mode).
     - ``info`` is Gymnasium's vector format: each key an (N, ...) array with an ``_key`` bool
-      mask of the envs it is valid for. Reset-only keys (``cube_initial`` (N, 3) arrays rather
-      than tuples, ``cube_goal``, ``cube_initial_believed``, ``initial_config``,
-      ``reference_length``, ``max_episode_steps``) are masked to the envs that reset.
+      mask; reset-only keys (``cube_initial`` as (N, 3) arrays, ...) are masked to the envs that reset.
     - Rendering is not supported (``render_mode`` must be None).
     - The settings, ``env_config`` and ``config``, are the single env's; ``max_episode_steps=n``
       (how ``gym.make_vec`` hands on its limit) truncates env i where
@@ -167,8 +160,7 @@ class YoubotPickAndPlaceVectorEnv(
 
         Raises:
             TypeError: a seed that is not None, an int or a list of them; options not a dict.
-            ValueError: a negative seed, a seed list of the wrong length, a bad mask or bad
-                options (as the single env raises).
+            ValueError: a negative seed, a seed list of the wrong length, a bad mask or bad options.
         """
         if options is not None and not isinstance(options, Mapping):
             raise TypeError(f"options must be a dict or None, got {options!r} ({type(options).__name__})")

@@ -1,9 +1,4 @@
-"""Wrappers of the pick-and-place envs.
-
-``RecordRollout`` writes every finished episode as capstone deliverables that ``youbot check``
-can judge on its own: the Scene 6 CSV of the TRUE robot states (13 columns, via
-``csv_io.write_configs``), the X_err CSV (6 columns, the observed error at each control step)
-and a JSON sidecar with the episode's true cube poses.
+"""``RecordRollout``: each finished episode as capstone deliverables that ``youbot check`` judges.
 
 Example:
     >>> import tempfile, gymnasium as gym
@@ -41,9 +36,8 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     """Write each finished episode as ``<name>.csv``, ``<name>_Xerr.csv`` and ``<name>.json``.
 
     ``<name>`` is ``{name_prefix}-{episode:05d}``. An episode is written when ``step`` returns
-    ``terminated`` or ``truncated``; one cut short by ``reset`` or ``close`` is dropped. Each file
-    is written atomically (a temporary file renamed over the target), the sidecar last, so a
-    sidecar always describes complete CSVs.
+    ``terminated`` or ``truncated`` (one cut short by ``reset`` or ``close`` is dropped), each
+    file atomically and the sidecar last, so a sidecar always describes complete CSVs.
 
     - ``<name>.csv``: Scene 6 rows (phi, x, y, J1..J5, W1..W4, gripper) of the TRUE states, one per
       0.01 s from the first state to the last, so ``cube.replay`` of it with the sidecar's cube
