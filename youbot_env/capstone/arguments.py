@@ -1,12 +1,9 @@
 """Checks of the ``youbot`` commands' arguments, shared by ``run``, ``check``, ``eval`` and ``train``.
 
-Every command checks its whole command line (numbers, names, input files, output places) before
-it simulates or compiles anything, and a bad argument ends it with exit code 2 and one line:
-
-- argparse's own errors (a non-number, an unknown choice, a wrong count of values) through
-  ``OneLineParser`` as ``youbot run: error: argument --kp: ...``;
-- the checks of ``core.validate`` and of the functions the command calls as
-  ``youbot: error: ...`` (``main`` catches ``EXPECTED_ERRORS`` and prints ``one_line(exc)``).
+Each command checks its whole command line before it simulates or compiles anything; a bad
+argument ends it with exit code 2 and one line: argparse's errors through ``OneLineParser``
+(``youbot run: error: argument --kp: ...``), the others as ``youbot: error: ...`` (``main``
+catches ``EXPECTED_ERRORS`` and prints ``one_line(exc)``).
 """
 
 from __future__ import annotations
@@ -22,13 +19,7 @@ import yaml
 
 from youbot_env.core import validate as checks
 
-EXPECTED_ERRORS: tuple[type[BaseException], ...] = (
-    ValueError,
-    TypeError,
-    OSError,
-    yaml.YAMLError,
-    MemoryError,
-)
+EXPECTED_ERRORS: tuple[type[Exception], ...] = (ValueError, TypeError, OSError, yaml.YAMLError, MemoryError)
 """What bad input raises (OSError: files; MemoryError: a batch too large to allocate); other
 exceptions are programming errors and keep their traceback."""
 
@@ -36,8 +27,7 @@ exceptions are programming errors and keep their traceback."""
 MAX_MAPPING_CHARS: int = 1_000_000
 """The longest settings file ``read_mapping`` parses (PyYAML reads ~1 MB/s in pure Python)."""
 MAX_FLOW_DEPTH: int = 64
-"""The deepest ``[``/``{`` nesting ``read_mapping`` parses: PyYAML's scanner slows quadratically
-with flow depth (2,000 levels take 1.3 s) and its composer recurses."""
+"""The deepest ``[``/``{`` nesting ``read_mapping`` parses (PyYAML's scanner slows quadratically with it)."""
 
 
 def one_line(exc: BaseException) -> str:

@@ -69,8 +69,7 @@ _CONFIG: dict[str, tuple[str, Check]] = {
     "joint_limits_upper": ("5 upper joint bounds, rad", _vector(5)),
     "rcond": ("relative pseudo-inverse cut-off", _above(0.0, high=1.0)),
 }  # fmt: skip
-"""Each ``--config`` key: its description and the check of its value (the range the function it
-goes to accepts; ``Controller`` refuses rcond = 1 itself)."""
+"""Each ``--config`` key: its description and the check of its value (``Controller`` refuses rcond = 1)."""
 CONFIG_KEYS: dict[str, str] = {key: text for key, (text, _) in _CONFIG.items()}
 """Keys accepted by ``youbot run --config FILE`` (YAML or JSON), beside the command-line ones."""
 
@@ -222,10 +221,8 @@ class RunSetup:
         case: the capstone case (name, default cube poses and gains).
         task: cube poses and grasp frames.
         config0: (12,) initial configuration, rad / m.
-        controller: gains, joint-limit method and limits, speed limit.
-        method: the joint-limit method (``none`` with ``--no-joint-limits``).
+        controller: gains, joint-limit method (``none`` with ``--no-joint-limits``) and limits.
         kind: ``improved`` or ``capstone`` controller.
-        limits: the joint-limit table, rad.
         speed_limit: elementwise wheel and joint speed bound, rad/s.
         trajectory: keyword arguments for ``reference_trajectory`` taken from ``--config``.
     """
@@ -234,21 +231,17 @@ class RunSetup:
     task: Task
     config0: NDArray[np.float64]
     controller: Controller
-    method: str
     kind: str
-    limits: JointLimits
     speed_limit: float
     trajectory: dict[str, Any]
 
 
 @dataclass(frozen=True)
 class RunTiming:
-    """Measured seconds of one ``youbot run``.
+    """Seconds of one ``youbot run``.
 
-    Attributes:
-        wall: the job, from the reference plan to the last file written (compile included).
-        compile: numba compiling the kernels inside it (first run after an install; 0.0 after).
-        loop: the control loop alone (one kernel call).
+    ``wall``: from the plan to the last file; ``compile``: numba's share of it (0.0 once cached);
+    ``loop``: the control loop alone.
     """
 
     wall: float
@@ -346,7 +339,7 @@ def _setup_run(args: argparse.Namespace) -> RunSetup:
     )
     trajectory = {"method": case.trajectory_method}  # the case's reference, then --config's keys
     trajectory.update({key: cfg[name] for key, name in _TRAJECTORY_KEYS if name in cfg})
-    return RunSetup(case, task, config0, controller, method, kind, limits, speed_limit, trajectory)
+    return RunSetup(case, task, config0, controller, kind, speed_limit, trajectory)
 
 
 def _write_deliverables(out: Path, setup: RunSetup, rollout: Rollout, *, plot: bool) -> None:
@@ -389,7 +382,7 @@ def _results(rollout: Rollout, offset: tuple[float, float], timing: RunTiming) -
 
 def _parameters(args: argparse.Namespace, setup: RunSetup, rollout: Rollout) -> dict[str, Any]:
     """The ``[parameters]`` section of the log: everything the run was given."""
-    task, controller, limits = setup.task, setup.controller, setup.limits
+    task, controller = setup.task, setup.controller
     reference = rollout.reference
     return {
         "case": setup.case.name,
@@ -397,12 +390,12 @@ def _parameters(args: argparse.Namespace, setup: RunSetup, rollout: Rollout) -> 
         "cube_goal": task.cube_goal,
         "Kp": controller.Kp,
         "Ki": controller.Ki,
-        "joint_limit_method": setup.method,
+        "joint_limit_method": controller.method,
         "controller": setup.kind,
         "solver": controller.solver,
         "integral_limit": controller.integral_limit,
-        "joint_limits_lower": limits.lower,
-        "joint_limits_upper": limits.upper,
+        "joint_limits_lower": controller.limits.lower,
+        "joint_limits_upper": controller.limits.upper,
         "speed_limit": setup.speed_limit,
         "k": args.k,
         "initial_config": setup.config0,

@@ -50,9 +50,6 @@ CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
 """The Arguments table's rows of the two named parameters; the ``EnvConfig`` fields follow them."""
 
 
-# --- docstring tables ---------------------------------------------------------------------
-
-
 def _fmt_bound(v: float) -> str:
     if np.isinf(v):
         return "-Inf" if v < 0 else "Inf"
@@ -99,9 +96,6 @@ def action_table() -> str:
 def arguments_table() -> str:
     """The Arguments table: ``render_mode``, ``config``, then every ``EnvConfig`` field."""
     return settings.arguments_table(CONSTRUCTOR_ROWS)
-
-
-# --- helpers ------------------------------------------------------------------------------
 
 
 def as_actions(actions: Any, shape: tuple[int, ...], name: str = "actions") -> Array:
@@ -161,49 +155,35 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     ## Description
 
-    The Modern Robotics mobile-manipulation capstone (Lynch & Park, Course 6) as an RL task.
-    A youBot (mecanum chassis, 5R arm, gripper) tracks an 8-segment end-effector reference
-    (``trajectory.reference_trajectory``: standoff, down, close, up, carry, down, open, up)
-    planned for each episode's cube poses. The policy commands wheel and joint speeds (or a
-    body twist); the gripper follows the reference's flag. The kinematic cube model
-    (``cube.step_cube``) captures the cube when the gripper closes around it, carries it, and
-    lets it fall to the floor when the gripper opens. The feedforward + PI controller of
-    capstone Milestone 3 (``agents.FeedforwardPIPolicy``) is a pure function of the
+    The Modern Robotics mobile-manipulation capstone (Lynch & Park, Course 6) as an RL task: a
+    youBot (mecanum chassis, 5R arm, gripper) tracks the 8-segment end-effector reference
+    (``trajectory.reference_trajectory``) planned for each episode's cube poses. The policy
+    commands wheel and joint speeds (or a body twist); the gripper follows the reference's
+    flag; the kinematic cube model (``cube.step_cube``) captures, carries and drops the cube.
+    The feedforward + PI controller (``agents.FeedforwardPIPolicy``) is a pure function of the
     observation and solves the nominal task.
 
-    With the perturbation arguments (``YoubotPickAndPlacePerturbed-v0``) the wheels slip, the
-    actuators lag and are noisy, and the believed cube start is wrong: the odometry the
-    observation reports drifts from the true chassis pose, and the reference is planned for
-    the wrong cube. The observation also holds the TRUE cube and goal poses relative to the
-    gripper (a wrist camera's view), so a learner can correct what odometry cannot see.
-    See ``youbot_env.sim.perturb`` for the models and their magnitudes.
-
-    ``YoubotPickAndPlaceHard-v0`` adds what a real wrist camera and a real youBot have, so that
-    no fixed correction of the camera's view removes the error: a limited field of view, latency,
-    dropped frames and occlusion (the ``camera_*`` arguments), wheel slip that grows with speed
-    (``slip_gain``) and a cube that slides in the fingers (``grasp_friction``); see the Arguments
-    table. ``cube_p``, ``cube_R`` (and ``goal_p``, ``goal_R``) then hold the camera frame
-    delivered at t (captured at t - latency), all zero when that frame was dropped or the object
-    not seen. ``env.unwrapped.engine.camera_truth()`` returns the unmasked entries of now, for a
-    privileged oracle.
+    ``YoubotPickAndPlacePerturbed-v0``: the wheels slip, the actuators lag and are noisy, and the
+    believed cube start is wrong (``sim.perturb``), so odometry drifts and the reference is
+    planned for the wrong cube; the TRUE cube and goal poses relative to the gripper (a wrist
+    camera's view) let a learner correct it. ``YoubotPickAndPlaceHard-v0`` adds a real camera's
+    field of view, latency, dropped frames and occlusion (the ``camera_*`` arguments), slip that
+    grows with speed (``slip_gain``) and a cube that slides in the fingers (``grasp_friction``):
+    ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` then hold the frame delivered at t, all zero
+    when it was dropped or the object not seen (``engine.camera_truth()``: the unmasked ones).
 
     ## Action Space
 
-    ``Box(-1, 1, (9,), float32)``, scaled inside the env (values beyond +-1 are clipped; NaN,
-    inf or a wrong shape raise ``ValueError``, anything but real numbers ``TypeError``).
-    Whatever the action, an arm joint that reaches a bound stops there
-    (``control.clamp_to_limits``) and the contact is counted.
+    ``Box(-1, 1, (9,), float32)``, scaled inside the env and clipped to +-1 (see ``step`` for
+    bad actions). An arm joint that reaches a bound stops there and the contact is counted.
 
     <<ACTION_TABLE>>
 
     ## Observation Space
 
-    ``Box(low, high, (<<OBS_DIM>>,), float32)``: everything the PI policy needs, so it is a pure function
-    of the observation (``"float64"`` with ``obs_dtype="float64"``). "Believed" entries come from
-    odometry (wheel encoders); joint angles are exact. {s} is the space frame, {e} the
-    end-effector frame; X = T_se. The integral holds X_err of this observation:
-    ``integral_t = integral_{t-1} + X_err_t dt``, so the PI twist is
-    ``V = [Ad(X^-1 X_d)] V_d + Kp X_err_t + Ki integral_t`` (``control.feedback_control``).
+    ``Box(low, high, (<<OBS_DIM>>,), float32)`` (``obs_dtype`` sets the dtype): all the PI policy
+    needs. "Believed" entries come from odometry; joint angles are exact. {s} is the space frame,
+    {e} the end-effector's; X = T_se; ``integral_t = integral_{t-1} + X_err_t dt``.
 
     <<OBS_TABLE>>
 
@@ -224,13 +204,11 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     ## Starting State
 
     Per episode, from the seeded ``np_random``: the true cube start uniform in
-    ``cube_initial_range`` (around the capstone's (1, 0, 0)), the goal in ``cube_goal_range``
-    (around (0, -1, -pi/2)), and a robot configuration whose gripper is
-    ``initial_error_angle`` (>= 30 deg) and ``initial_error_distance`` (>= 0.2 m) away from the
-    reference's first pose. ``reset(options=...)`` overrides them: ``cube_initial`` and
-    ``cube_goal`` as (x, y, theta), ``initial_config`` as (12,) (phi, x, y, J1..J5, W1..W4).
-    ``info`` at reset holds ``cube_initial``, ``cube_goal`` (true, (x, y, theta) tuples) and
-    ``cube_initial_believed``.
+    ``cube_initial_range``, the goal in ``cube_goal_range``, and a robot whose gripper is
+    ``initial_error_angle`` and ``initial_error_distance`` away from the reference's first pose.
+    ``reset(options=...)`` sets ``cube_initial``, ``cube_goal`` ((x, y, theta)) or
+    ``initial_config`` ((12,) phi, x, y, J1..J5, W1..W4). ``info`` at reset holds
+    ``cube_initial``, ``cube_goal`` (true) and ``cube_initial_believed``, (x, y, theta) tuples.
 
     ## Episode End
 
@@ -302,8 +280,6 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     def _make_observation_space(self) -> spaces.Space[Any]:
         return observation_box(self.obs_dtype)
 
-    # ---- Gymnasium API ------------------------------------------------------------------
-
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
@@ -355,13 +331,9 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     def _reward(self, reward: float, info: dict[str, Any]) -> float:
         return reward
 
-    # ---- views for wrappers and tools ---------------------------------------------------
-
     def scene6_row(self) -> Array:
         """(13,) the TRUE configuration and the gripper flag of the current row (a Scene 6 row)."""
         return np.append(self.engine.q_true[0], self.engine.gripper_now()[0])
-
-    # ---- rendering ---------------------------------------------------------------------
 
     def _set_view(self) -> None:
         e = self.engine
@@ -428,16 +400,11 @@ GOAL_DEFAULTS: EnvConfig = EnvConfig(reward_type="sparse")
 class YoubotPickAndPlaceGoalEnv(YoubotPickAndPlaceEnv):
     """The pick-and-place task with a goal-conditioned Dict observation, for HER.
 
-    Like Fetch and panda-gym: ``observation`` is the flat observation of
-    ``YoubotPickAndPlaceEnv`` (same table), ``achieved_goal`` the true cube pose and
-    ``desired_goal`` its goal, each a (5,) goal vector: centre (x, y, z) in {s}, m, then
-    (cos 4 theta, sin 4 theta) (the cube looks the same every 90 deg).
-    ``compute_reward(achieved_goal, desired_goal, info)`` works on single goals or batches and
-    ignores ``info``: ``reward_type="sparse"`` (the default here) gives 0 when the cube centre
-    is within ``PlaceTolerance.position`` and its yaw within ``PlaceTolerance.yaw`` of the
-    goal, else -1; ``"dense"`` gives ``-(position error + 0.025 m/rad * yaw error)``
-    (``rewards.goal_reward``). Termination, truncation, ``info`` and every other argument are
-    those of ``YoubotPickAndPlaceEnv``.
+    Like Fetch and panda-gym: ``observation`` is ``YoubotPickAndPlaceEnv``'s, ``achieved_goal``
+    the true cube pose and ``desired_goal`` its goal, each a (5,) goal vector (``rewards.GOAL_DIM``).
+    ``compute_reward`` (``rewards.goal_reward``): ``"sparse"`` gives 0 when the cube is within
+    ``PlaceTolerance.position`` and ``.yaw`` of the goal, else -1; ``"dense"`` gives
+    ``-(position error + 0.025 m/rad * yaw error)``. Everything else is ``YoubotPickAndPlaceEnv``'s.
 
     >>> import gymnasium as gym
     >>> env = gym.make("youbot_env:YoubotPickAndPlaceGoal-v0")

@@ -206,8 +206,6 @@ class Renderer:
         self._text_cache: tuple[str, list[Any]] | None = None
         self._set_camera(min(self.width, self.height) / float(view_span), np.array([*center, 0.0]))
 
-    # ---- camera -------------------------------------------------------------------------
-
     def _set_camera(self, scale: float, center: Array) -> None:
         """Map ``center`` (3,) in {s} to the image centre at ``scale`` px/m and redraw the floor."""
         self.scale = float(scale)
@@ -232,10 +230,7 @@ class Renderer:
         return np.asarray(points, dtype=np.float64) @ self._P.T + self._offset
 
     def set_view(self, points_xy: Array) -> None:
-        """Fit the camera on floor points (robot start, cube start, goal, ...), keeping a margin.
-
-        Each point is padded by ``FIT_MARGIN_XY`` m on the floor and ``FIT_HEIGHT`` m upwards, so
-        the robot and its arm stay in the picture; the padded set fills the image.
+        """Fit the camera on floor points, each padded by ``FIT_MARGIN_XY`` m and ``FIT_HEIGHT`` m up.
 
         Args:
             points_xy: (N, 2) floor points (x, y) in {s}, m, N >= 1.
@@ -281,8 +276,6 @@ class Renderer:
         for axis in range(2):
             tip = self.project(np.eye(3)[axis] * 0.25)
             pg.draw.line(bg, AXIS_COLORS[axis], tuple(origin), tuple(tip), 2)
-
-    # ---- frame --------------------------------------------------------------------------
 
     def frame(
         self,

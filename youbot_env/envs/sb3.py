@@ -97,8 +97,6 @@ class YoubotSB3VecEnv(PolicySettings, VecEnv):
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: NDArray[np.floating] | None = None
 
-    # ---- VecEnv API ------------------------------------------------------------------------
-
     def reset(self) -> NDArray[np.floating]:
         """Reset every env with the seeds and options set by ``seed`` / ``set_options``.
 

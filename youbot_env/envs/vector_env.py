@@ -139,8 +139,6 @@ class YoubotPickAndPlaceVectorEnv(
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
 
-    # ---- Gymnasium API ------------------------------------------------------------------
-
     def reset(
         self,
         *,
