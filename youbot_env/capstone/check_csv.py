@@ -181,9 +181,7 @@ class CheckInput:
     Attributes:
         file: the CSV's path.
         rows: (N, 13) its numbers (nan / inf kept, ``judge`` reports them).
-        cube_initial: (x, y, theta) of the cube's start, m, m, rad.
-        cube_goal: (x, y, theta) of the goal.
-        cube_source: where the cube poses came from.
+        cube_initial, cube_goal, cube_source: as in ``CheckReport``.
     """
 
     file: Path

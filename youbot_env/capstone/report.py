@@ -33,8 +33,7 @@ def plot_xerr(path: str | os.PathLike[str], X_err: NDArray[np.float64], dt: floa
 
     Raises:
         TypeError: ``path`` is not a path.
-        ValueError: ``X_err`` is not a finite (M, 6) array with M >= 1, ``dt`` is not a finite
-            number > 0, or ``path`` is a folder or lies under a file.
+        ValueError: ``X_err`` not a finite (M, 6) array, M >= 1; ``dt`` not finite > 0; a bad ``path``.
     """
     path = checks.output_path(path, "path")
     X_err = checks.as_array(X_err, "X_err", (6,))

@@ -33,8 +33,7 @@ class Rollout:
         segment: (M,) reference segment index (0..7) of each row.
         reference: the reference trajectory the run tracked.
         verdict: the cube model's grasp / place verdict.
-        wall_time: seconds spent in the control loop (the kernel call, without numba's compile or
-            cache load of the first call in a process).
+        wall_time: seconds in the control loop (the kernel call, without numba's compile or load).
     """
 
     configs: Array
@@ -52,9 +51,8 @@ def run_capstone(
 ) -> Rollout:
     """Track the 8-segment reference for ``task`` from ``config0`` and judge the result.
 
-    The whole control loop is one kernel call (``control.pi_rollout``): per step the same lane
-    function ``control_step`` runs, then NextState, so the numbers equal a Python loop of
-    ``control_step`` and ``next_state`` bit for bit (``tests/test_kernels.py``).
+    The control loop is one kernel call (``control.pi_rollout``), bit for bit a Python loop of
+    ``control_step`` and ``next_state``.
 
     Args:
         task: cube poses and grasp frames.

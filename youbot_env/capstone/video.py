@@ -52,9 +52,8 @@ FFMPEG_OUTPUT: tuple[str, ...] = ("-f", "mp4", "-preset", "veryfast")
 """ffmpeg output options: the MP4 container and x264's ``veryfast`` preset (about half the time of
 ``medium`` on these flat-shaded frames, a file no larger)."""
 CUBE_STATES: tuple[str, ...] = ("resting", "grasped", "placed", "dropped")
-"""What a caption says of the cube: on the floor off its goal (before the grasp, or released
-elsewhere), held by the gripper, released on its goal (within ``PlaceTolerance``), fallen from
-above ``PlaceTolerance.max_drop_height``."""
+"""What a caption says of the cube: on the floor off its goal, held, released on its goal (within
+``PlaceTolerance``), fallen from above ``PlaceTolerance.max_drop_height``."""
 
 
 class VideoWriterMissing(ImportError, ValueError):
@@ -62,14 +61,10 @@ class VideoWriterMissing(ImportError, ValueError):
 
 
 def require_writer() -> str:
-    """Check that the video writer can run, before anything is simulated.
-
-    Returns:
-        The path of imageio-ffmpeg's ffmpeg executable.
+    """The path of imageio-ffmpeg's ffmpeg, checked before anything is simulated.
 
     Raises:
-        VideoWriterMissing: imageio-ffmpeg is not installed or has no ffmpeg binary; the message
-            names ``INSTALL_HINT``.
+        VideoWriterMissing: imageio-ffmpeg or its ffmpeg is missing (the message names ``INSTALL_HINT``).
     """
     try:
         import imageio_ffmpeg
@@ -183,10 +178,10 @@ def _frames(clip: Clip, size: tuple[int, int]) -> Iterator[NDArray[np.uint8]]:
 
 
 def write_video(path: str | Path, clip: Clip, size: tuple[int, int] = VIDEO_SIZE) -> int:
-    """Render ``clip`` into an H.264 MP4 at ``path``, atomically, in real time.
+    """Render ``clip`` into an H.264 MP4 at ``path`` (replaced once complete), in real time.
 
     Args:
-        path: the MP4 to write (replaced only once the video is complete).
+        path: the MP4 to write.
         clip: what to show.
         size: (width, height) of the frames, px.
 
@@ -256,7 +251,7 @@ def require_finite(data: CheckInput) -> None:
     """Check that every row of a read CSV can be drawn.
 
     Raises:
-        ValueError: rows holding nan or inf (the message counts them and names the first).
+        ValueError: rows holding nan or inf (counted, the first named).
     """
     bad = np.flatnonzero(~np.isfinite(data.rows).all(axis=1))
     if bad.size:

@@ -31,11 +31,8 @@ Array = NDArray[np.float64]
 Color = tuple[int, int, int]
 
 AZIMUTH_DEG: float = -115.0
-"""Camera azimuth about the {s} z axis from +x, deg.
-
--115 deg puts the camera on the -y side, a little behind the origin: the capstone's drive along
-+x and the arm reaching for the cube are seen from the side, and the goal at (0, -1) is in front.
-"""
+"""Camera azimuth about the {s} z axis from +x, deg: on the -y side, so the capstone's drive along
++x and the arm's reach are seen from the side and the goal at (0, -1) is in front."""
 ELEVATION_DEG: float = 35.0
 """Camera elevation above the floor, deg."""
 
@@ -254,8 +251,7 @@ class Renderer:
 
     def _floor_point(self, pixel: tuple[float, float]) -> Array:
         """Return the (x, y) floor point (z = 0) seen at ``pixel``."""
-        xy = np.linalg.solve(self._P[:, :2], np.asarray(pixel, dtype=np.float64) - self._offset)
-        return np.asarray(xy, dtype=np.float64)
+        return np.linalg.solve(self._P[:, :2], np.asarray(pixel, dtype=np.float64) - self._offset)
 
     def _draw_background(self) -> None:
         """Paint the floor with a GRID_STEP grid (whole metres darker) and a small {s} triad."""
@@ -294,11 +290,10 @@ class Renderer:
             T_sc: (4, 4) cube pose, {c} in {s} (centre of the 5 cm cube).
             goal: (x, y, theta) of the cube's goal on the floor, m, m, rad; None draws no goal.
             T_se_ref: (4, 4) reference end-effector pose in {s}, drawn as an RGB triad; optional.
-            text: lines (split at line breaks) drawn at the top-left (skipped silently if pygame
-                has no font support).
+            text: lines drawn at the top-left (none if pygame has no font support).
 
         Returns:
-            (height, width, 3) uint8 RGB image, a fresh array owned by the caller.
+            (height, width, 3) uint8 RGB image, a fresh array.
 
         Raises:
             ValueError: wrong shapes.
@@ -555,10 +550,8 @@ class HumanWindow:
         fps: frame rate that ``show`` holds to, frames/s (>= 1).
 
     Attributes:
-        on_display: True when the frames go to SDL's display surface (a window, or the
-            offscreen driver's), False when SDL started no video driver.
-        unseen: why nobody can see the frames (the warning text), or None (a real window, or
-            a headless driver that was asked for, or already warned).
+        on_display: the frames go to SDL's display surface (a window, or the offscreen driver's).
+        unseen: why nobody can see the frames (the warning), or None.
 
     Raises:
         PygameNotInstalled: pygame is missing.

@@ -202,8 +202,7 @@ class YoubotPickAndPlaceVectorEnv(
 
         Raises:
             gymnasium.error.ResetNeeded: before the first ``reset``.
-            TypeError: actions that are not real numbers (strings, objects, bools, complex).
-            ValueError: actions of the wrong shape, or with NaN / inf entries.
+            TypeError, ValueError: bad actions, as ``YoubotPickAndPlaceEnv.step``.
         """
         if not self._started:
             raise ResetNeeded("call reset() before step()")

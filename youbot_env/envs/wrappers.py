@@ -123,12 +123,7 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
 
 def _writable_folder(directory: Any) -> Path:
-    """``directory`` as a Path, made if missing, after checking files can be written there.
-
-    Raises:
-        TypeError: not a str or os.PathLike.
-        ValueError: an existing file, or a folder that cannot be made or written to.
-    """
+    """``directory`` as a Path, made if missing, after checking files can be written there."""
     if not isinstance(directory, (str, os.PathLike)):
         raise TypeError(f"directory must be a folder path, got {directory!r} ({type(directory).__name__})")
     folder = Path(directory)
