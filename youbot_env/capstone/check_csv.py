@@ -151,8 +151,7 @@ def _cube_poses(
     path: Path, cube_initial: Any, cube_goal: Any
 ) -> tuple[tuple[float, float, float], tuple[float, float, float], str]:
     sidecar = path.with_suffix(".json")
-    source = "defaults"
-    start, goal = CUBE_INITIAL, CUBE_GOAL
+    start, goal, source = CUBE_INITIAL, CUBE_GOAL, "defaults"
     if sidecar.is_file() and (cube_initial is None or cube_goal is None):
         try:
             meta = json.loads(sidecar.read_text())
@@ -162,16 +161,16 @@ def _cube_poses(
                 f"{sidecar}: expected JSON with 'cube_initial' and 'cube_goal' (x, y, theta)"
             ) from None
         source = str(sidecar)
-    if cube_initial is not None:
-        start, source = cube_initial, "command line"
-    if cube_goal is not None:
-        goal, source = cube_goal, "command line"
+    if cube_initial is not None or cube_goal is not None:
+        source = "command line"
     prefix = f"{sidecar}: " if source != "defaults" else ""  # a pose not from the command line: the sidecar's
-    a = checks.as_array(
-        start, ("" if cube_initial is not None else prefix) + "cube_initial", (3,), batch=False
-    )
-    b = checks.as_array(goal, ("" if cube_goal is not None else prefix) + "cube_goal", (3,), batch=False)
-    return (float(a[0]), float(a[1]), float(a[2])), (float(b[0]), float(b[1]), float(b[2])), source
+
+    def pose(given: Any, default: Any, name: str) -> tuple[float, float, float]:
+        named = name if given is not None else prefix + name
+        x, y, theta = checks.as_array(default if given is None else given, named, (3,), batch=False)
+        return float(x), float(y), float(theta)
+
+    return pose(cube_initial, start, "cube_initial"), pose(cube_goal, goal, "cube_goal"), source
 
 
 @dataclass(frozen=True)

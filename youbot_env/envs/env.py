@@ -25,10 +25,8 @@ from youbot_env.sim.engine import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_LOW, Engine
 
 Array = NDArray[np.float64]
 
-FRAME_SKIP: int = 1
-"""Simulation steps of 0.01 s per env step (one reference row per step)."""
-RENDER_FPS: int = round(1.0 / (DT * FRAME_SKIP))
-"""Frames per simulated second: one frame per env step, so videos play in real time."""
+RENDER_FPS: int = round(1.0 / DT)
+"""Frames per simulated second: one frame per env step of 0.01 s, so videos play in real time."""
 
 CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
     argument_row(
@@ -40,11 +38,7 @@ CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
         "drawn off-screen with one warning)",
     ),
     argument_row(
-        "config",
-        "EnvConfig | None",
-        None,
-        "-",
-        "whole settings; the keyword arguments below override its fields",
+        "config", "EnvConfig | None", None, "-", "whole settings; the keyword arguments override its fields"
     ),
 )
 """The Arguments table's rows of the two named parameters; the ``EnvConfig`` fields follow them."""
