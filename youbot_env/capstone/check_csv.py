@@ -242,11 +242,8 @@ def judge(data: CheckInput, *, speed_limit: float = SPEED_LIMIT, dt: float = DT)
     broken = per_row > speed_limit * (1.0 + SPEED_TOLERANCE)
     worst_i = int(np.argmax(per_row)) if len(per_row) else 0
     worst = (float(per_row[worst_i]) if len(per_row) else 0.0, worst_i + 2)
-    verdict = None
-    if not nonfinite:
-        verdict = replay(
-            rows[:, :12], gripper_column(rows, data.file.name), data.cube_initial, data.cube_goal
-        )
+    gripper = None if nonfinite else gripper_column(rows, data.file.name)
+    verdict = None if nonfinite else replay(rows[:, :12], gripper, data.cube_initial, data.cube_goal)
     violations = int(broken.sum())
     return CheckReport(
         file=str(data.file),

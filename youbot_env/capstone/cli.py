@@ -361,13 +361,14 @@ def _results(rollout: Rollout, offset: tuple[float, float], timing: RunTiming) -
     v = rollout.verdict
     angle, dist = offset
     final_err = rollout.X_err[-1]
+    later = rollout.X_err[rollout.segment[:-1] >= 1]  # after the first segment
     return {
         "steps": len(rollout.configs) - 1,
         "rows": len(rollout.configs),
         "initial_error_deg_m": f"{np.degrees(angle):.1f} deg, {dist:.3f} m",
         "final_xerr": final_err,
         "final_xerr_norm": float(np.linalg.norm(final_err)),
-        "max_xerr_norm_after_segment1": float(_max_after_segment1(rollout)),
+        "max_xerr_norm_after_segment1": float(np.linalg.norm(later, axis=1).max()) if len(later) else 0.0,
         "joint_limit_blocked_steps": int(np.any(rollout.blocked, axis=1).sum()),
         "grasped": v.grasped,
         "placed": v.placed,
@@ -418,11 +419,6 @@ def _summary(name: str, results: dict[str, Any], v: RolloutVerdict, timing: RunT
     )
 
 
-def _max_after_segment1(rollout: Rollout) -> float:
-    later = rollout.X_err[rollout.segment[:-1] >= 1]
-    return float(np.linalg.norm(later, axis=1).max()) if len(later) else 0.0
-
-
 def cmd_check(args: argparse.Namespace) -> int:
     """``youbot check``: judge any Scene 6 CSV with the cube model."""
     from youbot_env.capstone.check_csv import judge, read_input
@@ -430,8 +426,11 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     speed_limit, dt = checks.positive(args.speed_limit, "--speed-limit"), checks.positive(args.dt, "--dt")
     arguments.writable_file(args.json, "--json")
-    if args.video is not None:
-        _check_video_path(args.video)
+    if args.video is not None:  # the writer is installed and the path a writable .mp4 file
+        video.require_writer()
+        if args.video.suffix.lower() != ".mp4":
+            raise ValueError(f"--video must name an .mp4 file, got {str(args.video)!r}")
+        arguments.writable_file(args.video, "--video")
     data = read_input(
         args.file,
         cube_initial=tuple(args.cube_initial) if args.cube_initial else None,
@@ -450,14 +449,6 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.video is not None:
         _write_video(args.video, video.check_clip(data, report))
     return 0 if report.success else 1
-
-
-def _check_video_path(path: Path) -> None:
-    """``youbot check --video``: the writer is installed and ``path`` is a writable ``.mp4`` file."""
-    video.require_writer()
-    if path.suffix.lower() != ".mp4":
-        raise ValueError(f"--video must name an .mp4 file, got {str(path)!r}")
-    arguments.writable_file(path, "--video")
 
 
 _CORE_COMMANDS: tuple[str, ...] = ("run", "check")

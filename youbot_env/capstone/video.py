@@ -49,8 +49,8 @@ INSTALL_HINT: str = "pip install 'youbot-env[video]'"
 CODEC: str = "libx264"
 """The H.264 encoder of imageio-ffmpeg's ffmpeg (MP4 files every player opens)."""
 FFMPEG_OUTPUT: tuple[str, ...] = ("-f", "mp4", "-preset", "veryfast")
-"""ffmpeg output options: the MP4 container and x264's ``veryfast`` preset (about half the time of
-``medium`` on these flat-shaded frames, a file no larger)."""
+"""ffmpeg output options: the MP4 container and x264's ``veryfast`` preset (on these flat-shaded
+frames no larger a file than ``medium``'s)."""
 CUBE_STATES: tuple[str, ...] = ("resting", "grasped", "placed", "dropped")
 """What a caption says of the cube: on the floor off its goal, held, released on its goal (within
 ``PlaceTolerance``), fallen from above ``PlaceTolerance.max_drop_height``."""

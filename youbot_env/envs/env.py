@@ -67,16 +67,9 @@ def observation_table() -> str:
 def action_table() -> str:
     """The Action Space tables of both control modes."""
     speeds = [(str(i), f"{name} / speed_limit", "rad/s", "-1", "1") for i, name in enumerate(CONTROL_COLUMNS)]
-    twist_names = ("omega_x", "omega_y", "omega_z", "v_x", "v_y", "v_z")
+    rows = [(f"omega_{a}", "angular", "rad/s") for a in "xyz"] + [(f"v_{a}", "linear", "m/s") for a in "xyz"]
     twist = [
-        (
-            str(i),
-            f"{n} of V_e / max_{'angular' if i < 3 else 'linear'}_speed",
-            "rad/s" if i < 3 else "m/s",
-            "-1",
-            "1",
-        )
-        for i, n in enumerate(twist_names)
+        (str(i), f"{n} of V_e / max_{kind}_speed", unit, "-1", "1") for i, (n, kind, unit) in enumerate(rows)
     ]
     head = ("Num", "Action", "Unit", "Min", "Max")
     return (

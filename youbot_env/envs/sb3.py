@@ -67,12 +67,11 @@ class YoubotSB3VecEnv(PolicySettings, VecEnv):
         **kwargs: ``EnvConfig`` fields overriding those, as in the vector env.
 
     Raises:
-        TypeError: ``env_id`` is not a str, or a setting of the wrong kind (as the vector env).
+        TypeError: ``env_id`` is not a str, or a bad setting (as the vector env).
         ValueError: ``env_id`` is not registered or has no vector env, or a bad setting; at
-            ``step_wait``, actions of the wrong shape or with NaN / inf entries.
+            ``step_wait``, bad actions.
 
-    Seeding follows SB3: ``seed(s)`` then ``reset()`` seeds env i with s + i, so env i matches
-    ``gym.make(env_id)`` reset with seed s + i.
+    ``seed(s)`` then ``reset()`` seeds env i with s + i: env i is ``gym.make(env_id)`` reset with s + i.
     """
 
     def __init__(

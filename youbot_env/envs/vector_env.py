@@ -100,10 +100,8 @@ class YoubotPickAndPlaceVectorEnv(
             registered id's kwargs and its own).
 
     Raises:
-        TypeError: a name that is not an ``EnvConfig`` field, a ``num_envs`` that is not an int,
-            or a value of the wrong kind (as the single env raises).
-        ValueError: ``num_envs`` < 1, a bad argument value (as the single env raises), a render
-            mode, or an unknown autoreset mode.
+        TypeError: a ``num_envs`` that is not an int, or a bad setting (as the single env).
+        ValueError: ``num_envs`` < 1, a bad setting value, a render mode or an unknown autoreset mode.
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
