@@ -418,9 +418,8 @@ class YoubotPickAndPlaceGoalEnv(YoubotPickAndPlaceEnv):
 
     def _make_observation_space(self) -> spaces.Space[Any]:
         dt = self.obs_dtype
-        inf = np.inf
-        g_low = np.array([-inf, -inf, -inf, -1.0, -1.0], dtype=dt)
-        g_high = -g_low
+        g_high = np.array([np.inf, np.inf, np.inf, 1.0, 1.0], dtype=dt)
+        g_low = -g_high
         return spaces.Dict(
             {
                 "observation": super()._make_observation_space(),

@@ -39,13 +39,11 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     ``terminated`` or ``truncated`` (one cut short by ``reset`` or ``close`` is dropped), each
     file atomically and the sidecar last, so a sidecar always describes complete CSVs.
 
-    - ``<name>.csv``: Scene 6 rows (phi, x, y, J1..J5, W1..W4, gripper) of the TRUE states, one per
-      0.01 s from the first state to the last, so ``cube.replay`` of it with the sidecar's cube
-      poses reaches the env's ``is_success``.
-    - ``<name>_Xerr.csv``: the observed X_err (believed state) at each control step, one row
-      fewer than the Scene 6 CSV (as ``simulate.run_capstone``).
-    - ``<name>.json``: ``cube_initial`` and ``cube_goal`` (true, [x, y, theta]), ``seed`` (the
-      ``reset`` seed, or null), ``env_id`` (the spec id, or null) and ``is_success``.
+    - ``<name>.csv``: Scene 6 rows of the TRUE states, one per 0.01 s, first to last, so
+      ``cube.replay`` of it with the sidecar's cube poses reaches the env's ``is_success``.
+    - ``<name>_Xerr.csv``: the observed X_err at each control step, one row fewer.
+    - ``<name>.json``: ``SIDECAR_KEYS``: true ``cube_initial`` and ``cube_goal`` ([x, y, theta]),
+      the ``reset`` ``seed`` and the spec's ``env_id`` (or null), ``is_success``.
 
     Args:
         env: a youbot_env pick-and-place env (possibly wrapped).
