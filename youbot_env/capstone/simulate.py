@@ -75,7 +75,6 @@ def run_capstone(
         raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
     config0 = checks.as_array(config0, "config0", (N_CONFIG,), batch=False)
     traj = reference_from_task(task, k=k, **trajectory_kwargs)
-    n = len(traj)
     # One step first, so the timed call below neither compiles nor loads the kernel (first call).
     pi_rollout(config0, traj.poses[:2], controller, traj.dt)
     start = time.perf_counter()
@@ -84,7 +83,7 @@ def run_capstone(
     bad = np.flatnonzero(~np.isfinite(configs).all(axis=1))
     if bad.size:
         raise ValueError(
-            f"the control loop diverged: configuration {int(bad[0])} of {n} is not finite "
+            f"the control loop diverged: configuration {int(bad[0])} of {len(traj)} is not finite "
             "(Kp or Ki too large?)"
         )
     configs, gripper = configs[::k], traj.gripper[::k]

@@ -47,12 +47,8 @@ def _per_env(info: dict[str, Any], n: int, *, every: bool = False) -> list[dict[
     for key in keys:
         val, mask = info[key], info[f"_{key}"]
         col = val.tolist() if val.ndim == 1 else list(val)
-        if every or mask.all():
-            for d, v in zip(out, col, strict=True):
-                d[key] = v
-        else:
-            for i in np.flatnonzero(mask):
-                out[i][key] = col[i]
+        for i in range(n) if every or mask.all() else np.flatnonzero(mask):
+            out[i][key] = col[i]
     return out
 
 
