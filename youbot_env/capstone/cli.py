@@ -122,7 +122,7 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     )
     r.add_argument("case", help=f"one of: {', '.join(CASES)}")
     r.add_argument("--out", type=Path, default=Path("runs"), help="output directory")
-    _add_cube_poses(r, "from the case", "from the case")
+    _add_cube_poses(r, "default from the case", "default from the case")
     r.add_argument("--kp", nargs="+", type=finite_float, metavar="KP",
                    help="proportional gain, 1/s: one value for all six twist components or six "
                    "values (omega_x, omega_y, omega_z, v_x, v_y, v_z); default from the case")  # fmt: skip
@@ -153,10 +153,10 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 
 
 def _add_cube_poses(parser: argparse.ArgumentParser, initial: str, goal: str) -> None:
-    """Add ``--cube-initial`` and ``--cube-goal`` to ``parser``; ``initial`` / ``goal`` say their defaults."""
+    """Add ``--cube-initial`` and ``--cube-goal``; ``initial`` / ``goal`` say their defaults."""
     for flag, what, default in (("--cube-initial", "start", initial), ("--cube-goal", "goal", goal)):
         parser.add_argument(flag, nargs=3, type=finite_float, metavar=_XYT,
-                            help=f"cube {what} pose: x (m), y (m), yaw (rad); default {default}")  # fmt: skip
+                            help=f"cube {what} pose: x (m), y (m), yaw (rad); {default}")  # fmt: skip
 
 
 def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
@@ -172,7 +172,8 @@ def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("file", type=Path, help="Scene 6 CSV")
-    _add_cube_poses(c, ": the JSON sidecar, else (1, 0, 0)", ": the JSON sidecar, else (0, -1, -pi/2)")
+    sidecar = "default: the JSON sidecar, else the capstone's"
+    _add_cube_poses(c, f"{sidecar} (1, 0, 0)", f"{sidecar} (0, -1, -pi/2)")
     c.add_argument("--speed-limit", type=finite_float, default=SPEED_LIMIT,
                    help="speed bound the CSV must respect between rows, rad/s")  # fmt: skip
     c.add_argument("--dt", type=finite_float, default=DT, help="time between rows, s")
