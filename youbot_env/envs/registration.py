@@ -39,8 +39,6 @@ def register_envs() -> None:
     for env_id, spec in SPECS.items():
         if env_id in registry:
             continue
-        # gym.make_vec(id, num_envs=n, vectorization_mode="vector_entry_point") builds the batched
-        # engine's vector env (one Engine, n lanes) for the flat-observation ids.
         register(
             id=env_id,
             entry_point=spec["entry_point"],

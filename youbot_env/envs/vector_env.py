@@ -61,14 +61,12 @@ def lane_seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | No
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         first = check_seed(seed)
         return [first + i for i in range(n)]  # type: ignore[operator]
+    allowed = f"seed must be None, an integer >= 0 or a list of {n} of them"
     if isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)):
-        raise TypeError(
-            f"seed must be None, an integer >= 0 or a list of {n} of them, "
-            f"got {seed!r} ({type(seed).__name__})"
-        )
+        raise TypeError(f"{allowed}, got {seed!r} ({type(seed).__name__})")
     seeds = [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
     if len(seeds) != n:
-        raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} of them, got {len(seeds)}")
+        raise ValueError(f"{allowed}, got {len(seeds)}")
     return seeds
 
 
