@@ -52,15 +52,11 @@ def _fmt_bound(v: float) -> str:
 
 def observation_table() -> str:
     """The Observation Space table, one row per index, from ``OBS_FIELDS``."""
-    rows, i = [], 0
-    for f in OBS_FIELDS:
-        lows = np.broadcast_to(np.asarray(f.low, dtype=np.float64), len(f.labels))
-        highs = np.broadcast_to(np.asarray(f.high, dtype=np.float64), len(f.labels))
-        for label, lo, hi in zip(f.labels, lows, highs, strict=True):
-            rows.append(
-                (str(i), f"{label}: {f.description}", f.frame, f.unit, _fmt_bound(lo), _fmt_bound(hi))
-            )
-            i += 1
+    entries = [(label, f) for f in OBS_FIELDS for label in f.labels]  # OBS_LOW / OBS_HIGH are in this order
+    rows = [
+        (str(i), f"{label}: {f.description}", f.frame, f.unit, _fmt_bound(lo), _fmt_bound(hi))
+        for i, ((label, f), lo, hi) in enumerate(zip(entries, OBS_LOW, OBS_HIGH, strict=True))
+    ]
     return markdown_table(("Num", "Observation", "Frame", "Unit", "Min", "Max"), rows)
 
 
