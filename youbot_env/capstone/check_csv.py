@@ -129,8 +129,7 @@ class CheckReport:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dict of the report."""
-        d = asdict(self)
-        return json.loads(json.dumps(d, default=float))
+        return json.loads(json.dumps(asdict(self), default=float))
 
 
 def _listed(rows: tuple[int, ...]) -> str:

@@ -166,8 +166,7 @@ def _frames(clip: Clip, size: tuple[int, int]) -> Iterator[NDArray[np.uint8]]:
     rows = range(0, len(clip.configs), frame_stride(clip.dt))
     renderer = Renderer(*size)
     try:
-        path = np.vstack([clip.configs[rows, 1:3], clip.cube[rows, :2, 3], [clip.goal[:2]]])
-        renderer.set_view(path)
+        renderer.set_view(np.vstack([clip.configs[rows, 1:3], clip.cube[rows, :2, 3], [clip.goal[:2]]]))
         for r in rows:
             ref = None if clip.references is None else clip.references[r]
             yield renderer.frame(
@@ -199,11 +198,10 @@ def write_video(path: str | Path, clip: Clip, size: tuple[int, int] = VIDEO_SIZE
     n = len(checks.as_array(clip.configs, "configs", (N_CONFIG,)))
     if clip.gripper.shape != (n,) or clip.cube.shape != (n, 4, 4) or n == 0:
         raise ValueError(f"a clip needs N >= 1 rows of configs, gripper and cube poses, got {n} configs")
-    fps = video_fps(clip.dt)
     count = 0
     with atomic_path(path) as tmp:
         writer = imageio_ffmpeg.write_frames(
-            str(tmp), size, fps=fps, codec=CODEC, output_params=list(FFMPEG_OUTPUT)
+            str(tmp), size, fps=video_fps(clip.dt), codec=CODEC, output_params=list(FFMPEG_OUTPUT)
         )
         writer.send(None)
         try:

@@ -320,8 +320,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     def _set_view(self) -> None:
         e = self.engine
-        pts = np.array([e.q_true[0, 1:3], e.cube_initial[0, :2], e.cube_goal[0, :2]])
-        self._get_renderer().set_view(pts)
+        self._get_renderer().set_view(np.array([e.q_true[0, 1:3], e.cube_initial[0, :2], e.cube_goal[0, :2]]))
 
     def _get_renderer(self) -> Any:
         if self._renderer is None:

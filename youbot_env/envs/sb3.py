@@ -121,10 +121,8 @@ class YoubotSB3VecEnv(PolicySettings, VecEnv):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         # The step's own info: for finished envs it is in final_info (info holds their reset's).
-        if "final_info" in info:
-            infos = _per_env(info["final_info"], self.num_envs, every=True)
-        else:
-            infos = _per_env(info, self.num_envs)
+        final = "final_info" in info
+        infos = _per_env(info["final_info"] if final else info, self.num_envs, every=final)
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = info["final_obs"][i]
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
