@@ -374,12 +374,11 @@ class Renderer:
         toward_b = R.T @ self._toward  # the view direction in {b}
         near = [i for i in range(4) if self._hubs[i, 0, 1] * toward_b[1] > 0.0]
         far = [i for i in range(4) if i not in near]
-        wheel_angles = config[WHEELS]
         for i in far:
-            self._draw_wheel(i, M, b, toward_b, float(wheel_angles[i]))
+            self._draw_wheel(i, M, b, toward_b, float(config[WHEELS][i]))
         self._draw_faces(self._box @ M.T + b, _BOX_NORMALS @ R.T, CHASSIS, CHASSIS_EDGE)
         for i in near:
-            self._draw_wheel(i, M, b, toward_b, float(wheel_angles[i]))
+            self._draw_wheel(i, M, b, toward_b, float(config[WHEELS][i]))
 
     def _draw_wheel(self, i: int, M: Array, b: Array, toward_b: Array, angle: float) -> None:
         """Wheel ``i`` as its two rims, farther first, and a spoke at wheel angle ``angle`` (rad).
@@ -394,8 +393,7 @@ class Renderer:
         r = 0.75 * self._geometry.wheel_radius
         c, s = np.cos(angle), np.sin(angle)
         # A positive wheel angle turns the wheel about {b}'s +y axis (it rolls the robot forward).
-        ends = hubs[near] + np.array([[r * c, 0.0, -r * s], [-r * c, 0.0, r * s]])
-        e = ends @ M.T + b
+        e = (hubs[near] + np.array([[r * c, 0.0, -r * s], [-r * c, 0.0, r * s]])) @ M.T + b
         pg.draw.aaline(surf, WHEEL_SPOKE, tuple(e[0]), tuple(e[1]))
 
     def _arm_items(
