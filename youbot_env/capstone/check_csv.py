@@ -1,12 +1,9 @@
-"""``youbot check``: judge any Scene 6 CSV with the kinematic cube model.
+"""``youbot check``: judge any Scene 6 CSV (this package's or anyone's) with the kinematic cube model.
 
-The CSV may come from this package (``youbot run``, ``RecordRollout``) or from anyone's
-capstone solution. Cube poses come from the command line, else from a JSON sidecar
-``FILE.json`` next to ``FILE.csv`` (``RecordRollout`` writes one), else the capstone defaults.
-
-A row pair whose joint or wheel angle changes faster than the speed limit fails the check; the
-report names the cause: an all-zero row after the first (a preallocated array never filled), or
-the row that jumps, in which angle and by how much.
+Cube poses come from the command line, else from a JSON sidecar ``FILE.json`` next to
+``FILE.csv`` (``RecordRollout`` writes one), else the capstone defaults. A row pair whose joint
+or wheel angle changes faster than the speed limit fails the check; the report names the cause:
+an all-zero row after the first (an array never filled), or the row that jumps, where and by how much.
 """
 
 from __future__ import annotations
@@ -132,8 +129,7 @@ class CheckReport:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dict of the report."""
-        d = asdict(self)
-        return json.loads(json.dumps(d, default=float))
+        return json.loads(json.dumps(asdict(self), default=float))
 
 
 def _listed(rows: tuple[int, ...]) -> str:
@@ -154,8 +150,7 @@ def _cube_poses(
     path: Path, cube_initial: Any, cube_goal: Any
 ) -> tuple[tuple[float, float, float], tuple[float, float, float], str]:
     sidecar = path.with_suffix(".json")
-    source = "defaults"
-    start, goal = CUBE_INITIAL, CUBE_GOAL
+    start, goal, source = CUBE_INITIAL, CUBE_GOAL, "defaults"
     if sidecar.is_file() and (cube_initial is None or cube_goal is None):
         try:
             meta = json.loads(sidecar.read_text())
@@ -165,16 +160,16 @@ def _cube_poses(
                 f"{sidecar}: expected JSON with 'cube_initial' and 'cube_goal' (x, y, theta)"
             ) from None
         source = str(sidecar)
-    if cube_initial is not None:
-        start, source = cube_initial, "command line"
-    if cube_goal is not None:
-        goal, source = cube_goal, "command line"
+    if cube_initial is not None or cube_goal is not None:
+        source = "command line"
     prefix = f"{sidecar}: " if source != "defaults" else ""  # a pose not from the command line: the sidecar's
-    a = checks.as_array(
-        start, ("" if cube_initial is not None else prefix) + "cube_initial", (3,), batch=False
-    )
-    b = checks.as_array(goal, ("" if cube_goal is not None else prefix) + "cube_goal", (3,), batch=False)
-    return (float(a[0]), float(a[1]), float(a[2])), (float(b[0]), float(b[1]), float(b[2])), source
+
+    def pose(given: Any, default: Any, name: str) -> tuple[float, float, float]:
+        named = name if given is not None else prefix + name
+        x, y, theta = checks.as_array(default if given is None else given, named, (3,), batch=False)
+        return float(x), float(y), float(theta)
+
+    return pose(cube_initial, start, "cube_initial"), pose(cube_goal, goal, "cube_goal"), source
 
 
 @dataclass(frozen=True)
@@ -184,9 +179,7 @@ class CheckInput:
     Attributes:
         file: the CSV's path.
         rows: (N, 13) its numbers (nan / inf kept, ``judge`` reports them).
-        cube_initial: (x, y, theta) of the cube's start, m, m, rad.
-        cube_goal: (x, y, theta) of the goal.
-        cube_source: where the cube poses came from.
+        cube_initial, cube_goal, cube_source: as in ``CheckReport``.
     """
 
     file: Path
@@ -206,8 +199,7 @@ def read_input(path: str | Path, *, cube_initial: Any = None, cube_goal: Any = N
     path = Path(path)
     rows = read_rows(path, N_ROW_COLUMNS, allow_nonfinite=True)
     start, goal, source = _cube_poses(path, cube_initial, cube_goal)
-    finite = np.isfinite(rows).all(axis=1)
-    if finite.all():
+    if np.isfinite(rows).all():
         gripper_column(rows, path.name)  # checked here, before anything is replayed
     return CheckInput(path, rows, start, goal, source)
 
@@ -249,11 +241,8 @@ def judge(data: CheckInput, *, speed_limit: float = SPEED_LIMIT, dt: float = DT)
     broken = per_row > speed_limit * (1.0 + SPEED_TOLERANCE)
     worst_i = int(np.argmax(per_row)) if len(per_row) else 0
     worst = (float(per_row[worst_i]) if len(per_row) else 0.0, worst_i + 2)
-    verdict = None
-    if not nonfinite:
-        verdict = replay(
-            rows[:, :12], gripper_column(rows, data.file.name), data.cube_initial, data.cube_goal
-        )
+    gripper = None if nonfinite else gripper_column(rows, data.file.name)
+    verdict = None if nonfinite else replay(rows[:, :12], gripper, data.cube_initial, data.cube_goal)
     violations = int(broken.sum())
     return CheckReport(
         file=str(data.file),

@@ -1,15 +1,10 @@
 """The ``youbot`` command: ``run`` the capstone cases, ``check`` a Scene 6 CSV.
 
-``eval`` and ``train`` (residual RL) are added by ``agents``/``train`` when installed.
-Errors in the input end the program with exit code 2 and one ``youbot: error: ...`` line, found
-before anything is simulated or compiled (``capstone.arguments``).
-
-``--video`` (``run`` and ``check``) also writes an MP4 of the rollout (``capstone.video``); without
-imageio-ffmpeg it is refused up front, in one line that says how to install it.
-
-The first ``run`` / ``check`` after an install compiles the numba kernels (numba's cache keeps
-them); each says so on stderr before it starts (``core.first_run``), and ``run`` reports the
-compile seconds apart from the control loop's.
+``eval`` and ``train`` come from ``train.cli`` when installed. Bad input ends the program with
+exit code 2 and one ``youbot: error: ...`` line before anything is simulated or compiled
+(``capstone.arguments``); ``--video`` without imageio-ffmpeg is refused so, up front. The first
+``run`` / ``check`` after an install says on stderr that it compiles the numba kernels
+(``core.first_run``).
 """
 
 from __future__ import annotations
@@ -74,8 +69,7 @@ _CONFIG: dict[str, tuple[str, Check]] = {
     "joint_limits_upper": ("5 upper joint bounds, rad", _vector(5)),
     "rcond": ("relative pseudo-inverse cut-off", _above(0.0, high=1.0)),
 }  # fmt: skip
-"""Each ``--config`` key: its description and the check of its value (the range the function it
-goes to accepts; ``Controller`` refuses rcond = 1 itself)."""
+"""Each ``--config`` key: its description and the check of its value (``Controller`` refuses rcond = 1)."""
 CONFIG_KEYS: dict[str, str] = {key: text for key, (text, _) in _CONFIG.items()}
 """Keys accepted by ``youbot run --config FILE`` (YAML or JSON), beside the command-line ones."""
 
@@ -128,10 +122,7 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     )
     r.add_argument("case", help=f"one of: {', '.join(CASES)}")
     r.add_argument("--out", type=Path, default=Path("runs"), help="output directory")
-    r.add_argument("--cube-initial", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube start pose: x (m), y (m), yaw (rad); default from the case")  # fmt: skip
-    r.add_argument("--cube-goal", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube goal pose: x (m), y (m), yaw (rad); default from the case")  # fmt: skip
+    _add_cube_poses(r, "default from the case", "default from the case")
     r.add_argument("--kp", nargs="+", type=finite_float, metavar="KP",
                    help="proportional gain, 1/s: one value for all six twist components or six "
                    "values (omega_x, omega_y, omega_z, v_x, v_y, v_z); default from the case")  # fmt: skip
@@ -161,6 +152,13 @@ def _add_run_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     r.set_defaults(func=cmd_run)
 
 
+def _add_cube_poses(parser: argparse.ArgumentParser, initial: str, goal: str) -> None:
+    """Add ``--cube-initial`` and ``--cube-goal``; ``initial`` / ``goal`` say their defaults."""
+    for flag, what, default in (("--cube-initial", "start", initial), ("--cube-goal", "goal", goal)):
+        parser.add_argument(flag, nargs=3, type=finite_float, metavar=_XYT,
+                            help=f"cube {what} pose: x (m), y (m), yaw (rad); {default}")  # fmt: skip
+
+
 def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Add ``youbot check`` and its options to the subparsers ``sub``."""
     c = sub.add_parser(
@@ -174,12 +172,8 @@ def _add_check_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
         formatter_class=fmt,
     )
     c.add_argument("file", type=Path, help="Scene 6 CSV")
-    c.add_argument("--cube-initial", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube start pose: x (m), y (m), yaw (rad); default: the JSON sidecar, "
-                   "else the capstone's (1, 0, 0)")  # fmt: skip
-    c.add_argument("--cube-goal", nargs=3, type=finite_float, metavar=_XYT,
-                   help="cube goal pose: x (m), y (m), yaw (rad); default: the JSON sidecar, "
-                   "else the capstone's (0, -1, -pi/2)")  # fmt: skip
+    sidecar = "default: the JSON sidecar, else the capstone's"
+    _add_cube_poses(c, f"{sidecar} (1, 0, 0)", f"{sidecar} (0, -1, -pi/2)")
     c.add_argument("--speed-limit", type=finite_float, default=SPEED_LIMIT,
                    help="speed bound the CSV must respect between rows, rad/s")  # fmt: skip
     c.add_argument("--dt", type=finite_float, default=DT, help="time between rows, s")
@@ -228,10 +222,8 @@ class RunSetup:
         case: the capstone case (name, default cube poses and gains).
         task: cube poses and grasp frames.
         config0: (12,) initial configuration, rad / m.
-        controller: gains, joint-limit method and limits, speed limit.
-        method: the joint-limit method (``none`` with ``--no-joint-limits``).
+        controller: gains, joint-limit method (``none`` with ``--no-joint-limits``) and limits.
         kind: ``improved`` or ``capstone`` controller.
-        limits: the joint-limit table, rad.
         speed_limit: elementwise wheel and joint speed bound, rad/s.
         trajectory: keyword arguments for ``reference_trajectory`` taken from ``--config``.
     """
@@ -240,21 +232,17 @@ class RunSetup:
     task: Task
     config0: NDArray[np.float64]
     controller: Controller
-    method: str
     kind: str
-    limits: JointLimits
     speed_limit: float
     trajectory: dict[str, Any]
 
 
 @dataclass(frozen=True)
 class RunTiming:
-    """Measured seconds of one ``youbot run``.
+    """Seconds of one ``youbot run``.
 
-    Attributes:
-        wall: the job, from the reference plan to the last file written (compile included).
-        compile: numba compiling the kernels inside it (first run after an install; 0.0 after).
-        loop: the control loop alone (one kernel call).
+    ``wall``: from the plan to the last file; ``compile``: numba's share of it (0.0 once cached);
+    ``loop``: the control loop alone.
     """
 
     wall: float
@@ -263,12 +251,8 @@ class RunTiming:
 
 
 COMPILE_SECONDS: dict[str, float] = {"youbot run": 26.0, "youbot check": 7.0}
-"""How long each command's first run after an install compiles its numba kernels, s.
-
-The figure its compile notice quotes (``core.first_run``); the command names its stamp. It is the
-whole first process on an empty numba cache on a 2-core machine
-(``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot``; for ``check``, less a warm run's time).
-"""
+"""Seconds each command's first run compiles its numba kernels, quoted by its notice (``core.first_run``):
+the first process on an empty cache, 2 cores (``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot``)."""
 
 _TRAJECTORY_KEYS: tuple[tuple[str, str], ...] = (
     ("method", "trajectory_method"),
@@ -356,7 +340,7 @@ def _setup_run(args: argparse.Namespace) -> RunSetup:
     )
     trajectory = {"method": case.trajectory_method}  # the case's reference, then --config's keys
     trajectory.update({key: cfg[name] for key, name in _TRAJECTORY_KEYS if name in cfg})
-    return RunSetup(case, task, config0, controller, method, kind, limits, speed_limit, trajectory)
+    return RunSetup(case, task, config0, controller, kind, speed_limit, trajectory)
 
 
 def _write_deliverables(out: Path, setup: RunSetup, rollout: Rollout, *, plot: bool) -> None:
@@ -378,13 +362,14 @@ def _results(rollout: Rollout, offset: tuple[float, float], timing: RunTiming) -
     v = rollout.verdict
     angle, dist = offset
     final_err = rollout.X_err[-1]
+    later = rollout.X_err[rollout.segment[:-1] >= 1]  # after the first segment
     return {
         "steps": len(rollout.configs) - 1,
         "rows": len(rollout.configs),
         "initial_error_deg_m": f"{np.degrees(angle):.1f} deg, {dist:.3f} m",
         "final_xerr": final_err,
         "final_xerr_norm": float(np.linalg.norm(final_err)),
-        "max_xerr_norm_after_segment1": float(_max_after_segment1(rollout)),
+        "max_xerr_norm_after_segment1": float(np.linalg.norm(later, axis=1).max()) if len(later) else 0.0,
         "joint_limit_blocked_steps": int(np.any(rollout.blocked, axis=1).sum()),
         "grasped": v.grasped,
         "placed": v.placed,
@@ -399,7 +384,7 @@ def _results(rollout: Rollout, offset: tuple[float, float], timing: RunTiming) -
 
 def _parameters(args: argparse.Namespace, setup: RunSetup, rollout: Rollout) -> dict[str, Any]:
     """The ``[parameters]`` section of the log: everything the run was given."""
-    task, controller, limits = setup.task, setup.controller, setup.limits
+    task, controller = setup.task, setup.controller
     reference = rollout.reference
     return {
         "case": setup.case.name,
@@ -407,12 +392,12 @@ def _parameters(args: argparse.Namespace, setup: RunSetup, rollout: Rollout) -> 
         "cube_goal": task.cube_goal,
         "Kp": controller.Kp,
         "Ki": controller.Ki,
-        "joint_limit_method": setup.method,
+        "joint_limit_method": controller.method,
         "controller": setup.kind,
         "solver": controller.solver,
         "integral_limit": controller.integral_limit,
-        "joint_limits_lower": limits.lower,
-        "joint_limits_upper": limits.upper,
+        "joint_limits_lower": controller.limits.lower,
+        "joint_limits_upper": controller.limits.upper,
         "speed_limit": setup.speed_limit,
         "k": args.k,
         "initial_config": setup.config0,
@@ -435,11 +420,6 @@ def _summary(name: str, results: dict[str, Any], v: RolloutVerdict, timing: RunT
     )
 
 
-def _max_after_segment1(rollout: Rollout) -> float:
-    later = rollout.X_err[rollout.segment[:-1] >= 1]
-    return float(np.linalg.norm(later, axis=1).max()) if len(later) else 0.0
-
-
 def cmd_check(args: argparse.Namespace) -> int:
     """``youbot check``: judge any Scene 6 CSV with the cube model."""
     from youbot_env.capstone.check_csv import judge, read_input
@@ -447,8 +427,11 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     speed_limit, dt = checks.positive(args.speed_limit, "--speed-limit"), checks.positive(args.dt, "--dt")
     arguments.writable_file(args.json, "--json")
-    if args.video is not None:
-        _check_video_path(args.video)
+    if args.video is not None:  # the writer is installed and the path a writable .mp4 file
+        video.require_writer()
+        if args.video.suffix.lower() != ".mp4":
+            raise ValueError(f"--video must name an .mp4 file, got {str(args.video)!r}")
+        arguments.writable_file(args.video, "--video")
     data = read_input(
         args.file,
         cube_initial=tuple(args.cube_initial) if args.cube_initial else None,
@@ -469,14 +452,6 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0 if report.success else 1
 
 
-def _check_video_path(path: Path) -> None:
-    """``youbot check --video``: the writer is installed and ``path`` is a writable ``.mp4`` file."""
-    video.require_writer()
-    if path.suffix.lower() != ".mp4":
-        raise ValueError(f"--video must name an .mp4 file, got {str(path)!r}")
-    arguments.writable_file(path, "--video")
-
-
 _CORE_COMMANDS: tuple[str, ...] = ("run", "check")
 """The commands of this module (the rest come from ``train.cli``)."""
 
@@ -493,12 +468,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def console() -> int:
-    """The ``youbot`` command: :func:`main`, then an exit that skips the last garbage collection.
+    """The ``youbot`` command: :func:`main`, then ``gc.freeze()``.
 
-    ``gc.freeze()`` (Python's documented API) moves every live object to the permanent
-    generation, so the interpreter's final collection does not walk the some 10^5 objects numba
-    and LLVM leave behind, which would otherwise be most of a warm run's exit time. Only the
-    command does this: code that calls :func:`main` keeps its collector.
+    The interpreter's last collection then skips the some 10^5 objects numba and LLVM leave.
     """
     code = main()
     gc.freeze()

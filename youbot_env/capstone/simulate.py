@@ -33,8 +33,7 @@ class Rollout:
         segment: (M,) reference segment index (0..7) of each row.
         reference: the reference trajectory the run tracked.
         verdict: the cube model's grasp / place verdict.
-        wall_time: seconds spent in the control loop (the kernel call, without numba's compile or
-            cache load of the first call in a process).
+        wall_time: seconds in the control loop (the kernel call, without numba's compile or load).
     """
 
     configs: Array
@@ -46,19 +45,14 @@ class Rollout:
     verdict: RolloutVerdict
     wall_time: float
 
-    def scene6_rows(self) -> Array:
-        """(M, 13) CoppeliaSim Scene 6 rows: configuration then gripper."""
-        return np.column_stack([self.configs, self.gripper])
-
 
 def run_capstone(
     task: Task, config0: Array, controller: Controller, *, k: int = 1, **trajectory_kwargs: Any
 ) -> Rollout:
     """Track the 8-segment reference for ``task`` from ``config0`` and judge the result.
 
-    The whole control loop is one kernel call (``control.pi_rollout``): per step the same lane
-    function ``control_step`` runs, then NextState, so the numbers equal a Python loop of
-    ``control_step`` and ``next_state`` bit for bit (``tests/test_kernels.py``).
+    The control loop is one kernel call (``control.pi_rollout``), bit for bit a Python loop of
+    ``control_step`` and ``next_state``.
 
     Args:
         task: cube poses and grasp frames.
@@ -81,7 +75,6 @@ def run_capstone(
         raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
     config0 = checks.as_array(config0, "config0", (N_CONFIG,), batch=False)
     traj = reference_from_task(task, k=k, **trajectory_kwargs)
-    n = len(traj)
     # One step first, so the timed call below neither compiles nor loads the kernel (first call).
     pi_rollout(config0, traj.poses[:2], controller, traj.dt)
     start = time.perf_counter()
@@ -90,7 +83,7 @@ def run_capstone(
     bad = np.flatnonzero(~np.isfinite(configs).all(axis=1))
     if bad.size:
         raise ValueError(
-            f"the control loop diverged: configuration {int(bad[0])} of {n} is not finite "
+            f"the control loop diverged: configuration {int(bad[0])} of {len(traj)} is not finite "
             "(Kp or Ki too large?)"
         )
     configs, gripper = configs[::k], traj.gripper[::k]

@@ -1,10 +1,7 @@
 """The Gymnasium envs: ``YoubotPickAndPlaceEnv`` (flat observation) and its goal-conditioned variant.
 
-Both are thin wrappers over one lane of :class:`youbot_env.sim.engine.Engine`: ``step`` validates
-the action, calls ``Engine.step`` (one fused kernel call) and converts the lane's arrays to
-Python values. The constructor's keyword arguments are the fields of
-:class:`youbot_env.sim.config.EnvConfig`. The class docstring's tables are generated from
-``engine.OBS_FIELDS`` and the ``EnvConfig`` fields, so the docs cannot drift from the code.
+Both wrap one lane of :class:`youbot_env.sim.engine.Engine`. The class docstring's tables are
+generated from ``engine.OBS_FIELDS`` and the ``EnvConfig`` fields, so the docs cannot drift.
 """
 
 from __future__ import annotations
@@ -28,10 +25,8 @@ from youbot_env.sim.engine import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_LOW, Engine
 
 Array = NDArray[np.float64]
 
-FRAME_SKIP: int = 1
-"""Simulation steps of 0.01 s per env step (one reference row per step)."""
-RENDER_FPS: int = round(1.0 / (DT * FRAME_SKIP))
-"""Frames per simulated second: one frame per env step, so videos play in real time."""
+RENDER_FPS: int = round(1.0 / DT)
+"""Frames per simulated second: one frame per env step of 0.01 s, so videos play in real time."""
 
 CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
     argument_row(
@@ -43,17 +38,10 @@ CONSTRUCTOR_ROWS: tuple[tuple[str, ...], ...] = (
         "drawn off-screen with one warning)",
     ),
     argument_row(
-        "config",
-        "EnvConfig | None",
-        None,
-        "-",
-        "whole settings; the keyword arguments below override its fields",
+        "config", "EnvConfig | None", None, "-", "whole settings; the keyword arguments override its fields"
     ),
 )
 """The Arguments table's rows of the two named parameters; the ``EnvConfig`` fields follow them."""
-
-
-# --- docstring tables ---------------------------------------------------------------------
 
 
 def _fmt_bound(v: float) -> str:
@@ -64,31 +52,20 @@ def _fmt_bound(v: float) -> str:
 
 def observation_table() -> str:
     """The Observation Space table, one row per index, from ``OBS_FIELDS``."""
-    rows, i = [], 0
-    for f in OBS_FIELDS:
-        lows = np.broadcast_to(np.asarray(f.low, dtype=np.float64), len(f.labels))
-        highs = np.broadcast_to(np.asarray(f.high, dtype=np.float64), len(f.labels))
-        for label, lo, hi in zip(f.labels, lows, highs, strict=True):
-            rows.append(
-                (str(i), f"{label}: {f.description}", f.frame, f.unit, _fmt_bound(lo), _fmt_bound(hi))
-            )
-            i += 1
+    entries = [(label, f) for f in OBS_FIELDS for label in f.labels]  # OBS_LOW / OBS_HIGH are in this order
+    rows = [
+        (str(i), f"{label}: {f.description}", f.frame, f.unit, _fmt_bound(lo), _fmt_bound(hi))
+        for i, ((label, f), lo, hi) in enumerate(zip(entries, OBS_LOW, OBS_HIGH, strict=True))
+    ]
     return markdown_table(("Num", "Observation", "Frame", "Unit", "Min", "Max"), rows)
 
 
 def action_table() -> str:
     """The Action Space tables of both control modes."""
     speeds = [(str(i), f"{name} / speed_limit", "rad/s", "-1", "1") for i, name in enumerate(CONTROL_COLUMNS)]
-    twist_names = ("omega_x", "omega_y", "omega_z", "v_x", "v_y", "v_z")
+    rows = [(f"omega_{a}", "angular", "rad/s") for a in "xyz"] + [(f"v_{a}", "linear", "m/s") for a in "xyz"]
     twist = [
-        (
-            str(i),
-            f"{n} of V_e / max_{'angular' if i < 3 else 'linear'}_speed",
-            "rad/s" if i < 3 else "m/s",
-            "-1",
-            "1",
-        )
-        for i, n in enumerate(twist_names)
+        (str(i), f"{n} of V_e / max_{kind}_speed", unit, "-1", "1") for i, (n, kind, unit) in enumerate(rows)
     ]
     head = ("Num", "Action", "Unit", "Min", "Max")
     return (
@@ -104,13 +81,8 @@ def arguments_table() -> str:
     return settings.arguments_table(CONSTRUCTOR_ROWS)
 
 
-# --- helpers ------------------------------------------------------------------------------
-
-
 def as_actions(actions: Any, shape: tuple[int, ...], name: str = "actions") -> Array:
     """Validate an action (``shape`` (d,)) or a batch of them ((N, d)); returned as float64 (not rounded).
-
-    A few whole-array numpy calls, whatever the batch: a step's only check.
 
     Args:
         actions: array-like of real numbers (float or int dtype).
@@ -151,6 +123,11 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
     return None if seed is None else checks.integer(seed, name, low=0)
 
 
+def observation_box(dtype: np.dtype[Any]) -> spaces.Box:
+    """The flat observation space, (OBS_DIM,) of ``dtype``, bounds from ``OBS_FIELDS``."""
+    return spaces.Box(OBS_LOW.astype(dtype), OBS_HIGH.astype(dtype), (OBS_DIM,), dtype)
+
+
 def _py(value: NDArray[Any]) -> Any:
     """One lane's info entry as a Python value: bool / int / float for scalars, else an array copy."""
     return value.item(0) if value.ndim == 1 else value[0].copy()
@@ -161,59 +138,35 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     ## Description
 
-    The Modern Robotics mobile-manipulation capstone (Lynch & Park, Course 6) as an RL task.
-    A youBot (mecanum chassis, 5R arm, gripper) tracks an 8-segment end-effector reference
-    (``trajectory.reference_trajectory``: standoff, down, close, up, carry, down, open, up)
-    planned for each episode's cube poses. The policy commands wheel and joint speeds (or a
-    body twist); the gripper follows the reference's flag. The kinematic cube model
-    (``cube.step_cube``) captures the cube when the gripper closes around it, carries it, and
-    lets it fall to the floor when the gripper opens. The feedforward + PI controller of
-    capstone Milestone 3 (``agents.FeedforwardPIPolicy``) is a pure function of the
+    The Modern Robotics mobile-manipulation capstone (Lynch & Park, Course 6) as an RL task: a
+    youBot (mecanum chassis, 5R arm, gripper) tracks the 8-segment end-effector reference
+    (``trajectory.reference_trajectory``) planned for each episode's cube poses. The policy
+    commands wheel and joint speeds (or a body twist); the gripper follows the reference's
+    flag; the kinematic cube model (``cube.step_cube``) captures, carries and drops the cube.
+    The feedforward + PI controller (``agents.FeedforwardPIPolicy``) is a pure function of the
     observation and solves the nominal task.
 
-    With the perturbation arguments (``YoubotPickAndPlacePerturbed-v0``) the wheels slip, the
-    actuators lag and are noisy, and the believed cube start is wrong: the odometry the
-    observation reports drifts from the true chassis pose, and the reference is planned for
-    the wrong cube. The observation also holds the TRUE cube and goal poses relative to the
-    gripper (a wrist camera's view), so a learner can correct what odometry cannot see.
-    See ``youbot_env.sim.perturb`` for the models and their magnitudes.
-
-    ``YoubotPickAndPlaceHard-v0`` adds what a real wrist camera and a real youBot have, so that
-    no fixed correction of the camera's view removes the error:
-
-    - the camera sees an object only within ``camera_half_angle`` (rad) of the approach axis
-      z_e and within ``camera_range`` (m) of {e}'s origin; with ``camera_occlusion`` it does not
-      see the cube while it is grasped;
-    - its frames arrive ``camera_latency`` steps late (U{0..max} per episode) and are dropped
-      with a probability drawn U(0, ``camera_dropout``) per episode (counter-based hash noise);
-    - hidden per-episode dynamics: the wheel slip grows with the wheel speed,
-      s_i + k abs(u_i) / u_max with k ~ U(0, ``slip_gain``), and the grasp slips: the cube
-      slides in the fingers (Coulomb friction, reserve U(1, 2) x ``grasp_friction`` m/s^2)
-      when the gripper accelerates harder, so the cube sits elsewhere in the hand at the place.
-
-    The observation keeps its layout: ``cube_p``, ``cube_R`` (and ``goal_p``, ``goal_R``) hold
-    the camera frame delivered at t (captured at t - latency: the object relative to {e} then),
-    and are all zero when that frame was dropped or the object was not seen at its capture.
-    ``env.unwrapped.engine.camera_truth()`` returns the unmasked entries of now (no latency,
-    occlusion, dropout or field of view), for a privileged oracle.
+    ``YoubotPickAndPlacePerturbed-v0``: the wheels slip, the actuators lag and are noisy, and the
+    believed cube start is wrong (``sim.perturb``), so odometry drifts and the reference is
+    planned for the wrong cube; the TRUE cube and goal poses relative to the gripper (a wrist
+    camera's view) let a learner correct it. ``YoubotPickAndPlaceHard-v0`` adds a real camera's
+    field of view, latency, dropped frames and occlusion (the ``camera_*`` arguments), slip that
+    grows with speed (``slip_gain``) and a cube that slides in the fingers (``grasp_friction``):
+    ``cube_p``, ``cube_R``, ``goal_p``, ``goal_R`` then hold the frame delivered at t, all zero
+    when it was dropped or the object not seen (``engine.camera_truth()``: the unmasked ones).
 
     ## Action Space
 
-    ``Box(-1, 1, (9,), float32)``, scaled inside the env (values beyond +-1 are clipped; NaN,
-    inf or a wrong shape raise ``ValueError``, anything but real numbers ``TypeError``).
-    Whatever the action, an arm joint that reaches a bound stops there
-    (``control.clamp_to_limits``) and the contact is counted.
+    ``Box(-1, 1, (9,), float32)``, scaled inside the env and clipped to +-1 (see ``step`` for
+    bad actions). An arm joint that reaches a bound stops there and the contact is counted.
 
     <<ACTION_TABLE>>
 
     ## Observation Space
 
-    ``Box(low, high, (<<OBS_DIM>>,), float32)``: everything the PI policy needs, so it is a pure function
-    of the observation (``"float64"`` with ``obs_dtype="float64"``). "Believed" entries come from
-    odometry (wheel encoders); joint angles are exact. {s} is the space frame, {e} the
-    end-effector frame; X = T_se. The integral holds X_err of this observation:
-    ``integral_t = integral_{t-1} + X_err_t dt``, so the PI twist is
-    ``V = [Ad(X^-1 X_d)] V_d + Kp X_err_t + Ki integral_t`` (``control.feedback_control``).
+    ``Box(low, high, (<<OBS_DIM>>,), float32)`` (``obs_dtype`` sets the dtype): all the PI policy
+    needs. "Believed" entries come from odometry; joint angles are exact. {s} is the space frame,
+    {e} the end-effector's; X = T_se; ``integral_t = integral_{t-1} + X_err_t dt``.
 
     <<OBS_TABLE>>
 
@@ -234,13 +187,11 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     ## Starting State
 
     Per episode, from the seeded ``np_random``: the true cube start uniform in
-    ``cube_initial_range`` (around the capstone's (1, 0, 0)), the goal in ``cube_goal_range``
-    (around (0, -1, -pi/2)), and a robot configuration whose gripper is
-    ``initial_error_angle`` (>= 30 deg) and ``initial_error_distance`` (>= 0.2 m) away from the
-    reference's first pose. ``reset(options=...)`` overrides them: ``cube_initial`` and
-    ``cube_goal`` as (x, y, theta), ``initial_config`` as (12,) (phi, x, y, J1..J5, W1..W4).
-    ``info`` at reset holds ``cube_initial``, ``cube_goal`` (true, (x, y, theta) tuples) and
-    ``cube_initial_believed``.
+    ``cube_initial_range``, the goal in ``cube_goal_range``, and a robot whose gripper is
+    ``initial_error_angle`` and ``initial_error_distance`` away from the reference's first pose.
+    ``reset(options=...)`` sets ``cube_initial``, ``cube_goal`` ((x, y, theta)) or
+    ``initial_config`` ((12,) phi, x, y, J1..J5, W1..W4). ``info`` at reset holds
+    ``cube_initial``, ``cube_goal`` (true) and ``cube_initial_believed``, (x, y, theta) tuples.
 
     ## Episode End
 
@@ -251,18 +202,12 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     ``joint_limit_contacts`` (this step), ``joint_limit_contacts_total``, ``cube_event``
     (``cube.CubeEvent``), ``failure`` and the reward terms. Call ``reset`` after an episode ends.
 
-    ``truncated`` when the episode reaches its step limit. The env's own limit is the
-    episode's reference rows - 1 + ``episode_margin`` steps (the reference's length differs
-    per episode): ``episode_margin`` steps after the reference's last row. ``max_episode_steps=n``
-    means Gymnasium's ``TimeLimit(n)`` wherever it is set, so the episode is truncated at step
-    min(n, own limit) on every path: ``gym.make(id, max_episode_steps=n)`` adds the
-    ``TimeLimit`` wrapper (and reports n as ``env.spec.max_episode_steps``); this class built
-    directly, the vector env (``gym.make_vec(id, n_envs, vectorization_mode="vector_entry_point",
-    max_episode_steps=n)``, which is how Gymnasium hands the limit to a vector entry point), the
-    SB3 adapter and ``youbot eval --max-episode-steps`` cap the limit inside the engine
-    (``EngineConfig.episode_limit``). ``info["max_episode_steps"]`` at reset is the limit the
-    env applies itself (not a ``TimeLimit`` wrapper's). On a step that both ends the task and
-    reaches the limit, the engine reports ``terminated`` only, ``TimeLimit`` both flags.
+    ``truncated`` at the step limit: the reference's rows - 1 + ``episode_margin``, capped by
+    ``max_episode_steps=n`` as Gymnasium's ``TimeLimit(n)`` caps it, on every path (``gym.make``
+    adds the wrapper; this class, the vector env, the SB3 adapter and ``youbot eval`` cap it in
+    the engine, ``EngineConfig.episode_limit``). ``info["max_episode_steps"]`` at reset is the
+    env's own limit. A step that both ends the task and reaches the limit is ``terminated`` only
+    (``TimeLimit``: both flags).
 
     ## Arguments
 
@@ -275,11 +220,9 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     <<ARGS_TABLE>>
 
-    The keyword arguments are the fields of ``youbot_env.sim.config.EnvConfig`` (validated
-    there: a bad value raises ValueError naming it, an unknown name TypeError listing the
-    allowed ones); ``config=EnvConfig(...)`` passes them at once and the keyword arguments
-    override its fields. The env keeps them as ``env.env_config``, and the engine's settings
-    derived from them (``EnvConfig.engine_config``) as ``env.config``.
+    A bad value raises ValueError naming it, an unknown name TypeError (``EnvConfig``);
+    ``config=EnvConfig(...)`` passes them at once, the keyword arguments override its fields.
+    ``env.env_config`` keeps them, ``env.config`` the engine's settings derived from them.
 
     The registered ids: ``YoubotPickAndPlace-v0`` (these defaults, ``config.NOMINAL``),
     ``YoubotPickAndPlacePerturbed-v0`` (``config.PERTURBED``: <<PERTURBED>>),
@@ -289,12 +232,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
 
     ## Version History
 
-    - v0: initial release (nominal, perturbed and goal-conditioned ids). Later in v0, spaces,
-      dynamics and rewards unchanged: the settings became one ``EnvConfig`` (``config=``), and
-      ``max_episode_steps`` given to the env itself caps its own limit as ``TimeLimit`` does
-      (it used to replace it, so a limit above the own one truncated later than ``gym.make``'s).
-      ``YoubotPickAndPlaceHard-v0`` added (the camera and hidden-dynamics fields, all off by
-      default: the other ids' observations, rewards and episode ends are unchanged).
+    - v0: nominal, perturbed, hard and goal-conditioned ids.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}  # noqa: RUF012
@@ -323,13 +261,7 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
         return self.env_config.engine_config()
 
     def _make_observation_space(self) -> spaces.Space[Any]:
-        return spaces.Box(
-            OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
-        )
-
-    # ---- the settings the PI policy reads ---------------------------------------------
-
-    # ---- Gymnasium API ------------------------------------------------------------------
+        return observation_box(self.obs_dtype)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -382,18 +314,13 @@ class YoubotPickAndPlaceEnv(PolicySettings, gym.Env[NDArray[np.floating], NDArra
     def _reward(self, reward: float, info: dict[str, Any]) -> float:
         return reward
 
-    # ---- views for wrappers and tools ---------------------------------------------------
-
     def scene6_row(self) -> Array:
         """(13,) the TRUE configuration and the gripper flag of the current row (a Scene 6 row)."""
         return np.append(self.engine.q_true[0], self.engine.gripper_now()[0])
 
-    # ---- rendering ---------------------------------------------------------------------
-
     def _set_view(self) -> None:
         e = self.engine
-        pts = np.array([e.q_true[0, 1:3], e.cube_initial[0, :2], e.cube_goal[0, :2]])
-        self._get_renderer().set_view(pts)
+        self._get_renderer().set_view(np.array([e.q_true[0, 1:3], e.cube_initial[0, :2], e.cube_goal[0, :2]]))
 
     def _get_renderer(self) -> Any:
         if self._renderer is None:
@@ -455,16 +382,11 @@ GOAL_DEFAULTS: EnvConfig = EnvConfig(reward_type="sparse")
 class YoubotPickAndPlaceGoalEnv(YoubotPickAndPlaceEnv):
     """The pick-and-place task with a goal-conditioned Dict observation, for HER.
 
-    Like Fetch and panda-gym: ``observation`` is the flat observation of
-    ``YoubotPickAndPlaceEnv`` (same table), ``achieved_goal`` the true cube pose and
-    ``desired_goal`` its goal, each a (5,) goal vector: centre (x, y, z) in {s}, m, then
-    (cos 4 theta, sin 4 theta) (the cube looks the same every 90 deg).
-    ``compute_reward(achieved_goal, desired_goal, info)`` works on single goals or batches and
-    ignores ``info``: ``reward_type="sparse"`` (the default here) gives 0 when the cube centre
-    is within ``PlaceTolerance.position`` and its yaw within ``PlaceTolerance.yaw`` of the
-    goal, else -1; ``"dense"`` gives ``-(position error + 0.025 m/rad * yaw error)``
-    (``rewards.goal_reward``). Termination, truncation, ``info`` and every other argument are
-    those of ``YoubotPickAndPlaceEnv``.
+    Like Fetch and panda-gym: ``observation`` is ``YoubotPickAndPlaceEnv``'s, ``achieved_goal``
+    the true cube pose and ``desired_goal`` its goal, each a (5,) goal vector (``rewards.GOAL_DIM``).
+    ``compute_reward`` (``rewards.goal_reward``): ``"sparse"`` gives 0 when the cube is within
+    ``PlaceTolerance.position`` and ``.yaw`` of the goal, else -1; ``"dense"`` gives
+    ``-(position error + 0.025 m/rad * yaw error)``. Everything else is ``YoubotPickAndPlaceEnv``'s.
 
     >>> import gymnasium as gym
     >>> env = gym.make("youbot_env:YoubotPickAndPlaceGoal-v0")
@@ -491,9 +413,8 @@ class YoubotPickAndPlaceGoalEnv(YoubotPickAndPlaceEnv):
 
     def _make_observation_space(self) -> spaces.Space[Any]:
         dt = self.obs_dtype
-        inf = np.inf
-        g_low = np.array([-inf, -inf, -inf, -1.0, -1.0], dtype=dt)
-        g_high = -g_low
+        g_high = np.array([np.inf, np.inf, np.inf, 1.0, 1.0], dtype=dt)
+        g_low = -g_high
         return spaces.Dict(
             {
                 "observation": super()._make_observation_space(),
@@ -551,5 +472,6 @@ __all__ = [
     "arguments_table",
     "as_actions",
     "check_seed",
+    "observation_box",
     "observation_table",
 ]

@@ -1,15 +1,9 @@
 """``YoubotSB3VecEnv``: the batched engine as a Stable-Baselines3 ``VecEnv``, no per-env Python envs.
 
-SB3's vector API differs from Gymnasium's: a finished env is reset within the step that ended
-it, ``dones = terminated | truncated``, and ``infos`` is a list of one dict per env, where a
-finished env's dict holds ``terminal_observation`` (its last observation) and
-``TimeLimit.truncated`` (it ended by the step limit, not a task event). The adapter runs
-:class:`youbot_env.envs.vector_env.YoubotPickAndPlaceVectorEnv` with ``autoreset_mode="same_step"``
-and converts its arrays. Episode returns and lengths (``info["episode"]``) come from SB3's
-``VecMonitor``, as with any VecEnv.
-
-Requires the ``rl`` extra (``pip install youbot-env[rl]``); importing this module without
-stable-baselines3 raises an ImportError saying so.
+SB3's semantics: a finished env is reset within the step that ended it (the vector env with
+``autoreset_mode="same_step"``), ``dones = terminated | truncated``, and ``infos`` holds one dict
+per env, a finished env's with ``terminal_observation`` and ``TimeLimit.truncated``. Episode
+returns come from SB3's ``VecMonitor``. Needs the ``rl`` extra (``pip install youbot-env[rl]``).
 
 Example:
     >>> from stable_baselines3.common.vec_env import VecMonitor
@@ -31,10 +25,10 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from youbot_env.core.control import Controller
 from youbot_env.envs.registration import NOMINAL_ID
 from youbot_env.envs.vector_env import YoubotPickAndPlaceVectorEnv
 from youbot_env.sim.config import EnvConfig
+from youbot_env.sim.engine import PolicySettings
 
 try:
     from stable_baselines3.common.vec_env import VecEnv
@@ -53,33 +47,27 @@ def _per_env(info: dict[str, Any], n: int, *, every: bool = False) -> list[dict[
     for key in keys:
         val, mask = info[key], info[f"_{key}"]
         col = val.tolist() if val.ndim == 1 else list(val)
-        if every or mask.all():
-            for d, v in zip(out, col, strict=True):
-                d[key] = v
-        else:
-            for i in np.flatnonzero(mask):
-                out[i][key] = col[i]
+        for i in range(n) if every or mask.all() else np.flatnonzero(mask):
+            out[i][key] = col[i]
     return out
 
 
-class YoubotSB3VecEnv(VecEnv):
+class YoubotSB3VecEnv(PolicySettings, VecEnv):
     """``num_envs`` pick-and-place envs of one batched engine, with SB3's VecEnv semantics.
 
     Args:
         num_envs: N >= 1.
         env_id: the registered id whose kwargs are the starting point (``YoubotPickAndPlace-v0``
             or ``YoubotPickAndPlacePerturbed-v0``).
-        config: settings to start from instead of the id's kwargs (``sim.config.EnvConfig``).
-        **kwargs: ``EnvConfig`` fields overriding those; ``max_episode_steps=n`` truncates as
-            ``gym.make(env_id, max_episode_steps=n)`` does.
+        config: settings replacing the id's kwargs (``EnvConfig``).
+        **kwargs: ``EnvConfig`` fields overriding those, as in the vector env.
 
     Raises:
-        TypeError: ``env_id`` is not a str, or a setting of the wrong kind (as the vector env).
+        TypeError: ``env_id`` is not a str, or a bad setting (as the vector env).
         ValueError: ``env_id`` is not registered or has no vector env, or a bad setting; at
-            ``step_wait``, actions of the wrong shape or with NaN / inf entries.
+            ``step_wait``, bad actions.
 
-    Seeding follows SB3: ``seed(s)`` then ``reset()`` seeds env i with s + i, so env i matches
-    ``gym.make(env_id)`` reset with seed s + i.
+    ``seed(s)`` then ``reset()`` seeds env i with s + i: env i is ``gym.make(env_id)`` reset with s + i.
     """
 
     def __init__(
@@ -100,32 +88,9 @@ class YoubotSB3VecEnv(VecEnv):
             raise ValueError(f"{env_id} has no native vector env; use DummyVecEnv instead")
         base = EnvConfig.from_mapping(spec.kwargs) if config is None else config
         self.venv = YoubotPickAndPlaceVectorEnv(num_envs, autoreset_mode="same_step", config=base, **kwargs)
+        self.config = self.venv.config  # the PI policy's settings (``PolicySettings``), as the vector env's
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: NDArray[np.floating] | None = None
-
-    # ---- the settings the PI policy reads ------------------------------------------------
-
-    @property
-    def controller(self) -> Controller:
-        """The PI settings of every env."""
-        return self.venv.controller
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return self.venv.dt
-
-    @property
-    def control_mode(self) -> str:
-        """``"speeds"`` or ``"twist"``."""
-        return self.venv.control_mode
-
-    @property
-    def action_scale(self) -> NDArray[np.float64]:
-        """(action_dim,) physical value of action +1."""
-        return self.venv.action_scale
-
-    # ---- VecEnv API ------------------------------------------------------------------------
 
     def reset(self) -> NDArray[np.floating]:
         """Reset every env with the seeds and options set by ``seed`` / ``set_options``.
@@ -156,10 +121,8 @@ class YoubotSB3VecEnv(VecEnv):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         # The step's own info: for finished envs it is in final_info (info holds their reset's).
-        if "final_info" in info:
-            infos = _per_env(info["final_info"], self.num_envs, every=True)
-        else:
-            infos = _per_env(info, self.num_envs)
+        final = "final_info" in info
+        infos = _per_env(info["final_info"] if final else info, self.num_envs, every=final)
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = info["final_obs"][i]
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])

@@ -1,15 +1,10 @@
 """``YoubotPickAndPlaceVectorEnv``: N pick-and-place envs stepped as arrays by one batched engine.
 
 A Gymnasium 1.x ``VectorEnv`` over :class:`youbot_env.sim.engine.Engine` with N lanes: ``step``
-validates the (N, d) actions, calls ``Engine.step`` once (one fused numba kernel over the lanes)
-and resets the lanes whose episode ended on the previous call (``AutoresetMode.NEXT_STEP``);
-there is no Python loop over envs in ``step`` (only the per-lane random draws in
-``Engine.reset_lanes``, on the steps where some lane resets).
-
-Lane i seeded with s behaves exactly like ``gym.make(id)`` reset with seed s: its generator is
-built as ``gymnasium.Env.reset`` builds the single env's (``gymnasium.utils.seeding.np_random``)
-and is used only when that lane resets, and the engine's per-step noise is counter-based
-(:mod:`youbot_env.sim.perturb`), so a lane's rollout does not depend on N or on the other lanes.
+is one ``Engine.step`` (one fused numba kernel), no Python loop over envs. Lane i seeded with s
+behaves exactly like ``gym.make(id)`` reset with seed s: its generator is built as
+``gymnasium.Env.reset`` builds it and used only when that lane resets, and the per-step noise
+is counter-based (:mod:`youbot_env.sim.perturb`), so a lane does not depend on N or the others.
 
 Example:
     >>> import gymnasium as gym
@@ -35,9 +30,9 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from youbot_env.core import validate as checks
-from youbot_env.envs.env import as_actions, check_seed
+from youbot_env.envs.env import as_actions, check_seed, observation_box
 from youbot_env.sim.config import EnvConfig
-from youbot_env.sim.engine import OBS_DIM, OBS_HIGH, OBS_LOW, Engine, PolicySettings
+from youbot_env.sim.engine import OBS_DIM, Engine, PolicySettings
 
 Array = NDArray[np.float64]
 
@@ -66,14 +61,12 @@ def lane_seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | No
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         first = check_seed(seed)
         return [first + i for i in range(n)]  # type: ignore[operator]
+    allowed = f"seed must be None, an integer >= 0 or a list of {n} of them"
     if isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)):
-        raise TypeError(
-            f"seed must be None, an integer >= 0 or a list of {n} of them, "
-            f"got {seed!r} ({type(seed).__name__})"
-        )
+        raise TypeError(f"{allowed}, got {seed!r} ({type(seed).__name__})")
     seeds = [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
     if len(seeds) != n:
-        raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} of them, got {len(seeds)}")
+        raise ValueError(f"{allowed}, got {len(seeds)}")
     return seeds
 
 
@@ -85,26 +78,16 @@ class YoubotPickAndPlaceVectorEnv(
     The task, spaces, rewards and episode ends are those of ``YoubotPickAndPlaceEnv`` (see its
     docstring); each batched array holds one row per env.
 
-    - ``reset(seed=s)`` seeds env i with s + i (or takes a list of seeds); env i with seed s is
-      the single env reset with seed s. ``options`` (the single env's) apply to every env that
-      resets; ``options={"reset_mask": mask}`` resets only the masked envs (SAME_STEP usage).
-    - Autoreset (``metadata["autoreset_mode"]``): ``NEXT_STEP`` by default: the step after an
-      env terminates or truncates resets it, returning its reset observation, reward 0 and
-      terminated = truncated = False, and ignores its action. With
-      ``autoreset_mode="same_step"``, a finished env is reset within the step that ended it:
-      the reset observation is returned, and ``info["final_obs"]`` / ``info["final_info"]``
-      hold the last observation and info (the SB3 adapter uses this).
+    - Autoreset ``NEXT_STEP`` (default): the step after an env ends resets it (its reset
+      observation, reward 0, not terminated or truncated; its action ignored). ``"same_step"``:
+      the step that ends it resets it, ``info["final_obs"]`` / ``info["final_info"]`` holding
+      the last observation and info (the SB3 adapter's mode).
     - ``info`` is Gymnasium's vector format: each key an (N, ...) array with an ``_key`` bool
-      mask of the envs it is valid for. Reset-only keys (``cube_initial`` (N, 3) arrays rather
-      than tuples, ``cube_goal``, ``cube_initial_believed``, ``initial_config``,
-      ``reference_length``, ``max_episode_steps``) are masked to the envs that reset.
+      mask; reset-only keys (``cube_initial`` as (N, 3) arrays, ...) are masked to the envs that reset.
     - Rendering is not supported (``render_mode`` must be None).
-
-    - The settings are the single env's (``youbot_env.sim.config.EnvConfig``), kept as
-      ``env_config``; ``config`` holds the engine's. ``max_episode_steps=n`` caps every env's
-      step limit as Gymnasium's ``TimeLimit(n)`` caps the single env's (``gym.make_vec`` hands
-      its ``max_episode_steps`` to a vector entry point this way), so env i is truncated at the
-      step ``gym.make(id, max_episode_steps=n)`` is (see "Episode End" there).
+    - The settings, ``env_config`` and ``config``, are the single env's; ``max_episode_steps=n``
+      (how ``gym.make_vec`` hands on its limit) truncates env i where
+      ``gym.make(id, max_episode_steps=n)`` does.
 
     Args:
         num_envs: N >= 1.
@@ -115,10 +98,8 @@ class YoubotPickAndPlaceVectorEnv(
             registered id's kwargs and its own).
 
     Raises:
-        TypeError: a name that is not an ``EnvConfig`` field, a ``num_envs`` that is not an int,
-            or a value of the wrong kind (as the single env raises).
-        ValueError: ``num_envs`` < 1, a bad argument value (as the single env raises), a render
-            mode, or an unknown autoreset mode.
+        TypeError: a ``num_envs`` that is not an int, or a bad setting (as the single env).
+        ValueError: ``num_envs`` < 1, a bad setting value, a render mode or an unknown autoreset mode.
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
@@ -146,19 +127,13 @@ class YoubotPickAndPlaceVectorEnv(
         self.render_mode = None
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
-        self.single_observation_space = spaces.Box(
-            OBS_LOW.astype(self.obs_dtype), OBS_HIGH.astype(self.obs_dtype), (OBS_DIM,), self.obs_dtype
-        )
+        self.single_observation_space = observation_box(self.obs_dtype)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
-
-    # ---- the settings the PI policy reads (as on the single env) ------------------------
-
-    # ---- Gymnasium API ------------------------------------------------------------------
 
     def reset(
         self,
@@ -179,8 +154,7 @@ class YoubotPickAndPlaceVectorEnv(
 
         Raises:
             TypeError: a seed that is not None, an int or a list of them; options not a dict.
-            ValueError: a negative seed, a seed list of the wrong length, a bad mask or bad
-                options (as the single env raises).
+            ValueError: a negative seed, a seed list of the wrong length, a bad mask or bad options.
         """
         if options is not None and not isinstance(options, Mapping):
             raise TypeError(f"options must be a dict or None, got {options!r} ({type(options).__name__})")
@@ -198,11 +172,10 @@ class YoubotPickAndPlaceVectorEnv(
         seeds = lane_seeds(seed, self.num_envs)
         if isinstance(seed, int) and not isinstance(seed, bool):
             self._np_random, self._np_random_seed = seeding.np_random(seed)  # VectorEnv.np_random
-        for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._rngs[i] is None:
-                seed_i = seeds[i]
-                self._rngs[i], _ = seeding.np_random(None if seed_i is None else int(seed_i))
         idx = np.flatnonzero(mask)
+        for i in idx:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
         obs_k, info_k = self.engine.reset_lanes(idx, [self._rngs[i] for i in idx], opts or None)
         self._started = True
         self._autoreset[idx] = False
@@ -225,8 +198,7 @@ class YoubotPickAndPlaceVectorEnv(
 
         Raises:
             gymnasium.error.ResetNeeded: before the first ``reset``.
-            TypeError: actions that are not real numbers (strings, objects, bools, complex).
-            ValueError: actions of the wrong shape, or with NaN / inf entries.
+            TypeError, ValueError: bad actions, as ``YoubotPickAndPlaceEnv.step``.
         """
         if not self._started:
             raise ResetNeeded("call reset() before step()")

@@ -1,9 +1,4 @@
-"""Wrappers of the pick-and-place envs.
-
-``RecordRollout`` writes every finished episode as capstone deliverables that ``youbot check``
-can judge on its own: the Scene 6 CSV of the TRUE robot states (13 columns, via
-``csv_io.write_configs``), the X_err CSV (6 columns, the observed error at each control step)
-and a JSON sidecar with the episode's true cube poses.
+"""``RecordRollout``: each finished episode as capstone deliverables that ``youbot check`` judges.
 
 Example:
     >>> import tempfile, gymnasium as gym
@@ -41,17 +36,14 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     """Write each finished episode as ``<name>.csv``, ``<name>_Xerr.csv`` and ``<name>.json``.
 
     ``<name>`` is ``{name_prefix}-{episode:05d}``. An episode is written when ``step`` returns
-    ``terminated`` or ``truncated``; one cut short by ``reset`` or ``close`` is dropped. Each file
-    is written atomically (a temporary file renamed over the target), the sidecar last, so a
-    sidecar always describes complete CSVs.
+    ``terminated`` or ``truncated`` (one cut short by ``reset`` or ``close`` is dropped), each
+    file atomically and the sidecar last, so a sidecar always describes complete CSVs.
 
-    - ``<name>.csv``: Scene 6 rows (phi, x, y, J1..J5, W1..W4, gripper) of the TRUE states, one per
-      0.01 s from the first state to the last, so ``cube.replay`` of it with the sidecar's cube
-      poses reaches the env's ``is_success``.
-    - ``<name>_Xerr.csv``: the observed X_err (believed state) at each control step, one row
-      fewer than the Scene 6 CSV (as ``simulate.run_capstone``).
-    - ``<name>.json``: ``cube_initial`` and ``cube_goal`` (true, [x, y, theta]), ``seed`` (the
-      ``reset`` seed, or null), ``env_id`` (the spec id, or null) and ``is_success``.
+    - ``<name>.csv``: Scene 6 rows of the TRUE states, one per 0.01 s, first to last, so
+      ``cube.replay`` of it with the sidecar's cube poses reaches the env's ``is_success``.
+    - ``<name>_Xerr.csv``: the observed X_err at each control step, one row fewer.
+    - ``<name>.json``: ``SIDECAR_KEYS``: true ``cube_initial`` and ``cube_goal`` ([x, y, theta]),
+      the ``reset`` ``seed`` and the spec's ``env_id`` (or null), ``is_success``.
 
     Args:
         env: a youbot_env pick-and-place env (possibly wrapped).
@@ -129,12 +121,7 @@ class RecordRollout(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
 
 def _writable_folder(directory: Any) -> Path:
-    """``directory`` as a Path, made if missing, after checking files can be written there.
-
-    Raises:
-        TypeError: not a str or os.PathLike.
-        ValueError: an existing file, or a folder that cannot be made or written to.
-    """
+    """``directory`` as a Path, made if missing, after checking files can be written there."""
     if not isinstance(directory, (str, os.PathLike)):
         raise TypeError(f"directory must be a folder path, got {directory!r} ({type(directory).__name__})")
     folder = Path(directory)
