@@ -2,24 +2,20 @@
 
 Each ``*_lane`` function computes one robot (one "lane") into caller-provided float64 buffers;
 the ``*_all`` drivers loop over the lanes of C-contiguous ``(N, ...)`` arrays, and
-``run_chunks`` splits a large batch into contiguous chunks of lanes over ``N_THREADS`` threads
-(one pool; the kernels release the GIL), each chunk computed by the same lane function, so the
-numbers do not depend on the split. The public functions in :mod:`youbot_env.core.se3`,
-:mod:`~youbot_env.core.kinematics`, :mod:`~youbot_env.core.control`, :mod:`~youbot_env.core.cube`
-and :mod:`~youbot_env.core.trajectory` validate, reshape to ``(N, ...)`` and call these; the
-engine's kernels (:mod:`youbot_env.sim._kernels`) call the lane functions. Nothing here
-validates its input.
+``run_chunks`` splits a large batch into contiguous chunks of lanes over ``N_THREADS`` threads,
+each computed by the same lane function, so the numbers do not depend on the split. The public
+functions of :mod:`youbot_env.core` (se3, kinematics, control, cube, trajectory) validate,
+reshape to ``(N, ...)`` and call these, and they document the math; the engine's kernels
+(:mod:`youbot_env.sim._kernels`) call the lane functions. Nothing here validates its input.
 
-Geometry reaches the kernels as one float64 vector built by ``pack_geometry`` from
-:data:`youbot_env.core.params.GEOMETRY` (via ``kinematics._layout``); no number is retyped here. The
-``G_*`` offsets index that vector.
-
-Every kernel is a plain ``numba.njit`` with ``JIT_OPTIONS``: ``fastmath=False`` (IEEE
-arithmetic, so the results match the closed forms they replace to rounding), numpy's error model
-(a division by zero gives inf/nan, never an exception) and ``cache=True``: the first call after
-an install compiles, later processes load the machine code from numba's cache. Compile time
-grows with the number of functions and specialisations, so the lanes keep one array type each
-(C-contiguous, writable float64) and few small helpers.
+Conventions of every kernel: ``geo`` is the ``(GEO.size,)`` packed geometry (``pack_geometry``,
+from :data:`youbot_env.core.params.GEOMETRY`), ``bounds`` / ``settings`` the ``(SET.size,)``
+packed settings (``control.Controller.settings``); q (>= 8,) or (12,) a configuration; T, X
+(4, 4) poses in {s}; twists (6,) (omega; v); speeds (9,) rad/s, wheels then joints; arrays named
+A, B, C, E, Ad, ws or ``*Work`` are scratch. Every kernel is a ``numba.njit`` with
+``JIT_OPTIONS``: IEEE arithmetic (no fastmath), numpy's error model (a division by zero gives
+inf/nan) and ``cache=True``. Each lane keeps one array type (C-contiguous, writable float64), so
+numba compiles one specialisation.
 """
 
 from __future__ import annotations
@@ -53,10 +49,8 @@ _SMALL = 1e-6
 def offsets(name: str, layout: np.dtype) -> Any:
     """Where each field of a packed layout starts, as a namedtuple ``name`` of ints, plus ``size``.
 
-    A layout is a structured dtype whose fields are all float64 (or all int64); a packed vector
-    holds the fields back to back, so ``v[offsets(...).field + k]`` is entry k of ``field``
-    (row-major for a matrix field). numba reads a global namedtuple as constants: these compile
-    to the same loads as literal offsets.
+    A layout is a structured dtype of all-float64 (or all-int64) fields held back to back, so
+    ``v[offsets(...).field + k]`` is entry k of ``field`` (row-major); numba folds them to constants.
     """
     item = layout.fields[layout.names[0]][0].base.itemsize
     cls = namedtuple(name, (*layout.names, "size"))  # type: ignore[misc]
@@ -111,9 +105,7 @@ PI_OUTPUT = np.dtype(
 PI_OUT = offsets("PiOutputOffsets", PI_OUTPUT)
 
 
-METHOD_DIRECTIONAL = 0
-METHOD_SEED = 1
-METHOD_NONE = 2
+METHOD_DIRECTIONAL, METHOD_SEED, METHOD_NONE = 0, 1, 2
 """``twist_to_speeds`` joint-limit methods as ints (control.JOINT_LIMIT_METHODS order)."""
 
 PINV_MAX_SWEEPS = 40
@@ -127,17 +119,10 @@ _JACOBI_TOL = 1e-15
 def pack_geometry(
     F: np.ndarray, chassis_height: float, T_b0: np.ndarray, base_axis: np.ndarray, links: np.ndarray
 ) -> np.ndarray:
-    """Pack the robot constants into the (GEO.size,) vector the kernels read.
+    """The robot constants as the (GEO.size,) float64 vector the kernels read (``GEOMETRY_LAYOUT``).
 
-    Args:
-        F: (3, 4) wheel speeds -> planar body twist (omega_bz, v_bx, v_by).
-        chassis_height: height of {b} above the floor, m.
-        T_b0: (4, 4) arm base {0} in {b}.
-        base_axis: (3,) a point of the J1 axis in {0} (z ignored: taken as 0).
-        links: (4, 3) link vectors J2<-J1, J3<-J2, J4<-J3, e<-J4 at the zero configuration, in {0}.
-
-    Returns:
-        (GEO.size,) float64, C-contiguous and writable.
+    base_axis: (3,) a point of the J1 axis in {0} (z ignored); links: (4, 3) the link vectors
+    J2<-J1, J3<-J2, J4<-J3, e<-J4 at the zero configuration, in {0}.
     """
     F, T_b0 = np.asarray(F, dtype=np.float64), np.asarray(T_b0, dtype=np.float64)
     return pack(
@@ -174,20 +159,6 @@ def _load44(v, off, out):  # pragma: no cover - numba
 
 
 # --- SE(3) (MR ch. 3) ------------------------------------------------------------------------------
-
-
-@_jit
-def hat3_lane(w, out):  # pragma: no cover - numba
-    """[w] (3, 3) of a 3-vector."""
-    out[0, 0] = 0.0
-    out[0, 1] = -w[2]
-    out[0, 2] = w[1]
-    out[1, 0] = w[2]
-    out[1, 1] = 0.0
-    out[1, 2] = -w[0]
-    out[2, 0] = -w[1]
-    out[2, 1] = w[0]
-    out[2, 2] = 0.0
 
 
 @_jit
@@ -232,23 +203,14 @@ def exp6_lane(V, out):  # pragma: no cover - numba
     # W = [w] and W^2 = w w^T - |w|^2 I, entry by entry.
     s00, s11, s22 = -(wy * wy + wz * wz), -(wx * wx + wz * wz), -(wx * wx + wy * wy)
     s01, s02, s12 = wx * wy, wx * wz, wy * wz
-    out[0, 0] = 1.0 + b * s00
-    out[0, 1] = -a * wz + b * s01
-    out[0, 2] = a * wy + b * s02
-    out[1, 0] = a * wz + b * s01
-    out[1, 1] = 1.0 + b * s11
-    out[1, 2] = -a * wx + b * s12
-    out[2, 0] = -a * wy + b * s02
-    out[2, 1] = a * wx + b * s12
-    out[2, 2] = 1.0 + b * s22
+    out[0, 0], out[0, 1], out[0, 2] = 1.0 + b * s00, -a * wz + b * s01, a * wy + b * s02
+    out[1, 0], out[1, 1], out[1, 2] = a * wz + b * s01, 1.0 + b * s11, -a * wx + b * s12
+    out[2, 0], out[2, 1], out[2, 2] = -a * wy + b * s02, a * wx + b * s12, 1.0 + b * s22
     vx, vy, vz = V[3], V[4], V[5]
     out[0, 3] = (1.0 + c * s00) * vx + (-b * wz + c * s01) * vy + (b * wy + c * s02) * vz
     out[1, 3] = (b * wz + c * s01) * vx + (1.0 + c * s11) * vy + (-b * wx + c * s12) * vz
     out[2, 3] = (-b * wy + c * s02) * vx + (b * wx + c * s12) * vy + (1.0 + c * s22) * vz
-    out[3, 0] = 0.0
-    out[3, 1] = 0.0
-    out[3, 2] = 0.0
-    out[3, 3] = 1.0
+    out[3, 0], out[3, 1], out[3, 2], out[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
 @_jit
@@ -298,9 +260,7 @@ def log6_lane(T, out):  # pragma: no cover - numba
     s00, s11, s22 = -(wy * wy + wz * wz), -(wx * wx + wz * wz), -(wx * wx + wy * wy)
     s01, s02, s12 = wx * wy, wx * wz, wy * wz
     px, py, pz = T[0, 3], T[1, 3], T[2, 3]
-    out[0] = wx
-    out[1] = wy
-    out[2] = wz
+    out[0], out[1], out[2] = wx, wy, wz
     out[3] = (1.0 + coef * s00) * px + (0.5 * wz + coef * s01) * py + (-0.5 * wy + coef * s02) * pz
     out[4] = (-0.5 * wz + coef * s01) * px + (1.0 + coef * s11) * py + (0.5 * wx + coef * s12) * pz
     out[5] = (0.5 * wy + coef * s02) * px + (-0.5 * wx + coef * s12) * py + (1.0 + coef * s22) * pz
@@ -338,12 +298,6 @@ def _odometry(phi, x, y, wz, vx, vy):  # pragma: no cover - numba
 
 
 @_jit
-def chassis_twist_lane(u, geo, out):  # pragma: no cover - numba
-    """Out (3,) = F u for wheel speeds u (4,)."""
-    out[0], out[1], out[2] = _planar_twist(geo, u[0], u[1], u[2], u[3])
-
-
-@_jit
 def odometry_lane(chassis, inc, geo, out):  # pragma: no cover - numba
     """New (phi, x, y) after wheel-angle increments inc (4,)."""
     wz, vx, vy = _planar_twist(geo, inc[0], inc[1], inc[2], inc[3])
@@ -359,10 +313,7 @@ def next_state_lane(q, u, dt, speed, geo, out):  # pragma: no cover - numba
     i1 = min(max(u[1], -speed[1]), speed[1]) * dt
     i2 = min(max(u[2], -speed[2]), speed[2]) * dt
     i3 = min(max(u[3], -speed[3]), speed[3]) * dt
-    out[8] = q[8] + i0
-    out[9] = q[9] + i1
-    out[10] = q[10] + i2
-    out[11] = q[11] + i3
+    out[8], out[9], out[10], out[11] = q[8] + i0, q[9] + i1, q[10] + i2, q[11] + i3
     wz, vx, vy = _planar_twist(geo, i0, i1, i2, i3)
     out[0], out[1], out[2] = _odometry(q[0], q[1], q[2], wz, vx, vy)
 
@@ -371,22 +322,10 @@ def next_state_lane(q, u, dt, speed, geo, out):  # pragma: no cover - numba
 def base_pose_lane(q, geo, out):  # pragma: no cover - numba
     """T_sb (4, 4) from (phi, x, y) = q[:3]."""
     c, s = np.cos(q[0]), np.sin(q[0])
-    out[0, 0] = c
-    out[0, 1] = -s
-    out[0, 2] = 0.0
-    out[0, 3] = q[1]
-    out[1, 0] = s
-    out[1, 1] = c
-    out[1, 2] = 0.0
-    out[1, 3] = q[2]
-    out[2, 0] = 0.0
-    out[2, 1] = 0.0
-    out[2, 2] = 1.0
-    out[2, 3] = geo[GEO.height]
-    out[3, 0] = 0.0
-    out[3, 1] = 0.0
-    out[3, 2] = 0.0
-    out[3, 3] = 1.0
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3] = c, -s, 0.0, q[1]
+    out[1, 0], out[1, 1], out[1, 2], out[1, 3] = s, c, 0.0, q[2]
+    out[2, 0], out[2, 1], out[2, 2], out[2, 3] = 0.0, 0.0, 1.0, geo[GEO.height]
+    out[3, 0], out[3, 1], out[3, 2], out[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
 # --- arm (closed form of FKinBody / JacobianBody for the z, -y, -y, -y, z layout) ----------------
@@ -413,25 +352,14 @@ def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
             pts[k, 0] = bx + c1 * px
             pts[k, 1] = by + s1 * px
             pts[k, 2] = pz
-    T0e[0, 3] = bx + c1 * px
-    T0e[1, 3] = by + s1 * px
-    T0e[2, 3] = pz
     c5, s5 = np.cos(th[4]), np.sin(th[4])
     cp, sp = ca[3], sa[3]
     # R_0e = Rz(t1) Ry(-a234) Rz(t5), expanded.
-    T0e[0, 0] = c1 * cp * c5 - s1 * s5
-    T0e[0, 1] = -c1 * cp * s5 - s1 * c5
-    T0e[0, 2] = -c1 * sp
-    T0e[1, 0] = s1 * cp * c5 + c1 * s5
-    T0e[1, 1] = -s1 * cp * s5 + c1 * c5
-    T0e[1, 2] = -s1 * sp
-    T0e[2, 0] = sp * c5
-    T0e[2, 1] = -sp * s5
-    T0e[2, 2] = cp
-    T0e[3, 0] = 0.0
-    T0e[3, 1] = 0.0
-    T0e[3, 2] = 0.0
-    T0e[3, 3] = 1.0
+    T0e[0, 0], T0e[0, 1], T0e[0, 2] = c1 * cp * c5 - s1 * s5, -c1 * cp * s5 - s1 * c5, -c1 * sp
+    T0e[1, 0], T0e[1, 1], T0e[1, 2] = s1 * cp * c5 + c1 * s5, -s1 * cp * s5 + c1 * c5, -s1 * sp
+    T0e[2, 0], T0e[2, 1], T0e[2, 2] = sp * c5, -sp * s5, cp
+    T0e[0, 3], T0e[1, 3], T0e[2, 3] = bx + c1 * px, by + s1 * px, pz
+    T0e[3, 0], T0e[3, 1], T0e[3, 2], T0e[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
 @_jit
@@ -441,13 +369,6 @@ def ee_from_arm(q, geo, T0e, X, A, B):  # pragma: no cover - numba
     _load44(geo, GEO.T_b0, X)
     mul44(A, X, B)  # T_s0
     mul44(B, T0e, X)
-
-
-@_jit
-def ee_pose_lane(q, geo, X, T0e, pts, A, B):  # pragma: no cover - numba
-    """X = T_se = T_sb T_b0 T_0e (4, 4); T0e, pts, A, B are scratch."""
-    arm_fk_lane(q[3:8], geo, T0e, pts)
-    ee_from_arm(q, geo, T0e, X, A, B)
 
 
 @_jit
@@ -492,15 +413,6 @@ def base_jacobian_lane(T0e, geo, J, A, B, Ad):  # pragma: no cover - numba
 
 
 @_jit
-def jacobian_lane(q, geo, J, T0e, pts, A, B, Ad):  # pragma: no cover - numba
-    """J_e = [J_base | J_arm] (6, 9) at configuration q (>= 8,)."""
-    th = q[3:8]
-    arm_fk_lane(th, geo, T0e, pts)
-    base_jacobian_lane(T0e, geo, J, A, B, Ad)
-    arm_jacobian_lane(th, T0e, pts, geo, J, 4)
-
-
-@_jit
 def arm_points_lane(q, geo, out, T0e, pts, A, B):  # pragma: no cover - numba
     """Arm base {0}, J2, J3, J4 axes and {e}'s origin in {s}, out (5, 3)."""
     arm_fk_lane(q[3:8], geo, T0e, pts)
@@ -529,13 +441,10 @@ def arm_points_lane(q, geo, out, T0e, pts, A, B):  # pragma: no cover - numba
 def feedback_control_lane(
     X, Xd, Xdn, Kp, Ki, integral, dt, ilim, V, X_err, int_out, V_d, ws, feedforward
 ):  # pragma: no cover
-    """V = [Ad(X^-1 X_d)] V_d + Kp X_err + Ki integral (MR eq. 11.16), X_err = log(X^-1 X_d).
+    """``control.feedback_control`` of one lane into V, X_err, int_out (may alias integral), V_d.
 
-    X, Xd, Xdn (4, 4) X, X_d, X_d,next; Kp, Ki (6, 6); integral (6,) before the step; dt s;
-    out: V, X_err, int_out (the integral + X_err dt, clipped to +-ilim per component: anti-windup,
-    inf for none; may alias integral) and V_d = log(X_d^-1 X_d,next) / dt, (6,) each. ws: a
-    ``FeedbackWork``. Without ``feedforward`` only X_err and int_out are computed (the engine's
-    observation needs no twist).
+    ilim clips the integral per component (inf: none); ws: a ``FeedbackWork``. Without
+    ``feedforward`` only X_err and int_out are computed (the engine's observation needs no twist).
     """
     A, B, C, Ad = ws.A, ws.B, ws.C, ws.Ad
     trans_inv_lane(X, A)
@@ -610,11 +519,7 @@ def _lower_inverse(G, W, m):  # pragma: no cover - numba
 
 @_jit
 def _gram_pinv(J, P, G, W, m, n):  # pragma: no cover - numba
-    """P = J^T (J J^T)^-1 from W = L^-1, then one Newton-Schulz step P <- P (2I - J P).
-
-    The Newton step squares the relative error (its fixed point in the row space of J is
-    pinv(J)), leaving the SVD's own eps * kappa rounding instead of the Gram matrix's eps * kappa^2.
-    """
+    """P = J^T (J J^T)^-1 from W = L^-1, then one Newton-Schulz step P <- P (2I - J P) (see _pinv_body)."""
     for i in range(m):  # (J J^T)^-1 = W^T W into G
         for j in range(i, m):
             s = 0.0
@@ -648,9 +553,8 @@ def _gram_pinv(J, P, G, W, m, n):  # pragma: no cover - numba
 def _jacobi_sweeps(A, Q, norms, tiny, m, n):  # pragma: no cover - numba
     """Rotate the rows of A (and Q alike) until they are mutually orthogonal (one-sided Jacobi).
 
-    norms holds the squared row norms, refreshed every sweep and updated exactly by each rotation.
-    A sweep whose largest |cos| between rows was below 1e-9 ends the iteration: convergence is
-    quadratic, so the rows it leaves are orthogonal to ~1e-18, below the 1e-15 test.
+    norms: the squared row norms, refreshed every sweep. A sweep whose largest |cos| between rows
+    was below 1e-9 ends it: convergence is quadratic, so the rows are then orthogonal to ~1e-18.
     """
     for _ in range(PINV_MAX_SWEEPS):
         for i in range(m):
@@ -692,11 +596,7 @@ def _jacobi_sweeps(A, Q, norms, tiny, m, n):  # pragma: no cover - numba
 
 @_jit
 def _jacobi_pinv(A, Q, rcond, P, m, n):  # pragma: no cover - numba
-    """P (n, m) = sum_k a_k^T q_k / sigma_k^2 over the kept rows a_k of A = Q J (sigma_k = |a_k|).
-
-    A row is kept when sigma_k > rcond * max(sigma) (numpy's cut-off); ``_jacobi_sweeps`` has made
-    the rows orthogonal.
-    """
+    """P (n, m) = sum a_k^T q_k / sigma_k^2 over the rows a_k of A = Q J with sigma_k > rcond max(sigma)."""
     smax = 0.0
     for i in range(m):
         s2 = 0.0
@@ -723,20 +623,14 @@ def _jacobi_pinv(A, Q, rcond, P, m, n):  # pragma: no cover - numba
 def _pinv_body(J, rcond, P, A, QGW, norms, m, n):  # pragma: no cover - numba
     """Moore-Penrose pseudo-inverse P (n, m) of J (m, n), m <= n, with numpy's relative cut-off.
 
-    The Gram route, P = J^T (J J^T)^-1 by Cholesky plus one Newton-Schulz step (``_gram_pinv``),
-    when its bound R = tr(A) tr(A^-1) >= kappa(J)^2 (A = J J^T) proves that no singular value is
-    cut (R < 1 / rcond^2) and that the Gram matrix's eps * kappa^2 rounding is small enough for
-    the Newton step to remove (R <= PINV_GRAM_MAX_R): the usual J_e. Otherwise one-sided Jacobi
-    on J's rows (rank-deficient and ill-conditioned J, e.g. J_e with blocked joints): plane
-    rotations Q (m, m) orthogonalise them (``_jacobi_sweeps``), A = Q J has orthogonal rows, so
-    J = Q^T diag(sigma) U^T and ``_jacobi_pinv`` sums the kept terms. Rows that fall below
-    _JACOBI_TOL * |J|_F are rounding noise of a rank deficiency and are not rotated further.
-    A (m, n), QGW (3, m, m) (Q, G, W) and norms (m,) are scratch (arrays of their own, not
-    reshaped views of one buffer: numba's reshape compiles an error path); called with literal
-    m, n (6, 9 from ``twist_to_speeds_lane``), LLVM unrolls the loops.
-
-    Two algorithms because the Gram route costs about a third of Jacobi's time and takes most of
-    the solves of a run; both are within 4e-12 of numpy.linalg.pinv.
+    The Gram route, P = J^T (J J^T)^-1 by Cholesky plus one Newton-Schulz step (which squares the
+    relative error, leaving eps * kappa instead of eps * kappa^2), when its bound R = tr(A) tr(A^-1)
+    >= kappa(J)^2 (A = J J^T) proves that no singular value is cut (R < 1 / rcond^2) and that the
+    Newton step can remove the rounding (R <= PINV_GRAM_MAX_R): the usual J_e, at a third of
+    Jacobi's cost. Otherwise one-sided Jacobi on J's rows (rank-deficient or ill-conditioned J, e.g.
+    blocked joints): rotations Q orthogonalise them, so A = Q J = diag(sigma) U^T; rows below
+    _JACOBI_TOL * |J|_F are rounding noise and are not rotated further. A (m, n), QGW (3, m, m)
+    (Q, G, W) and norms (m,) are scratch; literal m, n let LLVM unroll the loops.
     """
     Q, G, W = QGW[0], QGW[1], QGW[2]
     # With A = J J^T = L L^T: lambda_max <= tr(A), lambda_min >= 1 / tr(A^-1) = 1 / |L^-1|_F^2,
@@ -765,8 +659,7 @@ def _pinv_body(J, rcond, P, A, QGW, norms, m, n):  # pragma: no cover - numba
 def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma: no cover - numba
     """Block the joints the method says must not move; True if any joint was newly blocked.
 
-    A directional block also sets the joint's imposed speed in ``fixed``: exactly to the bound
-    when the joint is inside its bounds, zero when it is already past one.
+    A directional block also sets the joint's imposed speed ``fixed``: to the bound, or 0 past it.
     """
     any_new = False
     for j in range(5):
@@ -790,11 +683,7 @@ def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma:
 
 @_jit
 def _free_columns(J, V, blocked, fixed, weight, Jf, Vr):  # pragma: no cover - numba
-    """The system of one solve pass: Jf (6, 9) and Vr (6,) from J (6, 9) and V (6,).
-
-    Jf = J with the wheel columns times ``weight`` and the blocked joints' columns zeroed;
-    Vr = V - J[:, 4:] @ (fixed on blocked joints), the twist left for the free columns.
-    """
+    """One pass's system: Jf = J, wheels times ``weight``, blocked columns 0; Vr = V - J[:, 4:] fixed."""
     for r in range(6):
         for c in range(4):
             Jf[r, c] = J[r, c] * weight
@@ -810,12 +699,10 @@ def _free_columns(J, V, blocked, fixed, weight, Jf, Vr):  # pragma: no cover - n
 
 @_jit
 def _posture_step(q, bounds, blocked, Jf, P, post):  # pragma: no cover - numba
-    """Null-space pull towards the posture: post[:9] = (I - pinv(Jf) Jf) z, z = -k (theta - posture).
+    """Null-space pull towards the posture: post[:9] = (I - P Jf) z, z = -k (theta - posture).
 
-    Jf and P = pinv(Jf) are the last solve's (weighted) matrices, so the term moves the arm
-    without changing the end-effector twist; blocked joints get none of it. The result is in the
-    solve's weighted variables (the caller multiplies the wheel entries by the weight);
-    post[9:15] is scratch.
+    Jf, P = pinv(Jf): the last (weighted) solve's, so the twist is unchanged; blocked joints get
+    none of it. In the solve's weighted variables; post[9:15] is scratch.
     """
     gain = bounds[SET.posture_gain]
     for c in range(4):
@@ -836,12 +723,10 @@ def _posture_step(q, bounds, blocked, Jf, P, post):  # pragma: no cover - numba
 
 @_jit
 def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover - numba
-    """Keep the task speeds' direction inside the speed limit, then add what fits of ``post``.
+    """Scale the speeds into the limit (keeping their direction), else add what fits of ``post``.
 
-    If any task speed exceeds its limit, the whole vector is scaled down (it keeps pointing the
-    same way, unlike NextState's elementwise clip) and the posture term is dropped. Otherwise the
-    posture term is added with the largest factor in [0, 1] that keeps every speed within its
-    limit and every joint that ends inside its bounds inside them.
+    The posture term gets the largest factor in [0, 1] that keeps every speed within its limit
+    and every joint that ends inside its bounds inside them.
     """
     worst = 0.0
     for c in range(9):
@@ -874,14 +759,10 @@ def _fit_speed_limit(q, dt, bounds, speeds, post, use_post):  # pragma: no cover
 
 @_jit
 def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no cover - numba
-    """Solve J speeds = V with joint limits (control.twist_to_speeds for one lane); returns passes.
+    """``control.twist_to_speeds`` of one lane (J: J_e (6, 9) at q); returns the passes.
 
-    q (>= 8,) the configuration, V (6,) the twist, J (6, 9) J_e at q; speeds (9,) out. bounds:
-    the packed settings (``SET``): method, rcond, dt, most passes. Each solve is pinv of J with its
-    wheel columns times ``SET.weight`` (a weighted pseudo-inverse: the chassis takes a larger
-    share of the motion); then come the ``SET.posture_gain`` null-space term and ``SET.scale``'s
-    uniform speed scaling. For METHOD_SEED, ``blocked`` (5,) comes in holding the joints locked
-    at earlier steps (the seed never frees a zeroed column). ws: a ``SolveWork``.
+    For METHOD_SEED, ``blocked`` (5,) comes in holding the joints locked at earlier steps.
+    ws: a ``SolveWork``.
     """
     Jf, Vr, fixed, P, A, QGW, norms = ws.Jf, ws.Vr, ws.fixed, ws.P, ws.A, ws.QGW, ws.norms
     dt, rcond, method, max_passes = (
@@ -919,11 +800,7 @@ def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no co
 
 @_jit
 def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no cover - numba
-    """Wheel weight back in, then SET.posture_gain's null-space term and SET.scale's speed scaling.
-
-    speeds (9,) come from the last weighted solve (Jf (6, 9), P = pinv(Jf) (9, 6)); post (15,)
-    is scratch for ``_posture_step``.
-    """
+    """Wheel weight back in, then SET.posture_gain's null-space term and SET.scale's speed scaling."""
     weight = bounds[SET.weight]
     use_post = bounds[SET.posture_gain] > 0.0
     if use_post:
@@ -940,23 +817,17 @@ def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no c
 
 
 SolveWork = namedtuple("SolveWork", ("Jf", "Vr", "fixed", "P", "A", "QGW", "norms", "post"))
-"""Scratch of ``twist_to_speeds_lane``: the system of a pass Jf (6, 9), Vr (6,), the imposed joint
-speeds fixed (5,), its pinv P (9, 6); the pinv's A (6, 9), QGW (3, 6, 6), norms (6,); the
-posture term's post (15,)."""
+"""Scratch of ``twist_to_speeds_lane``: Jf (6, 9), Vr (6,), fixed (5,), P (9, 6); the pinv's A
+(6, 9), QGW (3, 6, 6), norms (6,); post (15,)."""
 FeedbackWork = namedtuple("FeedbackWork", ("A", "B", "C", "Ad"))
 """Scratch of ``feedback_control_lane`` and of the frames around it: A, B, C (4, 4), Ad (6, 6)."""
 PIWork = namedtuple(
     "PIWork",
     "Kp Ki q X X_d X_d_next integral V X_err integral_next V_d speeds blocked T0e pts J fb solve",
 )
-"""One lane of ``pi_lane``: its inputs, outputs and scratch, made once per chunk (``pi_work``).
-
-Kp (6, 6) proportional gain, 1/s; Ki (6, 6) integral gain, 1/s^2; q (12,) configuration; X,
-X_d, X_d_next (4, 4) poses of {e} in {s}; integral (6,) of X_err before the step; V (6,) the
-commanded twist of {e}, rad/s and m/s; X_err, integral_next, V_d (6,); speeds (9,) rad/s,
-wheels then joints; blocked (5,) bool; T0e (4, 4), pts (3, 3), J (6, 9) J_e; fb a
-``FeedbackWork``, solve a ``SolveWork``.
-"""
+"""One lane of ``pi_lane``, made once per chunk (``pi_work``): the arguments of
+``control.pi_step`` and its outputs (integral_next the updated integral), blocked (5,) bool, and
+scratch T0e (4, 4), pts (3, 3), J (6, 9), fb a ``FeedbackWork``, solve a ``SolveWork``."""
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -1000,19 +871,10 @@ PI_FK, PI_FEEDBACK, PI_SOLVE = 0, 1, 2
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
-    """The FF+PI chain of one lane, stages ``first`` to ``last``; returns the solve's passes (0 if none).
+    """The FF+PI chain (``control.pi_step``) of lane w (a ``PIWork``), stages ``first`` to ``last``.
 
-    ``PI_FK``: X = T_se(q) (MR's FKinBody in closed form); ``PI_FEEDBACK``: V = [Ad(X^-1 X_d)] V_d
-    + Kp X_err + Ki integral (MR eq. 11.16, ``feedback_control``); ``PI_SOLVE``: speeds =
-    ``twist_to_speeds(q, V, J_e(q))``. A chain that starts later takes X (an observed pose) or V
-    from w. The arm's forward kinematics is computed once, for X and J_e.
-
-    Args:
-        bounds: (SET.size,) packed settings (dt, integral clip, joint limits, solver).
-        geo: (GEO.size,) packed geometry.
-        first: the first stage.
-        last: the last stage.
-        w: the lane's ``PIWork``, inputs in, outputs out.
+    A chain that starts after ``PI_FK`` takes X (an observed pose) or V from w. The arm's forward
+    kinematics is computed once, for X and J_e. Returns the solve's passes (0 if none).
     """
     q, X, T0e, pts, J, V, fb = w.q, w.X, w.T0e, w.pts, w.J, w.V, w.fb
     A, B, Ad = fb.A, fb.B, fb.Ad
@@ -1068,12 +930,7 @@ def wrap(angle, period):  # pragma: no cover - numba
 
 @_jit
 def grasp_errors_lane(T_se, T_sc):  # pragma: no cover - numba
-    """(position m, centering m, tilt rad, alignment rad) of a cube against {e}, as a tuple.
-
-    T_se, T_sc: (4, 4) {e} and {c} in {s}. Position: the cube centre's distance from {e}'s origin
-    in {e}'s x-z plane; centering: |its e_y offset|; tilt: e_y out of the horizontal plane, in
-    [0, pi/2]; alignment: |e_y's heading - rest_yaw(T_sc)| modulo 90 deg, in [0, pi/4].
-    """
+    """``cube.grasp_errors`` of {e}, {c} in {s} as a tuple (position m, centering m, tilt, alignment rad)."""
     dx = T_sc[0, 3] - T_se[0, 3]
     dy = T_sc[1, 3] - T_se[1, 3]
     dz = T_sc[2, 3] - T_se[2, 3]
@@ -1087,10 +944,7 @@ def grasp_errors_lane(T_se, T_sc):  # pragma: no cover - numba
 
 @_jit
 def place_errors_lane(T_sc, goal):  # pragma: no cover - numba
-    """(position m, yaw rad) of a (4, 4) cube frame against goal (3,) (x, y, theta), as a tuple.
-
-    Position: centre to (x, y, REST_HEIGHT); yaw: |rest_yaw - theta| modulo 90 deg.
-    """
+    """``cube.place_errors`` of a cube frame against goal (x, y, theta), as a tuple (position m, yaw rad)."""
     dx = T_sc[0, 3] - goal[0]
     dy = T_sc[1, 3] - goal[1]
     dz = T_sc[2, 3] - REST_HEIGHT
@@ -1122,21 +976,10 @@ def rest_pose(T):  # pragma: no cover - numba
 
 @_jit
 def cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, A):  # pragma: no cover
-    """One row of the cube model (``cube.step_cube``): follow, then capture or release.
+    """One row of ``cube.step_cube``; T_sc and T_ec (the cube in {e} while held) change in place.
 
-    Args:
-        T_se: (4, 4) {e} in {s} at this row.
-        T_sc: (4, 4) cube frame in {s}, updated in place.
-        T_ec: (4, 4) cube frame in {e} while held, updated in place at a capture.
-        held: the cube is held before this row.
-        g_prev: gripper value at the previous row (0 open, 1 closed).
-        g_now: gripper value at this row.
-        grasp_tol: (4,) GraspTolerance fields (position m, centering m, approach rad, alignment rad).
-        max_drop: PlaceTolerance.max_drop_height, m.
-        A: (4, 4) scratch.
-
-    Returns:
-        (event EV_*, height of the centre above REST_HEIGHT before any release (m), held after).
+    grasp_tol: (4,) the GraspTolerance fields; max_drop: PlaceTolerance.max_drop_height, m.
+    Returns (event EV_*, height of the centre above REST_HEIGHT before any release (m), held after).
     """
     if held:
         mul44(T_se, T_ec, A)
@@ -1195,24 +1038,14 @@ def _copy44(A, out):  # pragma: no cover - numba
 
 @_jit
 def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # pragma: no cover - numba
-    """Row t of a reference from its plan: T_se (4, 4), {e} in {s}, into out.
+    """Out (4, 4) = T_se at row t of a reference planned by ``trajectory.plan_references``.
 
     Row 0 is W[0]; row t of segment i (rows ends[i-1] + 1 .. ends[i], ends[-1] = 0) is, with
     n = ends[i] - ends[i-1], j = t - ends[i-1] and s = time scaling of j / n:
     W[i + 1] for j = n or a hold segment; screw: W[i] @ exp6(s V_i); Cartesian: rotation
     R_i @ exp3(s omega_i), position p_i + s (p_(i+1) - p_i). Rows past ends[7] hold the last one.
-
-    Args:
-        W: (9, 4, 4) waypoints in {s}.
-        twists: (8, 6) per segment: screw, the body twist log6(W_i^-1 W_(i+1)) (rad, m); Cartesian,
-            the rotation vector log3(R_i^T R_(i+1)) in [:3] ([3:] unused).
-        ends: (8,) int64 cumulative row counts: the last row of each segment.
-        cartesian: 1 for Cartesian motions, 0 for screw motions.
-        quintic: 1 for the quintic time scaling, 0 for the cubic one.
-        t: the row (int).
-        out: (4, 4) the pose.
-        E: (4, 4) scratch.
-        tw: (6,) scratch.
+    W (9, 4, 4), twists (8, 6) (Cartesian: rotation vectors in [:3]) and ends (8,) int64: one
+    ``ReferencePlan`` lane; cartesian, quintic: 1 or 0; E (4, 4), tw (6,) scratch.
     """
     r = min(max(t, 0), ends[N_SEGMENTS - 1])
     seg = 0
@@ -1254,11 +1087,7 @@ def reference_rows_all(W, twists, ends, cartesian, quintic, out):  # pragma: no 
 
 @_jit
 def screw_twists_all(W, out):  # pragma: no cover - numba
-    """Out (N, k - 1, 6) = log6(W_i^-1 W_(i+1)) for each of the N chains of k poses W (N, k, 4, 4).
-
-    The product is ``mul44``'s (the kernels' one 4 x 4 product), so within rounding these are
-    ``se3.log6(se3.trans_inv(W[:, :-1]) @ W[:, 1:])``.
-    """
+    """Out (N, k - 1, 6) = log6(W_i^-1 W_(i+1)) for each of the N chains of k poses W (N, k, 4, 4)."""
     A, B = np.empty((4, 4)), np.empty((4, 4))
     for c in range(W.shape[0]):
         for i in range(W.shape[1] - 1):
@@ -1278,11 +1107,7 @@ def time_scaling_all(u, quintic, out):  # pragma: no cover - numba
 def cube_step_all(
     T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, max_drop, event, height
 ):  # pragma: no cover
-    """``cube_step`` of every lane.
-
-    T_sc, T_ec (N, 4, 4) and held (N,) bool in place; event (N,) int8 and height (N,) m out;
-    T_se (N, 4, 4), g_prev, g_now (N,); grasp_tol (4,), max_drop m.
-    """
+    """``cube_step`` of every lane: T_sc, T_ec, held in place; event (N,) int8, height (N,) m out."""
     A = np.empty((4, 4))
     for i in range(T_se.shape[0]):
         e, h, now = cube_step(T_se[i], T_sc[i], T_ec[i], held[i], g_prev[i], g_now[i], grasp_tol, max_drop, A)
@@ -1293,11 +1118,10 @@ def cube_step_all(
 def cube_track(
     T_se, gripper, T_sc, T_ec, held, grasp_tol, max_drop, poses, grasped, event, height
 ):  # pragma: no cover
-    """One cube through the rows of a rollout (``cube_step`` per row; the gripper open before row 0).
+    """One cube through the N rows of a rollout (``cube.track_cube``; the gripper open before row 0).
 
-    T_se (N, 4, 4) and gripper (N,) per row; T_sc, T_ec (4, 4) and held (bool): the start,
-    T_sc, T_ec updated in place to the final state; out per row: poses (N, 4, 4), grasped (N,)
-    bool, event (N,) int8, height (N,) m.
+    T_sc, T_ec, held: the start (T_sc, T_ec end as the final state); out per row: poses (N, 4, 4),
+    grasped (N,) bool, event (N,) int8, height (N,) m.
     """
     A = np.empty((4, 4))
     prev = 0.0
@@ -1309,11 +1133,7 @@ def cube_track(
 
 @_jit
 def cube_errors_all(T_se, T_sc, goal, grasp, place, yaw, rest):  # pragma: no cover - numba
-    """The cube's numbers per lane, for T_se, T_sc (N, 4, 4) and goal (N, 3).
-
-    Out: grasp (N, 4) ``grasp_errors_lane``, place (N, 2) ``place_errors_lane``, yaw (N,)
-    ``rest_yaw`` (rad) and rest (N, 4, 4) ``rest_pose``.
-    """
+    """Per lane: grasp (N, 4) ``grasp_errors_lane``, place (N, 2), yaw (N,) ``rest_yaw``, rest (N, 4, 4)."""
     for i in range(T_sc.shape[0]):
         grasp[i, 0], grasp[i, 1], grasp[i, 2], grasp[i, 3] = grasp_errors_lane(T_se[i], T_sc[i])
         place[i, 0], place[i, 1] = place_errors_lane(T_sc[i], goal[i])
@@ -1328,16 +1148,18 @@ def floor_frames_all(xyt, out):  # pragma: no cover - numba
         floor_frame(xyt[i, 0], xyt[i, 1], xyt[i, 2], out[i])
 
 
-# ``*_all`` (called from Python) runs every lane. ``pi_step_span`` runs lanes i0 <= i < i1 and
-# releases the GIL, so ``run_chunks`` can split a large batch over threads; both call the same
-# lane function, so they give identical numbers. Python-facing drivers take few arguments: the
-# dispatcher's cost grows with each one.
+# ``*_all`` runs every lane; ``pi_step_span`` lanes i0 <= i < i1 (``run_chunks``). Python-facing
+# drivers take few arguments: the dispatcher's cost grows with each one.
 
 
 @_jit
 def hat3_all(w, out):  # pragma: no cover - numba
+    """Out (N, 3, 3) = [w] of 3-vectors w (N, 3)."""
     for i in range(w.shape[0]):
-        hat3_lane(w[i], out[i])
+        x, y, z = w[i, 0], w[i, 1], w[i, 2]
+        out[i, 0, 0], out[i, 0, 1], out[i, 0, 2] = 0.0, -z, y
+        out[i, 1, 0], out[i, 1, 1], out[i, 1, 2] = z, 0.0, -x
+        out[i, 2, 0], out[i, 2, 1], out[i, 2, 2] = -y, x, 0.0
 
 
 @_jit
@@ -1373,7 +1195,7 @@ def log6_all(T, out):  # pragma: no cover - numba
 @_jit
 def chassis_twist_all(u, geo, out):  # pragma: no cover - numba
     for i in range(u.shape[0]):
-        chassis_twist_lane(u[i], geo, out[i])
+        out[i, 0], out[i, 1], out[i, 2] = _planar_twist(geo, u[i, 0], u[i, 1], u[i, 2], u[i, 3])
 
 
 @_jit
@@ -1405,10 +1227,11 @@ def arm_pose_all(th, geo, out):  # pragma: no cover - numba
 
 @_jit
 def ee_pose_all(q, geo, out):  # pragma: no cover - numba
-    w = np.empty((4, 4, 4))
-    pts = np.empty((3, 3))
+    """Out (N, 4, 4) = T_se = T_sb T_b0 T_0e of configurations q (N, >= 8)."""
+    ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(q.shape[0]):
-        ee_pose_lane(q[i], geo, out[i], w[0], pts, w[2], w[3])
+        arm_fk_lane(q[i, 3:8], geo, T0e, pts)
+        ee_from_arm(q[i], geo, T0e, out[i], ws.A, ws.B)
 
 
 @_jit
@@ -1421,27 +1244,27 @@ def arm_jacobian_all(th, geo, out):  # pragma: no cover - numba
 
 @_jit
 def base_jacobian_all(th, geo, out):  # pragma: no cover - numba
-    w, Ad = np.empty((4, 4, 4)), np.empty((6, 6))
-    pts = np.empty((3, 3))
+    ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(th.shape[0]):
-        arm_fk_lane(th[i], geo, w[0], pts)
-        base_jacobian_lane(w[0], geo, out[i], w[2], w[3], Ad)
+        arm_fk_lane(th[i], geo, T0e, pts)
+        base_jacobian_lane(T0e, geo, out[i], ws.A, ws.B, ws.Ad)
 
 
 @_jit
 def jacobian_all(q, geo, out):  # pragma: no cover - numba
-    w, Ad = np.empty((4, 4, 4)), np.empty((6, 6))
-    pts = np.empty((3, 3))
+    """Out (N, 6, 9) = J_e = [J_base | J_arm] at configurations q (N, >= 8)."""
+    ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(q.shape[0]):
-        jacobian_lane(q[i], geo, out[i], w[0], pts, w[2], w[3], Ad)
+        arm_fk_lane(q[i, 3:8], geo, T0e, pts)
+        base_jacobian_lane(T0e, geo, out[i], ws.A, ws.B, ws.Ad)
+        arm_jacobian_lane(q[i, 3:8], T0e, pts, geo, out[i], 4)
 
 
 @_jit
 def arm_points_all(q, geo, out):  # pragma: no cover - numba
-    w = np.empty((4, 4, 4))
-    pts = np.empty((3, 3))
+    ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(q.shape[0]):
-        arm_points_lane(q[i], geo, out[i], w[0], pts, w[2], w[3])
+        arm_points_lane(q[i], geo, out[i], T0e, pts, ws.A, ws.B)
 
 
 @_jit
@@ -1476,11 +1299,9 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
 
 @_jit
 def pi_step_span(q, integral, Xd, Xdn, Kp, Ki, settings, geo, out, blocked, i0, i1):  # pragma: no cover
-    """``pi_lane`` (every stage) of lanes i0 <= i < i1.
+    """``pi_lane`` (every stage) of lanes i0 <= i < i1; returns the most passes.
 
-    q (N, 12), integral (N, 6), Xd, Xdn (N, 4, 4): the inputs (``control.pi_step``); out:
-    (PI_OUT.size * N,) flat output, field f the (N, width) block at PI_OUT.f * N; blocked: (N, 5)
-    bool, in (METHOD_SEED: the locked joints) and out. Returns the largest number of twist_to_speeds passes.
+    out: (PI_OUT.size * N,), field f the (N, width) block at PI_OUT.f * N; blocked (N, 5) in and out.
     """
     n = q.shape[0]
     w = _gains_in(pi_work(), Kp, Ki)
@@ -1510,26 +1331,10 @@ def pi_step_span(q, integral, Xd, Xdn, Kp, Ki, settings, geo, out, blocked, i0, 
 
 @_jit
 def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked):  # pragma: no cover - numba
-    """A whole FF+PI run in one call: N - 1 ``pi_lane`` steps, each followed by NextState.
+    """``control.pi_rollout``: N - 1 ``pi_lane`` steps along poses (N, 4, 4), each then NextState.
 
-    The same numbers as calling ``pi_step`` then ``next_state`` once per step from Python (the
-    same lane functions, in the same order). Step i tracks poses[i] -> poses[i + 1] from
-    configs[i] with the running integral (zero at the start) and writes configs[i + 1]. For
-    METHOD_SEED, blocked[i] starts as blocked[i - 1] (the seed keeps zeroed columns zeroed).
-
-    Args:
-        config0: (12,) initial configuration.
-        poses: (N, 4, 4) reference T_se, one row per settings[SET.dt] seconds.
-        Kp: (6, 6) proportional gain, 1/s.
-        Ki: (6, 6) integral gain, 1/s^2.
-        settings: (SET.size,) packed settings (``Controller.settings``); NextState clips to SET.speed.
-        geo: (GEO.size,) packed geometry.
-        configs: (N, 12) output, configs[0] = config0.
-        X_err: (N - 1, 6) output, the error twist of each step.
-        blocked: (N - 1, 5) bool output, the joints blocked at each step.
-
-    Returns:
-        The largest number of twist_to_speeds passes over the steps.
+    Out: configs (N, 12) from config0, X_err (N - 1, 6), blocked (N - 1, 5) bool per step (the
+    seed method starts each step from the last one's). Returns the most passes.
     """
     w = _gains_in(pi_work(), Kp, Ki)
     seed = int(settings[SET.method]) == METHOD_SEED
@@ -1561,9 +1366,8 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
 PARALLEL_MIN_LANES: int = 256
 """Batches at least this large are split over N_THREADS threads (``run_chunks``).
 
-A thread hand-off costs more than it saves on small batches (``benchmarks/bench_kernels.py``
-measures where). The cheap kernels (next_state, ee_pose, log6, ...) stay serial: at a fraction
-of a microsecond per lane, neither a hand-off nor numba's ``parallel=True`` pays.
+A hand-off costs more than it saves on smaller batches (``benchmarks/bench_kernels.py``); the
+cheap kernels (next_state, ee_pose, log6, ...) stay serial.
 """
 
 _pool: ThreadPoolExecutor | None = None
@@ -1581,8 +1385,7 @@ def run_chunks(
     """``kernel(*args, *extra[c], i0, i1)`` for contiguous chunks c of the lanes 0 .. n - 1.
 
     The ``n_chunks(n)`` chunks run on one shared thread pool (this thread takes chunk 0); the
-    kernel must release the GIL (``nogil=True``) for them to overlap. Every lane is computed by
-    the same code whatever the split, so results do not depend on it.
+    kernel must release the GIL (``nogil=True``) for them to overlap.
 
     Args:
         kernel: a compiled span kernel taking its lane range [i0, i1) last.

@@ -1,40 +1,25 @@
 """Fused numba kernels of the batched engine and the batched PI policy.
 
-The kinematics, SE(3), control, cube and reference math are the lane functions of
-:mod:`youbot_env.core._kernels` (the one implementation); this module strings them together so
-that a whole engine step, or a whole PI prediction, is one compiled pass over a chunk of lanes.
-Every kernel takes its lane range ``i0 <= n < i1`` last, so ``core._kernels.run_chunks`` can
-split a batch over threads (the GIL is released); every lane is computed by the same code on its
-own data, so results depend neither on N nor on the split.
+They string the lane functions of :mod:`youbot_env.core._kernels` (the one implementation of the
+math) together, so that a whole engine step (``step_span``), a twist action's solve
+(``twist_span``) or a PI prediction (``pi_span``, through ``core._kernels.pi_lane``) is one
+compiled pass over a chunk of lanes ``i0 <= n < i1`` (the last two arguments, for
+``core._kernels.run_chunks``); each lane is computed by the same code on its own data, so results
+depend neither on N nor on the split. The ``*_all`` drivers let :mod:`~youbot_env.sim.perturb`
+and :mod:`~youbot_env.sim.rewards` run the very lane functions the step kernel calls.
 
-- ``step_span``: one engine step per lane, as named steps: ``_command`` (actions -> commanded
-  speeds) -> ``_move`` (lag and noise, :mod:`youbot_env.sim.perturb`'s models; NextState with
-  joint stops; the true chassis) -> ``_cube`` (``cube_step`` on the true gripper) ->
-  ``_reference`` (X_d, X_d,next from the lane's plan) -> X_err and the integral
-  (``feedback_control_lane`` without its twist) -> ``_outcome`` (success, failure, reward) ->
-  ``_observe_lane``. Mode ``RESET`` gives the observation after a reset, ``OBSERVE`` that of the
-  stored state, so the engine compiles one kernel, not two.
-- ``twist_span`` solves a ``"twist"`` action for speeds, and ``pi_span`` computes the PI policy
-  of observations: both run ``core._kernels.pi_lane``, the FF+PI chain ``control.pi_step`` runs.
-- small ``*_all`` drivers through which :mod:`~youbot_env.sim.perturb`, :mod:`~youbot_env.sim.rewards`
-  and :mod:`~youbot_env.sim.policy` run the very lane functions the step kernel calls.
+Each packed vector is declared once as a structured dtype (``SETTINGS``, ``FLOAT_STATE``,
+``INT_STATE``, ``POLICY_SETTINGS``; the observation's from ``observation.OBS_FIELDS``), indexed
+through the derived offsets ``CFG``, ``FS``, ``IS``, ``OBS``, ``POL``. Shared arguments: ``f``
+(N, FS.size) and ``it`` (N, IS.size) the lanes' state, ``fs``, ``s`` one lane's rows of them;
+``cfg`` (CFG.size,) the settings; ``wp`` (N, 9, 4, 4), ``tw`` (N, 8, 6) the reference plans;
+``key`` (N,) uint64 noise keys. A chunk makes its working arrays once and copies a lane's rows
+in and out (``_copy_lane``): a view of a shared array shares its reference count with the other
+thread. No ``reshape``, no array assignment (either compiles numba's shape-error path) and no
+helper called with a literal integer (numba compiles one copy per value).
 
-Layouts. Each packed vector is declared once as a structured dtype of names and sizes
-(``SETTINGS``, ``FLOAT_STATE``, ``INT_STATE``, ``POLICY_SETTINGS``; the observation's from
-``observation.OBS_FIELDS``); the kernels index them through namedtuples of derived offsets
-(``CFG``, ``FS``, ``IS``, ``OBS``, ``POL``), which numba folds to constants. A lane's reference
-plan is ``(N, 9, 4, 4)`` waypoints and ``(N, 8, 6)`` segment twists; row ``r`` lies in segment
-``s`` = the number of segment ends below ``r``, with gripper flag ``trajectory.SEGMENT_GRIPPER[s]``.
-
-Habits that keep the kernels fast and their compile short: a chunk makes its working arrays
-once and copies a lane's state row in and out (``_copy_lane``), since a view of
-a shared array shares its reference count with the other thread; no ``reshape`` and no array
-assignment (either compiles numba's shape-error path); no helper called with a literal integer
-(numba compiles one copy per value).
-
-numba's cache keys each kernel on the file it is defined in, not on the files of the functions
-it calls: after editing :mod:`youbot_env.core._kernels` alone, clear the ``__pycache__``
-folders (or set a fresh ``NUMBA_CACHE_DIR``), else these kernels keep the old core code.
+numba's cache keys each kernel on its own file: after editing :mod:`youbot_env.core._kernels`
+alone, clear the ``__pycache__`` folders (or set a fresh ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations
@@ -81,11 +66,7 @@ _F8, _I8 = np.float64, np.int64
 SETTINGS = np.dtype(
     [
         ("geo", _F8, GEO.size),  # the packed geometry (core._kernels.GEOMETRY_LAYOUT)
-        (
-            "settings",
-            _F8,
-            SET.size,
-        ),  # J_e solve and integral clip (core._kernels.SETTINGS_LAYOUT)
+        ("settings", _F8, SET.size),  # J_e solve and integral clip (core._kernels.SETTINGS_LAYOUT)
         ("Kp", _F8, (6, 6)),  # PI gains, 1/s
         ("Ki", _F8, (6, 6)),  # 1/s^2
         ("twist", _F8, 6),  # twist-mode scale of a normalised action, rad/s x 3, m/s x 3
@@ -286,10 +267,7 @@ _M44 = (FS.T_sc, FS.T_ec, FS.T_sg, FS.X_d, FS.X_d_next)
 
 @_jit
 def _copy_lane(f, it, n, fs, s, m44, load):  # pragma: no cover - numba
-    """Lane n's state row into fs, s and its five frames into m44 (``load``), or back (not ``load``).
-
-    The frames' own entries of fs stay unused.
-    """
+    """Lane n's state rows into fs, s and its five frames into m44 (``load``), or back (not ``load``)."""
     for k0, k1 in ((0, FS.T_sc), (FS.T_sg + 16, FS.X_d)):  # the entries before and after the frames
         for k in range(k0, k1):
             if load:
@@ -331,11 +309,7 @@ def _rows(s):  # pragma: no cover - numba
 
 @_jit
 def _put_poses(X, Xd, Xdn, ob):  # pragma: no cover - numba
-    """Rotation (row-major) and position of X, X_d, X_d,next into their observation blocks.
-
-    One function for the three (not one called with three offsets: numba compiles a call with a
-    literal integer argument once per value).
-    """
+    """Rotation (row-major) and position of X, X_d, X_d,next into their observation blocks."""
     for p, T in enumerate((X, Xd, Xdn)):
         at_R, at_p = _POSE_BLOCKS[p]
         for i in range(3):
@@ -346,10 +320,7 @@ def _put_poses(X, Xd, Xdn, ob):  # pragma: no cover - numba
 
 @_jit
 def _put_seen(Tinv, T_sc, T_sg, ob):  # pragma: no cover - numba
-    """The cube and the goal seen from Tinv (= T_se^-1): position, then x and y axes, into their blocks.
-
-    The entries of ``Tinv @ T`` it needs, each summed as ``mul44`` sums it (so the same bits).
-    """
+    """The cube and the goal seen from Tinv = T_se^-1 (each entry summed as ``mul44`` sums it): p, x, y."""
     for p, T in enumerate((T_sc, T_sg)):
         at_p, at_R = _SEEN_BLOCKS[p]
         for i in range(3):
@@ -362,11 +333,7 @@ def _put_seen(Tinv, T_sc, T_sg, ob):  # pragma: no cover - numba
 
 @_jit
 def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cover - numba
-    """Ob (OBS.size,) = the observation of the lane whose state is in fs, s (X_err, integral included).
-
-    Into a chunk-local row the caller copies to the shared output (``_put_row``): a shared array
-    handed to a call would have its reference count changed by both threads, lane after lane.
-    """
+    """Ob (OBS.size,) = the observation of the lane whose state is in fs, s (X_err, integral included)."""
     row, nrow = _rows(s)
     for k in range(OBS.segment, OBS.size):
         ob[k] = 0.0  # every other entry is written below
@@ -394,11 +361,8 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cov
 def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
     """The camera frame delivered now into ob's cube and goal blocks (``perturb``'s camera model).
 
-    The frame captured now (each object's 9 entries as ``_put_seen`` wrote them, or zeros when it
-    lies outside the view cone or the range, or is the grasped cube with occlusion on) goes into
-    slot t mod C of the lane's ring cam[n] (C, 18); the frame delivered is the one captured
-    ``latency`` steps ago (zeros before the episode has one), zeros when dropped. Nothing
-    without camera limits.
+    The frame captured now goes into slot t mod C of the lane's ring cam[n] (C, 18); the one
+    delivered was captured ``latency`` steps ago (zeros before the episode has one, or dropped).
     """
     if cfg[CFG.camera] == 0.0:
         return
@@ -429,14 +393,11 @@ def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
 
 @_jit
 def _grasp_slip(fs, s, cfg, dt, T_se, T_ec, fresh):  # pragma: no cover - numba
-    """The grasped cube slides along the finger pads when the gripper accelerates beyond the friction.
+    """``perturb``'s grasp friction: the held cube slides along x_e in T_ec by v_rel dt.
 
-    a = the x_e entry of the rate of the gripper's filtered true velocity ({s},
-    ``perturb.GRASP_FILTER``, taken into {e}): x_e runs along the pads (the fingers close along
-    y_e and the palm stops the cube along z_e). Coulomb friction with reserve mu = fs[FS.friction]:
-    the sliding speed w = v_rel - a dt stops (stiction) if |w| <= mu dt, else keeps w - mu dt sign(w);
-    the cube's centre in {e} (T_ec) moves by v_rel dt. ``fresh`` (a reset) starts the filter from
-    rest. Nothing with a rigid grasp.
+    Coulomb friction with reserve mu = fs[FS.friction] on a, the x_e rate of the filtered true
+    gripper velocity: w = v_rel - a dt stops if |w| <= mu dt, else keeps w - mu dt sign(w).
+    ``fresh`` (a reset) starts the filter from rest.
     """
     if cfg[CFG.grasp_slip] == 0.0:
         return
@@ -485,10 +446,9 @@ def _put_errors(xerr, n, xe, xt):  # pragma: no cover - numba
 
 @_jit
 def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
-    """``"twist"`` mode: ucmd[n] (9,) = the J_e solve of the clipped, scaled twist action a[n] (6,).
+    """``"twist"`` mode: ucmd[n] (9,) = ``pi_lane``'s solve of the scaled twist action a[n], clipped.
 
-    ``control.twist_to_speeds`` at the believed configuration (``pi_lane``'s last stage), clipped
-    to the speed limit. A pass of its own, so the speeds mode's step kernel carries no solver.
+    A pass of its own, at the believed configuration, so the step kernel carries no solver.
     """
     w = pi_work()
     st, geo = cfg[CFG.settings : CFG.settings + SET.size], cfg[CFG.geo : CFG.geo + GEO.size]
@@ -539,8 +499,7 @@ def _clamp(qf, qb, st, cfg, stopped):  # pragma: no cover - numba
 def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: no cover - numba
     """Lag, noise and speed limit, NextState with joint stops, the true chassis; returns contacts.
 
-    Updates the configurations, the actual speeds and the step counter in fs, s. q: the chunk's
-    views (q_true, q_bel, u_act, slip) of fs; w: scratch vectors (normals, uniforms, u, qf, qb, inc).
+    q: the chunk's views (q_true, q_bel, u_act, slip, eff) of fs; w: scratch vectors.
     """
     q_true, q_bel, u_act, slip, eff = q
     normals, uniforms, u, qf, qb, inc = w
@@ -596,13 +555,10 @@ def _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A):  # pragma: no cover - num
 
 @_jit
 def _reference(wp, tw, n, s, ends, kind, fresh, Xd, Xdn, W, V, E, v):  # pragma: no cover - numba
-    """Xd, Xdn (views of the chunk's frames) = the reference poses of the lane's rows (``_rows``).
+    """Xd, Xdn = the reference poses of the lane's rows (``_rows``), from its plan copied into W, V.
 
-    After a step (not ``fresh``), min(t, L - 1) is the previous step's min(t + 1, L - 1), so X_d
-    is the stored X_d,next, bit for bit: one reference pose is computed per step. ``fresh`` (a
-    reset) computes both. The lane's plan is copied into the chunk-local W (9, 4, 4), V (8, 6)
-    first (cheaper than views of the shared plan arrays, whose reference counts both threads
-    would change).
+    After a step (not ``fresh``) X_d is the stored X_d,next, bit for bit (its row is the previous
+    step's next row), so one pose is computed per step.
     """
     for g in range(9):
         for i in range(4):
@@ -675,30 +631,14 @@ def step_span(
 ):  # pragma: no cover
     """Advance (``STEP``) or observe (``RESET``, ``OBSERVE``) lanes[p], i0 <= p < i1, as named steps.
 
-    Row p of every output belongs to lane lanes[p] (``STEP``: lanes = 0 .. N - 1). A, ucmd_in,
-    terms, flags, counts and event are used by ``STEP`` only (other modes: any arrays of their
-    dtype and ndim).
-
-    Args:
-        lanes: (k,) int64 lane numbers.
-        mode: STEP, RESET or OBSERVE.
-        a: (N, d) actions (finite; clipped to [-1, 1] here).
-        ucmd_in: (N, 9) ``"twist"`` mode: the commanded speeds from ``twist_span``; else unused.
-        f: (N, FS.size) the lanes' float state (updated).
-        it: (N, IS.size) their int state (updated).
-        key: (N,) uint64 noise keys.
-        wp: (N, 9, 4, 4) reference waypoints.
-        tw: (N, 8, 6) reference segment twists.
-        cfg: (CFG.size,) settings.
-        cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``; unused without it).
-        obs: (k, OBS.size) observations out, float64 or float32 (rounded as astype rounds).
-        xerr: (2, k, 6) believed and true X_err out.
-        terms: (7, N) reward, then the six dense terms, out.
-        flags: (5, N) bool terminated, truncated, success, failure, grasped out.
-        counts: (2, N) int joint-limit contacts this step and in total, out.
-        event: (N,) int8 cube events out.
-        i0: first row.
-        i1: one past the last row.
+    _command (actions -> commanded speeds) -> _move (lag, noise, NextState with joint stops, the
+    true chassis) -> _cube (on the true gripper) -> _reference (X_d, X_d,next) -> X_err and the
+    integral -> _outcome and _reward -> _observe_lane -> _camera. Row p of obs (k, OBS.size,
+    float64 or float32) and xerr (2, k, 6: believed, true X_err) belongs to lane lanes[p]. Used by
+    ``STEP`` only (else any arrays of their dtype and ndim): a (N, d) actions; ucmd_in (N, 9) the
+    ``"twist"`` mode's speeds from ``twist_span``; out terms (7, N) reward and the dense terms,
+    flags (5, N) bool ``B_*``, counts (2, N) contacts this step and in total, event (N,) int8.
+    cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``).
     """
     # the chunk's working arrays, made once: a lane's state row is copied in and out (_copy_lane)
     fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
@@ -715,16 +655,9 @@ def step_span(
     A, B, integral = fb.A, fb.B, fs[FS.integral : FS.integral + 6]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
-    geo, st, ends = (
-        cfg[CFG.geo : CFG.geo + GEO.size],
-        cfg[CFG.settings : CFG.settings + SET.size],
-        s[IS.ends : IS.ends + _N_SEG],
-    )
-    limit, H0, w6 = (
-        st[SET.speed : SET.speed + 9],
-        cfg[CFG.H0 : CFG.H0 + 12],
-        cfg[CFG.weights : CFG.weights + 6],
-    )
+    geo, st = cfg[CFG.geo : CFG.geo + GEO.size], cfg[CFG.settings : CFG.settings + SET.size]
+    limit, ends = st[SET.speed : SET.speed + 9], s[IS.ends : IS.ends + _N_SEG]
+    H0, w6 = cfg[CFG.H0 : CFG.H0 + 12], cfg[CFG.weights : CFG.weights + 6]
     grasp_tol, place_tol = cfg[CFG.grasp : CFG.grasp + 4], cfg[CFG.place : CFG.place + 2]
     exact, twist, d = cfg[CFG.exact] > 0.0, cfg[CFG.twist_mode] > 0.0, a.shape[1]
     kind = (int(cfg[CFG.cartesian]), int(cfg[CFG.quintic]))  # reference_pose_lane's plan kind
@@ -736,7 +669,7 @@ def step_span(
         if mode == STEP:
             _command(a, ucmd_in, n, twist, limit, ac, ucmd)
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
-        arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper: ee_pose_lane's calls
+        arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper
         ee_from_arm(q_true, geo, T0e, T_se, A, B)
         if mode != OBSERVE:
             _grasp_slip(fs, s, cfg, dt, T_se, T_ec, mode == RESET)
@@ -794,11 +727,7 @@ def reference_rows(wp, tw, it, cfg, lanes, rows, out):  # pragma: no cover - num
 
 @_jit
 def previous_integral_lane(integral, X_err, dt, out):  # pragma: no cover - numba
-    """Out = p with p + X_err dt == integral exactly, entry by entry (1-D arrays of one length).
-
-    ``integral - X_err dt`` may miss by an ulp; p is nudged an ulp at a time (at most 8 times)
-    until the sum reproduces ``integral`` (agents.feedforward_pi.previous_integral).
-    """
+    """Out = p with p + X_err dt == integral exactly, entry by entry (``policy.previous_integral``)."""
     for k in range(integral.shape[0]):
         e = X_err[k] * dt
         p = integral[k] - e
@@ -817,17 +746,13 @@ PI_ACTION, PI_TWIST, PI_SPEEDS = 0, 1, 2
 @_jit
 def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
     """X, X_d, X_d,next (4, 4), the integral and X_err (6,) of observation o[n] (``_put_poses`` reversed)."""
-    for i in range(3):
-        for j in range(3):
-            X[i, j] = o[n, OBS.X_R + 3 * i + j]
-            Xd[i, j] = o[n, OBS.X_d_R + 3 * i + j]
-            Xdn[i, j] = o[n, OBS.X_d_next_R + 3 * i + j]
-        X[i, 3], Xd[i, 3], Xdn[i, 3] = o[n, OBS.X_p + i], o[n, OBS.X_d_p + i], o[n, OBS.X_d_next_p + i]
-    for T in (X, Xd, Xdn):
-        T[3, 0] = 0.0
-        T[3, 1] = 0.0
-        T[3, 2] = 0.0
-        T[3, 3] = 1.0
+    for p, T in enumerate((X, Xd, Xdn)):
+        at_R, at_p = _POSE_BLOCKS[p]
+        for i in range(3):
+            for j in range(3):
+                T[i, j] = o[n, at_R + 3 * i + j]
+            T[i, 3] = o[n, at_p + i]
+        T[3, 0], T[3, 1], T[3, 2], T[3, 3] = 0.0, 0.0, 0.0, 1.0
     for k in range(6):
         integ[k] = o[n, OBS.integral_w + k]
         xe[k] = o[n, OBS.X_err_w + k]
@@ -835,22 +760,12 @@ def _read_obs(o, n, X, Xd, Xdn, integ, xe):  # pragma: no cover - numba
 
 @_jit
 def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
-    """The FF+PI command of observations o[i0:i1] (N, OBS.size) float64 into out.
+    """The FF+PI command of observations o (N, OBS.size) float64, lanes i0 <= n < i1, into out.
 
-    ``pi_lane`` from its feedback stage: ``feedback_control`` on the observed X, X_d, X_d,next and
-    the recovered previous integral gives the twist V; (speeds) ``twist_to_speeds`` on J_e at the
-    observed arm joints gives the speeds; the action is the command divided by the action scale,
-    clipped to [-1, 1].
-
-    Args:
-        o: (N, OBS.size) observations.
-        pcfg: (POL.size,) settings.
-        mode: PI_ACTION (out (N, d) actions), PI_TWIST (out (N, 6) the twists V) or PI_SPEEDS
-            (out (N, 9) the speeds of the twists V_in, rad/s, unclipped).
-        V_in: (N, 6) twists for PI_SPEEDS (else unused).
-        out: the result.
-        i0: first lane.
-        i1: one past the last lane.
+    ``pi_lane`` from its feedback stage on the observed poses and the recovered previous
+    integral. mode: PI_ACTION (out (N, d): the twist or speeds over the action scale, clipped to
+    [-1, 1]), PI_TWIST (out (N, 6) the twists V) or PI_SPEEDS (out (N, 9) the unclipped speeds
+    of the twists V_in (N, 6), rad/s, at the observed arm joints). pcfg: (POL.size,) settings.
     """
     w = pi_work()
     integ, xe = np.zeros(6), np.zeros(6)
@@ -921,29 +836,3 @@ def dense_terms_all(X_err_true, captured, success, failure, contacts, a, w, out)
         dense_terms_lane(X_err_true[i], captured[i], success[i], failure[i], contacts[i], a[i], d, w, t)
         for k in range(6):
             out[k, i] = t[k]
-
-
-__all__ = [
-    "CFG",
-    "FLOAT_STATE",
-    "FS",
-    "INT_STATE",
-    "IS",
-    "OBS",
-    "OBSERVE",
-    "POL",
-    "POLICY_SETTINGS",
-    "RESET",
-    "SETTINGS",
-    "STEP",
-    "actuate_all",
-    "dense_terms_all",
-    "ground_all",
-    "hash_normal_all",
-    "hash_uniform_all",
-    "pi_span",
-    "previous_integral_lane",
-    "reference_rows",
-    "step_span",
-    "twist_span",
-]
