@@ -412,28 +412,6 @@ def base_jacobian_lane(T0e, geo, J, A, B, Ad):  # pragma: no cover - numba
             J[r, j] = Ad[r, 2] * f0 + Ad[r, 3] * f1 + Ad[r, 4] * f2
 
 
-@_jit
-def arm_points_lane(q, geo, out, T0e, pts, A, B):  # pragma: no cover - numba
-    """Arm base {0}, J2, J3, J4 axes and {e}'s origin in {s}, out (5, 3)."""
-    arm_fk_lane(q[3:8], geo, T0e, pts)
-    base_pose_lane(q, geo, A)
-    for i in range(4):
-        for j in range(4):
-            s = 0.0
-            for k in range(4):
-                s += A[i, k] * geo[GEO.T_b0 + 4 * k + j]
-            B[i, j] = s  # T_s0
-    for m in range(5):
-        if m == 0:
-            lx, ly, lz = 0.0, 0.0, 0.0
-        elif m < 4:
-            lx, ly, lz = pts[m - 1, 0], pts[m - 1, 1], pts[m - 1, 2]
-        else:
-            lx, ly, lz = T0e[0, 3], T0e[1, 3], T0e[2, 3]
-        for r in range(3):
-            out[m, r] = B[r, 0] * lx + B[r, 1] * ly + B[r, 2] * lz + B[r, 3]
-
-
 # --- control (capstone Milestone 3) ---------------------------------------------------------------
 
 
@@ -683,7 +661,7 @@ def _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):  # pragma:
 
 @_jit
 def _free_columns(J, V, blocked, fixed, weight, Jf, Vr):  # pragma: no cover - numba
-    """One pass's system: Jf = J, wheels times ``weight``, blocked columns 0; Vr = V - J[:, 4:] fixed."""
+    """One pass's system: Jf = J, wheels times ``weight``, blocked columns 0; Vr = V - J_blocked fixed."""
     for r in range(6):
         for c in range(4):
             Jf[r, c] = J[r, c] * weight
@@ -765,13 +743,8 @@ def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no co
     ws: a ``SolveWork``.
     """
     Jf, Vr, fixed, P, A, QGW, norms = ws.Jf, ws.Vr, ws.fixed, ws.P, ws.A, ws.QGW, ws.norms
-    dt, rcond, method, max_passes = (
-        bounds[SET.dt],
-        bounds[SET.rcond],
-        int(bounds[SET.method]),
-        int(bounds[SET.passes]),
-    )
-    weight = bounds[SET.weight]
+    dt, rcond, weight = bounds[SET.dt], bounds[SET.rcond], bounds[SET.weight]
+    method, max_passes = int(bounds[SET.method]), int(bounds[SET.passes])
     for j in range(5):
         fixed[j] = 0.0
         if method != METHOD_SEED:
@@ -1262,9 +1235,23 @@ def jacobian_all(q, geo, out):  # pragma: no cover - numba
 
 @_jit
 def arm_points_all(q, geo, out):  # pragma: no cover - numba
+    """Out (N, 5, 3) = the arm base {0}, the J2, J3, J4 axes and {e}'s origin, in {s}."""
     ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
+    A, B, T_b0 = ws.A, ws.B, ws.C
+    _load44(geo, GEO.T_b0, T_b0)
     for i in range(q.shape[0]):
-        arm_points_lane(q[i], geo, out[i], T0e, pts, ws.A, ws.B)
+        arm_fk_lane(q[i, 3:8], geo, T0e, pts)
+        base_pose_lane(q[i], geo, A)
+        mul44(A, T_b0, B)  # T_s0
+        for m in range(5):
+            if m == 0:
+                lx, ly, lz = 0.0, 0.0, 0.0
+            elif m < 4:
+                lx, ly, lz = pts[m - 1, 0], pts[m - 1, 1], pts[m - 1, 2]
+            else:
+                lx, ly, lz = T0e[0, 3], T0e[1, 3], T0e[2, 3]
+            for r in range(3):
+                out[i, m, r] = B[r, 0] * lx + B[r, 1] * ly + B[r, 2] * lz + B[r, 3]
 
 
 @_jit

@@ -30,32 +30,6 @@ import numpy as np
 from numba import njit
 
 from youbot_env.core import _kernels as K
-from youbot_env.core._kernels import (
-    EV_CAPTURED,
-    EV_CLOSED_ON_NOTHING,
-    EV_DROPPED,
-    EV_NONE,
-    EV_RELEASED,
-    GEO,
-    PI_FEEDBACK,
-    PI_SOLVE,
-    SET,
-    arm_fk_lane,
-    cube_step,
-    ee_from_arm,
-    feedback_control_lane,
-    feedback_work,
-    log6_lane,
-    mul44,
-    next_state_lane,
-    odometry_lane,
-    offsets,
-    pi_lane,
-    pi_work,
-    place_within,
-    reference_pose_lane,
-    trans_inv_lane,
-)
 from youbot_env.core.trajectory import SEGMENT_GRIPPER
 from youbot_env.sim.observation import OBS_DIM, OBS_INDEX
 from youbot_env.sim.perturb import DROP_COMPONENT, N_NOISE
@@ -65,8 +39,8 @@ _jit = njit(**K.JIT_OPTIONS)
 _F8, _I8 = np.float64, np.int64
 SETTINGS = np.dtype(
     [
-        ("geo", _F8, GEO.size),  # the packed geometry (core._kernels.GEOMETRY_LAYOUT)
-        ("settings", _F8, SET.size),  # J_e solve and integral clip (core._kernels.SETTINGS_LAYOUT)
+        ("geo", _F8, K.GEO.size),  # the packed geometry (core._kernels.GEOMETRY_LAYOUT)
+        ("settings", _F8, K.SET.size),  # J_e solve and integral clip (core._kernels.SETTINGS_LAYOUT)
         ("Kp", _F8, (6, 6)),  # PI gains, 1/s
         ("Ki", _F8, (6, 6)),  # 1/s^2
         ("twist", _F8, 6),  # twist-mode scale of a normalised action, rad/s x 3, m/s x 3
@@ -93,7 +67,7 @@ SETTINGS = np.dtype(
     ]
 )
 """The settings shared by all lanes of an engine, one float64 vector."""
-CFG = offsets("EngineSettingsOffsets", SETTINGS)
+CFG = K.offsets("EngineSettingsOffsets", SETTINGS)
 
 FLOAT_STATE = np.dtype(
     [
@@ -120,7 +94,7 @@ FLOAT_STATE = np.dtype(
     ]
 )
 """One lane's float state, a row of the engine's (N, FS.size) array."""
-FS = offsets("FloatStateOffsets", FLOAT_STATE)
+FS = K.offsets("FloatStateOffsets", FLOAT_STATE)
 if (FS.T_ec, FS.T_sg, FS.X_d_next, FS.size) != (FS.T_sc + 16, FS.T_ec + 16, FS.X_d + 16, FS.X_d + 32):
     raise RuntimeError("_copy_lane copies the frames as blocks T_sc, T_ec, T_sg and X_d, X_d,next (last)")
 
@@ -138,7 +112,7 @@ INT_STATE = np.dtype(
     ]
 )
 """One lane's integer state, a row of the engine's (N, IS.size) int64 array."""
-IS = offsets("IntStateOffsets", INT_STATE)
+IS = K.offsets("IntStateOffsets", INT_STATE)
 
 # --- outputs of step_span ----------------------------------------------------------------------
 T_REWARD = 0  # terms (7, N): the reward, then the six dense terms (rewards.TERM_NAMES order)
@@ -152,16 +126,16 @@ _SEEN_BLOCKS = ((OBS.cube_p, OBS.cube_R), (OBS.goal_p, OBS.goal_R))
 
 POLICY_SETTINGS = np.dtype(
     [
-        ("settings", _F8, SET.size),  # the J_e solve's, as SETTINGS' ``settings``
+        ("settings", _F8, K.SET.size),  # the J_e solve's, as SETTINGS' ``settings``
         ("Kp", _F8, (6, 6)),
         ("Ki", _F8, (6, 6)),
-        ("geo", _F8, GEO.size),
+        ("geo", _F8, K.GEO.size),
         ("scale", _F8, 9),  # action scale (twist mode: the first 6 entries)
         ("twist", _F8),  # 1: the policy outputs twists
     ]
 )
 """The batched PI policy's settings, one float64 vector."""
-POL = offsets("PolicyOffsets", POLICY_SETTINGS)
+POL = K.offsets("PolicyOffsets", POLICY_SETTINGS)
 
 _SEG_GRIPPER = tuple(float(g) for g in SEGMENT_GRIPPER)
 _N_SEG = len(SEGMENT_GRIPPER)
@@ -256,9 +230,7 @@ def dense_terms_lane(X_err_true, captured, success, failure, contacts, a, d, w, 
     out[5] = 0.0 - w[5] * (sq / d)
 
 
-# --- a lane's working arrays -------------------------------------------------------------------
-# step_span makes these once per chunk, copies a lane's state row into ``fs`` and ``s`` and back,
-# and passes views of them to the named steps.
+# --- a lane's working arrays (made once per chunk; see the module docstring) --------------------
 
 
 _M44 = (FS.T_sc, FS.T_ec, FS.T_sg, FS.X_d, FS.X_d_next)
@@ -351,7 +323,7 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cov
     for k in range(6):
         ob[OBS.X_err_w + k] = fs[FS.X_err + k]
         ob[OBS.integral_w + k] = fs[FS.integral + k]
-    trans_inv_lane(T_se, A)
+    K.trans_inv_lane(T_se, A)
     _put_seen(A, T_sc, T_sg, ob)
     ob[OBS.progress] = min(np.float64(s[IS.steps]) / np.float64(s[IS.rows] - 1), 1.0)
     ob[OBS.segment + seg] = 1.0
@@ -426,22 +398,18 @@ def _put_row(ob, obs, n):  # pragma: no cover - numba
 
 
 @_jit
-def _true_error(T_se, Xd, xe, exact, out, A, B):  # pragma: no cover - numba
-    """Out (6,) = log6(T_se^-1 X_d), the error of the true end effector: xe itself if ``exact``."""
+def _put_errors(T_se, Xd, xe, exact, xt, A, B, xerr, p):  # pragma: no cover - numba
+    """Xerr[:, p] = X_err xe and xt = log6(T_se^-1 X_d), the true end effector's (xe if ``exact``)."""
     if exact:
         for k in range(6):
-            out[k] = xe[k]
-        return
-    trans_inv_lane(T_se, A)
-    mul44(A, Xd, B)
-    log6_lane(B, out)
-
-
-@_jit
-def _put_errors(xerr, n, xe, xt):  # pragma: no cover - numba
+            xt[k] = xe[k]
+    else:
+        K.trans_inv_lane(T_se, A)
+        K.mul44(A, Xd, B)
+        K.log6_lane(B, xt)
     for k in range(6):
-        xerr[0, n, k] = xe[k]
-        xerr[1, n, k] = xt[k]
+        xerr[0, p, k] = xe[k]
+        xerr[1, p, k] = xt[k]
 
 
 @_jit
@@ -450,8 +418,8 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
 
     A pass of its own, at the believed configuration, so the step kernel carries no solver.
     """
-    w = pi_work()
-    st, geo = cfg[CFG.settings : CFG.settings + SET.size], cfg[CFG.geo : CFG.geo + GEO.size]
+    w = K.pi_work()
+    st, geo = cfg[CFG.settings : CFG.settings + K.SET.size], cfg[CFG.geo : CFG.geo + K.GEO.size]
     for n in range(i0, i1):
         for k in range(12):
             w.q[k] = f[n, FS.q_bel + k]
@@ -459,9 +427,9 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
             w.V[c] = min(max(a[n, c], -1.0), 1.0) * cfg[CFG.twist + c]
         for j in range(5):
             w.blocked[j] = False  # control._locked_lanes: no locked joints
-        pi_lane(st, geo, PI_SOLVE, PI_SOLVE, w)
+        K.pi_lane(st, geo, K.PI_SOLVE, K.PI_SOLVE, w)
         for c in range(9):
-            ucmd[n, c] = min(max(w.speeds[c], -st[SET.speed + c]), st[SET.speed + c])
+            ucmd[n, c] = min(max(w.speeds[c], -st[K.SET.speed + c]), st[K.SET.speed + c])
 
 
 # --- the engine step, named steps --------------------------------------------------------------
@@ -487,7 +455,7 @@ def _clamp(qf, qb, st, cfg, stopped):  # pragma: no cover - numba
         qb[k] = qf[k]
     for j in range(5):
         th = qf[3 + j]
-        clipped = min(max(th, st[SET.lower + j]), st[SET.upper + j])
+        clipped = min(max(th, st[K.SET.lower + j]), st[K.SET.upper + j])
         stopped[j] = clipped != th
         qb[3 + j] = clipped
         if stopped[j] and abs(th - clipped) > cfg[CFG.contact_tol]:
@@ -503,7 +471,7 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
     """
     q_true, q_bel, u_act, slip, eff = q
     normals, uniforms, u, qf, qb, inc = w
-    dt = st[SET.dt]
+    dt = st[K.SET.dt]
     noisy = cfg[CFG.noise] > 0.0
     if noisy:
         hash_normal_lane(key, s[IS.steps], N_NOISE, uniforms, normals)
@@ -512,7 +480,7 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
     )
     for c in range(9):
         u[c] = min(max(u[c], -limit[c]), limit[c])
-    next_state_lane(q_bel, u, dt, limit, geo, qf)
+    K.next_state_lane(q_bel, u, dt, limit, geo, qf)
     contacts = _clamp(qf, qb, st, cfg, stopped)
     if cfg[CFG.exact] > 0.0:
         for k in range(3):
@@ -522,7 +490,7 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
         for c in range(4):  # slip grows with speed: s_i + k |u_i| / u_max (k = 0 without it)
             eff[c] = slip[c] + fs[FS.slip_gain] * abs(u[c]) / limit[c]
         ground_lane(u, eff, dt, cfg[CFG.chassis_noise], normals, noisy, H0, cfg[CFG.inv_lw], inc)
-        odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
+        K.odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):
         q_true[k] = qf[k] if k < 3 else qb[k]
         q_bel[k] = qb[k]
@@ -545,9 +513,11 @@ def _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A):  # pragma: no cover - num
     g_prev = _SEG_GRIPPER[_segment(max(row - 1, 0), s)]
     g_now = _SEG_GRIPPER[_segment(row, s)]
     held = s[IS.grasped] != 0
-    ev, height, now_held = cube_step(T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, cfg[CFG.place + 2], A)
+    ev, height, now_held = K.cube_step(
+        T_se, T_sc, T_ec, held, g_prev, g_now, grasp_tol, cfg[CFG.place + 2], A
+    )
     s[IS.grasped] = 1 if now_held else 0
-    if ev in (EV_RELEASED, EV_DROPPED):
+    if ev in (K.EV_RELEASED, K.EV_DROPPED):
         fs[FS.drop] = height
     s[IS.event] = ev
     return ev
@@ -569,12 +539,12 @@ def _reference(wp, tw, n, s, ends, kind, fresh, Xd, Xdn, W, V, E, v):  # pragma:
             V[g, c] = tw[n, g, c]
     row, nrow = _rows(s)
     if fresh:
-        reference_pose_lane(W, V, ends, kind[0], kind[1], row, Xd, E, v)
+        K.reference_pose_lane(W, V, ends, kind[0], kind[1], row, Xd, E, v)
     else:
         for i in range(4):
             for j in range(4):
                 Xd[i, j] = Xdn[i, j]
-    reference_pose_lane(W, V, ends, kind[0], kind[1], nrow, Xdn, E, v)
+    K.reference_pose_lane(W, V, ends, kind[0], kind[1], nrow, Xdn, E, v)
 
 
 @_jit
@@ -600,10 +570,10 @@ def _outcome(s, ev, contacts, placed, n, flags, counts, event):  # pragma: no co
     placed: the cube lies within the place tolerance of the goal.
     """
     t = s[IS.steps]
-    failure = ev in (EV_CLOSED_ON_NOTHING, EV_DROPPED)
-    if ev == EV_CAPTURED:
+    failure = ev in (K.EV_CLOSED_ON_NOTHING, K.EV_DROPPED)
+    if ev == K.EV_CAPTURED:
         s[IS.released] = 0
-    elif ev == EV_RELEASED:
+    elif ev == K.EV_RELEASED:
         s[IS.released] = 1
     grasped = s[IS.grasped] != 0
     success = t >= s[IS.rows] - 1 and not grasped and s[IS.released] != 0 and placed
@@ -651,26 +621,26 @@ def step_span(
     goal = fs[FS.goal : FS.goal + 3]
     T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
     X, T_se, T0e, E = mats[0], mats[1], mats[2], mats[3]
-    fb = feedback_work()
+    fb = K.feedback_work()
     A, B, integral = fb.A, fb.B, fs[FS.integral : FS.integral + 6]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
-    geo, st = cfg[CFG.geo : CFG.geo + GEO.size], cfg[CFG.settings : CFG.settings + SET.size]
-    limit, ends = st[SET.speed : SET.speed + 9], s[IS.ends : IS.ends + _N_SEG]
+    geo, st = cfg[CFG.geo : CFG.geo + K.GEO.size], cfg[CFG.settings : CFG.settings + K.SET.size]
+    limit, ends = st[K.SET.speed : K.SET.speed + 9], s[IS.ends : IS.ends + _N_SEG]
     H0, w6 = cfg[CFG.H0 : CFG.H0 + 12], cfg[CFG.weights : CFG.weights + 6]
     grasp_tol, place_tol = cfg[CFG.grasp : CFG.grasp + 4], cfg[CFG.place : CFG.place + 2]
     exact, twist, d = cfg[CFG.exact] > 0.0, cfg[CFG.twist_mode] > 0.0, a.shape[1]
     kind = (int(cfg[CFG.cartesian]), int(cfg[CFG.quintic]))  # reference_pose_lane's plan kind
-    dt, ilim, no_gain = st[SET.dt], st[SET.ilimit], fb.Ad  # no_gain: Kp, Ki unused without feedforward
-    ev, contacts = EV_NONE, 0
+    dt, ilim, no_gain = st[K.SET.dt], st[K.SET.ilimit], fb.Ad  # no_gain: Kp, Ki unused without feedforward
+    ev, contacts = K.EV_NONE, 0
     for p in range(i0, i1):
         n = lanes[p]
         _copy_lane(f, it, n, fs, s, m44, True)
         if mode == STEP:
             _command(a, ucmd_in, n, twist, limit, ac, ucmd)
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
-        arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper
-        ee_from_arm(q_true, geo, T0e, T_se, A, B)
+        K.arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper
+        K.ee_from_arm(q_true, geo, T0e, T_se, A, B)
         if mode != OBSERVE:
             _grasp_slip(fs, s, cfg, dt, T_se, T_ec, mode == RESET)
         if mode == STEP:
@@ -679,8 +649,8 @@ def step_span(
             for k in range(16):
                 X[k // 4, k % 4] = T_se[k // 4, k % 4]
         else:
-            arm_fk_lane(th_bel, geo, T0e, pts)
-            ee_from_arm(q_bel, geo, T0e, X, A, B)
+            K.arm_fk_lane(th_bel, geo, T0e, pts)
+            K.ee_from_arm(q_bel, geo, T0e, X, A, B)
         if mode == OBSERVE:  # the stored X_err
             for k in range(6):
                 xe[k] = fs[FS.X_err + k]
@@ -690,17 +660,16 @@ def step_span(
                 for k in range(6):
                     integral[k] = 0.0
             # X_err and integral + X_err dt; the policy computes the twist, so feedforward is off
-            feedback_control_lane(
+            K.feedback_control_lane(
                 X, Xd, Xd, no_gain, no_gain, integral, dt, ilim, v6, xe, integral, v6, fb, False
             )
             for k in range(6):
                 fs[FS.X_err + k] = xe[k]
-        _true_error(T_se, Xd, xe, exact, xt, A, B)
-        _put_errors(xerr, p, xe, xt)
+        _put_errors(T_se, Xd, xe, exact, xt, A, B, xerr, p)
         if mode == STEP:
-            placed = place_within(T_sc, goal, place_tol)
+            placed = K.place_within(T_sc, goal, place_tol)
             success, failure = _outcome(s, ev, contacts, placed, n, flags, counts, event)
-            _reward(cfg, w6, xt, ev == EV_CAPTURED, success, failure, contacts, ac, d, t7)
+            _reward(cfg, w6, xt, ev == K.EV_CAPTURED, success, failure, contacts, ac, d, t7)
             for k in range(7):
                 terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
@@ -719,7 +688,7 @@ def reference_rows(wp, tw, it, cfg, lanes, rows, out):  # pragma: no cover - num
         n = lanes[a]
         for k in range(_N_SEG):
             ends[k] = it[n, IS.ends + k]
-        reference_pose_lane(wp[n], tw[n], ends, cartesian, quintic, rows[a], out[a], E, v)
+        K.reference_pose_lane(wp[n], tw[n], ends, cartesian, quintic, rows[a], out[a], E, v)
 
 
 # --- the batched PI policy -----------------------------------------------------------------------
@@ -767,15 +736,15 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     [-1, 1]), PI_TWIST (out (N, 6) the twists V) or PI_SPEEDS (out (N, 9) the unclipped speeds
     of the twists V_in (N, 6), rad/s, at the observed arm joints). pcfg: (POL.size,) settings.
     """
-    w = pi_work()
+    w = K.pi_work()
     integ, xe = np.zeros(6), np.zeros(6)
-    st, geo = pcfg[POL.settings : POL.settings + SET.size], pcfg[POL.geo : POL.geo + GEO.size]
+    st, geo = pcfg[POL.settings : POL.settings + K.SET.size], pcfg[POL.geo : POL.geo + K.GEO.size]
     for k in range(36):  # copies, not reshaped views (step_span)
         w.Kp[k // 6, k % 6] = pcfg[POL.Kp + k]
         w.Ki[k // 6, k % 6] = pcfg[POL.Ki + k]
     solve = mode == PI_SPEEDS or (mode == PI_ACTION and pcfg[POL.twist] == 0.0)
-    first = PI_SOLVE if mode == PI_SPEEDS else PI_FEEDBACK
-    last = PI_SOLVE if solve else PI_FEEDBACK
+    first = K.PI_SOLVE if mode == PI_SPEEDS else K.PI_FEEDBACK
+    last = K.PI_SOLVE if solve else K.PI_FEEDBACK
     cmd = w.speeds if solve else w.V
     V, X, X_d, X_d_next, integral, q, blocked = w.V, w.X, w.X_d, w.X_d_next, w.integral, w.q, w.blocked
     for n in range(i0, i1):
@@ -784,12 +753,12 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
                 V[k] = V_in[n, k]
         else:
             _read_obs(o, n, X, X_d, X_d_next, integ, xe)
-            previous_integral_lane(integ, xe, st[SET.dt], integral)
+            previous_integral_lane(integ, xe, st[K.SET.dt], integral)
         if solve:  # chassis and wheels enter neither J_e nor the joint limits
             for j in range(5):
                 q[3 + j] = o[n, OBS.arm + j]
                 blocked[j] = False  # control._locked_lanes: no locked joints
-        pi_lane(st, geo, first, last, w)
+        K.pi_lane(st, geo, first, last, w)
         for c in range(out.shape[1]):
             out[n, c] = cmd[c] if mode != PI_ACTION else min(max(cmd[c] / pcfg[POL.scale + c], -1.0), 1.0)
 
