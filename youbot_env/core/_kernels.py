@@ -352,13 +352,13 @@ def arm_fk_lane(th, geo, T0e, pts):  # pragma: no cover - numba
             pts[k, 0] = bx + c1 * px
             pts[k, 1] = by + s1 * px
             pts[k, 2] = pz
+    T0e[0, 3], T0e[1, 3], T0e[2, 3] = bx + c1 * px, by + s1 * px, pz
     c5, s5 = np.cos(th[4]), np.sin(th[4])
     cp, sp = ca[3], sa[3]
     # R_0e = Rz(t1) Ry(-a234) Rz(t5), expanded.
     T0e[0, 0], T0e[0, 1], T0e[0, 2] = c1 * cp * c5 - s1 * s5, -c1 * cp * s5 - s1 * c5, -c1 * sp
     T0e[1, 0], T0e[1, 1], T0e[1, 2] = s1 * cp * c5 + c1 * s5, -s1 * cp * s5 + c1 * c5, -s1 * sp
     T0e[2, 0], T0e[2, 1], T0e[2, 2] = sp * c5, -sp * s5, cp
-    T0e[0, 3], T0e[1, 3], T0e[2, 3] = bx + c1 * px, by + s1 * px, pz
     T0e[3, 0], T0e[3, 1], T0e[3, 2], T0e[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 

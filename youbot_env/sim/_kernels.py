@@ -610,7 +610,6 @@ def step_span(
     flags (5, N) bool ``B_*``, counts (2, N) contacts this step and in total, event (N,) int8.
     cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``).
     """
-    # the chunk's working arrays, made once: a lane's state row is copied in and out (_copy_lane)
     fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
     mats, pts = np.zeros((4, 4, 4)), np.zeros((3, 3))
     vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
