@@ -555,7 +555,7 @@ def _reward(cfg, w6, xt, captured, success, failure, contacts, ac, d, t7):  # pr
         dense_terms_lane(xt, captured, success, failure, contacts, ac, d, w6, t6)
         r = 0.0
         for k in range(6):
-            r = r + t6[k]  # rewards.total: the terms added in TERM_NAMES order
+            r = r + t6[k]  # the reward: its terms added in rewards.TERM_NAMES order
         t7[T_REWARD] = r
     else:
         for k in range(6):
