@@ -49,13 +49,17 @@ PlaceTolerance.max_drop_height 0.03 m: a cube let go 3 cm above rest (over half 
 
 Yaw and alignment errors are taken modulo 90 deg (the cube's symmetry): 89 deg off counts as 1 deg.
 
-Validation: every public function checks its arguments once per call, on the whole batch: poses
-in SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite
-numbers with the documented shapes, gripper values in [0, 1], tolerances of their classes with
-fields > 0, batch shapes that broadcast. TypeError for None, strings, bools, objects or a wrong
-class, ValueError for the rest. ``rest_yaw`` checks only the shape and finiteness of its poses:
-the engine reads it at every step (``Engine.achieved_goal``). Every function takes optional
-leading batch dimensions, so ``step_cube`` steps one env or a batch with the same code.
+Every public function checks its arguments once per call, on the whole batch, and takes optional
+leading batch dimensions, so ``step_cube`` steps one env or a batch with the same code. ``rest_yaw``
+checks only the shape and finiteness of its poses: the engine reads it at every step
+(``Engine.achieved_goal``).
+
+Raises (every public function):
+    TypeError: None, strings, bools or objects for numbers, or a tolerance or state of a wrong class.
+    ValueError: a pose not in SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``;
+        for ``step_cube`` also ``state.T_sc`` and ``state.T_ec``), NaN or inf, a shape other than
+        documented (``track_cube``: N >= 1), gripper values outside [0, 1], tolerance fields <= 0
+        or above their maxima (Attributes), batch shapes that do not broadcast.
 
 Example:
     >>> from youbot_env.core.task import cube_pose, grasp_frames
@@ -197,9 +201,6 @@ def rest_yaw(T_sc: Array) -> Array | float:
     Returns:
         Yaw in (-pi, pi], rad: a float for one pose, (...,) for a batch.
 
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
-
     Example:
         >>> from youbot_env.core.task import cube_pose
         >>> round(rest_yaw(cube_pose(0.0, 0.0, 0.3)), 6)
@@ -217,9 +218,6 @@ def rest_pose(T_sc: Array) -> Array:
 
     Returns:
         (..., 4, 4) upright frame: centre (x, y) kept, z = REST_HEIGHT, yaw ``rest_yaw(T_sc)``.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     return _cube_numbers(checks.transform(T_sc, "T_sc"))[3]
 
@@ -232,9 +230,6 @@ def planar_pose(T_sc: Array) -> Array:
 
     Returns:
         (..., 3) x (m), y (m), yaw in (-pi, pi] (rad).
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     T_sc = checks.transform(T_sc, "T_sc")
     return np.stack([T_sc[..., 0, 3], T_sc[..., 1, 3], _cube_numbers(T_sc)[2]], axis=-1)
@@ -300,16 +295,11 @@ def grasp_errors(T_se: Array, T_sc: Array) -> GraspErrors:
 
     Returns:
         The four errors, each (...,). All are 0 at the nominal grasp ``T_se = T_sc T_ce,grasp``.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     T_se, T_sc = checks.transforms(T_se=T_se, T_sc=T_sc)
     checks.batch_shapes(T_se=T_se.shape[:-2], T_sc=T_sc.shape[:-2])
     e = _cube_numbers(T_sc, T_se=T_se)[0]
-    return GraspErrors(
-        position=e[..., 0][()], centering=e[..., 1][()], tilt=e[..., 2][()], alignment=e[..., 3][()]
-    )
+    return GraspErrors(*(e[..., i][()] for i in range(4)))  # the kernel's order is the fields'
 
 
 def capture_check(T_se: Array, T_sc: Array, tol: GraspTolerance | None = None) -> tuple[bool, str]:
@@ -323,18 +313,13 @@ def capture_check(T_se: Array, T_sc: Array, tol: GraspTolerance | None = None) -
     Returns:
         (captured, reason). The reason gives every error with its number, e.g. "cube centre
         0.030 m from the gripper (max 0.02)". Several failures are joined by "; ".
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     tol = _tolerance(tol, "tol", GraspTolerance)
     errors = grasp_errors(
         checks.transform(T_se, "T_se", batch=False), checks.transform(T_sc, "T_sc", batch=False)
     )
     bad = errors.failures(tol)
-    if bad:
-        return False, "; ".join(bad)
-    return True, (
+    return not bad, "; ".join(bad) or (
         f"captured: cube centre {float(errors.position):.3f} m from the gripper, "
         f"{float(errors.centering):.3f} m off-centre, closing axis tilted {np.degrees(errors.tilt):.1f} deg, "
         f"{np.degrees(errors.alignment):.1f} deg askew"
@@ -369,9 +354,6 @@ def place_errors(T_sc: Array, goal: Any) -> PlaceErrors:
 
     Returns:
         The position and yaw errors, each (...,).
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     T_sc, goal = checks.transform(T_sc, "T_sc"), checks.array(goal, "goal", (3,))
     checks.batch_shapes(T_sc=T_sc.shape[:-2], goal=goal.shape[:-1])
@@ -397,9 +379,6 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
     Returns:
         (placed, reason). The reason gives both errors with their numbers.
 
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
-
     Example:
         >>> from youbot_env.core.task import cube_pose
         >>> place_check(cube_pose(0.0, -1.0, np.radians(-89.0)), (0.0, -1.0, 0.0))
@@ -409,9 +388,7 @@ def place_check(T_sc_rest: Array, goal: Any, tol: PlaceTolerance | None = None) 
     T_sc_rest = checks.transform(T_sc_rest, "T_sc_rest", batch=False)
     errors = place_errors(T_sc_rest, checks.array(goal, "goal", (3,), batch=False))
     bad = errors.failures(tol)
-    if bad:
-        return False, "; ".join(bad)
-    return True, _placed_text(errors, "cube")
+    return not bad, "; ".join(bad) or _placed_text(errors, "cube")
 
 
 def _tolerance(tol: Any, name: str, kind: type) -> Any:
@@ -452,9 +429,6 @@ class CubeState:
             x: centre x in {s}, m; a float, or (*B,) for a batch (broadcast with y, theta).
             y: centre y in {s}, m.
             theta: yaw about z, rad.
-
-        Raises:
-            TypeError, ValueError: bad input (module docstring).
         """
         x, y, theta = (checks.array(v, n, ()) for v, n in ((x, "x"), (y, "y"), (theta, "theta")))
         checks.batch_shapes(x=x.shape, y=y.shape, theta=theta.shape)
@@ -519,12 +493,8 @@ def step_cube(
 
     Returns:
         The new state. For one env its ``note`` describes the event.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring), also in ``state.T_sc`` and ``state.T_ec``.
     """
-    grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
-    place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
+    grasp_tol, place_tol, gtol, drop = _step_tolerances(grasp_tol, place_tol)
     checks.instance(state, "state", CubeState)
     checks.transform(state.T_sc, "state.T_sc")
     checks.transform(state.T_ec, "state.T_ec")
@@ -540,7 +510,6 @@ def step_cube(
     held = np.broadcast_to(np.asarray(state.grasped, dtype=bool), batch).reshape(-1).copy()
     event, height = np.empty(len(held), dtype=np.int8), np.empty(len(held))
     g_prev, g_now = _lanes(gripper_prev, batch, ()), _lanes(gripper_now, batch, ())
-    gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
     K.cube_step_all(_lanes(T_se, batch, (4, 4)), T_sc, T_ec, held, g_prev, g_now, gtol, drop, event, height)
     event, height, T_sc = event.reshape(batch), height.reshape(batch), T_sc.reshape((*batch, 4, 4))
     note = "" if batch else _note(int(event), T_se, T_sc, float(height), grasp_tol, place_tol)
@@ -554,9 +523,12 @@ def step_cube(
     )
 
 
-def _grasp_vector(tol: GraspTolerance) -> Array:
-    """(4,) the tolerances in ``_kernels.cube_step``'s order."""
-    return np.array([tol.position, tol.centering, tol.approach_angle, tol.alignment])
+def _step_tolerances(grasp_tol: Any, place_tol: Any) -> tuple[GraspTolerance, PlaceTolerance, Array, float]:
+    """Both tolerances (defaults for None), the (4,) grasp ones in the kernels' order, the drop height."""
+    grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
+    place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
+    gtol = np.array([getattr(grasp_tol, f.name) for f in fields(grasp_tol)])
+    return grasp_tol, place_tol, gtol, float(place_tol.max_drop_height)
 
 
 @dataclass(frozen=True, eq=False)
@@ -607,12 +579,8 @@ def track_cube(
 
     Returns:
         The cube pose and grasp flag after each row, and the rows where something happened.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring); N >= 1.
     """
-    grasp_tol = _tolerance(grasp_tol, "grasp_tol", GraspTolerance)
-    place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
+    grasp_tol, place_tol, gtol, drop = _step_tolerances(grasp_tol, place_tol)
     configs = checks.array(configs, "configs", (N_CONFIG,))
     if configs.ndim != 2 or len(configs) == 0:
         raise ValueError(f"configs must have shape (N, {N_CONFIG}) with N >= 1, got {configs.shape}")
@@ -623,7 +591,6 @@ def track_cube(
     T_sc, T_ec = _floor_frame(*start), np.eye(4)
     poses, grasped = np.empty((n, 4, 4)), np.empty(n, dtype=bool)
     event, height = np.empty(n, dtype=np.int8), np.empty(n)
-    gtol, drop = _grasp_vector(grasp_tol), float(place_tol.max_drop_height)
     K.cube_track(
         T_se, _lanes(gripper, (n,), ()), T_sc, T_ec, False, gtol, drop, poses, grasped, event, height
     )
@@ -679,17 +646,6 @@ class RolloutVerdict:
     position_error: float = float("nan")
     yaw_error: float = float("nan")
     events: tuple[tuple[int, str], ...] = ()
-
-
-def _last_hold(events: tuple[tuple[int, CubeEvent, str], ...]) -> tuple[int | None, int | None]:
-    """Return the rows of the latest capture and of the release or drop that ended it."""
-    grasp_row = release_row = None
-    for row, event, _ in events:
-        if event == CubeEvent.CAPTURED:
-            grasp_row, release_row = row, None
-        elif event in (CubeEvent.RELEASED, CubeEvent.DROPPED):
-            release_row = row
-    return grasp_row, release_row
 
 
 def _missed_text(events: tuple[tuple[int, CubeEvent, str], ...], after: int | None) -> str:
@@ -762,29 +718,29 @@ def replay(
 
     Returns:
         The verdict, with row numbers, the final cube pose and a reason sentence.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     place_tol = _tolerance(place_tol, "place_tol", PlaceTolerance)
     goal = checks.array(cube_goal, "cube_goal", (3,), batch=False)
     track = track_cube(configs, gripper, cube_initial, grasp_tol, place_tol, geometry)
     final = track.final
-    grasp_row, release_row = _last_hold(track.events)
+    grasp_row = release_row = None  # the latest capture and the release or drop that ended it
+    for row, event, _ in track.events:
+        if event == CubeEvent.CAPTURED:
+            grasp_row, release_row = row, None
+        elif event in (CubeEvent.RELEASED, CubeEvent.DROPPED):
+            release_row = row
     errors = place_errors(final.T_sc, goal)
-    resting = not bool(final.grasped)
-    placed = resting and bool(errors.within(place_tol))
+    placed = not final.grasped and bool(errors.within(place_tol))
     place_text = "; ".join(errors.failures(place_tol)) or _placed_text(errors, "it")
     drop = None if release_row is None else float(final.drop_height)
     success = placed and drop is not None and drop <= place_tol.max_drop_height
-    x, y, theta = (float(v) for v in planar_pose(final.T_sc))
     return RolloutVerdict(
         grasped=grasp_row is not None,
         placed=placed,
         success=success,
         grasp_row=grasp_row,
         release_row=release_row,
-        final_cube=(x, y, theta),
+        final_cube=tuple(float(v) for v in planar_pose(final.T_sc)),
         reason=_reason(track, grasp_row, release_row, placed, place_text, place_tol),
         drop_height=drop,
         position_error=float(errors.position),
