@@ -20,15 +20,20 @@ joint and solving again (capstone wiki), with three selectable methods:
 
 All functions accept leading batch dimensions, broadcast against each other; gains, limits and
 the speed limit are shared across the batch. The math lives in the numba kernels of
-:mod:`youbot_env.core._kernels`; the functions here validate and reshape.
+:mod:`youbot_env.core._kernels`; the functions here validate (once per call, on the whole batch)
+and reshape.
 
-Validation (at each public function, once per call on the whole batch): arrays hold real finite
-numbers (TypeError for None, strings, bools, objects) with exactly the documented trailing shape;
-poses are in SE(3) within ``validate.POSE_TOL`` = 1e-6 (rotation orthonormal, det +1, last row
-0 0 0 1); gains are (6, 6) and finite; ``dt`` > 0; speed and integral limits in (0, inf];
-``rcond`` in [0, 1]; ``max_passes`` an int >= 1; ``method`` one of ``JOINT_LIMIT_METHODS``;
-``Solver.wheel_weight`` > 0, ``posture_gain`` >= 0; ``limits``, ``solver`` and ``controller`` of
-their classes. ValueError names the argument, what it got and what is allowed.
+Raises (every public function and class):
+    TypeError: None, strings, bools or objects for numbers; ``limits``, ``solver`` or ``controller``
+        not of their classes; ``Solver.scale_speeds`` not a bool.
+    ValueError: a shape other than documented (``pinv``: J of >= 2 dimensions; ``pi_rollout``:
+        poses (N >= 2, 4, 4)), NaN or inf; a pose not in SE(3) within ``validate.POSE_TOL`` = 1e-6
+        (rotation orthonormal, det +1, last row 0 0 0 1); gains not a scalar, 6 values or 6x6, or
+        with a negative diagonal; ``dt`` <= 0; speed and integral limits outside (0, inf] (a
+        ``Controller``'s speed limit finite); ``rcond`` outside [0, 1] (a ``Controller``'s in
+        (0, 1)); ``max_passes`` not an int >= 1; ``method`` not in ``JOINT_LIMIT_METHODS``;
+        ``Solver.wheel_weight`` <= 0, ``posture_gain`` < 0. The message names the argument, what it
+        got and what is allowed.
 """
 
 from __future__ import annotations
@@ -58,11 +63,7 @@ Array = NDArray[np.float64]
 
 JointLimitMethod = Literal["directional", "seed", "none"]
 JOINT_LIMIT_METHODS: tuple[str, ...] = get_args(JointLimitMethod)
-_METHOD_CODE: dict[str, int] = {
-    "directional": K.METHOD_DIRECTIONAL,
-    "seed": K.METHOD_SEED,
-    "none": K.METHOD_NONE,
-}
+_METHOD_CODE = {"directional": K.METHOD_DIRECTIONAL, "seed": K.METHOD_SEED, "none": K.METHOD_NONE}
 
 PINV_RCOND: float = 1e-3
 """Relative pseudo-inverse cut-off: singular values below ``PINV_RCOND * sigma_max`` count as zero.
@@ -135,9 +136,6 @@ class Solver:
         posture_gain: null-space posture gain, 1/s (0: off), >= 0.
         posture: (5,) arm posture J1..J5 the null-space term pulls towards, rad.
         scale_speeds: scale the speed vector into the speed limit.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring; ``scale_speeds`` a bool).
     """
 
     wheel_weight: float = 1.0
@@ -168,9 +166,6 @@ def gain_matrix(gain: object, name: str) -> Array:
 
     Returns:
         (6, 6) float64 matrix, ordered (omega; v) like the twists.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring); other shapes, negative diagonals.
     """
     plain = isinstance(gain, (int, float)) and not isinstance(gain, bool)
     a = np.float64(gain) if plain else checks.array(gain, name, ())
@@ -225,10 +220,6 @@ def _packed_settings(
     integral_limit: float,
 ) -> Array:
     """The packed (``_kernels.S.size``,) settings of checked arguments, ``_kernels.SETTINGS_LAYOUT``."""
-    try:
-        code = _METHOD_CODE[method]
-    except (KeyError, TypeError):
-        raise ValueError(f"method must be one of {JOINT_LIMIT_METHODS}, got {method!r}") from None
     return K.pack(
         K.SETTINGS_LAYOUT,
         lower=limits.lower,
@@ -236,7 +227,7 @@ def _packed_settings(
         speed=K.speed_vector(speed_limit),
         dt=float(dt),
         rcond=float(rcond),
-        method=code,
+        method=_METHOD_CODE[method],
         passes=int(max_passes),
         weight=solver.wheel_weight,
         posture_gain=solver.posture_gain,
@@ -244,14 +235,6 @@ def _packed_settings(
         scale=float(solver.scale_speeds),
         ilimit=float(integral_limit),
     )
-
-
-def _settings(*args: Any) -> Array:
-    """``_packed_settings(*args)``, cached unless the speed limit is an array."""
-    try:
-        return _packed_settings(*args)
-    except TypeError:  # an unhashable (array) speed limit
-        return _packed_settings.__wrapped__(*args)
 
 
 def feedback_control(
@@ -282,16 +265,13 @@ def feedback_control(
     Returns:
         ControlOutput with the twist V in {e}, X_err, the updated integral and V_d.
 
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
-
     Example (Milestone 3, Kp = Ki = 0): V_d = (0, 0, 0, 20, 0, 10) and
     V = [Ad(X^-1 X_d)] V_d = (0, 0, 0, 21.409, 0, 6.455).
     """
     X, X_d, X_d_next = checks.transforms(X=X, X_d=X_d, X_d_next=X_d_next)
     integral = checks.array(integral, "integral", (6,))
     Kp, Ki = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki")
-    dt = _dt(dt)
+    dt = checks.number(dt, "dt", low=0.0, open_low=True)
     integral_limit = checks.limit(integral_limit, "integral_limit")
     checks.batch_shapes(
         X=X.shape[:-2], X_d=X_d.shape[:-2], X_d_next=X_d_next.shape[:-2], integral=integral.shape[:-1]
@@ -302,16 +282,13 @@ def feedback_control(
         K.lanes(X, (4, 4), "X"), X_d_lanes, X_d_next_lanes, K.lanes(integral, (6,), "integral")
     )
     out = np.empty((4, X.shape[0], 6))
-    K.feedback_control_all(
-        X, X_d, X_d_next, _gain(Kp, "Kp"), _gain(Ki, "Ki"), integral, float(dt), float(integral_limit), out
-    )
+    K.feedback_control_all(X, X_d, X_d_next, Kp, Ki, integral, float(dt), float(integral_limit), out)
     V, X_err, integral_next, V_d = (K.shaped(o, batch) for o in out)
-    return ControlOutput(V=V, X_err=X_err, integral=integral_next, V_d=_unbroadcast(V_d, V_d_batch))
-
-
-def _dt(dt: Any) -> float:
-    """``dt`` checked: a real number > 0, s."""
-    return checks.number(dt, "dt", low=0.0, open_low=True)
+    lead = V_d.ndim - 1 - len(V_d_batch)  # undo the broadcast of V_d's batch dims up from V_d_batch
+    if lead or V_d.shape[:-1] != V_d_batch:
+        index = (0,) * lead + tuple(slice(None) if b != 1 else slice(0, 1) for b in V_d_batch)
+        V_d = np.ascontiguousarray(V_d[index])
+    return ControlOutput(V=V, X_err=X_err, integral=integral_next, V_d=V_d)
 
 
 def _gain_arg(gain: Any, name: str) -> Array:
@@ -330,7 +307,7 @@ def _solve_settings(
     integral_limit: Any = np.inf,
 ) -> Array:
     """The shared arguments of ``twist_to_speeds`` and ``pi_step``, checked and packed (``_settings``)."""
-    dt = _dt(dt)
+    dt = checks.number(dt, "dt", low=0.0, open_low=True)
     limits = checks.instance(limits, "limits", JointLimits)
     method = checks.choice(method, "method", JOINT_LIMIT_METHODS)
     speed_limit = checks.limits(speed_limit, "speed_limit", N_CONTROLS)
@@ -338,20 +315,11 @@ def _solve_settings(
     max_passes = checks.integer(max_passes, "max_passes", low=1)
     solver = checks.instance(solver, "solver", Solver)
     integral_limit = checks.limit(integral_limit, "integral_limit")
-    return _settings(limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
-
-
-def _locked_arg(locked: Any) -> NDArray[np.bool_] | None:
-    return None if locked is None else checks.flags(locked, "locked", (N_ARM,))
-
-
-def _unbroadcast(a: Array, batch: tuple[int, ...]) -> Array:
-    """The (*batch, ...) part of ``a`` whose batch dims were broadcast up from ``batch``."""
-    lead = a.ndim - 1 - len(batch)
-    if lead == 0 and a.shape[:-1] == batch:
-        return a
-    index = (0,) * lead + tuple(slice(None) if b != 1 else slice(0, 1) for b in batch)
-    return np.ascontiguousarray(a[index])
+    args = (limits, speed_limit, dt, method, rcond, max_passes, solver, integral_limit)
+    try:
+        return _packed_settings(*args)
+    except TypeError:  # an unhashable (array) speed limit: not cached
+        return _packed_settings.__wrapped__(*args)
 
 
 def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
@@ -366,9 +334,6 @@ def pinv(J: Array, rcond: float = PINV_RCOND) -> Array:
 
     Returns:
         (..., n, m) Moore-Penrose pseudo-inverses.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring); J needs >= 2 dimensions.
     """
     a = checks.array(J, "J", ())
     rcond = checks.number(rcond, "rcond", low=0.0, high=1.0)
@@ -421,13 +386,10 @@ def twist_to_speeds(
 
     Returns:
         SpeedsResult(speeds (..., 9), blocked (..., 5), passes).
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     settings = _solve_settings(dt, limits, method, speed_limit, rcond, max_passes, solver)
     config, V = checks.array(config, "config", (N_CONFIG,)), checks.array(V, "V", (6,))
-    J_e, locked = checks.array(J_e, "J_e", (6, N_CONTROLS)), _locked_arg(locked)
+    J_e = checks.array(J_e, "J_e", (6, N_CONTROLS))
     checks.batch_shapes(config=config.shape[:-1], V=V.shape[:-1], J_e=J_e.shape[:-2])
     (q, V, J), batch = K.broadcast_lanes(
         K.lanes(config, (N_CONFIG,), "config"), K.lanes(V, (6,), "V"), K.lanes(J_e, (6, N_CONTROLS), "J_e")
@@ -439,8 +401,9 @@ def twist_to_speeds(
     return SpeedsResult(K.shaped(speeds, batch), K.shaped(blocked, batch), int(passes))
 
 
-def _locked_lanes(locked: NDArray[np.bool_] | None, n: int, method: str) -> NDArray[np.bool_]:
-    """The (n, 5) blocked buffer the kernels fill; for the seed it starts as the (checked) locked joints."""
+def _locked_lanes(locked: Any, n: int, method: str) -> NDArray[np.bool_]:
+    """``locked`` checked; the (n, 5) blocked buffer the kernels fill, for the seed starting as ``locked``."""
+    locked = None if locked is None else checks.flags(locked, "locked", (N_ARM,))
     if locked is None or method != "seed":
         return np.zeros((n, N_ARM), dtype=np.bool_)
     return np.array(np.broadcast_to(locked.reshape(-1, N_ARM), (n, N_ARM)), order="C")
@@ -493,14 +456,11 @@ def pi_step(
 
     Returns:
         PIStep(speeds, X_err, integral, V, V_d, blocked) in the broadcast batch shape of the inputs.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     settings = _solve_settings(dt, limits, method, speed_limit, rcond, max_passes, solver, integral_limit)
     config, integral = checks.array(config, "config", (N_CONFIG,)), checks.array(integral, "integral", (6,))
     X_d, X_d_next = checks.transforms(X_d=X_d, X_d_next=X_d_next)
-    Kp, Ki, locked = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki"), _locked_arg(locked)
+    Kp, Ki = _gain_arg(Kp, "Kp"), _gain_arg(Ki, "Ki")
     checks.batch_shapes(
         config=config.shape[:-1],
         integral=integral.shape[:-1],
@@ -553,9 +513,6 @@ def pi_rollout(config0: Array, poses: Array, controller: Controller, dt: float) 
             for SE(3): a reference from ``trajectory`` is).
         controller: gains and joint-limit settings.
         dt: control period, s.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring); poses must be (N >= 2, 4, 4).
     """
     checks.instance(controller, "controller", Controller)
     q0 = np.array(checks.as_array(config0, "config0", (N_CONFIG,), batch=False), dtype=np.float64)
@@ -579,9 +536,6 @@ def clamp_to_limits(config: Array, limits: JointLimits = JOINT_LIMITS) -> tuple[
 
     Returns:
         (config with J1..J5 clipped into [lower, upper], (..., 5) bool mask of joints that hit a bound).
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     config = checks.array(config, "config", (N_CONFIG,))
     checks.instance(limits, "limits", JointLimits)
@@ -618,10 +572,6 @@ class Controller:
         solver: ``control.IMPROVED`` (weighted pinv, posture pull, speed scaling; the default) or
             ``control.PLAIN`` (the capstone's plain pinv).
         integral_limit: anti-windup clip of each integral component (rad s, m s); inf: off.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring; gains as ``gain_matrix``, a finite
-            speed limit, ``rcond`` in (0, 1)).
     """
 
     Kp: Array = field(default_factory=lambda: gain_matrix(2.0, "Kp"))
@@ -663,11 +613,11 @@ class Controller:
 
     def settings(self, dt: float) -> Array:
         """(``_kernels.S.size``,) the kernels' packed settings for control period ``dt`` (s, > 0)."""
-        return _settings(
+        return _solve_settings(
+            dt,
             self.limits,
-            self.speed_limit,
-            _dt(dt),
             self.method,
+            self.speed_limit,
             self.rcond,
             MAX_PASSES,
             self.solver,
@@ -713,9 +663,6 @@ def control_step(
 
     Returns:
         ControlStep with the speeds (..., 9), the ControlOutput and the blocked-joint mask.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     checks.instance(controller, "controller", Controller)
     options = {f.name: getattr(controller, f.name) for f in fields(Controller)}  # each a pi_step keyword
