@@ -566,8 +566,7 @@ def track_cube(
 ) -> CubeTrack:
     """The cube through every row of a Scene 6 rollout: ``step_cube`` on each row, bit for bit.
 
-    One kernel call (``_kernels.cube_track``) steps the cube model through all rows, with
-    ``ee_pose`` batched once; the words of each event are composed afterwards.
+    One kernel call (``_kernels.cube_track``) for all rows; each event's words are composed afterwards.
 
     Args:
         configs: (N, 12) robot configurations (phi, x, y, J1..J5, W1..W4), one per 0.01 s row.
@@ -594,14 +593,9 @@ def track_cube(
     K.cube_track(
         T_se, _lanes(gripper, (n,), ()), T_sc, T_ec, False, gtol, drop, poses, grasped, event, height
     )
-    events = tuple(
-        (
-            int(r),
-            CubeEvent(int(event[r])),
-            _note(int(event[r]), T_se[r], poses[r], float(height[r]), grasp_tol, place_tol),
-        )
-        for r in np.flatnonzero(event != CubeEvent.NONE)
-    )
+    rows = np.flatnonzero(event != CubeEvent.NONE)
+    notes = [_note(int(event[r]), T_se[r], poses[r], float(height[r]), grasp_tol, place_tol) for r in rows]
+    events = tuple((int(r), CubeEvent(int(event[r])), note) for r, note in zip(rows, notes, strict=True))
     releases = np.flatnonzero(_released(event))
     final = CubeState(
         T_sc=T_sc,
