@@ -1,9 +1,17 @@
-"""Boundary validation helpers: each raises ``ValueError`` naming the parameter and what it allows.
+"""Boundary validation helpers: each raises an error (below) naming the parameter and what it allows.
 
 Used by public functions, constructors, CLI parsing and readers; never inside inner loops. Every
 helper takes ``name``, the parameter's name that starts its one-line messages. The array helpers
 take ``last_dims``, the required trailing shape (``(12,)``, ``(4, 4)``), and ``batch``: whether
 leading batch dimensions may come in front of it.
+
+Raises (every helper):
+    TypeError: ``x`` is not of the kind the helper takes (a real number, an integer, a string, a
+        path, a bool, an array of real numbers, an instance of ``kind``). ``as_array``,
+        ``positive`` and ``speed_bound`` convert what they can and raise ValueError instead.
+    ValueError: the value is not allowed: a wrong or ragged shape, NaN or inf, out of range, not
+        one of the choices, not in SE(3) / SO(3) within ``tol``, a path where no file can be written,
+        batch shapes that do not broadcast.
 """
 
 from __future__ import annotations
@@ -24,9 +32,6 @@ def as_array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = Tru
 
     Returns:
         The array (a float64 view or copy).
-
-    Raises:
-        ValueError: wrong shape, non-numeric, NaN or inf entries.
     """
     try:
         a = np.asarray(x, dtype=np.float64)
@@ -60,11 +65,7 @@ def _shape_text(last_dims: tuple[int, ...], batch: bool) -> str:
 
 
 def positive(x: Any, name: str) -> float:
-    """Return ``x`` as a float after checking it is finite and > 0.
-
-    Raises:
-        ValueError: ``x`` is not a finite number in (0, inf).
-    """
+    """Return ``x`` as a float after checking it is finite and > 0."""
     try:
         v = float(x)
     except (TypeError, ValueError) as exc:
@@ -75,11 +76,7 @@ def positive(x: Any, name: str) -> float:
 
 
 def speed_bound(x: Any, name: str = "speed_limit", n: int = 9) -> NDArray[np.float64] | float:
-    """Validate a speed limit: a positive scalar, or ``n`` positive values (rad/s).
-
-    Raises:
-        ValueError: non-positive, non-finite or wrongly shaped limit.
-    """
+    """Validate a speed limit: a positive scalar, or ``n`` positive values (rad/s)."""
     if np.ndim(x) == 0:
         return positive(x, name)
     a = as_array(x, name, (n,), batch=False)
@@ -121,12 +118,7 @@ def _se3_error(T: NDArray[np.float64], tol: float, name: str) -> str:
 def number(
     x: Any, name: str, *, low: float | None = None, high: float | None = None, open_low: bool = False
 ) -> float:
-    """``x`` as a float after checking it is a finite real in [low, high] ((low, high] if ``open_low``).
-
-    Raises:
-        TypeError: ``x`` is not a real number (a bool, a string, an array, None...).
-        ValueError: ``x`` is NaN, infinite or outside the range.
-    """
+    """``x`` as a float after checking it is a finite real in [low, high] ((low, high] if ``open_low``)."""
     allowed = _range_text(low, high, open_low)
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name} must be a real number in {allowed}, got {x!r} ({type(x).__name__})")
@@ -138,12 +130,7 @@ def number(
 
 
 def integer(x: Any, name: str, *, low: int | None = None, high: int | None = None) -> int:
-    """``x`` as an int after checking it is an integer (not a bool, not a float) in [low, high].
-
-    Raises:
-        TypeError: ``x`` is not an integer.
-        ValueError: ``x`` is outside the range.
-    """
+    """``x`` as an int after checking it is an integer (not a bool, not a float) in [low, high]."""
     allowed = _range_text(low, high, False)
     if isinstance(x, bool) or not isinstance(x, numbers.Integral):
         raise TypeError(f"{name} must be an integer in {allowed}, got {x!r} ({type(x).__name__})")
@@ -160,12 +147,7 @@ def _range_text(low: float | None, high: float | None, open_low: bool) -> str:
 
 
 def choice(x: Any, name: str, allowed: Iterable[str]) -> str:
-    """``x`` after checking it is one of the strings ``allowed``.
-
-    Raises:
-        TypeError: ``x`` is not a string.
-        ValueError: ``x`` is not one of ``allowed`` (the message lists them).
-    """
+    """``x`` after checking it is one of the strings ``allowed``."""
     options = list(allowed)
     if not isinstance(x, str):
         raise TypeError(f"{name} must be one of {options}, got {x!r} ({type(x).__name__})")
@@ -175,12 +157,7 @@ def choice(x: Any, name: str, allowed: Iterable[str]) -> str:
 
 
 def output_path(path: Any, name: str) -> Path:
-    """``path`` as a Path after checking a file can be written there (its folder exists or can be made).
-
-    Raises:
-        TypeError: ``path`` is not a str or os.PathLike.
-        ValueError: ``path`` is an existing folder, or a file cannot be created in its folder.
-    """
+    """``path`` as a Path after checking a file can be written there (its folder exists or can be made)."""
     if not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"{name} must be a file path, got {path!r} ({type(path).__name__})")
     p = Path(path)
@@ -198,9 +175,6 @@ def can_create_in(folder: Path, name: str) -> None:
 
     A real probe: permission bits say nothing to root, and /proc or /sys refuse files whatever
     the bits say.
-
-    Raises:
-        ValueError: the folder refuses a new file (the message names ``name`` and the reason).
     """
     try:
         with tempfile.TemporaryFile(dir=folder):
@@ -235,10 +209,6 @@ def array(x: Any, name: str, last_dims: tuple[int, ...], *, batch: bool = True) 
 
     Returns:
         The finite float64 array (``x`` itself when it is one already).
-
-    Raises:
-        TypeError: ``x`` is None, a string, bools, complex or objects.
-        ValueError: wrong shape, NaN or inf entries.
     """
     common = type(x) is np.ndarray and x.dtype == np.float64  # the common case, in few numpy calls
     if common and _has_shape(x, last_dims, batch) and np.isfinite(x).all():
@@ -250,10 +220,6 @@ def rows(x: Any, name: str, width: int) -> NDArray[Any]:
     """``x`` checked as an (n, width) array of finite real numbers, its dtype kept (an array is not copied).
 
     The per-step check of batched observations and actions: a few numpy calls on the whole batch.
-
-    Raises:
-        TypeError: entries that are not real numbers (bools, strings, objects).
-        ValueError: a shape other than (n, width), NaN or inf.
     """
     a = _real(x, name, f"real numbers with shape (n, {width})")
     if a.ndim != 2 or a.shape[1] != width:
@@ -265,10 +231,6 @@ def transform(T: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -
     """Check that ``T`` is a (..., 4, 4) element of SE(3) within ``tol`` (``POSE_TOL``) and det R = +1.
 
     One vectorised check for the whole batch; the message states the tolerance.
-
-    Raises:
-        TypeError: ``T`` is not an array of real numbers (None, strings, bools, objects).
-        ValueError: wrong shape, non-finite, or not in SE(3) within ``tol``.
     """
     a = array(T, name, (4, 4), batch=batch)
     message = _se3_error(a, tol, name)
@@ -285,9 +247,6 @@ def transforms(*, tol: float = POSE_TOL, **poses: Any) -> tuple[NDArray[np.float
 
     Returns:
         The checked float64 arrays, in argument order.
-
-    Raises:
-        TypeError, ValueError: as ``transform``.
     """
     arrays = tuple(_shaped(T, name, (4, 4)) for name, T in poses.items())
     stacked = np.concatenate([a.reshape(-1, 16) for a in arrays])
@@ -307,12 +266,7 @@ def _shaped(x: Any, name: str, last_dims: tuple[int, ...], batch: bool = True) -
 
 
 def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) -> NDArray[np.float64]:
-    """Check that ``R`` is a (..., 3, 3) rotation: max |R^T R - I| <= ``tol`` (default 1e-6), det R = +1.
-
-    Raises:
-        TypeError: ``R`` is not an array of real numbers.
-        ValueError: wrong shape, non-finite, not in SO(3) within ``tol``.
-    """
+    """Check that ``R`` is a (..., 3, 3) rotation: max |R^T R - I| <= ``tol`` (default 1e-6), det R = +1."""
     a = array(R, name, (3, 3), batch=batch)
     message = _so3_error(a, tol, name)
     if message:
@@ -321,12 +275,7 @@ def rotation(R: Any, name: str, *, batch: bool = True, tol: float = POSE_TOL) ->
 
 
 def limit(x: Any, name: str) -> float:
-    """``x`` as a float after checking it is a real number in (0, inf] (inf: no limit).
-
-    Raises:
-        TypeError: ``x`` is not a real number (a bool, a string, None...).
-        ValueError: ``x`` is NaN or <= 0.
-    """
+    """``x`` as a float after checking it is a real number in (0, inf] (inf: no limit)."""
     allowed = "(0, inf] (inf: no limit)"
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name} must be a real number in {allowed}, got {x!r} ({type(x).__name__})")
@@ -337,12 +286,7 @@ def limit(x: Any, name: str) -> float:
 
 
 def limits(x: Any, name: str, n: int) -> float | NDArray[np.float64]:
-    """A scalar ``limit`` or ``n`` values each in (0, inf] (a per-entry bound, inf: none).
-
-    Raises:
-        TypeError: not real numbers.
-        ValueError: wrong shape, NaN or an entry <= 0.
-    """
+    """A scalar ``limit`` or ``n`` values each in (0, inf] (a per-entry bound, inf: none)."""
     if isinstance(x, (numbers.Real, bool)) or x is None or isinstance(x, str):
         return limit(x, name)
     a = _real(x, name, f"a number or {n} numbers in (0, inf]")
@@ -357,11 +301,7 @@ def limits(x: Any, name: str, n: int) -> float | NDArray[np.float64]:
 
 
 def instance(x: Any, name: str, kind: type | tuple[type, ...]) -> Any:
-    """``x`` after checking ``isinstance(x, kind)``.
-
-    Raises:
-        TypeError: ``x`` is of another type (the message names the expected one).
-    """
+    """``x`` after checking ``isinstance(x, kind)``."""
     if not isinstance(x, kind):
         kinds = kind if isinstance(kind, tuple) else (kind,)
         expected = " or ".join(dict.fromkeys(k.__name__ for k in kinds))
@@ -371,23 +311,14 @@ def instance(x: Any, name: str, kind: type | tuple[type, ...]) -> Any:
 
 
 def boolean(x: Any, name: str) -> bool:
-    """``x`` as a bool after checking that it is one (Python's or NumPy's).
-
-    Raises:
-        TypeError: anything else (0 and 1 included).
-    """
+    """``x`` as a bool after checking that it is one (Python's or NumPy's)."""
     if not isinstance(x, (bool, np.bool_)):
         raise TypeError(f"{name} must be a bool, got {x!r}")
     return bool(x)
 
 
 def flags(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.bool_]:
-    """``x`` as a bool array of shape (..., *last_dims) (bools, or 0/1 integers).
-
-    Raises:
-        TypeError: not bools or integers.
-        ValueError: wrong shape, or integers other than 0 and 1.
-    """
+    """``x`` as a bool array of shape (..., *last_dims) (bools, or 0/1 integers)."""
     a = x if isinstance(x, np.ndarray) else np.asarray(x)
     what = f"bools with shape {_shape_text(last_dims, True)}"
     if a.dtype.kind not in "biu":
@@ -400,11 +331,7 @@ def flags(x: Any, name: str, last_dims: tuple[int, ...]) -> NDArray[np.bool_]:
 
 
 def batch_shapes(**shapes: tuple[int, ...]) -> tuple[int, ...]:
-    """The broadcast of the named batch shapes (leading dimensions), or a ValueError naming them all.
-
-    Raises:
-        ValueError: the shapes do not broadcast against each other.
-    """
+    """The broadcast of the named batch shapes (leading dimensions), or a ValueError naming them all."""
     first, *rest = shapes.values()
     if all(shape == first for shape in rest):  # the usual call, without np.broadcast_shapes' overhead
         return tuple(first)
