@@ -3,15 +3,25 @@ r"""CSV files of the capstone: robot configurations (Scene 6), references (Scene
 Every file is plain comma-separated numbers, one row per 0.01 s step (or per reference row), no
 header, as CoppeliaSim's scenes read them (shared/capstone.md):
 
-- configurations, 13 columns: phi, x, y, J1..J5, W1..W4, gripper (0 open, 1 closed);
-- reference, 13 columns: r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz, gripper;
-- X_err, 6 columns: the error twist (omega; v) at each step.
+- configurations, 13 columns: phi, x, y (rad, m, m), J1..J5, W1..W4 (rad), gripper (0 open, 1 closed);
+- reference, 13 columns: r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz (m), gripper;
+- X_err, 6 columns: the error twist (omega; v) at each step, rad and m.
 
-Writers are atomic (``atomic.atomic_path``): they write a temporary file beside the target,
-creating missing folders, and ``os.replace`` it over the target, so a failed or interrupted write
-leaves any previous file intact. The default format ``%.17g`` round-trips every float64 exactly.
-Readers are strict and say which row and column is wrong (1-based, as an editor shows them); their
-``name`` labels the messages (the file name by default).
+Writers take the target ``path`` and ``fmt``, the ``%`` format of one number (the default ``%.17g``
+round-trips every float64 exactly), and return the path written. They are atomic
+(``atomic.atomic_path``): they write a temporary file beside the target, creating missing folders,
+and ``os.replace`` it over the target, so a failed or interrupted write leaves any previous file
+intact. Readers are strict and say which row and column is wrong (1-based, as an editor shows
+them); their ``name`` labels the messages (the file name by default).
+
+Raises (every function):
+    FileNotFoundError: a reader's ``path`` does not exist (the message holds the path).
+    TypeError: a writer's ``fmt`` is not a string.
+    ValueError: a writer's array of the wrong shape or with NaN / inf, or a ``fmt`` that does not
+        format one number (without commas or line ends); a reader's ``path`` that is a folder or
+        not UTF-8 text (a binary file), an empty file, or a row with the wrong number of columns,
+        a token that is not a number or a nan / inf (the message names the 1-based row and
+        column) or a rotation not in SO(3) within ``tol``; in either, a gripper flag other than 0 or 1.
 
 Example:
     >>> import tempfile, pathlib
@@ -90,21 +100,7 @@ def _check_fmt(fmt: Any) -> None:
 
 
 def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
-    """Write rows of numbers as a header-less CSV, atomically (see the module docstring).
-
-    Args:
-        path: target file.
-        rows: (N, C) finite numbers, N >= 1.
-        fmt: ``%`` format of one number; the default round-trips float64 exactly.
-
-    Returns:
-        The path written.
-
-    Raises:
-        TypeError: ``fmt`` is not a string.
-        ValueError: ``rows`` is not a non-empty 2-D array of finite numbers, or ``fmt`` does not
-            format one number (without commas or line ends).
-    """
+    """Write ``rows``, (N, C) finite numbers with N, C >= 1, as a header-less CSV (module docstring)."""
     try:
         a = np.asarray(rows, dtype=np.float64)
     except (TypeError, ValueError):
@@ -119,20 +115,7 @@ def write_rows(path: PathLike, rows: Array, *, fmt: str = DEFAULT_FMT) -> Path:
 
 
 def write_configs(path: PathLike, configs: Array, gripper: Array, *, fmt: str = DEFAULT_FMT) -> Path:
-    """Write a Scene 6 CSV: phi, x, y, J1..J5, W1..W4, gripper per row.
-
-    Args:
-        path: target file.
-        configs: (N, 12) robot configurations (rad, m, m, rad x 5, rad x 4).
-        gripper: (N,) gripper flags, 0 open / 1 closed.
-        fmt: ``%`` format of one number.
-
-    Returns:
-        The path written.
-
-    Raises:
-        ValueError: wrong shapes, non-finite numbers or a gripper value other than 0 or 1.
-    """
+    """Write a Scene 6 CSV of (N, 12) ``configs`` and (N,) 0 / 1 ``gripper`` flags (module docstring)."""
     q = _matrix(configs, N_CONFIG, "configs")
     g = checks.as_array(gripper, "gripper", (len(q),), batch=False)
     bad = np.flatnonzero((g != 0.0) & (g != 1.0))
@@ -142,33 +125,12 @@ def write_configs(path: PathLike, configs: Array, gripper: Array, *, fmt: str = 
 
 
 def write_reference(path: PathLike, traj: Trajectory, *, fmt: str = DEFAULT_FMT) -> Path:
-    """Write a Scene 8 CSV of a reference trajectory (``Trajectory.rows``).
-
-    Args:
-        path: target file.
-        traj: the reference; one row per ``traj.dt``.
-        fmt: ``%`` format of one number.
-
-    Returns:
-        The path written.
-    """
+    """Write a Scene 8 CSV of the reference ``traj``, one row per ``traj.dt`` (``Trajectory.rows``)."""
     return write_rows(path, traj.rows(), fmt=fmt)
 
 
 def write_xerr(path: PathLike, xerr: Array, *, fmt: str = DEFAULT_FMT) -> Path:
-    """Write the X_err log: one (omega; v) error twist per row.
-
-    Args:
-        path: target file.
-        xerr: (N, 6) error twists, rad and m.
-        fmt: ``%`` format of one number.
-
-    Returns:
-        The path written.
-
-    Raises:
-        ValueError: ``xerr`` is not a finite (N, 6) array.
-    """
+    """Write the X_err log of ``xerr``, (N, 6) error twists (omega; v), one per row (module docstring)."""
     return write_rows(path, _matrix(xerr, N_XERR_COLUMNS, "xerr"), fmt=fmt)
 
 
@@ -200,12 +162,6 @@ def read_rows(path: PathLike, ncols: int, name: str | None = None, *, allow_nonf
 
     Returns:
         (N, ncols) float64 values, N >= 1.
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist (the message holds the path).
-        ValueError: ``path`` is a folder or not UTF-8 text (a binary file), the file is empty, or
-            a row has the wrong number of columns, a token that is not a number, or a nan / inf;
-            the message names the 1-based row and column.
     """
     checks.integer(ncols, "ncols", low=1)
     p = Path(path)
@@ -253,10 +209,6 @@ def read_configs(path: PathLike, name: str | None = None) -> tuple[Array, Array]
 
     Returns:
         (configs (N, 12), gripper (N,)): phi, x, y, J1..J5, W1..W4 and the 0 / 1 gripper flags.
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: as ``read_rows`` with 13 columns, or a gripper value other than 0 or 1.
     """
     label = name if name is not None else Path(path).name
     rows = read_rows(path, N_ROW_COLUMNS, label)
@@ -273,11 +225,6 @@ def read_reference(path: PathLike, name: str | None = None, *, tol: float = 1e-6
 
     Returns:
         (poses (N, 4, 4) T_se of {e} in {s}, gripper (N,) 0 / 1 flags).
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: as ``read_rows`` with 13 columns, a gripper value other than 0 or 1, or a
-            row whose rotation is not in SO(3) within ``tol``.
     """
     tol = checks.positive(tol, "tol")
     label = name if name is not None else Path(path).name
@@ -301,13 +248,5 @@ def read_reference(path: PathLike, name: str | None = None, *, tol: float = 1e-6
 
 
 def read_xerr(path: PathLike, name: str | None = None) -> Array:
-    """Read the X_err log ``path`` (errors labelled ``name``).
-
-    Returns:
-        (N, 6) error twists (omega; v).
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: as ``read_rows`` with 6 columns.
-    """
+    """Read the X_err log ``path`` (errors labelled ``name``): (N, 6) error twists (omega; v)."""
     return read_rows(path, N_XERR_COLUMNS, name)
