@@ -46,10 +46,14 @@ Example:
     array([ 0. ,  0. ,  1. ,  0. ,  1. ,  0. , -1. ,  0. ,  0. ,  0. ,  0. ,
             0.5,  0. ])
 
-Validation. Every public function checks its arguments once per call: poses and waypoints in
-SE(3) within ``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite numbers
-with the documented shapes, options as each function's Args say. TypeError for None, strings, bools,
-objects (a non-int ``k``, a non-string name), ValueError for the rest.
+Every public function checks its arguments once per call: poses and waypoints in SE(3) within
+``validate.POSE_TOL`` = 1e-6 (``validate.transform``), arrays of real finite numbers with the
+documented shapes, options as each function's Args say.
+
+Raises (every function):
+    TypeError: None, strings, bools, objects where numbers belong, a non-int ``k``, a non-string
+        option, a ``task`` that is not a ``Task``.
+    ValueError: the rest: a wrong shape, NaN or inf, a pose not in SE(3), an option out of range.
 """
 
 from __future__ import annotations
@@ -162,9 +166,6 @@ def time_scaling(t_over_T: Array, kind: TimeScaling) -> Array:
     Returns:
         (...) path parameter s in [0, 1], with s(0) = 0, s(1) = 1 and zero velocity at both ends.
 
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
-
     Example:
         >>> time_scaling(np.array([0.0, 0.25, 0.5, 1.0]), "cubic")
         array([0.     , 0.15625, 0.5    , 1.     ])
@@ -192,9 +193,6 @@ def segment_waypoints(
 
     Returns:
         (..., 9, 4, 4) poses in {s}; segment i runs from waypoint i to waypoint i + 1.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     batch = max(np.ndim(T) for T in (T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)) > 2
     T_se0 = checks.transform(T_se_initial, "T_se_initial", batch=batch)
@@ -256,9 +254,6 @@ def plan_references(
 
     Returns:
         The plans; lane i's is the one ``reference_trajectory`` computes of waypoints[i].
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     k = checks.integer(k, "k", low=1)
     checks.choice(method, "method", METHODS)
@@ -312,9 +307,6 @@ def segment_durations(
 
     Returns:
         Eight durations, s, each a multiple of 0.01 s.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     W = checks.transform(waypoints, "waypoints")
     if W.shape != (len(SEGMENT_NAMES) + 1, 4, 4):
@@ -340,9 +332,6 @@ def screw_twists(waypoints: Array) -> Array:
     Returns:
         (..., k - 1, 6) twists (omega rad; v m) per unit path parameter s, in {e} at the segment
         start; ``se3.log6(se3.trans_inv(W_i) @ W_(i+1))`` bit for bit (``_kernels.screw_twists_all``).
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     return plan_twists(waypoints, "screw")
 
@@ -357,9 +346,6 @@ def plan_twists(waypoints: Array, method: str) -> Array:
 
     Returns:
         (..., k - 1, 6) float64, C-contiguous.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     checks.choice(method, "method", METHODS)
     W = checks.transform(waypoints, "waypoints")
@@ -368,9 +354,8 @@ def plan_twists(waypoints: Array, method: str) -> Array:
     return _plan_twists(W, method)
 
 
-def _plan_twists(waypoints: Array, method: str) -> Array:
-    """``plan_twists`` of checked waypoints and method."""
-    W = np.asarray(waypoints, dtype=np.float64)
+def _plan_twists(W: Array, method: str) -> Array:
+    """``plan_twists`` of checked (float64) waypoints ``W`` and method."""
     chains = np.array(W.reshape((-1, *W.shape[-3:])), order="C")
     out = np.zeros((len(chains), W.shape[-3] - 1, 6))
     if method == "screw":
@@ -416,9 +401,6 @@ def reference_trajectory(
     Returns:
         The trajectory: ``N = 1 + sum(durations) * k / 0.01`` rows, the last one the standoff above
         the goal, exactly.
-
-    Raises:
-        TypeError, ValueError: bad input (module docstring).
     """
     k = checks.integer(k, "k", low=1)
     W = segment_waypoints(T_se_initial, T_sc_initial, T_sc_final, T_ce_grasp, T_ce_standoff)
@@ -461,16 +443,7 @@ def reference_from_task(task: Task, **kwargs: Any) -> Trajectory:
 
     Returns:
         The reference trajectory.
-
-    Raises:
-        TypeError, ValueError: a ``task`` that is not a ``Task``, bad options (module docstring).
     """
     checks.instance(task, "task", Task)
-    return reference_trajectory(
-        task.T_se_initial,
-        task.T_sc_initial,
-        task.T_sc_final,
-        task.T_ce_grasp,
-        task.T_ce_standoff,
-        **kwargs,
-    )
+    poses = (task.T_se_initial, task.T_sc_initial, task.T_sc_final, task.T_ce_grasp, task.T_ce_standoff)
+    return reference_trajectory(*poses, **kwargs)
