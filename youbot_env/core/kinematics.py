@@ -8,16 +8,21 @@ same math. The math itself lives in the numba kernels of :mod:`youbot_env.core._
 functions validate, reshape to ``(N, ...)`` lanes and call them. ``modern_robotics`` is not used
 here; the tests use it as the oracle.
 
-Validation (once per call, vectorised over the batch; ``next_state_unchecked`` skips it): every
-array holds real finite numbers (TypeError for None, strings, bools, objects; ValueError for NaN
-or inf) with exactly the documented trailing shape (a configuration is exactly 12 entries, or
-exactly 8 where the wheels are not needed), ``geometry`` is a ``YoubotGeometry``.
+Every function but ``next_state_unchecked`` validates once per call, vectorised over the batch:
+every array holds real finite numbers with exactly the documented trailing shape (a configuration
+is exactly 12 entries, or exactly 8 where the wheels are not needed).
+
+Raises (every function):
+    TypeError: None, strings, bools or objects where numbers belong; a ``geometry`` that is not a
+        ``YoubotGeometry``.
+    ValueError: a wrong trailing shape, NaN or inf, batch shapes that do not broadcast, a ``dt`` or
+        speed limit not finite and > 0, a geometry whose arm is not the youBot's z, -y, -y, -y, z
+        joint layout.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -30,36 +35,6 @@ from youbot_env.core.params import GEOMETRY, N_ARM, N_CONFIG, N_CONTROLS, Youbot
 Array = NDArray[np.float64]
 Lanes = tuple[Array, tuple[int, ...]]
 """(N, ...) lanes of a batched input and its batch shape (``_kernels.lanes``)."""
-
-
-@dataclass(frozen=True)
-class _ArmLayout:
-    """The arm's screw axes as a planar chain, read off B_list and M_0e once per geometry."""
-
-    base_axis: Array  # (3,) a point on the J1 axis, in {0}
-    links: Array  # (4, 3) vectors J2<-J1 point, J3<-J2, J4<-J3, e<-J4 at the zero config, in {0}
-
-
-@lru_cache(maxsize=8)
-def _layout(geometry: YoubotGeometry) -> _ArmLayout:
-    B = geometry.B_list
-    z, my = np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])
-    if not (
-        np.allclose(B[0, :3], z)
-        and np.allclose(B[4, :3], z)
-        and all(np.allclose(B[i, :3], my) for i in (1, 2, 3))
-        and np.allclose(geometry.M_0e[:3, :3], np.eye(3))
-        and np.allclose(B[4, 3:], 0.0)
-    ):
-        raise ValueError("the closed-form arm kinematics need the youBot's z, -y, -y, -y, z joint layout")
-    p_e = geometry.M_0e[:3, 3]
-    # A point on a body screw axis (omega; v) with |omega| = 1 is omega x v, expressed in {e}.
-    points = np.array([p_e + np.cross(B[i, :3], B[i, 3:]) for i in range(4)])  # J1..J4, in {0}
-    base = points[0].copy()
-    base[2] = 0.0
-    chain = np.vstack([points[1:], p_e])  # J2, J3, J4, e
-    links = np.diff(np.vstack([base, chain]), axis=0)
-    return _ArmLayout(base_axis=base, links=links)
 
 
 def _checked_geo(geometry: object) -> Array:
@@ -93,14 +68,28 @@ def _config_lanes(config: object, lengths: tuple[int, ...], width: int) -> Lanes
 def geometry_vector(geometry: YoubotGeometry = GEOMETRY) -> Array:
     """(G_SIZE,) float64: the robot constants as the kernels' ``geo`` argument reads them.
 
-    F, the chassis height, T_b0 and the arm as a planar chain, packed once per geometry (cached;
-    do not write to it).
-
-    Raises:
-        ValueError: a geometry whose arm is not the youBot's z, -y, -y, -y, z joint layout.
+    F, the chassis height, T_b0 and the arm's screw axes as a planar chain (a point on the J1 axis,
+    then the links J2<-J1, J3<-J2, J4<-J3, e<-J4 at the zero config, in {0}), read off B_list and
+    M_0e and packed once per geometry (cached; do not write to it).
     """
-    lay = _layout(geometry)
-    return K.pack_geometry(geometry.F, geometry.chassis_height, geometry.T_b0, lay.base_axis, lay.links)
+    B = geometry.B_list
+    z, my = np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])
+    if not (
+        np.allclose(B[0, :3], z)
+        and np.allclose(B[4, :3], z)
+        and all(np.allclose(B[i, :3], my) for i in (1, 2, 3))
+        and np.allclose(geometry.M_0e[:3, :3], np.eye(3))
+        and np.allclose(B[4, 3:], 0.0)
+    ):
+        raise ValueError("the closed-form arm kinematics need the youBot's z, -y, -y, -y, z joint layout")
+    p_e = geometry.M_0e[:3, 3]
+    # A point on a body screw axis (omega; v) with |omega| = 1 is omega x v, expressed in {e}.
+    points = np.array([p_e + np.cross(B[i, :3], B[i, 3:]) for i in range(4)])  # J1..J4, in {0}
+    base = points[0].copy()
+    base[2] = 0.0
+    chain = np.vstack([points[1:], p_e])  # J2, J3, J4, e
+    links = np.diff(np.vstack([base, chain]), axis=0)
+    return K.pack_geometry(geometry.F, geometry.chassis_height, geometry.T_b0, base, links)
 
 
 def chassis_twist(wheel_speeds: Array, geometry: YoubotGeometry = GEOMETRY) -> Array:
@@ -166,9 +155,6 @@ def next_state(
     Returns:
         (..., 12) the configuration after ``dt``.
 
-    Raises:
-        TypeError, ValueError: bad input (module docstring); dt and speed limit finite and > 0.
-
     Example:
         >>> q = np.zeros(12)
         >>> for _ in range(100):
@@ -192,8 +178,7 @@ def next_state_unchecked(
     q, u, batch = K.broadcast_pair(
         K.lanes(config, (N_CONFIG,), "config"), K.lanes(controls, (N_CONTROLS,), "controls")
     )
-    n = q.shape[0]
-    out = np.empty((n, N_CONFIG))
+    out = np.empty((q.shape[0], N_CONFIG))
     K.next_state_all(q, u, K.speed_dt(speed_limit, dt), geometry_vector(geometry), out)
     return out[0] if not batch else K.shaped(out, batch)
 
