@@ -15,37 +15,30 @@ seed s, whatever the number of lanes:
   (:func:`hash_uniform`, :func:`hash_normal`): no generator state advances during an episode,
   so lanes never share or reorder draws.
 
-The models:
+The models, each with its ``PERTURBED`` magnitude and why that size:
 
-================== =========================================================================
-Perturbation       Model (``PERTURBED`` magnitude, and why that size)
-================== =========================================================================
-wheel_slip         Each wheel transmits only (1 - s_i) of its rotation to the floor, with
-(0.02)             s_i ~ U(0, wheel_slip) drawn per wheel and per episode. The true chassis
-                   twist is F (u * (1 - s)); the odometry integrates the wheel encoders, which
-                   see the full rotation u. Unequal slips also turn and side-shift the chassis.
-                   Mecanum rollers on a lab floor slip a few percent; up to 2 % over the
-                   ~2.5 m the chassis drives per episode leaves centimetres of odometry drift,
-                   the size of the grasp and place tolerances (0.01-0.02 m).
-chassis_noise      Per step, the true planar body twist gets N(0, chassis_noise) m/s on v_bx
-(0.005)            and v_by and N(0, chassis_noise / (l + w)) rad/s on omega_bz: roller bumps
-                   and floor unevenness the encoders do not see. White noise, so the heading
-                   random-walks by ~0.004 rad over a 10 s approach, ~4 mm at the gripper.
-actuator_lag       Every wheel and joint follows its commanded speed through a first-order lag
-(0.05)             u <- u_cmd + beta (u - u_cmd), beta = exp(-dt / tau), with one tau ~
-                   U(0, actuator_lag) s per episode. 50 ms is a typical velocity-loop time
-                   constant for the youBot's motor controllers. The encoders measure the lagged
-                   motion, so feedback sees it; it costs tracking accuracy, not odometry.
-speed_noise        Per step, each actual speed is multiplied by 1 + N(0, speed_noise): motor
-(0.02)             current ripple and encoder quantisation, 2 % of the commanded speed.
-cube_position_     The cube's true start is offset from the believed one by N(0,
-error (0.006)      cube_position_error) m in x and y; the reference is planned for the
-                   believed pose. 6 mm is the error of a table-mounted camera or of a cube
-                   placed by hand on a mark. Against the 0.01 m centring tolerance of the grasp
-                   it makes some grasps fail unless the wrist camera's view is used.
-cube_yaw_error     The same for the start yaw, N(0, cube_yaw_error) rad (3 deg).
-(0.05)
-================== =========================================================================
+- ``wheel_slip`` (0.02): each wheel transmits only (1 - s_i) of its rotation to the floor, with
+  s_i ~ U(0, wheel_slip) drawn per wheel and per episode. The true chassis twist is
+  F (u * (1 - s)); the odometry integrates the wheel encoders, which see the full rotation u.
+  Unequal slips also turn and side-shift the chassis. Mecanum rollers on a lab floor slip a few
+  percent; up to 2 % over the ~2.5 m the chassis drives per episode leaves centimetres of
+  odometry drift, the size of the grasp and place tolerances (0.01-0.02 m).
+- ``chassis_noise`` (0.005): per step, the true planar body twist gets N(0, chassis_noise) m/s on
+  v_bx and v_by and N(0, chassis_noise / (l + w)) rad/s on omega_bz: roller bumps and floor
+  unevenness the encoders do not see. White noise, so the heading random-walks by ~0.004 rad
+  over a 10 s approach, ~4 mm at the gripper.
+- ``actuator_lag`` (0.05): every wheel and joint follows its commanded speed through a
+  first-order lag u <- u_cmd + beta (u - u_cmd), beta = exp(-dt / tau), with one
+  tau ~ U(0, actuator_lag) s per episode. 50 ms is a typical velocity-loop time constant for the
+  youBot's motor controllers. The encoders measure the lagged motion, so feedback sees it; it
+  costs tracking accuracy, not odometry.
+- ``speed_noise`` (0.02): per step, each actual speed is multiplied by 1 + N(0, speed_noise):
+  motor current ripple and encoder quantisation, 2 % of the commanded speed.
+- ``cube_position_error`` (0.006): the cube's true start is offset from the believed one by
+  N(0, cube_position_error) m in x and y; the reference is planned for the believed pose. 6 mm is
+  the error of a table-mounted camera or of a cube placed by hand on a mark. Against the 0.01 m
+  centring tolerance of the grasp it makes some grasps fail unless the wrist camera's view is used.
+- ``cube_yaw_error`` (0.05): the same for the start yaw, N(0, cube_yaw_error) rad (3 deg).
 
 Every error these leave the PI baseline, which trusts odometry and the believed cube, stays
 within what the observation's wrist-camera entries (the true cube and goal in {e}) reveal.
@@ -54,24 +47,19 @@ within what the observation's wrist-camera entries (the true cube and goal in {e
 depend on the state. Their per-episode parameters come from the hash at step ``EPISODE_STEP``
 (:func:`sample_episode`), not from the lane's generator, so the other ids draw what they did.
 
-================== =========================================================================
-Difficulty         Model
-================== =========================================================================
-slip_gain          The wheel slip grows with speed: s_i + k abs(u_i) / u_max_i, k ~ U(0,
-                   slip_gain) per episode, so odometry drifts most on the fast carry.
-grasp_friction     The cube slides along the finger pads (x_e; the fingers close along y_e,
-                   the palm stops it along z_e) when the gripper accelerates beyond what
-                   friction holds: a Coulomb law on the x_e rate of the low-pass filtered
-                   (``GRASP_FILTER``) true gripper velocity, with a reserve ~ U(1, 2) x
-                   grasp_friction m/s^2 per episode (0: a rigid grasp).
-camera_half_angle  An object is seen only within this angle of the approach axis z_e (rad)
-camera_range       and at a distance from {e}'s origin within (min, max) m (a lens's
-                   minimum focus distance: the cube in the last centimetres of the descent).
-camera_occlusion   The grasped cube is hidden by the fingers.
-camera_latency     Frames arrive L ~ U{0, ..., camera_latency} steps late (per episode).
-camera_dropout     A frame is dropped with probability p ~ U(0, camera_dropout) (per
-                   episode), by the hash uniform of component ``DROP_COMPONENT``.
-================== =========================================================================
+- ``slip_gain``: the wheel slip grows with speed, s_i + k abs(u_i) / u_max_i, k ~ U(0, slip_gain)
+  per episode, so odometry drifts most on the fast carry.
+- ``grasp_friction``: the cube slides along the finger pads (x_e; the fingers close along y_e, the
+  palm stops it along z_e) when the gripper accelerates beyond what friction holds: a Coulomb law
+  on the x_e rate of the low-pass filtered (``GRASP_FILTER``) true gripper velocity, with a
+  reserve ~ U(1, 2) x grasp_friction m/s^2 per episode (0: a rigid grasp).
+- ``camera_half_angle``, ``camera_range``: an object is seen only within this angle of the
+  approach axis z_e (rad) and at a distance from {e}'s origin within (min, max) m (a lens's
+  minimum focus distance: the cube in the last centimetres of the descent).
+- ``camera_occlusion``: the grasped cube is hidden by the fingers.
+- ``camera_latency``: frames arrive L ~ U{0, ..., camera_latency} steps late (per episode).
+- ``camera_dropout``: a frame is dropped with probability p ~ U(0, camera_dropout) (per episode),
+  by the hash uniform of component ``DROP_COMPONENT``.
 
 A frame not seen or dropped reads as all zeros in the observation's ``cube_*`` / ``goal_*``
 entries (``Engine.camera_truth`` gives the unmasked ones). ``HARD``'s magnitudes are set so that
@@ -121,7 +109,7 @@ _PI, _INF = float(np.pi), float("inf")
 
 @dataclass(frozen=True)
 class Perturbation:
-    """Magnitudes of the perturbations, one field per row of the module's tables; zero switches one off.
+    """Magnitudes of the perturbations, one field per entry of the module's lists; zero switches one off.
 
     Each field's unit and one-line description are those of the ``EnvConfig`` field of its name
     (``sim.config``, the env's Arguments table).
@@ -197,7 +185,7 @@ PERTURBED = Perturbation(
     cube_position_error=0.006,
     cube_yaw_error=0.05,
 )
-"""The magnitudes of ``YoubotPickAndPlacePerturbed-v0`` (see the module table for why)."""
+"""The magnitudes of ``YoubotPickAndPlacePerturbed-v0`` (the module docstring says why)."""
 
 HARD = replace(
     PERTURBED,
@@ -210,7 +198,7 @@ HARD = replace(
     camera_dropout=0.5,
 )
 """The magnitudes of ``YoubotPickAndPlaceHard-v0``: ``PERTURBED`` plus the camera's limits and the
-hidden state-dependent dynamics (see the module table); the one place to tune them."""
+hidden state-dependent dynamics (module docstring); the one place to tune them."""
 
 
 @dataclass(frozen=True)
@@ -242,9 +230,8 @@ def sample_episode(p: Perturbation, rng: np.random.Generator, dt: float = DT) ->
     """Draw one episode's perturbation parameters from ``rng`` (always the same 7 draws).
 
     The number and order of draws does not depend on the magnitudes, so switching one
-    perturbation off leaves every other draw of a seeded episode unchanged. The camera and
-    hidden-dynamics parameters (the module's second table) are hash uniforms 0-3 of the noise
-    key at step ``EPISODE_STEP``.
+    perturbation off leaves every other draw of a seeded episode unchanged. ``HARD``'s
+    parameters are hash uniforms 0-3 of the noise key at step ``EPISODE_STEP``.
 
     Args:
         p: the magnitudes.
@@ -323,9 +310,8 @@ def _f64(a: Any, shape: tuple[int, ...]) -> Array:
 def actuate(u_prev: Array, u_cmd: Array, lag_beta: Array, speed_noise: float, normals: Array | None) -> Array:
     """Actual wheel and joint speeds: the first-order lag of the command, times the speed noise.
 
-    ``u = u_cmd + beta (u_prev - u_cmd)``, then ``u (1 + speed_noise n)`` when noise is drawn
-    (``_engine_kernels.actuate_lane``). With ``lag_beta = 0`` and no noise this returns
-    ``u_cmd`` bit for bit (u_cmd + 0 * (...)).
+    The module's ``actuator_lag`` and ``speed_noise`` models (``_engine_kernels.actuate_lane``); with
+    ``lag_beta = 0`` and no noise this returns ``u_cmd`` bit for bit (u_cmd + 0 * (...)).
 
     Args:
         u_prev: (N, 9) actual speeds of the previous step, rad/s.
@@ -358,9 +344,8 @@ def ground_increments(
 ) -> Array:
     """Wheel-angle increments as the floor sees them: slip removed, chassis-twist noise added.
 
-    ``u (1 - s) dt``, plus ``H(0) n dt`` for the noise twist n = (n_omega, n_vx, n_vy) (std
-    ``chassis_noise / (l + w)`` rad/s and ``chassis_noise`` m/s), so that ``F`` of the result is
-    the slipped twist plus n exactly (F H(0) = I) (``_engine_kernels.ground_lane``).
+    ``u (1 - s) dt`` plus ``H(0) n dt`` for the module's chassis-noise twist n (omega, vx, vy): ``F``
+    of the result is the slipped twist plus n exactly, F H(0) = I (``_engine_kernels.ground_lane``).
 
     Args:
         wheel_speeds: (N, 4) actual wheel speeds, rad/s.
