@@ -29,20 +29,17 @@ twists and row counts), and the step kernel evaluates each row it needs with the
 ``reference_trajectory`` computes rows with (``core._kernels.reference_pose_lane``), so every
 row equals ``reference_from_task(task).poses`` bit for bit.
 
-Randomness: each lane's generator is used only in ``reset_lanes``, per-step noise is a hash
-(:mod:`youbot_env.sim.perturb`), so lane i reset with generator G behaves bit for bit like a
-single env reset with G, whatever N is.
+Randomness (:mod:`youbot_env.sim.perturb`): lane i reset with generator G behaves bit for bit
+like a single env reset with G, whatever N is.
 
 First run. The first Engine of a fresh install logs one WARNING that it compiles the kernels
-(``core.first_run.notice_compile``; later processes load them from numba's cache) and, after
-its first step, writes the stamp that keeps later processes silent (``mark_compiled``).
+and, after its first step, writes the stamp that keeps later processes silent (``core.first_run``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cached_property
 from operator import attrgetter
 from typing import Any, NamedTuple
 
@@ -76,14 +73,8 @@ from youbot_env.core.trajectory import (
 )
 from youbot_env.sim import _kernels as EK
 from youbot_env.sim import perturb, rewards
-from youbot_env.sim.config import (
-    DEFAULT_KI,
-    DEFAULT_KP,
-    EngineConfig,
-    EpisodeRanges,
-    validate_options,
-)
-from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW
+from youbot_env.sim.config import DEFAULT_KI, DEFAULT_KP, EngineConfig, EpisodeRanges, validate_options  # noqa: F401  (re-exported)
+from youbot_env.sim.observation import OBS_DIM, OBS_FIELDS, OBS_HIGH, OBS_INDEX, OBS_LOW  # noqa: F401  (re-exported)
 
 Array = NDArray[np.float64]
 
@@ -102,8 +93,7 @@ _CANDIDATES = 64
 """Initial configurations tried per batch of the rejection sampler."""
 _MAX_TRIES = 200
 """Batches of candidates before the initial-configuration sampler gives up with a ValueError."""
-_CANDIDATE_STAGES = ((0, 8), (8, _CANDIDATES))
-"""Candidates whose errors are computed first, then the rest of the batch if none of those fit."""
+_CANDIDATE_STAGES = ((0, 8), (8, _CANDIDATES))  # see _initial_configs
 
 
 _TRAJECTORY: dict[str, Any] = dict(reference_trajectory.__kwdefaults__ or {})
@@ -141,11 +131,6 @@ class Episode:
     draw: perturb.EpisodeDraw
     max_steps: int
 
-    @cached_property
-    def reference(self) -> Trajectory:
-        """The planned reference, ``reference_from_task`` of the believed start and the goal."""
-        return reference_from_task(Task(cube_initial=self.cube_believed, cube_goal=self.cube_goal))
-
 
 class _Plans(NamedTuple):
     """Episodes of k lanes as arrays (what ``Engine`` loads; ``Episode`` is one row of it)."""
@@ -162,10 +147,7 @@ class _Plans(NamedTuple):
 def _uniform_pose(
     rng: np.random.Generator, box: tuple[tuple[float, ...], tuple[float, ...]]
 ) -> tuple[float, float, float]:
-    """``rng.uniform(box[0], box[1])`` bit for bit (numpy draws ``low + (high - low) * random()``).
-
-    Without ``Generator.uniform``'s checks on array bounds, ~10 times faster.
-    """
+    """``rng.uniform(box[0], box[1])`` bit for bit (``low + (high - low) * random()``), ~10 times faster."""
     (l0, l1, l2), (h0, h1, h2) = box
     r0, r1, r2 = rng.random(3).tolist()
     return l0 + (h0 - l0) * r0, l1 + (h1 - l1) * r1, l2 + (h2 - l2) * r2
@@ -191,9 +173,8 @@ def _initial_configs(rngs: Sequence[np.random.Generator], ranges: EpisodeRanges)
     """(k, 12) initial configurations, one per generator, whose gripper errors lie within ``ranges``.
 
     Each generator draws batches of ``_CANDIDATES`` uniform in ``INITIAL_CONFIG_CENTRE +-
-    INITIAL_CONFIG_SPREAD`` (wheels at 0) until one meets both error ranges (of the reference's
-    first pose), and the first that does is taken; only the error checks are batched over the
-    generators. A ValueError names the ranges when ``_MAX_TRIES`` batches had none.
+    INITIAL_CONFIG_SPREAD`` (wheels at 0) and takes the first that meets both error ranges (of the
+    reference's first pose); only the error checks are batched over the generators.
     """
     lo, hi = INITIAL_CONFIG_CENTRE - INITIAL_CONFIG_SPREAD, INITIAL_CONFIG_CENTRE + INITIAL_CONFIG_SPREAD
     span = hi - lo
@@ -410,7 +391,6 @@ class Engine(PolicySettings):
     Attributes (views of the packed state, one row per lane; writes go through):
         q_true: (N, 12) true configurations.
         q_bel: (N, 12) believed configurations (odometry chassis; arm and wheels equal q_true).
-        u_act: (N, 9) actual wheel and joint speeds of the last step, rad/s.
         integral: (N, 6) PI integral of the last observation.
         X_err: (N, 6) error twist of the last observation.
         T_sg: (N, 4, 4) goal frames.
@@ -491,7 +471,6 @@ class Engine(PolicySettings):
 
     q_true = _view("_fs", "q_true")
     q_bel = _view("_fs", "q_bel")
-    u_act = _view("_fs", "u")
     integral = _view("_fs", "integral")
     X_err = _view("_fs", "X_err")
     T_sg = _view("_fs", "T_sg")
@@ -499,11 +478,6 @@ class Engine(PolicySettings):
     ref_len = _view("_is", "rows")
     max_steps = _view("_is", "max_steps")
     contacts_total = _view("_is", "contacts")
-
-    @property
-    def released(self) -> NDArray[np.bool_]:
-        """(N,) the cube was let go properly since its last capture (a copy)."""
-        return self._is["released"] != 0
 
     @property
     def cube(self) -> CubeState:
@@ -730,23 +704,3 @@ class Engine(PolicySettings):
         T_sc = self._fs["T_sc"]
         yaw = np.asarray(rest_yaw(T_sc), dtype=np.float64).reshape(self.n)
         return rewards.goal_vector(T_sc, yaw)
-
-
-__all__ = [
-    "DEFAULT_KI",
-    "DEFAULT_KP",
-    "OBS_DIM",
-    "OBS_FIELDS",
-    "OBS_HIGH",
-    "OBS_INDEX",
-    "OBS_LOW",
-    "Engine",
-    "EngineConfig",
-    "Episode",
-    "EpisodeRanges",
-    "PolicySettings",
-    "StepResult",
-    "initial_errors",
-    "sample_episode",
-    "validate_options",
-]
