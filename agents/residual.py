@@ -26,10 +26,10 @@ the camera sees, a twist in {e} (rad, m):
 
 A frame the camera did not deliver reads all zero (``YoubotPickAndPlaceHard-v0``): without the
 cube's frame before the grasp, or the goal's while held, ``task_error`` is ``X_err``; a held
-cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``). With a base the
-task error is computed on the observations it sees (``Mixer.seen``: a memory's filled frames).
-The hand baseline ``agents.CameraPIPolicy`` adds the fixed correction ``K (task_error - X_err)``
-to the PI twist; the agent is not given that gain, it learns what to add, and when.
+cube out of view is taken where the grasp plans it (``T_ec T_ce,grasp = I``). With a base, it is
+computed on what the base sees (``lane_features``). The hand baseline ``agents.CameraPIPolicy``
+adds the fixed correction ``K (task_error - X_err)`` to the PI twist; the agent is not given that
+gain, it learns what to add, and when.
 
 The agent observes ``lane_features``: the env's observation, the base command and the task
 error (a float32 ``Box``, ``agent_space``). The reward (``reward="task"``) is the env's dense
@@ -142,11 +142,17 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
     held = o[:, _IX["gripper"]][:, 0] > 0.5
     E = np.empty((n, 4, 4))
     seen_cube, seen_goal = frame_arrived(o, "cube"), frame_arrived(o, "goal")
-    # Each lane's products alone (row subsets of the same stacked matmuls, so the same bits).
-    for lanes, place in ((~held & ~released & seen_cube, False), (held & ~released & seen_goal, True)):
-        if lanes.any():
-            E[lanes] = _reanchored(o[lanes], T_sc_believed[lanes], T_sg[lanes], place)
-    active = ~released & np.where(held, seen_goal, seen_cube)
+    pick, place = ~held & ~released & seen_cube, held & ~released & seen_goal
+    # E of the module docstring, each phase's lanes alone (row subsets of stacked matmuls: the same bits)
+    if pick.any():
+        T_ec, X_d = frame_of(o[pick], "cube"), frame_of(o[pick], "X_d")
+        E[pick] = T_ec @ trans_inv(T_sc_believed[pick], check=False) @ X_d
+    if place.any():
+        T_ec, X_d, T_eg = (frame_of(o[place], block) for block in ("cube", "X_d", "goal"))
+        T_ec[~seen_cube[place]] = T_EC_GRASP  # a hidden cube sits as planned
+        T_held = trans_inv(T_ec @ _T_CE_GRASP, check=False)
+        E[place] = T_eg @ trans_inv(T_sg[place], check=False) @ X_d @ T_held
+    active = pick | place
     if active.any():
         err[active] = log6(E[active], check=False)
     return err
@@ -155,16 +161,6 @@ def task_error(obs: NDArray[Any], T_sc_believed: Array, T_sg: Array, *, check: b
 def frame_arrived(o: Array, block: str) -> NDArray[np.bool_]:
     """(n,) the camera delivered ``block``'s frame (``"cube"`` or ``"goal"``): not all zero."""
     return o[:, _IX[f"{block}_p"]].any(axis=1) | o[:, _IX[f"{block}_R"]].any(axis=1)
-
-
-def _reanchored(o: Array, T_sc_believed: Array, T_sg: Array, place: bool) -> Array:
-    """(n, 4, 4) E of the module docstring: the pick's (gripper open) or the place's (cube held)."""
-    T_ec, X_d = frame_of(o, "cube"), frame_of(o, "X_d")
-    if not place:
-        return T_ec @ trans_inv(T_sc_believed, check=False) @ X_d
-    T_eg = frame_of(o, "goal")
-    T_ec[~frame_arrived(o, "cube")] = T_EC_GRASP  # a hidden cube sits as planned
-    return T_eg @ trans_inv(T_sg, check=False) @ X_d @ trans_inv(T_ec @ _T_CE_GRASP, check=False)
 
 
 def lane_features(
@@ -208,9 +204,8 @@ def agent_space(
 ) -> tuple[spaces.Box, spaces.Box]:
     """(observation space, action space) of ``mixer``'s agent on an env of spaces ``base``, ``action``.
 
-    The observation is ``lane_features``' (the env's, ``mixer.pi_dim`` command entries in [-1, 1],
-    the task-error features unless not ``task_features``); the action has 6 entries for a twist
-    residual, else the env's.
+    The observation is ``lane_features``' (its command entries in [-1, 1]); the action has 6 entries
+    for a twist residual, else the env's.
 
     Raises:
         ValueError: ``base`` is not a flat (86,) Box.
@@ -286,11 +281,9 @@ def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tu
 class Mixer:
     """The base command, and the env action of a residual, for batches of observations.
 
-    ``space == control_mode``: ``clip(a_PI + scale * a, -1, 1)`` in the env's action space.
-    ``space="twist"`` on a ``"speeds"`` env: the residual twist ``scale * a * twist_scale`` is added
-    to the PI (or base) twist before the PI's own J_e solve and joint-limit handling
-    (``FeedforwardPIPolicy.speeds_of_twist``), then normalised like the PI action. Either way
-    ``a == 0`` gives the base action bit for bit (same operations, same float32 rounding).
+    The module's "The action": through the solve, the residual twist ``scale * a * twist_scale`` goes
+    into ``FeedforwardPIPolicy.speeds_of_twist`` with the base twist, and the result is normalised
+    and rounded like the PI action (same operations, same float32 rounding: ``a == 0`` is the base).
 
     Args:
         pi: the env's PI policy.
@@ -462,7 +455,6 @@ class ResidualPI(
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env with the PI action plus the scaled residual."""
-        # With action == 0 this is exactly the PI action: a_PI is already in [-1, 1].
         obs, reward, terminated, truncated, info = self.env.step(self.env_action(action))
         out = self._observe(obs)
         info["task_error"] = self.task_error.copy()
@@ -500,26 +492,3 @@ def make_residual_env(
     env = gym.make(env_id, **kwargs)
     mode = space if space is not None else getattr(env.unwrapped, "control_mode", "speeds")
     return ResidualPI(env, residual_scale, mode, reward, task_weight, task_features, base)
-
-
-__all__ = [
-    "DEFAULT_RESIDUAL_SCALE",
-    "N_FEATURES",
-    "RESIDUAL_BASES",
-    "TASK_ERROR_SCALE",
-    "T_EC_GRASP",
-    "Mixer",
-    "ResidualPI",
-    "ResidualReward",
-    "ResidualSpace",
-    "agent_space",
-    "believed_frames",
-    "frame_arrived",
-    "frame_of",
-    "lane_features",
-    "make_base",
-    "make_residual_env",
-    "task_error",
-    "task_reward",
-    "task_weight_of",
-]
