@@ -281,9 +281,9 @@ def believed_frames(engine: Any, lanes: NDArray[np.integer] | None = None) -> tu
 class Mixer:
     """The base command, and the env action of a residual, for batches of observations.
 
-    The module's "The action": through the solve, the residual twist ``scale * a * twist_scale`` goes
-    into ``FeedforwardPIPolicy.speeds_of_twist`` with the base twist, and the result is normalised
-    and rounded like the PI action (same operations, same float32 rounding: ``a == 0`` is the base).
+    See the module's "The action". Through the solve, ``twist`` (the base twist plus ``scale * a *
+    twist_scale``) goes to ``FeedforwardPIPolicy.speeds_of_twist``, and the speeds are normalised and
+    rounded like the PI action, so ``a == 0`` gives the base action bit for bit.
 
     Args:
         pi: the env's PI policy.
