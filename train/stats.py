@@ -26,6 +26,23 @@ from numpy.typing import ArrayLike, NDArray
 
 from youbot_env.core import validate as checks
 
+EVAL_KEYS: tuple[str, ...] = (
+    "policy",
+    "env_id",
+    "episodes",
+    "seed",
+    "successes",
+    "success_rate",
+    "success_ci95",
+    "mean_tracking_error",
+    "max_tracking_error",
+    "mean_grasp_error",
+    "joint_limit_contacts",
+    "joint_limit_contacts_per_1k_steps",
+    "mean_episode_length",
+    "mean_return",
+)
+"""Keys of the ``youbot eval --json`` document."""
 Z95: float = 1.959963984540054
 """The 97.5 % quantile of the standard normal: the z of a two-sided 95 % interval."""
 
@@ -260,7 +277,7 @@ def paired_difference(
 
 
 def summarize(stats: EpisodeStats, policy: str, env_id: str, seed: int) -> dict[str, Any]:
-    """The ``youbot eval --json`` document of an evaluation (plain Python numbers, JSON-ready)."""
+    """The ``EVAL_KEYS`` document of an evaluation (plain Python numbers, JSON-ready)."""
     n = len(stats.success)
     k = int(stats.success.sum())
     low, high = wilson_interval(k, n)
@@ -283,12 +300,6 @@ def summarize(stats: EpisodeStats, policy: str, env_id: str, seed: int) -> dict[
         "mean_episode_length": float(np.mean(stats.length)),
         "mean_return": float(np.mean(stats.ret)),
     }
-
-
-EVAL_KEYS: tuple[str, ...] = tuple(
-    summarize(EpisodeStats.of(**dict.fromkeys(EpisodeStats.__dataclass_fields__, (0,))), "pi", "", 0)
-)
-"""Keys of the ``youbot eval --json`` document: ``summarize``'s (of one all-zero episode), in order."""
 
 
 def policy_label(policy: str) -> str:
