@@ -23,6 +23,7 @@ Example:
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from types import SimpleNamespace
 from typing import Any
@@ -50,7 +51,7 @@ def _settings(env: Any) -> Any:
     raise TypeError(f"FeedforwardPIPolicy needs a youbot_env pick-and-place env, got {type(env).__name__}")
 
 
-class HandPolicy:
+class HandPolicy(ABC):
     """SB3's ``PolicyPredictor`` ``predict`` of a deterministic hand policy of flat observations.
 
     A subclass computes the (n, d) float64 actions of (n, D) observations in ``actions``.
@@ -88,9 +89,9 @@ class HandPolicy:
             action = action.astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state
 
+    @abstractmethod
     def actions(self, obs: NDArray[Any]) -> Array:
         """(n, d) float64 actions of the observations ``predict`` got, (D,) or (n, D), after checking them."""
-        raise NotImplementedError
 
 
 class FeedforwardPIPolicy(HandPolicy):
