@@ -11,13 +11,15 @@ ASHA scheduler stops trials on (a stopped trial has no held-out report: ``trials
 ``ray.init(address)``: no address starts Ray in this process; ``auto`` or ``ray://host:port`` joins
 a cluster, where ``DIR`` (the experiment's storage) must be a path every node shares. ``--resume``
 is ``tune.Tuner.restore``: finished trials are kept, the others start again (from the newest
-``youbot train`` checkpoint in their folder). Needs the ``sweep`` and ``rl`` extras.
+``youbot train`` checkpoint in their folder; one whose ``heldout.json`` was written reports it).
+Needs the ``sweep`` and ``rl`` extras.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import socket
 import sys
 import threading
@@ -42,7 +44,9 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
     The trial's folder is ``experiment/<trial dir name>``, written in place (not Ray's local
     staging copy of it, ``get_trial_dir()``, which Ray copies to the storage path: a copy would
     turn the ``checkpoint`` symlink into a folder and keep removed checkpoints). A folder holding
-    a complete ``youbot train`` checkpoint (a trial restarted by ``--resume``) resumes from it.
+    a complete ``youbot train`` checkpoint (a trial restarted by ``--resume``) resumes from it; one
+    holding ``heldout.json`` (restarted between its evaluation and its report) reports it and
+    ``nominal.json`` again, running and writing nothing.
     """
     import ray
     from ray import tune
@@ -51,32 +55,34 @@ def run_trial(config: dict[str, Any], spec: SweepSpec, experiment: str) -> None:
 
     require_rl(spec.cpus)
     out = Path(experiment) / Path(tune.get_context().get_trial_dir()).name
-    seed, overrides = trial_seed(spec, config), trial_overrides(spec, config)
-    resume = newest_checkpoint(out) is not None
-    run = plan_run(spec.algo, spec.env_id, seed, out, None, overrides, None, resume)
-    write_run_files(run, {"sweep": True, "config": config, "seed": seed, "resume": resume})
     node = ray.get_runtime_context().get_node_id()
     where = {"node_id": node, "node_ip": ray.util.get_node_ip_address(), "host": socket.gethostname()}
-    start = time.perf_counter()
-    result = _train_reporting(run, where)
-    doc, _ = evaluate(str(out / "best_model.zip"), spec.env_id, spec.eval_episodes, spec.eval_seed)
-    write_json(out / "heldout.json", doc)
-    heldout = heldout_metrics(doc, result.steps, time.perf_counter() - start)
+    held = out / "heldout.json"
+    if not held.is_file():  # else a trial restarted after its evaluation: reported, not run again
+        seed, overrides = trial_seed(spec, config), trial_overrides(spec, config)
+        resume = newest_checkpoint(out) is not None
+        run = plan_run(spec.algo, spec.env_id, seed, out, None, overrides, None, resume)
+        write_run_files(run, {"sweep": True, "config": config, "seed": seed, "resume": resume})
+        start = time.perf_counter()
+        result = _train_reporting(run, where)
+        doc, _ = evaluate(str(out / "best_model.zip"), spec.env_id, spec.eval_episodes, spec.eval_seed)
+        write_json(held, {**doc, TIME_ATTR: result.steps, "wall_s": time.perf_counter() - start})
+    heldout = heldout_metrics(json.loads(held.read_text(encoding="utf-8")))
     tune.report({**heldout, **where, **nominal_metrics(spec, out)})
 
 
-def heldout_metrics(doc: dict[str, Any], steps: int, wall_s: float) -> dict[str, Any]:
-    """The last report of a trial: its held-out evaluation ``doc`` (``train.stats.summarize``)."""
+def heldout_metrics(doc: dict[str, Any]) -> dict[str, Any]:
+    """The last report of a trial: its ``heldout.json`` (``train.stats.summarize``, steps and wall s)."""
     low, high = doc["success_ci95"]
     return {
         METRIC: doc["success_rate"],
-        TIME_ATTR: steps,
+        TIME_ATTR: doc[TIME_ATTR],
         "heldout_successes": doc["successes"],
         "heldout_episodes": doc["episodes"],
         "heldout_ci95_low": low,
         "heldout_ci95_high": high,
         "contacts_per_1k_steps": doc["joint_limit_contacts_per_1k_steps"],
-        "wall_s": wall_s,
+        "wall_s": doc["wall_s"],
     }
 
 
@@ -84,8 +90,11 @@ def nominal_metrics(spec: SweepSpec, out: Path) -> dict[str, Any]:
     """The trial's model on the nominal id, the held-out episodes (``out/nominal.json``); {} on it."""
     if spec.env_id == NOMINAL_ID:
         return {}
-    doc, _ = evaluate(str(out / "best_model.zip"), NOMINAL_ID, spec.eval_episodes, spec.eval_seed)
-    write_json(out / "nominal.json", doc)
+    path = out / "nominal.json"
+    if not path.is_file():  # a restarted trial keeps the one it wrote
+        doc, _ = evaluate(str(out / "best_model.zip"), NOMINAL_ID, spec.eval_episodes, spec.eval_seed)
+        write_json(path, doc)
+    doc = json.loads(path.read_text(encoding="utf-8"))
     return {
         "nominal_success": doc["success_rate"],
         "nominal_contacts_per_1k_steps": doc["joint_limit_contacts_per_1k_steps"],
