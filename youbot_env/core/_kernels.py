@@ -416,22 +416,29 @@ def base_jacobian_lane(T0e, geo, J, A, B, Ad):  # pragma: no cover - numba
 
 
 @_jit
-def feedback_control_lane(
-    X, Xd, Xdn, Kp, Ki, integral, dt, ilim, V, X_err, int_out, V_d, ws, feedforward
-):  # pragma: no cover
-    """``control.feedback_control`` of one lane into V, X_err, int_out (may alias integral), V_d.
+def pose_error_lane(X, Xd, integral, dt, ilim, X_err, int_out, A, B):  # pragma: no cover - numba
+    """X_err = log(X^-1 X_d) (6,) and int_out = integral + X_err dt, clipped to +-ilim per component.
 
-    ilim clips the integral per component (inf: none); ws: a ``FeedbackWork``. Without
-    ``feedforward`` only X_err and int_out are computed (the engine's observation needs no twist).
+    The measurement that opens ``feedback_control_lane``, alone for the engine's observation (which
+    needs no twist); int_out may alias integral; A, B (4, 4) scratch, B left holding X^-1 X_d.
     """
-    A, B, C, Ad = ws.A, ws.B, ws.C, ws.Ad
     trans_inv_lane(X, A)
     mul44(A, Xd, B)  # X^-1 X_d
     log6_lane(B, X_err)
     for i in range(6):
         int_out[i] = min(max(integral[i] + X_err[i] * dt, -ilim), ilim)
-    if not feedforward:
-        return
+
+
+@_jit
+def feedback_control_lane(
+    X, Xd, Xdn, Kp, Ki, integral, dt, ilim, V, X_err, int_out, V_d, ws
+):  # pragma: no cover
+    """``control.feedback_control`` of one lane into V, X_err, int_out (may alias integral), V_d.
+
+    ilim clips the integral per component (inf: none); ws: a ``FeedbackWork``.
+    """
+    A, B, C, Ad = ws.A, ws.B, ws.C, ws.Ad
+    pose_error_lane(X, Xd, integral, dt, ilim, X_err, int_out, A, B)
     trans_inv_lane(Xd, A)
     mul44(A, Xdn, C)  # X_d^-1 X_d,next
     log6_lane(C, V_d)
@@ -860,9 +867,7 @@ def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
         dt, ilim = bounds[SET.dt], bounds[SET.ilimit]
         X_d, X_d_next, integral, Kp, Ki = w.X_d, w.X_d_next, w.integral, w.Kp, w.Ki
         X_err, integral_next, V_d = w.X_err, w.integral_next, w.V_d
-        feedback_control_lane(
-            X, X_d, X_d_next, Kp, Ki, integral, dt, ilim, V, X_err, integral_next, V_d, fb, True
-        )
+        feedback_control_lane(X, X_d, X_d_next, Kp, Ki, integral, dt, ilim, V, X_err, integral_next, V_d, fb)
     if last < PI_SOLVE:
         return 0
     base_jacobian_lane(T0e, geo, J, A, B, Ad)
@@ -1003,7 +1008,8 @@ def time_scaling_lane(u, quintic):  # pragma: no cover - numba
 
 
 @_jit
-def _copy44(A, out):  # pragma: no cover - numba
+def copy44(A, out):  # pragma: no cover - numba
+    """Out (4, 4) = A, entry by entry (an array assignment compiles numba's shape-error path)."""
     for i in range(4):
         for j in range(4):
             out[i, j] = A[i, j]
@@ -1030,10 +1036,10 @@ def reference_pose_lane(W, twists, ends, cartesian, quintic, t, out, E, tw):  # 
     n = ends[seg] - start
     j = r - start
     if r == 0:
-        _copy44(W[0], out)
+        copy44(W[0], out)
         return
     if j >= n or seg == HOLD_SEGMENTS[0] or seg == HOLD_SEGMENTS[1]:
-        _copy44(W[seg + 1], out)
+        copy44(W[seg + 1], out)
         return
     s = time_scaling_lane(np.float64(j) / np.float64(n), quintic)
     for c in range(6):
@@ -1100,7 +1106,7 @@ def cube_track(
     prev = 0.0
     for r in range(T_se.shape[0]):
         e, h, held = cube_step(T_se[r], T_sc, T_ec, held, prev, gripper[r], grasp_tol, max_drop, A)
-        _copy44(T_sc, poses[r])
+        copy44(T_sc, poses[r])
         grasped[r], event[r], height[r], prev = held, e, h, gripper[r]
 
 
@@ -1260,9 +1266,7 @@ def feedback_control_all(X, Xd, Xdn, Kp, Ki, integral, dt, ilim, out):  # pragma
     ws = feedback_work()
     for i in range(X.shape[0]):
         V, X_err, int_out, V_d = out[0, i], out[1, i], out[2, i], out[3, i]
-        feedback_control_lane(
-            X[i], Xd[i], Xdn[i], Kp, Ki, integral[i], dt, ilim, V, X_err, int_out, V_d, ws, True
-        )
+        feedback_control_lane(X[i], Xd[i], Xdn[i], Kp, Ki, integral[i], dt, ilim, V, X_err, int_out, V_d, ws)
 
 
 @_jit

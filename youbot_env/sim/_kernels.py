@@ -331,13 +331,11 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cov
 
 @_jit
 def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
-    """The camera frame delivered now into ob's cube and goal blocks (``perturb``'s camera model).
+    """The camera frame delivered now into ob's cube and goal blocks (with ``CFG.camera`` only).
 
-    The frame captured now goes into slot t mod C of the lane's ring cam[n] (C, 18); the one
+    ``perturb``'s camera model: the frame captured now goes into slot t mod C of the lane's ring cam[n] (C, 18); the one
     delivered was captured ``latency`` steps ago (zeros before the episode has one, or dropped).
     """
-    if cfg[CFG.camera] == 0.0:
-        return
     t = s[IS.steps]
     C = cam.shape[1]
     slot = t % C
@@ -365,14 +363,12 @@ def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
 
 @_jit
 def _grasp_slip(fs, s, cfg, dt, T_se, T_ec, fresh):  # pragma: no cover - numba
-    """``perturb``'s grasp friction: the held cube slides along x_e in T_ec by v_rel dt.
+    """``perturb``'s grasp friction (run only with ``CFG.grasp_slip``): the held cube slides along x_e.
 
     Coulomb friction with reserve mu = fs[FS.friction] on a, the x_e rate of the filtered true
     gripper velocity: w = v_rel - a dt stops if |w| <= mu dt, else keeps w - mu dt sign(w).
-    ``fresh`` (a reset) starts the filter from rest.
+    The cube's x_e in T_ec moves by v_rel dt; ``fresh`` (a reset) starts the filter from rest.
     """
-    if cfg[CFG.grasp_slip] == 0.0:
-        return
     v_f = fs[FS.v_f : FS.v_f + 3]
     a_x = 0.0
     for i in range(3):
@@ -487,8 +483,9 @@ def _move(fs, s, key, q, cfg, st, geo, H0, limit, ucmd, w, stopped):  # pragma: 
             qf[k] = qb[k]
     else:  # the floor sees slipped, noisy wheels; the odometry integrates the encoders
         noisy = noisy and cfg[CFG.chassis_noise] > 0.0
-        for c in range(4):  # slip grows with speed: s_i + k |u_i| / u_max (k = 0 without it)
-            eff[c] = slip[c] + fs[FS.slip_gain] * abs(u[c]) / limit[c]
+        gain = fs[FS.slip_gain]
+        for c in range(4):  # slip grows with speed: s_i + k |u_i| / u_max (skipped without k)
+            eff[c] = slip[c] + gain * abs(u[c]) / limit[c] if gain > 0.0 else slip[c]
         ground_lane(u, eff, dt, cfg[CFG.chassis_noise], normals, noisy, H0, cfg[CFG.inv_lw], inc)
         K.odometry_lane(q_true, inc, geo, qf)  # the old true chassis -> qf[0:3]
     for k in range(12):
@@ -611,7 +608,7 @@ def step_span(
     cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``).
     """
     fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
-    mats, pts = np.zeros((4, 4, 4)), np.zeros((3, 3))
+    mats, pts = np.zeros((6, 4, 4)), np.zeros((3, 3))
     vecs, stopped = np.zeros((12, 12)), np.zeros(5, dtype=np.bool_)
     ob, W, V = np.zeros(OBS.size), np.zeros((9, 4, 4)), np.zeros((8, 6))
     q_true, q_bel = fs[FS.q_true : FS.q_true + 12], fs[FS.q_bel : FS.q_bel + 12]
@@ -619,9 +616,8 @@ def step_span(
     th_true, th_bel = fs[FS.q_true + 3 : FS.q_true + 8], fs[FS.q_bel + 3 : FS.q_bel + 8]
     goal = fs[FS.goal : FS.goal + 3]
     T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
-    X, T_se, T0e, E = mats[0], mats[1], mats[2], mats[3]
-    fb = K.feedback_work()
-    A, B, integral = fb.A, fb.B, fs[FS.integral : FS.integral + 6]
+    X, T_se, T0e, E, A, B = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
+    integral = fs[FS.integral : FS.integral + 6]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
     geo, st = cfg[CFG.geo : CFG.geo + K.GEO.size], cfg[CFG.settings : CFG.settings + K.SET.size]
@@ -630,8 +626,9 @@ def step_span(
     grasp_tol, place_tol = cfg[CFG.grasp : CFG.grasp + 4], cfg[CFG.place : CFG.place + 2]
     exact, twist, d = cfg[CFG.exact] > 0.0, cfg[CFG.twist_mode] > 0.0, a.shape[1]
     kind = (int(cfg[CFG.cartesian]), int(cfg[CFG.quintic]))  # reference_pose_lane's plan kind
-    dt, ilim, no_gain = st[K.SET.dt], st[K.SET.ilimit], fb.Ad  # no_gain: Kp, Ki unused without feedforward
+    dt, ilim = st[K.SET.dt], st[K.SET.ilimit]
     ev, contacts = K.EV_NONE, 0
+    camera, slips = cfg[CFG.camera] > 0.0, cfg[CFG.grasp_slip] > 0.0  # calls skipped when off
     for p in range(i0, i1):
         n = lanes[p]
         _copy_lane(f, it, n, fs, s, m44, True)
@@ -640,13 +637,12 @@ def step_span(
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
         K.arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper
         K.ee_from_arm(q_true, geo, T0e, T_se, A, B)
-        if mode != OBSERVE:
+        if mode != OBSERVE and slips:
             _grasp_slip(fs, s, cfg, dt, T_se, T_ec, mode == RESET)
         if mode == STEP:
             ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
-        if exact:  # entry by entry: an array assignment compiles numba's shape-error path
-            for k in range(16):
-                X[k // 4, k % 4] = T_se[k // 4, k % 4]
+        if exact:
+            K.copy44(T_se, X)
         else:
             K.arm_fk_lane(th_bel, geo, T0e, pts)
             K.ee_from_arm(q_bel, geo, T0e, X, A, B)
@@ -658,10 +654,7 @@ def step_span(
             if mode == RESET:
                 for k in range(6):
                     integral[k] = 0.0
-            # X_err and integral + X_err dt; the policy computes the twist, so feedforward is off
-            K.feedback_control_lane(
-                X, Xd, Xd, no_gain, no_gain, integral, dt, ilim, v6, xe, integral, v6, fb, False
-            )
+            K.pose_error_lane(X, Xd, integral, dt, ilim, xe, integral, A, B)  # the policy makes the twist
             for k in range(6):
                 fs[FS.X_err + k] = xe[k]
         _put_errors(T_se, Xd, xe, exact, xt, A, B, xerr, p)
@@ -672,7 +665,8 @@ def step_span(
             for k in range(7):
                 terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
-        _camera(fs, s, key[n], cfg, ob, cam, n)
+        if camera:
+            _camera(fs, s, key[n], cfg, ob, cam, n)
         _put_row(ob, obs, p)
         _copy_lane(f, it, n, fs, s, m44, False)
 

@@ -78,7 +78,7 @@ Example:
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from functools import partial
+from functools import cached_property, partial
 from typing import Any
 
 import numpy as np
@@ -154,7 +154,7 @@ class Perturbation:
         put("camera_latency", latency)
         put("camera_dropout", checks.number(self.camera_dropout, "camera_dropout", low=0.0, high=1.0))
 
-    @property
+    @cached_property  # read at every lane's reset (sample_episode); fields() costs ~13 us a call
     def camera(self) -> bool:
         """True when the wrist camera is limited: a ``camera_*`` field is not its default (no limit)."""
         return any(getattr(self, f.name) != f.default for f in fields(self) if f.name in _CAMERA)
