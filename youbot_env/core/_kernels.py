@@ -12,7 +12,7 @@ Conventions of every kernel: ``geo`` is the ``(GEO.size,)`` packed geometry (``p
 from :data:`youbot_env.core.params.GEOMETRY`), ``bounds`` / ``settings`` the ``(SET.size,)``
 packed settings (``control.Controller.settings``); q (>= 8,) or (12,) a configuration; T, X
 (4, 4) poses in {s}; twists (6,) (omega; v); speeds (9,) rad/s, wheels then joints; arrays named
-A, B, C, E, Ad, ws or ``*Work`` are scratch. Every kernel is a ``numba.njit`` with
+A, B, C, E, Ad and the ``*_WORK`` workspaces (records) are scratch. Every kernel is a ``numba.njit`` with
 ``JIT_OPTIONS``: IEEE arithmetic (no fastmath), numpy's error model (a division by zero gives
 inf/nan) and ``cache=True``. Each lane keeps one array type (C-contiguous, writable float64), so
 numba compiles one specialisation.
@@ -435,9 +435,9 @@ def feedback_control_lane(
 ):  # pragma: no cover
     """``control.feedback_control`` of one lane into V, X_err, int_out (may alias integral), V_d.
 
-    ilim clips the integral per component (inf: none); ws: a ``FeedbackWork``.
+    ilim clips the integral per component (inf: none); ws: a ``FEEDBACK_WORK`` record.
     """
-    A, B, C, Ad = ws.A, ws.B, ws.C, ws.Ad
+    A, B, C, Ad = ws.A[:], ws.B[:], ws.C[:], ws.Ad[:]
     pose_error_lane(X, Xd, integral, dt, ilim, X_err, int_out, A, B)
     trans_inv_lane(Xd, A)
     mul44(A, Xdn, C)  # X_d^-1 X_d,next
@@ -747,9 +747,10 @@ def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no co
     """``control.twist_to_speeds`` of one lane (J: J_e (6, 9) at q); returns the passes.
 
     For METHOD_SEED, ``blocked`` (5,) comes in holding the joints locked at earlier steps.
-    ws: a ``SolveWork``.
+    ws: a ``SOLVE_WORK`` record.
     """
-    Jf, Vr, fixed, P, A, QGW, norms = ws.Jf, ws.Vr, ws.fixed, ws.P, ws.A, ws.QGW, ws.norms
+    Jf, Vr, fixed, P = ws.Jf[:], ws.Vr[:], ws.fixed[:], ws.P[:]
+    A, QGW, norms = ws.A[:], ws.QGW[:], ws.norms[:]
     dt, rcond, weight = bounds[SET.dt], bounds[SET.rcond], bounds[SET.weight]
     method, max_passes = int(bounds[SET.method]), int(bounds[SET.passes])
     for j in range(5):
@@ -774,7 +775,7 @@ def twist_to_speeds_lane(q, V, J, bounds, speeds, blocked, ws):  # pragma: no co
             break
         if not _block_new_joints(q, speeds, dt, bounds, method, blocked, fixed):
             break
-    _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, ws.post)
+    _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, ws.post[:])
     return passes
 
 
@@ -796,53 +797,54 @@ def _finish_speeds(q, dt, bounds, blocked, Jf, P, speeds, post):  # pragma: no c
             speeds[c] += post[c]
 
 
-SolveWork = namedtuple("SolveWork", ("Jf", "Vr", "fixed", "P", "A", "QGW", "norms", "post"))
-"""Scratch of ``twist_to_speeds_lane``: Jf (6, 9), Vr (6,), fixed (5,), P (9, 6); the pinv's A
-(6, 9), QGW (3, 6, 6), norms (6,); post (15,)."""
-FeedbackWork = namedtuple("FeedbackWork", ("A", "B", "C", "Ad"))
-"""Scratch of ``feedback_control_lane`` and of the frames around it: A, B, C (4, 4), Ad (6, 6)."""
-PIWork = namedtuple(
-    "PIWork",
-    "Kp Ki q X X_d X_d_next integral V X_err integral_next V_d speeds blocked T0e pts J fb solve",
-)
-"""One lane of ``pi_lane``, made once per chunk (``pi_work``): the arguments of
-``control.pi_step`` and its outputs (integral_next the updated integral), blocked (5,) bool, and
-scratch T0e (4, 4), pts (3, 3), J (6, 9), fb a ``FeedbackWork``, solve a ``SolveWork``."""
+SOLVE_WORK = np.dtype(
+    [("Jf", _F8, (6, 9)), ("Vr", _F8, 6), ("fixed", _F8, 5), ("P", _F8, (9, 6)), ("A", _F8, (6, 9)),
+     ("QGW", _F8, (3, 6, 6)), ("norms", _F8, 6), ("post", _F8, 15)]
+)  # fmt: skip
+"""Scratch of ``twist_to_speeds_lane``: Jf, Vr, fixed, P; the pinv's A, QGW, norms; post."""
+FEEDBACK_WORK = np.dtype([("A", _F8, (4, 4)), ("B", _F8, (4, 4)), ("C", _F8, (4, 4)), ("Ad", _F8, (6, 6))])
+"""Scratch of ``feedback_control_lane`` and of the frames around it."""
+PI_WORK = np.dtype(
+    [("Kp", _F8, (6, 6)), ("Ki", _F8, (6, 6)), ("q", _F8, 12), ("X", _F8, (4, 4)), ("X_d", _F8, (4, 4)),
+     ("X_d_next", _F8, (4, 4)), ("integral", _F8, 6), ("V", _F8, 6), ("X_err", _F8, 6),
+     ("integral_next", _F8, 6), ("V_d", _F8, 6), ("speeds", _F8, 9),
+     ("T0e", _F8, (4, 4)), ("pts", _F8, (3, 3)), ("J", _F8, (6, 9)), ("fb", FEEDBACK_WORK),
+     ("solve", SOLVE_WORK), ("blocked", np.uint8, 5)]
+)  # fmt: skip
+"""One lane of ``pi_lane``: ``control.pi_step``'s arguments and outputs (integral_next the new
+integral), blocked (uint8: records hold no bool), scratch. A workspace is a 1-element array made
+once per chunk; lanes take its record ``buf[0]``, taken anew in each loop pass so that buf outlives
+the record's views, which carry no reference count. A field goes to a function as ``w.X[:]``, a
+plain C-contiguous view, so the callee compiles once for workspaces and other arrays. The uint8
+``blocked`` comes last, so every float64 field is 8-byte aligned (misaligned, the solve ran ~10 %
+slower)."""
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def feedback_work():  # pragma: no cover - numba
-    """A new ``FeedbackWork``."""
-    return FeedbackWork(np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((6, 6)))
+    """A new ``FEEDBACK_WORK`` workspace of zeros (see ``PI_WORK``)."""
+    return np.zeros(1, dtype=FEEDBACK_WORK)
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def solve_work():  # pragma: no cover - numba
-    """A new ``SolveWork``."""
-    return SolveWork(
-        np.zeros((6, 9)), np.zeros(6), np.zeros(5), np.zeros((9, 6)),
-        np.zeros((6, 9)), np.zeros((3, 6, 6)), np.zeros(6), np.zeros(15),
-    )  # fmt: skip
+    """A new ``SOLVE_WORK`` workspace of zeros (see ``PI_WORK``)."""
+    return np.zeros(1, dtype=SOLVE_WORK)
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def pi_work():  # pragma: no cover - numba
-    """A new ``PIWork`` (blocked all False)."""
-    v, m = np.zeros((5, 6)), np.zeros((3, 4, 4))
-    return PIWork(
-        np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(12), m[0], m[1], m[2], v[0], v[1], v[2], v[3], v[4],
-        np.zeros(9), np.zeros(5, dtype=np.bool_), np.zeros((4, 4)), np.zeros((3, 3)), np.zeros((6, 9)),
-        feedback_work(), solve_work(),
-    )  # fmt: skip
+    """A new ``PI_WORK`` workspace of zeros (see ``PI_WORK``)."""
+    return np.zeros(1, dtype=PI_WORK)
 
 
 @_jit
-def _gains_in(w, Kp, Ki):  # pragma: no cover - numba
-    """W with Kp, Ki (6, 6) copied into its gains."""
+def _gains_in(buf, Kp, Ki):  # pragma: no cover - numba
+    """Buf (a ``PI_WORK`` workspace) with Kp, Ki (6, 6) copied into its gains."""
     for k in range(36):
-        w.Kp[k // 6, k % 6] = Kp[k // 6, k % 6]
-        w.Ki[k // 6, k % 6] = Ki[k // 6, k % 6]
-    return w
+        buf[0].Kp[k // 6, k % 6] = Kp[k // 6, k % 6]
+        buf[0].Ki[k // 6, k % 6] = Ki[k // 6, k % 6]
+    return buf
 
 
 PI_FK, PI_FEEDBACK, PI_SOLVE = 0, 1, 2
@@ -851,13 +853,13 @@ PI_FK, PI_FEEDBACK, PI_SOLVE = 0, 1, 2
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
-    """The FF+PI chain (``control.pi_step``) of lane w (a ``PIWork``), stages ``first`` to ``last``.
+    """The FF+PI chain (``control.pi_step``) of lane w (a ``PI_WORK``), stages ``first`` to ``last``.
 
     A chain that starts after ``PI_FK`` takes X (an observed pose) or V from w. The arm's forward
     kinematics is computed once, for X and J_e. Returns the solve's passes (0 if none).
     """
-    q, X, T0e, pts, J, V, fb = w.q, w.X, w.T0e, w.pts, w.J, w.V, w.fb
-    A, B, Ad = fb.A, fb.B, fb.Ad
+    q, X, T0e, pts, J, V, fb = w.q[:], w.X[:], w.T0e[:], w.pts[:], w.J[:], w.V[:], w.fb
+    A, B, Ad = fb.A[:], fb.B[:], fb.Ad[:]
     th = q[3:8]
     if first == PI_FK or last == PI_SOLVE:
         arm_fk_lane(th, geo, T0e, pts)
@@ -865,14 +867,14 @@ def pi_lane(bounds, geo, first, last, w):  # pragma: no cover - numba
         ee_from_arm(q, geo, T0e, X, A, B)
     if first <= PI_FEEDBACK <= last:
         dt, ilim = bounds[SET.dt], bounds[SET.ilimit]
-        X_d, X_d_next, integral, Kp, Ki = w.X_d, w.X_d_next, w.integral, w.Kp, w.Ki
-        X_err, integral_next, V_d = w.X_err, w.integral_next, w.V_d
+        X_d, X_d_next, integral, Kp, Ki = w.X_d[:], w.X_d_next[:], w.integral[:], w.Kp[:], w.Ki[:]
+        X_err, integral_next, V_d = w.X_err[:], w.integral_next[:], w.V_d[:]
         feedback_control_lane(X, X_d, X_d_next, Kp, Ki, integral, dt, ilim, V, X_err, integral_next, V_d, fb)
     if last < PI_SOLVE:
         return 0
     base_jacobian_lane(T0e, geo, J, A, B, Ad)
     arm_jacobian_lane(th, T0e, pts, geo, J, 4)
-    return twist_to_speeds_lane(q, V, J, bounds, w.speeds, w.blocked, w.solve)
+    return twist_to_speeds_lane(q, V, J, bounds, w.speeds[:], w.blocked[:], w.solve)
 
 
 # --- the cube (the model of youbot_env.core.cube, one lane) ----------------------------------------
@@ -1210,7 +1212,7 @@ def ee_pose_all(q, geo, out):  # pragma: no cover - numba
     ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(q.shape[0]):
         arm_fk_lane(q[i, 3:8], geo, T0e, pts)
-        ee_from_arm(q[i], geo, T0e, out[i], ws.A, ws.B)
+        ee_from_arm(q[i], geo, T0e, out[i], ws[0].A[:], ws[0].B[:])
 
 
 @_jit
@@ -1226,7 +1228,7 @@ def base_jacobian_all(th, geo, out):  # pragma: no cover - numba
     ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(th.shape[0]):
         arm_fk_lane(th[i], geo, T0e, pts)
-        base_jacobian_lane(T0e, geo, out[i], ws.A, ws.B, ws.Ad)
+        base_jacobian_lane(T0e, geo, out[i], ws[0].A[:], ws[0].B[:], ws[0].Ad[:])
 
 
 @_jit
@@ -1235,7 +1237,7 @@ def jacobian_all(q, geo, out):  # pragma: no cover - numba
     ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
     for i in range(q.shape[0]):
         arm_fk_lane(q[i, 3:8], geo, T0e, pts)
-        base_jacobian_lane(T0e, geo, out[i], ws.A, ws.B, ws.Ad)
+        base_jacobian_lane(T0e, geo, out[i], ws[0].A[:], ws[0].B[:], ws[0].Ad[:])
         arm_jacobian_lane(q[i, 3:8], T0e, pts, geo, out[i], 4)
 
 
@@ -1243,9 +1245,9 @@ def jacobian_all(q, geo, out):  # pragma: no cover - numba
 def arm_points_all(q, geo, out):  # pragma: no cover - numba
     """Out (N, 5, 3) = the arm base {0}, the J2, J3, J4 axes and {e}'s origin, in {s}."""
     ws, T0e, pts = feedback_work(), np.empty((4, 4)), np.empty((3, 3))
-    A, B, T_b0 = ws.A, ws.B, ws.C
-    _load44(geo, GEO.T_b0, T_b0)
+    _load44(geo, GEO.T_b0, ws[0].C[:])
     for i in range(q.shape[0]):
+        A, B, T_b0 = ws[0].A[:], ws[0].B[:], ws[0].C[:]
         arm_fk_lane(q[i, 3:8], geo, T0e, pts)
         base_pose_lane(q[i], geo, A)
         mul44(A, T_b0, B)  # T_s0
@@ -1266,7 +1268,9 @@ def feedback_control_all(X, Xd, Xdn, Kp, Ki, integral, dt, ilim, out):  # pragma
     ws = feedback_work()
     for i in range(X.shape[0]):
         V, X_err, int_out, V_d = out[0, i], out[1, i], out[2, i], out[3, i]
-        feedback_control_lane(X[i], Xd[i], Xdn[i], Kp, Ki, integral[i], dt, ilim, V, X_err, int_out, V_d, ws)
+        feedback_control_lane(
+            X[i], Xd[i], Xdn[i], Kp, Ki, integral[i], dt, ilim, V, X_err, int_out, V_d, ws[0]
+        )
 
 
 @_jit
@@ -1284,7 +1288,7 @@ def twist_to_speeds_all(q, V, J, settings, speeds, blocked):  # pragma: no cover
     ws = solve_work()
     most = 1
     for i in range(q.shape[0]):
-        most = max(most, twist_to_speeds_lane(q[i], V[i], J[i], settings, speeds[i], blocked[i], ws))
+        most = max(most, twist_to_speeds_lane(q[i], V[i], J[i], settings, speeds[i], blocked[i], ws[0]))
     return most
 
 
@@ -1295,9 +1299,10 @@ def pi_step_span(q, integral, Xd, Xdn, Kp, Ki, settings, geo, out, blocked, i0, 
     out: (PI_OUT.size * N,), field f the (N, width) block at PI_OUT.f * N; blocked (N, 5) in and out.
     """
     n = q.shape[0]
-    w = _gains_in(pi_work(), Kp, Ki)
+    buf = _gains_in(pi_work(), Kp, Ki)
     most = 1
     for i in range(i0, i1):
+        w = buf[0]
         for c in range(12):
             w.q[c] = q[i, c]
         for c in range(6):
@@ -1327,13 +1332,14 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
     Out: configs (N, 12) from config0, X_err (N - 1, 6), blocked (N - 1, 5) bool per step (the
     seed method starts each step from the last one's). Returns the most passes.
     """
-    w = _gains_in(pi_work(), Kp, Ki)
+    buf = _gains_in(pi_work(), Kp, Ki)
     seed = int(settings[SET.method]) == METHOD_SEED
     dt, speed = settings[SET.dt], settings[SET.speed : SET.speed + 9]
     for c in range(12):
         configs[0, c] = config0[c]
     most = 1
     for i in range(poses.shape[0] - 1):
+        w = buf[0]
         for c in range(12):
             w.q[c] = configs[i, c]
         for k in range(16):
@@ -1348,7 +1354,7 @@ def pi_rollout(config0, poses, Kp, Ki, settings, geo, configs, X_err, blocked): 
             w.integral[c] = w.integral_next[c]
         for j in range(5):
             blocked[i, j] = w.blocked[j]
-        next_state_lane(configs[i], w.speeds, dt, speed, geo, configs[i + 1])
+        next_state_lane(configs[i], w.speeds[:], dt, speed, geo, configs[i + 1])
     return most
 
 

@@ -333,8 +333,9 @@ def _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A):  # pragma: no cov
 def _camera(fs, s, key, cfg, ob, cam, n):  # pragma: no cover - numba
     """The camera frame delivered now into ob's cube and goal blocks (with ``CFG.camera`` only).
 
-    ``perturb``'s camera model: the frame captured now goes into slot t mod C of the lane's ring cam[n] (C, 18); the one
-    delivered was captured ``latency`` steps ago (zeros before the episode has one, or dropped).
+    ``perturb``'s camera model: the frame captured now goes into slot t mod C of the lane's ring
+    cam[n] (C, 18); the one delivered was captured ``latency`` steps ago (zeros before the episode
+    has one, or dropped).
     """
     t = s[IS.steps]
     C = cam.shape[1]
@@ -414,9 +415,10 @@ def twist_span(a, f, cfg, ucmd, i0, i1):  # pragma: no cover - numba
 
     A pass of its own, at the believed configuration, so the step kernel carries no solver.
     """
-    w = K.pi_work()
+    buf = K.pi_work()
     st, geo = cfg[CFG.settings : CFG.settings + K.SET.size], cfg[CFG.geo : CFG.geo + K.GEO.size]
     for n in range(i0, i1):
+        w = buf[0]
         for k in range(12):
             w.q[k] = f[n, FS.q_bel + k]
         for c in range(6):
@@ -729,31 +731,31 @@ def pi_span(o, pcfg, mode, V_in, out, i0, i1):  # pragma: no cover - numba
     [-1, 1]), PI_TWIST (out (N, 6) the twists V) or PI_SPEEDS (out (N, 9) the unclipped speeds
     of the twists V_in (N, 6), rad/s, at the observed arm joints). pcfg: (POL.size,) settings.
     """
-    w = K.pi_work()
+    buf = K.pi_work()
     integ, xe = np.zeros(6), np.zeros(6)
     st, geo = pcfg[POL.settings : POL.settings + K.SET.size], pcfg[POL.geo : POL.geo + K.GEO.size]
     for k in range(36):  # copies, not reshaped views (step_span)
-        w.Kp[k // 6, k % 6] = pcfg[POL.Kp + k]
-        w.Ki[k // 6, k % 6] = pcfg[POL.Ki + k]
+        buf[0].Kp[k // 6, k % 6] = pcfg[POL.Kp + k]
+        buf[0].Ki[k // 6, k % 6] = pcfg[POL.Ki + k]
     solve = mode == PI_SPEEDS or (mode == PI_ACTION and pcfg[POL.twist] == 0.0)
     first = K.PI_SOLVE if mode == PI_SPEEDS else K.PI_FEEDBACK
     last = K.PI_SOLVE if solve else K.PI_FEEDBACK
-    cmd = w.speeds if solve else w.V
-    V, X, X_d, X_d_next, integral, q, blocked = w.V, w.X, w.X_d, w.X_d_next, w.integral, w.q, w.blocked
     for n in range(i0, i1):
+        w = buf[0]
         if mode == PI_SPEEDS:
             for k in range(6):
-                V[k] = V_in[n, k]
+                w.V[k] = V_in[n, k]
         else:
-            _read_obs(o, n, X, X_d, X_d_next, integ, xe)
-            previous_integral_lane(integ, xe, st[K.SET.dt], integral)
+            _read_obs(o, n, w.X[:], w.X_d[:], w.X_d_next[:], integ, xe)
+            previous_integral_lane(integ, xe, st[K.SET.dt], w.integral[:])
         if solve:  # chassis and wheels enter neither J_e nor the joint limits
             for j in range(5):
-                q[3 + j] = o[n, OBS.arm + j]
-                blocked[j] = False  # control._locked_lanes: no locked joints
+                w.q[3 + j] = o[n, OBS.arm + j]
+                w.blocked[j] = False  # control._locked_lanes: no locked joints
         K.pi_lane(st, geo, first, last, w)
         for c in range(out.shape[1]):
-            out[n, c] = cmd[c] if mode != PI_ACTION else min(max(cmd[c] / pcfg[POL.scale + c], -1.0), 1.0)
+            cmd = w.speeds[c] if solve else w.V[c]
+            out[n, c] = cmd if mode != PI_ACTION else min(max(cmd / pcfg[POL.scale + c], -1.0), 1.0)
 
 
 # --- drivers for perturb.py and rewards.py -----------------------------------------------------
