@@ -299,6 +299,8 @@ def test_resume_after_the_driver_is_killed(two_nodes: Any, tmp_path: Path) -> No
     _wait_group_gone(proc.pid, 20.0)
     finished = {p.parent: p.stat().st_mtime_ns for p in out.glob("*/heldout.json")}
     assert 1 <= len(finished) < 3 and not (out / "trials.csv").exists(), log.read_text()[-3000:]
+    ours = [f for folder in finished for f in folder.rglob("*") if f.is_file() and not _tune_file(f)]
+    files = {f: f.stat().st_mtime_ns for f in ours}
 
     second = tmp_path / "second.log"
     resumed = _sweep_process(spec, out, second, "--address", two_nodes.address, "--resume")
@@ -307,10 +309,20 @@ def test_resume_after_the_driver_is_killed(two_nodes: Any, tmp_path: Path) -> No
         sw.check_out(out, resume=False)
     table = _read_csv(out / "trials.csv")
     assert sorted(int(r["seed"]) for r in table) == [0, 1, 2] and {r["status"] for r in table} == {"done"}
-    for folder, mtime in finished.items():  # not re-run: held-out result untouched, no second train run
+    # Not re-run: a trial whose heldout.json was written keeps every file of its run, and no second train
+    # run starts in it. (One killed between that file and its report is restarted by Tune and only
+    # reports again: sweep.run_trial.)
+    for folder, mtime in finished.items():
         assert (folder / "heldout.json").stat().st_mtime_ns == mtime
         assert not (folder / "args_resume.json").exists()
-        assert f"[sweep] finished {folder.name.split('_seed')[0]} " not in second.read_text()
+    assert {f: f.stat().st_mtime_ns for f in files} == files
+
+
+def _tune_file(path: Path) -> bool:
+    """A file Ray Tune writes into a trial's folder itself (its logger's), not the train run's."""
+    return path.name in {"params.pkl", "params.json", "result.json", "progress.csv"} or path.name.startswith(
+        "events.out.tfevents"
+    )
 
 
 def test_train_seeds_is_a_sweep_over_seeds_of_the_train_arguments(tmp_path: Path) -> None:
