@@ -16,12 +16,10 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+from ab_vector import start
 
 WORKER = """\
 import sys, time
@@ -46,18 +44,6 @@ for _ in sys.stdin:
 """
 
 
-def start(tree: Path, env_id: str, policy: str) -> subprocess.Popen:
-    """A single-threaded worker on checkout ``tree``, returned once its kernels are ready."""
-    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_NUM_THREADS="1")
-    pipes = {"stdin": subprocess.PIPE, "stdout": subprocess.PIPE}
-    proc = subprocess.Popen(
-        [sys.executable, "-c", WORKER, env_id, policy], cwd=tree, env=env, text=True, **pipes
-    )
-    if proc.stdout.readline().strip() != "ready":
-        raise SystemExit(f"the worker on {tree} failed before timing")
-    return proc
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("trees", type=Path, nargs="+", help="checkouts; the first is the baseline")
@@ -67,7 +53,9 @@ def main() -> None:
     )
     parser.add_argument("--rounds", type=int, default=150, help="blocks per checkout (default 150)")
     a = parser.parse_args()
-    procs = [start(t, a.env, a.policy) for t in a.trees]
+    if a.rounds < 1:
+        parser.error(f"--rounds must be an integer >= 1, got {a.rounds}")
+    procs = [start(t, WORKER, (a.env, a.policy), NUMBA_NUM_THREADS="1") for t in a.trees]
     ms = np.zeros((len(procs), a.rounds))
     for r in range(a.rounds):
         for i in range(len(procs)) if r % 2 == 0 else reversed(range(len(procs))):

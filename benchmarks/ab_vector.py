@@ -36,11 +36,14 @@ BLOCKS = (("random", 600), ("pi", 300))
 """(policy, steps) of one timed block; the PI block is shorter since PI steps cost about 2.5x."""
 
 
-def start(tree: Path) -> subprocess.Popen:
-    """A worker on checkout ``tree``, returned once its kernels are compiled or loaded."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
+def start(tree: Path, worker: str = WORKER, args: tuple[str, ...] = (), **env_vars: str) -> subprocess.Popen:
+    """A worker (script ``worker`` with ``args``) on checkout ``tree``, returned once it prints ``ready``.
+
+    ``env_vars`` are set in its environment beside ``PYTHONPATH``.
+    """
+    env = dict(os.environ, PYTHONPATH=str(tree), **env_vars)
     pipes = {"stdin": subprocess.PIPE, "stdout": subprocess.PIPE}
-    proc = subprocess.Popen([sys.executable, "-c", WORKER], cwd=tree, env=env, text=True, **pipes)
+    proc = subprocess.Popen([sys.executable, "-c", worker, *args], cwd=tree, env=env, text=True, **pipes)
     if proc.stdout.readline().strip() != "ready":
         raise SystemExit(f"the worker on {tree} failed before timing")
     return proc
@@ -59,6 +62,8 @@ def main() -> None:
     parser.add_argument("new", type=Path, help="the checkout after")
     parser.add_argument("--rounds", type=int, default=20, help="paired rounds (default 20, about 4 min)")
     args = parser.parse_args()
+    if args.rounds < 2:
+        parser.error(f"--rounds must be an integer >= 2 (quartiles need two ratios), got {args.rounds}")
     for tree in (args.old, args.new):
         if not (tree / "benchmarks" / "bench_vector.py").is_file():
             parser.error(f"{tree} is not a youbot-env checkout (no benchmarks/bench_vector.py)")
