@@ -607,7 +607,9 @@ def step_span(
     ``STEP`` only (else any arrays of their dtype and ndim): a (N, d) actions; ucmd_in (N, 9) the
     ``"twist"`` mode's speeds from ``twist_span``; out terms (7, N) reward and the dense terms,
     flags (5, N) bool ``B_*``, counts (2, N) contacts this step and in total, event (N,) int8.
-    cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``).
+    cam: (N, C, 18) the lanes' rings of past camera frames (``_camera``), or None for an id with
+    neither the camera's limits nor a grasp slip: numba prunes a ``cam is not None`` branch from
+    that specialisation, so the other ids never compile ``_camera`` and ``_grasp_slip``.
     """
     fs, s, m44 = np.zeros(FS.size), np.zeros(IS.size, dtype=np.int64), np.zeros((5, 4, 4))
     mats, pts = np.zeros((6, 4, 4)), np.zeros((3, 3))
@@ -619,7 +621,7 @@ def step_span(
     goal = fs[FS.goal : FS.goal + 3]
     T_sc, T_ec, T_sg, Xd, Xdn = m44[0], m44[1], m44[2], m44[3], m44[4]  # _M44's order
     X, T_se, T0e, E, A, B = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
-    integral = fs[FS.integral : FS.integral + 6]
+    integral, x_err = fs[FS.integral : FS.integral + 6], fs[FS.X_err : FS.X_err + 6]
     w = (vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5])
     ac, ucmd, xe, xt, t7, v6 = vecs[6], vecs[7], vecs[8], vecs[9], vecs[10], vecs[11]
     geo, st = cfg[CFG.geo : CFG.geo + K.GEO.size], cfg[CFG.settings : CFG.settings + K.SET.size]
@@ -630,7 +632,7 @@ def step_span(
     kind = (int(cfg[CFG.cartesian]), int(cfg[CFG.quintic]))  # reference_pose_lane's plan kind
     dt, ilim = st[K.SET.dt], st[K.SET.ilimit]
     ev, contacts = K.EV_NONE, 0
-    camera, slips = cfg[CFG.camera] > 0.0, cfg[CFG.grasp_slip] > 0.0  # calls skipped when off
+    camera, slips = cfg[CFG.camera] > 0.0, cfg[CFG.grasp_slip] > 0.0
     for p in range(i0, i1):
         n = lanes[p]
         _copy_lane(f, it, n, fs, s, m44, True)
@@ -639,7 +641,7 @@ def step_span(
             contacts = _move(fs, s, key[n], q, cfg, st, geo, H0, limit, ucmd, w, stopped)
         K.arm_fk_lane(th_true, geo, T0e, pts)  # the cube follows the TRUE gripper
         K.ee_from_arm(q_true, geo, T0e, T_se, A, B)
-        if mode != OBSERVE and slips:
+        if cam is not None and mode != OBSERVE and slips:
             _grasp_slip(fs, s, cfg, dt, T_se, T_ec, mode == RESET)
         if mode == STEP:
             ev = _cube(fs, s, cfg, grasp_tol, T_se, T_sc, T_ec, A)
@@ -650,15 +652,14 @@ def step_span(
             K.ee_from_arm(q_bel, geo, T0e, X, A, B)
         if mode == OBSERVE:  # the stored X_err
             for k in range(6):
-                xe[k] = fs[FS.X_err + k]
+                xe[k] = x_err[k]
         else:
             _reference(wp, tw, n, s, ends, kind, mode == RESET, Xd, Xdn, W, V, E, v6)
             if mode == RESET:
-                for k in range(6):
-                    integral[k] = 0.0
+                integral[:] = 0.0
             K.pose_error_lane(X, Xd, integral, dt, ilim, xe, integral, A, B)  # the policy makes the twist
             for k in range(6):
-                fs[FS.X_err + k] = xe[k]
+                x_err[k] = xe[k]
         _put_errors(T_se, Xd, xe, exact, xt, A, B, xerr, p)
         if mode == STEP:
             placed = K.place_within(T_sc, goal, place_tol)
@@ -667,7 +668,7 @@ def step_span(
             for k in range(7):
                 terms[k, n] = t7[k]
         _observe_lane(fs, s, T_se, X, Xd, Xdn, T_sc, T_sg, ob, A)
-        if camera:
+        if cam is not None and camera:
             _camera(fs, s, key[n], cfg, ob, cam, n)
         _put_row(ob, obs, p)
         _copy_lane(f, it, n, fs, s, m44, False)
