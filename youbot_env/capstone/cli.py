@@ -250,7 +250,7 @@ class RunTiming:
     loop: float
 
 
-COMPILE_SECONDS: dict[str, float] = {"youbot run": 26.0, "youbot check": 7.0}
+COMPILE_SECONDS: dict[str, float] = {"youbot run": 18.0, "youbot check": 7.0}
 """Seconds each command's first run compiles its numba kernels, quoted by its notice (``core.first_run``):
 the first process on an empty cache, 2 cores (``NUMBA_CACHE_DIR=$(mktemp -d) youbot run best --no-plot``)."""
 

@@ -104,7 +104,7 @@ _GRASP, _STANDOFF = grasp_frames()
 _TERM_KEYS = tuple(f"reward_{name}" for name in rewards.TERM_NAMES)
 COMPILE_JOB = "the youbot env"
 """The name of the engine's compile notice and stamp (``core.first_run``)."""
-COMPILE_SECONDS = 23.0
+COMPILE_SECONDS = 16.0
 """What the notice quotes, s: a first gym.make, reset and step on a fresh numba cache, as a whole
 process on a 2-core machine (a first PI prediction compiles ``pi_span`` on top)."""
 _RESET_CHUNK = 2048
