@@ -429,7 +429,7 @@ class Engine(PolicySettings):
         self._wp = np.broadcast_to(np.eye(4), (n, 9, 4, 4)).copy()  # plan: waypoints
         self._twists = np.zeros((n, 8, 6))  # plan: segment twists
         # each lane's ring of its last latency + 1 camera frames (cube, goal: 9 entries each); None
-        # compiles step_span without the camera and grasp-slip passes (~1.5 s of a cold start)
+        # compiles step_span without the camera and grasp-slip passes (benchmarks/ab_cold.py)
         p = self.config.perturbation
         hard = p.camera or p.grasp_friction > 0.0
         self._cam = np.zeros((n, p.camera_latency + 1, 18)) if hard else None
