@@ -15,7 +15,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import os
 import resource
 import statistics
@@ -24,6 +23,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from ab_vector import pair_args
 
 JOBS = {
     "gym.make + reset + step": (
@@ -48,17 +49,8 @@ def cold(tree: Path, code: str) -> tuple[float, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("old", type=Path, help="the checkout before")
-    parser.add_argument("new", type=Path, help="the checkout after")
-    parser.add_argument("--rounds", type=int, default=4, help="rounds (default 4, about 5 min)")
-    args = parser.parse_args()
-    if args.rounds < 1:
-        parser.error(f"--rounds must be an integer >= 1, got {args.rounds}")
+    args = pair_args(__doc__, 4, 1, "rounds (default 4, about 5 min)")
     trees = {"old": args.old.resolve(), "new": args.new.resolve()}
-    for tree in trees.values():
-        if not (tree / "youbot_env" / "__init__.py").is_file():
-            parser.error(f"{tree} is not a youbot-env checkout (no youbot_env/__init__.py)")
     times: dict[tuple[str, str], list[tuple[float, float]]] = {(k, j): [] for k in trees for j in JOBS}
     for r in range(args.rounds):
         for job, code in JOBS.items():

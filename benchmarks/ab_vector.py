@@ -56,17 +56,27 @@ def block(proc: subprocess.Popen, policy: str, steps: int) -> float:
     return float(proc.stdout.readline())
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def pair_args(doc: str, rounds: int, low: int, help_rounds: str) -> argparse.Namespace:
+    """The command line ``OLD NEW [--rounds N]`` of an A/B script (``doc``: its module docstring).
+
+    Refuses a ``--rounds`` below ``low`` and an OLD or NEW that is not a youbot-env checkout.
+    """
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("old", type=Path, help="the checkout before")
     parser.add_argument("new", type=Path, help="the checkout after")
-    parser.add_argument("--rounds", type=int, default=20, help="paired rounds (default 20, about 4 min)")
+    parser.add_argument("--rounds", type=int, default=rounds, help=help_rounds)
     args = parser.parse_args()
-    if args.rounds < 2:
-        parser.error(f"--rounds must be an integer >= 2 (quartiles need two ratios), got {args.rounds}")
+    if args.rounds < low:
+        parser.error(f"--rounds must be an integer >= {low}, got {args.rounds}")
     for tree in (args.old, args.new):
         if not (tree / "benchmarks" / "bench_vector.py").is_file():
             parser.error(f"{tree} is not a youbot-env checkout (no benchmarks/bench_vector.py)")
+    return args
+
+
+def main() -> None:
+    # two rounds at least: the quartiles of the paired ratios need two
+    args = pair_args(__doc__, 20, 2, "paired rounds (default 20, about 4 min)")
     workers = {"old": start(args.old.resolve()), "new": start(args.new.resolve())}
     rates: dict[tuple[str, str], list[float]] = {(k, p): [] for k in workers for p, _ in BLOCKS}
     for r in range(args.rounds):
