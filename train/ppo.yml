@@ -46,7 +46,8 @@ YoubotPickAndPlacePerturbed-v0:
 # a cone and a range, late, with dropped frames, and never in the fingers (sim.perturb.HARD). The
 # residual corrects the best hand baseline, camera_identify (the camera policy with a memory of
 # the last frame and the episode's latency identified), not PI: on PI, with no memory of the
-# frames, the agent stayed at 11-16 % of its training evaluations over 4.5 M steps.
+# frames, the agent stayed at 11-16 % of its training evaluations over 4.5 M steps; on camera_memory
+# five seeds score 74-85 % held out (train/sweeps/ppo_hard_on_memory.yml).
 YoubotPickAndPlaceHard-v0:
   residual_base: camera_identify
   n_timesteps: 4500000
