@@ -430,9 +430,8 @@ class Engine(PolicySettings):
         self._twists = np.zeros((n, 8, 6))  # plan: segment twists
         # each lane's ring of its last latency + 1 camera frames (cube, goal: 9 entries each); None
         # compiles step_span without the camera and grasp-slip passes (benchmarks/ab_cold.py)
-        p = self.config.perturbation
-        hard = p.camera or p.grasp_friction > 0.0
-        self._cam = np.zeros((n, p.camera_latency + 1, 18)) if hard else None
+        hard = self._cfg[EK.CFG.camera] > 0.0 or self._cfg[EK.CFG.grasp_slip] > 0.0  # the kernel's flags
+        self._cam = np.zeros((n, self.config.perturbation.camera_latency + 1, 18)) if hard else None
         self._out: tuple[Any, ...] | None = None  # the buffers of step(reuse_outputs=True), made on first use
         self._action_dim = self.config.action_dim
         self._twist = self.config.control_mode == "twist"
