@@ -32,18 +32,19 @@ JOBS = {
         "e.reset(seed=0); e.step(e.action_space.sample())"
     ),
     "youbot run best": (
-        "import sys, tempfile; from youbot_env.capstone.cli import main; "
-        "main(['run', 'best', '--no-plot', '--out', tempfile.mkdtemp()])"
+        "import sys; from youbot_env.capstone.cli import main; "
+        "main(['run', 'best', '--no-plot', '--out', sys.argv[1] + '/runs'])"
     ),
 }
 
 
 def cold(tree: Path, code: str) -> tuple[float, float]:
-    """Wall and CPU seconds of ``python -c code`` on checkout ``tree`` with an empty numba cache."""
+    """Wall and CPU seconds of ``python -c code DIR`` on checkout ``tree``, DIR its empty numba cache."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=cache)
         before, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
-        subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, check=True, capture_output=True)
+        argv = [sys.executable, "-c", code, cache]  # the run job writes its CSVs into cache/runs
+        subprocess.run(argv, cwd=tree, env=env, check=True, capture_output=True)
         wall, after = time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
