@@ -17,6 +17,7 @@ import argparse
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 from report import machine, update_section
 
@@ -35,7 +36,12 @@ HEADER = (
 
 
 def table_rows(
-    env_id: str, specs: list[str], episodes: int, seed: int, extra: Callable[[str, float], str] | None = None
+    env_id: str,
+    specs: list[str],
+    episodes: int,
+    seed: int,
+    extra: Callable[[str, float], str] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> list[str]:
     """Markdown rows of ``specs`` on ``env_id``, each paired with the best hand baseline among them.
 
@@ -45,8 +51,9 @@ def table_rows(
         episodes: episodes per policy, episode i with seed ``seed + i``.
         seed: seed of the first episode.
         extra: an extra last cell of (spec, success rate), e.g. a target; None: no extra column.
+        env_kwargs: env arguments over the id's (``EnvConfig`` fields); None: the id's own.
     """
-    runs = {s: evaluate(s, env_id, episodes, seed) for s in specs}
+    runs = {s: evaluate(s, env_id, episodes, seed, env_kwargs=env_kwargs) for s in specs}
     hand = {s: {env_id: doc} for s, (doc, _) in runs.items() if s in BASELINES and s != "pi"}
     best = best_hand(hand, env_id)
     rows = []

@@ -11,7 +11,10 @@ episode's latency, has no target: it is the strongest non-learning baseline a le
 must beat.
 
 Usage: ``python benchmarks/hard_calibration.py [--env ID] [--episodes 200] [--seed 1000]
-[--markdown]`` (``--markdown`` writes its section of docs/benchmarks.md).
+[--set NAME=VALUE ...] [--markdown]``. ``--set`` calibrates a candidate retune without editing
+``perturb.HARD``: each an ``EnvConfig`` field over the id's, its value read as YAML (``--seed 0
+--set camera_half_angle=0.35 camera_range=[0.1,0.8]``; choose magnitudes on training seeds, as
+the gains are). ``--markdown`` writes the id's own table into its section of docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import Any
 
+import yaml
 from hand_baseline import HEADER, table_rows
 from report import machine, update_section
 
@@ -43,8 +48,14 @@ def main() -> None:
     p.add_argument("--env", default=HARD, help=f"env id (default {HARD})")
     p.add_argument("--episodes", type=int, default=200, help="episodes per policy (default 200)")
     p.add_argument("--seed", type=int, default=1000, help="seed of the first episode (default 1000)")
+    p.add_argument(
+        "--set", nargs="+", default=[], metavar="NAME=VALUE", help="EnvConfig fields over the id's"
+    )
     p.add_argument("--markdown", action="store_true", help="write the section of docs/benchmarks.md")
     a = p.parse_args()
+    overrides = parse_overrides(p, a.set)
+    if a.markdown and overrides:
+        p.error("--markdown writes the id's own calibration: not with --set")
     start = time.perf_counter()
 
     def target(name: str, rate: float) -> str:
@@ -52,14 +63,18 @@ def main() -> None:
         return "-" if t is None else f"{_text(t)}: {meets(rate, t)}"
 
     lines = [HEADER + " target |", "|" + "---|" * HEADER.count("|")]
-    lines += table_rows(a.env, list(BASELINES), a.episodes, a.seed, target)
+    try:
+        lines += table_rows(a.env, list(BASELINES), a.episodes, a.seed, target, overrides or None)
+    except (TypeError, ValueError) as exc:  # an unknown field or a bad value of --set
+        p.error(str(exc))
     command = " ".join(["python benchmarks/hard_calibration.py", *sys.argv[1:]])
     body = "\n\n".join(
         [
             f"`{command}` ({machine()}; {time.perf_counter() - start:.0f} s).",
             f"{a.env}, seeds {a.seed}-{a.seed + a.episodes - 1} "
-            f"({'held out' if a.seed >= 1000 else 'TRAINING seeds, not the held-out 1000+'}). "
-            "The hand baselines of `train.baselines.BASELINES` with their default gains (chosen on "
+            f"({'held out' if a.seed >= 1000 else 'TRAINING seeds, not the held-out 1000+'})"
+            + (f", with {overrides}. " if overrides else ". ")
+            + "The hand baselines of `train.baselines.BASELINES` with their default gains (chosen on "
             "training seeds by `benchmarks/camera_gains.py`); the oracle is the camera policy on "
             "`Engine.camera_truth()` (no latency, dropout or occlusion), privileged.",
             "\n".join(lines),
@@ -68,6 +83,17 @@ def main() -> None:
     print(body)
     if a.markdown:
         print(f"wrote {update_section(TITLE, body)}")
+
+
+def parse_overrides(parser: argparse.ArgumentParser, items: list[str]) -> dict[str, Any]:
+    """``{name: value}`` of ``--set NAME=VALUE`` items, each value read as YAML (a number, a list...)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            parser.error(f"--set takes NAME=VALUE items, e.g. camera_half_angle=0.35, got {item!r}")
+        out[name] = yaml.safe_load(value)
+    return out
 
 
 def _text(target: tuple[float | None, float | None]) -> str:
