@@ -29,6 +29,7 @@ from hand_baseline import HEADER, table_rows
 from report import machine, update_section
 
 from train.baselines import BASELINES
+from train.envs import check_env_kwargs
 
 HARD = "YoubotPickAndPlaceHard-v0"
 TARGETS = {"pi": (None, 0.50), "camera_memory": (None, 0.75), "oracle": (0.95, None)}
@@ -56,6 +57,10 @@ def main() -> None:
     overrides = parse_overrides(p, a.set)
     if a.markdown and overrides:
         p.error("--markdown writes the id's own calibration: not with --set")
+    try:
+        check_env_kwargs(a.env, overrides, "--set")
+    except (TypeError, ValueError) as exc:  # an unknown field or a bad value
+        p.error(str(exc))
     start = time.perf_counter()
 
     def target(name: str, rate: float) -> str:
@@ -63,10 +68,7 @@ def main() -> None:
         return "-" if t is None else f"{_text(t)}: {meets(rate, t)}"
 
     lines = [HEADER + " target |", "|" + "---|" * HEADER.count("|")]
-    try:
-        lines += table_rows(a.env, list(BASELINES), a.episodes, a.seed, target, overrides or None)
-    except (TypeError, ValueError) as exc:  # an unknown field or a bad value of --set
-        p.error(str(exc))
+    lines += table_rows(a.env, list(BASELINES), a.episodes, a.seed, target, overrides or None)
     command = " ".join(["python benchmarks/hard_calibration.py", *sys.argv[1:]])
     body = "\n\n".join(
         [
