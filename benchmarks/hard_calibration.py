@@ -4,11 +4,11 @@ Every hand baseline of ``train.baselines.BASELINES`` runs ``youbot eval``'s epis
 with seed ``--seed + i``, 1000-1199 by default: no training run or gain sweep uses them) of
 ``--env`` (``YoubotPickAndPlaceHard-v0`` by default). The best hand baseline is the non-
 privileged policy other than PI with the most successes; every other row is paired with it
-episode by episode (the table of ``hand_baseline.py``). The issue-18 targets: PI <= 50 %, the
-camera policy with a memory of the last frame <= 75 %, oracle >= 95 % (the task is solvable;
-what the baselines miss is information). ``camera_identify``, which also identifies the
-episode's latency, has no target: it is the strongest non-learning baseline a learned agent
-must beat.
+episode by episode (the table of ``hand_baseline.py``). The issue-18 targets: PI <= 50 %, each
+hand baseline with a memory of the frames (``camera_memory``, and ``camera_identify``, which also
+identifies the episode's latency) <= 75 %, oracle >= 95 % (the task is solvable; what the
+baselines miss is information). On the hard id camera_identify misses its target (~95 %): it is
+the strongest non-learning baseline, the one a learned agent must beat.
 
 Usage: ``python benchmarks/hard_calibration.py [--env ID] [--episodes 200] [--seed 1000]
 [--set NAME=VALUE ...] [--markdown]``. ``--set`` calibrates a candidate retune without editing
@@ -32,9 +32,14 @@ from train.baselines import BASELINES
 from train.envs import check_env_kwargs
 
 HARD = "YoubotPickAndPlaceHard-v0"
-TARGETS = {"pi": (None, 0.50), "camera_memory": (None, 0.75), "oracle": (0.95, None)}
-"""(lowest, highest) success rate each row should have on the hard id (issue 18, point 3): the
-issue's best hand baseline is the camera policy plus a memory of the last frame."""
+TARGETS = {
+    "pi": (None, 0.50),
+    "camera_memory": (None, 0.75),
+    "camera_identify": (None, 0.75),
+    "oracle": (0.95, None),
+}
+"""(lowest, highest) success rate each row should have on a hard id (issue 18, point 3): the best
+hand baseline, the camera policy with any hand-written memory of the frames, at most 75 %."""
 TITLE = "Hard id calibration (held-out seeds)"
 
 
