@@ -61,6 +61,8 @@ def test_bad_spec_names_the_key_before_ray_starts(tmp_path: Path) -> None:
         ({"seeds": [0], "optuna": {"space": {"gamma": {"normal": [0, 1]}}}}, "optuna.space.gamma"),
         ({"seeds": [0], "asha": {"reduction_factor": 1}}, "asha.reduction_factor"),
         ({"seeds": [0], "grid": {"gamma": [0.9]}, "optuna": {"space": {"gamma": {"choice": [0.9]}}}}, "both"),
+        ({"seeds": [0], "hyperparams": {"n_timesteps": 9}}, r"hyperparams\.n_timesteps"),
+        ({"seeds": [0], "grid": {"n_timesteps": [64, 128]}}, r"grid\.n_timesteps: the budget of a sweep"),
     ]
     for extra, word in bad:
         with pytest.raises(ValueError, match=word):

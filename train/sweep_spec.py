@@ -136,6 +136,10 @@ def parse_spec(doc: dict[str, Any]) -> SweepSpec:
     )
     if spec.grid and spec.optuna:
         raise ValueError("grid and optuna: give one search space, not both")
+    space = (spec.optuna or {}).get("space") or {}
+    for where, mapping in (("hyperparams", spec.hyperparams), ("grid", spec.grid), ("optuna.space", space)):
+        if "n_timesteps" in mapping:  # the trial's budget is spec.timesteps, which would replace it
+            raise ValueError(f"{where}.n_timesteps: the budget of a sweep is its key timesteps: N")
     _check_hyperparams(spec)
     return spec
 
