@@ -349,3 +349,7 @@ def test_train_seeds_is_a_sweep_over_seeds_of_the_train_arguments(tmp_path: Path
     assert (hp["batch_size"], hp["n_envs"], hp["eval_episodes"], hp["residual_scale"]) == (48, 2, 3, 0.3)
     assert hp["env_kwargs"] == {"reward_weights": {"joint_limit": 1.0}, "max_episode_steps": 40}
     assert hp["eval_freq"] == 500000  # the yml's, as youbot train resolves it
+    config.write_text("batch_size: 48\nn_timesteps: 777\n")  # no --timesteps: the config's budget
+    assert ss.seeds_spec(argparse.Namespace(**{**vars(args), "timesteps": None}), [4]).timesteps == 777
+    args.config = None  # neither: the yml's
+    assert ss.seeds_spec(argparse.Namespace(**{**vars(args), "timesteps": None}), [4]).timesteps == 2000000
