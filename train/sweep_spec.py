@@ -212,7 +212,7 @@ def seeds_spec(train_args: argparse.Namespace, seeds: list[int]) -> SweepSpec:
         TypeError, ValueError: as ``parse_spec``.
     """
     hp = load_hyperparams(train_args.algo, train_args.env, train_args.config)
-    budget = hp.pop("n_timesteps", None)  # the yml's or --config's, under --timesteps: the spec's budget
+    budget = hp.pop("n_timesteps", None)  # the yml's or --config's: the budget unless --timesteps
     flags = {key: getattr(train_args, flag) for flag, key in TRAIN_FLAGS.items() if key != "n_timesteps"}
     hp.update({k: v for k, v in flags.items() if v is not None})
     steps = getattr(train_args, "max_episode_steps", None)
